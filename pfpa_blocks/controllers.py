@@ -1,0 +1,174 @@
+"""Sliding mode controllers: SMC (Eqs 20-29, re-derived) and PIDSMC (Eq 30).
+
+Derivation (``docs/theory.md`` has it in full). Differentiating Eq 5 gives the
+third-order dynamics ``M x''' = dF/dt - c x'' - (k + x k') x'`` (notes item 5). With
+``F = A_F(L) (P - P_atm)``, ``dL/dt = -v`` and the isothermal chamber (Eq 9),
+
+    x''' = f + g A_v,
+    f = [ -A_F'(L) (P - P_atm) v - A_F^2 P v / V - c a - (k + x k') v ] / M,
+    g = A_F R T Psi / (M V),
+
+where Psi is the fill (``Psi(P_tank, P)``) or vent (``Psi(P, P_atm)``) branch. The
+sliding surface ``s = e'' + 3 lam e' + 3 lam^2 e + lam^3 int(e)``, ``e = x - x_d`` (Eq 26),
+and the reaching law ``s' = -eta sat(s/phi)`` give
+
+    A_v = (x_d''' - f - 3 lam e'' - 3 lam^2 e' - lam^3 e - eta sat(s/phi)) / g
+
+(Eq 29 as misprinted has x_d'', +f and derivative orders one too low; notes item 6).
+The controllers evaluate f and g with their *own* :class:`PlantParams` (key ``"model"``),
+through the same :mod:`pfpa_blocks.physics` functions as the plant.
+"""
+from __future__ import annotations
+
+import control as ct
+import numpy as np
+
+from . import physics
+from .blocks import PLANT_OUTPUTS, REFERENCE_OUTPUTS
+from .params import PIDSMCGains, PlantParams, SMCGains
+
+#: Inputs of every controller block, in order: the measured plant outputs, then the reference.
+CONTROLLER_INPUTS = PLANT_OUTPUTS + REFERENCE_OUTPUTS
+
+#: Below this |g| [m/(s^3 m^2)] the valve branch has no authority (e.g. filling at tank
+#: pressure); the law then asks for full opening in the needed direction.
+G_MIN = 1e-12
+
+
+def smc_terms(x, v, a, p, model: PlantParams):
+    """Model terms of ``x''' = f + g A_v``.
+
+    Parameters
+    ----------
+    x, v, a : array_like
+        Position [m], velocity [m/s], acceleration [m/s^2].
+    p : array_like
+        Absolute chamber pressure [Pa].
+    model : PlantParams
+        The controller's model of the plant.
+
+    Returns
+    -------
+    f : ndarray
+        Drift [m/s^3] (Eq 24, corrected).
+    g_fill, g_vent : ndarray
+        Input gains [m/(s^3 m^2)] on the fill and vent branches (Eq 25 with Eq 16).
+    """
+    x, v, a, p = (np.asarray(z, dtype=float) for z in (x, v, a, p))
+    area = physics.force_area(x, model)
+    vol = physics.volume(x, model)
+    f = (-physics.force_area_per_length(x, model) * (p - model.p_atm) * v
+         - area ** 2 * p * v / vol
+         - model.damping * a
+         - physics.spring_force_gradient(x, model) * v) / model.mass
+    gain = area * model.gas_constant * model.temperature / (model.mass * vol)
+    g_fill = gain * physics.mass_flux(model.p_tank, p, model)
+    g_vent = gain * physics.mass_flux(p, model.p_atm, model)
+    return f, g_fill, g_vent
+
+
+def sliding_surface(e, e_dot, e_ddot, int_e, lam):
+    """s = e'' + 3 lam e' + 3 lam^2 e + lam^3 int(e) [m/s^2] (Eq 26)."""
+    return e_ddot + 3.0 * lam * e_dot + 3.0 * lam ** 2 * e + lam ** 3 * int_e
+
+
+def integral_for_zero_surface(e, e_dot, e_ddot, lam):
+    """Initial int(e) [m s] that puts s = 0 at start, so there is no reaching phase from
+    the initial condition (the error then decays at the sliding dynamics' rate)."""
+    return -(e_ddot + 3.0 * lam * e_dot + 3.0 * lam ** 2 * e) / lam ** 3
+
+
+def smc_law(x, v, a, p, xd, xd1, xd2, xd3, int_e, model: PlantParams, gains: SMCGains):
+    """SMC command (Eq 29, corrected), normalised to the valve aperture, unsaturated.
+
+    Parameters
+    ----------
+    x, v, a : array_like
+        Measured position [m], velocity [m/s], acceleration [m/s^2].
+    p : array_like
+        Measured absolute pressure [Pa].
+    xd, xd1, xd2, xd3 : array_like
+        Desired position [m] and its derivatives [m/s], [m/s^2], [m/s^3].
+    int_e : array_like
+        Integral of the position error [m s].
+    model : PlantParams
+        The controller's plant model.
+    gains : SMCGains
+        lambda [rad/s], eta [m/s^3], phi [m/s^2], kp [-].
+
+    Returns
+    -------
+    u : ndarray
+        ``kp A_v / A_max`` [-]; |u| > 1 means the law asks for more than the valve gives.
+    s : ndarray
+        Sliding surface [m/s^2].
+    """
+    lam = gains.lam
+    e, e1, e2 = np.asarray(x) - xd, np.asarray(v) - xd1, np.asarray(a) - xd2
+    s = sliding_surface(e, e1, e2, int_e, lam)
+    f, g_fill, g_vent = smc_terms(x, v, a, p, model)
+    numerator = (xd3 - f - 3.0 * lam * e2 - 3.0 * lam ** 2 * e1 - lam ** 3 * e
+                 - gains.eta * np.clip(s / gains.phi, -1.0, 1.0))
+    g = np.where(numerator >= 0.0, g_fill, g_vent)
+    with np.errstate(divide="ignore", invalid="ignore"):
+        area = np.where(g > G_MIN, numerator / g, np.sign(numerator) * model.valve_area_max * 1e6)
+    return gains.kp * area / model.valve_area_max, s
+
+
+def smc(model: PlantParams | None = None, gains: SMCGains | None = None,
+        name: str = "smc", output: str = "u_c") -> ct.NonlinearIOSystem:
+    """Sliding mode position controller as a python-control system.
+
+    Parameters
+    ----------
+    model : PlantParams, optional
+        The controller's own model of the plant (default: the paper's values). Pass a
+        different set from the plant's to study mismatch.
+    gains : SMCGains, optional
+        Table 3 gains (default).
+    name, output : str
+        System name and the name of the command output.
+
+    Returns
+    -------
+    ct.NonlinearIOSystem
+        Inputs ``x, v, a, p, xd, xd_dot, xd_ddot, xd_dddot``; state ``int_e`` [m s];
+        outputs ``output`` (normalised valve command) and ``s`` [m/s^2].
+        Parameters ``"model"`` and ``"gains"``.
+    """
+    model = PlantParams() if model is None else model
+    gains = SMCGains() if gains is None else gains
+
+    def update(t, state, inputs, prm):
+        return np.array([inputs[0] - inputs[4]])  # d/dt int(e) = x - x_d
+
+    def command(t, state, inputs, prm):
+        x, v, a, p, xd, xd1, xd2, xd3 = inputs
+        u, s = smc_law(x, v, a, p, xd, xd1, xd2, xd3, state[0], prm["model"], prm["gains"])
+        return np.array([u, s], dtype=float)
+
+    return ct.nlsys(update, command, name=name, params={"model": model, "gains": gains},
+                    inputs=list(CONTROLLER_INPUTS), states=["int_e"], outputs=[output, "s"])
+
+
+def pid_action(gains: PIDSMCGains | None = None, name: str = "pid_action",
+               input: str = "u_f", output: str = "u") -> ct.NonlinearIOSystem:
+    """Integral and derivative action after the command filter (Eq 30, notes item 9):
+
+        u = u_f + K_i int(u_f) dt + K_d du_f/dt.
+
+    Inputs ``input`` and ``input + "_dot"`` (the filter's two outputs); state
+    ``int_u_f`` [s]; output ``output``. Parameter ``"action_gains"`` (a :class:`PIDSMCGains`;
+    its own key, because an interconnection merges the blocks' parameter dicts).
+    """
+    gains = PIDSMCGains() if gains is None else gains
+
+    def update(t, state, inputs, prm):
+        return np.array([inputs[0]])
+
+    def output_fn(t, state, inputs, prm):
+        g = prm["action_gains"]
+        return np.array([inputs[0] + g.ki * state[0] + g.kd * inputs[1]])
+
+    return ct.nlsys(update, output_fn, name=name, params={"action_gains": gains},
+                    inputs=[input, input + "_dot"], states=["int_u_f"], outputs=[output])

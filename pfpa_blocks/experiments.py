@@ -1,0 +1,180 @@
+"""The paper's tracking experiment as named scenarios, and the comparison table.
+
+Sinusoidal tracking at 0.5 and 1.0 Hz, amplitude 8.255 mm about 12.7 mm, for every
+registered controller, with the error table in the paper's layout (Table 5) beside the
+paper's printed values, and tracking/error plots in the style of Figures 6-13.
+"""
+from __future__ import annotations
+
+import csv
+import json
+import time
+from dataclasses import dataclass, field
+from pathlib import Path
+
+import numpy as np
+
+from .loops import CONTROLLERS, closed_loop
+from .metrics import response_metrics
+from .params import PAPER_FREQUENCIES_HZ, PAPER_TABLE5_MM, Trajectory
+from .simulate import simulate
+
+#: Length of each simulated test [s] and end of the reaching phase [s] for the metrics.
+DURATION_S = 10.0
+T_START_S = 2.0
+
+
+@dataclass(frozen=True)
+class Scenario:
+    """One tracking test: a controller on a sinusoid."""
+
+    controller: str
+    freq_hz: float
+    duration: float = DURATION_S
+    t_start: float = T_START_S
+    options: dict = field(default_factory=dict)  # passed on to closed_loop
+
+    @property
+    def name(self) -> str:
+        return f"{self.controller}_{self.freq_hz:g}hz"
+
+    def trajectory(self) -> Trajectory:
+        return Trajectory(freq_hz=self.freq_hz)
+
+    def run(self):
+        """Simulate the scenario; returns the :class:`~pfpa_blocks.simulate.SimulationResult`."""
+        loop = closed_loop(self.controller, trajectory=self.trajectory(), **self.options)
+        return simulate(loop, duration=self.duration)
+
+
+def paper_scenarios(controllers=None, frequencies=PAPER_FREQUENCIES_HZ,
+                    duration: float = DURATION_S, t_start: float = T_START_S) -> list[Scenario]:
+    """The paper's tests for each controller (default: every registered one)."""
+    names = list(CONTROLLERS) if controllers is None else list(controllers)
+    for c in names:
+        if c not in CONTROLLERS:
+            raise ValueError(f"controller={c!r} is not registered; allowed: {sorted(CONTROLLERS)}")
+    return [Scenario(c, f, duration, t_start) for c in names for f in frequencies]
+
+
+def compare(scenarios=None, keep_results: bool = False) -> list[dict]:
+    """Run the scenarios and return one row per test.
+
+    Each row has ``controller``, ``freq_hz``, ``rms_mm``, ``mean_mm``, ``max_mm``,
+    ``bias_mm``, ``setting`` and, where the paper has the test, ``paper_rms_mm``,
+    ``paper_mean_mm``, ``paper_max_mm``. With ``keep_results`` the simulation result is
+    under ``"result"``.
+    """
+    rows = []
+    for sc in paper_scenarios() if scenarios is None else scenarios:
+        t0 = time.perf_counter()
+        res = sc.run()
+        row = {"controller": sc.controller, "freq_hz": sc.freq_hz, "setting": "ideal",
+               **response_metrics(res, sc.t_start).as_mm(),
+               "wall_s": time.perf_counter() - t0}
+        for key, value in PAPER_TABLE5_MM.get((sc.controller, sc.freq_hz), {}).items():
+            row["paper_" + key] = value
+        if keep_results:
+            row["result"] = res
+        rows.append(row)
+    return rows
+
+
+def claims(rows: list[dict]) -> list[dict]:
+    """Test the paper's two claims on a set of rows, per setting.
+
+    Returns one dict per claim and setting with ``claim``, ``setting``, ``holds`` and
+    ``detail``: "PIDSMC beats SMC (max, mean and RMS) at f" and "errors at 1 Hz exceed
+    those at 0.5 Hz for controller c" (all three metrics).
+    """
+    out = []
+    table = {(r["setting"], r["controller"], r["freq_hz"]): r for r in rows}
+    settings = sorted({r["setting"] for r in rows})
+    keys = ("rms_mm", "mean_mm", "max_mm")
+    for st in settings:
+        for f in sorted({r["freq_hz"] for r in rows}):
+            a, b = table.get((st, "pidsmc", f)), table.get((st, "smc", f))
+            if a and b:
+                better = [a[k] < b[k] for k in keys]
+                out.append({"claim": f"PIDSMC beats SMC at {f:g} Hz", "setting": st,
+                            "holds": all(better),
+                            "detail": ", ".join(f"{k[:-3]} {a[k]:.4g} vs {b[k]:.4g}" for k in keys)})
+        for c in sorted({r["controller"] for r in rows}):
+            lo, hi = table.get((st, c, 0.5)), table.get((st, c, 1.0))
+            if lo and hi:
+                out.append({"claim": f"{c}: 1 Hz errors exceed 0.5 Hz", "setting": st,
+                            "holds": all(hi[k] > lo[k] for k in keys),
+                            "detail": ", ".join(f"{k[:-3]} {hi[k]:.4g} vs {lo[k]:.4g}" for k in keys)})
+    return out
+
+
+def markdown_table(rows: list[dict]) -> str:
+    """The comparison in the paper's layout, ours beside Table 5 (mm)."""
+    lines = ["| Controller | Setting | RMS e [mm] | mean abs e [mm] | max e [mm] "
+             "| paper RMS | paper mean | paper max |",
+             "|---|---|---:|---:|---:|---:|---:|---:|"]
+
+    def fmt(v):
+        return "" if v is None else f"{v:.4g}"
+    for r in rows:
+        lines.append(f"| {r['controller'].upper()} {r['freq_hz']:g} Hz | {r['setting']} "
+                     f"| {r['rms_mm']:.4f} | {r['mean_mm']:.4f} | {r['max_mm']:.4f} "
+                     f"| {fmt(r.get('paper_rms_mm'))} | {fmt(r.get('paper_mean_mm'))} "
+                     f"| {fmt(r.get('paper_max_mm'))} |")
+    return "\n".join(lines)
+
+
+PUBLIC_KEYS = ("controller", "freq_hz", "setting", "rms_mm", "mean_mm", "max_mm", "bias_mm",
+               "paper_rms_mm", "paper_mean_mm", "paper_max_mm")
+
+
+def write_outputs(rows: list[dict], out_dir) -> dict:
+    """Write ``compare.md``, ``compare.csv``, ``compare.json`` and the figures to out_dir.
+
+    Returns a dict of the paths written.
+    """
+    out = Path(out_dir)
+    out.mkdir(parents=True, exist_ok=True)
+    clean = [{k: r.get(k) for k in PUBLIC_KEYS} for r in rows]
+    paths = {"markdown": out / "compare.md", "csv": out / "compare.csv",
+             "json": out / "compare.json"}
+    verdicts = claims(rows)
+    md = [markdown_table(rows), "", "Claims of the paper, tested here:", ""]
+    md += [f"- [{'holds' if c['holds'] else 'does not hold'}] {c['claim']} ({c['setting']}): "
+           f"{c['detail']}" for c in verdicts]
+    paths["markdown"].write_text("\n".join(md) + "\n")
+    with open(paths["csv"], "w", newline="") as fh:
+        writer = csv.DictWriter(fh, fieldnames=PUBLIC_KEYS)
+        writer.writeheader()
+        writer.writerows(clean)
+    paths["json"].write_text(json.dumps(clean, indent=2) + "\n")
+    for r in rows:
+        if "result" in r:
+            paths[f"fig_{r['controller']}_{r['freq_hz']:g}"] = plot_tracking(
+                r["result"], r, out / f"tracking_{r['setting']}_{r['controller']}_{r['freq_hz']:g}hz.png")
+    return paths
+
+
+def plot_tracking(res, row: dict, path):
+    """Tracking (top) and error (bottom) plot in the style of the paper's Figures 6-13."""
+    import matplotlib
+    matplotlib.use("Agg", force=False)
+    import matplotlib.pyplot as plt
+
+    t = np.asarray(res.time)
+    x, xd = res["x"] * 1e3, res["xd"] * 1e3
+    fig, (ax1, ax2) = plt.subplots(2, 1, figsize=(8, 6), sharex=True)
+    ax1.plot(t, xd, "k--", lw=1, label="desired $x_d$")
+    ax1.plot(t, x, "b", lw=1, label="actual $x$")
+    ax1.set_ylabel("position [mm]")
+    ax1.set_title(f"{row['controller'].upper()} tracking ({row['freq_hz']:g} Hz, {row['setting']})")
+    ax1.legend(loc="upper right")
+    ax2.plot(t, x - xd, "r", lw=1)
+    ax2.axvline(T_START_S, color="0.5", ls=":", label="end of reaching phase")
+    ax2.set_xlabel("time [s]")
+    ax2.set_ylabel("error $x - x_d$ [mm]")
+    ax2.legend(loc="upper right")
+    fig.tight_layout()
+    fig.savefig(path, dpi=100)
+    plt.close(fig)
+    return Path(path)

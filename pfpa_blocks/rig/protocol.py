@@ -1,0 +1,581 @@
+"""The rig's binary serial protocol: the one source of truth for every message layout.
+
+This module is the specification. The firmware's C header
+``firmware/pfpa_rig/protocol_gen.h`` is *generated* from it
+(``python -m pfpa_blocks.rig.protocol --header firmware/pfpa_rig/protocol_gen.h``) and a
+test checks that the committed header equals the generated one. ``docs/protocol.md``
+describes the same layouts in prose.
+
+Frame (all multi-byte values little-endian, the AVR's native order)::
+
+    +------+------+------+-----+---------+-----------------+---------+
+    | 0xA5 | 0x5A | type | len | seq u16 | payload (len B) | crc u16 |
+    +------+------+------+-----+---------+-----------------+---------+
+
+* ``type``: message type (:data:`MESSAGES`); host->firmware types are < 0x80,
+  firmware->host types are >= 0x80.
+* ``len``: payload length in bytes, at most :data:`MAX_PAYLOAD`.
+* ``seq``: per-direction frame counter, +1 for every frame the sender *tries* to send
+  (a telemetry frame dropped for lack of buffer space still consumes a number, so the
+  receiver sees the gap).
+* ``crc``: CRC-16/CCITT-FALSE (poly 0x1021, init 0xFFFF, no reflection, xorout 0;
+  check value 0x29B1 for ``b"123456789"``) over ``type, len, seq, payload``, sent low
+  byte first.
+
+Line: 1,000,000 baud, 8N1 (UBRR = 1 with U2X on a 16 MHz AVR: exact, 0 % error). One
+telemetry frame is 32 bytes = 320 us of line time, so a frame every 1 ms tick uses a
+third of the line.
+"""
+from __future__ import annotations
+
+import argparse
+import math
+import struct
+import sys
+from dataclasses import dataclass, field
+from pathlib import Path
+
+PROTOCOL_VERSION = 1
+SYNC = b"\xa5\x5a"
+HEADER_LEN = 6          # sync(2) type(1) len(1) seq(2)
+CRC_LEN = 2
+MAX_PAYLOAD = 192       #: largest payload the firmware accepts (its RX frame buffer)
+BAUD = 1_000_000
+TICK_HZ = 1000
+F_CPU = 16_000_000
+
+#: Firmware version reported in HELLO (major, minor, patch).
+FIRMWARE_VERSION = (1, 0, 0)
+
+_CTYPES = {"u8": ("B", "uint8_t"), "u16": ("H", "uint16_t"), "u32": ("I", "uint32_t"),
+           "i16": ("h", "int16_t"), "f32": ("f", "float")}
+
+
+@dataclass(frozen=True)
+class Field:
+    """One payload field: name, type (u8/u16/u32/i16/f32), unit and meaning.
+
+    ``lo``/``hi`` (closed interval) and ``default`` are used for SET_PARAMS fields: the
+    firmware rejects a value outside ``[lo, hi]`` (and any NaN/inf) and keeps its previous
+    parameter set.
+    """
+
+    name: str
+    ctype: str
+    unit: str = "-"
+    doc: str = ""
+    lo: float | None = None
+    hi: float | None = None
+    default: float | None = None
+
+
+@dataclass(frozen=True)
+class Message:
+    """A message type: id, direction, payload fields (packed, in order)."""
+
+    name: str
+    type_id: int
+    direction: str  # "host->fw" or "fw->host"
+    doc: str
+    fields: tuple = field(default_factory=tuple)
+
+    @property
+    def struct(self) -> struct.Struct:
+        return struct.Struct("<" + "".join(_CTYPES[f.ctype][0] for f in self.fields))
+
+    @property
+    def size(self) -> int:
+        return self.struct.size
+
+    def field_index(self, name: str) -> int:
+        for i, f in enumerate(self.fields):
+            if f.name == name:
+                return i
+        raise KeyError(f"{self.name} has no field {name!r}")
+
+
+# --- enumerations ------------------------------------------------------------------------
+
+#: Controller selected at run time (SET_PARAMS.controller).
+CONTROLLERS = {"SMC": 0, "PIDSMC": 1, "PID": 2}
+
+#: Telemetry flag bits. Latched faults (HB_TIMEOUT .. OVERRUN) stay set until START.
+FLAGS = {
+    "RUNNING": 0,        # the controller drives the valve
+    "SAFE_VALVE": 1,     # the valve is at its safe state (full vent), e.g. stopped
+    "PARAMS_OK": 2,      # a validated parameter set is loaded
+    "HB_TIMEOUT": 3,     # stopped because no host frame arrived within hb_timeout (latched)
+    "OVERPRESSURE": 4,   # stopped and vented because P > p_max (latched)
+    "POS_RANGE": 5,      # stopped because x left [x_min, x_max] (latched)
+    "OVERRUN": 6,        # a control tick took longer than 1 ms (latched)
+    "TX_DROPPED": 7,     # at least one frame was dropped (TX buffer full) since the last telemetry
+    "RX_ERROR": 8,       # the decoder saw a CRC/length error since the last telemetry
+    "U_SATURATED": 9,    # the command was clipped to [-1, 1] this tick
+    "WDT_RESET": 10,     # the last reset was caused by the watchdog
+    "G_GUARD": 11,       # |g| <= G_MIN this tick: the SMC asked for full opening
+}
+
+#: ACK.result codes: 0 accepts, anything else is the reason for a rejection.
+ACK_RESULTS = {
+    "OK": 0,
+    "NOT_FINITE": 1,     # a float field is NaN or infinite (ACK.field says which)
+    "OUT_OF_RANGE": 2,   # a field is outside [lo, hi] (ACK.field says which)
+    "INCONSISTENT": 3,   # fields in range but inconsistent (ACK.field: first one involved)
+    "BUSY": 4,           # SET_PARAMS while running: stop first
+    "NO_PARAMS": 5,      # START before any accepted SET_PARAMS
+    "UNSAFE": 6,         # START while x is out of range or P > p_max
+    "BAD_LENGTH": 7,     # payload length does not match the message type
+    "BAD_MAGIC": 8,      # WDT_TEST with a wrong key, or while running
+}
+
+#: ERROR.code values (firmware->host, unsolicited).
+ERROR_CODES = {
+    "HB_TIMEOUT": 1,     # detail: 0
+    "OVERPRESSURE": 2,   # detail: 0
+    "POS_RANGE": 3,      # detail: 0 below x_min, 1 above x_max
+    "OVERRUN": 4,        # detail: 0
+    "UNKNOWN_TYPE": 5,   # detail: the unknown type id
+}
+
+#: ACK.field value when no particular field is meant.
+NO_FIELD = 0xFF
+
+#: Sentinel below which the SMC input gain counts as zero (mirrors controllers.G_MIN).
+G_MIN = 1e-12
+
+# --- the messages ------------------------------------------------------------------------
+
+_INCH = 0.0254
+
+
+def _f(name, unit, lo, hi, default, doc):
+    return Field(name, "f32", unit, doc, lo, hi, default)
+
+
+SET_PARAMS_FIELDS = (
+    Field("controller", "u8", "-", "0 SMC, 1 PIDSMC, 2 PID", 0, 2, 1),
+    Field("filter_order", "u8", "-", "command filter: 0 none, 1 or 2 (Butterworth, Tustin, "
+          "pre-warped)", 0, 2, 1),
+    Field("pid_use_filter", "u8", "-", "PID only: 1 passes the PID output through the filter",
+          0, 1, 1),
+    Field("reserved", "u8", "-", "must be 0", 0, 0, 0),
+    _f("lam", "rad/s", 1.0, 5000.0, 125.0, "SMC lambda"),
+    _f("eta", "m/s^3", 0.0, 1e4, 1.27, "SMC reaching gain"),
+    _f("phi", "m/s^2", 1e-9, 10.0, 2.54e-4, "SMC boundary layer width"),
+    _f("kp", "-", 0.0, 100.0, 1.0, "SMC command gain (u = kp A_v / A_max)"),
+    _f("ki", "1/s", 0.0, 1e3, 0.01, "PIDSMC integral gain after the filter"),
+    _f("kd", "s", 0.0, 1.0, 0.01, "PIDSMC derivative gain after the filter"),
+    _f("pid_kp", "1/m", 0.0, 1e6, 0.0, "PID proportional gain on e_p = x_d - x"),
+    _f("pid_ki", "1/(m s)", 0.0, 1e8, 0.0, "PID integral gain"),
+    _f("pid_kd", "s/m", 0.0, 1e4, 0.0, "PID derivative gain"),
+    _f("pid_tf", "s", 0.0, 1.0, 1e-3, "PID derivative filter time constant"),
+    _f("pid_imax", "m s", 0.0, 10.0, 0.0, "PID integral clamp |I| <= pid_imax (anti-windup)"),
+    _f("filter_fc", "Hz", 0.1, 450.0, 20.0, "command filter cut-off"),
+    _f("est_fv", "Hz", 0.1, 450.0, 100.0, "velocity estimator cut-off"),
+    _f("est_fa", "Hz", 0.1, 450.0, 50.0, "acceleration estimator cut-off"),
+    _f("traj_offset", "m", -0.05, 0.1, 12.7e-3, "reference offset"),
+    _f("traj_amp", "m", 0.0, 0.05, 8.255e-3, "reference amplitude"),
+    _f("traj_freq", "Hz", 0.0, 20.0, 0.5, "reference frequency"),
+    _f("traj_phase", "rad", -7.0, 7.0, 0.0, "reference phase: x_d = off + A sin(w t + phase)"),
+    _f("x_min", "m", -0.05, 0.1, -2e-3, "stop if x < x_min"),
+    _f("x_max", "m", -0.05, 0.1, 35e-3, "stop if x > x_max"),
+    _f("p_max", "Pa", 1.1e5, 8.0e5, 500e3, "vent and stop if P > p_max (absolute)"),
+    _f("hb_timeout", "s", 0.02, 5.0, 0.25, "vent and stop if no host frame for this long "
+       "while running"),
+    _f("mass", "kg", 1e-3, 10.0, 0.05, "M"),
+    _f("damping", "N s/m", 0.0, 1e5, 440.0, "c"),
+    _f("length0", "m", 0.01, 1.0, 0.127, "L0"),
+    _f("fiber_length", "m", 0.01, 2.0, 0.1519, "b"),
+    _f("turns", "-", 0.1, 100.0, 1.0, "n"),
+    _f("stiffness_scale", "N/m", 0.0, 1e5, 605.3038579165312, "k_s (poly in inches)"),
+    _f("p_tank", "Pa", 1.1e5, 1e6, 441.3e3, "supply pressure, absolute"),
+    _f("p_atm", "Pa", 5e4, 1.2e5, 101.3e3, "atmospheric pressure"),
+    _f("gas_constant", "J/(kg K)", 100.0, 1000.0, 287.1, "R"),
+    _f("temperature", "K", 100.0, 500.0, 273.0, "T"),
+    _f("gamma", "-", 1.05, 1.8, 1.4, "ratio of specific heats"),
+    _f("discharge_coefficient", "-", 0.01, 1.0, 0.28, "C_f"),
+    _f("valve_area_max", "m^2", 1e-9, 1e-3, 5.161e-6, "A_max"),
+    _f("pos_offset", "m", -1.0, 1.0, 0.0, "x = pos_offset + pos_gain * adc_code"),
+    _f("pos_gain", "m/count", -1e-3, 1e-3, 0.0508 / 1024.0, "string pot: 50.8 mm over 1024 "
+       "codes by default (must be nonzero)"),
+    _f("pres_offset", "Pa", -5e4, 5e4, 0.0, "added to the MPX5700GP reading"),
+    _f("valve_null", "duty", 0.05, 0.95, 0.5, "PWM duty at u = 0 (valve null/centre)"),
+    _f("valve_span", "duty", 0.01, 0.5, 0.5, "duty = valve_null + valve_span * u"),
+)
+
+MESSAGES = (
+    Message("HELLO_REQ", 0x01, "host->fw", "Ask for HELLO. Reply: HELLO."),
+    Message("SET_PARAMS", 0x02, "host->fw",
+            "Load a complete parameter set (only while stopped). Reply: ACK; on "
+            "rejection the previous set stays active.", SET_PARAMS_FIELDS),
+    Message("START", 0x03, "host->fw", "Start the controller at t = 0. Reply: ACK. "
+            "Clears latched faults."),
+    Message("STOP", 0x04, "host->fw", "Stop: valve to safe state (vent). Reply: ACK."),
+    Message("HEARTBEAT", 0x05, "host->fw",
+            "Keep-alive; any valid host frame resets the heartbeat timer. No reply.",
+            (Field("host_ms", "u32", "ms", "host clock, informational"),)),
+    Message("WDT_TEST", 0x7E, "host->fw",
+            "Test hook: stop feeding the watchdog (only while stopped, with the key) so "
+            "that it resets the MCU. Reply: ACK, then a reset.",
+            (Field("magic", "u32", "-", "must be 0x57445420 ('WDT ')"),)),
+    Message("HELLO", 0x81, "fw->host", "Identification, sent at boot and on HELLO_REQ.", (
+        Field("protocol_version", "u8"),
+        Field("fw_major", "u8"), Field("fw_minor", "u8"), Field("fw_patch", "u8"),
+        Field("reset_cause", "u8", "-", "MCUSR at boot: 1 power-on, 2 external, 4 brown-out, "
+              "8 watchdog"),
+        Field("max_payload", "u8", "B"),
+        Field("set_params_len", "u16", "B", "size of the SET_PARAMS payload"),
+        Field("f_cpu", "u32", "Hz"),
+        Field("tick_hz", "u16", "Hz"),
+        Field("baud", "u32", "Bd"),
+    )),
+    Message("ACK", 0x82, "fw->host", "Answer to SET_PARAMS, START, STOP, WDT_TEST.", (
+        Field("cmd_type", "u8", "-", "type of the frame answered"),
+        Field("cmd_seq", "u16", "-", "seq of the frame answered"),
+        Field("result", "u8", "-", "ACK_RESULTS: 0 accepted, else the reason"),
+        Field("field", "u8", "-", "index of the offending SET_PARAMS field, 0xFF none"),
+    )),
+    Message("TELEMETRY", 0x83, "fw->host", "Sent every 1 ms tick from the control interrupt.", (
+        Field("tick", "u32", "ms", "tick counter since boot (time = tick * 1 ms)"),
+        Field("x", "f32", "m", "measured position"),
+        Field("p", "f32", "Pa", "measured absolute pressure"),
+        Field("xd", "f32", "m", "reference (NaN-free; offset when stopped)"),
+        Field("u", "f32", "-", "valve command after saturation, [-1, 1]"),
+        Field("flags", "u16", "-", "FLAGS bits"),
+        Field("isr_cycles", "u16", "cycles", "duration of the previous control tick "
+              "(Timer1, 8-cycle resolution)"),
+    )),
+    Message("ERROR", 0x84, "fw->host", "Unsolicited fault report.", (
+        Field("code", "u8", "-", "ERROR_CODES"),
+        Field("detail", "u8"),
+        Field("tick", "u32", "ms"),
+    )),
+)
+
+BY_NAME = {m.name: m for m in MESSAGES}
+BY_TYPE = {m.type_id: m for m in MESSAGES}
+WDT_MAGIC = 0x57445420
+
+# --- CRC and frames ----------------------------------------------------------------------
+
+
+def crc16_ccitt_false(data: bytes, crc: int = 0xFFFF) -> int:
+    """CRC-16/CCITT-FALSE (poly 0x1021, init 0xFFFF, MSB first, no final xor)."""
+    for byte in data:
+        crc ^= byte << 8
+        for _ in range(8):
+            crc = ((crc << 1) ^ 0x1021) & 0xFFFF if crc & 0x8000 else (crc << 1) & 0xFFFF
+    return crc
+
+
+def encode_frame(type_id: int, seq: int, payload: bytes = b"") -> bytes:
+    """One complete frame (sync, header, payload, CRC)."""
+    if not 0 <= type_id <= 0xFF:
+        raise ValueError(f"type {type_id} does not fit in a byte")
+    if len(payload) > MAX_PAYLOAD:
+        raise ValueError(f"payload of {len(payload)} B exceeds MAX_PAYLOAD={MAX_PAYLOAD}")
+    body = struct.pack("<BBH", type_id, len(payload), seq & 0xFFFF) + bytes(payload)
+    return SYNC + body + struct.pack("<H", crc16_ccitt_false(body))
+
+
+def pack_payload(name: str, values: dict) -> bytes:
+    """Pack a message's payload from a dict of field values (missing -> field default)."""
+    msg = BY_NAME[name]
+    vals = []
+    for f in msg.fields:
+        v = values.get(f.name, f.default)
+        if v is None:
+            raise KeyError(f"{name}.{f.name} has no value and no default")
+        vals.append(float(v) if f.ctype == "f32" else int(v))
+    return msg.struct.pack(*vals)
+
+
+def encode(name: str, seq: int, values: dict | None = None) -> bytes:
+    """Encode message ``name`` as a frame."""
+    return encode_frame(BY_NAME[name].type_id, seq, pack_payload(name, values or {}))
+
+
+def unpack_payload(type_id: int, payload: bytes) -> dict:
+    """Decode a payload into a dict; raises :class:`ProtocolError` on unknown type/length."""
+    msg = BY_TYPE.get(type_id)
+    if msg is None:
+        raise ProtocolError("unknown_type", f"unknown message type 0x{type_id:02x}")
+    if len(payload) != msg.size:
+        raise ProtocolError("bad_length", f"{msg.name} payload is {len(payload)} B, "
+                            f"expected {msg.size}")
+    return dict(zip((f.name for f in msg.fields), msg.struct.unpack(payload)))
+
+
+class ProtocolError(ValueError):
+    """A frame that passed its CRC but does not match the spec. ``kind`` is
+    ``"unknown_type"`` or ``"bad_length"``."""
+
+    def __init__(self, kind: str, message: str):
+        super().__init__(message)
+        self.kind = kind
+
+
+@dataclass(frozen=True)
+class Frame:
+    """A decoded frame whose CRC matched."""
+
+    type_id: int
+    seq: int
+    payload: bytes
+
+    @property
+    def name(self) -> str:
+        msg = BY_TYPE.get(self.type_id)
+        return msg.name if msg else f"0x{self.type_id:02x}"
+
+    def fields(self) -> dict:
+        """The payload as a dict (raises :class:`ProtocolError` if it does not match)."""
+        return unpack_payload(self.type_id, self.payload)
+
+
+class StreamDecoder:
+    """Incremental frame decoder; the firmware's C decoder runs the same algorithm.
+
+    Feed it any chunking of the byte stream; it returns each frame as soon as its last
+    byte arrives. Algorithm: keep a buffer that always starts at a candidate sync; drop
+    bytes until ``0xA5 0x5A`` leads; when the header is in, reject a length above
+    :data:`MAX_PAYLOAD`; when the whole frame is in, check the CRC. On any rejection drop
+    *one* byte and rescan, so a frame following (or hidden inside) a corrupted one is still
+    found. Errors are counted, never raised:
+
+    ``discarded``
+        bytes dropped while hunting for sync (noise, or the remains of a bad frame);
+    ``length_errors``
+        headers whose length field exceeded MAX_PAYLOAD;
+    ``crc_errors``
+        complete candidate frames whose CRC did not match.
+
+    A truncated frame simply waits for more bytes; if a new frame starts in the meantime,
+    the CRC fails once the claimed length has arrived and the rescan recovers the new one.
+    """
+
+    def __init__(self):
+        self._buf = bytearray()
+        self.discarded = 0
+        self.length_errors = 0
+        self.crc_errors = 0
+
+    def feed(self, data: bytes) -> list:
+        """Append bytes; return the list of frames completed by them."""
+        self._buf += data
+        out = []
+        buf = self._buf
+        while True:
+            # hunt: the buffer must start with SYNC
+            while buf and buf[0] != SYNC[0]:
+                del buf[0]
+                self.discarded += 1
+            if len(buf) >= 2 and buf[1] != SYNC[1]:
+                del buf[0]
+                self.discarded += 1
+                continue
+            if len(buf) < HEADER_LEN:
+                break
+            length = buf[3]
+            if length > MAX_PAYLOAD:
+                self.length_errors += 1
+                del buf[0]
+                self.discarded += 1
+                continue
+            end = HEADER_LEN + length + CRC_LEN
+            if len(buf) < end:
+                break
+            body = bytes(buf[2:HEADER_LEN + length])
+            crc = buf[end - 2] | (buf[end - 1] << 8)
+            if crc16_ccitt_false(body) == crc:
+                out.append(Frame(buf[2], buf[4] | (buf[5] << 8), bytes(buf[HEADER_LEN:end - 2])))
+                del buf[:end]
+            else:
+                self.crc_errors += 1
+                del buf[0]
+                self.discarded += 1
+        return out
+
+    @property
+    def pending(self) -> int:
+        """Bytes buffered waiting for the rest of a frame."""
+        return len(self._buf)
+
+
+# --- SET_PARAMS helpers ------------------------------------------------------------------
+
+
+def set_params_defaults() -> dict:
+    """The default SET_PARAMS values (the package's defaults in SI)."""
+    return {f.name: f.default for f in SET_PARAMS_FIELDS}
+
+
+def set_params_from(plant=None, gains=None, filt=None, trajectory=None, **overrides) -> dict:
+    """SET_PARAMS values from the package's parameter dataclasses.
+
+    ``plant`` (:class:`~pfpa_blocks.params.PlantParams`), ``gains``
+    (:class:`~pfpa_blocks.params.SMCGains`/``PIDSMCGains``), ``filt``
+    (:class:`~pfpa_blocks.params.FilterParams`, order 1 or 2 only), ``trajectory``
+    (:class:`~pfpa_blocks.params.Trajectory`); any field can be overridden by keyword.
+    """
+    vals = set_params_defaults()
+    if plant is not None:
+        for name in ("mass", "damping", "length0", "fiber_length", "turns", "stiffness_scale",
+                     "p_tank", "p_atm", "gas_constant", "temperature", "gamma",
+                     "discharge_coefficient", "valve_area_max"):
+            vals[name] = float(getattr(plant, name))
+        if tuple(plant.stiffness_poly) != STIFFNESS_POLY:
+            raise ValueError("the firmware's stiffness polynomial is fixed to the paper's "
+                             f"{STIFFNESS_POLY}; got {plant.stiffness_poly}")
+    if gains is not None:
+        for name in ("lam", "eta", "phi", "kp", "ki", "kd"):
+            if hasattr(gains, name):
+                vals[name] = float(getattr(gains, name))
+    if filt is not None:
+        if filt.order not in (1, 2):
+            raise ValueError("the firmware's command filter has order 1 or 2")
+        vals["filter_order"] = filt.order
+        vals["filter_fc"] = float(filt.cutoff_hz)
+    if trajectory is not None:
+        vals["traj_offset"] = float(trajectory.offset)
+        vals["traj_amp"] = float(trajectory.amplitude)
+        vals["traj_freq"] = float(trajectory.freq_hz)
+        vals["traj_phase"] = float(trajectory.phase)
+    unknown = set(overrides) - set(vals)
+    if unknown:
+        raise KeyError(f"unknown SET_PARAMS fields {sorted(unknown)}")
+    vals.update(overrides)
+    return vals
+
+
+#: Table 1's stiffness polynomial (x in inches), compiled into the firmware.
+STIFFNESS_POLY = (18.2, -4.72, 0.430, -0.0184, 0.000339)
+
+# --- C header generation -----------------------------------------------------------------
+
+
+def _c_float(v: float) -> str:
+    if v == 0:
+        return "0.0f"
+    s = repr(float(struct.unpack("<f", struct.pack("<f", v))[0]))
+    if "e" not in s and "." not in s:
+        s += ".0"
+    return s + "f"
+
+
+def generate_c_header() -> str:
+    """The text of ``firmware/pfpa_rig/protocol_gen.h``."""
+    L = []
+    w = L.append
+    w("/* protocol_gen.h -- GENERATED by `python -m pfpa_blocks.rig.protocol --header`.")
+    w(" * Do not edit: the source of truth is pfpa_blocks/rig/protocol.py. */")
+    w("#ifndef PFPA_PROTOCOL_GEN_H")
+    w("#define PFPA_PROTOCOL_GEN_H")
+    w("#include <stdint.h>")
+    w("")
+    w("#ifdef __AVR__")
+    w("#include <avr/pgmspace.h>")
+    w("#define PFPA_PROGMEM PROGMEM")
+    w("#define PFPA_READ_FLOAT(p) pgm_read_float(p)")
+    w("#define PFPA_READ_BYTE(p) pgm_read_byte(p)")
+    w("#else")
+    w("#define PFPA_PROGMEM")
+    w("#define PFPA_READ_FLOAT(p) (*(p))")
+    w("#define PFPA_READ_BYTE(p) (*(p))")
+    w("#endif")
+    w("")
+    w(f"#define PFPA_PROTOCOL_VERSION {PROTOCOL_VERSION}")
+    w(f"#define PFPA_FW_MAJOR {FIRMWARE_VERSION[0]}")
+    w(f"#define PFPA_FW_MINOR {FIRMWARE_VERSION[1]}")
+    w(f"#define PFPA_FW_PATCH {FIRMWARE_VERSION[2]}")
+    w(f"#define PFPA_SYNC0 0x{SYNC[0]:02X}")
+    w(f"#define PFPA_SYNC1 0x{SYNC[1]:02X}")
+    w(f"#define PFPA_HEADER_LEN {HEADER_LEN}")
+    w(f"#define PFPA_CRC_LEN {CRC_LEN}")
+    w(f"#define PFPA_MAX_PAYLOAD {MAX_PAYLOAD}")
+    w(f"#define PFPA_BAUD {BAUD}UL")
+    w(f"#define PFPA_TICK_HZ {TICK_HZ}")
+    w(f"#define PFPA_WDT_MAGIC 0x{WDT_MAGIC:08X}UL")
+    w(f"#define PFPA_NO_FIELD 0x{NO_FIELD:02X}")
+    w(f"#define PFPA_G_MIN {_c_float(G_MIN)}")
+    w("")
+    for name, value in CONTROLLERS.items():
+        w(f"#define PFPA_CTRL_{name} {value}")
+    w("")
+    for name, bit in FLAGS.items():
+        w(f"#define PFPA_FLAG_{name} (1u << {bit})")
+    w("")
+    for name, value in ACK_RESULTS.items():
+        w(f"#define PFPA_ACK_{name} {value}")
+    w("")
+    for name, value in ERROR_CODES.items():
+        w(f"#define PFPA_ERR_{name} {value}")
+    w("")
+    for i, c in enumerate(STIFFNESS_POLY):
+        w(f"#define PFPA_STIFFNESS_POLY{i} {_c_float(c)}")
+    w("")
+    for m in MESSAGES:
+        w(f"/* {m.name} ({m.direction}): {m.doc} */")
+        w(f"#define PFPA_MSG_{m.name} 0x{m.type_id:02X}")
+        w(f"#define PFPA_{m.name}_LEN {m.size}")
+        if m.fields:
+            w("typedef struct __attribute__((packed)) {")
+            for f in m.fields:
+                w(f"    {_CTYPES[f.ctype][1]} {f.name}; /* [{f.unit}] {f.doc} */")
+            w(f"}} pfpa_{m.name.lower()}_t;")
+            w(f"typedef char pfpa_{m.name.lower()}_size_check"
+              f"[(sizeof(pfpa_{m.name.lower()}_t) == {m.size}) ? 1 : -1];")
+        w("")
+    sp = BY_NAME["SET_PARAMS"]
+    w("/* SET_PARAMS field indices (ACK.field) and validation ranges [lo, hi]. */")
+    for i, f in enumerate(sp.fields):
+        w(f"#define PFPA_SP_{f.name.upper()} {i}")
+    first_float = next(i for i, f in enumerate(sp.fields) if f.ctype == "f32")
+    floats = sp.fields[first_float:]
+    assert all(f.ctype == "f32" for f in floats), "SET_PARAMS: floats must come last"
+    ints = sp.fields[:first_float]
+    assert all(f.ctype == "u8" for f in ints)
+    w(f"#define PFPA_SP_N_U8 {len(ints)}")
+    w(f"#define PFPA_SP_FIRST_FLOAT {first_float}")
+    w(f"#define PFPA_SP_N_FLOAT {len(floats)}")
+    w("static const uint8_t pfpa_sp_u8_lo[PFPA_SP_N_U8] PFPA_PROGMEM = {"
+      + ", ".join(str(int(f.lo)) for f in ints) + "};")
+    w("static const uint8_t pfpa_sp_u8_hi[PFPA_SP_N_U8] PFPA_PROGMEM = {"
+      + ", ".join(str(int(f.hi)) for f in ints) + "};")
+    w("static const float pfpa_sp_lo[PFPA_SP_N_FLOAT] PFPA_PROGMEM = {"
+      + ", ".join(_c_float(f.lo) for f in floats) + "};")
+    w("static const float pfpa_sp_hi[PFPA_SP_N_FLOAT] PFPA_PROGMEM = {"
+      + ", ".join(_c_float(f.hi) for f in floats) + "};")
+    w("/* default parameter set (loaded at boot, reported as not yet validated by the host) */")
+    w("static const uint8_t pfpa_sp_u8_default[PFPA_SP_N_U8] PFPA_PROGMEM = {"
+      + ", ".join(str(int(f.default)) for f in ints) + "};")
+    w("static const float pfpa_sp_default[PFPA_SP_N_FLOAT] PFPA_PROGMEM = {"
+      + ", ".join(_c_float(f.default) for f in floats) + "};")
+    w("")
+    w("#endif /* PFPA_PROTOCOL_GEN_H */")
+    return "\n".join(L) + "\n"
+
+
+HEADER_PATH = Path("firmware/pfpa_rig/protocol_gen.h")
+
+
+def main(argv=None) -> int:
+    ap = argparse.ArgumentParser(description=__doc__.splitlines()[0])
+    ap.add_argument("--header", type=Path, help="write the C header to this path")
+    ap.add_argument("--check", type=Path, help="exit 1 if this header differs from the spec")
+    args = ap.parse_args(argv)
+    text = generate_c_header()
+    if args.header:
+        args.header.write_text(text)
+    if args.check:
+        if not args.check.exists() or args.check.read_text() != text:
+            print(f"{args.check} is out of date; regenerate it with "
+                  "`python -m pfpa_blocks.rig.protocol --header ...`", file=sys.stderr)
+            return 1
+    if not args.header and not args.check:
+        sys.stdout.write(text)
+    return 0
+
+
+if __name__ == "__main__":
+    sys.exit(main())

@@ -1,0 +1,140 @@
+"""Simulating a loop: solver defaults for this stiff plant, and errors that say where.
+
+The plant is stiff (M/c ~ 0.1 ms against ~1 s of motion, notes item 12): explicit RK45
+takes ~100x more steps than LSODA, so LSODA is the default. Absolute tolerances are set
+per state from its physical scale (pascals and metres differ by 10^7).
+"""
+from __future__ import annotations
+
+import numpy as np
+import control as ct
+
+from .loops import initial_state
+
+try:  # the fast path (pfpa_blocks/fast.py) composes the blocks without ct's overhead
+    from . import fast as _fast_path
+except ImportError:  # pragma: no cover - only while the fast path is not installed
+    _fast_path = None
+
+
+class SimulationError(RuntimeError):
+    """The ODE solver failed or produced a non-finite state; says when and where."""
+
+
+#: Typical magnitude of a state, by the end of its label (for per-state atol).
+_STATE_SCALES = (("_p", 1e5), ("_x", 1e-2), ("_v", 1e-1), ("int_e", 1e-4),
+                 ("int_u_f", 1.0))
+
+
+def state_scales(labels) -> np.ndarray:
+    """Typical magnitude of each state from its label (1.0 when unknown)."""
+    out = []
+    for lbl in labels:
+        out.append(next((s for suffix, s in _STATE_SCALES if lbl.endswith(suffix)), 1.0))
+    return np.asarray(out)
+
+
+class SimulationResult(ct.TimeResponseData):
+    """``ct.TimeResponseData`` plus access to signals by name: ``res["x"]``."""
+
+    def __getitem__(self, name: str) -> np.ndarray:
+        labels = list(self.output_labels)
+        if name in labels:
+            return np.asarray(self.outputs)[labels.index(name)]
+        if self.state_labels is not None and name in self.state_labels:
+            return np.asarray(self.states)[list(self.state_labels).index(name)]
+        raise KeyError(f"signal {name!r} not in outputs {labels}")
+
+    @classmethod
+    def from_response(cls, resp: ct.TimeResponseData, **extra) -> "SimulationResult":
+        res = cls(resp.time, resp.outputs, resp.states, resp.inputs,
+                  output_labels=resp.output_labels, input_labels=resp.input_labels,
+                  state_labels=resp.state_labels, sysname=resp.sysname,
+                  title=resp.title, params=resp.params, return_x=True, squeeze=False)
+        for key, value in extra.items():
+            setattr(res, key, value)
+        return res
+
+
+def simulate(loop: ct.InputOutputSystem, duration: float = 10.0, dt: float = 1e-3,
+             initial: np.ndarray | None = None, f_load=0.0, params: dict | None = None,
+             method: str = "LSODA", rtol: float = 1e-6, atol_scale: float = 1e-6,
+             fast: bool = True) -> SimulationResult:
+    """Simulate a closed loop from ``t = 0`` to ``duration``.
+
+    Parameters
+    ----------
+    loop : ct.InputOutputSystem
+        A loop from :func:`pfpa_blocks.closed_loop` (or any system with input ``f_load``).
+    duration : float
+        End time [s], > 0.
+    dt : float
+        Spacing of the output time points [s] (default 1 ms), in (0, duration].
+    initial : array_like, optional
+        Initial state (default :func:`pfpa_blocks.loops.initial_state`).
+    f_load : float or array_like
+        External load force [N] on the free end (scalar or one value per time point).
+    params : dict, optional
+        Parameter overrides passed to the blocks (e.g. ``{"plant": other}``).
+    method : str
+        ``scipy.integrate.solve_ivp`` method (default LSODA; RK45 is ~100x slower here).
+    rtol : float
+        Relative tolerance.
+    atol_scale : float
+        Absolute tolerance as a fraction of each state's typical magnitude.
+    fast : bool
+        Use the package's fast path (blocks composed directly, without
+        python-control's per-call overhead) when one is available for this loop;
+        ``False`` always uses ``ct.input_output_response`` (the reference path).
+
+    Returns
+    -------
+    SimulationResult
+        A ``ct.TimeResponseData`` with named outputs, states and inputs.
+
+    Raises
+    ------
+    SimulationError
+        If the solver fails or a state becomes non-finite: the message gives the time
+        and the state at the last good point.
+    """
+    if not np.isfinite(duration) or duration <= 0:
+        raise ValueError(f"duration={duration!r} s is outside the allowed range (0, inf)")
+    if not np.isfinite(dt) or not 0 < dt <= duration:
+        raise ValueError(f"dt={dt!r} s is outside the allowed range (0, duration={duration}]")
+    n = int(round(duration / dt)) + 1
+    T = np.linspace(0.0, (n - 1) * dt, n)
+    X0 = initial_state(loop) if initial is None else np.asarray(initial, dtype=float)
+    atol = atol_scale * state_scales(loop.state_labels)
+    U = np.broadcast_to(np.asarray(f_load, dtype=float), (n,)).copy()
+
+    if fast and _fast_path is not None and _fast_path.supports(loop):
+        res = _fast_path.simulate_fast(loop, T, U, X0, params=params, method=method,
+                                       rtol=rtol, atol=atol)
+        _check_result(res, loop, duration=T[-1], message=getattr(res, "message", None))
+        return res
+
+    with np.errstate(all="ignore"):
+        resp = ct.input_output_response(
+            loop, T, U, X0, params=params, ignore_errors=True, return_states=True,
+            solve_ivp_method=method, solve_ivp_kwargs={"rtol": rtol, "atol": atol})
+    res = SimulationResult.from_response(resp)
+    _check_result(res, loop, duration=T[-1], message=getattr(resp, "message", None))
+    return res
+
+
+def _check_result(res, loop, duration=None, message=None) -> None:
+    """Raise SimulationError if the run stopped early or holds non-finite values."""
+    states = np.atleast_2d(np.asarray(res.states))
+    good = np.all(np.isfinite(states), axis=0) & np.all(
+        np.isfinite(np.atleast_2d(np.asarray(res.outputs))), axis=0)
+    t = np.asarray(res.time)
+    stopped_early = duration is not None and (len(t) == 0 or t[-1] < duration * (1 - 1e-9))
+    if good.all() and not stopped_early and not message:
+        return
+    last = int(np.argmin(good)) - 1 if not good.all() else len(t) - 1
+    last = max(last, 0)
+    where = ", ".join(f"{lbl}={val:.6g}" for lbl, val in zip(loop.state_labels, states[:, last]))
+    why = message or ("non-finite state or output" if not good.all() else "solver stopped early")
+    raise SimulationError(f"simulation failed after t={t[last]:.6g} s ({why}); "
+                          f"last good state: {where}")
