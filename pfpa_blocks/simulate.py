@@ -114,10 +114,27 @@ def simulate(loop: ct.InputOutputSystem, duration: float = 10.0, dt: float = 1e-
         _check_result(res, loop, duration=T[-1], message=getattr(res, "message", None))
         return res
 
-    with np.errstate(all="ignore"):
-        resp = ct.input_output_response(
-            loop, T, U, X0, params=params, ignore_errors=True, return_states=True,
-            solve_ivp_method=method, solve_ivp_kwargs={"rtol": rtol, "atol": atol})
+    last_good = {"t": 0.0, "x": X0}
+    rhs = loop._rhs
+
+    def watched_rhs(t, x, u):
+        # remember the last finite point, so a failure can say when and where
+        dx = rhs(t, x, u)
+        if np.all(np.isfinite(dx)):
+            last_good["t"], last_good["x"] = t, np.array(x)
+        return dx
+    loop._rhs = watched_rhs  # instance attribute shadows the method during this call
+    try:
+        with np.errstate(all="ignore"):
+            resp = ct.input_output_response(
+                loop, T, U, X0, params=params, ignore_errors=True, return_states=True,
+                solve_ivp_method=method, solve_ivp_kwargs={"rtol": rtol, "atol": atol})
+    except (RuntimeError, ValueError, ZeroDivisionError, FloatingPointError) as exc:
+        raise SimulationError(
+            f"simulation failed after t={last_good['t']:.6g} s ({exc}); last good state: "
+            + _describe(loop.state_labels, last_good["x"])) from exc
+    finally:
+        del loop._rhs
     res = SimulationResult.from_response(resp)
     _check_result(res, loop, duration=T[-1], message=getattr(resp, "message", None))
     return res
@@ -134,7 +151,11 @@ def _check_result(res, loop, duration=None, message=None) -> None:
         return
     last = int(np.argmin(good)) - 1 if not good.all() else len(t) - 1
     last = max(last, 0)
-    where = ", ".join(f"{lbl}={val:.6g}" for lbl, val in zip(loop.state_labels, states[:, last]))
+    where = _describe(loop.state_labels, states[:, last])
     why = message or ("non-finite state or output" if not good.all() else "solver stopped early")
     raise SimulationError(f"simulation failed after t={t[last]:.6g} s ({why}); "
                           f"last good state: {where}")
+
+
+def _describe(labels, state) -> str:
+    return ", ".join(f"{lbl}={val:.6g}" for lbl, val in zip(labels, state))
