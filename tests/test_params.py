@@ -112,3 +112,9 @@ def test_replace_keeps_calibrated_scale_and_revalidates():
     assert q.stiffness_scale == p.stiffness_scale and q.damping == 500.0
     with pytest.raises(ValueError, match="mass="):
         p.replace(mass=-1.0)
+
+
+def test_discharge_coefficient_is_table2_and_kp_is_one_for_a_normalised_command():
+    # paper-vs-package: C_f from Table 2 (0.2800), not the text's 0.2939; K_p = 1, not 1e-9
+    assert PlantParams().discharge_coefficient == pytest.approx(0.28)
+    assert SMCGains().kp == 1.0 and SMCGains().lam == 125.0
