@@ -24,6 +24,7 @@ import control as ct
 import numpy as np
 
 from . import physics
+from .physics import _clip, _num, _sign, _where, _where_div
 from .blocks import PLANT_OUTPUTS, REFERENCE_OUTPUTS
 from .params import PIDSMCGains, PlantParams, SMCGains
 
@@ -54,7 +55,7 @@ def smc_terms(x, v, a, p, model: PlantParams):
     g_fill, g_vent : ndarray
         Input gains [m/(s^3 m^2)] on the fill and vent branches (Eq 25 with Eq 16).
     """
-    x, v, a, p = (np.asarray(z, dtype=float) for z in (x, v, a, p))
+    x, v, a, p = (_num(z) for z in (x, v, a, p))
     area = physics.force_area(x, model)
     vol = physics.volume(x, model)
     f = (-physics.force_area_per_length(x, model) * (p - model.p_atm) * v
@@ -104,14 +105,15 @@ def smc_law(x, v, a, p, xd, xd1, xd2, xd3, int_e, model: PlantParams, gains: SMC
         Sliding surface [m/s^2].
     """
     lam = gains.lam
-    e, e1, e2 = np.asarray(x) - xd, np.asarray(v) - xd1, np.asarray(a) - xd2
+    x, v, a, p, xd, xd1, xd2, xd3, int_e = (_num(z) for z in (x, v, a, p, xd, xd1, xd2,
+                                                                 xd3, int_e))
+    e, e1, e2 = x - xd, v - xd1, a - xd2
     s = sliding_surface(e, e1, e2, int_e, lam)
     f, g_fill, g_vent = smc_terms(x, v, a, p, model)
     numerator = (xd3 - f - 3.0 * lam * e2 - 3.0 * lam ** 2 * e1 - lam ** 3 * e
-                 - gains.eta * np.clip(s / gains.phi, -1.0, 1.0))
-    g = np.where(numerator >= 0.0, g_fill, g_vent)
-    with np.errstate(divide="ignore", invalid="ignore"):
-        area = np.where(g > G_MIN, numerator / g, np.sign(numerator) * model.valve_area_max * 1e6)
+                 - gains.eta * _clip(s / gains.phi, -1.0, 1.0))
+    g = _where(numerator >= 0.0, g_fill, g_vent)
+    area = _where_div(g > G_MIN, numerator, g, _sign(numerator) * model.valve_area_max * 1e6)
     return gains.kp * area / model.valve_area_max, s
 
 
