@@ -9,6 +9,7 @@ Where things are (the block diagram, left to right):
 * :mod:`pfpa_blocks.controllers` -- SMC and PIDSMC laws and blocks
 * :mod:`pfpa_blocks.loops`       -- ``closed_loop``: the blocks wired by signal name
 * :mod:`pfpa_blocks.simulate`    -- ``simulate``: stiff-solver defaults, clear failures
+* :mod:`pfpa_blocks.linear`, :mod:`pfpa_blocks.pid` -- operating points, linear models, classical PID
 * :mod:`pfpa_blocks.metrics`, :mod:`pfpa_blocks.experiments` -- Table 5 and Figures 6-13
 """
 from .params import (FilterParams, PIDSMCGains, PlantParams, SMCGains, Trajectory,
@@ -18,6 +19,7 @@ from .controllers import pid_action, smc
 from .loops import CONTROLLERS, closed_loop, initial_state, register_controller
 from .simulate import SimulationError, SimulationResult, simulate
 from .metrics import TrackingMetrics, response_metrics, tracking_metrics
+from .pid import PIDGains, design_pid  # registers the "pid" controller
 
 __version__ = "0.1.0"
 
@@ -28,4 +30,5 @@ __all__ = [
     "CONTROLLERS", "closed_loop", "initial_state", "register_controller",
     "SimulationError", "SimulationResult", "simulate",
     "TrackingMetrics", "response_metrics", "tracking_metrics",
+    "PIDGains", "design_pid",
 ]

@@ -1,0 +1,361 @@
+"""A classical PID position controller, designed on the linearised plant at mid-stroke.
+
+The law (the same one the firmware runs, ``docs/sampled-data.md``, section "PID"):
+
+    e_p = x_d - x
+    u_c = sat( Kp e_p + Ki I + Kd D ),     sat to [-1, 1]
+    dI/dt = e_p            (frozen while the output saturates and e_p pushes it further)
+    Tf dD/dt + D = de_p/dt (first-order filtered derivative of the error)
+
+followed by the same 20 Hz command filter as SMC/PIDSMC (default; ``filter_params=None``
+removes it), then the valve. In continuous time the derivative uses the state
+``z`` with ``dz/dt = (e_p - z) / Tf`` and ``D = (e_p - z) / Tf``, i.e.
+``D = s / (Tf s + 1) e_p``.
+
+Design method (:func:`design_pid`): loop shaping to a crossover frequency and a phase
+margin on the linear model ``L(s) = C(s) F(s) G(s)`` at mid-stroke (12.7 mm), where
+``G`` is the valve command -> position model of :mod:`pfpa_blocks.linear` (average of
+the fill and vent branches by default) and ``F`` the command filter. The integral
+corner is put a factor ``integral_ratio`` below crossover (``Ki = Kp w_c /
+integral_ratio``) and the derivative filter a factor ``derivative_ratio`` above it
+(``Tf = 1 / (derivative_ratio w_c)``). Then ``C(j w_c)`` is linear in ``(Kp, Kd)``, and
+the two real conditions ``|L(j w_c)| = 1``, ``arg L(j w_c) = -180 deg + PM`` give them by
+one 2x2 solve. The achieved margins are then measured (``ct.stability_margins``) on the
+design branch and on both valve branches, and the closed loop's poles are checked.
+
+Defaults: crossover 5 Hz, phase margin 60 deg, integral_ratio 5, derivative_ratio 10.
+They are a conventional, moderately aggressive single-loop design (crossover well below
+the filter's 20 Hz and the plant's 6 Hz lag, so the loop is robust to the 2.2x fill/vent
+gain difference); they were fixed before any tracking comparison was run and not tuned
+against SMC/PIDSMC.
+"""
+from __future__ import annotations
+
+import functools
+import math
+from dataclasses import asdict, dataclass, field
+
+import control as ct
+import numpy as np
+
+from . import blocks, linear
+from .loops import register_controller
+from .params import FilterParams, PlantParams, _check
+
+#: Default design targets.
+DEFAULT_CROSSOVER_HZ = 5.0
+DEFAULT_PHASE_MARGIN_DEG = 60.0
+DEFAULT_INTEGRAL_RATIO = 5.0
+DEFAULT_DERIVATIVE_RATIO = 10.0
+#: Achieved phase margin must match the target to this many degrees, else the design
+#: is rejected (e.g. a second crossover appeared).
+PM_TOLERANCE_DEG = 0.5
+
+
+@dataclass(frozen=True)
+class PIDGains:
+    """Gains of the classical PID, in SI.
+
+    Parameters
+    ----------
+    kp : float
+        Proportional gain [1/m] (command per metre of error), > 0.
+    ki : float
+        Integral gain [1/(m s)], >= 0.
+    kd : float
+        Derivative gain [s/m], >= 0.
+    tf : float
+        Time constant of the derivative filter [s], > 0.
+    """
+
+    kp: float
+    ki: float
+    kd: float
+    tf: float
+
+    def __post_init__(self):
+        _check("kp", float(self.kp), 0.0, None)
+        _check("ki", float(self.ki), 0.0, None, low_open=False)
+        _check("kd", float(self.kd), 0.0, None, low_open=False)
+        _check("tf", float(self.tf), 0.0, None)
+
+    def transfer_function(self) -> ct.TransferFunction:
+        """``C(s) = Kp + Ki / s + Kd s / (Tf s + 1)`` (error in, command out, unsaturated)."""
+        s = ct.tf("s")
+        return ct.tf(self.kp + self.ki / s + self.kd * s / (self.tf * s + 1.0),
+                     inputs="e_p", outputs="u_c", name="pid_linear")
+
+    def to_dict(self) -> dict:
+        return asdict(self)
+
+
+@dataclass(frozen=True)
+class PIDDesign:
+    """What :func:`design_pid` returns.
+
+    Attributes
+    ----------
+    gains : PIDGains
+    x : float
+        Design position [m].
+    branch : str
+        Valve branch of the design model.
+    crossover_hz, phase_margin_deg : float
+        The targets.
+    gain_margin, phase_margin, gain_crossover_hz, phase_crossover_hz : float
+        Achieved on the design model: gain margin (ratio, not dB), phase margin [deg],
+        gain-crossover and phase-crossover frequencies [Hz].
+    branch_margins : dict
+        ``{branch: (gain_margin, phase_margin_deg, gain_crossover_hz)}`` for all branches.
+    closed_loop_poles : ndarray
+        Poles of the linear closed loop on the design model [rad/s].
+    """
+
+    gains: PIDGains
+    x: float
+    branch: str
+    crossover_hz: float
+    phase_margin_deg: float
+    gain_margin: float
+    phase_margin: float
+    gain_crossover_hz: float
+    phase_crossover_hz: float
+    branch_margins: dict = field(default_factory=dict)
+    closed_loop_poles: np.ndarray = field(default=None, repr=False)
+
+
+def _filter_tf(filter_params):
+    if filter_params is None:
+        return ct.tf(1, 1)
+    return ct.tf(blocks.command_filter(filter_params)[0, 0])
+
+
+def loop_transfer(gains: PIDGains, x: float = linear.MID_STROKE,
+                  params: PlantParams | None = None, branch: str = "average",
+                  filter_params: FilterParams | None | str = "default") -> ct.TransferFunction:
+    """Open-loop ``L(s) = C(s) F(s) G(s)`` of the PID on the linear model at x.
+
+    Parameters
+    ----------
+    gains : PIDGains
+    x : float
+        Position [m] of the linear model.
+    params : PlantParams, optional
+    branch : {"fill", "vent", "average"}
+    filter_params : FilterParams, None or "default"
+        Command filter (default 20 Hz first order; None: no filter).
+    """
+    filter_params = FilterParams() if filter_params == "default" else filter_params
+    g = ct.tf(linear.siso(linear.analytic_jacobian(x, params, branch)))
+    return ct.minreal(gains.transfer_function() * _filter_tf(filter_params) * g, verbose=False)
+
+
+def margins(L: ct.TransferFunction) -> tuple[float, float, float, float]:
+    """(gain margin [ratio], phase margin [deg], gain crossover [Hz], phase crossover [Hz]).
+
+    Infinite gain margin is returned as ``inf``.
+    """
+    gm, pm, _, wpc, wgc, _ = ct.stability_margins(L, returnall=False)
+    return float(gm), float(pm), float(wgc) / (2 * math.pi), float(wpc) / (2 * math.pi)
+
+
+def design_pid(x: float = linear.MID_STROKE, params: PlantParams | None = None,
+               crossover_hz: float = DEFAULT_CROSSOVER_HZ,
+               phase_margin_deg: float = DEFAULT_PHASE_MARGIN_DEG,
+               branch: str = "average",
+               integral_ratio: float = DEFAULT_INTEGRAL_RATIO,
+               derivative_ratio: float = DEFAULT_DERIVATIVE_RATIO,
+               filter_params: FilterParams | None | str = "default") -> PIDDesign:
+    """Loop-shape a PID to a crossover frequency and phase margin (see module doc).
+
+    Parameters
+    ----------
+    x : float
+        Design position [m] (default mid-stroke, 12.7 mm).
+    params : PlantParams, optional
+        Plant model (default: the paper's).
+    crossover_hz : float
+        Target gain-crossover frequency [Hz], > 0.
+    phase_margin_deg : float
+        Target phase margin [deg], in (0, 180).
+    branch : {"fill", "vent", "average"}
+        Valve branch of the design model.
+    integral_ratio : float
+        Crossover / integral corner (``Ki = Kp w_c / integral_ratio``), > 0.
+    derivative_ratio : float
+        Derivative-filter corner / crossover (``Tf = 1 / (derivative_ratio w_c)``), > 0.
+    filter_params : FilterParams, None or "default"
+        The command filter in the loop (default 20 Hz first order).
+
+    Returns
+    -------
+    PIDDesign
+        Gains and the margins they achieve on the linear model.
+
+    Raises
+    ------
+    ValueError
+        Naming the value, if a target is out of range, if the phase margin cannot be
+        met at that crossover with Kp > 0 and Kd >= 0 (the PID's phase there spans only
+        ``-atan(1/integral_ratio)`` to ``90 deg - atan(1/derivative_ratio)``), or if the
+        achieved loop does not have the targeted margin (another crossover) or is
+        unstable.
+    """
+    params = PlantParams() if params is None else params
+    _check("crossover_hz", float(crossover_hz), 0.0, None)
+    _check("phase_margin_deg", float(phase_margin_deg), 0.0, 180.0)
+    _check("integral_ratio", float(integral_ratio), 0.0, None)
+    _check("derivative_ratio", float(derivative_ratio), 0.0, None)
+    linear.check_branch(branch)
+    filter_params = FilterParams() if filter_params == "default" else filter_params
+    x = linear.check_position(x, params)
+
+    wc = 2.0 * math.pi * crossover_hz
+    g = ct.tf(linear.siso(linear.analytic_jacobian(x, params, branch)))
+    fg = complex(np.squeeze((_filter_tf(filter_params) * g)(1j * wc)))
+    wanted = np.exp(1j * math.radians(-180.0 + phase_margin_deg)) / fg  # C(j wc)
+    tf_ = 1.0 / (derivative_ratio * wc)
+    a = 1.0 - 1j / integral_ratio                 # Kp (1 + wc/(integral_ratio j wc))
+    b = 1j * wc / (1.0 + 1j * wc * tf_)           # Kd j wc / (1 + j wc Tf)
+    kp, kd = np.linalg.solve([[a.real, b.real], [a.imag, b.imag]], [wanted.real, wanted.imag])
+    need = math.degrees(np.angle(wanted))
+    if kp <= 0 or kd < 0:
+        lo, hi = math.degrees(np.angle(a)), math.degrees(np.angle(b))
+        raise ValueError(
+            f"phase_margin_deg={phase_margin_deg!r} cannot be met at crossover_hz="
+            f"{crossover_hz!r}: the PID would need {need:.1f} deg of phase there, but with "
+            f"Kp > 0, Kd >= 0 it gives only {lo:.1f} to {hi:.1f} deg "
+            f"(reachable phase margins about {phase_margin_deg - need + lo:.1f} to "
+            f"{phase_margin_deg - need + hi:.1f} deg)")
+    gains = PIDGains(kp=float(kp), ki=float(kp * wc / integral_ratio), kd=float(kd), tf=tf_)
+
+    L = loop_transfer(gains, x, params, branch, filter_params)
+    gm, pm, wgc, wpc = margins(L)
+    cl_poles = np.asarray(ct.poles(ct.feedback(L, 1)))
+    if (not np.isfinite(pm) or abs(pm - phase_margin_deg) > PM_TOLERANCE_DEG
+            or abs(wgc - crossover_hz) > 1e-3 * crossover_hz or np.any(cl_poles.real >= 0)):
+        raise ValueError(
+            f"phase_margin_deg={phase_margin_deg!r} at crossover_hz={crossover_hz!r} cannot "
+            f"be met: the solved PID gives phase margin {pm:.2f} deg at {wgc:.3g} Hz "
+            f"(another crossover or an unstable loop; max closed-loop pole real part "
+            f"{cl_poles.real.max():.3g})")
+    by_branch = {}
+    for br in linear.BRANCHES:
+        m = margins(loop_transfer(gains, x, params, br, filter_params))
+        by_branch[br] = (m[0], m[1], m[2])
+    return PIDDesign(gains=gains, x=x, branch=branch, crossover_hz=float(crossover_hz),
+                     phase_margin_deg=float(phase_margin_deg), gain_margin=gm,
+                     phase_margin=pm, gain_crossover_hz=wgc, phase_crossover_hz=wpc,
+                     branch_margins=by_branch, closed_loop_poles=cl_poles)
+
+
+@functools.lru_cache(maxsize=16)
+def default_design(params: PlantParams | None = None) -> PIDDesign:
+    """:func:`design_pid` with its defaults (cached per plant model)."""
+    return design_pid(params=params)
+
+
+def default_gains(model: PlantParams | None = None) -> PIDGains:
+    """The registered default gains: the default design on the controller's model."""
+    return default_design(model).gains
+
+
+def saturated_command(e_p, integral, deriv, gains: PIDGains):
+    """(unsaturated command, saturated command, integrating?) for one evaluation.
+
+    The integrator is frozen (conditional integration, clamping) while the unsaturated
+    command is beyond [-1, 1] and the error has the same sign as it.
+    """
+    v = gains.kp * e_p + gains.ki * integral + gains.kd * deriv
+    integrating = not (abs(v) > 1.0 and e_p * v > 0.0)
+    return v, min(max(v, -1.0), 1.0), integrating
+
+
+def pid(gains: PIDGains | None = None, name: str = "pid", output: str = "u_c",
+        model: PlantParams | None = None) -> ct.NonlinearIOSystem:
+    """The PID as a python-control system (continuous time).
+
+    Parameters
+    ----------
+    gains : PIDGains, optional
+        Default: :func:`default_gains` of ``model``.
+    name, output : str
+        System name and the name of the (saturated) command output.
+    model : PlantParams, optional
+        Only used to design the default gains.
+
+    Returns
+    -------
+    ct.NonlinearIOSystem
+        Inputs ``x`` [m], ``xd`` [m]; states ``I`` [m s] (integral of e_p) and ``z`` [m]
+        (derivative-filter state, ``D = (e_p - z)/Tf``); output ``output`` in [-1, 1].
+        Parameter key ``"pid_gains"``. Start at ``z = e_p(0)`` for no initial
+        derivative kick (zero when the loop starts on the reference).
+    """
+    gains = default_gains(model) if gains is None else gains
+
+    def update(t, state, inputs, prm):
+        g = prm["pid_gains"]
+        x, xd = inputs
+        integral, z = state
+        e = xd - x
+        d = (e - z) / g.tf
+        _, _, integrating = saturated_command(e, integral, d, g)
+        return np.array([e if integrating else 0.0, d])
+
+    def out(t, state, inputs, prm):
+        g = prm["pid_gains"]
+        x, xd = inputs
+        e = xd - x
+        return np.array([saturated_command(e, state[0], (e - state[1]) / g.tf, g)[1]])
+
+    return ct.nlsys(update, out, name=name, params={"pid_gains": gains},
+                    inputs=["x", "xd"], states=["I", "z"], outputs=[output])
+
+
+def _pid_chain(model, gains, filter_params):
+    if filter_params is None:
+        return [pid(gains, output="u")]
+    return [pid(gains, output="u_c"),
+            blocks.command_filter(filter_params, input="u_c", output="u")]
+
+
+register_controller("pid", _pid_chain, default_gains,
+                    "classical PID, loop-shaped at mid-stroke (5 Hz, 60 deg), "
+                    "clamping anti-windup, 20 Hz command filter")
+
+
+class DiscretePID:
+    """The firmware's 1 kHz PID (``docs/sampled-data.md``, section "PID"), in Python.
+
+    Parameters
+    ----------
+    gains : PIDGains
+    ts : float
+        Sample period [s] (default 1 ms).
+
+    ``step(x, xd)`` returns the saturated command ``u_c,k`` for one tick.
+    """
+
+    def __init__(self, gains: PIDGains, ts: float = 1e-3):
+        _check("ts", float(ts), 0.0, None)
+        self.gains, self.ts = gains, float(ts)
+        self.reset()
+
+    def reset(self):
+        """Start-up state: ``I = 0``, ``D = 0``, ``e_{-1} = e_0`` (set at the first tick)."""
+        self.integral, self.deriv, self.e_prev = 0.0, 0.0, None
+
+    def step(self, x: float, xd: float) -> float:
+        g, ts = self.gains, self.ts
+        e = float(xd) - float(x)
+        e_prev = e if self.e_prev is None else self.e_prev
+        self.deriv = (g.tf * self.deriv + (e - e_prev)) / (g.tf + ts)
+        candidate = self.integral + ts * e
+        v, u, integrating = saturated_command(e, candidate, self.deriv, g)
+        if integrating:
+            self.integral = candidate
+        else:
+            u = saturated_command(e, self.integral, self.deriv, g)[1]
+        self.e_prev = e
+        return u
