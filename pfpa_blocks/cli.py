@@ -1,6 +1,7 @@
 """The ``pfpa`` command line.
 
 ``pfpa compare``    run the paper's tracking tests for every registered controller.
+``pfpa linearize``  operating point, poles, zeros and PID margins at a position.
 """
 from __future__ import annotations
 
@@ -31,6 +32,31 @@ def _cmd_compare(args) -> int:
     return 0
 
 
+def _cmd_linearize(args) -> int:
+    from .linear import linearize_report
+    from .pid import design_pid
+
+    design = None
+    if args.crossover_hz is not None or args.phase_margin_deg is not None:
+        kw = {k: v for k, v in (("crossover_hz", args.crossover_hz),
+                                ("phase_margin_deg", args.phase_margin_deg)) if v is not None}
+        design = design_pid(**kw)
+    rep = linearize_report(args.x_mm * 1e-3, branch=args.branch, design=design)
+    if args.json:
+        print(json.dumps(rep, indent=2))
+    else:
+        g = rep["pid_gains"]
+        print(f"x = {rep['x_mm']:g} mm, p_eq = {rep['p_eq_kpa']:.2f} kPa abs, "
+              f"{rep['branch']} branch, K_v = {rep['kv_mm_s']:.2f} mm/s per unit u")
+        print(f"poles [rad/s]: {rep['poles']}   zeros: {rep['zeros']}")
+        print(f"PID (designed at {rep['design']['x_mm']:g} mm): Kp={g['kp']:.4g} 1/m, "
+              f"Ki={g['ki']:.4g} 1/(m s), Kd={g['kd']:.4g} s/m, Tf={g['tf']:.4g} s")
+        for br, m in rep["branch_margins"].items():
+            print(f"  {br:8s} GM {m['gain_margin_db']:.1f} dB, PM {m['phase_margin_deg']:.1f} deg "
+                  f"at {m['gain_crossover_hz']:.2f} Hz")
+    return 0
+
+
 def build_parser() -> argparse.ArgumentParser:
     parser = argparse.ArgumentParser(prog="pfpa", description=__doc__,
                                      formatter_class=argparse.RawDescriptionHelpFormatter)
@@ -44,6 +70,16 @@ def build_parser() -> argparse.ArgumentParser:
     p.add_argument("--t-start", type=float, default=2.0,
                    help="end of the reaching phase for the metrics [s]")
     p.set_defaults(func=_cmd_compare)
+    p = sub.add_parser("linearize", help="operating point, poles, zeros and PID margins at x")
+    p.add_argument("--x-mm", type=float, default=12.7, help="position [mm] (default 12.7)")
+    p.add_argument("--branch", default="average", choices=("fill", "vent", "average"),
+                   help="valve branch of the linear model (default average)")
+    p.add_argument("--crossover-hz", type=float, default=None,
+                   help="PID design crossover [Hz] (default 5)")
+    p.add_argument("--phase-margin-deg", type=float, default=None,
+                   help="PID design phase margin [deg] (default 60)")
+    p.add_argument("--json", action="store_true", help="print the report as JSON")
+    p.set_defaults(func=_cmd_linearize)
     return parser
 
 
