@@ -1,0 +1,142 @@
+"""Benchmark: python-control's simulator vs the package's fast path, a flat solve_ivp
+right-hand side (the floor), and the 1 kHz sampled-data path.
+
+10 s of the PIDSMC loop tracking the paper's 1.0 Hz sinusoid, 1 kHz output points,
+all four timed in one run on the same machine (ratios are what matter)::
+
+    python benchmarks/bench_simulate.py            # human-readable
+    python benchmarks/bench_simulate.py --json     # one JSON object
+
+(a) ``ct.input_output_response`` on the ``closed_loop`` system (reference path);
+(b) ``pfpa_blocks.simulate`` with the fast path (blocks composed in signal order);
+(c) ``scipy.integrate.solve_ivp`` on a flat right-hand side: the same physics functions
+    (``pfpa_blocks.physics``/``controllers``) called directly, with the command filter and
+    the PIDSMC action written inline (first-order filter), no block machinery;
+(d) ``pfpa_blocks.sampled.simulate_sampled``: the 1 kHz controller with zero-order hold.
+
+All continuous runs use the package defaults: LSODA, rtol 1e-6, per-state atol.
+"""
+from __future__ import annotations
+
+import argparse
+import json
+import sys
+import time
+
+import numpy as np
+from scipy.integrate import solve_ivp
+
+import pfpa_blocks as pb
+from pfpa_blocks import blocks, controllers, physics
+from pfpa_blocks.simulate import state_scales
+
+
+def flat_rhs(loop):
+    """The loop's equations as one hand-written function (the floor for (b))."""
+    info = loop.pfpa
+    plant, model, gains, traj = info.plant, info.model, info.gains, info.trajectory
+    filt = info.blocks["command_filter"]
+    if filt.nstates != 1:
+        raise ValueError("the flat right-hand side is written for a first-order filter")
+    a_f, b_f = float(filt.A[0, 0]), float(filt.B[0, 0])
+    c_f, c_fd, d_fd = float(filt.C[0, 0]), float(filt.C[1, 0]), float(filt.D[1, 0])
+    ki, kd = gains.ki, gains.kd
+    acceleration, smc_law = physics.acceleration, controllers.smc_law
+    valve_mass_flow, plant_derivatives = physics.valve_mass_flow, physics.plant_derivatives
+    reference_signals = blocks.reference_signals
+
+    def rhs(t, s):
+        int_e, xf, J, x, v, p = s
+        xd, xd1, xd2, xd3 = reference_signals(t, traj)
+        a = acceleration(x, v, p, plant)
+        uc, _ = smc_law(x, v, a, p, xd, xd1, xd2, xd3, int_e, model, gains)
+        uf = c_f * xf
+        u = uf + ki * J + kd * (c_fd * xf + d_fd * uc)
+        mdot = valve_mass_flow(u, p, plant)
+        dx, dv, dp = plant_derivatives(x, v, p, mdot, plant)
+        return np.array([x - xd, a_f * xf + b_f * uc, uf, dx, dv, dp])
+    return rhs
+
+
+def run(duration: float = 10.0, freq_hz: float = 1.0, repeat: int = 1) -> dict:
+    import control as ct
+    from pfpa_blocks import sampled
+
+    traj = pb.Trajectory(freq_hz=freq_hz)
+    loop = pb.closed_loop("pidsmc", trajectory=traj)
+    n = int(round(duration / 1e-3)) + 1
+    T = np.linspace(0.0, duration, n)
+    X0 = pb.initial_state(loop)
+    atol = 1e-6 * state_scales(loop.state_labels)
+    expected = ['smc_int_e', 'command_filter_u_f_f0', 'pid_action_int_u_f',
+                'plant_x', 'plant_v', 'plant_p']
+    if list(loop.state_labels) != expected:
+        raise RuntimeError(f"unexpected state order {loop.state_labels}")
+
+    def best(fn):
+        times, out = [], None
+        for _ in range(repeat):
+            t0 = time.perf_counter()
+            out = fn()
+            times.append(time.perf_counter() - t0)
+        return min(times), out
+
+    def run_ct():
+        with np.errstate(all="ignore"):
+            return ct.input_output_response(
+                loop, T, np.zeros(n), X0, return_states=True, solve_ivp_method="LSODA",
+                solve_ivp_kwargs={"rtol": 1e-6, "atol": atol})
+
+    def run_fast():
+        return pb.simulate(loop, duration=duration, dt=1e-3)
+
+    rhs = flat_rhs(loop)
+
+    def run_flat():
+        with np.errstate(all="ignore"):
+            return solve_ivp(rhs, (0.0, duration), X0, t_eval=T, method="LSODA",
+                             rtol=1e-6, atol=atol)
+
+    def run_sampled():
+        return sampled.simulate_sampled("pidsmc", trajectory=traj, duration=duration)
+
+    t_fast, r_fast = best(run_fast)
+    t_flat, r_flat = best(run_flat)
+    t_sampled, r_s = best(run_sampled)
+    t_ct, r_ct = best(run_ct)
+    x_ct = np.asarray(r_ct.outputs)[list(r_ct.output_labels).index("x")]
+    return {
+        "t_ct_s": t_ct, "t_fast_s": t_fast, "t_flat_s": t_flat, "t_sampled_s": t_sampled,
+        "ratio_ct_over_fast": t_ct / t_fast, "ratio_fast_over_flat": t_fast / t_flat,
+        "ratio_sampled_over_fast": t_sampled / t_fast,
+        "max_abs_dx_m": float(np.max(np.abs(x_ct - r_fast["x"]))),
+        "max_abs_dx_flat_m": float(np.max(np.abs(r_flat.y[3] - r_fast["x"]))),
+        "nfev_fast": int(getattr(r_fast, "nfev", -1)), "nfev_flat": int(r_flat.nfev),
+        "duration_s": duration, "freq_hz": freq_hz, "output_points": n,
+    }
+
+
+def main(argv=None) -> int:
+    ap = argparse.ArgumentParser(description=__doc__.splitlines()[0])
+    ap.add_argument("--json", action="store_true", help="print one JSON object")
+    ap.add_argument("--duration", type=float, default=10.0, help="simulated time [s]")
+    ap.add_argument("--repeat", type=int, default=1, help="best of N runs of each")
+    args = ap.parse_args(argv)
+    r = run(args.duration, repeat=args.repeat)
+    if args.json:
+        print(json.dumps(r))
+        return 0
+    print(f"PIDSMC, {r['freq_hz']:g} Hz, {r['duration_s']:g} s, {r['output_points']} output points")
+    print(f"(a) ct.input_output_response : {r['t_ct_s']:8.3f} s")
+    print(f"(b) fast path                : {r['t_fast_s']:8.3f} s  ({r['nfev_fast']} RHS evaluations)")
+    print(f"(c) flat solve_ivp (floor)   : {r['t_flat_s']:8.3f} s  ({r['nfev_flat']} RHS evaluations)")
+    print(f"(d) sampled-data, 1 kHz      : {r['t_sampled_s']:8.3f} s")
+    print(f"a/b = {r['ratio_ct_over_fast']:.2f}   b/c = {r['ratio_fast_over_flat']:.2f}   "
+          f"d/b = {r['ratio_sampled_over_fast']:.2f}")
+    print(f"max |x_ct - x_fast| = {r['max_abs_dx_m']:.3e} m   "
+          f"(max |x_flat - x_fast| = {r['max_abs_dx_flat_m']:.3e} m)")
+    return 0
+
+
+if __name__ == "__main__":
+    sys.exit(main())
