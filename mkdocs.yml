@@ -1,0 +1,113 @@
+# pfpa_blocks documentation site. Build: `make docs` (= mkdocs build --strict).
+#
+# Offline-safe: theme.font is false (no web fonts), no privacy/social plugins, and the
+# math renderer (KaTeX) is shipped in docs/assets/katex, so a built page requests nothing
+# outside the site.
+#
+# The labs (labs/*.ipynb, reached through the docs/labs symlink) are rendered by
+# mkdocs-jupyter. By default `mkdocs build` executes them (PFPA_DOCS_EXECUTE unset ->
+# true), so a student's `make docs` shows every figure. The test suite executes each
+# notebook once itself (tests/labs_support.py), writes the executed copies into a temporary
+# copy of docs/ and builds that with PFPA_DOCS_DIR=<copy> PFPA_DOCS_EXECUTE=false, so
+# the notebooks run once per `make test`, not twice.
+site_name: pfpa_blocks
+site_description: >-
+  A McKibben muscle (prolate flexible pneumatic actuator) with sliding mode control, as
+  python-control systems: model, controllers, labs and the rig.
+site_url: ""
+use_directory_urls: false
+docs_dir: !ENV [PFPA_DOCS_DIR, docs]
+strict: true
+hooks:
+  - mkdocs_hooks.py
+
+theme:
+  name: material
+  font: false
+  features:
+    - navigation.sections
+    - navigation.top
+    - content.code.copy
+    - search.highlight
+  palette:
+    - scheme: default
+      primary: indigo
+      accent: indigo
+
+extra:
+  generator: false
+
+extra_css:
+  - assets/katex/katex.min.css
+  - assets/extra.css
+extra_javascript:
+  - assets/katex/katex.min.js
+  - assets/katex/contrib/auto-render.js
+  - assets/katex-init.js
+
+markdown_extensions:
+  - admonition
+  - attr_list
+  - def_list
+  - footnotes
+  - tables
+  - toc:
+      permalink: true
+  - pymdownx.arithmatex:
+      generic: true
+  - pymdownx.details
+  - pymdownx.highlight
+  - pymdownx.superfences
+  - pymdownx.tabbed:
+      alternate_style: true
+
+plugins:
+  - search
+  - mkdocs-jupyter:
+      include: ["labs/*.ipynb"]
+      execute: !ENV [PFPA_DOCS_EXECUTE, true]
+      allow_errors: false
+      cache: false
+      include_source: true
+      ignore_h1_titles: true
+      kernel_name: python3
+  - mkdocstrings:
+      default_handler: python
+      handlers:
+        python:
+          paths: [.]
+          options:
+            docstring_style: numpy
+            show_source: false
+            show_root_heading: true
+            show_root_full_path: true
+            show_signature_annotations: true
+            separate_signature: false
+            members_order: source
+            filters: ["!^_"]
+            heading_level: 2
+            merge_init_into_class: true
+            show_if_no_docstring: true
+
+nav:
+  - Home: index.md
+  - Theory: theory.md
+  - Paper vs package: paper-vs-package.md
+  - Labs:
+      - "01 Modeling": labs/01_modeling.ipynb
+  - Architecture: architecture.md
+  - Simulation:
+      - Sampled-data controller: sampled-data.md
+  - Hardware: hardware.md
+  - API reference:
+      - Overview: api/index.md
+      - params: api/params.md
+      - physics: api/physics.md
+      - blocks: api/blocks.md
+      - controllers: api/controllers.md
+      - loops: api/loops.md
+      - simulate: api/simulate.md
+      - metrics: api/metrics.md
+      - experiments: api/experiments.md
+      - cli: api/cli.md
+  - Contributing: contributing.md
