@@ -1,0 +1,717 @@
+"""The host side of the rig: :class:`Rig`, one API for a board, the emulator and the
+firmware in simavr.
+
+::
+
+    from pfpa_blocks.rig import connect
+    with connect("auto") as rig:            # or "sim", "fil", "/dev/ttyACM0"
+        res = rig.run("pidsmc", Trajectory(freq_hz=0.5), duration=20, out="run.csv")
+    response_metrics(res)
+
+What a :class:`Rig` does, in order: finds an Arduino MEGA by its USB VID:PID (official
+boards and the usual CH340/CP210x/FTDI clones) unless given a port; opens it at the
+firmware's baud; asks for HELLO and refuses a firmware whose protocol version differs
+from :data:`~pfpa_blocks.rig.protocol.PROTOCOL_VERSION`, naming both; uploads a parameter
+set (validated here first, then by the firmware, whose rejection reason is reported);
+starts the run and records every telemetry frame to disk as it arrives
+(:mod:`pfpa_blocks.rig.log`); sends a heartbeat from a thread so the firmware's watchdog
+stays quiet while the host lives; and on leaving the ``with`` block (or on any error)
+stops the controller, which puts the valve in its safe (vent) state.
+
+Threads: a *reader* thread owns the decoder and the log (so a slow notebook never
+delays a sample reaching the disk); a *heartbeat* thread sends HEARTBEAT every
+``heartbeat_s``; the caller's thread sends commands and waits.
+"""
+from __future__ import annotations
+
+import math
+import threading
+import time
+
+from . import protocol as P
+from .log import LinkStats, RunLog
+from .results import RigResult, rig_result
+from .transport import SerialTransport, Transport, TransportClosed
+
+#: USB VID:PID of boards the firmware runs on (or of their USB-serial bridges).
+MEGA_USB_IDS = {
+    (0x2341, 0x0010): "Arduino Mega 2560",
+    (0x2341, 0x0042): "Arduino Mega 2560 R3",
+    (0x2A03, 0x0010): "Arduino Mega 2560 (arduino.org)",
+    (0x2A03, 0x0042): "Arduino Mega 2560 R3 (arduino.org)",
+    (0x1A86, 0x7523): "CH340 USB-serial (Mega clone)",
+    (0x1A86, 0x5523): "CH341 USB-serial (Mega clone)",
+    (0x10C4, 0xEA60): "CP210x USB-serial (Mega clone)",
+    (0x0403, 0x6001): "FTDI FT232 USB-serial (Mega clone / early Mega)",
+}
+
+
+# --- errors ------------------------------------------------------------------------------
+
+class RigError(RuntimeError):
+    """Base class of the rig's errors."""
+
+
+class RigNotFound(RigError):
+    """No board found (the message lists the ports seen)."""
+
+
+class FirmwareVersionError(RigError):
+    """The firmware speaks another protocol version (the message names both)."""
+
+
+class LinkLost(RigError, ConnectionError):
+    """The serial link closed or stopped delivering data."""
+
+
+class RigTimeout(RigError, TimeoutError):
+    """No answer (or no telemetry) within the time allowed."""
+
+
+class ParamsRejected(RigError, ValueError):
+    """The firmware rejected a parameter set; ``reason``, ``field``, ``value`` say why."""
+
+    def __init__(self, message, reason=None, field=None, value=None):
+        super().__init__(message)
+        self.reason, self.field, self.value = reason, field, value
+
+
+class RunIncomplete(RigError):
+    """A run ended before its duration. Every sample received is in ``result`` (and in
+    the log on disk, marked incomplete); ``reason`` says what happened."""
+
+    def __init__(self, message, reason, result, log_path=None):
+        super().__init__(message)
+        self.reason, self.result, self.log_path = reason, result, log_path
+
+
+# --- ports ---------------------------------------------------------------------------------
+
+def list_ports(comports=None) -> list[dict]:
+    """Serial ports seen, each ``{"device", "description", "vid", "pid", "board"}``;
+    ``board`` is the matching :data:`MEGA_USB_IDS` name or None."""
+    if comports is None:
+        from serial.tools import list_ports as _lp
+        comports = _lp.comports
+    out = []
+    for p in comports():
+        vid, pid = getattr(p, "vid", None), getattr(p, "pid", None)
+        out.append({"device": p.device, "description": getattr(p, "description", ""),
+                    "vid": vid, "pid": pid, "board": MEGA_USB_IDS.get((vid, pid))})
+    return out
+
+
+def find_mega(comports=None) -> str:
+    """The device name of the first attached MEGA (or clone); raises :class:`RigNotFound`."""
+    ports = list_ports(comports)
+    boards = [p for p in ports if p["board"]]
+    if not boards:
+        seen = ", ".join(f"{p['device']} ({p['vid'] or 0:04x}:{p['pid'] or 0:04x})"
+                         for p in ports) or "none"
+        raise RigNotFound("no Arduino MEGA 2560 found by USB VID:PID (ports seen: "
+                          f"{seen}); pass port='/dev/ttyACM0' (or COMx) explicitly, or "
+                          "use connect('sim') / connect('fil') without a board")
+    return boards[0]["device"]
+
+
+# --- parameters ----------------------------------------------------------------------------
+
+def check_set_params(values: dict) -> dict:
+    """Validate a SET_PARAMS dict on the host, with the firmware's own ranges.
+
+    Returns the complete dict (defaults filled in). Raises ValueError naming the field,
+    its value and the allowed range [lo, hi] (the firmware would reject the same set).
+    """
+    known = {f.name for f in P.SET_PARAMS_FIELDS}
+    unknown = set(values) - known
+    if unknown:
+        raise ValueError(f"unknown SET_PARAMS fields {sorted(unknown)}; allowed: {sorted(known)}")
+    out = P.set_params_defaults()
+    out.update(values)
+    for f in P.SET_PARAMS_FIELDS:
+        v = out[f.name]
+        try:
+            fv = float(v)
+        except (TypeError, ValueError):
+            raise ValueError(f"{f.name}={v!r} is not a number (allowed range [{f.lo:g}, {f.hi:g}] "
+                             f"{f.unit})") from None
+        if f.ctype != "f32" and math.isfinite(fv) and fv != int(fv):
+            raise ValueError(f"{f.name}={v!r} must be an integer in [{f.lo:g}, {f.hi:g}]")
+        if not math.isfinite(fv) or not f.lo <= fv <= f.hi:
+            raise ValueError(f"{f.name}={v!r} is outside the allowed range [{f.lo:g}, {f.hi:g}] "
+                             f"{f.unit} ({f.doc})")
+    if out["x_min"] >= out["x_max"]:
+        raise ValueError(f"x_min={out['x_min']!r} must be below x_max={out['x_max']!r}")
+    if out["pos_gain"] == 0:
+        raise ValueError("pos_gain=0 is outside the allowed range: nonzero, in [-1e-3, 1e-3] m/count")
+    return out
+
+
+def _controller_id(controller) -> int:
+    if isinstance(controller, int) and controller in P.CONTROLLERS.values():
+        return controller
+    name = str(controller).upper()
+    if name not in P.CONTROLLERS:
+        raise ValueError(f"controller={controller!r} is outside the allowed values "
+                         f"{sorted(c.lower() for c in P.CONTROLLERS)}")
+    return P.CONTROLLERS[name]
+
+
+def run_params(controller="pidsmc", trajectory=None, gains=None, plant=None, filt=None,
+               **overrides) -> dict:
+    """The SET_PARAMS values for a run (package dataclasses -> firmware fields)."""
+    from ..params import FilterParams, Trajectory
+
+    trajectory = Trajectory() if trajectory is None else trajectory
+    filt = FilterParams() if filt is None else filt
+    values = P.set_params_from(plant=plant, gains=gains, filt=filt, trajectory=trajectory)
+    values["controller"] = _controller_id(controller)
+    values.update(overrides)
+    return check_set_params(values)
+
+
+def _flag_names(flags: int) -> list[str]:
+    return [name for name, bit in P.FLAGS.items() if flags & (1 << bit)]
+
+
+_ACK_NAMES = {v: k for k, v in P.ACK_RESULTS.items()}
+_ERROR_NAMES = {v: k for k, v in P.ERROR_CODES.items()}
+_LATCHED = ("HB_TIMEOUT", "OVERPRESSURE", "POS_RANGE", "OVERRUN")
+
+
+# --- the recorder of one run ---------------------------------------------------------------
+
+class _Recorder:
+    """Collects the RUNNING telemetry of one run (reader-thread side)."""
+
+    def __init__(self, n_samples: int, log: RunLog | None):
+        self.n_samples = n_samples
+        self.log = log
+        self.cols = {k: [] for k in ("seq", "tick", "t", "x", "p", "xd", "u", "flags")}
+        self.tick0 = None
+        self.last_tick = None
+        self.missing_ticks = 0
+        self.tx_dropped = 0
+        self.ended = None          # None while running; else "done" or a fault description
+        self.event = threading.Event()
+        self.last_arrival = time.monotonic()
+
+    def on_telemetry(self, seq: int, t: dict) -> None:
+        if self.ended is not None:
+            return
+        flags = int(t["flags"])
+        running = bool(flags & (1 << P.FLAGS["RUNNING"]))
+        if self.tick0 is None:
+            if not running:
+                return
+            self.tick0 = t["tick"]
+        tick = int(t["tick"])
+        if not running:
+            latched = [n for n in _LATCHED if flags & (1 << P.FLAGS[n])]
+            self.ended = ("firmware stopped the run: " + ", ".join(latched)) if latched else \
+                "firmware stopped the run (RUNNING cleared)"
+            self.event.set()
+            return
+        if self.last_tick is not None and tick - self.last_tick > 1:
+            self.missing_ticks += tick - self.last_tick - 1
+        self.last_tick = tick
+        if flags & (1 << P.FLAGS["TX_DROPPED"]):
+            self.tx_dropped += 1
+        ts = (tick - self.tick0) * 1e-3
+        c = self.cols
+        c["seq"].append(seq)
+        c["tick"].append(tick)
+        c["t"].append(ts)
+        c["x"].append(t["x"])
+        c["p"].append(t["p"])
+        c["xd"].append(t["xd"])
+        c["u"].append(t["u"])
+        c["flags"].append(flags)
+        if self.log is not None:
+            self.log.append(seq, tick, ts, t["x"], t["p"], t["xd"], t["u"], flags, t["isr_cycles"])
+        self.last_arrival = time.monotonic()
+        if tick - self.tick0 + 1 >= self.n_samples:
+            self.ended = "done"
+            self.event.set()
+
+    @property
+    def samples(self) -> int:
+        return len(self.cols["flags"])   # the last list appended per sample
+
+
+# --- the rig -------------------------------------------------------------------------------
+
+class Rig:
+    """A PFPA rig running the pfpa_rig firmware, over any byte transport.
+
+    Parameters
+    ----------
+    port : str, optional
+        ``"auto"`` (default: find a MEGA by USB VID:PID), a device name
+        (``/dev/ttyACM0``, ``COM3``, a pty) or a pyserial URL. Ignored with ``transport``.
+    transport : Transport, optional
+        An already open byte transport (the emulator and the tests use this).
+    baud : int
+        Line rate (default the firmware's 1,000,000 Bd).
+    timeout : float
+        Seconds to wait for an answer to a command (and for HELLO at connect: a real
+        board resets when the port opens and its bootloader takes ~1-2 s).
+    heartbeat_s : float
+        Heartbeat period [s], in (0, 0.1] (the firmware's default timeout is 0.25 s).
+    stall_s : float
+        A run fails with :class:`LinkLost` if no telemetry arrives for this long [s].
+    connect : bool
+        Handshake now (default). Otherwise call :meth:`open`.
+    """
+
+    kind = "serial"
+
+    def __init__(self, port: str | None = "auto", *, transport: Transport | None = None,
+                 baud: int = P.BAUD, timeout: float = 3.0, heartbeat_s: float = 0.05,
+                 stall_s: float = 1.0, connect: bool = True):
+        if not (isinstance(heartbeat_s, (int, float)) and 0 < heartbeat_s <= 0.1):
+            raise ValueError(f"heartbeat_s={heartbeat_s!r} is outside the allowed range (0, 0.1] s")
+        if not (isinstance(timeout, (int, float)) and 0 < timeout <= 60):
+            raise ValueError(f"timeout={timeout!r} is outside the allowed range (0, 60] s")
+        if not (isinstance(stall_s, (int, float)) and 0 < stall_s <= 60):
+            raise ValueError(f"stall_s={stall_s!r} is outside the allowed range (0, 60] s")
+        self.port, self.baud, self.timeout = port, baud, float(timeout)
+        self.heartbeat_s, self.stall_s = float(heartbeat_s), float(stall_s)
+        self._transport = transport
+        self.hello: dict | None = None
+        self.stats = LinkStats()          # whole-connection counters
+        self.errors: list[dict] = []      # ERROR frames received
+        self.last_telemetry: dict | None = None
+        self.valve_safe_confirmed = False
+        self._decoder = P.StreamDecoder()
+        self._tx_seq = 0
+        self._rx_seq = None
+        self._wlock = threading.Lock()
+        self._cond = threading.Condition()
+        self._replies: list = []
+        self._recorder: _Recorder | None = None
+        self._link_error: Exception | None = None
+        self._stop = threading.Event()
+        self._threads: list[threading.Thread] = []
+        self._telemetry_count = 0
+        self._opened = False
+        if connect:
+            self.open()
+
+    # -- connection -------------------------------------------------------------------
+    def _make_transport(self) -> Transport:
+        port = self.port
+        if port in (None, "auto"):
+            port = find_mega()
+            self.port = port
+        return SerialTransport(port, self.baud)
+
+    def open(self) -> "Rig":
+        """Open the transport, start the reader and heartbeat threads, and handshake."""
+        if self._opened:
+            return self
+        if self._transport is None:
+            self._transport = self._make_transport()
+        self._opened = True
+        self._stop.clear()
+        self._threads = [threading.Thread(target=self._reader, daemon=True, name="rig-reader"),
+                         threading.Thread(target=self._heartbeat, daemon=True, name="rig-heartbeat")]
+        for th in self._threads:
+            th.start()
+        try:
+            self.handshake()
+        except BaseException:
+            self.close(stop_first=False)
+            raise
+        return self
+
+    def handshake(self) -> dict:
+        """Ask for HELLO until it comes (up to ``timeout``); check the protocol version.
+
+        Raises :class:`FirmwareVersionError` naming both versions, :class:`RigTimeout`.
+        """
+        deadline = time.monotonic() + self.timeout
+        hello = None
+        while hello is None:
+            seq = self._send("HELLO_REQ")
+            left = deadline - time.monotonic()
+            if left <= 0:
+                break
+            hello = self._wait_reply(lambda f: f.type_id == P.BY_NAME["HELLO"].type_id,
+                                     min(0.25, left), seq=None)
+        if hello is None:
+            raise RigTimeout(f"no HELLO from {self.describe()} within {self.timeout:g} s: is the "
+                             "pfpa_rig firmware flashed (make -C firmware upload) and the port right?")
+        h = hello.fields()
+        self.hello = h
+        if h["protocol_version"] != P.PROTOCOL_VERSION:
+            raise FirmwareVersionError(
+                f"{self.describe()} runs firmware {h['fw_major']}.{h['fw_minor']}.{h['fw_patch']} "
+                f"speaking protocol version {h['protocol_version']}, but this host "
+                f"(pfpa_blocks {_package_version()}) speaks protocol version "
+                f"{P.PROTOCOL_VERSION}: flash the firmware of this package "
+                f"(firmware {'.'.join(map(str, P.FIRMWARE_VERSION))}, protocol "
+                f"{P.PROTOCOL_VERSION}) with `make -C firmware upload` or the Arduino IDE")
+        if h["set_params_len"] != P.BY_NAME["SET_PARAMS"].size:
+            raise FirmwareVersionError(
+                f"firmware SET_PARAMS is {h['set_params_len']} B, host's is "
+                f"{P.BY_NAME['SET_PARAMS'].size} B although both claim protocol version "
+                f"{P.PROTOCOL_VERSION}: rebuild and flash the firmware from this package")
+        return h
+
+    @property
+    def firmware_version(self) -> str | None:
+        """``"major.minor.patch"`` from HELLO."""
+        h = self.hello
+        return None if h is None else f"{h['fw_major']}.{h['fw_minor']}.{h['fw_patch']}"
+
+    def describe(self) -> str:
+        return f"{self.kind} rig on {getattr(self._transport, 'name', self.port)}"
+
+    def close(self, stop_first: bool = True) -> None:
+        """Stop the controller (valve to its safe state), then close the link. Idempotent."""
+        if not self._opened:
+            return
+        if stop_first and self._link_error is None:
+            try:
+                self.stop(timeout=min(self.timeout, 1.0))
+                self.valve_safe_confirmed = self._wait_safe_valve(0.5)
+            except RigError:
+                pass
+        self._stop.set()
+        try:
+            self._transport.close()
+        finally:
+            for th in self._threads:
+                if th is not threading.current_thread():
+                    th.join(timeout=2.0)
+            self._opened = False
+
+    def __enter__(self) -> "Rig":
+        return self.open()
+
+    def __exit__(self, *exc) -> None:
+        self.close()
+
+    # -- sending and waiting ------------------------------------------------------------
+    def _send(self, name: str, values: dict | None = None) -> int:
+        self._check_link()
+        with self._wlock:
+            seq = self._tx_seq
+            self._tx_seq = (self._tx_seq + 1) & 0xFFFF
+            frame = P.encode(name, seq, values)
+            try:
+                self._transport.write(frame)
+            except TransportClosed as exc:
+                self._link_error = exc
+                raise LinkLost(f"{self.describe()}: link closed ({exc})") from exc
+        return seq
+
+    def _check_link(self) -> None:
+        if self._link_error is not None:
+            raise LinkLost(f"{self.describe()}: link lost ({self._link_error})")
+
+    def _wait_reply(self, match, timeout: float, seq=None):
+        deadline = time.monotonic() + timeout
+        with self._cond:
+            while True:
+                for i, fr in enumerate(self._replies):
+                    if match(fr):
+                        return self._replies.pop(i)
+                if self._link_error is not None:
+                    raise LinkLost(f"{self.describe()}: link lost ({self._link_error})")
+                left = deadline - time.monotonic()
+                if left <= 0:
+                    return None
+                self._cond.wait(left)
+
+    def _command(self, name: str, values: dict | None = None, timeout: float | None = None) -> dict:
+        """Send a command and return its ACK fields (any result)."""
+        type_id = P.BY_NAME[name].type_id
+        seq = self._send(name, values)
+        ack_id = P.BY_NAME["ACK"].type_id
+
+        def is_ack(f):
+            if f.type_id != ack_id:
+                return False
+            try:
+                a = f.fields()
+            except P.ProtocolError:
+                return False
+            return a["cmd_type"] == type_id and a["cmd_seq"] == seq
+        fr = self._wait_reply(is_ack, self.timeout if timeout is None else timeout)
+        if fr is None:
+            raise RigTimeout(f"no ACK to {name} from {self.describe()} within "
+                             f"{self.timeout if timeout is None else timeout:g} s")
+        return fr.fields()
+
+    def _wait_safe_valve(self, timeout: float) -> bool:
+        safe = 1 << P.FLAGS["SAFE_VALVE"]
+        deadline = time.monotonic() + timeout
+        n0 = self._telemetry_count
+        with self._cond:
+            while time.monotonic() < deadline:
+                t = self.last_telemetry
+                if t is not None and self._telemetry_count > n0 and t["flags"] & safe:
+                    return True
+                self._cond.wait(0.02)
+        return False
+
+    # -- threads ------------------------------------------------------------------------
+    def _reader(self) -> None:
+        telemetry_id = P.BY_NAME["TELEMETRY"].type_id
+        error_id = P.BY_NAME["ERROR"].type_id
+        while not self._stop.is_set():
+            try:
+                data = self._transport.read(0.05)
+            except TransportClosed as exc:
+                if not self._stop.is_set():
+                    self._link_error = exc
+                with self._cond:
+                    self._cond.notify_all()
+                rec = self._recorder
+                if rec is not None:
+                    rec.event.set()
+                return
+            if not data:
+                continue
+            frames = self._decoder.feed(data)
+            d = self._decoder
+            self.stats.crc_errors, self.stats.length_errors = d.crc_errors, d.length_errors
+            self.stats.discarded_bytes = d.discarded
+            rec = self._recorder
+            notify = False
+            for fr in frames:
+                if fr.type_id < 0x80:
+                    self.stats.protocol_errors += 1   # a host->fw type coming back: not ours
+                    continue
+                if self._rx_seq is not None:
+                    gap = (fr.seq - self._rx_seq - 1) & 0xFFFF
+                    self.stats.seq_gaps += gap
+                self._rx_seq = fr.seq
+                try:
+                    fields = fr.fields()
+                except P.ProtocolError:
+                    self.stats.protocol_errors += 1
+                    continue
+                if fr.type_id == telemetry_id:
+                    self.last_telemetry = fields
+                    self._telemetry_count += 1
+                    if rec is not None:
+                        rec.on_telemetry(fr.seq, fields)
+                    notify = True
+                elif fr.type_id == error_id:
+                    err = {"code": _ERROR_NAMES.get(fields["code"], fields["code"]),
+                           "detail": fields["detail"], "tick": fields["tick"]}
+                    self.errors.append(err)
+                    self.stats.fw_errors.append(err)
+                else:
+                    with self._cond:
+                        self._replies.append(fr)
+                        del self._replies[:-64]
+                    notify = True
+            if rec is not None and rec.log is not None:
+                rec.log.flush()
+            if notify:
+                with self._cond:
+                    self._cond.notify_all()
+
+    def _heartbeat(self) -> None:
+        t0 = time.monotonic()
+        while not self._stop.wait(self.heartbeat_s):
+            if self._link_error is not None:
+                return
+            try:
+                self._send("HEARTBEAT", {"host_ms": int((time.monotonic() - t0) * 1000) & 0xFFFFFFFF})
+            except (LinkLost, RigError):
+                return
+
+    # -- commands -----------------------------------------------------------------------
+    def set_params(self, values: dict | None = None, check: bool = True) -> dict:
+        """Upload a complete parameter set (missing fields take their defaults).
+
+        With ``check`` (default) the values are validated here first (ValueError naming
+        the field and range). The firmware validates again; its rejection raises
+        :class:`ParamsRejected` with the reason and the field. Returns the values sent.
+        """
+        vals = check_set_params(values or {}) if check else {**P.set_params_defaults(), **(values or {})}
+        ack = self._command("SET_PARAMS", vals)
+        if ack["result"] != P.ACK_RESULTS["OK"]:
+            reason = _ACK_NAMES.get(ack["result"], f"code {ack['result']}")
+            fld = ack["field"]
+            if fld != P.NO_FIELD and fld < len(P.SET_PARAMS_FIELDS):
+                f = P.SET_PARAMS_FIELDS[fld]
+                raise ParamsRejected(
+                    f"firmware rejected the parameters: {reason} in field {f.name}="
+                    f"{vals.get(f.name)!r} (allowed range [{f.lo:g}, {f.hi:g}] {f.unit}); "
+                    "the previous parameter set stays active", reason, f.name, vals.get(f.name))
+            raise ParamsRejected(f"firmware rejected the parameters: {reason}; the previous "
+                                 "parameter set stays active", reason)
+        return vals
+
+    def start(self) -> None:
+        """Start the loaded controller (raises :class:`RigError` with the reason if refused)."""
+        ack = self._command("START")
+        if ack["result"] != P.ACK_RESULTS["OK"]:
+            reason = _ACK_NAMES.get(ack["result"], f"code {ack['result']}")
+            t = self.last_telemetry or {}
+            raise RigError(f"firmware refused START: {reason} (x={t.get('x', float('nan')) * 1e3:.3f} mm, "
+                           f"P={t.get('p', float('nan')) * 1e-3:.1f} kPa)")
+
+    def stop(self, timeout: float | None = None) -> None:
+        """Stop the controller: the valve goes to its safe (vent) state."""
+        ack = self._command("STOP", timeout=timeout)
+        if ack["result"] != P.ACK_RESULTS["OK"]:
+            raise RigError(f"firmware refused STOP: {_ACK_NAMES.get(ack['result'], ack['result'])}")
+
+    def read_telemetry(self, timeout: float = 1.0) -> dict:
+        """The next telemetry frame's fields (waits up to ``timeout``)."""
+        n0 = self._telemetry_count
+        deadline = time.monotonic() + timeout
+        with self._cond:
+            while self._telemetry_count == n0:
+                self._check_link()
+                left = deadline - time.monotonic()
+                if left <= 0:
+                    raise RigTimeout(f"no telemetry from {self.describe()} within {timeout:g} s")
+                self._cond.wait(left)
+            return dict(self.last_telemetry)
+
+    # -- experiments --------------------------------------------------------------------
+    def run(self, controller="pidsmc", trajectory=None, duration: float = 10.0, *, gains=None,
+            plant=None, filt=None, out=None, live=None, live_period_s: float = 0.2,
+            meta: dict | None = None, **overrides) -> RigResult:
+        """Run one experiment and return it as a simulation-like result.
+
+        Parameters
+        ----------
+        controller : str
+            ``"smc"``, ``"pidsmc"`` or ``"pid"``.
+        trajectory : Trajectory, optional
+            The sinusoidal reference (default 0.5 Hz, 8.255 mm about 12.7 mm).
+        duration : float
+            Length [s], in (0, 3600]; ``round(duration * 1000) + 1`` ticks are recorded
+            (t = 0 .. duration, like :func:`pfpa_blocks.simulate`).
+        gains, plant, filt : optional
+            Package dataclasses (:class:`~pfpa_blocks.params.PIDSMCGains`, ...)
+            translated into SET_PARAMS fields; any field can be overridden by keyword.
+        out : path-like, optional
+            CSV log (with a JSON sidecar); every sample is written as it arrives.
+        live : callable, optional
+            ``live(result_so_far)`` called every ``live_period_s`` during the run
+            (see :class:`pfpa_blocks.rig.live.LivePlot`).
+
+        Returns
+        -------
+        RigResult
+            Outputs ``x``, ``xd``, ``u``, ``p``; ``.stats`` counts what the link lost.
+
+        Raises
+        ------
+        RunIncomplete
+            The run ended early (firmware fault, link lost, stalled, Ctrl-C): the samples
+            received are in ``exc.result`` and in the log, marked incomplete.
+        """
+        if not (isinstance(duration, (int, float)) and math.isfinite(duration)
+                and 0 < duration <= 3600):
+            raise ValueError(f"duration={duration!r} is outside the allowed range (0, 3600] s")
+        values = run_params(controller, trajectory, gains, plant, filt, **overrides)
+        n_samples = int(round(duration * P.TICK_HZ)) + 1
+        self._check_link()
+        try:
+            self.stop()
+        except RigTimeout:
+            pass
+        self.set_params(values)
+        header = {"rig": self.kind, "port": getattr(self._transport, "name", self.port),
+                  "controller": str(controller).lower(), "duration_s": float(duration),
+                  "samples_expected": n_samples, "params": values,
+                  "firmware_version": self.firmware_version,
+                  "protocol_version": (self.hello or {}).get("protocol_version"),
+                  "host_protocol_version": P.PROTOCOL_VERSION,
+                  "package_version": _package_version(), "hello": self.hello,
+                  **(meta or {})}
+        log = RunLog(out, header) if out is not None else None
+        rec = _Recorder(n_samples, log)
+        stats0 = LinkStats(**{k: getattr(self.stats, k) for k in
+                              ("seq_gaps", "crc_errors", "length_errors", "discarded_bytes",
+                               "protocol_errors")})
+        n_err0 = len(self.errors)
+        self._recorder = rec
+        reason = None
+        cause: BaseException | None = None
+        try:
+            self.start()
+            rec.last_arrival = time.monotonic()
+            next_live = time.monotonic() + live_period_s
+            while not rec.event.wait(0.02):
+                now = time.monotonic()
+                if self._link_error is not None:
+                    break
+                if now - rec.last_arrival > self.stall_s:
+                    reason = (f"link stalled: no telemetry for {self.stall_s:g} s after "
+                              f"{rec.samples} samples")
+                    break
+                if live is not None and now >= next_live:
+                    next_live = now + live_period_s
+                    live(self._partial_result(rec, values, header, complete=False))
+            if self._link_error is not None and rec.ended is None:
+                reason = f"link lost after {rec.samples} samples: {self._link_error}"
+            elif rec.ended not in (None, "done"):
+                reason = rec.ended
+        except KeyboardInterrupt as exc:
+            reason, cause = f"interrupted (Ctrl-C) after {rec.samples} samples", exc
+        except (RigError, OSError) as exc:
+            reason, cause = f"{type(exc).__name__}: {exc}", exc
+        finally:
+            self._recorder = None
+            if reason is None and rec.ended != "done":
+                reason = f"run ended after {rec.samples} samples"
+            if self._link_error is None:
+                try:
+                    self.stop(timeout=min(self.timeout, 1.0))
+                except RigError:
+                    pass
+            stats = self._run_stats(rec, stats0, n_err0)
+            complete = rec.ended == "done" and reason is None
+            if log is not None:
+                log.finish(complete, stats, reason if not complete else None,
+                           samples=rec.samples)
+        result = self._partial_result(rec, values, header, complete=complete, stats=stats,
+                                      log_path=str(out) if out is not None else None)
+        if live is not None:
+            live(result)
+        if not complete:
+            where = f"; the {rec.samples} samples received are in {out} (marked incomplete)" \
+                if out is not None else f"; the {rec.samples} samples received are in exc.result"
+            raise RunIncomplete(f"run incomplete: {reason} ({stats.summary()}){where}",
+                                reason, result, out) from cause
+        return result
+
+    def _run_stats(self, rec: _Recorder, s0: LinkStats, n_err0: int) -> LinkStats:
+        s = self.stats
+        return LinkStats(samples=rec.samples, seq_gaps=s.seq_gaps - s0.seq_gaps,
+                         missing_ticks=rec.missing_ticks,
+                         crc_errors=s.crc_errors - s0.crc_errors,
+                         length_errors=s.length_errors - s0.length_errors,
+                         discarded_bytes=s.discarded_bytes - s0.discarded_bytes,
+                         protocol_errors=s.protocol_errors - s0.protocol_errors,
+                         tx_dropped_flags=rec.tx_dropped,
+                         fw_errors=list(self.errors[n_err0:]))
+
+    def _partial_result(self, rec: _Recorder, values, header, complete, stats=None,
+                        log_path=None) -> RigResult:
+        c = rec.cols
+        n = rec.samples   # lists only grow; slice to one length (the reader may be appending)
+        return rig_result([*c["t"][:n]], c["x"][:n], c["xd"][:n], c["u"][:n], c["p"][:n],
+                          flags=c["flags"][:n], seq=c["seq"][:n], tick=c["tick"][:n],
+                          meta=header, stats=stats, complete=complete, log_path=log_path,
+                          sysname=self.kind)
+
+
+def _package_version() -> str:
+    try:
+        from .. import __version__
+        return __version__
+    except ImportError:  # pragma: no cover
+        return "unknown"
