@@ -107,6 +107,9 @@ nav:
       - controllers: api/controllers.md
       - loops: api/loops.md
       - simulate: api/simulate.md
+      - fast: api/fast.md
+      - linear: api/linear.md
+      - pid: api/pid.md
       - metrics: api/metrics.md
       - experiments: api/experiments.md
       - cli: api/cli.md

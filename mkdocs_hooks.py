@@ -5,6 +5,10 @@ that point outside the site: a MathJax ``<script src="">`` (empty: math is rende
 the KaTeX copy in docs/assets/katex instead) and a module script that imports Mermaid
 from a CDN when a notebook contains a Mermaid diagram (ours contain none). Both are
 removed from every page so that a built page requests nothing from outside the site.
+
+Links between pages written in a notebook's Markdown cells as ``../theory.md`` (so they
+also work inside Jupyter) are not rewritten by mkdocs; on notebook pages they are turned
+into the built ``.html`` pages here.
 """
 from __future__ import annotations
 
@@ -24,5 +28,16 @@ def strip_external_loaders(html: str) -> str:
     return _MODULE.sub(lambda m: "" if "https://" in m.group(0) else m.group(0), html)
 
 
+_MD_LINK = re.compile(r'href="(?![a-z]+:|/|#)([^"#]+?)\.md(#[^"]*)?"')
+
+
+def md_links_to_html(html: str) -> str:
+    """Point relative ``*.md`` links at the built ``*.html`` pages."""
+    return _MD_LINK.sub(lambda m: f'href="{m.group(1)}.html{m.group(2) or ""}"', html)
+
+
 def on_post_page(output: str, page, config) -> str:  # mkdocs event hook
-    return strip_external_loaders(output)
+    output = strip_external_loaders(output)
+    if page.file.src_uri.endswith(".ipynb"):
+        output = md_links_to_html(output)
+    return output

@@ -1,0 +1,80 @@
+"""Execute the lab notebooks once per test session, for tests/test_labs.py and
+tests/test_docs.py.
+
+Each notebook runs top to bottom in a fresh ``python3`` kernel (nbclient), two at a time
+(one per core of the build machine). The executed copies are kept in memory so that
+the docs test can render them without running them again (``PFPA_DOCS_EXECUTE=false``).
+"""
+from __future__ import annotations
+
+import asyncio
+import os
+import time
+from dataclasses import dataclass
+from functools import lru_cache
+from pathlib import Path
+
+ROOT = Path(__file__).resolve().parents[1]
+LABS = ROOT / "labs"
+#: Per-notebook wall-time budget [s] and total budget for all of them [s].
+NOTEBOOK_BUDGET_S = 150.0
+TOTAL_BUDGET_S = 600.0
+#: Timeout of one cell [s].
+CELL_TIMEOUT_S = 600
+
+
+@dataclass
+class LabRun:
+    """The outcome of executing one notebook."""
+
+    path: Path
+    notebook: object          # the executed nbformat.NotebookNode (partial on error)
+    seconds: float
+    error: str | None         # None, or the failing cell's source and traceback
+
+
+def notebooks() -> list[Path]:
+    """The lab notebooks, in order."""
+    return sorted(LABS.glob("*.ipynb"))
+
+
+async def _run_one(path: Path, sem: asyncio.Semaphore) -> LabRun:
+    import nbformat
+    from nbclient import NotebookClient
+    from nbclient.exceptions import CellExecutionError, CellTimeoutError
+
+    async with sem:
+        nb = nbformat.read(path, as_version=4)
+        client = NotebookClient(nb, timeout=CELL_TIMEOUT_S, kernel_name="python3",
+                                allow_errors=False, resources={"metadata": {"path": str(LABS)}})
+        t0 = time.perf_counter()
+        error = None
+        try:
+            await client.async_execute(env=_kernel_env())
+        except (CellExecutionError, CellTimeoutError) as exc:
+            error = str(exc)
+        except Exception as exc:  # kernel died, could not start, ...
+            error = f"{type(exc).__name__}: {exc}"
+        return LabRun(path, nb, time.perf_counter() - t0, error)
+
+
+async def _run_all(paths, parallel: int):
+    sem = asyncio.Semaphore(parallel)
+    return await asyncio.gather(*(_run_one(p, sem) for p in paths))
+
+
+def _kernel_env() -> dict:
+    """The kernels' environment: ours, with matplotlib's inline backend (the Makefile's
+    MPLBACKEND=Agg would stop figures from being captured as outputs)."""
+    env = dict(os.environ)
+    env["MPLBACKEND"] = "module://matplotlib_inline.backend_inline"
+    env.setdefault("PYDEVD_DISABLE_FILE_VALIDATION", "1")
+    return env
+
+
+@lru_cache(maxsize=1)
+def executed() -> dict[str, LabRun]:
+    """Execute every notebook once (cached for the session); keyed by file name."""
+    parallel = max(1, min(2, os.cpu_count() or 1))
+    runs = asyncio.run(_run_all(notebooks(), parallel))
+    return {r.path.name: r for r in runs}

@@ -1,0 +1,174 @@
+"""The documentation site: ``mkdocs build --strict`` passes, no page links or loads
+anything outside the site (except cited references), and headless Chromium renders the
+home page and a lab page (title, figure, math) offline.
+
+The labs are rendered from the copies that tests/test_labs.py executed
+(:mod:`labs_support`), written into a temporary copy of docs/ and built with
+``PFPA_DOCS_EXECUTE=false``, so each notebook runs once per session.
+"""
+from __future__ import annotations
+
+import base64
+import os
+import re
+import shutil
+import subprocess
+import sys
+import tempfile
+from html.parser import HTMLParser
+from pathlib import Path
+
+import nbformat
+import pytest
+
+import labs_support
+from conftest import require_tools
+
+ROOT = labs_support.ROOT
+#: External addresses a page may link to: cited references only (none at present).
+ALLOWED_EXTERNAL: tuple[str, ...] = ()
+LAB_PAGE = "labs/01_modeling.html"
+
+
+def _build(tmp: Path) -> tuple[Path, subprocess.CompletedProcess]:
+    docs = tmp / "docs"
+    shutil.copytree(ROOT / "docs", docs, symlinks=False)   # resolves docs/labs -> labs/
+    for name, run in labs_support.executed().items():
+        nbformat.write(run.notebook, docs / "labs" / name)
+    site = tmp / "site"
+    env = dict(os.environ, PFPA_DOCS_DIR=str(docs), PFPA_DOCS_EXECUTE="false",
+               NO_MKDOCS_2_WARNING="1")
+    proc = subprocess.run([sys.executable, "-m", "mkdocs", "build", "--strict",
+                           "-f", str(ROOT / "mkdocs.yml"), "-d", str(site)],
+                          cwd=ROOT, env=env, capture_output=True, text=True, timeout=600)
+    return site, proc
+
+
+@pytest.fixture(scope="module")
+def site():
+    tmp = Path(tempfile.mkdtemp(prefix="pfpa-site-"))
+    site, proc = _build(tmp)
+    yield site, proc
+    shutil.rmtree(tmp, ignore_errors=True)
+
+
+def test_mkdocs_build_strict(site):
+    _, proc = site
+    log = proc.stdout + proc.stderr
+    assert proc.returncode == 0, f"mkdocs build --strict failed:\n{log[-5000:]}"
+    warnings = [ln for ln in log.splitlines() if "WARNING" in ln and "IPKernelApp" not in ln]
+    assert not warnings, "\n".join(warnings)
+
+
+class _Refs(HTMLParser):
+    def __init__(self):
+        super().__init__()
+        self.refs = []
+
+    def handle_starttag(self, tag, attrs):
+        for key, value in attrs:
+            if key in ("href", "src", "srcset", "data", "action") and value:
+                self.refs.append((tag, key, value))
+
+
+def test_no_page_links_outside_the_site(site):
+    root, proc = site
+    assert proc.returncode == 0
+    bad = []
+    for page in root.rglob("*.html"):
+        parser = _Refs()
+        parser.feed(page.read_text(encoding="utf-8"))
+        for tag, key, value in parser.refs:
+            if re.match(r"^(https?:)?//", value) and not value.startswith(ALLOWED_EXTERNAL or "\0"):
+                bad.append(f"{page.relative_to(root)}: <{tag} {key}={value!r}>")
+    for css in root.rglob("*.css"):
+        for url in re.findall(r"url\((['\"]?)(https?:)?//", css.read_text(encoding="utf-8",
+                                                                           errors="replace")):
+            bad.append(f"{css.relative_to(root)}: url() outside the site")
+    assert not bad, "pages reference addresses outside the site:\n" + "\n".join(bad[:30])
+
+
+def test_internal_links_resolve(site):
+    root, proc = site
+    assert proc.returncode == 0
+    from urllib.parse import unquote, urlsplit
+    broken = []
+    for page in root.rglob("*.html"):
+        if page.name == "404.html":   # served from the site root: absolute links
+            continue
+        parser = _Refs()
+        parser.feed(page.read_text(encoding="utf-8"))
+        for tag, key, value in parser.refs:
+            if key not in ("href", "src") or re.match(r"^([a-z]+:|/|#)", value):
+                continue
+            target = unquote(urlsplit(value).path)
+            if target and not (page.parent / target).exists():
+                broken.append(f"{page.relative_to(root)}: <{tag} {key}={value!r}>")
+    assert not broken, "links to missing files:\n" + "\n".join(broken[:30])
+
+
+def test_every_public_module_has_an_api_page(site):
+    root, proc = site
+    assert proc.returncode == 0
+    import pfpa_blocks
+    pkg = Path(pfpa_blocks.__file__).parent
+    modules = sorted(p.stem for p in pkg.glob("*.py") if not p.stem.startswith("_"))
+    missing = [m for m in modules if not (ROOT / "docs" / "api" / f"{m}.md").exists()]
+    assert not missing, f"public modules without an API page in docs/api/: {missing}"
+
+
+def _chromium(*args, size="1280,900", timeout=120) -> subprocess.CompletedProcess:
+    profile = tempfile.mkdtemp(prefix="pfpa-chromium-")
+    cmd = ["chromium", "--headless", "--no-sandbox", "--disable-gpu", "--disable-quic",
+           "--no-first-run", "--disable-background-networking", "--disable-component-update",
+           "--disable-sync", "--disable-dev-shm-usage", f"--user-data-dir={profile}",
+           f"--window-size={size}", "--virtual-time-budget=5000", *args]
+    try:
+        return subprocess.run(cmd, capture_output=True, text=True, timeout=timeout)
+    finally:
+        shutil.rmtree(profile, ignore_errors=True)
+
+
+def _check_png(path: Path) -> None:
+    import matplotlib.image as mpimg
+    import numpy as np
+
+    assert path.exists() and path.stat().st_size > 5000, f"no screenshot at {path}"
+    img = mpimg.imread(path)
+    assert img.shape[0] >= 800 and img.shape[1] >= 1200
+    rgb = img[..., :3]
+    assert float(rgb.std()) > 0.05, "screenshot is (nearly) uniform: the page did not render"
+    assert float((rgb.mean(axis=2) < 0.5).mean()) > 0.01, "screenshot has almost no ink"
+
+
+@pytest.mark.parametrize("page, title, figure", [
+    ("index.html", "pfpa_blocks", r'<img[^>]+src="assets/block-diagram\.svg"'),
+    (LAB_PAGE, "Modeling", r'<img[^>]+src="data:image/png;base64,'),
+])
+def test_chromium_renders_page(site, tmp_path, page, title, figure):
+    require_tools("chromium")
+    root, proc = site
+    assert proc.returncode == 0
+    url = (root / page).as_uri()
+    dom = _chromium("--dump-dom", url)
+    assert dom.returncode == 0, dom.stderr[-2000:]
+    html = dom.stdout
+    m = re.search(r"<title>(.*?)</title>", html, re.S)
+    assert m and title in m.group(1), f"title of {page}: {m and m.group(1)!r}"
+    assert re.search(r"<h1[^>]*>", html), f"{page} has no heading"
+    figs = re.findall(figure, html)
+    assert figs, f"{page} shows no figure"
+    if page == LAB_PAGE:
+        b64 = re.search(r'src="data:image/png;base64,([^"]+)"', html).group(1)
+        assert base64.b64decode(b64)[:8] == b"\x89PNG\r\n\x1a\n"
+    else:
+        assert (root / "assets" / "block-diagram.svg").exists()
+    # The math was typeset by the KaTeX copy shipped with the site (scripts ran offline).
+    if page == LAB_PAGE:
+        assert 'class="katex"' in html, "KaTeX did not typeset the lab page's math"
+    shot = tmp_path / (Path(page).stem + ".png")
+    # tall enough for the lab page's first figures to be in the picture
+    res = _chromium(f"--screenshot={shot}", url,
+                    size="1280,900" if page == "index.html" else "1280,2600")
+    assert res.returncode == 0, res.stderr[-2000:]
+    _check_png(shot)
