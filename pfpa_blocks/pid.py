@@ -328,13 +328,14 @@ register_controller("pid", _pid_chain, default_gains,
 class DiscretePID:
     """The firmware's 1 kHz PID (``docs/sampled-data.md``, section "PID"), in Python.
 
+    Call :meth:`step` once per tick; it returns the saturated command ``u_c,k``.
+
     Parameters
     ----------
     gains : PIDGains
+        The PID gains.
     ts : float
         Sample period [s] (default 1 ms).
-
-    ``step(x, xd)`` returns the saturated command ``u_c,k`` for one tick.
     """
 
     def __init__(self, gains: PIDGains, ts: float = 1e-3):
@@ -347,6 +348,20 @@ class DiscretePID:
         self.integral, self.deriv, self.e_prev = 0.0, 0.0, None
 
     def step(self, x: float, xd: float) -> float:
+        """One tick of steps 4a-4f.
+
+        Parameters
+        ----------
+        x : float
+            Measured position [m].
+        xd : float
+            Desired position [m].
+
+        Returns
+        -------
+        float
+            The saturated command ``u_c,k`` in [-1, 1].
+        """
         g, ts = self.gains, self.ts
         e = float(xd) - float(x)
         e_prev = e if self.e_prev is None else self.e_prev
