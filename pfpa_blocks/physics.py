@@ -34,15 +34,29 @@ def _num(x):
     return float(a) if a.ndim == 0 else a
 
 
+_ND = np.ndarray
+
+
 def _is_arr(*values) -> bool:
-    return any(isinstance(v, np.ndarray) for v in values)
+    for v in values:
+        if isinstance(v, _ND):
+            return True
+    return False
 
 
 def _where(cond, a, b):
     """``np.where(cond, a, b)``; a plain conditional for scalars."""
-    if _is_arr(cond, a, b):
+    if isinstance(cond, _ND) or isinstance(a, _ND) or isinstance(b, _ND):
         return np.where(cond, a, b)
     return a if cond else b
+
+
+def _select(cond, a, b):
+    """``np.where(cond, a(), b())`` for zero-argument callables; for a scalar ``cond``
+    only the selected branch is evaluated."""
+    if isinstance(cond, _ND):
+        return np.where(cond, a(), b())
+    return a() if cond else b()
 
 
 def _clip(x, low, high):
@@ -76,7 +90,8 @@ def _sign(x):
 def _where_div(cond, num, den, other):
     """``np.where(cond, num / den, other)`` without dividing where ``cond`` is false for
     scalars, and without warnings for arrays."""
-    if _is_arr(cond, num, den, other):
+    if (isinstance(cond, _ND) or isinstance(num, _ND) or isinstance(den, _ND)
+            or isinstance(other, _ND)):
         with np.errstate(divide="ignore", invalid="ignore"):
             return np.where(cond, num / den, other)
     return num / den if cond else other
@@ -219,9 +234,8 @@ def valve_mass_flow(u, p, params: PlantParams):
     atmosphere (Psi(P, P_atm)), giving a negative flow. The command is clipped to [-1, 1].
     """
     area = valve_aperture(u, params)
-    fill = mass_flux(params.p_tank, p, params)
-    vent = mass_flux(p, params.p_atm, params)
-    return area * _where(area >= 0.0, fill, vent)
+    return area * _select(area >= 0.0, lambda: mass_flux(params.p_tank, p, params),
+                          lambda: mass_flux(p, params.p_atm, params))
 
 
 # --- Chamber and mechanics (Eqs 5, 9) --------------------------------------------------
