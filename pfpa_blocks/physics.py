@@ -26,7 +26,9 @@ from .params import INCH, PlantParams
 
 def _num(x):
     """``x`` as a Python float (scalars, 0-d arrays) or a float ndarray."""
-    if isinstance(x, float):  # includes numpy.float64
+    if type(x) is float:
+        return x
+    if isinstance(x, float):  # numpy.float64
         return float(x)
     if isinstance(x, np.ndarray) and x.ndim > 0:
         return x if x.dtype == np.float64 else x.astype(float)

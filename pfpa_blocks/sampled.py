@@ -1,0 +1,534 @@
+"""The 1 kHz sampled-data loop: a discrete controller with zero-order hold on the valve
+command, against the continuous plant.
+
+python-control cannot mix timebases in one interconnection, so this is the package's own
+simulation path. It implements ``docs/sampled-data.md`` exactly (the contract the
+firmware implements too):
+
+* :func:`controller_step` is the **pure per-tick function** (steps 2-7 of the contract):
+  ``u, state, info = controller_step(ctrl, state, x_meas, p_meas)``. The firmware host
+  test compares its C++ tick with this function.
+* :func:`simulate_sampled` runs it at ``Ts`` against the continuous valve and plant
+  blocks (the same python-control blocks as :func:`pfpa_blocks.closed_loop`, composed
+  by :mod:`pfpa_blocks.fast`), with the sensors of :mod:`pfpa_blocks.sensors`, and
+  returns the same :class:`~pfpa_blocks.simulate.SimulationResult` as ``simulate``.
+
+Controllers are plugged in by name through :func:`register_sampled_controller`: a
+builder returns a :class:`SampledChain` -- a *law* (step 4; any object with
+``step(state, k, meas, ref, Ts) -> (u_law, new_state, s)``), the command filter (step 5,
+or None) and the post-filter integral/derivative gains (step 6, or None). ``"smc"`` and
+``"pidsmc"`` are registered here; the classical PID registers its own law the same way.
+"""
+from __future__ import annotations
+
+import math
+from dataclasses import dataclass, field, replace as _dc_replace
+from typing import Callable, NamedTuple
+
+import control as ct
+import numpy as np
+from scipy import signal
+from scipy.integrate import solve_ivp
+
+from . import blocks, controllers, fast, sensors
+from .params import FilterParams, PlantParams, Trajectory, _check
+
+#: The paper's control period [s] (1 kHz on the Arduino MEGA 2560).
+TS_DEFAULT = 1e-3
+
+
+class Measurement(NamedTuple):
+    """What the law sees at one tick: position [m], velocity [m/s], acceleration
+    [m/s^2] (estimated) and absolute pressure [Pa]."""
+
+    x: float
+    v: float
+    a: float
+    p: float
+
+
+class Reference(NamedTuple):
+    """Desired position [m] and its first three derivatives at one tick."""
+
+    xd: float
+    xd1: float
+    xd2: float
+    xd3: float
+
+
+# --- laws (step 4) ---------------------------------------------------------------------
+
+@dataclass(frozen=True)
+class SMCLaw:
+    """Step 4 for SMC and the PIDSMC core: the integral of the error is updated first,
+    ``I_k = I_{k-1} + Ts e_k``, except at the first tick (``state is None``) where
+    ``I_0`` is set so that ``s_0 = 0``; then :func:`pfpa_blocks.controllers.smc_law`.
+    State: ``(I,)``."""
+
+    model: PlantParams
+    gains: object
+
+    def step(self, state, k: int, m: Measurement, r: Reference, Ts: float):
+        lam = self.gains.lam
+        e = m.x - r.xd
+        if state is None:
+            integral = float(controllers.integral_for_zero_surface(
+                e, m.v - r.xd1, m.a - r.xd2, lam))
+        else:
+            integral = state[0] + Ts * e
+        u, s = controllers.smc_law(m.x, m.v, m.a, m.p, r.xd, r.xd1, r.xd2, r.xd3,
+                                   integral, self.model, self.gains)
+        return float(u), (integral,), float(s)
+
+
+@dataclass(frozen=True)
+class SampledChain:
+    """A controller's discrete chain: law (step 4), filter (step 5), post gains (step 6).
+
+    Parameters
+    ----------
+    law : object
+        ``law.step(state, k, meas, ref, Ts) -> (u_law, new_state, s)``; ``state`` is
+        None at the first tick; return ``s = nan`` if the law has no sliding surface.
+    filter : FilterParams or None
+        Command filter, or None to feed the law's command straight to step 6/7.
+    post : tuple (ki, kd) or None
+        PIDSMC integral and derivative gains after the filter, or None.
+    """
+
+    law: object
+    filter: FilterParams | None
+    post: tuple | None = None
+
+
+SAMPLED_CONTROLLERS: dict[str, Callable] = {}
+
+
+def register_sampled_controller(name: str, builder: Callable) -> None:
+    """Register ``builder(model, gains, filter_params) -> SampledChain`` for a controller
+    name of :data:`pfpa_blocks.loops.CONTROLLERS` (``filter_params`` may be None)."""
+    SAMPLED_CONTROLLERS[name] = builder
+
+
+def _smc_builder(model, gains, filter_params):
+    return SampledChain(SMCLaw(model, gains), filter_params, None)
+
+
+def _pidsmc_builder(model, gains, filter_params):
+    if filter_params is None:
+        raise ValueError("filter_params=None is not allowed for 'pidsmc': its integral and "
+                         "derivative act on the filtered command (Eq 30); give a FilterParams")
+    return SampledChain(SMCLaw(model, gains), filter_params, (gains.ki, gains.kd))
+
+
+register_sampled_controller("smc", _smc_builder)
+register_sampled_controller("pidsmc", _pidsmc_builder)
+
+
+# --- the discrete controller -----------------------------------------------------------
+
+def filter_coefficients(filter_params: FilterParams, Ts: float):
+    """Digital Butterworth (b, a), ``a[0] = 1``: bilinear (Tustin) transform with
+    pre-warping at the cut-off (``scipy.signal.butter(order, f_c, fs=1/Ts)``).
+
+    First order, with ``K = tan(pi f_c Ts)``: ``b = [K, K]/(1+K)``, ``a = [1, (K-1)/(1+K)]``.
+    """
+    fc = filter_params.cutoff_hz
+    _check("cutoff_hz", fc, 0.0, 0.5 / Ts)
+    b, a = signal.butter(filter_params.order, fc, btype="low", fs=1.0 / Ts)
+    return tuple(float(v) for v in b / a[0]), tuple(float(v) for v in a / a[0])
+
+
+def df2t_step(b, a, z, u):
+    """One step of a digital filter in direct form II transposed. Pure.
+
+    ``y = b0 u + z0``; ``z_i <- b_{i+1} u - a_{i+1} y + z_{i+1}``; the last
+    ``z_{n-1} <- b_n u - a_n y`` (``a[0] = 1``). Returns ``(y, new_z)``.
+    """
+    y = b[0] * u + z[0]
+    n = len(z)
+    new = [0.0] * n
+    for i in range(n - 1):
+        new[i] = b[i + 1] * u - a[i + 1] * y + z[i + 1]
+    new[n - 1] = b[n] * u - a[n] * y
+    return y, tuple(new)
+
+
+@dataclass(frozen=True)
+class SampledController:
+    """Everything one tick needs (immutable). Build with :func:`sampled_controller`."""
+
+    name: str
+    chain: SampledChain
+    trajectory: Trajectory
+    Ts: float = TS_DEFAULT
+    estimator: sensors.Estimator | None = field(default_factory=sensors.Estimator)
+    reference: Callable | None = None  # t -> (xd, xd1, xd2, xd3); default: trajectory
+    b: tuple = ()
+    a: tuple = ()
+    alphas: tuple = (1.0, 1.0)
+
+    def ref(self, t: float) -> Reference:
+        if self.reference is not None:
+            return Reference(*(float(v) for v in self.reference(t)))
+        return Reference(*(float(v) for v in blocks.reference_signals(t, self.trajectory)))
+
+
+class TickState(NamedTuple):
+    """The controller's memory between ticks (all floats; immutable)."""
+
+    k: int                 # index of the next tick
+    x_prev: float          # x_{k-1} (measured)
+    v_prev: float          # v_{k-1} (estimated)
+    a_prev: float          # a_{k-1}
+    law: tuple | None      # the law's own state (None before the first tick)
+    filt: tuple            # direct form II transposed state
+    uf_prev: float         # u_f,k-1
+    J: float               # integral of u_f (PIDSMC)
+
+
+class TickInfo(NamedTuple):
+    """Signals of one tick, for logging."""
+
+    t: float
+    x: float
+    v: float
+    a: float
+    p: float
+    ref: Reference
+    u_law: float
+    u_f: float
+    s: float
+    u: float
+
+
+def sampled_controller(controller: str = "pidsmc", model: PlantParams | None = None,
+                       gains=None, trajectory: Trajectory | None = None,
+                       filter_params: FilterParams | None | str = "default",
+                       Ts: float = TS_DEFAULT,
+                       estimator: sensors.Estimator | None | str = "default",
+                       reference: Callable | None = None) -> SampledController:
+    """Build the discrete controller for a registered controller name.
+
+    Parameters
+    ----------
+    controller : str
+        ``"smc"``, ``"pidsmc"`` or any name registered with
+        :func:`register_sampled_controller` (and in ``pfpa_blocks.CONTROLLERS``).
+    model : PlantParams, optional
+        The controller's model of the plant (default: the paper's).
+    gains : optional
+        Default: the controller's registered default gains.
+    trajectory : Trajectory, optional
+    filter_params : FilterParams, None or "default"
+        The command filter (default 20 Hz, first order), discretized by Tustin with
+        pre-warping.
+    Ts : float
+        Control period [s] (default 1 ms), in (0, 0.1].
+    estimator : Estimator, None or "default"
+        Velocity/acceleration estimator (step 2); None: the caller passes v and a.
+    reference : callable, optional
+        ``t -> (xd, xd1, xd2, xd3)``, default from ``trajectory``.
+    """
+    from .loops import CONTROLLERS
+
+    _check("Ts", Ts, 0.0, 0.1, high_open=False)
+    if controller not in SAMPLED_CONTROLLERS:
+        if controller in CONTROLLERS:
+            raise ValueError(f"controller={controller!r} has no sampled-data law; register "
+                             "one with pfpa_blocks.sampled.register_sampled_controller"
+                             f"({controller!r}, builder)")
+        raise ValueError(f"controller={controller!r} is not registered; allowed: "
+                         f"{sorted(SAMPLED_CONTROLLERS)}")
+    model = PlantParams() if model is None else model
+    if gains is None:
+        if controller not in CONTROLLERS:
+            raise ValueError(f"controller={controller!r} has no default gains; pass gains=")
+        gains = CONTROLLERS[controller].default_gains(model)
+    trajectory = Trajectory() if trajectory is None else trajectory
+    if isinstance(filter_params, str):
+        if filter_params != "default":
+            raise ValueError(f"filter_params={filter_params!r}: give a FilterParams, None "
+                             "or 'default'")
+        filter_params = FilterParams()
+    if isinstance(estimator, str):
+        if estimator != "default":
+            raise ValueError(f"estimator={estimator!r}: give an Estimator, None or 'default'")
+        estimator = sensors.Estimator()
+    chain = SAMPLED_CONTROLLERS[controller](model, gains, filter_params)
+    b, a = filter_coefficients(chain.filter, Ts) if chain.filter is not None else ((), ())
+    alphas = estimator.alphas(Ts) if estimator is not None else (1.0, 1.0)
+    return SampledController(controller, chain, trajectory, Ts, estimator, reference,
+                             b, a, alphas)
+
+
+def initial_tick_state(ctrl: SampledController, x0: float) -> TickState:
+    """State before the first tick: ``x_{-1} = x_0``, ``v_{-1} = a_{-1} = 0``, filter and
+    integrals at zero, ``u_f,-1 = 0``."""
+    order = max(len(ctrl.a) - 1, 0)
+    return TickState(0, float(x0), 0.0, 0.0, None, (0.0,) * order, 0.0, 0.0)
+
+
+def controller_step(ctrl: SampledController, state: TickState, x_meas: float,
+                    p_meas: float, v_meas: float | None = None,
+                    a_meas: float | None = None):
+    """One tick of the controller (``docs/sampled-data.md`` steps 2-7). Pure.
+
+    Parameters
+    ----------
+    ctrl : SampledController
+    state : TickState
+        From :func:`initial_tick_state` or the previous call.
+    x_meas, p_meas : float
+        Measured position [m] and absolute pressure [Pa] (step 1).
+    v_meas, a_meas : float, optional
+        Measured velocity and acceleration, used only when ``ctrl.estimator`` is None.
+
+    Returns
+    -------
+    u : float
+        Saturated valve command in [-1, 1], held until the next tick.
+    state : TickState
+    info : TickInfo
+    """
+    Ts = ctrl.Ts
+    k = state.k
+    x = float(x_meas)
+    # step 2: estimator
+    if ctrl.estimator is not None:
+        v, a = sensors.estimator_step(x, state.x_prev, state.v_prev, state.a_prev,
+                                      ctrl.alphas[0], ctrl.alphas[1], Ts)
+    else:
+        if v_meas is None or a_meas is None:
+            raise ValueError("v_meas and a_meas are required when the controller has no "
+                             "estimator (estimator=None)")
+        v, a = float(v_meas), float(a_meas)
+    # step 3: reference
+    t = k * Ts
+    ref = ctrl.ref(t)
+    # step 4: law
+    u_law, law_state, s = ctrl.chain.law.step(state.law, k, Measurement(x, v, a, float(p_meas)),
+                                              ref, Ts)
+    # step 5: command filter, direct form II transposed
+    if ctrl.b:
+        uf, zf = df2t_step(ctrl.b, ctrl.a, state.filt, u_law)
+    else:
+        uf, zf = u_law, state.filt
+    # step 6: PIDSMC integral and derivative after the filter
+    J = state.J
+    if ctrl.chain.post is not None:
+        ki, kd = ctrl.chain.post
+        J = J + Ts * uf
+        du = (uf - state.uf_prev) / Ts
+        u = uf + ki * J + kd * du
+    else:
+        u = uf
+    # step 7: saturate
+    u = -1.0 if u < -1.0 else (1.0 if u > 1.0 else u)
+    new = TickState(k + 1, x, v, a, law_state, zf, uf, J)
+    return u, new, TickInfo(t, x, v, a, float(p_meas), ref, u_law, uf, s, u)
+
+
+# --- the plant side --------------------------------------------------------------------
+
+def _plant_side(valve_sys, plant_sys):
+    """valve + plant as one continuous system with inputs (u, f_load)."""
+    side = ct.interconnect([valve_sys, plant_sys], inputs=["u", "f_load"],
+                           outputs=["x", "v", "a", "p", "mdot"], name="plant_side",
+                           check_unused=False)
+    return side
+
+
+def _rk4_tick(rhs, t, s, u_ext, Ts, substeps):
+    h = Ts / substeps
+    for i in range(substeps):
+        ti = t + i * h
+        k1 = rhs(ti, s, u_ext)
+        k2 = rhs(ti + 0.5 * h, s + (0.5 * h) * k1, u_ext)
+        k3 = rhs(ti + 0.5 * h, s + (0.5 * h) * k2, u_ext)
+        k4 = rhs(ti + h, s + h * k3, u_ext)
+        s = s + (h / 6.0) * (k1 + 2.0 * k2 + 2.0 * k3 + k4)
+    return s
+
+
+SETTINGS = ("sampled", "realistic")
+
+
+def setting(name: str):
+    """(SensorSuite, ValveDynamics or None) of a named setting: ``"sampled"`` (exact
+    measurements at the tick, ideal valve) or ``"realistic"`` (10-bit sensors with noise,
+    the estimator, one tick of delay, valve spool lag and dead band)."""
+    if name == "sampled":
+        return sensors.SensorSuite.exact(), None
+    if name == "realistic":
+        return sensors.SensorSuite(), sensors.ValveDynamics()
+    raise ValueError(f"setting={name!r} is not known; allowed: {list(SETTINGS)}")
+
+
+def simulate_sampled(controller="pidsmc", plant: PlantParams | None = None,
+                     model: PlantParams | None = None, gains=None,
+                     trajectory: Trajectory | None = None,
+                     filter_params: FilterParams | None | str = "default",
+                     sensor_suite: sensors.SensorSuite | str | None = "sampled",
+                     valve: sensors.ValveDynamics | None = None,
+                     duration: float = 10.0, Ts: float = TS_DEFAULT, x0: float | None = None,
+                     f_load=0.0, integrator: str = "rk4", substeps: int = 8,
+                     seed: int | None = None):
+    """Simulate the sampled-data loop: discrete controller at ``Ts``, zero-order hold,
+    continuous valve and plant.
+
+    Parameters
+    ----------
+    controller : str or ct.InterconnectedSystem
+        A registered controller name, or a loop from :func:`pfpa_blocks.closed_loop`:
+        then its controller, plant, model, gains, trajectory and filter are used, and its
+        ``reference``, ``valve`` and ``plant`` blocks (replaced ones included).
+    plant, model, gains, trajectory, filter_params
+        As for :func:`pfpa_blocks.closed_loop` (ignored when a loop is given).
+    sensor_suite : SensorSuite, "sampled" or "realistic"
+        What the controller measures (:mod:`pfpa_blocks.sensors`). ``"sampled"``
+        (default): exact x, v, a, P at the tick. ``"realistic"``: :class:`SensorSuite`
+        defaults, and the realistic valve unless ``valve`` is given.
+    valve : ValveDynamics, optional
+        Spool lag and dead band (replaces the ideal valve block).
+    duration : float
+        End time [s], > 0.
+    Ts : float
+        Control period [s] (default 1 ms).
+    x0 : float, optional
+        Initial position [m] (default: the reference's start); at rest, chamber at the
+        equilibrium pressure.
+    f_load : float or array_like
+        External load [N], scalar or one value per tick.
+    integrator : str
+        ``"rk4"`` (default: fixed-step RK4, ``substeps`` per tick) or any
+        ``solve_ivp`` method (e.g. ``"LSODA"``, restarted every tick; slower, for checks).
+    substeps : int
+        RK4 steps per tick (default 8: 0.125 ms, inside RK4's stability limit for the
+        plant's fast mode, -c/M = -8800 1/s), 1..1000.
+    seed : int, optional
+        Overrides the sensor suite's noise seed.
+
+    Returns
+    -------
+    SimulationResult
+        At the ticks ``t_k``: outputs ``x, v, a, p`` (true plant), ``xd..xd_dddot``,
+        ``u_c`` (law output), ``u_f`` (filtered), ``u`` (held command), ``s``, ``mdot``,
+        ``x_meas``, ``p_meas``, ``v_est``, ``a_est``; the plant-side states; attribute
+        ``setting``.
+    """
+    from .loops import LoopInfo, closed_loop
+    from .physics import equilibrium_pressure
+    from .simulate import SimulationResult
+
+    if not np.isfinite(duration) or duration <= 0:
+        raise ValueError(f"duration={duration!r} s is outside the allowed range (0, inf)")
+    _check("Ts", Ts, 0.0, min(0.1, duration), high_open=False)
+    if not isinstance(substeps, (int, np.integer)) or not 1 <= substeps <= 1000:
+        raise ValueError(f"substeps={substeps!r} is outside the allowed range 1..1000")
+    setting_name = "custom"
+    if isinstance(sensor_suite, str):
+        setting_name = sensor_suite
+        suite, default_valve = setting(sensor_suite)
+        valve = default_valve if valve is None else valve
+    elif sensor_suite is None:
+        suite = sensors.SensorSuite.exact()
+    else:
+        suite = sensor_suite
+    if seed is not None:
+        suite = _dc_replace(suite, seed=seed)
+
+    if isinstance(controller, ct.InterconnectedSystem):
+        loop = controller
+        info: LoopInfo = getattr(loop, "pfpa", None)
+        if info is None:
+            raise ValueError("controller: give a controller name or a loop built by "
+                             "pfpa_blocks.closed_loop (it has no .pfpa information)")
+    else:
+        loop = closed_loop(controller, plant=plant, model=model, gains=gains,
+                           trajectory=trajectory, filter_params=filter_params)
+        info = loop.pfpa
+    ref_block = info.blocks["reference"]
+    ref_params = {**ref_block.params, **loop.params}
+
+    def reference_fn(t):
+        return ref_block.outfcn(t, np.zeros(0), np.zeros(0), ref_params)
+
+    ctrl = sampled_controller(info.controller, info.model, info.gains, info.trajectory,
+                              info.filter, Ts, suite.estimator, reference_fn)
+    valve_sys = (sensors.valve_block(valve, info.plant) if valve is not None
+                 else info.blocks["valve"])
+    side = _plant_side(valve_sys, info.blocks["plant"])
+    side._update_params(None)
+    p = fast.plan(side)
+    ev = fast._Evaluator(p)
+    rhs = ev.rhs
+    labels = list(side.output_labels)
+    idx = {name: labels.index(name) for name in ("x", "v", "a", "p", "mdot")}
+
+    n = int(math.floor(duration / Ts + 1e-9)) + 1
+    T = np.arange(n) * Ts
+    fl = np.broadcast_to(np.asarray(f_load, dtype=float), (n,)).copy()
+    xs0 = float(info.trajectory.offset + info.trajectory.amplitude
+                * math.sin(info.trajectory.phase)) if x0 is None else float(x0)
+    state0 = {"plant_x": xs0, "plant_v": 0.0,
+              "plant_p": float(equilibrium_pressure(xs0, info.plant))}
+    s = np.array([state0.get(lbl.replace(".", "_"), 0.0) for lbl in side.state_labels])
+    ix, iv, ip = (list(side.state_labels).index(f"plant_{q}") for q in ("x", "v", "p"))
+
+    # z indices of the plant side's v and a outputs (for exact measurements)
+    zi = {q: int(np.flatnonzero(p.output_map[idx[q]])[0]) for q in ("v", "a")}
+
+    rng = suite.rng()
+    tick = initial_tick_state(ctrl, xs0)
+    S = np.empty((len(s), n))
+    log = np.empty((12, n))
+    delay = suite.delay_ticks
+    p_atm_true = info.plant.p_atm
+    need_exact = ctrl.estimator is None
+    u_prev = 0.0
+    z = ev.z
+    with np.errstate(all="ignore"):
+        for k in range(n):
+            S[:, k] = s
+            j = max(k - delay, 0)
+            xm, pm = suite.measure(S[ix, j], S[ip, j], rng, p_atm_true)
+            if need_exact:
+                rhs(T[j], S[:, j], np.array([u_prev, fl[j]]))  # fills the plant outputs
+                u, tick, ti = controller_step(ctrl, tick, xm, pm, z[zi["v"]], z[zi["a"]])
+            else:
+                u, tick, ti = controller_step(ctrl, tick, xm, pm)
+            log[:, k] = (ti.ref.xd, ti.ref.xd1, ti.ref.xd2, ti.ref.xd3, ti.u_law, ti.u_f,
+                         u, ti.s, xm, pm, ti.v, ti.a)
+            u_prev = u
+            if k == n - 1:
+                break
+            u_ext = np.array([u, fl[k]])
+            if integrator == "rk4":
+                s = _rk4_tick(rhs, T[k], s, u_ext, Ts, substeps)
+            else:
+                sol = solve_ivp(lambda t, y: rhs(t, y, u_ext), (T[k], T[k] + Ts), s,
+                                method=integrator, rtol=1e-10,
+                                atol=1e-10 * np.maximum(np.abs(s), 1e-3))
+                if not sol.success:
+                    raise RuntimeError(f"solve_ivp failed at t={T[k]:.6g} s: {sol.message}")
+                s = sol.y[:, -1]
+            if not np.all(np.isfinite(s)):
+                from .simulate import SimulationError
+                where = ", ".join(f"{lbl}={v:.6g}" for lbl, v in zip(side.state_labels, S[:, k]))
+                raise SimulationError(f"sampled-data simulation failed after t={T[k]:.6g} s "
+                                      f"(non-finite state); last good state: {where}")
+        Y, ulist = fast._vector_outputs(p, ev, T, S, np.vstack([log[6], fl]))
+        plant_out = p.output_map @ np.vstack([Y, ulist])
+    names = ["x", "v", "a", "p", "xd", "xd_dot", "xd_ddot", "xd_dddot", "u_c", "u_f", "u",
+             "s", "mdot", "x_meas", "p_meas", "v_est", "a_est"]
+    rows = ([plant_out[idx[q]] for q in ("x", "v", "a", "p")] + [log[i] for i in range(8)]
+            + [plant_out[idx["mdot"]]] + [log[i] for i in range(8, 12)])
+    outputs = np.vstack(rows)
+    resp = ct.TimeResponseData(
+        T, outputs, S, fl, output_labels=names, input_labels=["f_load"],
+        state_labels=list(side.state_labels), sysname=f"{ctrl.name}_sampled",
+        title=f"Sampled-data response ({ctrl.name}, Ts={Ts:g} s, {setting_name})",
+        return_x=True, squeeze=False)
+    return SimulationResult.from_response(resp, setting=setting_name, Ts=Ts,
+                                          controller=ctrl.name, path="sampled")

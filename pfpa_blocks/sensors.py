@@ -1,0 +1,328 @@
+"""Sensor and valve realism: what the rig's controller really sees and commands.
+
+Each piece is a small frozen dataclass with paper-based defaults (or, where the paper is
+silent, a stated choice), validated on construction (ValueError naming the parameter
+and its allowed range):
+
+* :class:`ADC` -- the ATmega2560's 10-bit converter (Vref = 5 V): code
+  ``n = clip(floor(1024 V / Vref), 0, 1023)`` (datasheet), read back at mid-code
+  ``V = (n + 0.5) Vref / 1024`` (unbiased).
+* :class:`Potentiometer` -- the spring-return string potentiometer, linear over a stated
+  stroke (the paper does not give it; default 2 in = 50.8 mm, which covers the valid
+  stroke of 39.3 mm with margin): ``V = Vs (x - x_zero) / stroke``. One code is
+  50.8 mm / 1024 = 0.0496 mm.
+* :class:`PressureSensor` -- NXP MPX5700GP, 0-700 kPa gauge,
+  ``Vout = Vs (0.0012858 p_gauge[kPa] + 0.04)`` (datasheet, quoted in the paper's notes);
+  one code is 0.76 kPa.
+* measurement noise: Gaussian on each sensor voltage before the ADC, with a seed
+  (:class:`SensorSuite`; default 2.5 mV rms, half a code: the paper gives no figure).
+* :class:`Estimator` -- the controller's velocity and acceleration: cascaded filtered
+  backward differences, exactly as ``docs/sampled-data.md`` step 2.
+* :class:`ValveDynamics` -- spool dynamics (first-order lag, default 5 ms: the Enfield
+  LS-V05s' spool is not characterised in the paper; a stated choice) and a dead band
+  around the null (default 5 % of the command range, chosen), as a python-control block
+  (:func:`valve_block`) that replaces the ideal ``valve`` in
+  :func:`pfpa_blocks.closed_loop` (``replace={"valve": valve_block(...)}``) and in the
+  sampled-data loop.
+
+All conversions are vectorised numpy and call :mod:`pfpa_blocks.physics` for the flow.
+"""
+from __future__ import annotations
+
+import math
+from dataclasses import dataclass, field
+
+import control as ct
+import numpy as np
+
+from . import physics
+from .physics import _clip, _maximum, _num, _sign
+from .params import PlantParams, _check
+
+#: MPX5700GP transfer function coefficients (datasheet): Vout = Vs (A p_kPa + B).
+MPX5700_SLOPE_PER_KPA = 0.0012858
+MPX5700_OFFSET = 0.04
+
+
+@dataclass(frozen=True)
+class ADC:
+    """A unipolar successive-approximation ADC (ATmega2560: 10 bit, Vref = AVcc = 5 V).
+
+    Parameters
+    ----------
+    bits : int
+        Resolution, 1..24 (default 10).
+    vref : float
+        Reference voltage [V], > 0 (default 5.0).
+    """
+
+    bits: int = 10
+    vref: float = 5.0
+
+    def __post_init__(self):
+        if not isinstance(self.bits, (int, np.integer)) or not 1 <= self.bits <= 24:
+            raise ValueError(f"bits={self.bits!r} is outside the allowed range 1..24")
+        _check("vref", self.vref, 0.0, None)
+
+    @property
+    def levels(self) -> int:
+        return 2 ** int(self.bits)
+
+    def code(self, volts):
+        """ADC code(s) of a voltage: ``clip(floor(levels V / vref), 0, levels - 1)``."""
+        v = np.asarray(volts, dtype=float)
+        n = np.clip(np.floor(v * (self.levels / self.vref)), 0, self.levels - 1)
+        return n.astype(np.int64) if n.ndim else int(n)
+
+    def volts(self, code):
+        """Voltage read back from a code, at mid-code: ``(n + 0.5) vref / levels``."""
+        return (np.asarray(code, dtype=float) + 0.5) * (self.vref / self.levels)
+
+    @property
+    def lsb(self) -> float:
+        """One code [V]."""
+        return self.vref / self.levels
+
+
+@dataclass(frozen=True)
+class Potentiometer:
+    """String potentiometer, linear in position over ``stroke`` from ``x_zero``.
+
+    Parameters
+    ----------
+    stroke : float
+        Position span [m] mapped onto 0..supply volts (default 2 in = 50.8 mm; the
+        paper does not state it), > 0.
+    x_zero : float
+        Position [m] at 0 V (default 0: the unpressurised length).
+    supply : float
+        Supply voltage [V] (default 5.0, the ADC reference: ratiometric).
+    """
+
+    stroke: float = 0.0508
+    x_zero: float = 0.0
+    supply: float = 5.0
+
+    def __post_init__(self):
+        _check("stroke", self.stroke, 0.0, None)
+        _check("x_zero", self.x_zero, None, None)
+        _check("supply", self.supply, 0.0, None)
+
+    def voltage(self, x):
+        """Output voltage [V] for position(s) x [m] (before the ADC)."""
+        return self.supply * (np.asarray(x, dtype=float) - self.x_zero) / self.stroke
+
+    def position(self, volts):
+        """Position [m] the controller computes from a voltage (the inverse map)."""
+        return self.x_zero + self.stroke * np.asarray(volts, dtype=float) / self.supply
+
+
+@dataclass(frozen=True)
+class PressureSensor:
+    """NXP MPX5700GP gauge pressure sensor, ``Vout = Vs (0.0012858 p[kPa] + 0.04)``.
+
+    Parameters
+    ----------
+    supply : float
+        Vs [V] (default 5.0), > 0.
+    p_atm : float
+        Atmospheric pressure [Pa] the controller adds to the gauge reading (default
+        101.3 kPa, the paper's), > 0.
+    """
+
+    supply: float = 5.0
+    p_atm: float = 101.3e3
+
+    def __post_init__(self):
+        _check("supply", self.supply, 0.0, None)
+        _check("p_atm", self.p_atm, 0.0, None)
+
+    def voltage(self, p_abs, p_atm_true: float | None = None):
+        """Output voltage [V] for absolute pressure(s) [Pa] (gauge against the true
+        atmosphere, default the sensor's ``p_atm``)."""
+        atm = self.p_atm if p_atm_true is None else p_atm_true
+        gauge_kpa = (np.asarray(p_abs, dtype=float) - atm) * 1e-3
+        return self.supply * (MPX5700_SLOPE_PER_KPA * gauge_kpa + MPX5700_OFFSET)
+
+    def pressure(self, volts):
+        """Absolute pressure [Pa] the controller computes from a voltage."""
+        gauge_kpa = (np.asarray(volts, dtype=float) / self.supply - MPX5700_OFFSET) \
+            / MPX5700_SLOPE_PER_KPA
+        return self.p_atm + gauge_kpa * 1e3
+
+
+@dataclass(frozen=True)
+class Estimator:
+    """Velocity and acceleration by cascaded filtered backward differences
+    (``docs/sampled-data.md`` step 2): ``alpha = 1 - exp(-2 pi f_c Ts)``.
+
+    Parameters
+    ----------
+    f_v : float
+        Cut-off of the velocity low-pass [Hz] (default 100), in (0, 1/(2 Ts)).
+    f_a : float
+        Cut-off of the acceleration low-pass [Hz] (default 50), in (0, 1/(2 Ts)).
+    """
+
+    f_v: float = 100.0
+    f_a: float = 50.0
+
+    def __post_init__(self):
+        _check("f_v", self.f_v, 0.0, None)
+        _check("f_a", self.f_a, 0.0, None)
+
+    def alphas(self, Ts: float):
+        """Smoothing factors (alpha_v, alpha_a) at sampling period Ts [s]."""
+        nyq = 0.5 / Ts
+        _check("f_v", self.f_v, 0.0, nyq)
+        _check("f_a", self.f_a, 0.0, nyq)
+        return (1.0 - math.exp(-2.0 * math.pi * self.f_v * Ts),
+                1.0 - math.exp(-2.0 * math.pi * self.f_a * Ts))
+
+
+def estimator_step(x_k, x_prev, v_prev, a_prev, alpha_v, alpha_a, Ts):
+    """One tick of the estimator; returns (v_k, a_k). Pure; vectorised.
+
+    ``v_raw = (x_k - x_{k-1})/Ts; v_k = v_{k-1} + alpha_v (v_raw - v_{k-1})``,
+    ``a_raw = (v_k - v_{k-1})/Ts; a_k = a_{k-1} + alpha_a (a_raw - a_{k-1})``.
+    """
+    v_raw = (x_k - x_prev) / Ts
+    v_k = v_prev + alpha_v * (v_raw - v_prev)
+    a_raw = (v_k - v_prev) / Ts
+    a_k = a_prev + alpha_a * (a_raw - a_prev)
+    return v_k, a_k
+
+
+@dataclass(frozen=True)
+class SensorSuite:
+    """What the sampled-data controller measures, and how.
+
+    ``None`` for a sensor means the exact value; ``estimator=None`` means the exact
+    velocity and acceleration of the plant (the ``"sampled"`` setting). The default
+    instance is the ``"realistic"`` setting: both sensors through the 10-bit ADC with
+    noise, and the estimator.
+
+    Parameters
+    ----------
+    potentiometer : Potentiometer or None
+    pressure : PressureSensor or None
+    adc : ADC
+    noise_volts : float
+        Standard deviation [V] of the Gaussian noise on each sensor voltage (default
+        2.5 mV, half a code), >= 0.
+    seed : int or None
+        Seed of the noise generator (same seed, same noise).
+    estimator : Estimator or None
+    delay_ticks : int
+        Ticks between sampling and use (default 1: the conversions started in the
+        previous tick, ``docs/sampled-data.md`` step 1), 0..10.
+    """
+
+    potentiometer: Potentiometer | None = field(default_factory=Potentiometer)
+    pressure: PressureSensor | None = field(default_factory=PressureSensor)
+    adc: ADC = field(default_factory=ADC)
+    noise_volts: float = 2.5e-3
+    seed: int | None = 0
+    estimator: Estimator | None = field(default_factory=Estimator)
+    delay_ticks: int = 1
+
+    def __post_init__(self):
+        _check("noise_volts", self.noise_volts, 0.0, None, low_open=False)
+        if not isinstance(self.delay_ticks, (int, np.integer)) or not 0 <= self.delay_ticks <= 10:
+            raise ValueError(f"delay_ticks={self.delay_ticks!r} is outside the allowed range 0..10")
+
+    @classmethod
+    def exact(cls) -> "SensorSuite":
+        """Exact x, v, a, P at the tick, no delay (the ``"sampled"`` setting)."""
+        return cls(potentiometer=None, pressure=None, noise_volts=0.0, estimator=None,
+                   delay_ticks=0)
+
+    def rng(self) -> np.random.Generator:
+        return np.random.default_rng(self.seed)
+
+    def measure(self, x, p, rng: np.random.Generator | None, p_atm_true: float):
+        """Measured (x, P) [m, Pa abs] from the true values, through the sensors."""
+        if self.potentiometer is not None:
+            vx = self.potentiometer.voltage(x)
+            if self.noise_volts > 0 and rng is not None:
+                vx = vx + self.noise_volts * rng.standard_normal(np.shape(vx))
+            x = self.potentiometer.position(self.adc.volts(self.adc.code(vx)))
+        if self.pressure is not None:
+            vp = self.pressure.voltage(p, p_atm_true)
+            if self.noise_volts > 0 and rng is not None:
+                vp = vp + self.noise_volts * rng.standard_normal(np.shape(vp))
+            p = self.pressure.pressure(self.adc.volts(self.adc.code(vp)))
+        return (float(x), float(p)) if np.ndim(x) == 0 and np.ndim(p) == 0 else (x, p)
+
+
+# --- valve spool dynamics and dead band ------------------------------------------------
+
+@dataclass(frozen=True)
+class ValveDynamics:
+    """Proportional valve spool: first-order lag and a dead band around the null.
+
+    The spool position ``y`` follows the command, ``tau dy/dt = sat(u) - y``; the
+    opening is ``sign(y) max(|y| - deadband, 0) / (1 - deadband)`` (a closed centre of
+    width ``deadband`` either side, full opening at ``|y| = 1``).
+
+    Parameters
+    ----------
+    tau : float
+        Spool time constant [s] (default 5 ms; chosen, the paper is silent), >= 0
+        (0: no lag).
+    deadband : float
+        Half-width of the closed centre as a fraction of full command (default 0.05;
+        chosen), in [0, 1).
+    """
+
+    tau: float = 5e-3
+    deadband: float = 0.05
+
+    def __post_init__(self):
+        _check("tau", self.tau, 0.0, None, low_open=False)
+        _check("deadband", self.deadband, 0.0, 1.0, low_open=False)
+
+
+def deadband_opening(y, deadband: float):
+    """Normalised opening for spool position(s) y: ``sign(y) max(|y|-d, 0)/(1-d)``."""
+    y = _clip(_num(y), -1.0, 1.0)
+    return _sign(y) * _maximum(abs(y) - deadband, 0.0) / (1.0 - deadband)
+
+
+def valve_block(dyn: ValveDynamics | None = None, params: PlantParams | None = None,
+                name: str = "valve") -> ct.NonlinearIOSystem:
+    """The 5/3 valve with spool lag and dead band, as a python-control block.
+
+    Same signals as :func:`pfpa_blocks.blocks.valve` (inputs ``u``, ``p``; output
+    ``mdot``) plus a state ``spool`` [-] when ``tau > 0``, so it replaces the ideal
+    valve: ``closed_loop(..., replace={"valve": valve_block()})``. The flow is
+    :func:`pfpa_blocks.physics.valve_mass_flow` at the dead-banded spool opening.
+    Parameter keys ``"plant"`` and ``"valve_dynamics"``.
+    """
+    dyn = ValveDynamics() if dyn is None else dyn
+    params = PlantParams() if params is None else params
+
+    if dyn.tau > 0:
+        def update(t, state, inputs, prm):
+            d = prm["valve_dynamics"]
+            u = min(max(float(inputs[0]), -1.0), 1.0)
+            return np.array([(u - state[0]) / d.tau])
+
+        def output(t, state, inputs, prm):
+            d = prm["valve_dynamics"]
+            opening = deadband_opening(state[0], d.deadband)
+            return np.array([physics.valve_mass_flow(opening, inputs[1], prm["plant"])],
+                            dtype=float)
+
+        return ct.nlsys(update, output, name=name,
+                        params={"plant": params, "valve_dynamics": dyn},
+                        inputs=["u", "p"], outputs=["mdot"], states=["spool"])
+
+    def output_static(t, state, inputs, prm):
+        opening = deadband_opening(inputs[0], prm["valve_dynamics"].deadband)
+        return np.array([physics.valve_mass_flow(opening, inputs[1], prm["plant"])],
+                        dtype=float).reshape(-1)
+
+    return ct.nlsys(None, output_static, name=name,
+                    params={"plant": params, "valve_dynamics": dyn},
+                    inputs=["u", "p"], outputs=["mdot"])
