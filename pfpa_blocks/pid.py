@@ -325,6 +325,40 @@ register_controller("pid", _pid_chain, default_gains,
                     "clamping anti-windup, 20 Hz command filter")
 
 
+def pid_tick(gains: PIDGains, ts: float, state, x: float, xd: float):
+    """One 1 kHz tick of the firmware's PID (``docs/sampled-data.md``, "PID", 4a-4f). Pure.
+
+    Parameters
+    ----------
+    gains : PIDGains
+        The PID gains.
+    ts : float
+        Sample period [s].
+    state : tuple or None
+        ``(I [m s], D [m/s], e_prev [m])`` from the previous tick; None at the first
+        tick (start-up: ``I = D = 0``, ``e_prev = e_0``).
+    x, xd : float
+        Measured and desired position [m].
+
+    Returns
+    -------
+    u : float
+        The saturated command ``u_c,k`` in [-1, 1].
+    state : tuple
+        ``(I_k, D_k, e_k)``.
+    """
+    e = float(xd) - float(x)
+    integral, deriv, e_prev = (0.0, 0.0, e) if state is None else state
+    deriv = (gains.tf * deriv + (e - e_prev)) / (gains.tf + ts)
+    candidate = integral + ts * e
+    _, u, integrating = saturated_command(e, candidate, deriv, gains)
+    if integrating:
+        integral = candidate
+    else:
+        u = saturated_command(e, integral, deriv, gains)[1]
+    return u, (integral, deriv, e)
+
+
 class DiscretePID:
     """The firmware's 1 kHz PID (``docs/sampled-data.md``, section "PID"), in Python.
 
@@ -345,10 +379,15 @@ class DiscretePID:
 
     def reset(self):
         """Start-up state: ``I = 0``, ``D = 0``, ``e_{-1} = e_0`` (set at the first tick)."""
-        self.integral, self.deriv, self.e_prev = 0.0, 0.0, None
+        self.state = None
+
+    @property
+    def integral(self) -> float:
+        """The error integral I [m s]."""
+        return 0.0 if self.state is None else self.state[0]
 
     def step(self, x: float, xd: float) -> float:
-        """One tick of steps 4a-4f.
+        """One tick of steps 4a-4f (:func:`pid_tick`).
 
         Parameters
         ----------
@@ -362,15 +401,39 @@ class DiscretePID:
         float
             The saturated command ``u_c,k`` in [-1, 1].
         """
-        g, ts = self.gains, self.ts
-        e = float(xd) - float(x)
-        e_prev = e if self.e_prev is None else self.e_prev
-        self.deriv = (g.tf * self.deriv + (e - e_prev)) / (g.tf + ts)
-        candidate = self.integral + ts * e
-        v, u, integrating = saturated_command(e, candidate, self.deriv, g)
-        if integrating:
-            self.integral = candidate
-        else:
-            u = saturated_command(e, self.integral, self.deriv, g)[1]
-        self.e_prev = e
+        u, self.state = pid_tick(self.gains, self.ts, self.state, x, xd)
         return u
+
+
+@dataclass(frozen=True)
+class SampledPIDLaw:
+    """Step 4 of the sampled-data loop (:mod:`pfpa_blocks.sampled`) for ``"pid"``:
+    :func:`pid_tick` on the measured position and the reference. State
+    ``(I, D, e_prev)``; no sliding surface (``s = nan``).
+
+    Parameters
+    ----------
+    gains : PIDGains
+        The PID gains.
+    """
+
+    gains: PIDGains
+
+    def step(self, state, k, meas, ref, Ts):
+        """``(u_law, new_state, nan)`` for one tick (the sampled loop's law interface)."""
+        u, new = pid_tick(self.gains, Ts, state, meas.x, ref.xd)
+        return u, new, float("nan")
+
+
+def _register_sampled():
+    try:
+        from . import sampled
+    except ImportError:  # pragma: no cover - the sampled-data path is optional here
+        return
+    if hasattr(sampled, "register_sampled_controller") and hasattr(sampled, "SampledChain"):
+        sampled.register_sampled_controller(
+            "pid", lambda model, gains, filter_params: sampled.SampledChain(
+                SampledPIDLaw(gains), filter_params, None))
+
+
+_register_sampled()

@@ -178,3 +178,30 @@ def test_one_hz_is_valve_limited(tracking_rows):
     assert np.max(np.abs(tracking_rows[1.0]["result"]["u"])) > 0.999
     assert np.max(np.abs(tracking_rows[0.5]["result"]["u"])) < 0.999
     assert tracking_rows[1.0]["rms_mm"] > tracking_rows[0.5]["rms_mm"]
+
+
+def test_sampled_data_pid_tracks_like_the_continuous_one():
+    """The 1 kHz law (registered for pfpa_blocks.sampled) against the continuous loop."""
+    sampled = pytest.importorskip("pfpa_blocks.sampled")
+    assert "pid" in sampled.SAMPLED_CONTROLLERS
+    traj = pb.Trajectory(freq_hz=0.5)
+    rs = sampled.simulate_sampled("pid", trajectory=traj, duration=1.5)
+    rc = pb.simulate(pb.closed_loop("pid", trajectory=traj), duration=1.5)
+    xc = np.interp(rs.time, rc.time, rc["x"])
+    assert np.max(np.abs(rs["x"] - xc)) < 0.02 * traj.amplitude
+
+
+def test_documented_gains_are_the_current_design():
+    """docs/sampled-data.md and docs/linearization.md quote the default gains."""
+    import pathlib
+    import re as _re
+    g = pid.design_pid(params=P).gains
+    root = pathlib.Path(__file__).resolve().parents[1] / "docs"
+    text = (root / "sampled-data.md").read_text()
+    quoted = {k: float(_re.search(rf"`{k} = ([0-9.e-]+)`", text).group(1))
+              for k in ("Kp", "Ki", "Kd", "Tf")}
+    assert quoted["Kp"] == pytest.approx(g.kp, rel=1e-4)
+    assert quoted["Ki"] == pytest.approx(g.ki, rel=1e-4)
+    assert quoted["Kd"] == pytest.approx(g.kd, rel=1e-4)
+    assert quoted["Tf"] == pytest.approx(g.tf, rel=1e-4)
+    assert f"{g.kp:.2f}" in (root / "linearization.md").read_text()
