@@ -28,7 +28,7 @@ def rig_result(t_s, x_m, xd_m, u, p_pa, flags=None, seq=None, tick=None, meta=No
     outputs = np.vstack([np.asarray(a, dtype=float).reshape(-1) for a in (x_m, xd_m, u, p_pa)]) \
         if t.size else np.zeros((len(RIG_OUTPUTS), 0))
     res = RigResult(t, outputs, None, None, output_labels=list(RIG_OUTPUTS), sysname=sysname,
-                    title=f"{sysname} run", squeeze=False)
+                    title=f"{sysname} run", issiso=False, squeeze=False)
     res.flags = np.asarray(flags if flags is not None else np.zeros(t.size), dtype=np.int64)
     res.seq = None if seq is None else np.asarray(seq, dtype=np.int64)
     res.tick = None if tick is None else np.asarray(tick, dtype=np.int64)

@@ -1,0 +1,162 @@
+"""Glue between the rig's SET_PARAMS values and the package's sampled-data loop.
+
+Nothing physical is computed here: the controller tick is
+:func:`pfpa_blocks.sampled.controller_step`, the plant over one tick is the sampled-data
+loop's own valve + plant side (:mod:`pfpa_blocks.blocks` through :mod:`pfpa_blocks.fast`,
+integrated by the same fixed-step RK4 as :func:`pfpa_blocks.sampled.simulate_sampled`),
+the sensors are :mod:`pfpa_blocks.sensors`. This module only translates the firmware's
+parameter fields into the package's dataclasses and keeps the per-tick state.
+"""
+from __future__ import annotations
+
+from collections import deque
+
+import numpy as np
+
+from .. import blocks, fast, sampled, sensors
+from ..params import FilterParams, PIDSMCGains, PlantParams, SMCGains, Trajectory
+from ..physics import equilibrium_pressure
+from . import protocol as P
+
+_NAMES = {v: k.lower() for k, v in P.CONTROLLERS.items()}
+_PLANT_FIELDS = ("mass", "damping", "length0", "fiber_length", "turns", "stiffness_scale",
+                 "p_tank", "p_atm", "gas_constant", "temperature", "gamma",
+                 "discharge_coefficient", "valve_area_max")
+
+
+def controller_name(values: dict) -> str:
+    return _NAMES[int(values["controller"])]
+
+
+def trajectory_from(values: dict) -> Trajectory:
+    return Trajectory(freq_hz=values["traj_freq"], amplitude=values["traj_amp"],
+                      offset=values["traj_offset"], phase=values["traj_phase"])
+
+
+def model_from(values: dict) -> PlantParams:
+    """The controller's plant model carried by SET_PARAMS (Table 1/2 fields)."""
+    return PlantParams(**{k: float(values[k]) for k in _PLANT_FIELDS})
+
+
+def sampled_controller_from(values: dict) -> sampled.SampledController:
+    """The package's discrete controller for a SET_PARAMS parameter set."""
+    name = controller_name(values)
+    if name not in sampled.SAMPLED_CONTROLLERS:
+        raise ValueError(f"controller={name!r} has no sampled-data law in this package "
+                         f"version; allowed here: {sorted(sampled.SAMPLED_CONTROLLERS)}")
+    smc = dict(lam=values["lam"], eta=values["eta"], phi=values["phi"], kp=values["kp"])
+    gains = PIDSMCGains(**smc, ki=values["ki"], kd=values["kd"]) if name == "pidsmc" \
+        else SMCGains(**smc)
+    order = int(values["filter_order"])
+    filt = FilterParams(cutoff_hz=values["filter_fc"], order=order) if order else None
+    est = sensors.Estimator(f_v=values["est_fv"], f_a=values["est_fa"])
+    return sampled.sampled_controller(name, model_from(values), gains, trajectory_from(values),
+                                      filt, 1.0 / P.TICK_HZ, est)
+
+
+class PlantTicker:
+    """The continuous valve + plant, advanced one control tick at a time with the valve
+    command held (zero-order hold), as in :func:`pfpa_blocks.sampled.simulate_sampled`.
+
+    Parameters
+    ----------
+    plant : PlantParams, optional
+    valve : sensors.ValveDynamics, optional
+        Spool lag and dead band; None: the ideal valve.
+    substeps : int
+        RK4 steps per tick (1..1000; 4 is inside RK4's stability limit for this plant,
+        8 is the sampled-data simulation's default).
+    """
+
+    def __init__(self, plant: PlantParams | None = None, valve=None, substeps: int = 8,
+                 Ts: float = 1e-3):
+        if not isinstance(substeps, int) or not 1 <= substeps <= 1000:
+            raise ValueError(f"substeps={substeps!r} is outside the allowed range 1..1000")
+        self.plant = PlantParams() if plant is None else plant
+        valve_sys = sensors.valve_block(valve, self.plant) if valve is not None \
+            else blocks.valve(self.plant)
+        side = sampled._plant_side(valve_sys, blocks.plant(self.plant))
+        side._update_params(None)
+        self._ev = fast._Evaluator(fast.plan(side))
+        self.labels = list(side.state_labels)
+        self._ix, self._ip = self.labels.index("plant_x"), self.labels.index("plant_p")
+        self.substeps, self.Ts = substeps, Ts
+        self.t = 0.0
+        self.reset(0.0)
+
+    def reset(self, x0: float, p0: float | None = None) -> None:
+        """At rest at x0 [m], chamber at p0 (default: the equilibrium pressure at x0)."""
+        p0 = float(equilibrium_pressure(x0, self.plant)) if p0 is None else float(p0)
+        init = {"plant_x": float(x0), "plant_v": 0.0, "plant_p": p0}
+        self.s = np.array([init.get(lbl, 0.0) for lbl in self.labels])
+
+    @property
+    def x(self) -> float:
+        return float(self.s[self._ix])
+
+    @property
+    def p(self) -> float:
+        return float(self.s[self._ip])
+
+    def advance(self, u: float, f_load: float = 0.0) -> None:
+        with np.errstate(all="ignore"):
+            self.s = sampled._rk4_tick(self._ev.rhs, self.t, self.s, np.array([u, f_load]),
+                                       self.Ts, self.substeps)
+        self.t += self.Ts
+        if not np.all(np.isfinite(self.s)):
+            raise FloatingPointError(f"plant state became non-finite at t={self.t:.4f} s")
+
+
+class TickAdapter:
+    """Plant + sensors + the package's controller tick, for the emulated firmware."""
+
+    def __init__(self, plant=None, sensors=None, x0=None, valve=None, substeps=4):
+        suite = sensors
+        self.suite = _default_suite() if suite is None else suite
+        self.ticker = PlantTicker(plant, valve, substeps)
+        self.rng = self.suite.rng()
+        self.x0 = x0
+        self.held = True                 # at rest at the start position until the first START
+        self.history: deque = deque(maxlen=16)
+        self.ctrl = None
+        self.state = None
+        x_start = 12.7e-3 if x0 is None else float(x0)
+        self.ticker.reset(x_start)
+        self._push()
+
+    def _push(self):
+        self.history.append((self.ticker.x, self.ticker.p))
+
+    def measure(self):
+        d = min(self.suite.delay_ticks, len(self.history) - 1)
+        x, p = self.history[-1 - d]
+        return self.suite.measure(x, p, self.rng, self.ticker.plant.p_atm)
+
+    def start(self, values: dict) -> None:
+        self.ctrl = sampled_controller_from(values)
+        if self.held:
+            traj = self.ctrl.trajectory
+            x_start = traj.offset + traj.amplitude * np.sin(traj.phase) if self.x0 is None \
+                else self.x0
+            self.ticker.reset(float(x_start))
+            self.history.clear()
+            self._push()
+            self.held = False
+        x, _ = self.measure()
+        self.state = sampled.initial_tick_state(self.ctrl, x)
+
+    def control(self, x: float, p: float):
+        u, self.state, info = sampled.controller_step(self.ctrl, self.state, x, p)
+        flags = (1 << P.FLAGS["U_SATURATED"]) if abs(u) >= 1.0 else 0
+        return u, info.ref.xd, flags
+
+    def advance(self, u: float) -> None:
+        if not self.held:
+            self.ticker.advance(u)
+        self._push()
+
+
+def _default_suite():
+    """The emulator's default sensors: the rig's 10-bit ADC on both sensors, one tick of
+    conversion delay, no added noise (the firmware's estimator does the rest)."""
+    return sensors.SensorSuite(noise_volts=0.0, estimator=None)

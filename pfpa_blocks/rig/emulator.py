@@ -1,0 +1,352 @@
+"""An emulated rig: :class:`SimulatedRig`, the same API as :class:`~pfpa_blocks.rig.Rig`.
+
+The host side is the real :class:`~pfpa_blocks.rig.serial_rig.Rig`; only the far end of
+the wire differs. :class:`EmulatedFirmware` speaks the firmware's protocol
+(:mod:`pfpa_blocks.rig.protocol` frames, byte for byte) on the device end of an
+in-memory transport (:func:`~pfpa_blocks.rig.transport.memory_pair`), so every byte the
+host sends is encoded, decoded and CRC-checked exactly as with a board. Each emulated
+1 ms tick it does what the firmware does, in the firmware's order: sample the sensors,
+apply the safety limits, run one controller tick, drive the valve, send TELEMETRY, then
+one queued reply. The plant and the controller are the package's sampled-data loop
+(:mod:`pfpa_blocks.sampled`, through :class:`SampledTickModel`); nothing physical is
+written here.
+
+Time: ``speed=1.0`` paces the ticks at real time; ``speed=None`` (default) runs as fast
+as the computer allows (faster than real time). The host-heartbeat timeout is measured
+in *wall-clock* time in both cases (it detects a dead host, whatever the pace).
+"""
+from __future__ import annotations
+
+import math
+import threading
+import time
+from collections import deque
+
+from . import protocol as P
+from .serial_rig import Rig
+from .transport import Transport, TransportClosed, memory_pair
+
+_SAFE_U = -1.0
+_FLAG = {name: 1 << bit for name, bit in P.FLAGS.items()}
+_LATCHED = _FLAG["HB_TIMEOUT"] | _FLAG["OVERPRESSURE"] | _FLAG["POS_RANGE"] | _FLAG["OVERRUN"]
+
+
+def validate_like_firmware(values: dict) -> tuple[int, int]:
+    """(ACK result, field index) the firmware gives a SET_PARAMS payload's values."""
+    for i, f in enumerate(P.SET_PARAMS_FIELDS):
+        v = values[f.name]
+        if f.ctype == "f32" and not math.isfinite(v):
+            return P.ACK_RESULTS["NOT_FINITE"], i
+        if not f.lo <= v <= f.hi:
+            return P.ACK_RESULTS["OUT_OF_RANGE"], i
+    names = [f.name for f in P.SET_PARAMS_FIELDS]
+    if values["pos_gain"] == 0.0:
+        return P.ACK_RESULTS["INCONSISTENT"], names.index("pos_gain")
+    if values["x_min"] >= values["x_max"]:
+        return P.ACK_RESULTS["INCONSISTENT"], names.index("x_min")
+    return P.ACK_RESULTS["OK"], P.NO_FIELD
+
+
+class TickModel:
+    """What the emulated firmware needs from a plant and controller, per 1 ms tick.
+
+    ``measure()`` -> (x [m], P [Pa]) as the sensors read them now;
+    ``start(values)`` resets the controller for a run with SET_PARAMS ``values``;
+    ``control(x, p)`` -> (u saturated, xd, flags) one controller tick (flags: FLAGS bits
+    such as U_SATURATED, G_GUARD);
+    ``advance(u)`` integrates the plant over one tick with the valve at ``u``.
+    """
+
+    def measure(self):  # pragma: no cover - interface
+        raise NotImplementedError
+
+    def start(self, values: dict) -> None:  # pragma: no cover - interface
+        raise NotImplementedError
+
+    def control(self, x: float, p: float):  # pragma: no cover - interface
+        raise NotImplementedError
+
+    def advance(self, u: float) -> None:  # pragma: no cover - interface
+        raise NotImplementedError
+
+
+class EmulatedFirmware:
+    """The firmware's protocol and safety logic, in Python, on a device-side transport.
+
+    Parameters
+    ----------
+    transport : Transport
+        The device end of the link.
+    model : TickModel
+        Plant and controller (see :class:`SampledTickModel`).
+    speed : float or None
+        Ticks paced at ``speed`` x real time, or as fast as possible (None).
+    protocol_version, firmware_version : optional
+        What HELLO reports (tests use a wrong version to check the host refuses it).
+    """
+
+    def __init__(self, transport: Transport, model: TickModel, speed: float | None = None,
+                 protocol_version: int = P.PROTOCOL_VERSION,
+                 firmware_version: tuple = P.FIRMWARE_VERSION, max_ticks: int | None = None):
+        if speed is not None and not (isinstance(speed, (int, float)) and 0 < speed <= 1000):
+            raise ValueError(f"speed={speed!r} is outside the allowed range: None (as fast as "
+                             "possible) or (0, 1000]")
+        self.transport, self.model, self.speed = transport, model, speed
+        self.protocol_version, self.firmware_version = protocol_version, firmware_version
+        self.max_ticks = max_ticks
+        self.decoder = P.StreamDecoder()
+        self.values = P.set_params_defaults()
+        self.params_ok = False
+        self.running = False
+        self.flags = 0
+        self.tick = 0
+        self.tx_seq = 0
+        self.replies: deque = deque()
+        self.last_host_frame = time.monotonic()
+        self.last_x, self.last_p = model.measure()
+        self.valve_u = _SAFE_U
+        self._rx_error_seen = False
+        self._stop = threading.Event()
+        self._thread = threading.Thread(target=self._run, daemon=True, name="emulated-firmware")
+        self._queue_hello(reset_cause=1)
+        self._thread.start()
+
+    # -- frames ---------------------------------------------------------------------
+    def _frame(self, name: str, values: dict) -> bytes:
+        seq = self.tx_seq
+        self.tx_seq = (self.tx_seq + 1) & 0xFFFF
+        return P.encode(name, seq, values)
+
+    def _queue_hello(self, reset_cause: int = 0) -> None:
+        self.replies.append(("HELLO", {
+            "protocol_version": self.protocol_version, "fw_major": self.firmware_version[0],
+            "fw_minor": self.firmware_version[1], "fw_patch": self.firmware_version[2],
+            "reset_cause": reset_cause, "max_payload": P.MAX_PAYLOAD,
+            "set_params_len": P.BY_NAME["SET_PARAMS"].size, "f_cpu": P.F_CPU,
+            "tick_hz": P.TICK_HZ, "baud": P.BAUD}))
+
+    def _ack(self, frame, result: int, field: int = P.NO_FIELD) -> None:
+        self.replies.append(("ACK", {"cmd_type": frame.type_id, "cmd_seq": frame.seq,
+                                     "result": result, "field": field}))
+
+    def _handle(self, fr) -> None:
+        self.last_host_frame = time.monotonic()
+        msg = P.BY_TYPE.get(fr.type_id)
+        if msg is None or msg.direction != "host->fw":
+            self.replies.append(("ERROR", {"code": P.ERROR_CODES["UNKNOWN_TYPE"],
+                                           "detail": fr.type_id, "tick": self.tick}))
+            return
+        if len(fr.payload) != msg.size:
+            self._ack(fr, P.ACK_RESULTS["BAD_LENGTH"])
+            return
+        name = msg.name
+        if name == "HELLO_REQ":
+            self._queue_hello()
+        elif name == "SET_PARAMS":
+            if self.running:
+                self._ack(fr, P.ACK_RESULTS["BUSY"])
+                return
+            values = fr.fields()
+            result, field = validate_like_firmware(values)
+            if result == P.ACK_RESULTS["OK"]:
+                self.values, self.params_ok = values, True
+            self._ack(fr, result, field)
+        elif name == "START":
+            v = self.values
+            if not self.params_ok:
+                self._ack(fr, P.ACK_RESULTS["NO_PARAMS"])
+            elif self.last_p > v["p_max"] or not v["x_min"] <= self.last_x <= v["x_max"]:
+                self._ack(fr, P.ACK_RESULTS["UNSAFE"])
+            else:
+                self._start_pending = True
+                self._ack(fr, P.ACK_RESULTS["OK"])
+        elif name == "STOP":
+            self._stop_pending = True
+            self._ack(fr, P.ACK_RESULTS["OK"])
+        elif name == "WDT_TEST":
+            self._ack(fr, P.ACK_RESULTS["BAD_MAGIC"])  # the emulator has no watchdog to starve
+        # HEARTBEAT: nothing more than the timestamp above
+
+    # -- the tick ---------------------------------------------------------------------
+    _start_pending = False
+    _stop_pending = False
+
+    def _tick(self) -> bytes:
+        v = self.values
+        x, p = self.model.measure()
+        self.last_x, self.last_p = x, p
+        if self._stop_pending:
+            self._stop_pending = False
+            self.running = False
+        if self._start_pending:
+            self._start_pending = False
+            if not self.running:
+                self.model.start(v)
+                self.flags &= ~_LATCHED
+                self.last_host_frame = time.monotonic()
+                self.running = True
+        u, xd, extra = _SAFE_U, v["traj_offset"], 0
+        trip = None
+        if self.running:
+            if p > v["p_max"]:
+                trip = ("OVERPRESSURE", "OVERPRESSURE", 0)
+            elif x < v["x_min"]:
+                trip = ("POS_RANGE", "POS_RANGE", 0)
+            elif x > v["x_max"]:
+                trip = ("POS_RANGE", "POS_RANGE", 1)
+            elif time.monotonic() - self.last_host_frame >= v["hb_timeout"]:
+                trip = ("HB_TIMEOUT", "HB_TIMEOUT", 0)
+            else:
+                u, xd, extra = self.model.control(x, p)
+        out = b""
+        if trip is not None:
+            code, flag, detail = trip
+            self.running = False
+            self.flags |= _FLAG[flag]
+            out += self._frame("ERROR", {"code": P.ERROR_CODES[code], "detail": detail,
+                                         "tick": self.tick})
+        self.valve_u = u
+        f = (self.flags & _LATCHED) | extra
+        if self.running:
+            f |= _FLAG["RUNNING"]
+        elif u == _SAFE_U:
+            f |= _FLAG["SAFE_VALVE"]
+        if self.params_ok:
+            f |= _FLAG["PARAMS_OK"]
+        if self._rx_error_seen:
+            f |= _FLAG["RX_ERROR"]
+            self._rx_error_seen = False
+        out += self._frame("TELEMETRY", {"tick": self.tick, "x": x, "p": p, "xd": xd, "u": u,
+                                         "flags": f, "isr_cycles": 0})
+        if self.replies:
+            name, values = self.replies.popleft()
+            out += self._frame(name, values)
+        self.model.advance(u)
+        self.tick = (self.tick + 1) & 0xFFFFFFFF
+        return out
+
+    def _run(self) -> None:
+        t0, k0 = None, 0
+        errs = 0
+        try:
+            while not self._stop.is_set():
+                try:
+                    data = self.transport.read(0.0)
+                except TransportClosed:
+                    return
+                for fr in self.decoder.feed(data):
+                    self._handle(fr)
+                e = self.decoder.crc_errors + self.decoder.length_errors
+                if e != errs:
+                    errs, self._rx_error_seen = e, True
+                self.transport.write(self._tick())
+                if self.max_ticks is not None and self.tick >= self.max_ticks:
+                    return
+                # pace: `speed` x real time; as fast as possible while running with
+                # speed=None, but idle ticks at real time (no flood of idle telemetry)
+                speed = self.speed if (self.speed is not None or not self.running) else None
+                if speed is None:
+                    t0 = None
+                    if self.tick % 20 == 0:
+                        time.sleep(0)  # let the host's threads run
+                else:
+                    now = time.monotonic()
+                    if t0 is None:
+                        t0, k0 = now, self.tick
+                    ahead = t0 + (self.tick - k0) * 1e-3 / speed - now
+                    if ahead > 0:
+                        time.sleep(ahead)
+                    elif ahead < -0.1:
+                        t0 = None   # fell behind (a busy machine): do not rush to catch up
+        except TransportClosed:
+            return
+        finally:
+            self.running = False
+            self.valve_u = _SAFE_U
+
+    def close(self) -> None:
+        self._stop.set()
+        if self._thread is not threading.current_thread():
+            self._thread.join(timeout=2.0)
+
+
+class SampledTickModel(TickModel):
+    """Plant and controller from the package's sampled-data loop (:mod:`pfpa_blocks.sampled`).
+
+    Parameters
+    ----------
+    plant : PlantParams, optional
+        The emulated plant (default the paper's).
+    sensors : SensorSuite, optional
+        What the emulated sensors read (default: the sampled-data loop's default).
+    x0 : float, optional
+        Initial position [m]; default: the reference's start at the first START (the
+        plant is held at rest there, at its equilibrium pressure, until the first
+        START, as :func:`pfpa_blocks.simulate` starts).
+    """
+
+    def __init__(self, plant=None, sensors=None, x0=None, valve=None, substeps: int = 4):
+        from . import _sampled_adapter as adapter
+
+        self._adapter = adapter.TickAdapter(plant=plant, sensors=sensors, x0=x0, valve=valve,
+                                            substeps=substeps)
+
+    def measure(self):
+        return self._adapter.measure()
+
+    def start(self, values):
+        self._adapter.start(values)
+
+    def control(self, x, p):
+        return self._adapter.control(x, p)
+
+    def advance(self, u):
+        self._adapter.advance(u)
+
+
+class SimulatedRig(Rig):
+    """An emulated rig with the same API as :class:`~pfpa_blocks.rig.Rig`.
+
+    Parameters
+    ----------
+    speed : float or None
+        None (default): faster than real time, as fast as possible; 1.0: real time.
+    plant, sensors, x0 :
+        Passed to :class:`SampledTickModel`.
+    model : TickModel, optional
+        Replaces the sampled-data model (tests).
+    transport_wrapper : callable, optional
+        ``wrapper(host_transport) -> Transport`` (e.g. a
+        :class:`~pfpa_blocks.rig.transport.FaultyTransport`) between the host and the
+        emulated firmware.
+    protocol_version, firmware_version :
+        What the emulated firmware reports in HELLO.
+    **rig_kwargs :
+        Passed to :class:`~pfpa_blocks.rig.Rig` (``timeout``, ``heartbeat_s``, ``stall_s``).
+    """
+
+    kind = "sim"
+
+    def __init__(self, speed: float | None = None, *, plant=None, sensors=None, x0=None,
+                 model: TickModel | None = None, transport_wrapper=None,
+                 protocol_version: int = P.PROTOCOL_VERSION,
+                 firmware_version: tuple = P.FIRMWARE_VERSION, connect: bool = True,
+                 **rig_kwargs):
+        host, device = memory_pair("sim")
+        model = SampledTickModel(plant=plant, sensors=sensors, x0=x0) if model is None else model
+        self.firmware = EmulatedFirmware(device, model, speed=speed,
+                                         protocol_version=protocol_version,
+                                         firmware_version=firmware_version)
+        transport = transport_wrapper(host) if transport_wrapper is not None else host
+        try:
+            super().__init__(port="sim", transport=transport, connect=connect, **rig_kwargs)
+        except BaseException:
+            device.close()
+            self.firmware.close()
+            raise
+
+    def close(self, stop_first: bool = True) -> None:
+        try:
+            super().close(stop_first=stop_first)
+        finally:
+            self.firmware.close()

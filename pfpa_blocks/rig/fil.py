@@ -1,0 +1,317 @@
+"""Firmware in the loop: the real firmware ELF in simavr, the package's plant on its pins,
+reachable through a pseudo-terminal exactly like a board.
+
+::
+
+    with FilProcess() as fil:             # simavr + plant running; fil.port is a pty
+        with Rig(port=fil.port) as rig:   # pyserial, as with /dev/ttyACM0
+            res = rig.run("pidsmc", duration=20)
+    # or simply: with connect("fil") as rig: ...
+
+Three processes: this one (the host: :class:`~pfpa_blocks.rig.Rig` over pyserial on the
+pty); a *plant server* (``python -m pfpa_blocks.rig.fil serve``) owning the plant; and
+the C harness ``firmware/fil/build/pfpa_fil`` (libsimavr) running the unmodified
+``firmware/build/pfpa_rig.elf`` at 16 MHz. Every simulated millisecond the harness hands
+the plant server the valve PWM register (OCR4A, TOP = ICR4) and waits for the two 10-bit
+ADC codes of the next millisecond; the plant server decodes the PWM into the valve
+command (``u = (OCR4A/ICR4 - valve_null) / valve_span``, the documented RC filter and
+amplifier taken as ideal), advances the package's valve + plant one tick
+(:class:`~pfpa_blocks.rig._sampled_adapter.PlantTicker`, the sampled-data loop's plant),
+and converts x and P to codes with :mod:`pfpa_blocks.sensors` (string potentiometer,
+MPX5700GP, the ATmega's ADC). The harness throttles simulated time to real time, so the
+firmware's 250 ms heartbeat timeout and the host's heartbeat thread mean what they mean on
+a bench.
+
+Start-up: a bench rig sits vented at x = 0; to compare with :func:`pfpa_blocks.simulate`
+(which starts at rest on the reference) the plant is held at rest at ``x0`` (default: the
+reference offset, 12.7 mm) with its equilibrium pressure until the firmware first drives
+the valve away from its safe (vent) state, i.e. until the first START.
+"""
+from __future__ import annotations
+
+import argparse
+import os
+import shutil
+import signal
+import struct
+import subprocess
+import sys
+import threading
+import time
+import warnings
+from pathlib import Path
+
+from . import protocol as P
+from .serial_rig import Rig, RigError
+
+REPO = Path(__file__).resolve().parents[2]
+FIRMWARE_DIR = REPO / "firmware"
+ELF = FIRMWARE_DIR / "build" / "pfpa_rig.elf"
+HARNESS = FIRMWARE_DIR / "fil" / "build" / "pfpa_fil"
+
+_REC = struct.Struct("<IHHBBH")     # harness -> plant: ms, OCR4A, ICR4, PORTA, 0, 0
+_ANS = struct.Struct("<HHB3x")      # plant -> harness: adc0, adc1, command
+
+
+class FilUnavailable(RigError):
+    """The firmware-in-the-loop rig cannot start (missing tools, ELF, or harness)."""
+
+
+def missing_tools() -> list[str]:
+    """System tools the FIL rig needs that are not installed."""
+    missing = [t for t in ("avr-gcc", "make", "gcc", "pkg-config") if shutil.which(t) is None]
+    if shutil.which("pkg-config") and subprocess.run(
+            ["pkg-config", "--exists", "simavr"]).returncode != 0:
+        missing.append("pkg-config:simavr")
+    return missing
+
+
+def build(elf: Path | None = None) -> tuple[Path, Path]:
+    """Build the firmware ELF (``make -C firmware``) if absent and the harness
+    (``make -C firmware/fil``); return ``(elf, harness)``."""
+    elf = ELF if elf is None else Path(elf)
+    missing = missing_tools()
+    if missing and not (elf.exists() and HARNESS.exists()):
+        raise FilUnavailable(f"firmware in the loop needs {missing}; install them with "
+                             "`sudo bash scripts/install-system-deps.sh`")
+    if not elf.exists():
+        _make(FIRMWARE_DIR)
+    elif elf == ELF and _stale(elf, FIRMWARE_DIR / "pfpa_rig"):
+        try:
+            _make(FIRMWARE_DIR)
+        except FilUnavailable as exc:  # keep the ELF we have; the handshake checks versions
+            warnings.warn(f"firmware sources are newer than {elf} but rebuilding failed; "
+                          f"using the existing ELF ({str(exc).splitlines()[0]})", stacklevel=2)
+    if not HARNESS.exists() or HARNESS.stat().st_mtime < (FIRMWARE_DIR / "fil" / "pfpa_fil.c").stat().st_mtime:
+        _make(FIRMWARE_DIR / "fil")
+    if not elf.exists():
+        raise FilUnavailable(f"no firmware ELF at {elf} after `make -C firmware`")
+    return elf, HARNESS
+
+
+def _stale(target: Path, source_dir: Path) -> bool:
+    """True if a source file in source_dir is newer than target."""
+    t = target.stat().st_mtime
+    return any(f.stat().st_mtime > t for f in source_dir.iterdir() if f.is_file())
+
+
+def _make(directory: Path) -> None:
+    r = subprocess.run(["make", "-C", str(directory)], capture_output=True, text=True)
+    if r.returncode != 0:
+        raise FilUnavailable(f"`make -C {directory}` failed:\n{r.stdout[-2000:]}\n{r.stderr[-2000:]}")
+
+
+# --- the plant server (child process) -------------------------------------------------------
+
+class FilPlant:
+    """The plant side of the harness: PWM in, ADC codes out, one simulated ms at a time."""
+
+    def __init__(self, plant=None, valve=None, x0: float = 12.7e-3, valve_null: float = 0.5,
+                 valve_span: float = 0.5, substeps: int = 4, potentiometer=None,
+                 pressure_sensor=None, adc=None):
+        from .. import sensors
+        from ._sampled_adapter import PlantTicker
+
+        self.ticker = PlantTicker(plant, valve, substeps)
+        self.ticker.reset(x0)
+        self.pot = potentiometer or sensors.Potentiometer()
+        self.pres = pressure_sensor or sensors.PressureSensor(p_atm=self.ticker.plant.p_atm)
+        self.adc = adc or sensors.ADC()
+        self.valve_null, self.valve_span = valve_null, valve_span
+        self.held = True
+        self.u = -1.0
+        self.steps = 0
+
+    def codes(self) -> tuple[int, int]:
+        x, p = self.ticker.x, self.ticker.p
+        return (int(self.adc.code(float(self.pot.voltage(x)))),
+                int(self.adc.code(float(self.pres.voltage(p, self.ticker.plant.p_atm)))))
+
+    def valve_command(self, ocr: int, icr: int) -> float:
+        duty = ocr / icr if icr else 0.0
+        u = (duty - self.valve_null) / self.valve_span
+        return -1.0 if u < -1.0 else (1.0 if u > 1.0 else u)
+
+    def step(self, ocr: int, icr: int) -> tuple[int, int]:
+        """Advance one millisecond with the valve PWM just read; return the ADC codes."""
+        self.u = self.valve_command(ocr, icr)
+        if self.held and self.u > -1.0 + 1e-6:
+            self.held = False          # the firmware drives the valve: the run has started
+        if not self.held:
+            self.ticker.advance(self.u)
+            self.steps += 1
+        return self.codes()
+
+
+def _read_exact(fd: int, n: int) -> bytes:
+    buf = b""
+    while len(buf) < n:
+        chunk = os.read(fd, n - len(buf))
+        if not chunk:
+            raise EOFError
+        buf += chunk
+    return buf
+
+
+def serve(elf: Path, speed: float = 1.0, x0: float = 12.7e-3, valve_null: float = 0.5,
+          valve_span: float = 0.5, substeps: int = 4, link: str | None = None,
+          out=sys.stdout) -> int:
+    """Run the harness against a :class:`FilPlant` until the harness exits. Prints
+    ``PTY <path>`` on ``out`` once the pty exists."""
+    plant = FilPlant(x0=x0, valve_null=valve_null, valve_span=valve_span, substeps=substeps)
+    cmd = [str(HARNESS), "--elf", str(elf), "--speed", repr(float(speed))]
+    if link:
+        cmd += ["--link", link]
+    proc = subprocess.Popen(cmd, stdin=subprocess.PIPE, stdout=subprocess.PIPE, bufsize=0)
+
+    def forward(signum, frame):
+        proc.terminate()
+    signal.signal(signal.SIGTERM, forward)
+    signal.signal(signal.SIGINT, forward)
+    line = proc.stdout.readline().decode().strip()
+    if not line.startswith("PTY "):
+        proc.kill()
+        print(f"ERROR harness did not start: {line!r}", file=out, flush=True)
+        return 2
+    print(line, file=out, flush=True)
+    rfd, wfd = proc.stdout.fileno(), proc.stdin.fileno()
+    try:
+        os.write(wfd, _ANS.pack(*plant.codes(), 0))
+        while True:
+            ms, ocr, icr, _porta, _, _ = _REC.unpack(_read_exact(rfd, _REC.size))
+            c0, c1 = plant.step(ocr, icr)
+            os.write(wfd, _ANS.pack(c0, c1, 0))
+    except (EOFError, BrokenPipeError, OSError):
+        pass
+    finally:
+        try:
+            proc.terminate()
+        except OSError:
+            pass
+        proc.wait(timeout=5)
+    return 0
+
+
+# --- the host side ---------------------------------------------------------------------------
+
+class FilProcess:
+    """Start the firmware in the loop (plant server + simavr harness); ``port`` is the pty.
+
+    Parameters
+    ----------
+    speed : float
+        Simulated time per wall-clock time (default 1.0: real time, so the heartbeat
+        timeout is meaningful), in (0, 10].
+    x0 : float
+        Position [m] at which the plant waits for the first START.
+    valve_null, valve_span : float
+        The PWM -> valve command calibration (must match the SET_PARAMS fields of the
+        same names; defaults equal the firmware's).
+    elf : path-like, optional
+        The firmware ELF (default ``firmware/build/pfpa_rig.elf``, built if absent).
+    """
+
+    def __init__(self, speed: float = 1.0, x0: float = 12.7e-3, valve_null: float = 0.5,
+                 valve_span: float = 0.5, elf=None, start: bool = True):
+        if not (isinstance(speed, (int, float)) and 0 < speed <= 10):
+            raise ValueError(f"speed={speed!r} is outside the allowed range (0, 10]")
+        self.speed, self.x0 = float(speed), float(x0)
+        self.valve_null, self.valve_span = float(valve_null), float(valve_span)
+        self.elf = elf
+        self.port: str | None = None
+        self.proc: subprocess.Popen | None = None
+        self.stderr_lines: list[str] = []
+        if start:
+            self.start()
+
+    def start(self) -> "FilProcess":
+        elf, _ = build(self.elf)
+        cmd = [sys.executable, "-m", "pfpa_blocks.rig.fil", "serve", "--elf", str(elf),
+               "--speed", repr(self.speed), "--x0", repr(self.x0),
+               "--valve-null", repr(self.valve_null), "--valve-span", repr(self.valve_span)]
+        env = {**os.environ, "PYTHONPATH": str(REPO) + os.pathsep + os.environ.get("PYTHONPATH", "")}
+        self.proc = subprocess.Popen(cmd, stdout=subprocess.PIPE, stderr=subprocess.PIPE,
+                                     text=True, env=env)
+        threading.Thread(target=self._drain_stderr, daemon=True).start()
+        line = self.proc.stdout.readline().strip()
+        if not line.startswith("PTY "):
+            self.close()
+            raise FilUnavailable(f"the FIL plant server did not start ({line!r}); stderr: "
+                                 + " | ".join(self.stderr_lines[-10:]))
+        self.port = line.split(None, 1)[1]
+        return self
+
+    def _drain_stderr(self):
+        for ln in self.proc.stderr:
+            self.stderr_lines.append(ln.rstrip())
+
+    def close(self) -> None:
+        if self.proc is not None and self.proc.poll() is None:
+            self.proc.terminate()
+            try:
+                self.proc.wait(timeout=5)
+            except subprocess.TimeoutExpired:
+                self.proc.kill()
+                self.proc.wait()
+
+    def __enter__(self):
+        return self
+
+    def __exit__(self, *exc):
+        self.close()
+
+
+class FilRig(Rig):
+    """A :class:`~pfpa_blocks.rig.Rig` on the firmware in the loop (pyserial on the pty).
+
+    Parameters are those of :class:`FilProcess` (``speed``, ``x0``, ``valve_null``,
+    ``valve_span``, ``elf``) and of :class:`~pfpa_blocks.rig.Rig`.
+    """
+
+    kind = "fil"
+
+    def __init__(self, speed: float = 1.0, x0: float = 12.7e-3, valve_null: float = 0.5,
+                 valve_span: float = 0.5, elf=None, **rig_kwargs):
+        self.fil = FilProcess(speed=speed, x0=x0, valve_null=valve_null,
+                              valve_span=valve_span, elf=elf)
+        try:
+            super().__init__(port=self.fil.port, **rig_kwargs)
+        except BaseException:
+            self.fil.close()
+            raise
+
+    def run(self, *args, **kwargs):
+        # the plant decodes the PWM with the FIL's calibration: send the same to the firmware
+        kwargs.setdefault("valve_null", self.fil.valve_null)
+        kwargs.setdefault("valve_span", self.fil.valve_span)
+        return super().run(*args, **kwargs)
+
+    def close(self, stop_first: bool = True) -> None:
+        try:
+            super().close(stop_first=stop_first)
+        finally:
+            self.fil.close()
+
+
+def main(argv=None) -> int:
+    ap = argparse.ArgumentParser(prog="python -m pfpa_blocks.rig.fil",
+                                 description="firmware in the loop: plant server")
+    sub = ap.add_subparsers(dest="cmd", required=True)
+    s = sub.add_parser("serve", help="run the harness with the package's plant; prints PTY <path>")
+    s.add_argument("--elf", default=str(ELF))
+    s.add_argument("--speed", type=float, default=1.0)
+    s.add_argument("--x0", type=float, default=12.7e-3)
+    s.add_argument("--valve-null", type=float, default=0.5)
+    s.add_argument("--valve-span", type=float, default=0.5)
+    s.add_argument("--substeps", type=int, default=4)
+    s.add_argument("--link", default=None, help="also make this symlink to the pty")
+    args = ap.parse_args(argv)
+    if args.cmd == "serve":
+        elf, _ = build(Path(args.elf))
+        return serve(elf, args.speed, args.x0, args.valve_null, args.valve_span,
+                     args.substeps, args.link)
+    return 2
+
+
+if __name__ == "__main__":
+    sys.exit(main())
