@@ -358,6 +358,31 @@ def velocity_gain(sys: ct.StateSpace, output: str = "x", input: str = "u") -> fl
     return float(num[0] / den[1])
 
 
+def closed_valve_stiffness(sys: ct.StateSpace) -> float:
+    """Static stiffness [N/m] of the actuator with the valve closed: ``1 / (x/f_load)(0)``.
+
+    The zero eigenvalue of A (conserved air mass) is not excited by a load force, so the
+    load-to-position channel has a finite DC gain; it is evaluated as ``C (sI - A)^-1 B``
+    at ``s = 1e-6 j |p1|`` (p1 the slowest nonzero pole) to step around the zero mode.
+    The stiffness is the spring's gradient plus the trapped air spring plus the force
+    area's shrinking with contraction.
+    """
+    eig = np.abs(np.linalg.eigvals(sys.A))
+    s = 1e-6j * float(np.min(eig[eig > 1e-9 * eig.max()]))
+    j_f, j_x = list(sys.input_labels).index("f_load"), list(sys.output_labels).index("x")
+    resp = sys.C[j_x] @ np.linalg.solve(s * np.eye(sys.nstates) - sys.A, sys.B[:, j_f])
+    return float(1.0 / resp.real)
+
+
+def clean_poles(A) -> list:
+    """Eigenvalues of A sorted by decreasing real part, with the numerically-zero one
+    (|lambda| < 1e-9 max |lambda|, the conserved air mass) set to exactly 0."""
+    eig = np.linalg.eigvals(np.asarray(A))
+    tiny = np.abs(eig) < 1e-9 * np.abs(eig).max()
+    eig = np.where(tiny, 0.0, eig)
+    return sorted(eig.tolist(), key=lambda z: -z.real)
+
+
 def stroke_analysis(positions_mm=STROKE_POSITIONS_MM, params: PlantParams | None = None,
                     branches=BRANCHES) -> list[dict]:
     """Poles, zeros and low-frequency behaviour of ``u -> x`` across the stroke.
@@ -366,9 +391,12 @@ def stroke_analysis(positions_mm=STROKE_POSITIONS_MM, params: PlantParams | None
     -------
     list of dict
         One row per position and branch: ``x_mm``, ``p_eq_kpa`` (absolute),
-        ``branch``, ``poles`` [rad/s] (list of complex), ``zeros`` [rad/s],
-        ``kv_mm_s`` (velocity per unit command, mm/s), ``pneumatic_stiffness``
-        (``A_F^2 p / V`` [N/m], the air spring) and ``spring_gradient`` (d(kx)/dx [N/m]).
+        ``branch``, ``poles`` [rad/s] (complex; the conserved-mass pole exactly 0),
+        ``zeros`` [rad/s], ``kv_mm_s`` (velocity per unit command, mm/s: ``u -> x`` is
+        ``K_v / s`` at low frequency), ``closed_valve_stiffness`` [N/m] (the finite DC
+        behaviour, load to position), and its parts: ``spring_gradient`` (d(kx)/dx),
+        ``pneumatic_stiffness`` (the trapped air, ``-M a_vp a_pv`` of A) and
+        ``area_stiffness`` (the force area shrinking with x), all [N/m].
     """
     params = PlantParams() if params is None else params
     rows = []
@@ -378,14 +406,16 @@ def stroke_analysis(positions_mm=STROKE_POSITIONS_MM, params: PlantParams | None
         for br in branches:
             sys = analytic_jacobian(x, params, br)
             g = siso(sys)
+            spring = float(physics.spring_force_gradient(x, params))
             rows.append({
                 "x_mm": float(x_mm), "p_eq_kpa": p / 1e3, "branch": br,
-                "poles": sorted(np.linalg.eigvals(sys.A).tolist(), key=lambda z: -z.real),
+                "poles": clean_poles(sys.A),
                 "zeros": sorted(np.atleast_1d(ct.zeros(g)).tolist(), key=lambda z: -z.real),
                 "kv_mm_s": velocity_gain(sys) * 1e3,
-                "pneumatic_stiffness": float(physics.force_area(x, params) ** 2 * p
-                                             / physics.volume(x, params)),
-                "spring_gradient": float(physics.spring_force_gradient(x, params)),
+                "closed_valve_stiffness": closed_valve_stiffness(sys),
+                "spring_gradient": spring,
+                "pneumatic_stiffness": float(-params.mass * sys.A[1, 2] * sys.A[2, 1]),
+                "area_stiffness": float(-params.mass * sys.A[1, 0] - spring),
             })
     return rows
 
@@ -648,7 +678,7 @@ def linearize_report(x: float, params: PlantParams | None = None, branch: str = 
     dict
         ``x_mm``, ``p_eq_kpa`` (absolute), ``branch``, ``poles`` and ``zeros`` of
         ``u -> x`` [rad/s] (a real value as a number, a complex one as ``[re, im]``),
-        ``kv_mm_s``, ``pid_gains`` (``kp`` [1/m], ``ki`` [1/(m s)], ``kd`` [s/m], ``tf``
+        ``kv_mm_s``, ``closed_valve_stiffness`` [N/m], ``pid_gains`` (``kp`` [1/m], ``ki`` [1/(m s)], ``kd`` [s/m], ``tf``
         [s]), ``gain_margin`` (ratio; null if infinite), ``gain_margin_db``,
         ``phase_margin_deg``, ``gain_crossover_hz``, ``branch_margins`` and the design
         targets under ``design``.
@@ -662,10 +692,10 @@ def linearize_report(x: float, params: PlantParams | None = None, branch: str = 
     sys = analytic_jacobian(op.x, params, branch)
     g = siso(sys)
     out = {"x_mm": op.x * 1e3, "p_eq_kpa": op.p_eq / 1e3, "branch": branch,
-           "poles": [_json_number(p) for p in sorted(np.linalg.eigvals(sys.A),
-                                                     key=lambda z: -z.real)],
+           "poles": [_json_number(p) for p in clean_poles(sys.A)],
            "zeros": [_json_number(z) for z in np.atleast_1d(ct.zeros(g))],
            "kv_mm_s": velocity_gain(sys) * 1e3,
+           "closed_valve_stiffness": closed_valve_stiffness(sys),
            "pid_gains": design.gains.to_dict()}
     by_branch = {}
     for br in BRANCHES:

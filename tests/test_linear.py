@@ -229,3 +229,22 @@ def test_cli_linearize_rejects_a_position_outside_the_stroke():
     with redirect_stderr(err), redirect_stdout(io.StringIO()):
         assert cli.main(["linearize", "--x-mm", "30", "--json"]) == 2
     assert "30" in err.getvalue() and "stroke" in err.getvalue()
+
+
+@pytest.mark.parametrize("x0", [0.0044, 0.021])
+def test_closed_valve_stiffness_matches_a_nonlinear_load_test(x0):
+    """DC behaviour: with the valve closed a 1 N load moves the nonlinear plant by
+    1/k_closed (the trapped air, the spring and the force area all resist)."""
+    op = linear.operating_point(x0, P)
+    sys = linear.open_loop(P)
+    t = np.linspace(0.0, 0.4, 401)
+    resp = ct.input_output_response(sys, t, np.vstack([0 * t, np.ones_like(t)]), op.states,
+                                    solve_ivp_method="LSODA",
+                                    solve_ivp_kwargs={"rtol": 1e-9, "atol": [1e-13, 1e-11, 1e-5]})
+    dx = resp.outputs[0][-1] - x0
+    k = linear.closed_valve_stiffness(linear.analytic_jacobian(x0, P))
+    assert dx == pytest.approx(1.0 / k, rel=0.01)
+    row = [r for r in linear.stroke_analysis((x0 * 1e3,), P, ("fill",))][0]
+    parts = row["spring_gradient"] + row["pneumatic_stiffness"] + row["area_stiffness"]
+    assert row["closed_valve_stiffness"] == pytest.approx(parts, rel=1e-6)
+    assert row["closed_valve_stiffness"] > row["spring_gradient"] > 0
