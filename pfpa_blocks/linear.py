@@ -284,13 +284,16 @@ def numeric_jacobian(x: float, params: PlantParams | None = None, branch: str = 
     for i, scale in enumerate(STATE_SCALES):
         L = lin(eps_rel * scale)
         A[:, i], C[:, i] = L.A[:, i], L.C[:, i]
+    valve_signs = {"fill": (1.0,), "vent": (-1.0,), "average": (1.0, -1.0)}[branch]
     for j, scale in enumerate(INPUT_SCALES):
-        signs = {"fill": (1.0,), "vent": (-1.0,), "average": (1.0, -1.0)}[branch] if j == 0 else (1.0,)
+        signs = valve_signs if INPUTS[j] == "u" else (1.0,)  # the load force is smooth
         cols = [lin(s * eps_rel * scale) for s in signs]
         B[:, j] = np.mean([L.B[:, j] for L in cols], axis=0)
         D[:, j] = np.mean([L.D[:, j] for L in cols], axis=0)
     ref = lin(eps_rel * STATE_SCALES[0])
-    assert tuple(ref.state_labels) == STATES and tuple(ref.input_labels) == INPUTS
+    if tuple(ref.state_labels) != STATES or tuple(ref.input_labels) != INPUTS:
+        raise RuntimeError(f"unexpected signal names from ct.linearize: states "
+                           f"{ref.state_labels}, inputs {ref.input_labels}")
     return _named_ss(A, B, C, D, f"linearized_{branch}")
 
 
