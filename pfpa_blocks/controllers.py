@@ -59,7 +59,7 @@ def smc_terms(x, v, a, p, model: PlantParams):
     area = physics.force_area(x, model)
     vol = physics.volume(x, model)
     f = (-physics.force_area_per_length(x, model) * (p - model.p_atm) * v
-         - area ** 2 * p * v / vol
+         - area * area * p * v / vol
          - model.damping * a
          - physics.spring_force_gradient(x, model) * v) / model.mass
     gain = area * model.gas_constant * model.temperature / (model.mass * vol)

@@ -109,13 +109,13 @@ def length(x, params: PlantParams):
 def volume(x, params: PlantParams):
     """Chamber volume V = L (b^2 - L^2) / (4 pi n^2) [m^3] (Eq 17)."""
     L = length(x, params)
-    return L * (params.fiber_length ** 2 - L ** 2) / (4.0 * math.pi * params.turns ** 2)
+    return L * (params.fiber_length ** 2 - L * L) / (4.0 * math.pi * params.turns ** 2)
 
 
 def volume_per_length(x, params: PlantParams):
     """dV/dL = (b^2 - 3 L^2) / (4 pi n^2) [m^2]; negative in the valid stroke."""
     L = length(x, params)
-    return (params.fiber_length ** 2 - 3.0 * L ** 2) / (4.0 * math.pi * params.turns ** 2)
+    return (params.fiber_length ** 2 - 3.0 * (L * L)) / (4.0 * math.pi * params.turns ** 2)
 
 
 def volume_rate(x, v, params: PlantParams):
