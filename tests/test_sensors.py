@@ -1,0 +1,138 @@
+"""Sensors, ADC, estimator and valve realism (pfpa_blocks.sensors)."""
+import math
+
+import control as ct
+import numpy as np
+import pytest
+from hypothesis import given, settings, strategies as st
+
+import pfpa_blocks as pb
+from pfpa_blocks import physics, sensors
+
+P = pb.PlantParams()
+
+
+def test_mpx5700gp_datasheet_points():
+    s = sensors.PressureSensor()
+    # datasheet: Vout = Vs (0.0012858 P + 0.04), Vs = 5 V -> 0.2 V at 0 kPa gauge,
+    # 4.7003 V at 700 kPa gauge
+    assert s.voltage(101.3e3) == pytest.approx(0.2, abs=1e-12)
+    assert s.voltage(101.3e3 + 700e3) == pytest.approx(4.7003, abs=1e-9)
+    assert s.pressure(s.voltage(250e3)) == pytest.approx(250e3, rel=1e-12)
+
+
+def test_adc_codes_follow_the_datasheet_formula():
+    adc = sensors.ADC()
+    assert adc.code(0.0) == 0
+    assert adc.code(2.5) == 512            # 1024 * 2.5 / 5
+    assert adc.code(4.999) == 1023
+    assert adc.code(6.0) == 1023           # clipped
+    assert adc.code(-1.0) == 0
+    assert adc.lsb == pytest.approx(5.0 / 1024)
+
+
+@settings(max_examples=200, deadline=None)
+@given(st.floats(0.0, 0.0508 * 0.999))
+def test_potentiometer_quantization_within_half_a_code(x):
+    suite = sensors.SensorSuite(pressure=None, noise_volts=0.0)
+    xm, _ = suite.measure(x, 2e5, None, P.p_atm)
+    assert abs(xm - x) <= 0.0508 / 1024 / 2 * (1 + 1e-9)
+
+
+@settings(max_examples=200, deadline=None)
+@given(st.floats(P.p_atm, P.p_atm + 690e3))
+def test_pressure_quantization_within_half_a_code(p):
+    suite = sensors.SensorSuite(potentiometer=None, noise_volts=0.0)
+    _, pm = suite.measure(0.01, p, None, P.p_atm)
+    half_code_pa = 5.0 / 1024 / (5.0 * 0.0012858) * 1e3 / 2     # 0.38 kPa
+    assert abs(pm - p) <= half_code_pa * (1 + 1e-9)
+
+
+def test_noise_is_seeded_and_has_the_stated_size():
+    suite = sensors.SensorSuite(potentiometer=None, noise_volts=2.5e-3, seed=7)
+    p_true = 2.345678e5
+    a = [suite.measure(0.01, p_true, r, P.p_atm)[1] for r in [suite.rng()] for _ in range(4000)]
+    b = [suite.measure(0.01, p_true, r, P.p_atm)[1] for r in [suite.rng()] for _ in range(4000)]
+    assert a == b                                          # same seed, same noise
+    err = np.asarray(a) - p_true
+    # 2.5 mV on the sensor output is 2.5e-3 / (5 * 0.0012858) kPa = 389 Pa rms, plus
+    # the quantization (762 Pa / sqrt(12) = 220 Pa rms), independent: ~447 Pa in total
+    assert np.std(err) == pytest.approx(math.hypot(389.0, 220.0), rel=0.1)
+    other = sensors.SensorSuite(potentiometer=None, noise_volts=2.5e-3, seed=8)
+    c = [other.measure(0.01, p_true, r, P.p_atm)[1] for r in [other.rng()] for _ in range(50)]
+    assert c != a[:50]
+
+
+def test_estimator_tracks_a_ramp_and_a_parabola():
+    Ts = 1e-3
+    av, aa = sensors.Estimator().alphas(Ts)
+    # ramp at 0.03 m/s: v -> 0.03, a -> 0
+    x_prev, v, a = 0.0, 0.0, 0.0
+    for k in range(1, 400):
+        x = 0.03 * k * Ts
+        v, a = sensors.estimator_step(x, x_prev, v, a, av, aa, Ts)
+        x_prev = x
+    assert v == pytest.approx(0.03, rel=1e-9)
+    assert abs(a) < 1e-6
+    # constant acceleration 2 m/s^2: a -> 2
+    x_prev, v, a = 0.0, 0.0, 0.0
+    for k in range(1, 600):
+        x = 0.5 * 2.0 * (k * Ts) ** 2
+        v, a = sensors.estimator_step(x, x_prev, v, a, av, aa, Ts)
+        x_prev = x
+    assert a == pytest.approx(2.0, rel=1e-6)
+
+
+def test_estimator_smoothing_factors():
+    av, aa = sensors.Estimator(f_v=100.0, f_a=50.0).alphas(1e-3)
+    assert av == pytest.approx(1 - math.exp(-2 * math.pi * 0.1))
+    assert aa == pytest.approx(1 - math.exp(-2 * math.pi * 0.05))
+
+
+def test_deadband_opening():
+    d = 0.05
+    assert sensors.deadband_opening(0.04, d) == 0.0
+    assert sensors.deadband_opening(-0.049, d) == 0.0
+    assert sensors.deadband_opening(1.0, d) == pytest.approx(1.0)
+    assert sensors.deadband_opening(0.525, d) == pytest.approx(0.5)
+    assert sensors.deadband_opening(-0.525, d) == pytest.approx(-0.5)
+    arr = sensors.deadband_opening(np.array([-2.0, 0.0, 0.525]), d)
+    assert np.allclose(arr, [-1.0, 0.0, 0.5])
+
+
+def test_valve_block_spool_lag_and_flow():
+    dyn = sensors.ValveDynamics(tau=5e-3, deadband=0.05)
+    blk = sensors.valve_block(dyn, P)
+    T = np.linspace(0, 0.02, 201)
+    p = 2.0e5
+    U = np.vstack([np.full_like(T, 0.6), np.full_like(T, p)])
+    res = ct.input_output_response(blk, T, U, [0.0], solve_ivp_method="LSODA",
+                                   solve_ivp_kwargs={"rtol": 1e-10, "atol": 1e-12})
+    spool = 0.6 * (1 - np.exp(-T / 5e-3))                 # first-order lag, by hand
+    opening = np.sign(spool) * np.maximum(np.abs(spool) - 0.05, 0) / 0.95
+    expect = opening * P.valve_area_max * physics.mass_flux(P.p_tank, p, P)
+    mdot = np.asarray(res.outputs).reshape(-1)
+    assert np.allclose(mdot, expect, rtol=1e-6, atol=1e-12)
+    inside = spool < 0.05
+    assert inside[1:].any() and np.all(mdot[inside] == 0.0)   # closed inside the dead band
+
+
+def test_static_valve_block_without_lag():
+    blk = sensors.valve_block(sensors.ValveDynamics(tau=0.0, deadband=0.1), P)
+    assert blk.nstates == 0
+    y = blk.output(0, [], [0.05, 2e5])
+    assert float(np.squeeze(y)) == 0.0
+
+
+@pytest.mark.parametrize("factory, name", [
+    (lambda: sensors.Potentiometer(stroke=0.0), "stroke"),
+    (lambda: sensors.ADC(bits=0), "bits"),
+    (lambda: sensors.ValveDynamics(deadband=1.0), "deadband"),
+    (lambda: sensors.ValveDynamics(tau=-1.0), "tau"),
+    (lambda: sensors.SensorSuite(noise_volts=-1.0), "noise_volts"),
+    (lambda: sensors.SensorSuite(delay_ticks=11), "delay_ticks"),
+    (lambda: sensors.Estimator(f_v=600.0).alphas(1e-3), "f_v"),
+])
+def test_bad_parameters_name_themselves(factory, name):
+    with pytest.raises(ValueError, match=name):
+        factory()
