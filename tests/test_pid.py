@@ -205,3 +205,9 @@ def test_documented_gains_are_the_current_design():
     assert quoted["Kd"] == pytest.approx(g.kd, rel=1e-4)
     assert quoted["Tf"] == pytest.approx(g.tf, rel=1e-4)
     assert f"{g.kp:.2f}" in (root / "linearization.md").read_text()
+
+
+def test_tracking_comparison_plot(tracking_rows, tmp_path):
+    path = pid.plot_tracking_comparison(list(tracking_rows.values()), tmp_path / "t.png",
+                                        t_start=1.0)
+    assert path.stat().st_size > 10_000
