@@ -417,7 +417,7 @@ def simulate_sampled(controller="pidsmc", plant: PlantParams | None = None,
         ``x_meas``, ``p_meas``, ``v_est``, ``a_est``; the plant-side states; attribute
         ``setting``.
     """
-    from .loops import LoopInfo, closed_loop
+    from .loops import LoopInfo
     from .physics import equilibrium_pressure
     from .simulate import SimulationResult
 
@@ -444,12 +444,26 @@ def simulate_sampled(controller="pidsmc", plant: PlantParams | None = None,
         if info is None:
             raise ValueError("controller: give a controller name or a loop built by "
                              "pfpa_blocks.closed_loop (it has no .pfpa information)")
+        loop_params = loop.params
     else:
-        loop = closed_loop(controller, plant=plant, model=model, gains=gains,
-                           trajectory=trajectory, filter_params=filter_params)
-        info = loop.pfpa
+        if not isinstance(controller, str):
+            raise ValueError(f"controller={controller!r}: give a registered name "
+                             f"{sorted(SAMPLED_CONTROLLERS)} or a closed_loop system")
+        plant = PlantParams() if plant is None else plant
+        model = plant if model is None else model
+        trajectory = Trajectory() if trajectory is None else trajectory
+        trajectory.check_stroke(plant)
+        if isinstance(filter_params, str):
+            if filter_params != "default":
+                raise ValueError(f"filter_params={filter_params!r}: give a FilterParams, "
+                                 "None or 'default'")
+            filter_params = FilterParams()
+        info = LoopInfo(controller, plant, model, gains, trajectory, filter_params,
+                        {"reference": blocks.reference(trajectory), "valve": blocks.valve(plant),
+                         "plant": blocks.plant(plant)})
+        loop_params = {}
     ref_block = info.blocks["reference"]
-    ref_params = {**ref_block.params, **loop.params}
+    ref_params = {**ref_block.params, **loop_params}
 
     def reference_fn(t):
         return ref_block.outfcn(t, np.zeros(0), np.zeros(0), ref_params)
