@@ -295,6 +295,8 @@ class Rig:
         self._threads: list[threading.Thread] = []
         self._telemetry_count = 0
         self._opened = False
+        #: set False to stop sending heartbeats (tests the firmware's heartbeat timeout)
+        self.heartbeat_enabled = True
         if connect:
             self.open()
 
@@ -425,25 +427,33 @@ class Rig:
                     return None
                 self._cond.wait(left)
 
-    def _command(self, name: str, values: dict | None = None, timeout: float | None = None) -> dict:
-        """Send a command and return its ACK fields (any result)."""
-        type_id = P.BY_NAME[name].type_id
-        seq = self._send(name, values)
-        ack_id = P.BY_NAME["ACK"].type_id
+    def _command(self, name: str, values: dict | None = None, timeout: float | None = None,
+                 attempts: int = 3) -> dict:
+        """Send a command and return its ACK fields (any result).
 
-        def is_ack(f):
-            if f.type_id != ack_id:
-                return False
-            try:
-                a = f.fields()
-            except P.ProtocolError:
-                return False
-            return a["cmd_type"] == type_id and a["cmd_seq"] == seq
-        fr = self._wait_reply(is_ack, self.timeout if timeout is None else timeout)
-        if fr is None:
-            raise RigTimeout(f"no ACK to {name} from {self.describe()} within "
-                             f"{self.timeout if timeout is None else timeout:g} s")
-        return fr.fields()
+        A lost frame or ACK (a damaged link) is retried: every command is idempotent on
+        the firmware (SET_PARAMS replaces the whole set, START while running and STOP
+        while stopped change nothing).
+        """
+        type_id = P.BY_NAME[name].type_id
+        ack_id = P.BY_NAME["ACK"].type_id
+        wait = (self.timeout if timeout is None else timeout) / attempts
+        for _ in range(attempts):
+            seq = self._send(name, values)
+
+            def is_ack(f, seq=seq):
+                if f.type_id != ack_id:
+                    return False
+                try:
+                    a = f.fields()
+                except P.ProtocolError:
+                    return False
+                return a["cmd_type"] == type_id and a["cmd_seq"] == seq
+            fr = self._wait_reply(is_ack, wait)
+            if fr is not None:
+                return fr.fields()
+        raise RigTimeout(f"no ACK to {name} from {self.describe()} after {attempts} attempts "
+                         f"within {wait * attempts:g} s")
 
     def _wait_safe_valve(self, timeout: float) -> bool:
         safe = 1 << P.FLAGS["SAFE_VALVE"]
@@ -521,6 +531,8 @@ class Rig:
         while not self._stop.wait(self.heartbeat_s):
             if self._link_error is not None:
                 return
+            if not self.heartbeat_enabled:
+                continue
             try:
                 self._send("HEARTBEAT", {"host_ms": int((time.monotonic() - t0) * 1000) & 0xFFFFFFFF})
             except (LinkLost, RigError):
@@ -679,8 +691,8 @@ class Rig:
                            samples=rec.samples)
         result = self._partial_result(rec, values, header, complete=complete, stats=stats,
                                       log_path=str(out) if out is not None else None)
-        if live is not None:
-            live(result)
+        if live is not None and complete:
+            live(result)   # the final picture
         if not complete:
             where = f"; the {rec.samples} samples received are in {out} (marked incomplete)" \
                 if out is not None else f"; the {rec.samples} samples received are in exc.result"

@@ -215,6 +215,11 @@ class FaultyTransport(Transport):
         self.corrupted = self.dropped = self.delivered = 0
         self._received = 0
 
+    @property
+    def received(self) -> int:
+        """Bytes read from the inner transport so far (faults count from here)."""
+        return self._received
+
     def write(self, data: bytes) -> None:
         self.inner.write(data)
 

@@ -1,0 +1,177 @@
+"""Faults on the link: corrupted and dropped bytes, a stalled link, a link closed mid-run,
+Ctrl-C, a silent device, and a firmware speaking another protocol version.
+
+Each must end in a clear error or a counted, reported loss, and the log on disk must hold
+every sample that arrived, readable afterwards. The emulated rig is used: its bytes are
+real protocol frames, damaged by :class:`~pfpa_blocks.rig.transport.FaultyTransport` on
+their way to the host.
+"""
+import numpy as np
+import pytest
+
+from pfpa_blocks.rig import (FirmwareVersionError, LinkLost, RigNotFound, RigTimeout,
+                             RunIncomplete, find_mega, list_ports, read_log)
+from pfpa_blocks.rig import protocol as P
+from pfpa_blocks.rig.emulator import SimulatedRig
+from pfpa_blocks.rig.serial_rig import Rig, check_set_params
+from pfpa_blocks.rig.transport import FaultyTransport, memory_pair
+
+
+def _faulty_rig(**faults):
+    box = {}
+
+    def wrap(host):
+        box["t"] = FaultyTransport(host, **faults)
+        return box["t"]
+    rig = SimulatedRig(transport_wrapper=wrap, stall_s=0.5, timeout=1.0)
+    return rig, box["t"]
+
+
+def _assert_log_holds(out, result):
+    cols, meta = read_log(out)
+    assert len(cols["seq"]) == len(result.time)
+    assert np.array_equal(cols["tick"], result.tick)
+    assert np.allclose(cols["x_mm"] * 1e-3, result["x"], rtol=0, atol=1e-9)
+    return cols, meta
+
+
+@pytest.mark.parametrize("faults", [{"corrupt_rate": 2e-4}, {"drop_rate": 2e-4}])
+def test_damaged_bytes_are_counted_and_every_good_sample_is_logged(tmp_path, faults):
+    rig, faulty = _faulty_rig(seed=3, **faults)
+    out = tmp_path / "damaged.csv"
+    expected = 2001
+    with rig:
+        try:
+            res = rig.run("pidsmc", duration=2.0, out=out)
+            complete = True
+        except RunIncomplete as exc:   # a damaged ACK can end the run: a clear error
+            res, complete = exc.result, False
+            assert exc.reason
+    damaged = faulty.corrupted + faulty.dropped
+    assert damaged > 0
+    cols, meta = _assert_log_holds(out, res)
+    assert meta["complete"] is complete
+    link = meta["link"]
+    # losses are reported, not hidden: damaged frames show up as CRC errors/sequence gaps
+    assert link["crc_errors"] + link["seq_gaps"] + link["discarded_bytes"] > 0
+    assert link["lossless"] is False
+    if complete:
+        # every tick is either logged or counted missing
+        assert len(res.time) + res.stats.missing_ticks == expected
+        assert res.stats.missing_ticks > 0
+        assert len(np.unique(res.tick)) == len(res.tick)
+
+
+def _arm_after(faulty, samples, **fault):
+    """A live callback that switches a fault on once `samples` samples have arrived."""
+    def live(partial):
+        if len(partial.time) >= samples and faulty.stall_after is None and faulty.close_after is None:
+            for key, nbytes in fault.items():
+                setattr(faulty, key, faulty.received + nbytes)
+    return live
+
+
+def test_stalled_link_ends_the_run_with_a_clear_error_and_keeps_the_samples(tmp_path):
+    rig, faulty = _faulty_rig()
+    out = tmp_path / "stall.csv"
+    with rig:
+        with pytest.raises(RunIncomplete) as exc:
+            rig.run("pidsmc", duration=30.0, out=out, live=_arm_after(faulty, 200, stall_after=0),
+                    live_period_s=0.05)
+    assert "stalled" in exc.value.reason
+    res = exc.value.result
+    assert len(res.time) >= 200
+    cols, meta = _assert_log_holds(out, res)
+    assert meta["complete"] is False and "stalled" in meta["reason"]
+    assert np.all(np.diff(cols["tick"]) == 1)
+
+
+def test_link_closed_mid_run_raises_and_the_log_keeps_what_arrived(tmp_path):
+    rig, faulty = _faulty_rig()
+    out = tmp_path / "closed.csv"
+    with pytest.raises(RunIncomplete) as exc:
+        rig.run("pidsmc", duration=30.0, out=out, live=_arm_after(faulty, 200, close_after=1000),
+                live_period_s=0.05)
+    rig.close()
+    assert "link lost" in exc.value.reason
+    res = exc.value.result
+    assert len(res.time) >= 200
+    cols, meta = _assert_log_holds(out, res)
+    assert meta["complete"] is False
+    with pytest.raises(LinkLost):
+        rig.run("pidsmc", duration=1.0)
+
+
+def test_ctrl_c_during_a_run_keeps_every_sample_and_marks_the_log(tmp_path):
+    out = tmp_path / "ctrlc.csv"
+
+    def interrupt(partial):
+        if len(partial.time) >= 100:
+            raise KeyboardInterrupt
+    with SimulatedRig() as rig:
+        with pytest.raises(RunIncomplete) as exc:
+            rig.run("smc", duration=30.0, out=out, live=interrupt, live_period_s=0.05)
+        assert isinstance(exc.value.__cause__, KeyboardInterrupt)
+        assert "Ctrl-C" in exc.value.reason
+        cols, meta = _assert_log_holds(out, exc.value.result)
+        assert meta["complete"] is False
+        # the rig was stopped: the valve is at its safe state again
+        t = rig.read_telemetry()
+        assert t["u"] == -1.0 and not t["flags"] & (1 << P.FLAGS["RUNNING"])
+
+
+def test_wrong_protocol_version_is_refused_naming_both_versions():
+    theirs = P.PROTOCOL_VERSION + 1
+    with pytest.raises(FirmwareVersionError) as exc:
+        SimulatedRig(protocol_version=theirs, firmware_version=(9, 8, 7))
+    msg = str(exc.value)
+    assert f"protocol version {theirs}" in msg
+    assert f"protocol version {P.PROTOCOL_VERSION}" in msg
+    assert "9.8.7" in msg
+
+
+def test_silent_device_times_out_with_advice():
+    host, device = memory_pair()
+    with pytest.raises(RigTimeout) as exc:
+        Rig(transport=host, timeout=0.3)
+    assert "HELLO" in str(exc.value)
+    device.close()
+
+
+class _Port:
+    def __init__(self, device, vid, pid, description=""):
+        self.device, self.vid, self.pid, self.description = device, vid, pid, description
+
+
+def test_a_mega_clone_is_found_by_its_usb_ids():
+    ports = [_Port("/dev/ttyS0", None, None), _Port("/dev/ttyUSB0", 0x1A86, 0x7523, "USB Serial")]
+    assert find_mega(lambda: ports) == "/dev/ttyUSB0"
+    assert list_ports(lambda: ports)[1]["board"].startswith("CH340")
+    official = [_Port("/dev/ttyACM0", 0x2341, 0x0042)]
+    assert find_mega(lambda: official) == "/dev/ttyACM0"
+
+
+def test_no_board_names_the_ports_seen():
+    with pytest.raises(RigNotFound) as exc:
+        find_mega(lambda: [_Port("/dev/ttyS0", 0x1234, 0x5678)])
+    assert "/dev/ttyS0" in str(exc.value) and "1234:5678" in str(exc.value)
+
+
+@pytest.mark.parametrize("name", ["lam", "p_max", "hb_timeout"])
+def test_host_check_names_the_field_and_its_allowed_range(name):
+    f = next(f for f in P.SET_PARAMS_FIELDS if f.name == name)
+    with pytest.raises(ValueError) as exc:
+        check_set_params({name: f.hi * 2 + 1})
+    msg = str(exc.value)
+    assert name in msg and f"[{f.lo:g}, {f.hi:g}]" in msg
+
+
+def test_host_check_refuses_unknown_fields_and_inconsistent_limits():
+    with pytest.raises(ValueError, match="unknown"):
+        check_set_params({"lambda": 1.0})
+    with pytest.raises(ValueError, match="x_min"):
+        check_set_params({"x_min": 0.02, "x_max": 0.01})
+    rig = SimulatedRig(connect=False)
+    with pytest.raises(ValueError, match="controller"):
+        rig.run("bang-bang", duration=1.0)
+    rig.close()
