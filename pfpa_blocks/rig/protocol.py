@@ -29,7 +29,6 @@ third of the line.
 from __future__ import annotations
 
 import argparse
-import math
 import struct
 import sys
 from dataclasses import dataclass, field
@@ -165,11 +164,11 @@ SET_PARAMS_FIELDS = (
     _f("kp", "-", 0.0, 100.0, 1.0, "SMC command gain (u = kp A_v / A_max)"),
     _f("ki", "1/s", 0.0, 1e3, 0.01, "PIDSMC integral gain after the filter"),
     _f("kd", "s", 0.0, 1.0, 0.01, "PIDSMC derivative gain after the filter"),
-    _f("pid_kp", "1/m", 0.0, 1e6, 0.0, "PID proportional gain on e_p = x_d - x"),
-    _f("pid_ki", "1/(m s)", 0.0, 1e8, 0.0, "PID integral gain"),
-    _f("pid_kd", "s/m", 0.0, 1e4, 0.0, "PID derivative gain"),
-    _f("pid_tf", "s", 0.0, 1.0, 1e-3, "PID derivative filter time constant"),
-    _f("pid_imax", "m s", 0.0, 10.0, 0.0, "PID integral clamp |I| <= pid_imax (anti-windup)"),
+    _f("pid_kp", "1/m", 0.0, 1e6, 493.42, "PID proportional gain on e_p = x_d - x "
+       "(docs/sampled-data.md, PID)"),
+    _f("pid_ki", "1/(m s)", 0.0, 1e8, 3100.27, "PID integral gain (conditional integration)"),
+    _f("pid_kd", "s/m", 0.0, 1e4, 10.357, "PID derivative gain"),
+    _f("pid_tf", "s", 0.0, 1.0, 3.1831e-3, "PID derivative filter time constant"),
     _f("filter_fc", "Hz", 0.1, 450.0, 20.0, "command filter cut-off"),
     _f("est_fv", "Hz", 0.1, 450.0, 100.0, "velocity estimator cut-off"),
     _f("est_fa", "Hz", 0.1, 450.0, 50.0, "acceleration estimator cut-off"),
@@ -195,10 +194,11 @@ SET_PARAMS_FIELDS = (
     _f("gamma", "-", 1.05, 1.8, 1.4, "ratio of specific heats"),
     _f("discharge_coefficient", "-", 0.01, 1.0, 0.28, "C_f"),
     _f("valve_area_max", "m^2", 1e-9, 1e-3, 5.161e-6, "A_max"),
-    _f("pos_offset", "m", -1.0, 1.0, 0.0, "x = pos_offset + pos_gain * adc_code"),
-    _f("pos_gain", "m/count", -1e-3, 1e-3, 0.0508 / 1024.0, "string pot: 50.8 mm over 1024 "
-       "codes by default (must be nonzero)"),
-    _f("pres_offset", "Pa", -5e4, 5e4, 0.0, "added to the MPX5700GP reading"),
+    _f("pos_offset", "m", -1.0, 1.0, 0.0, "position at 0 V"),
+    _f("pos_gain", "m/count", -1e-3, 1e-3, 0.0508 / 1024.0, "x = pos_offset + pos_gain "
+       "(code + 0.5): string pot, 50.8 mm over 1024 codes by default (nonzero)"),
+    _f("pres_offset", "Pa", -5e4, 5e4, 0.0, "added to the MPX5700GP reading "
+       "P = p_atm + ((code + 0.5)/1024 - 0.04)/0.0012858 kPa + pres_offset"),
     _f("valve_null", "duty", 0.05, 0.95, 0.5, "PWM duty at u = 0 (valve null/centre)"),
     _f("valve_span", "duty", 0.01, 0.5, 0.5, "duty = valve_null + valve_span * u"),
 )
@@ -455,9 +455,7 @@ STIFFNESS_POLY = (18.2, -4.72, 0.430, -0.0184, 0.000339)
 
 
 def _c_float(v: float) -> str:
-    if v == 0:
-        return "0.0f"
-    s = repr(float(struct.unpack("<f", struct.pack("<f", v))[0]))
+    s = "%.9g" % float(v)
     if "e" not in s and "." not in s:
         s += ".0"
     return s + "f"

@@ -1,0 +1,472 @@
+/* pfpa_control.cpp -- the 1 kHz control algorithm (docs/sampled-data.md), float only.
+ *
+ * Everything that needs powf, expf, tanf or a division by a constant happens once, in
+ * pfpa_cfg_load(), outside the tick. The tick itself uses +, *, three divisions and one
+ * sqrtf (the flow function's unchoked branch goes through a 129-point table built at
+ * load time; see docs/firmware.md for its error bound).
+ */
+#include <math.h>
+#include <string.h>
+#include "pfpa_control.h"
+#include "sine_table.h"
+#include "model_tables.h"
+
+#define PI_F 3.14159265358979f
+#define INCH_M 0.0254f
+/* MPX5700GP: Vout = Vs (0.0012858 p_kPa + 0.04), ratiometric ADC: code/1024 = Vout/Vs. */
+#define MPX_SLOPE_PER_KPA 0.0012858f
+#define MPX_OFFSET 0.04f
+
+/* A float is finite iff its exponent bits are not all ones (independent of -ffast-math). */
+static uint8_t is_finite_bits(float v) {
+    uint32_t u;
+    memcpy(&u, &v, sizeof u);
+    return (u & 0x7F800000UL) != 0x7F800000UL;
+}
+
+/* 1 - exp(-x) for x >= 0 without cancellation for small x. */
+static float one_minus_exp_neg(float x) {
+    if (x < 0.05f) {
+        /* x - x^2/2 + x^3/6 - x^4/24 + x^5/120: error < x^6/720 < 2e-11 */
+        return x * (1.0f - x * (0.5f - x * (1.0f / 6.0f - x * (1.0f / 24.0f - x * (1.0f / 120.0f)))));
+    }
+    return 1.0f - expf(-x);
+}
+
+/* q(d) = (1 - (1-d)^a) / d by its binomial series sum_k coef[k] d^k, coef[0] = a,
+ * coef[k] = coef[k-1] (k - a) / (k + 1): all terms positive, so no cancellation as d -> 0
+ * (where 1 - powf(1-d, a) would lose digits). */
+#define FLOW_Q_TERMS 48
+static float flow_q(float d, const float *coef) {
+    float dk = 1.0f, sum = coef[0];
+    for (uint8_t k = 1; k < FLOW_Q_TERMS; k++) {
+        dk *= d;
+        float term = coef[k] * dk;
+        sum += term;
+        if (term < 1e-9f * sum) break;
+    }
+    return sum;
+}
+
+/* Called between table entries during a parameter load (the AVR build feeds the
+ * watchdog there, while the tick keeps running). */
+__attribute__((weak)) void pfpa_load_progress(void) {}
+
+uint16_t pfpa_cfg_size(void) { return (uint16_t)sizeof(pfpa_cfg_t); }
+uint16_t pfpa_state_size(void) { return (uint16_t)sizeof(pfpa_state_t); }
+
+static float sp_float(const uint8_t *payload, uint8_t index) {
+    float v;
+    memcpy(&v, payload + PFPA_SP_N_U8 + 4u * (index - PFPA_SP_FIRST_FLOAT), sizeof v);
+    return v;
+}
+
+uint8_t pfpa_cfg_load(pfpa_cfg_t *cfg, const uint8_t *payload, uint8_t len, uint16_t pwm_counts,
+                      uint8_t *field) {
+    *field = PFPA_NO_FIELD;
+    if (len != PFPA_SET_PARAMS_LEN) return PFPA_ACK_BAD_LENGTH;
+    for (uint8_t i = 0; i < PFPA_SP_N_U8; i++) {
+        if (payload[i] < PFPA_READ_BYTE(&pfpa_sp_u8_lo[i]) || payload[i] > PFPA_READ_BYTE(&pfpa_sp_u8_hi[i])) {
+            *field = i;
+            return PFPA_ACK_OUT_OF_RANGE;
+        }
+    }
+    for (uint8_t i = 0; i < PFPA_SP_N_FLOAT; i++) {
+        float v = sp_float(payload, (uint8_t)(PFPA_SP_FIRST_FLOAT + i));
+        if (!is_finite_bits(v)) {
+            *field = (uint8_t)(PFPA_SP_FIRST_FLOAT + i);
+            return PFPA_ACK_NOT_FINITE;
+        }
+        if (v < PFPA_READ_FLOAT(&pfpa_sp_lo[i]) || v > PFPA_READ_FLOAT(&pfpa_sp_hi[i])) {
+            *field = (uint8_t)(PFPA_SP_FIRST_FLOAT + i);
+            return PFPA_ACK_OUT_OF_RANGE;
+        }
+    }
+    pfpa_set_params_t r;
+    memcpy(&r, payload, sizeof r);
+    /* consistency between fields */
+    if (!(r.x_min < r.x_max)) { *field = PFPA_SP_X_MAX; return PFPA_ACK_INCONSISTENT; }
+    if (r.traj_offset - r.traj_amp < r.x_min || r.traj_offset + r.traj_amp > r.x_max) {
+        *field = PFPA_SP_TRAJ_AMP; return PFPA_ACK_INCONSISTENT;
+    }
+    {   /* geometry valid over [x_min, x_max]: b/sqrt(3) < L < b */
+        float lmin = r.length0 - r.x_max, lmax = r.length0 - r.x_min;
+        if (!(3.0f * lmin * lmin > r.fiber_length * r.fiber_length) || !(lmax < r.fiber_length)) {
+            *field = PFPA_SP_LENGTH0; return PFPA_ACK_INCONSISTENT;
+        }
+    }
+    if (!(r.p_tank > r.p_atm)) { *field = PFPA_SP_P_TANK; return PFPA_ACK_INCONSISTENT; }
+    if (!(r.p_max > r.p_atm)) { *field = PFPA_SP_P_MAX; return PFPA_ACK_INCONSISTENT; }
+    if (r.valve_null - r.valve_span < 0.0f || r.valve_null + r.valve_span > 1.0f) {
+        *field = PFPA_SP_VALVE_SPAN; return PFPA_ACK_INCONSISTENT;
+    }
+    if (r.pos_gain == 0.0f) { *field = PFPA_SP_POS_GAIN; return PFPA_ACK_INCONSISTENT; }
+
+    /* accepted: derive the constants */
+    pfpa_cfg_t *c = cfg;
+    c->raw = r;
+    c->controller = r.controller;
+    c->pid_use_filter = r.pid_use_filter;
+    float lam = r.lam;
+    c->lam3 = 3.0f * lam;
+    c->lam2_3 = 3.0f * lam * lam;
+    c->lam_cubed = lam * lam * lam;
+    c->inv_lam_cubed = 1.0f / c->lam_cubed;
+    c->eta = r.eta;
+    c->inv_phi = 1.0f / r.phi;
+    c->kp_over_amax = r.kp / r.valve_area_max;
+    c->amax_1e6 = r.kp * 1e6f;   /* kp * (A_max * 1e6) / A_max */
+    c->ki_ts = r.ki * PFPA_TS;
+    c->kd_inv_ts = r.kd * PFPA_INV_TS;
+    c->pid_kp = r.pid_kp;
+    c->pid_ki = r.pid_ki;
+    c->pid_kd = r.pid_kd;
+    c->pid_cd = r.pid_tf / (r.pid_tf + PFPA_TS);
+    c->pid_ce = 1.0f / (r.pid_tf + PFPA_TS);
+    c->filter_order = r.filter_order;
+    {
+        float om = tanf(PI_F * r.filter_fc * PFPA_TS);
+        if (r.filter_order == 1) {
+            c->fb0 = c->fb1 = om / (1.0f + om);
+            c->fa1 = (om - 1.0f) / (om + 1.0f);
+            c->fb2 = c->fa2 = 0.0f;
+        } else {
+            float d = 1.0f + 1.41421356f * om + om * om;
+            c->fb0 = om * om / d;
+            c->fb1 = 2.0f * c->fb0;
+            c->fb2 = c->fb0;
+            c->fa1 = 2.0f * (om * om - 1.0f) / d;
+            c->fa2 = (1.0f - 1.41421356f * om + om * om) / d;
+        }
+    }
+    {
+        float av = one_minus_exp_neg(2.0f * PI_F * r.est_fv * PFPA_TS);
+        float aa = one_minus_exp_neg(2.0f * PI_F * r.est_fa * PFPA_TS);
+        c->ev1 = 1.0f - av;
+        c->ev2 = av * PFPA_INV_TS;
+        c->ea1 = 1.0f - aa;
+        c->ea2 = aa * PFPA_INV_TS;
+    }
+    {   /* DDS: phase_inc = f Ts 2^32, exact to 1 uHz in f (64-bit integer arithmetic) */
+        uint32_t f_uhz = (uint32_t)(r.traj_freq * 1e6f + 0.5f);
+        c->phase_inc = (uint32_t)(((uint64_t)f_uhz * 4294967296ULL + 500000000ULL) / 1000000000ULL);
+        float turns = r.traj_phase / (2.0f * PI_F);
+        turns -= floorf(turns);
+        float p0 = turns * 65536.0f;               /* two steps keep 32 bits */
+        uint32_t hi = (uint32_t)p0;
+        float lo = (p0 - (float)hi) * 65536.0f;
+        c->phase0 = (hi << 16) + (uint32_t)(lo + 0.5f);
+        float w = 2.0f * PI_F * r.traj_freq;
+        /* the rotation step from the quantised DDS increment, so both agree */
+        float step = (float)c->phase_inc * (2.0f * PI_F / 4294967296.0f);
+        c->rot_c = cosf(step);
+        c->rot_s = sinf(step);
+        c->xoff = r.traj_offset;
+        c->amp = r.traj_amp;
+        c->amp_w = r.traj_amp * w;
+        c->amp_w2 = c->amp_w * w;
+        c->amp_w3 = c->amp_w2 * w;
+    }
+    c->x_min = r.x_min;
+    c->x_max = r.x_max;
+    c->p_max = r.p_max;
+    c->hb_ticks = (uint16_t)(r.hb_timeout * 1000.0f + 0.5f);
+    {
+        float c1 = 1.0f / (4.0f * PI_F * r.turns * r.turns);
+        c->length0 = r.length0;
+        c->c1 = c1;
+        c->cb = r.fiber_length * r.fiber_length * c1;
+        c->c3 = 3.0f * c1;
+        c->k6 = 6.0f * c1;
+        c->inv_mass = 1.0f / r.mass;
+        c->damping = r.damping;
+        c->rt_over_m = r.gas_constant * r.temperature / r.mass;
+        c->damp_over_m = r.damping / r.mass;
+        const float lam_poly[5] = {PFPA_STIFFNESS_POLY0, PFPA_STIFFNESS_POLY1, PFPA_STIFFNESS_POLY2,
+                                   PFPA_STIFFNESS_POLY3, PFPA_STIFFNESS_POLY4};
+        float inch_pow = 1.0f;
+        for (uint8_t i = 0; i < 5; i++) {
+            c->dkx[i] = r.stiffness_scale * (float)(i + 1) * lam_poly[i] / inch_pow;
+            inch_pow *= INCH_M;
+        }
+    }
+    {
+        float g = r.gamma;
+        c->p_tank = r.p_tank;
+        c->p_atm = r.p_atm;
+        c->inv_p_tank = 1.0f / r.p_tank;
+        c->cr = powf(2.0f / (g + 1.0f), g / (g - 1.0f));
+        float c1 = sqrtf(g / r.gas_constant * powf(2.0f / (g + 1.0f), (g + 1.0f) / (g - 1.0f)));
+        float c2 = sqrtf(2.0f * g / (r.gas_constant * (g - 1.0f)));
+        float rt = sqrtf(r.temperature);
+        c->psi_choked = c1 * r.discharge_coefficient / rt;
+        c->psi_unchoked = c2 * r.discharge_coefficient / rt;
+        float dmax = 1.0f - c->cr;
+        c->psi_inv_step = (float)PFPA_PSI_N / dmax;
+        if (c->psi_gamma != g) {        /* the table depends on gamma only */
+            float coef[FLOW_Q_TERMS];
+            float a = (g - 1.0f) / g;
+            coef[0] = a;
+            for (uint8_t k = 1; k < FLOW_Q_TERMS; k++)
+                coef[k] = coef[k - 1] * ((float)k - a) / (float)(k + 1);
+            for (uint16_t i = 0; i <= PFPA_PSI_N; i++) {
+                float d = dmax * (float)i / (float)PFPA_PSI_N;
+                c->psi_w[i] = powf(1.0f - d, 1.0f / g) * sqrtf(flow_q(d, coef));
+                pfpa_load_progress();
+            }
+            c->psi_gamma = g;
+        }
+    }
+    c->pos_offset = r.pos_offset;
+    c->pos_gain = r.pos_gain;
+    c->pres_gain = 1000.0f / (1024.0f * MPX_SLOPE_PER_KPA);
+    c->pres_offset = r.p_atm + r.pres_offset - 1000.0f * MPX_OFFSET / MPX_SLOPE_PER_KPA;
+    c->fast = 1;
+    for (uint8_t i = 0; i < PFPA_MODEL_N; i++) {
+        float v = sp_float(payload, PFPA_READ_BYTE(&pfpa_model_field[i]));
+        float t = PFPA_READ_FLOAT(&pfpa_model_value[i]);
+        if (memcmp(&v, &t, sizeof v) != 0) c->fast = 0;
+    }
+    c->duty_null = r.valve_null * (float)pwm_counts;
+    c->duty_null_r = c->duty_null + 0.5f;
+    c->duty_span = r.valve_span * (float)pwm_counts;
+    return PFPA_ACK_OK;
+}
+
+float pfpa_psi(const pfpa_cfg_t *c, float pu, float pd) {
+    if (!(pd < pu)) return 0.0f;
+    if (pd <= c->cr * pu) return c->psi_choked * pu;
+    /* d = 1 - pd/pu, formed from the (exact, pd > pu/2) difference: relative accuracy
+     * does not degrade as pd -> pu. Psi = C2 Cf pu/sqrt(T) w(d) sqrt(d). */
+    float d = (pu == c->p_tank) ? (pu - pd) * c->inv_p_tank : (pu - pd) / pu;
+    float t = d * c->psi_inv_step;
+    uint8_t i = (uint8_t)t;                 /* t in [0, N] */
+    if (i >= PFPA_PSI_N) i = PFPA_PSI_N - 1;
+    float fr = t - (float)i;
+    float w0 = c->psi_w[i];
+    float w = w0 + fr * (c->psi_w[i + 1] - w0);
+    return c->psi_unchoked * pu * w * sqrtf(d);
+}
+
+/* f and the common factor A_F R T / (M V) of g. */
+static inline void terms_core(const pfpa_cfg_t *c, float x, float v, float a, float p,
+                              float *f, float *gbase) {
+    float L = c->length0 - x;
+    float L2 = L * L;
+    float af = c->c3 * L2 - c->cb;
+    float inv_v = 1.0f / (L * (c->cb - c->c1 * L2));
+    float dkx = c->dkx[0] + x * (c->dkx[1] + x * (c->dkx[2] + x * (c->dkx[3] + x * c->dkx[4])));
+    float bracket = v * (c->k6 * L * (p - c->p_atm) + af * af * p * inv_v + dkx) + c->damping * a;
+    *f = -bracket * c->inv_mass;
+    *gbase = af * c->rt_over_m * inv_v;
+}
+
+void pfpa_smc_terms(const pfpa_cfg_t *c, float x, float v, float a, float p,
+                    float *f, float *g_fill, float *g_vent) {
+    float gb;
+    terms_core(c, x, v, a, p, f, &gb);
+    *g_fill = gb * pfpa_psi(c, c->p_tank, p);
+    *g_vent = gb * pfpa_psi(c, p, c->p_atm);
+}
+
+/* The common end of the law once the numerator and the input gain are known. */
+static inline float law_finish(const pfpa_cfg_t *c, float num, float g, uint8_t *guard) {
+    if (g > PFPA_G_MIN) {
+        *guard = 0;
+        return c->kp_over_amax * num / g;
+    }
+    *guard = 1;     /* no authority on this branch: ask for full opening (controllers.G_MIN) */
+    return num > 0.0f ? c->amax_1e6 : (num < 0.0f ? -c->amax_1e6 : 0.0f);
+}
+
+float pfpa_smc_law(const pfpa_cfg_t *c, float x, float v, float a, float p,
+                   float xd, float xd1, float xd2, float xd3, float int_e,
+                   float *s_out, uint8_t *guard) {
+    float e = x - xd, e1 = v - xd1, e2 = a - xd2;
+    float s = e2 + c->lam3 * e1 + c->lam2_3 * e + c->lam_cubed * int_e;
+    float f, gb;
+    terms_core(c, x, v, a, p, &f, &gb);
+    float sat = s * c->inv_phi;
+    if (sat > 1.0f) sat = 1.0f;
+    else if (sat < -1.0f) sat = -1.0f;
+    float num = xd3 - f - c->lam3 * e2 - c->lam2_3 * e1 - c->lam_cubed * e - c->eta * sat;
+    float g;
+    if (num >= 0.0f) g = gb * pfpa_psi(c, c->p_tank, p);   /* fill: Psi(P_tank, P) */
+    else g = gb * pfpa_psi(c, p, c->p_atm);                 /* vent: Psi(P, P_atm) */
+    *s_out = s;
+    return law_finish(c, num, g, guard);
+}
+
+float pfpa_smc_law_tab(const pfpa_cfg_t *c, uint16_t cx, uint16_t cp, float x, float v,
+                       float a, float p, float xd, float xd1, float xd2, float xd3,
+                       float int_e, float *s_out, uint8_t *guard) {
+    float e = x - xd, e1 = v - xd1, e2 = a - xd2;
+    float s = e2 + c->lam3 * e1 + c->lam2_3 * e + c->lam_cubed * int_e;
+    float b1 = PFPA_READ_FLOAT(&pfpa_tab_b1[cx]), b0 = PFPA_READ_FLOAT(&pfpa_tab_b0[cx]);
+    float f = -(v * (b1 * p + b0) + c->damp_over_m * a);
+    float sat = s * c->inv_phi;
+    if (sat > 1.0f) sat = 1.0f;
+    else if (sat < -1.0f) sat = -1.0f;
+    float num = xd3 - f - c->lam3 * e2 - c->lam2_3 * e1 - c->lam_cubed * e - c->eta * sat;
+    /* 1/g = (1/G(x)) (1/Psi(P)), both tabulated (0 where G <= 0 or Psi = 0: there g is
+     * not > G_MIN, and per code a nonzero g is always far above G_MIN) */
+    float inv_psi = num >= 0.0f ? PFPA_READ_FLOAT(&pfpa_tab_inv_psi_fill[cp])
+                                : PFPA_READ_FLOAT(&pfpa_tab_inv_psi_vent[cp]);
+    float inv_g = PFPA_READ_FLOAT(&pfpa_tab_inv_g[cx]) * inv_psi;
+    *s_out = s;
+    if (inv_g > 0.0f) {
+        *guard = 0;
+        return c->kp_over_amax * num * inv_g;
+    }
+    *guard = 1;
+    return num > 0.0f ? c->amax_1e6 : (num < 0.0f ? -c->amax_1e6 : 0.0f);
+}
+
+void pfpa_sincos(uint32_t phase, float *sn_out, float *cs_out) {
+    uint16_t i = (uint16_t)(phase >> (32 - PFPA_SINE_BITS));
+    float fr = (float)(uint16_t)(phase >> (16 - PFPA_SINE_BITS)) * (1.0f / 65536.0f);
+    uint16_t j = (uint16_t)((i + (PFPA_SINE_N / 4)) & (PFPA_SINE_N - 1));
+    float s0 = PFPA_READ_FLOAT(&pfpa_sine[i]);
+    float c0 = PFPA_READ_FLOAT(&pfpa_sine[j]);
+    *sn_out = s0 + fr * (PFPA_READ_FLOAT(&pfpa_sine[i + 1]) - s0);
+    *cs_out = c0 + fr * (PFPA_READ_FLOAT(&pfpa_sine[j + 1]) - c0);
+}
+
+static inline void ref_from_phasor(const pfpa_cfg_t *c, float sn, float cs, float out[4]) {
+    out[0] = c->xoff + c->amp * sn;
+    out[1] = c->amp_w * cs;
+    out[2] = -c->amp_w2 * sn;
+    out[3] = -c->amp_w3 * cs;
+}
+
+void pfpa_reference(const pfpa_cfg_t *c, uint32_t phase, float out[4]) {
+    float sn, cs;
+    pfpa_sincos(phase, &sn, &cs);
+    ref_from_phasor(c, sn, cs, out);
+}
+
+void pfpa_ctl_start(pfpa_state_t *st, const pfpa_cfg_t *cfg) {
+    memset(st, 0, sizeof *st);
+    st->phase = cfg->phase0;
+}
+
+/* Steps 2-7. codes: NULL (model terms from the formulas) or {cx, cp} (from the tables). */
+static float tick_core(pfpa_state_t *st, const pfpa_cfg_t *c, float x, float p,
+                       const uint16_t *codes) {
+    /* 2. estimator: cascaded filtered backward differences; x_{-1} = x_0, v_{-1} = a_{-1} = 0 */
+    if (st->k == 0) {
+        st->x_prev = x;
+        st->v = 0.0f;
+        st->a = 0.0f;
+    }
+    float v = c->ev1 * st->v + c->ev2 * (x - st->x_prev);
+    float a = c->ea1 * st->a + c->ea2 * (v - st->v);
+    st->x_prev = x;
+    st->v = v;
+    st->a = a;
+    /* 3. reference at t_k: the phasor (sin, cos) is rotated by w Ts each tick and re-read
+     * from the table every PFPA_REF_RESYNC ticks, so rounding cannot accumulate */
+    if ((st->k & (PFPA_REF_RESYNC - 1)) == 0) pfpa_sincos(st->phase, &st->sn, &st->cs);
+    float ref[4];
+    ref_from_phasor(c, st->sn, st->cs, ref);
+    {
+        float sn = st->sn, cs = st->cs;
+        st->sn = sn * c->rot_c + cs * c->rot_s;
+        st->cs = cs * c->rot_c - sn * c->rot_s;
+    }
+    st->phase += c->phase_inc;
+    st->xd = ref[0];
+    /* 4. control law */
+    float u;
+    uint8_t use_filter = c->filter_order != 0;
+    if (c->controller != PFPA_CTRL_PID) {
+        float e = x - ref[0];
+        if (st->k == 0)     /* I_0 such that s_0 = 0 (controllers.integral_for_zero_surface) */
+            st->int_e = -((a - ref[2]) + c->lam3 * (v - ref[1]) + c->lam2_3 * e) * c->inv_lam_cubed;
+        else
+            st->int_e += PFPA_TS * e;
+        if (codes)
+            u = pfpa_smc_law_tab(c, codes[0], codes[1], x, v, a, p, ref[0], ref[1], ref[2], ref[3],
+                                 st->int_e, &st->s, &st->g_guard);
+        else
+            u = pfpa_smc_law(c, x, v, a, p, ref[0], ref[1], ref[2], ref[3], st->int_e, &st->s,
+                             &st->g_guard);
+    } else {
+        /* docs/sampled-data.md, PID: filtered derivative, conditional integration */
+        float ep = ref[0] - x;
+        if (st->k == 0) st->pid_e_prev = ep;
+        st->pid_d = c->pid_cd * st->pid_d + c->pid_ce * (ep - st->pid_e_prev);
+        float i_new = st->pid_i + PFPA_TS * ep;
+        float kpd = c->pid_kp * ep + c->pid_kd * st->pid_d;
+        float vv = kpd + c->pid_ki * i_new;
+        if ((vv > 1.0f || vv < -1.0f) && ep * vv > 0.0f)
+            vv = kpd + c->pid_ki * st->pid_i;           /* 4e: hold I */
+        else
+            st->pid_i = i_new;
+        if (vv > 1.0f) vv = 1.0f;
+        else if (vv < -1.0f) vv = -1.0f;
+        st->pid_e_prev = ep;
+        u = vv;
+        st->s = 0.0f;
+        st->g_guard = 0;
+        use_filter = use_filter && c->pid_use_filter;
+    }
+    st->u_law = u;
+    /* 5. command filter (Tustin, pre-warped; DF2T, zero initial state) */
+    if (use_filter) {
+        float b0u = c->fb0 * u;
+        float y = b0u + st->z1;
+        if (c->filter_order == 1) {
+            st->z1 = b0u - c->fa1 * y;          /* b1 = b0 for the first-order section */
+        } else {
+            st->z1 = c->fb1 * u - c->fa1 * y + st->z2;
+            st->z2 = c->fb2 * u - c->fa2 * y;
+        }
+        u = y;
+    }
+    st->u_filt = u;
+    /* 6. PIDSMC: integral and derivative of the filtered command */
+    if (c->controller == PFPA_CTRL_PIDSMC) {
+        st->j_sum += u;
+        float uo = u + c->ki_ts * st->j_sum + c->kd_inv_ts * (u - st->uf_prev);
+        st->uf_prev = u;
+        u = uo;
+    }
+    /* 7. saturate */
+    st->saturated = 0;
+    if (u > 1.0f) { u = 1.0f; st->saturated = 1; }
+    else if (u < -1.0f) { u = -1.0f; st->saturated = 1; }
+    else if (!(u == u)) { u = -1.0f; st->saturated = 1; }  /* NaN cannot pass: vent */
+    st->u = u;
+    st->k++;
+    return u;
+}
+
+float pfpa_ctl_tick(pfpa_state_t *st, const pfpa_cfg_t *c, float x, float p) {
+    return tick_core(st, c, x, p, 0);
+}
+
+float pfpa_ctl_tick_codes(pfpa_state_t *st, const pfpa_cfg_t *c, uint16_t cx, uint16_t cp) {
+    if (c->fast) {
+        uint16_t codes[2] = {(uint16_t)(cx & 1023u), (uint16_t)(cp & 1023u)};
+        return tick_core(st, c, PFPA_READ_FLOAT(&pfpa_tab_x[codes[0]]),
+                         PFPA_READ_FLOAT(&pfpa_tab_p[codes[1]]), codes);
+    }
+    return tick_core(st, c, pfpa_position_from_adc(c, cx), pfpa_pressure_from_adc(c, cp), 0);
+}
+
+float pfpa_position_from_adc(const pfpa_cfg_t *c, uint16_t code) {
+    if (c->fast) return PFPA_READ_FLOAT(&pfpa_tab_x[code & 1023u]);
+    return c->pos_offset + c->pos_gain * ((float)code + 0.5f);
+}
+
+float pfpa_pressure_from_adc(const pfpa_cfg_t *c, uint16_t code) {
+    if (c->fast) return PFPA_READ_FLOAT(&pfpa_tab_p[code & 1023u]);
+    return c->pres_offset + c->pres_gain * ((float)code + 0.5f);
+}
+
+uint16_t pfpa_valve_counts(const pfpa_cfg_t *c, float u) {
+    /* |u| <= 1 and null +/- span within [0, 1] (checked at load): no clamping needed */
+    int16_t d = (int16_t)(c->duty_span * u + c->duty_null_r);
+    return d < 0 ? 0 : (uint16_t)d;
+}

@@ -1,0 +1,144 @@
+/* pfpa_control.h -- the 1 kHz control algorithm of docs/sampled-data.md, in float.
+ *
+ * Plain C++ (no AVR headers): the same file builds for the ATmega2560 and, as a shared
+ * library, for the host tests that compare it with pfpa_blocks.controllers.
+ * SI units inside: m, m/s, Pa absolute, s. The command u is the valve aperture
+ * normalised to A_max, saturated to [-1, 1] at the end of the tick.
+ */
+#ifndef PFPA_CONTROL_H
+#define PFPA_CONTROL_H
+
+#include <stdint.h>
+#include "protocol_gen.h"
+
+#define PFPA_TS 1.0e-3f             /* tick period [s] */
+#define PFPA_INV_TS 1000.0f
+#define PFPA_PSI_N 128              /* intervals of the unchoked flow-function table */
+#define PFPA_SINE_BITS 12           /* 4096-point sine table for the reference */
+
+#ifdef __cplusplus
+extern "C" {
+#endif
+
+/* A validated parameter set plus the constants derived from it (computed once, outside
+ * the tick, so that the tick only multiplies and adds). */
+typedef struct {
+    pfpa_set_params_t raw;          /* as received (little-endian, packed) */
+    /* SMC */
+    float lam3;                     /* 3 lam */
+    float lam2_3;                   /* 3 lam^2 */
+    float lam_cubed;                /* lam^3 */
+    float inv_lam_cubed;
+    float eta, inv_phi;
+    float kp_over_amax;             /* kp / A_max */
+    float amax_1e6;                 /* A_max * 1e6: the law's "full opening" when g <= G_MIN */
+    /* PIDSMC after the filter */
+    float ki_ts, kd_inv_ts;
+    /* PID */
+    float pid_kp, pid_ki, pid_kd, pid_cd, pid_ce;
+    /* command filter, direct form II transposed */
+    float fb0, fb1, fb2, fa1, fa2;
+    uint8_t filter_order;           /* 0: no filter (pass through) */
+    /* estimator: v_k = ev1 v_{k-1} + ev2 (x_k - x_{k-1}); same for a */
+    float ev1, ev2, ea1, ea2;
+    /* reference */
+    uint32_t phase0, phase_inc;     /* DDS phase, 2^32 = one period */
+    float rot_c, rot_s;             /* cos, sin of the phase step w Ts */
+    float xoff, amp, amp_w, amp_w2, amp_w3;
+    /* limits */
+    float x_min, x_max, p_max;
+    uint16_t hb_ticks;
+    /* plant model */
+    float length0, cb, c1, c3, k6;  /* V = L (cb - c1 L^2); A_F = c3 L^2 - cb; dA_F/dL = k6 L */
+    float inv_mass, damping, rt_over_m, damp_over_m;
+    float dkx[5];                   /* d(k(x) x)/dx = sum dkx[i] x^i  (x in m) */
+    float p_tank, p_atm, inv_p_tank, cr;
+    float psi_choked;               /* C1 Cf / sqrt(T) */
+    float psi_unchoked;             /* C2 Cf / sqrt(T) */
+    float psi_inv_step;
+    float psi_gamma;                /* gamma the table was built for (0: none) */
+    float psi_w[PFPA_PSI_N + 1];    /* w(d) = (1-d)^(1/gamma) sqrt((1-(1-d)^((gamma-1)/gamma))/d) */
+    /* sensors and valve */
+    float pos_offset, pos_gain, pres_gain, pres_offset;
+    float duty_null, duty_span;     /* in PWM counts */
+    float duty_null_r;              /* duty_null + 0.5 (rounding) */
+    uint8_t controller, pid_use_filter;
+    uint8_t fast;                   /* 1: model and calibration equal the compiled tables
+                                     * (model_tables.h): the tick uses them */
+} pfpa_cfg_t;
+
+/* Controller state (reset by pfpa_ctl_start). */
+typedef struct {
+    uint32_t k;                     /* ticks since START */
+    uint32_t phase;                 /* DDS phase of t_k */
+    float sn, cs;                   /* sin, cos of the reference phase (rotated each tick) */
+    float x_prev, v, a;             /* estimator */
+    float int_e;                    /* SMC integral of e = x - x_d */
+    float pid_i, pid_d, pid_e_prev; /* PID */
+    float z1, z2;                   /* filter state */
+    float uf_prev, j_sum;           /* PIDSMC: previous filtered command, sum of u_f */
+    /* outputs of the last tick, for telemetry and tests */
+    float xd, u_law, u_filt, u, s;
+    uint8_t saturated, g_guard;
+} pfpa_state_t;
+
+/* Validate a SET_PARAMS payload and, only if it is acceptable, fill *cfg.
+ * Returns PFPA_ACK_OK or the rejection reason; *field gets the offending field index
+ * (PFPA_NO_FIELD when none). On rejection *cfg is not touched. pwm_top is the PWM TOP+1
+ * (counts for duty 1.0). */
+uint8_t pfpa_cfg_load(pfpa_cfg_t *cfg, const uint8_t *payload, uint8_t len, uint16_t pwm_counts,
+                      uint8_t *field);
+
+/* A copy of a loaded cfg keeps its table: pass an all-zero *cfg to force a rebuild. */
+
+/* Model terms of x''' = f + g A_v (pfpa_blocks.controllers.smc_terms). */
+void pfpa_smc_terms(const pfpa_cfg_t *cfg, float x, float v, float a, float p,
+                    float *f, float *g_fill, float *g_vent);
+
+/* Area-normalised mass flux Psi(p_up, p_down) [kg/(s m^2)]; table for the unchoked branch. */
+float pfpa_psi(const pfpa_cfg_t *cfg, float p_up, float p_down);
+
+/* The SMC law, unsaturated u = kp A_v / A_max (pfpa_blocks.controllers.smc_law); *s gets
+ * the sliding surface, *guard 1 when |g| <= G_MIN. Model terms from the formulas. */
+float pfpa_smc_law(const pfpa_cfg_t *cfg, float x, float v, float a, float p,
+                   float xd, float xd1, float xd2, float xd3, float int_e,
+                   float *s, uint8_t *guard);
+/* The same law with the model terms read from model_tables.h at ADC codes (cx, cp); x and
+ * p must be the tabulated pfpa_tab_x[cx], pfpa_tab_p[cp]. */
+float pfpa_smc_law_tab(const pfpa_cfg_t *cfg, uint16_t cx, uint16_t cp, float x, float v,
+                       float a, float p, float xd, float xd1, float xd2, float xd3,
+                       float int_e, float *s, uint8_t *guard);
+
+/* Reference at DDS phase: x_d and its first three derivatives (table interpolation). */
+void pfpa_reference(const pfpa_cfg_t *cfg, uint32_t phase, float out[4]);
+/* sin and cos of a DDS phase (4096-point table, linear interpolation). */
+void pfpa_sincos(uint32_t phase, float *sn, float *cs);
+#define PFPA_REF_RESYNC 64          /* ticks between exact re-syncs of the rotated phasor */
+
+/* START: zero the controller state (k = 0). */
+void pfpa_ctl_start(pfpa_state_t *st, const pfpa_cfg_t *cfg);
+
+/* One tick, steps 2-7 of docs/sampled-data.md, from the sampled x [m] and P [Pa].
+ * Returns the saturated command u in [-1, 1]. */
+float pfpa_ctl_tick(pfpa_state_t *st, const pfpa_cfg_t *cfg, float x, float p);
+/* The firmware's tick: from ADC codes (cfg->fast: model terms from the tables). */
+float pfpa_ctl_tick_codes(pfpa_state_t *st, const pfpa_cfg_t *cfg, uint16_t cx, uint16_t cp);
+
+/* Sensor conversions from 10-bit ADC codes (read back at mid-code, code + 0.5). */
+float pfpa_position_from_adc(const pfpa_cfg_t *cfg, uint16_t code);
+float pfpa_pressure_from_adc(const pfpa_cfg_t *cfg, uint16_t code);
+/* PWM compare value for a (saturated) command. */
+uint16_t pfpa_valve_counts(const pfpa_cfg_t *cfg, float u);
+
+/* Hook called between flow-table entries during a load (weak, empty by default). */
+void pfpa_load_progress(void);
+
+/* Host-test helpers. */
+uint16_t pfpa_cfg_size(void);
+uint16_t pfpa_state_size(void);
+
+#ifdef __cplusplus
+}
+#endif
+
+#endif /* PFPA_CONTROL_H */

@@ -1,0 +1,100 @@
+/* pfpa_protocol.cpp -- CRC, frame encoder, streaming decoder (see pfpa_protocol.h). */
+#include <string.h>
+#include "pfpa_protocol.h"
+
+#ifndef __AVR__
+uint16_t pfpa_crc16_update(uint16_t crc, uint8_t byte) {
+    crc ^= (uint16_t)byte << 8;
+    for (uint8_t i = 0; i < 8; i++)
+        crc = (crc & 0x8000u) ? (uint16_t)((crc << 1) ^ 0x1021u) : (uint16_t)(crc << 1);
+    return crc;
+}
+#endif
+
+uint16_t pfpa_crc16(const uint8_t *data, uint16_t n) {
+    uint16_t crc = 0xFFFFu;
+    while (n--) crc = pfpa_crc16_update(crc, *data++);
+    return crc;
+}
+
+uint16_t pfpa_frame_encode(uint8_t type, uint16_t seq, const uint8_t *payload, uint8_t len,
+                           uint8_t *out) {
+    if (len > PFPA_MAX_PAYLOAD) return 0;
+    out[0] = PFPA_SYNC0;
+    out[1] = PFPA_SYNC1;
+    out[2] = type;
+    out[3] = len;
+    out[4] = (uint8_t)seq;
+    out[5] = (uint8_t)(seq >> 8);
+    if (len) memcpy(out + PFPA_HEADER_LEN, payload, len);
+    uint16_t crc = pfpa_crc16(out + 2, (uint16_t)(PFPA_HEADER_LEN - 2 + len));
+    out[PFPA_HEADER_LEN + len] = (uint8_t)crc;
+    out[PFPA_HEADER_LEN + len + 1] = (uint8_t)(crc >> 8);
+    return (uint16_t)(PFPA_HEADER_LEN + len + PFPA_CRC_LEN);
+}
+
+void pfpa_decoder_init(pfpa_decoder_t *d) { memset(d, 0, sizeof *d); }
+uint16_t pfpa_decoder_size(void) { return (uint16_t)sizeof(pfpa_decoder_t); }
+
+static void drop(pfpa_decoder_t *d, uint16_t k) {
+    memmove(d->buf, d->buf + k, d->n - k);
+    d->n = (uint16_t)(d->n - k);
+}
+
+/* Process the buffer as far as it goes; returns 1 if a frame is complete at buf[0]. */
+static uint8_t process(pfpa_decoder_t *d) {
+    for (;;) {
+        uint16_t k = 0;
+        while (k < d->n && d->buf[k] != PFPA_SYNC0) k++;
+        if (k) { d->discarded += k; drop(d, k); }
+        if (d->n >= 2 && d->buf[1] != PFPA_SYNC1) { d->discarded++; drop(d, 1); continue; }
+        if (d->n < PFPA_HEADER_LEN) return 0;
+        uint8_t len = d->buf[3];
+        if (len > PFPA_MAX_PAYLOAD) { d->length_errors++; d->discarded++; drop(d, 1); continue; }
+        uint16_t end = (uint16_t)(PFPA_HEADER_LEN + len + PFPA_CRC_LEN);
+        if (d->n < end) return 0;
+        uint16_t crc = pfpa_crc16(d->buf + 2, (uint16_t)(PFPA_HEADER_LEN - 2 + len));
+        if (crc == (uint16_t)(d->buf[end - 2] | ((uint16_t)d->buf[end - 1] << 8))) {
+            d->frame_len = end;
+            d->ready = 1;
+            return 1;
+        }
+        d->crc_errors++;
+        d->discarded++;
+        drop(d, 1);
+    }
+}
+
+uint8_t pfpa_decoder_feed(pfpa_decoder_t *d, uint8_t byte) {
+    if (d->ready) {                 /* the caller has consumed the previous frame; with
+                                     * byte-wise feeding it ended the buffer */
+        d->ready = 0;
+        drop(d, d->frame_len);
+    }
+    if (d->n >= PFPA_FRAME_MAX) {   /* cannot happen: a frame never exceeds the buffer */
+        d->discarded++;
+        drop(d, 1);
+    }
+    d->buf[d->n++] = byte;
+    return process(d);
+}
+
+uint32_t pfpa_decoder_feed_buf(pfpa_decoder_t *d, const uint8_t *data, uint32_t n,
+                               uint8_t *out, uint32_t out_cap, uint32_t *n_frames) {
+    uint32_t w = 0;
+    *n_frames = 0;
+    for (uint32_t i = 0; i < n; i++) {
+        if (pfpa_decoder_feed(d, data[i])) {
+            uint8_t len = pfpa_frame_len(d);
+            if (w + 4u + len > out_cap) return w;
+            out[w++] = pfpa_frame_type(d);
+            out[w++] = len;
+            out[w++] = d->buf[4];
+            out[w++] = d->buf[5];
+            memcpy(out + w, pfpa_frame_payload(d), len);
+            w += len;
+            (*n_frames)++;
+        }
+    }
+    return w;
+}

@@ -1,0 +1,417 @@
+/* pfpa_rig_hw.cpp -- the ATmega2560 side: timers, ADC, PWM, UART ring buffers, the
+ * 1 kHz control interrupt, the command dispatcher and the safety logic.
+ *
+ * Pins (Arduino MEGA 2560):
+ *   A0  position (string potentiometer wiper, 0..5 V)
+ *   A1  pressure (MPX5700GP Vout, ratiometric to the 5 V supply)
+ *   D6  valve command PWM (OC4A, Timer4 fast PWM, 10 kHz, 1600 steps) -> RC filter -> amp
+ *   D22 (PA0) high while the control interrupt runs (scope / simavr timing pin)
+ *   D0/D1 USART0 (the USB serial), 1,000,000 Bd 8N1
+ * Timers: Timer1 CTC at 1 kHz (control tick; its counter also times the tick),
+ *   Timer4 valve PWM. Timer0's millis() interrupt is switched off (not used, and it would
+ *   add jitter inside the tick).
+ *
+ * Concurrency: the control interrupt re-enables interrupts after masking itself, so the
+ * UART and ADC interrupts nest inside it (at 1 Mbaud a byte arrives every 160 cycles; a
+ * tick that blocked them would lose received bytes and stall telemetry). The control
+ * interrupt is the only producer of the TX ring: loop() hands its replies over through
+ * a small mailbox that the next tick copies out (so sequence numbers stay in order).
+ * loop() is the only reader of the RX ring and the only writer of the inactive
+ * parameter set; it swaps the active set with a single byte write.
+ */
+#ifdef __AVR__
+#include <avr/io.h>
+#include <avr/interrupt.h>
+#include <avr/wdt.h>
+#include <string.h>
+#include "pfpa_control.h"
+#include "pfpa_protocol.h"
+#include "pfpa_rig_hw.h"
+
+#define PWM_TOP 1599u               /* 16 MHz / 1600 = 10 kHz */
+#define TICK_OCR 1999u              /* 16 MHz / 8 / 2000 = 1 kHz */
+#define SAFE_U (-1.0f)              /* safe state: full vent */
+#define LATCHED (PFPA_FLAG_HB_TIMEOUT | PFPA_FLAG_OVERPRESSURE | PFPA_FLAG_POS_RANGE | PFPA_FLAG_OVERRUN)
+
+/* ---- reset cause, kept before anything clears it --------------------------------------- */
+uint8_t pfpa_mcusr __attribute__((section(".noinit")));
+extern "C" void pfpa_save_mcusr(void) __attribute__((naked, used, section(".init3")));
+extern "C" void pfpa_save_mcusr(void) {
+    pfpa_mcusr = MCUSR;
+    MCUSR = 0;
+    wdt_disable();
+}
+
+/* ---- UART0 ring buffers ---------------------------------------------------------------- */
+static uint8_t tx_buf[256];
+static volatile uint8_t tx_head, tx_tail;
+static uint8_t rx_buf[256];
+static volatile uint8_t rx_head, rx_tail;
+static volatile uint8_t rx_overflow;
+
+ISR(USART0_RX_vect) {
+    uint8_t b = UDR0;
+    uint8_t h = rx_head, n = (uint8_t)(h + 1);
+    if (n != rx_tail) { rx_buf[h] = b; rx_head = n; }
+    else rx_overflow = 1;
+}
+
+ISR(USART0_UDRE_vect) {
+    uint8_t t = tx_tail;
+    if (t != tx_head) { UDR0 = tx_buf[t]; tx_tail = (uint8_t)(t + 1); }
+    else UCSR0B &= (uint8_t)~_BV(UDRIE0);
+}
+
+/* ---- ADC: two conversions per tick, interrupt driven ------------------------------------ */
+static volatile uint16_t adc_res[2];
+static volatile uint8_t adc_ch;
+
+ISR(ADC_vect) {
+    uint16_t v = ADC;
+    if (adc_ch == 0) {
+        adc_res[0] = v;
+        adc_ch = 1;
+        ADMUX = _BV(REFS0) | 1;
+        ADCSRA |= _BV(ADSC);
+    } else {
+        adc_res[1] = v;
+    }
+}
+
+/* ---- shared state ---------------------------------------------------------------------- */
+static pfpa_cfg_t cfgs[2];
+static volatile uint8_t cfg_active;
+static pfpa_state_t st;
+static volatile uint8_t running, params_ok;
+static volatile uint8_t cmd_start, cmd_stop, hb_seen, rx_error_seen, wdt_hang;
+static volatile uint16_t flags;
+static volatile uint32_t tick;
+static uint16_t hb_ms, last_isr_cycles, tx_seq;
+static uint8_t tx_dropped;
+static volatile float last_x, last_p;
+static float last_xd, last_u = SAFE_U;
+
+/* Control interrupt -> loop() queue of outgoing messages (telemetry, errors). loop() is
+ * the only producer of the TX ring: it frames these (sequence number, CRC) in order with
+ * its own replies. 16 entries = 16 ms of telemetry if loop() is held up. */
+typedef struct { uint8_t type, len; uint8_t payload[24]; } out_msg_t;
+#define OUTQ 16
+static out_msg_t outq[OUTQ];
+static volatile uint8_t oq_head, oq_tail;
+
+static void out_push(uint8_t type, const void *payload, uint8_t len) {
+    uint8_t h = oq_head, n = (uint8_t)((h + 1) & (OUTQ - 1));
+    if (n == oq_tail) { tx_dropped = 1; return; }
+    outq[h].type = type;
+    outq[h].len = len;
+    memcpy(outq[h].payload, payload, len);
+    oq_head = n;
+}
+
+/* Frame a message into the TX ring (loop() only). Waits while the ring is full: the
+ * UDRE interrupt drains it at line rate. */
+static void tx_frame(uint8_t type, const uint8_t *payload, uint8_t len) {
+    uint16_t seq = tx_seq++;
+    uint8_t need = (uint8_t)(len + PFPA_HEADER_LEN + PFPA_CRC_LEN);
+    while ((uint8_t)(tx_tail - tx_head - 1) < need) {}
+    uint8_t h = tx_head;
+    uint16_t crc = 0xFFFFu;
+    tx_buf[h++] = PFPA_SYNC0;
+    tx_buf[h++] = PFPA_SYNC1;
+    uint8_t hdr[4] = {type, len, (uint8_t)seq, (uint8_t)(seq >> 8)};
+    for (uint8_t i = 0; i < 4; i++) { crc = pfpa_crc16_update(crc, hdr[i]); tx_buf[h++] = hdr[i]; }
+    for (uint8_t i = 0; i < len; i++) { crc = pfpa_crc16_update(crc, payload[i]); tx_buf[h++] = payload[i]; }
+    tx_buf[h++] = (uint8_t)crc;
+    tx_buf[h++] = (uint8_t)(crc >> 8);
+    cli();
+    tx_head = h;
+    UCSR0B |= _BV(UDRIE0);
+    sei();
+}
+
+static void post(uint8_t type, const void *payload, uint8_t len) {
+    tx_frame(type, (const uint8_t *)payload, len);
+}
+
+static void send_error(uint8_t code, uint8_t detail) {
+    pfpa_error_t e;
+    e.code = code;
+    e.detail = detail;
+    e.tick = tick;
+    out_push(PFPA_MSG_ERROR, &e, sizeof e);
+}
+
+static void trip(uint8_t code, uint16_t flag, uint8_t detail) {
+    running = 0;
+    flags |= flag;
+    send_error(code, detail);
+}
+
+/* ---- the 1 kHz tick ------------------------------------------------------------------- */
+static void tick_body(void) {
+    const pfpa_cfg_t *c = &cfgs[cfg_active];
+    /* 1. sample: the conversions started one tick ago; start the next pair now */
+    uint16_t cx = adc_res[0], cp = adc_res[1];
+    adc_ch = 0;
+    ADMUX = _BV(REFS0);
+    ADCSRA |= _BV(ADSC);
+    float x = pfpa_position_from_adc(c, cx);   /* the same values the tick will use */
+    float p = pfpa_pressure_from_adc(c, cp);
+    last_x = x;
+    last_p = p;
+
+    if (cmd_stop) { cmd_stop = 0; running = 0; }
+    if (cmd_start) {
+        cmd_start = 0;
+        if (!running) {
+            pfpa_ctl_start(&st, c);
+            flags &= (uint16_t)~LATCHED;
+            hb_ms = 0;
+            running = 1;
+        }
+    }
+    if (hb_seen) { hb_seen = 0; hb_ms = 0; }
+    else if (hb_ms != 0xFFFFu) hb_ms++;
+
+    float u = SAFE_U;
+    uint16_t f = flags & (uint16_t)~(PFPA_FLAG_U_SATURATED | PFPA_FLAG_G_GUARD);
+    if (running) {
+        if (p > c->p_max) trip(PFPA_ERR_OVERPRESSURE, PFPA_FLAG_OVERPRESSURE, 0);
+        else if (x < c->x_min) trip(PFPA_ERR_POS_RANGE, PFPA_FLAG_POS_RANGE, 0);
+        else if (x > c->x_max) trip(PFPA_ERR_POS_RANGE, PFPA_FLAG_POS_RANGE, 1);
+        else if (hb_ms >= c->hb_ticks) trip(PFPA_ERR_HB_TIMEOUT, PFPA_FLAG_HB_TIMEOUT, 0);
+        else {
+            u = pfpa_ctl_tick_codes(&st, c, cx, cp);
+            last_xd = st.xd;
+            if (st.saturated) f |= PFPA_FLAG_U_SATURATED;
+            if (st.g_guard) f |= PFPA_FLAG_G_GUARD;
+        }
+        f |= flags & LATCHED;   /* a trip just now */
+    }
+    /* 7. valve (safe state unless the controller ran) */
+    OCR4A = pfpa_valve_counts(c, u);
+    last_u = u;
+
+    if (running) f |= PFPA_FLAG_RUNNING; else f &= (uint16_t)~PFPA_FLAG_RUNNING;
+    if (u == SAFE_U && !running) f |= PFPA_FLAG_SAFE_VALVE; else f &= (uint16_t)~PFPA_FLAG_SAFE_VALVE;
+    if (params_ok) f |= PFPA_FLAG_PARAMS_OK;
+    if (tx_dropped) { f |= PFPA_FLAG_TX_DROPPED; tx_dropped = 0; } else f &= (uint16_t)~PFPA_FLAG_TX_DROPPED;
+    if (rx_error_seen || rx_overflow) { f |= PFPA_FLAG_RX_ERROR; rx_error_seen = 0; rx_overflow = 0; }
+    else f &= (uint16_t)~PFPA_FLAG_RX_ERROR;
+    flags = f;
+
+    pfpa_telemetry_t t;
+    t.tick = tick;
+    t.x = x;
+    t.p = p;
+    t.xd = running ? last_xd : c->xoff;
+    t.u = u;
+    t.flags = f;
+    t.isr_cycles = last_isr_cycles;
+    out_push(PFPA_MSG_TELEMETRY, &t, sizeof t);
+    tick++;
+}
+
+ISR(TIMER1_COMPA_vect) {
+    PORTA |= _BV(PA0);
+    TIMSK1 &= (uint8_t)~_BV(OCIE1A);   /* no re-entry, then let UART/ADC interrupts nest */
+    sei();
+    tick_body();
+    cli();
+    uint16_t counts = TCNT1;
+    if (TIFR1 & _BV(OCF1A)) {           /* the next compare already happened: overrun */
+        flags |= PFPA_FLAG_OVERRUN;
+        counts = 0xFFFFu / 8u;
+    }
+    last_isr_cycles = (uint16_t)(counts * 8u);
+    TIMSK1 |= _BV(OCIE1A);
+    PORTA &= (uint8_t)~_BV(PA0);
+}
+
+/* ---- commands (loop context) ------------------------------------------------------------ */
+static pfpa_decoder_t dec;
+
+static void ack(uint8_t type, uint16_t seq, uint8_t result, uint8_t field) {
+    pfpa_ack_t a;
+    a.cmd_type = type;
+    a.cmd_seq = seq;
+    a.result = result;
+    a.field = field;
+    post(PFPA_MSG_ACK, &a, sizeof a);
+}
+
+static void send_hello(void) {
+    pfpa_hello_t h;
+    h.protocol_version = PFPA_PROTOCOL_VERSION;
+    h.fw_major = PFPA_FW_MAJOR;
+    h.fw_minor = PFPA_FW_MINOR;
+    h.fw_patch = PFPA_FW_PATCH;
+    h.reset_cause = pfpa_mcusr;
+    h.max_payload = PFPA_MAX_PAYLOAD;
+    h.set_params_len = PFPA_SET_PARAMS_LEN;
+    h.f_cpu = F_CPU;
+    h.tick_hz = PFPA_TICK_HZ;
+    h.baud = PFPA_BAUD;
+    post(PFPA_MSG_HELLO, &h, sizeof h);
+}
+
+static void handle_frame(void) {
+    uint8_t type = pfpa_frame_type(&dec), len = pfpa_frame_len(&dec);
+    uint16_t seq = pfpa_frame_seq(&dec);
+    const uint8_t *pl = pfpa_frame_payload(&dec);
+    hb_seen = 1;                        /* any valid host frame is a heartbeat */
+    switch (type) {
+    case PFPA_MSG_HELLO_REQ:
+        if (len != PFPA_HELLO_REQ_LEN) ack(type, seq, PFPA_ACK_BAD_LENGTH, PFPA_NO_FIELD);
+        else send_hello();
+        break;
+    case PFPA_MSG_SET_PARAMS: {
+        uint8_t field = PFPA_NO_FIELD, res;
+        if (running || cmd_start) res = PFPA_ACK_BUSY;
+        else {
+            uint8_t next = (uint8_t)(cfg_active ^ 1);
+            /* start from the active flow table: rebuilt only if gamma changes */
+            cfgs[next].psi_gamma = cfgs[cfg_active].psi_gamma;
+            memcpy(cfgs[next].psi_w, cfgs[cfg_active].psi_w, sizeof cfgs[next].psi_w);
+            res = pfpa_cfg_load(&cfgs[next], pl, len, PWM_TOP, &field);
+            if (res == PFPA_ACK_OK) { cfg_active = next; params_ok = 1; }
+        }
+        ack(type, seq, res, field);
+        break;
+    }
+    case PFPA_MSG_START: {
+        uint8_t res = PFPA_ACK_OK;
+        if (len != PFPA_START_LEN) res = PFPA_ACK_BAD_LENGTH;
+        else if (!params_ok) res = PFPA_ACK_NO_PARAMS;
+        else {
+            const pfpa_cfg_t *c = &cfgs[cfg_active];
+            cli();
+            float x = last_x, p = last_p;
+            sei();
+            if (p > c->p_max || x < c->x_min || x > c->x_max) res = PFPA_ACK_UNSAFE;
+            else cmd_start = 1;
+        }
+        ack(type, seq, res, PFPA_NO_FIELD);
+        break;
+    }
+    case PFPA_MSG_STOP:
+        if (len != PFPA_STOP_LEN) { ack(type, seq, PFPA_ACK_BAD_LENGTH, PFPA_NO_FIELD); break; }
+        cmd_stop = 1;
+        ack(type, seq, PFPA_ACK_OK, PFPA_NO_FIELD);
+        break;
+    case PFPA_MSG_HEARTBEAT:
+        if (len != PFPA_HEARTBEAT_LEN) ack(type, seq, PFPA_ACK_BAD_LENGTH, PFPA_NO_FIELD);
+        break;
+    case PFPA_MSG_WDT_TEST: {
+        uint32_t magic = 0;
+        if (len != PFPA_WDT_TEST_LEN) { ack(type, seq, PFPA_ACK_BAD_LENGTH, PFPA_NO_FIELD); break; }
+        memcpy(&magic, pl, 4);
+        if (magic != PFPA_WDT_MAGIC || running || cmd_start) {
+            ack(type, seq, PFPA_ACK_BAD_MAGIC, PFPA_NO_FIELD);
+            break;
+        }
+        ack(type, seq, PFPA_ACK_OK, PFPA_NO_FIELD);
+        wdt_hang = 1;                   /* loop() stops feeding the watchdog */
+        break;
+    }
+    default: {
+        uint8_t e[6] = {PFPA_ERR_UNKNOWN_TYPE, type, 0, 0, 0, 0};
+        post(PFPA_MSG_ERROR, e, sizeof e);
+        break;
+    }
+    }
+}
+
+/* A table rebuild takes ~0.1 s: keep the watchdog fed while the tick advances. */
+static uint32_t fed_tick;
+extern "C" void pfpa_load_progress(void) {
+    cli();
+    uint32_t t = tick;
+    sei();
+    if (t != fed_tick) { wdt_reset(); fed_tick = t; }
+}
+
+/* ---- setup and loop --------------------------------------------------------------------- */
+void pfpa_setup(void) {
+    cli();
+    /* valve output low first: duty 0 is the vent end of the command range */
+    PORTH &= (uint8_t)~_BV(PH3);
+    DDRH |= _BV(PH3);
+    DDRA |= _BV(PA0);
+    PORTA &= (uint8_t)~_BV(PA0);
+    TIMSK0 = 0;                         /* no millis() interrupt */
+
+    /* default parameters (not PARAMS_OK: START needs a host SET_PARAMS) */
+    uint8_t def[PFPA_SET_PARAMS_LEN];
+    for (uint8_t i = 0; i < PFPA_SP_N_U8; i++) def[i] = PFPA_READ_BYTE(&pfpa_sp_u8_default[i]);
+    for (uint8_t i = 0; i < PFPA_SP_N_FLOAT; i++) {
+        float v = PFPA_READ_FLOAT(&pfpa_sp_default[i]);
+        memcpy(def + PFPA_SP_N_U8 + 4 * i, &v, 4);
+    }
+    uint8_t field;
+    pfpa_cfg_load(&cfgs[0], def, sizeof def, PWM_TOP, &field);
+    cfg_active = 0;
+
+    /* Timer4: fast PWM, TOP = ICR4, non-inverting OC4A, no prescaler */
+    TCCR4A = _BV(COM4A1) | _BV(WGM41);
+    TCCR4B = _BV(WGM43) | _BV(WGM42) | _BV(CS40);
+    ICR4 = PWM_TOP;
+    OCR4A = pfpa_valve_counts(&cfgs[0], SAFE_U);
+
+    /* ADC: AVcc reference, /128 (125 kHz), interrupt; one blocking pair to start with */
+    DIDR0 = _BV(ADC0D) | _BV(ADC1D);
+    ADCSRB = 0;
+    for (uint8_t ch = 0; ch < 2; ch++) {
+        ADMUX = _BV(REFS0) | ch;
+        ADCSRA = _BV(ADEN) | _BV(ADSC) | _BV(ADPS2) | _BV(ADPS1) | _BV(ADPS0);
+        while (ADCSRA & _BV(ADSC)) {}
+        adc_res[ch] = ADC;
+    }
+    ADCSRA = _BV(ADEN) | _BV(ADIE) | _BV(ADPS2) | _BV(ADPS1) | _BV(ADPS0);
+
+    /* USART0: 1 Mbaud = 16 MHz / (8 (UBRR + 1)) with U2X, UBRR = 1 */
+    UCSR0A = _BV(U2X0);
+    UBRR0 = 1;
+    UCSR0C = _BV(UCSZ01) | _BV(UCSZ00);
+    UCSR0B = _BV(RXEN0) | _BV(TXEN0) | _BV(RXCIE0);
+
+    /* Timer1: CTC, /8, 1 kHz */
+    TCCR1A = 0;
+    TCCR1B = _BV(WGM12) | _BV(CS11);
+    OCR1A = TICK_OCR;
+    TCNT1 = 0;
+    TIFR1 = _BV(OCF1A);
+    TIMSK1 = _BV(OCIE1A);
+
+    if (pfpa_mcusr & _BV(WDRF)) flags |= PFPA_FLAG_WDT_RESET;
+    pfpa_decoder_init(&dec);
+    wdt_enable(WDTO_250MS);
+    sei();
+    send_hello();
+}
+
+void pfpa_loop(void) {
+    static uint32_t errs_seen;
+    cli();
+    uint32_t t = tick;
+    sei();
+    if (t != fed_tick && !wdt_hang) {   /* feed only while the tick advances */
+        wdt_reset();
+        fed_tick = t;
+    }
+    if (wdt_hang) return;               /* WDT_TEST: keep the tick, starve the watchdog */
+    while (oq_tail != oq_head) {        /* telemetry and errors from the tick */
+        uint8_t t = oq_tail;
+        tx_frame(outq[t].type, outq[t].payload, outq[t].len);
+        oq_tail = (uint8_t)((t + 1) & (OUTQ - 1));
+    }
+    while (rx_tail != rx_head) {
+        uint8_t tl = rx_tail;
+        uint8_t b = rx_buf[tl];
+        rx_tail = (uint8_t)(tl + 1);
+        if (pfpa_decoder_feed(&dec, b)) handle_frame();
+    }
+    uint32_t errs = dec.crc_errors + dec.length_errors;
+    if (errs != errs_seen) { errs_seen = errs; rx_error_seen = 1; }
+}
+#endif /* __AVR__ */

@@ -1,0 +1,674 @@
+/* pfpa_sim.c -- simavr harness: runs the real firmware ELF on a simulated ATmega2560 at
+ * 16 MHz against a PFPA plant model, plays the host's side of the protocol, and checks
+ * timing, telemetry continuity and every safety behaviour. Writes a JSON report.
+ *
+ *   pfpa_sim --elf build/pfpa_rig.elf [--seconds 12] [--size-json build/size.json]
+ *            [--report build/report.json] [--verbose]
+ *
+ * Exit status 0 only if every check passed. The checks are listed in the report under
+ * "checks" (name -> true/false) with the numbers behind them.
+ *
+ * Host side: an independent C implementation of the frame format (bitwise CRC-16/
+ * CCITT-FALSE, its own decoder), using only the layouts from protocol_gen.h.
+ * Plant: the equations of pfpa_blocks.physics (force area, volume, calibrated stiffness
+ * polynomial, Psi, isothermal chamber), explicit Euler at 10 us, in double.
+ * Sensors: string pot on ADC0 (x = pos_gain * code), MPX5700GP on ADC1; valve: the
+ * firmware's OCR4A register, decoded with the same null/span as the parameters sent.
+ */
+#include <math.h>
+#include <stdint.h>
+#include <stdio.h>
+#include <stdlib.h>
+#include <string.h>
+
+#include "sim_avr.h"
+#include "sim_elf.h"
+#include "sim_irq.h"
+#include "sim_cycle_timers.h"
+#include "sim_interrupts.h"
+#include "avr_uart.h"
+#include "avr_adc.h"
+#include "avr_ioport.h"
+
+#include "../pfpa_rig/protocol_gen.h"
+
+#define F_CPU_HZ 16000000ULL
+#define PLANT_DT_CYCLES 160              /* 10 us */
+#define HOST_PERIOD_CYCLES 16000         /* host script runs every simulated ms */
+#define UART_BYTE_CYCLES 160             /* 10 bits at 1 Mbaud */
+#define OCR4A_ADDR 0xA8
+#define PWM_TOP 1599.0
+#define VEC_TIMER1_COMPA 17
+#define VEC_USART0_RX 25
+#define VEC_USART0_UDRE 26
+#define VEC_ADC 29
+
+static avr_t *avr;
+static int verbose;
+
+/* ---------------------------------------------------------------- parameters sent ---- */
+static pfpa_set_params_t P;             /* the valid parameter set used for the runs */
+
+static void default_params(pfpa_set_params_t *p) {
+    uint8_t buf[PFPA_SET_PARAMS_LEN];
+    for (int i = 0; i < PFPA_SP_N_U8; i++) buf[i] = pfpa_sp_u8_default[i];
+    for (int i = 0; i < PFPA_SP_N_FLOAT; i++) memcpy(buf + PFPA_SP_N_U8 + 4 * i, &pfpa_sp_default[i], 4);
+    memcpy(p, buf, sizeof *p);
+}
+
+/* ---------------------------------------------------------------- plant ------------- */
+static struct {
+    double x, v, p;                      /* m, m/s, Pa abs */
+    double u;                            /* valve command seen [-1, 1] */
+    int force_x;                         /* sensor override (position fault injection) */
+    double forced_x;
+} plant;
+
+static double psi(double pu, double pd) {
+    double g = P.gamma, R = P.gas_constant;
+    if (!(pd < pu)) return 0.0;
+    double c1 = sqrt(g / R * pow(2.0 / (g + 1.0), (g + 1.0) / (g - 1.0)));
+    double c2 = sqrt(2.0 * g / (R * (g - 1.0)));
+    double cr = pow(2.0 / (g + 1.0), g / (g - 1.0));
+    double scale = P.discharge_coefficient * pu / sqrt(P.temperature);
+    double r = pd / pu;
+    if (r <= cr) return c1 * scale;
+    return c2 * scale * pow(r, 1.0 / g) * sqrt(fmax(1.0 - pow(r, (g - 1.0) / g), 0.0));
+}
+
+static void plant_step(double dt) {
+    const double pi = 3.14159265358979323846;
+    double n2 = 4.0 * pi * P.turns * P.turns;
+    double L = P.length0 - plant.x, b = P.fiber_length;
+    double V = L * (b * b - L * L) / n2;
+    double af = (3.0 * L * L - b * b) / n2;
+    double z = plant.x / 0.0254;
+    double poly = 18.2 + z * (-4.72 + z * (0.430 + z * (-0.0184 + z * 0.000339)));
+    double kx = P.stiffness_scale * poly * plant.x;
+    double F = af * (plant.p - P.p_atm);
+    double acc = (F - P.damping * plant.v - kx) / P.mass;
+    double area = fmax(-1.0, fmin(1.0, plant.u)) * P.valve_area_max;
+    double mdot = area >= 0 ? area * psi(P.p_tank, plant.p) : area * psi(plant.p, P.p_atm);
+    double dVdt = -(b * b - 3.0 * L * L) / n2 * plant.v;
+    double dp = (P.gas_constant * P.temperature * mdot - plant.p * dVdt) / V;
+    plant.v += acc * dt;                 /* semi-implicit Euler */
+    plant.x += plant.v * dt;
+    plant.p += dp * dt;
+    if (plant.x < 0.0) { plant.x = 0.0; if (plant.v < 0) plant.v = 0; }   /* end stop */
+}
+
+static avr_irq_t *adc_irq[2];
+
+static void sensors_to_adc(void) {
+    double x = plant.force_x ? plant.forced_x : plant.x;
+    double code_x = (x - P.pos_offset) / P.pos_gain;              /* 0..1023 */
+    double vx = code_x * 5.0 / 1024.0;
+    double pk = (plant.p - P.p_atm) / 1000.0;
+    double vp = 5.0 * (0.0012858 * pk + 0.04);
+    vx = fmin(fmax(vx, 0.0), 5.0);
+    vp = fmin(fmax(vp, 0.0), 5.0);
+    /* simavr converts mV to a code with 1023/AVCC; scale so it gives the real 1024/Vref */
+    avr_raise_irq(adc_irq[0], (uint32_t)lround(vx * 1000.0 * 1023.0 / 1024.0));
+    avr_raise_irq(adc_irq[1], (uint32_t)lround(vp * 1000.0 * 1023.0 / 1024.0));
+}
+
+static double valve_u_from_ocr(void) {
+    uint16_t ocr = (uint16_t)(avr->data[OCR4A_ADDR] | (avr->data[OCR4A_ADDR + 1] << 8));
+    double duty = ocr / PWM_TOP;
+    return (duty - P.valve_null) / P.valve_span;
+}
+
+static uint16_t ocr4a(void) {
+    return (uint16_t)(avr->data[OCR4A_ADDR] | (avr->data[OCR4A_ADDR + 1] << 8));
+}
+
+static avr_cycle_count_t plant_timer(avr_t *a, avr_cycle_count_t when, void *param) {
+    (void)a; (void)param;
+    plant.u = valve_u_from_ocr();
+    for (int i = 0; i < 2; i++) plant_step(PLANT_DT_CYCLES / 2.0 / F_CPU_HZ);
+    sensors_to_adc();
+    return when + PLANT_DT_CYCLES;
+}
+
+static void adc_trigger(avr_irq_t *irq, uint32_t value, void *param) {
+    (void)irq; (void)value; (void)param;
+    sensors_to_adc();
+}
+
+/* ---------------------------------------------------------------- host frames -------- */
+static uint16_t crc16(const uint8_t *d, int n) {
+    uint16_t crc = 0xFFFF;
+    for (int i = 0; i < n; i++) {
+        crc ^= (uint16_t)d[i] << 8;
+        for (int k = 0; k < 8; k++) crc = (crc & 0x8000) ? (uint16_t)((crc << 1) ^ 0x1021) : (uint16_t)(crc << 1);
+    }
+    return crc;
+}
+
+static uint8_t txq[65536];
+static int txq_head, txq_tail;
+static uint16_t host_seq;
+static avr_irq_t *uart_in;
+
+static void host_send(uint8_t type, const void *payload, uint8_t len) {
+    uint8_t f[PFPA_HEADER_LEN + 256 + 2];
+    f[0] = PFPA_SYNC0; f[1] = PFPA_SYNC1; f[2] = type; f[3] = len;
+    f[4] = (uint8_t)host_seq; f[5] = (uint8_t)(host_seq >> 8);
+    host_seq++;
+    memcpy(f + 6, payload, len);
+    uint16_t c = crc16(f + 2, 4 + len);
+    f[6 + len] = (uint8_t)c; f[7 + len] = (uint8_t)(c >> 8);
+    for (int i = 0; i < 8 + len; i++) { txq[txq_head] = f[i]; txq_head = (txq_head + 1) & 0xFFFF; }
+}
+
+static avr_cycle_count_t uart_feed_timer(avr_t *a, avr_cycle_count_t when, void *param) {
+    (void)a; (void)param;
+    if (txq_tail != txq_head) {
+        avr_raise_irq(uart_in, txq[txq_tail]);
+        txq_tail = (txq_tail + 1) & 0xFFFF;
+    }
+    return when + UART_BYTE_CYCLES;
+}
+
+/* firmware -> host decoding */
+static struct {
+    uint8_t buf[300];
+    int n;
+    uint32_t crc_errors, frames;
+} rx;
+
+static struct {
+    int have_seq, have_tick;
+    uint16_t last_seq;
+    uint32_t last_tick;
+    uint64_t seq_gaps, tick_gaps, telemetry;
+    int monitor;                           /* count gaps only while monitoring */
+} cont;
+
+static pfpa_telemetry_t last_tel;
+static int n_hello, n_ack, n_error;
+static pfpa_hello_t last_hello;
+static pfpa_ack_t last_ack;
+static pfpa_error_t last_error;
+static int got_ack, got_error;
+
+/* tracking statistics during the main run */
+static struct { int on; double se2, emax; uint64_t n; double u_abs; uint64_t sat; } trk;
+
+static void on_frame(uint8_t type, uint16_t seq, const uint8_t *pl, uint8_t len) {
+    rx.frames++;
+    if (type == PFPA_MSG_HELLO) {                    /* a boot: counters restart */
+        cont.have_seq = cont.have_tick = 0;
+    }
+    if (cont.have_seq && (uint16_t)(cont.last_seq + 1) != seq && cont.monitor)
+        cont.seq_gaps += (uint16_t)(seq - cont.last_seq - 1);
+    cont.last_seq = seq;
+    cont.have_seq = 1;
+    switch (type) {
+    case PFPA_MSG_TELEMETRY:
+        if (len != PFPA_TELEMETRY_LEN) { rx.crc_errors++; return; }
+        memcpy(&last_tel, pl, sizeof last_tel);
+        if (cont.have_tick && last_tel.tick != cont.last_tick + 1 && cont.monitor)
+            cont.tick_gaps += last_tel.tick - cont.last_tick - 1;
+        cont.last_tick = last_tel.tick;
+        cont.have_tick = 1;
+        if (cont.monitor) cont.telemetry++;
+        if (trk.on && (last_tel.flags & PFPA_FLAG_RUNNING)) {
+            double e = last_tel.x - last_tel.xd;
+            trk.se2 += e * e; trk.n++;
+            if (fabs(e) > trk.emax) trk.emax = fabs(e);
+            trk.u_abs += fabs(last_tel.u);
+            if (last_tel.flags & PFPA_FLAG_U_SATURATED) trk.sat++;
+        }
+        break;
+    case PFPA_MSG_HELLO:
+        if (len == PFPA_HELLO_LEN) { memcpy(&last_hello, pl, len); n_hello++; }
+        break;
+    case PFPA_MSG_ACK:
+        if (len == PFPA_ACK_LEN) { memcpy(&last_ack, pl, len); n_ack++; got_ack = 1; }
+        if (verbose) fprintf(stderr, "  ACK type 0x%02x result %d field %d\n", last_ack.cmd_type, last_ack.result, last_ack.field);
+        break;
+    case PFPA_MSG_ERROR:
+        if (len == PFPA_ERROR_LEN) { memcpy(&last_error, pl, len); n_error++; got_error = 1; }
+        if (verbose) fprintf(stderr, "  ERROR code %d detail %d tick %u\n", last_error.code, last_error.detail, last_error.tick);
+        break;
+    }
+}
+
+static void uart_out(avr_irq_t *irq, uint32_t value, void *param) {
+    (void)irq; (void)param;
+    if (rx.n < (int)sizeof rx.buf) rx.buf[rx.n++] = (uint8_t)value;
+    for (;;) {
+        int k = 0;
+        while (k < rx.n && rx.buf[k] != PFPA_SYNC0) k++;
+        if (k) { memmove(rx.buf, rx.buf + k, rx.n - k); rx.n -= k; }
+        if (rx.n >= 2 && rx.buf[1] != PFPA_SYNC1) { memmove(rx.buf, rx.buf + 1, --rx.n); continue; }
+        if (rx.n < 6) return;
+        int len = rx.buf[3];
+        if (rx.n < 8 + len) return;
+        uint16_t c = crc16(rx.buf + 2, 4 + len);
+        if (c == (uint16_t)(rx.buf[6 + len] | (rx.buf[7 + len] << 8))) {
+            on_frame(rx.buf[2], (uint16_t)(rx.buf[4] | (rx.buf[5] << 8)), rx.buf + 6, (uint8_t)len);
+            memmove(rx.buf, rx.buf + 8 + len, rx.n - 8 - len);
+            rx.n -= 8 + len;
+        } else {
+            rx.crc_errors++;
+            memmove(rx.buf, rx.buf + 1, --rx.n);
+        }
+    }
+}
+
+/* ---------------------------------------------------------------- ISR timing --------- */
+typedef struct { uint64_t n, sum, max; } stat_t;
+static void stat_add(stat_t *s, uint64_t v) { s->n++; s->sum += v; if (v > s->max) s->max = v; }
+static double stat_avg(const stat_t *s) { return s->n ? (double)s->sum / s->n : 0.0; }
+
+static struct {
+    uint64_t t1_start, pin_start, nested_start, nested_acc;
+    int in_t1, nested_depth;
+    int bucket;                        /* 0 idle/other, 1 PIDSMC run, 2 SMC run, 3 PID run */
+    stat_t net[4], gross[4], pin[4];
+} isr;
+
+static void vec_t1(avr_irq_t *irq, uint32_t value, void *param) {
+    (void)irq; (void)param;
+    if (value) { isr.t1_start = avr->cycle; isr.in_t1 = 1; isr.nested_acc = 0; }
+    else if (isr.in_t1) {
+        uint64_t gross = avr->cycle - isr.t1_start;
+        isr.in_t1 = 0;
+        stat_add(&isr.gross[isr.bucket], gross);
+        stat_add(&isr.net[isr.bucket], gross - isr.nested_acc);
+    }
+}
+
+static void vec_nested(avr_irq_t *irq, uint32_t value, void *param) {
+    (void)irq; (void)param;
+    if (!isr.in_t1) return;
+    if (value) { if (isr.nested_depth++ == 0) isr.nested_start = avr->cycle; }
+    else if (isr.nested_depth > 0 && --isr.nested_depth == 0) isr.nested_acc += avr->cycle - isr.nested_start;
+}
+
+static void pin_a0(avr_irq_t *irq, uint32_t value, void *param) {
+    (void)irq; (void)param;
+    if (value) isr.pin_start = avr->cycle;
+    else if (isr.pin_start) stat_add(&isr.pin[isr.bucket], avr->cycle - isr.pin_start);
+}
+
+/* ---------------------------------------------------------------- checks ------------- */
+#define MAX_CHECKS 64
+static struct { char name[64]; int ok; char detail[160]; } checks[MAX_CHECKS];
+static int n_checks, n_failed;
+
+static void check(const char *name, int ok, const char *fmt, ...) __attribute__((format(printf, 3, 4)));
+#include <stdarg.h>
+static void check(const char *name, int ok, const char *fmt, ...) {
+    if (n_checks >= MAX_CHECKS) return;
+    snprintf(checks[n_checks].name, sizeof checks[n_checks].name, "%s", name);
+    checks[n_checks].ok = ok;
+    va_list ap;
+    va_start(ap, fmt);
+    vsnprintf(checks[n_checks].detail, sizeof checks[n_checks].detail, fmt, ap);
+    va_end(ap);
+    fprintf(stderr, "[%s] %s: %s\n", ok ? "PASS" : "FAIL", name, checks[n_checks].detail);
+    if (!ok) n_failed++;
+    n_checks++;
+}
+
+/* ---------------------------------------------------------------- host script -------- */
+static double sim_s(void) { return (double)avr->cycle / F_CPU_HZ; }
+
+static double run_seconds = 12.0;
+static int hb_on;
+static uint64_t hb_last_cycle;
+static uint64_t last_host_frame_cycle;
+
+static void send_params(const pfpa_set_params_t *p) {
+    host_send(PFPA_MSG_SET_PARAMS, p, sizeof *p);
+    last_host_frame_cycle = avr->cycle;
+}
+static void send_empty(uint8_t type) { host_send(type, NULL, 0); last_host_frame_cycle = avr->cycle; }
+
+/* run the simulation until cond() or timeout (seconds of simulated time) */
+static int running_flag(void) { return (last_tel.flags & PFPA_FLAG_RUNNING) != 0; }
+
+static avr_cycle_count_t host_timer(avr_t *a, avr_cycle_count_t when, void *param) {
+    (void)a; (void)param;
+    if (hb_on && avr->cycle - hb_last_cycle >= 50 * HOST_PERIOD_CYCLES) {
+        uint32_t ms = (uint32_t)(avr->cycle / HOST_PERIOD_CYCLES);
+        host_send(PFPA_MSG_HEARTBEAT, &ms, 4);
+        hb_last_cycle = avr->cycle;
+        last_host_frame_cycle = avr->cycle;
+    }
+    return when + HOST_PERIOD_CYCLES;
+}
+
+static int sim_until(double timeout_s, int (*cond)(void)) {
+    double end = sim_s() + timeout_s;
+    while (sim_s() < end) {
+        for (int i = 0; i < 2000; i++) {
+            int state = avr_run(avr);
+            if (state == cpu_Done || state == cpu_Crashed) {
+                fprintf(stderr, "simavr: cpu stopped (state %d) at %.4f s\n", state, sim_s());
+                return -1;
+            }
+        }
+        if (cond && cond()) return 1;
+    }
+    return 0;
+}
+
+static int c_ack(void) { return got_ack; }
+static int c_error(void) { return got_error; }
+static int c_hello(void) { return n_hello > 0; }
+static int hello_target;
+static int c_hello_n(void) { return n_hello >= hello_target; }
+static int c_not_running(void) { return !running_flag() && cont.have_tick; }
+
+static int expect_ack(uint8_t type, int result, int field, const char *name) {
+    got_ack = 0;
+    int r = sim_until(0.05, c_ack);
+    int ok = r == 1 && last_ack.cmd_type == type && last_ack.result == result &&
+             (field < 0 || last_ack.field == field);
+    check(name, ok, "ack type 0x%02x result %d field %d (expected result %d field %d)",
+          last_ack.cmd_type, r == 1 ? last_ack.result : -1, last_ack.field, result, field);
+    return ok;
+}
+
+static void set_float_field(pfpa_set_params_t *p, int index, float v) {
+    memcpy((uint8_t *)p + PFPA_SP_N_U8 + 4 * (index - PFPA_SP_FIRST_FLOAT), &v, 4);
+}
+
+static uint16_t vent_counts(void) {
+    return (uint16_t)(P.valve_null * PWM_TOP - P.valve_span * PWM_TOP + 0.5);
+}
+
+static void settle_ticks(double s) { sim_until(s, NULL); }
+
+/* ---------------------------------------------------------------- main --------------- */
+int main(int argc, char **argv) {
+    const char *elf = "build/pfpa_rig.elf", *report = "build/report.json", *size_json = NULL;
+    for (int i = 1; i < argc; i++) {
+        if (!strcmp(argv[i], "--elf") && i + 1 < argc) elf = argv[++i];
+        else if (!strcmp(argv[i], "--seconds") && i + 1 < argc) run_seconds = atof(argv[++i]);
+        else if (!strcmp(argv[i], "--report") && i + 1 < argc) report = argv[++i];
+        else if (!strcmp(argv[i], "--size-json") && i + 1 < argc) size_json = argv[++i];
+        else if (!strcmp(argv[i], "--verbose")) verbose = 1;
+        else { fprintf(stderr, "usage: %s --elf F [--seconds S] [--report F] [--size-json F]\n", argv[0]); return 2; }
+    }
+    elf_firmware_t fw;
+    memset(&fw, 0, sizeof fw);
+    if (elf_read_firmware(elf, &fw)) { fprintf(stderr, "cannot read %s\n", elf); return 2; }
+    avr = avr_make_mcu_by_name("atmega2560");
+    if (!avr) { fprintf(stderr, "no atmega2560 in this simavr\n"); return 2; }
+    avr_init(avr);
+    avr->log = 0;
+    avr_load_firmware(avr, &fw);
+    avr->frequency = F_CPU_HZ;
+    avr->vcc = avr->avcc = avr->aref = 5000;
+
+    uint32_t f = 0;
+    avr_ioctl(avr, AVR_IOCTL_UART_GET_FLAGS('0'), &f);
+    f &= ~AVR_UART_FLAG_STDIO;
+    avr_ioctl(avr, AVR_IOCTL_UART_SET_FLAGS('0'), &f);
+    uart_in = avr_io_getirq(avr, AVR_IOCTL_UART_GETIRQ('0'), UART_IRQ_INPUT);
+    avr_irq_register_notify(avr_io_getirq(avr, AVR_IOCTL_UART_GETIRQ('0'), UART_IRQ_OUTPUT), uart_out, NULL);
+    adc_irq[0] = avr_io_getirq(avr, AVR_IOCTL_ADC_GETIRQ, ADC_IRQ_ADC0);
+    adc_irq[1] = avr_io_getirq(avr, AVR_IOCTL_ADC_GETIRQ, ADC_IRQ_ADC1);
+    avr_irq_register_notify(avr_io_getirq(avr, AVR_IOCTL_ADC_GETIRQ, ADC_IRQ_OUT_TRIGGER), adc_trigger, NULL);
+    avr_irq_register_notify(avr_io_getirq(avr, AVR_IOCTL_IOPORT_GETIRQ('A'), 0), pin_a0, NULL);
+    avr_irq_t *vi = avr_get_interrupt_irq(avr, VEC_TIMER1_COMPA);
+    if (!vi) { fprintf(stderr, "no TIMER1_COMPA vector irq\n"); return 2; }
+    avr_irq_register_notify(vi + AVR_INT_IRQ_RUNNING, vec_t1, NULL);
+    int nested_vecs[] = {VEC_USART0_RX, VEC_USART0_UDRE, VEC_ADC, 23 /* TIMER0_OVF */};
+    for (unsigned i = 0; i < sizeof nested_vecs / sizeof nested_vecs[0]; i++) {
+        avr_irq_t *ni = avr_get_interrupt_irq(avr, (uint8_t)nested_vecs[i]);
+        if (ni) avr_irq_register_notify(ni + AVR_INT_IRQ_RUNNING, vec_nested, NULL);
+    }
+
+    default_params(&P);
+    P.controller = PFPA_CTRL_PIDSMC;
+    plant.x = 0.0; plant.v = 0.0; plant.p = P.p_atm;
+    sensors_to_adc();
+    avr_cycle_timer_register(avr, PLANT_DT_CYCLES, plant_timer, NULL);
+    avr_cycle_timer_register(avr, UART_BYTE_CYCLES, uart_feed_timer, NULL);
+    avr_cycle_timer_register(avr, HOST_PERIOD_CYCLES, host_timer, NULL);
+
+    /* 1. boot: HELLO, valve at vent, not running */
+    uint64_t boot0 = avr->cycle;
+    int r = sim_until(0.5, c_hello);
+    double boot_ms = (double)(avr->cycle - boot0) / 16000.0;
+    check("boot_hello", r == 1 && last_hello.protocol_version == PFPA_PROTOCOL_VERSION &&
+          last_hello.set_params_len == PFPA_SET_PARAMS_LEN && last_hello.baud == PFPA_BAUD,
+          "hello seen=%d after %.1f ms, proto=%d set_params_len=%d baud=%u", r, boot_ms, last_hello.protocol_version,
+          last_hello.set_params_len, last_hello.baud);
+    settle_ticks(0.02);
+    check("boot_valve_safe", ocr4a() == vent_counts() && (last_tel.flags & PFPA_FLAG_SAFE_VALVE) &&
+          !(last_tel.flags & PFPA_FLAG_RUNNING) && !(last_tel.flags & PFPA_FLAG_PARAMS_OK),
+          "OCR4A=%u (vent %u) flags=0x%04x", ocr4a(), vent_counts(), last_tel.flags);
+    double p_seen = last_tel.p, x_seen = last_tel.x;
+    check("sensor_scaling", fabs(p_seen - plant.p) < 1500.0 && fabs(x_seen - plant.x) < 1e-4,
+          "P telemetry %.0f Pa vs plant %.0f Pa; x %.6f vs %.6f m", p_seen, plant.p, x_seen, plant.x);
+
+    /* 2. START without parameters is refused */
+    send_empty(PFPA_MSG_START);
+    expect_ack(PFPA_MSG_START, PFPA_ACK_NO_PARAMS, -1, "start_without_params_rejected");
+
+    /* 3. parameter rejection: NaN, inf, out of range, inconsistent; then a good set */
+    pfpa_set_params_t bad;
+    bad = P; set_float_field(&bad, PFPA_SP_LAM, NAN); send_params(&bad);
+    expect_ack(PFPA_MSG_SET_PARAMS, PFPA_ACK_NOT_FINITE, PFPA_SP_LAM, "reject_nan");
+    bad = P; set_float_field(&bad, PFPA_SP_P_MAX, INFINITY); send_params(&bad);
+    expect_ack(PFPA_MSG_SET_PARAMS, PFPA_ACK_NOT_FINITE, PFPA_SP_P_MAX, "reject_inf");
+    bad = P; set_float_field(&bad, PFPA_SP_MASS, -0.05f); send_params(&bad);
+    expect_ack(PFPA_MSG_SET_PARAMS, PFPA_ACK_OUT_OF_RANGE, PFPA_SP_MASS, "reject_out_of_range");
+    bad = P; bad.controller = 7; send_params(&bad);
+    expect_ack(PFPA_MSG_SET_PARAMS, PFPA_ACK_OUT_OF_RANGE, PFPA_SP_CONTROLLER, "reject_bad_controller");
+    bad = P; bad.x_min = 0.03f; bad.x_max = 0.02f; send_params(&bad);
+    expect_ack(PFPA_MSG_SET_PARAMS, PFPA_ACK_INCONSISTENT, PFPA_SP_X_MAX, "reject_inconsistent");
+    send_params(&P);
+    uint64_t c0 = avr->cycle;
+    expect_ack(PFPA_MSG_SET_PARAMS, PFPA_ACK_OK, PFPA_NO_FIELD, "accept_params");
+    double load_ms = (double)(avr->cycle - c0) / 16000.0;
+    settle_ticks(0.005);
+    check("params_ok_flag", (last_tel.flags & PFPA_FLAG_PARAMS_OK) && fabs(last_tel.xd - P.traj_offset) < 1e-7,
+          "flags=0x%04x xd(stopped)=%.6f offset=%.6f load %.1f ms", last_tel.flags, last_tel.xd, P.traj_offset, load_ms);
+    /* a rejected set leaves the previous one active: the stopped telemetry reports the
+     * active set's trajectory offset */
+    bad = P; bad.traj_offset = 0.015f; set_float_field(&bad, PFPA_SP_ETA, INFINITY); send_params(&bad);
+    expect_ack(PFPA_MSG_SET_PARAMS, PFPA_ACK_NOT_FINITE, PFPA_SP_ETA, "reject_keeps_previous_ack");
+    settle_ticks(0.005);
+    check("reject_keeps_previous", fabs(last_tel.xd - P.traj_offset) < 1e-7,
+          "xd(stopped)=%.6f, accepted offset %.6f, rejected offset 0.015", last_tel.xd, P.traj_offset);
+
+    /* 4. the main run: PIDSMC for run_seconds, heartbeats every 50 ms */
+    hb_on = 1;
+    hb_last_cycle = avr->cycle;
+    send_empty(PFPA_MSG_START);
+    expect_ack(PFPA_MSG_START, PFPA_ACK_OK, -1, "start_ok");
+    settle_ticks(0.003);
+    send_params(&P);
+    expect_ack(PFPA_MSG_SET_PARAMS, PFPA_ACK_BUSY, -1, "params_while_running_busy");
+    cont.monitor = 1;
+    cont.seq_gaps = cont.tick_gaps = cont.telemetry = 0;
+    uint32_t crc0 = rx.crc_errors;
+    isr.bucket = 1;
+    trk.on = 1;
+    uint32_t tick0 = last_tel.tick;
+    r = sim_until(run_seconds, c_not_running);
+    isr.bucket = 0;
+    trk.on = 0;
+    uint32_t ticks_run = last_tel.tick - tick0;
+    check("run_no_trip", r == 0 && running_flag(), "running for %.3f s (flags 0x%04x, last error %d)",
+          ticks_run / 1000.0, last_tel.flags, n_error ? last_error.code : 0);
+    check("telemetry_every_tick", cont.tick_gaps == 0 && cont.seq_gaps == 0 &&
+          rx.crc_errors == crc0 && cont.telemetry >= (uint64_t)(run_seconds * 1000) - 5,
+          "%llu telemetry frames, %llu tick gaps, %llu seq gaps, %u CRC errors",
+          (unsigned long long)cont.telemetry, (unsigned long long)cont.tick_gaps,
+          (unsigned long long)cont.seq_gaps, rx.crc_errors - crc0);
+    double avg = stat_avg(&isr.net[1]);
+    check("isr_avg_budget", isr.net[1].n > 1000 && avg <= 0.5 * 16000,
+          "PIDSMC tick avg %.0f cycles (%.1f%% of 16000) over %llu ticks", avg, avg / 160.0,
+          (unsigned long long)isr.net[1].n);
+    check("isr_max_budget", isr.net[1].max <= 0.7 * 16000, "PIDSMC tick max %llu cycles (%.1f%%)",
+          (unsigned long long)isr.net[1].max, isr.net[1].max / 160.0);
+    check("no_overrun", !(last_tel.flags & PFPA_FLAG_OVERRUN), "flags 0x%04x", last_tel.flags);
+    uint64_t tel_main = cont.telemetry, seq_gaps_main = cont.seq_gaps + cont.tick_gaps;
+
+    /* 5. heartbeat timeout: stop the heartbeats; expect a stop with vent after 250 ms */
+    hb_on = 0;
+    uint64_t last_frame = last_host_frame_cycle;
+    got_error = 0;
+    r = sim_until(1.0, c_error);
+    double hb_ms = (double)(avr->cycle - last_frame) / 16000.0;
+    settle_ticks(0.003);
+    check("heartbeat_timeout", r == 1 && last_error.code == PFPA_ERR_HB_TIMEOUT && hb_ms > 240 && hb_ms < 265 &&
+          (last_tel.flags & PFPA_FLAG_HB_TIMEOUT) && !(last_tel.flags & PFPA_FLAG_RUNNING) &&
+          ocr4a() == vent_counts(), "error %d after %.1f ms, flags 0x%04x, OCR4A %u (vent %u)",
+          last_error.code, hb_ms, last_tel.flags, ocr4a(), vent_counts());
+
+    /* 6. over-pressure: the supply jumps (fault injection on the plant); expect a vent */
+    hb_on = 1;
+    send_empty(PFPA_MSG_START);
+    expect_ack(PFPA_MSG_START, PFPA_ACK_OK, -1, "restart_ok");
+    settle_ticks(0.5);
+    check("restart_clears_latched", running_flag() && !(last_tel.flags & PFPA_FLAG_HB_TIMEOUT),
+          "flags 0x%04x", last_tel.flags);
+    got_error = 0;
+    plant.p = P.p_max + 40e3;
+    r = sim_until(0.05, c_error);
+    double p_at_trip = last_tel.p;
+    settle_ticks(0.003);
+    int vent_ok = ocr4a() == vent_counts();
+    double p0 = plant.p;
+    settle_ticks(0.2);
+    check("overpressure_vent", r == 1 && last_error.code == PFPA_ERR_OVERPRESSURE && vent_ok &&
+          (last_tel.flags & PFPA_FLAG_OVERPRESSURE) && !(last_tel.flags & PFPA_FLAG_RUNNING) && plant.p < p0,
+          "error %d, P at trip %.0f Pa, OCR4A vent %d, flags 0x%04x, chamber %.0f -> %.0f Pa",
+          last_error.code, p_at_trip, vent_ok, last_tel.flags, p0, plant.p);
+    send_empty(PFPA_MSG_START);
+    settle_ticks(0.01);
+    check("start_unsafe_or_ok", last_ack.cmd_type == PFPA_MSG_START, "start after vent: result %d", last_ack.result);
+    settle_ticks(0.5);
+
+    /* 7. position out of range: the pot reads beyond x_max (fault injection) */
+    if (!running_flag()) { send_empty(PFPA_MSG_START); settle_ticks(0.5); }
+    got_error = 0;
+    plant.force_x = 1;
+    plant.forced_x = P.x_max + 2e-3;
+    r = sim_until(0.05, c_error);
+    settle_ticks(0.003);
+    check("position_range_stop", r == 1 && last_error.code == PFPA_ERR_POS_RANGE && last_error.detail == 1 &&
+          (last_tel.flags & PFPA_FLAG_POS_RANGE) && !(last_tel.flags & PFPA_FLAG_RUNNING) &&
+          ocr4a() == vent_counts(), "error %d detail %d, flags 0x%04x, OCR4A %u (vent %u)",
+          last_error.code, last_error.detail, last_tel.flags, ocr4a(), vent_counts());
+    send_empty(PFPA_MSG_START);
+    expect_ack(PFPA_MSG_START, PFPA_ACK_UNSAFE, -1, "start_refused_out_of_range");
+    plant.force_x = 0;
+    settle_ticks(0.01);
+
+    /* 8. explicit STOP */
+    send_empty(PFPA_MSG_START);
+    expect_ack(PFPA_MSG_START, PFPA_ACK_OK, -1, "start_again");
+    settle_ticks(0.2);
+    send_empty(PFPA_MSG_STOP);
+    expect_ack(PFPA_MSG_STOP, PFPA_ACK_OK, -1, "stop_ack");
+    settle_ticks(0.003);
+    check("stop_valve_safe", !(last_tel.flags & PFPA_FLAG_RUNNING) && ocr4a() == vent_counts() &&
+          (last_tel.flags & PFPA_FLAG_SAFE_VALVE), "flags 0x%04x OCR4A %u", last_tel.flags, ocr4a());
+
+    /* 9. watchdog: a wrong key is refused; the right one starves the watchdog -> reset */
+    uint32_t magic = 0x12345678;
+    host_send(PFPA_MSG_WDT_TEST, &magic, 4);
+    expect_ack(PFPA_MSG_WDT_TEST, PFPA_ACK_BAD_MAGIC, -1, "wdt_test_bad_magic");
+    magic = PFPA_WDT_MAGIC;
+    hello_target = n_hello + 1;
+    host_send(PFPA_MSG_WDT_TEST, &magic, 4);
+    expect_ack(PFPA_MSG_WDT_TEST, PFPA_ACK_OK, -1, "wdt_test_ack");
+    uint64_t cw = avr->cycle;
+    r = sim_until(1.0, c_hello_n);
+    double wdt_ms = (double)(avr->cycle - cw) / 16000.0;
+    /* simavr's reset clears the cycle timers: re-arm the plant, UART feed and host */
+    avr_cycle_timer_register(avr, PLANT_DT_CYCLES, plant_timer, NULL);
+    avr_cycle_timer_register(avr, UART_BYTE_CYCLES, uart_feed_timer, NULL);
+    avr_cycle_timer_register(avr, HOST_PERIOD_CYCLES, host_timer, NULL);
+    settle_ticks(0.01);
+    check("watchdog_reset", r == 1 && (last_hello.reset_cause & 0x08) && (last_tel.flags & PFPA_FLAG_WDT_RESET) &&
+          ocr4a() == vent_counts() && !(last_tel.flags & PFPA_FLAG_PARAMS_OK),
+          "new HELLO after %.0f ms, reset_cause 0x%02x, flags 0x%04x, OCR4A %u",
+          wdt_ms, last_hello.reset_cause, last_tel.flags, ocr4a());
+
+    /* 10. SMC and PID timing (information; short runs) */
+    double extra[4][2] = {{0}};
+    const int ctrls[2] = {PFPA_CTRL_SMC, PFPA_CTRL_PID};
+    for (int k = 0; k < 2; k++) {
+        pfpa_set_params_t q = P;
+        q.controller = (uint8_t)ctrls[k];
+        if (ctrls[k] == PFPA_CTRL_PID) { q.pid_kp = 493.42f; q.pid_ki = 3100.27f; q.pid_kd = 10.357f; }
+        send_params(&q);
+        expect_ack(PFPA_MSG_SET_PARAMS, PFPA_ACK_OK, -1, k ? "accept_pid" : "accept_smc");
+        send_empty(PFPA_MSG_START);
+        expect_ack(PFPA_MSG_START, PFPA_ACK_OK, -1, k ? "start_pid" : "start_smc");
+        isr.bucket = 2 + k;
+        settle_ticks(1.0);
+        isr.bucket = 0;
+        send_empty(PFPA_MSG_STOP);
+        settle_ticks(0.01);
+        extra[k][0] = stat_avg(&isr.net[2 + k]);
+        extra[k][1] = (double)isr.net[2 + k].max;
+    }
+
+    /* report */
+    long flash = -1, ram = -1;
+    if (size_json) {
+        FILE *sf = fopen(size_json, "r");
+        if (sf) {
+            char b[256] = {0};
+            size_t nread = fread(b, 1, sizeof b - 1, sf);
+            (void)nread;
+            fclose(sf);
+            char *q = strstr(b, "\"flash_bytes\":");
+            if (q) flash = strtol(q + 14, NULL, 10);
+            q = strstr(b, "\"ram_bytes\":");
+            if (q) ram = strtol(q + 12, NULL, 10);
+        }
+    }
+    check("size_known", flash > 0 && ram > 0 && flash < 253952 / 2 && ram < 8192 / 2,
+          "flash %ld B, static RAM %ld B", flash, ram);
+    FILE *o = fopen(report, "w");
+    if (!o) { perror(report); return 2; }
+    fprintf(o, "{\n");
+    fprintf(o, "  \"controller\": \"PIDSMC\",\n");
+    fprintf(o, "  \"isr_avg_cycles\": %.1f,\n  \"isr_max_cycles\": %llu,\n", stat_avg(&isr.net[1]),
+            (unsigned long long)isr.net[1].max);
+    fprintf(o, "  \"isr_budget_cycles\": 16000,\n");
+    fprintf(o, "  \"isr_gross_avg_cycles\": %.1f,\n  \"isr_gross_max_cycles\": %llu,\n",
+            stat_avg(&isr.gross[1]), (unsigned long long)isr.gross[1].max);
+    fprintf(o, "  \"isr_pin_avg_cycles\": %.1f,\n  \"isr_pin_max_cycles\": %llu,\n",
+            stat_avg(&isr.pin[1]), (unsigned long long)isr.pin[1].max);
+    fprintf(o, "  \"isr_idle_avg_cycles\": %.1f,\n", stat_avg(&isr.net[0]));
+    fprintf(o, "  \"smc_isr_avg_cycles\": %.1f,\n  \"smc_isr_max_cycles\": %.0f,\n", extra[0][0], extra[0][1]);
+    fprintf(o, "  \"pid_isr_avg_cycles\": %.1f,\n  \"pid_isr_max_cycles\": %.0f,\n", extra[1][0], extra[1][1]);
+    fprintf(o, "  \"ticks\": %llu,\n", (unsigned long long)isr.net[1].n);
+    fprintf(o, "  \"telemetry_frames\": %llu,\n", (unsigned long long)tel_main);
+    fprintf(o, "  \"lost_frames\": %llu,\n", (unsigned long long)seq_gaps_main);
+    fprintf(o, "  \"lost_frames_all_phases\": %llu,\n", (unsigned long long)(cont.seq_gaps + cont.tick_gaps));
+    fprintf(o, "  \"crc_errors\": %u,\n", rx.crc_errors);
+    fprintf(o, "  \"run_seconds\": %.3f,\n", ticks_run / 1000.0);
+    fprintf(o, "  \"tracking_rms_m\": %.6g,\n  \"tracking_max_m\": %.6g,\n",
+            trk.n ? sqrt(trk.se2 / trk.n) : -1.0, trk.emax);
+    fprintf(o, "  \"saturated_fraction\": %.4f,\n", trk.n ? (double)trk.sat / trk.n : -1.0);
+    fprintf(o, "  \"param_load_ms\": %.2f,\n", load_ms);
+    fprintf(o, "  \"heartbeat_trip_ms\": %.2f,\n", hb_ms);
+    fprintf(o, "  \"watchdog_reset_ms\": %.1f,\n", wdt_ms);
+    fprintf(o, "  \"flash_bytes\": %ld,\n  \"ram_bytes\": %ld,\n", flash, ram);
+    fprintf(o, "  \"elf_text_data_bytes\": %u,\n", fw.flashsize + fw.datasize);
+    fprintf(o, "  \"simulated_seconds\": %.3f,\n", sim_s());
+    fprintf(o, "  \"checks\": {\n");
+    for (int i = 0; i < n_checks; i++)
+        fprintf(o, "    \"%s\": {\"ok\": %s, \"detail\": \"%s\"}%s\n", checks[i].name,
+                checks[i].ok ? "true" : "false", checks[i].detail, i + 1 < n_checks ? "," : "");
+    fprintf(o, "  },\n  \"all_passed\": %s\n}\n", n_failed ? "false" : "true");
+    fclose(o);
+    fprintf(stderr, "%d checks, %d failed; report in %s\n", n_checks, n_failed, report);
+    return n_failed ? 1 : 0;
+}
