@@ -92,9 +92,12 @@ plugins:
 nav:
   - Home: index.md
   - Theory: theory.md
+  - Linearization and PID: linearization.md
   - Paper vs package: paper-vs-package.md
   - Labs:
       - "01 Modeling": labs/01_modeling.ipynb
+      - "03 Sliding mode control": labs/03_sliding_mode.ipynb
+      - "04 PIDSMC and tuning": labs/04_pidsmc_tuning.ipynb
   - Architecture: architecture.md
   - Simulation:
       - Sampled-data controller: sampled-data.md
@@ -110,7 +113,19 @@ nav:
       - fast: api/fast.md
       - linear: api/linear.md
       - pid: api/pid.md
+      - sampled: api/sampled.md
+      - sensors: api/sensors.md
+      - sweep: api/sweep.md
       - metrics: api/metrics.md
       - experiments: api/experiments.md
       - cli: api/cli.md
+      - rig:
+          - Overview: api/rig/index.md
+          - protocol: api/rig/protocol.md
+          - transport: api/rig/transport.md
+          - serial_rig: api/rig/serial_rig.md
+          - emulator: api/rig/emulator.md
+          - fil: api/rig/fil.md
+          - log: api/rig/log.md
+          - results: api/rig/results.md
   - Contributing: contributing.md

@@ -2,6 +2,7 @@
 
 ``pfpa compare``    run the paper's tracking tests for every registered controller.
 ``pfpa linearize``  operating point, poles, zeros and PID margins at a position.
+``pfpa rig``        the rig: ``diagnose``, ``run`` (board, emulator or firmware in the loop).
 """
 from __future__ import annotations
 
@@ -80,6 +81,8 @@ def build_parser() -> argparse.ArgumentParser:
                    help="PID design phase margin [deg] (default 60)")
     p.add_argument("--json", action="store_true", help="print the report as JSON")
     p.set_defaults(func=_cmd_linearize)
+    from .rig.cli import add_rig_parser
+    add_rig_parser(sub)
     return parser
 
 

@@ -112,7 +112,10 @@ def test_every_public_module_has_an_api_page(site):
     assert proc.returncode == 0
     import pfpa_blocks
     pkg = Path(pfpa_blocks.__file__).parent
-    modules = sorted(p.stem for p in pkg.glob("*.py") if not p.stem.startswith("_"))
+    modules = sorted(str(p.relative_to(pkg).with_suffix("")) for p in pkg.rglob("*.py")
+                     if not p.stem.startswith("_"))
+    modules += sorted(str(p.parent.relative_to(pkg)) + "/index" for p in pkg.rglob("__init__.py")
+                      if p.parent != pkg)
     missing = [m for m in modules if not (ROOT / "docs" / "api" / f"{m}.md").exists()]
     assert not missing, f"public modules without an API page in docs/api/: {missing}"
 
