@@ -244,7 +244,7 @@ class EmulatedFirmware:
                     return
                 # pace: `speed` x real time; as fast as possible while running with
                 # speed=None, but idle ticks at real time (no flood of idle telemetry)
-                speed = self.speed if (self.speed is not None or not self.running) else None
+                speed = self.speed if self.speed is not None else (None if self.running else 1.0)
                 if speed is None:
                     t0 = None
                     if self.tick % 20 == 0:

@@ -1,0 +1,143 @@
+"""``pfpa rig diagnose`` and ``pfpa rig run``: the rig from the command line.
+
+``pfpa rig diagnose [--port auto|sim|fil|PORT]``
+    serial ports seen (and which look like a MEGA), then, on the chosen rig: firmware and
+    protocol version, telemetry rate and losses over half a second, the valve's safe state
+    while stopped, and a parameter upload that must be accepted and one that must be
+    rejected with its reason.
+``pfpa rig run --port auto|sim|fil|PORT --controller pidsmc --freq 0.5 --duration 20 --out run.csv``
+    one experiment; every sample goes to ``run.csv`` (with ``run.json``) as it arrives;
+    prints the tracking metrics and what the link lost. Exit status 0 when complete, 3
+    when the run was cut short (the log keeps every sample received).
+"""
+from __future__ import annotations
+
+import argparse
+import math
+import sys
+import time
+
+
+def add_rig_parser(sub) -> None:
+    """Add the ``rig`` command (with ``diagnose`` and ``run``) to a subparsers object."""
+    p = sub.add_parser("rig", help="the rig: diagnose, run an experiment (board, emulator, FIL)",
+                       description=__doc__, formatter_class=argparse.RawDescriptionHelpFormatter)
+    rs = p.add_subparsers(dest="rig_command", required=True)
+
+    d = rs.add_parser("diagnose", help="ports found, firmware version, a short self-test")
+    d.add_argument("--port", default="auto", help="auto (default), sim, fil or a port name")
+    d.set_defaults(func=cmd_diagnose)
+
+    r = rs.add_parser("run", help="run one tracking experiment and log every sample")
+    r.add_argument("--port", default="auto", help="auto (default), sim, fil or a port name")
+    r.add_argument("--controller", default="pidsmc", help="smc, pidsmc or pid (default pidsmc)")
+    r.add_argument("--freq", type=float, default=0.5, help="reference frequency [Hz] (default 0.5)")
+    r.add_argument("--amplitude-mm", type=float, default=8.255,
+                   help="reference amplitude [mm] (default 8.255)")
+    r.add_argument("--offset-mm", type=float, default=12.7, help="reference offset [mm] (default 12.7)")
+    r.add_argument("--duration", type=float, default=20.0, help="length [s] (default 20)")
+    r.add_argument("--t-start", type=float, default=2.0,
+                   help="end of the reaching phase for the metrics [s] (default 2)")
+    r.add_argument("--out", required=True, help="CSV log file (a .json sidecar is written beside it)")
+    r.add_argument("--speed", type=float, default=None,
+                   help="sim: time factor (default as fast as possible); fil: default 1.0")
+    r.set_defaults(func=cmd_run)
+
+
+def _connect(port: str, speed=None):
+    from . import connect
+
+    kw = {}
+    if port in ("sim", "fil") and speed is not None:
+        kw["speed"] = speed
+    return connect(port, **kw)
+
+
+def cmd_diagnose(args) -> int:
+    from . import protocol as P
+    from .serial_rig import ParamsRejected, RigError, RigNotFound, list_ports
+
+    print("serial ports:")
+    try:
+        ports = list_ports()
+    except Exception as exc:  # noqa: BLE001 - a diagnosis reports, it does not crash
+        ports = []
+        print(f"  (cannot list ports: {exc})")
+    for p in ports:
+        vid = f"{p['vid']:04x}:{p['pid']:04x}" if p["vid"] is not None else "----:----"
+        print(f"  {p['device']:20s} {vid}  {p['board'] or p['description'] or ''}")
+    if not ports:
+        print("  none")
+    try:
+        rig = _connect(args.port)
+    except RigNotFound as exc:
+        print(f"\nno board: {exc}")
+        return 1
+    except (RigError, OSError) as exc:
+        print(f"\ncannot connect to {args.port}: {exc}")
+        return 1
+    ok = True
+    with rig:
+        h = rig.hello
+        print(f"\nrig: {rig.describe()}")
+        print(f"firmware {rig.firmware_version}, protocol {h['protocol_version']} "
+              f"(host speaks {P.PROTOCOL_VERSION}), reset cause 0x{h['reset_cause']:02x}, "
+              f"F_CPU {h['f_cpu']} Hz, tick {h['tick_hz']} Hz, {h['baud']} Bd")
+        n0, s0 = rig._telemetry_count, rig.stats.seq_gaps
+        t0 = time.monotonic()
+        time.sleep(0.5)
+        rate = (rig._telemetry_count - n0) / (time.monotonic() - t0)
+        gaps = rig.stats.seq_gaps - s0
+        print(f"telemetry: {rate:.0f} frames/s, {gaps} sequence gaps, "
+              f"{rig.stats.crc_errors} CRC errors so far")
+        t = rig.read_telemetry()
+        safe = bool(t["flags"] & (1 << P.FLAGS["SAFE_VALVE"])) and t["u"] == -1.0
+        print(f"stopped: x = {t['x'] * 1e3:.3f} mm, P = {t['p'] * 1e-3:.1f} kPa abs, "
+              f"valve u = {t['u']:+.3f} ({'safe (vent)' if safe else 'NOT SAFE'})")
+        ok &= safe
+        try:
+            rig.set_params({})
+            print("parameters: default set accepted")
+        except ParamsRejected as exc:
+            ok = False
+            print(f"parameters: default set REJECTED: {exc}")
+        try:
+            rig.set_params({"lam": math.nan}, check=False)
+            ok = False
+            print("parameters: a NaN gain was ACCEPTED (the firmware must reject it)")
+        except ParamsRejected as exc:
+            print(f"parameters: a NaN gain is rejected ({exc.reason}, field {exc.field})")
+    print(f"valve left safe on close: {rig.valve_safe_confirmed}")
+    ok &= rig.valve_safe_confirmed
+    print("\nself-test " + ("passed" if ok else "FAILED"))
+    return 0 if ok else 1
+
+
+def cmd_run(args) -> int:
+    from ..metrics import response_metrics
+    from ..params import Trajectory
+    from .serial_rig import RigError, RunIncomplete
+
+    traj = Trajectory(freq_hz=args.freq, amplitude=args.amplitude_mm * 1e-3,
+                      offset=args.offset_mm * 1e-3)
+    if not args.out.lower().endswith(".csv"):
+        raise ValueError(f"--out={args.out!r}: the log file name must end in .csv")
+    try:
+        rig = _connect(args.port, args.speed)
+    except RigError as exc:
+        print(f"pfpa rig run: cannot connect to {args.port}: {exc}", file=sys.stderr)
+        return 1
+    with rig:
+        print(f"{rig.describe()}: firmware {rig.firmware_version}; running {args.controller} "
+              f"at {args.freq:g} Hz for {args.duration:g} s -> {args.out}")
+        try:
+            res = rig.run(args.controller, traj, duration=args.duration, out=args.out)
+        except RunIncomplete as exc:
+            print(f"pfpa rig run: {exc}", file=sys.stderr)
+            return 3
+    print(f"link: {res.stats.summary()}")
+    if args.duration > args.t_start:
+        m = response_metrics(res, t_start=args.t_start).as_mm()
+        print("tracking after t = {:g} s: RMS {rms_mm:.4f} mm, mean |e| {mean_mm:.4f} mm, "
+              "max |e| {max_mm:.4f} mm, bias {bias_mm:+.4f} mm".format(args.t_start, **m))
+    return 0

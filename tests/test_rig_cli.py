@@ -1,0 +1,42 @@
+"""`pfpa rig diagnose` and `pfpa rig run`."""
+import pytest
+
+from conftest import require_tools
+from pfpa_blocks.cli import main
+from pfpa_blocks.rig import read_log
+
+
+def test_rig_run_on_the_emulator_logs_every_tick(tmp_path, capsys):
+    out = tmp_path / "run.csv"
+    assert main(["rig", "run", "--port", "sim", "--controller", "smc", "--duration", "0.5",
+                 "--t-start", "0.2", "--out", str(out)]) == 0
+    cols, meta = read_log(out)
+    assert meta["complete"] and len(cols["seq"]) == 501 and meta["controller"] == "smc"
+    text = capsys.readouterr().out
+    assert "501 samples" in text and "RMS" in text
+
+
+def test_rig_run_on_the_firmware_in_the_loop(tmp_path):
+    require_tools("avr-gcc", "simavr", "make", pkg_config=("simavr",))
+    out = tmp_path / "fil.csv"
+    assert main(["rig", "run", "--port", "fil", "--duration", "0.3", "--out", str(out)]) == 0
+    cols, meta = read_log(out)
+    assert meta["rig"] == "fil" and len(cols["seq"]) == 301
+
+
+def test_rig_diagnose_on_the_emulator_passes_its_self_test(capsys):
+    assert main(["rig", "diagnose", "--port", "sim"]) == 0
+    text = capsys.readouterr().out
+    assert "serial ports:" in text and "self-test passed" in text and "NOT_FINITE" in text
+
+
+@pytest.mark.parametrize("argv, word", [
+    (["--out", "run.txt"], "--out"),
+    (["--out", "r.csv", "--freq", "50"], "freq_hz"),
+    (["--out", "r.csv", "--duration", "-1"], "duration"),
+    (["--out", "r.csv", "--controller", "fuzzy"], "controller"),
+])
+def test_rig_run_refuses_bad_arguments_naming_them(tmp_path, capsys, argv, word, monkeypatch):
+    monkeypatch.chdir(tmp_path)
+    assert main(["rig", "run", "--port", "sim", *argv]) == 2
+    assert word in capsys.readouterr().err
