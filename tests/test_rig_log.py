@@ -142,3 +142,20 @@ def test_close_after_n_bytes_delivers_exactly_n_then_closes():
     assert len(f.read(0.1)) == 10
     with pytest.raises(TransportClosed):
         f.read(0.1)
+
+
+def test_live_plot_follows_a_run_and_ends_with_every_sample():
+    import matplotlib
+    matplotlib.use("Agg")
+    from pfpa_blocks.rig.emulator import SimulatedRig
+    from pfpa_blocks.rig.live import LivePlot
+
+    live = LivePlot(window_s=None)
+    with SimulatedRig(speed=2.0) as rig:
+        res = rig.run("pidsmc", duration=0.8, live=live, live_period_s=0.05)
+    assert live.updates >= 2
+    t, x = live.line_x.get_data()
+    assert len(t) == len(res.time) == 801
+    assert np.allclose(x, res["x"] * 1e3)
+    with pytest.raises(ValueError, match="window_s"):
+        LivePlot(window_s=0)
