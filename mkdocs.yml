@@ -96,6 +96,7 @@ nav:
   - Paper vs package: paper-vs-package.md
   - Labs:
       - "01 Modeling": labs/01_modeling.ipynb
+      - "02 Linearization and PID": labs/02_linearization_pid.ipynb
       - "03 Sliding mode control": labs/03_sliding_mode.ipynb
       - "04 PIDSMC and tuning": labs/04_pidsmc_tuning.ipynb
   - Architecture: architecture.md

@@ -18,7 +18,8 @@ NOTEBOOKS = labs_support.notebooks()
 IDS = [p.name for p in NOTEBOOKS]
 
 #: The labs that must exist (the others are added as their APIs land).
-REQUIRED = {"01_modeling.ipynb", "03_sliding_mode.ipynb", "04_pidsmc_tuning.ipynb"}
+REQUIRED = {"01_modeling.ipynb", "02_linearization_pid.ipynb", "03_sliding_mode.ipynb",
+            "04_pidsmc_tuning.ipynb"}
 
 
 def test_required_notebooks_exist():
