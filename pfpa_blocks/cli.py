@@ -14,8 +14,9 @@ import sys
 def _cmd_compare(args) -> int:
     from .experiments import compare, markdown_table, paper_scenarios, write_outputs, claims
 
+    settings = ("ideal", "sampled", "realistic") if args.realistic else ("ideal",)
     scenarios = paper_scenarios(args.controllers, duration=args.duration,
-                                t_start=args.t_start)
+                                t_start=args.t_start, settings=settings)
     rows = compare(scenarios, keep_results=args.out is not None)
     if args.out is not None:
         write_outputs(rows, args.out)
@@ -70,6 +71,10 @@ def build_parser() -> argparse.ArgumentParser:
     p.add_argument("--duration", type=float, default=10.0, help="length of each test [s]")
     p.add_argument("--t-start", type=float, default=2.0,
                    help="end of the reaching phase for the metrics [s]")
+    p.add_argument("--realistic", action="store_true",
+                   help="also run each test as the 1 kHz sampled-data loop, with exact "
+                        "measurements ('sampled') and with 10-bit sensors, noise, the "
+                        "estimator and valve dynamics ('realistic'), beside 'ideal'")
     p.set_defaults(func=_cmd_compare)
     p = sub.add_parser("linearize", help="operating point, poles, zeros and PID margins at x")
     p.add_argument("--x-mm", type=float, default=12.7, help="position [mm] (default 12.7)")

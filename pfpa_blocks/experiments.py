@@ -33,10 +33,12 @@ class Scenario:
     duration: float = DURATION_S
     t_start: float = T_START_S
     options: dict = field(default_factory=dict)  # passed on to closed_loop
+    setting: str = "ideal"  # "ideal" (continuous), or "sampled"/"realistic" (1 kHz, sampled.py)
 
     @property
     def name(self) -> str:
-        return f"{self.controller}_{self.freq_hz:g}hz"
+        suffix = "" if self.setting == "ideal" else f"_{self.setting}"
+        return f"{self.controller}_{self.freq_hz:g}hz{suffix}"
 
     def trajectory(self) -> Trajectory:
         return Trajectory(freq_hz=self.freq_hz)
@@ -44,17 +46,29 @@ class Scenario:
     def run(self):
         """Simulate the scenario; returns the :class:`~pfpa_blocks.simulate.SimulationResult`."""
         loop = closed_loop(self.controller, trajectory=self.trajectory(), **self.options)
+        if self.setting != "ideal":
+            from .sampled import simulate_sampled
+            return simulate_sampled(loop, sensor_suite=self.setting, duration=self.duration)
         return simulate(loop, duration=self.duration)
 
 
 def paper_scenarios(controllers=None, frequencies=PAPER_FREQUENCIES_HZ,
-                    duration: float = DURATION_S, t_start: float = T_START_S) -> list[Scenario]:
-    """The paper's tests for each controller (default: every registered one)."""
+                    duration: float = DURATION_S, t_start: float = T_START_S,
+                    settings=("ideal",)) -> list[Scenario]:
+    """The paper's tests for each controller (default: every registered one), in each
+    simulation setting: ``"ideal"`` (continuous), ``"sampled"`` (1 kHz zero-order hold,
+    exact measurements) and ``"realistic"`` (1 kHz with 10-bit sensors, noise, the
+    estimator, valve spool lag and dead band; :mod:`pfpa_blocks.sampled`)."""
+    for st in settings:
+        if st not in ("ideal", "sampled", "realistic"):
+            raise ValueError(f"setting={st!r} is not known; allowed: "
+                             "['ideal', 'sampled', 'realistic']")
     names = list(CONTROLLERS) if controllers is None else list(controllers)
     for c in names:
         if c not in CONTROLLERS:
             raise ValueError(f"controller={c!r} is not registered; allowed: {sorted(CONTROLLERS)}")
-    return [Scenario(c, f, duration, t_start) for c in names for f in frequencies]
+    return [Scenario(c, f, duration, t_start, setting=st)
+            for st in settings for c in names for f in frequencies]
 
 
 def compare(scenarios=None, keep_results: bool = False) -> list[dict]:
@@ -69,7 +83,7 @@ def compare(scenarios=None, keep_results: bool = False) -> list[dict]:
     for sc in paper_scenarios() if scenarios is None else scenarios:
         t0 = time.perf_counter()
         res = sc.run()
-        row = {"controller": sc.controller, "freq_hz": sc.freq_hz, "setting": "ideal",
+        row = {"controller": sc.controller, "freq_hz": sc.freq_hz, "setting": sc.setting,
                **response_metrics(res, sc.t_start).as_mm(),
                "wall_s": time.perf_counter() - t0}
         for key, value in PAPER_TABLE5_MM.get((sc.controller, sc.freq_hz), {}).items():
@@ -150,7 +164,7 @@ def write_outputs(rows: list[dict], out_dir) -> dict:
     paths["json"].write_text(json.dumps(clean, indent=2) + "\n")
     for r in rows:
         if "result" in r:
-            paths[f"fig_{r['controller']}_{r['freq_hz']:g}"] = plot_tracking(
+            paths[f"fig_{r['setting']}_{r['controller']}_{r['freq_hz']:g}"] = plot_tracking(
                 r["result"], r, out / f"tracking_{r['setting']}_{r['controller']}_{r['freq_hz']:g}hz.png")
     return paths
 

@@ -197,3 +197,17 @@ def test_takes_a_closed_loop_and_its_replaced_blocks():
 def test_bad_arguments_name_the_parameter(kwargs, name):
     with pytest.raises(ValueError, match=name):
         sampled.simulate_sampled("smc", **{"duration": 0.01, **kwargs})
+
+
+def test_pfpa_compare_realistic_reports_each_setting(capsys):
+    import json
+    from pfpa_blocks.cli import main
+    assert main(["compare", "--realistic", "--controllers", "smc", "--duration", "0.3",
+                 "--t-start", "0.1", "--json"]) == 0
+    rows = json.loads(capsys.readouterr().out)
+    assert sorted({r["setting"] for r in rows}) == ["ideal", "realistic", "sampled"]
+    assert len(rows) == 6 and all(r["controller"] == "smc" for r in rows)
+    by = {(r["setting"], r["freq_hz"]): r for r in rows}
+    # the settings are really different simulations
+    assert by[("ideal", 1.0)]["rms_mm"] != by[("realistic", 1.0)]["rms_mm"]
+    assert by[("ideal", 1.0)]["rms_mm"] != by[("sampled", 1.0)]["rms_mm"]
