@@ -147,9 +147,13 @@ uint8_t pfpa_cfg_load(pfpa_cfg_t *cfg, const uint8_t *payload, uint8_t len, uint
         c->ea1 = 1.0f - aa;
         c->ea2 = aa * PFPA_INV_TS;
     }
-    {   /* DDS: phase_inc = f Ts 2^32, exact to 1 uHz in f (64-bit integer arithmetic) */
+    {   /* DDS, 64-bit: phase_inc + phase_inc_lo 2^-32 = f Ts 2^32 (f quantised to 1 uHz),
+         * so the reference frequency is exact to < 1e-15 Hz and the phase never drifts */
         uint32_t f_uhz = (uint32_t)(r.traj_freq * 1e6f + 0.5f);
-        c->phase_inc = (uint32_t)(((uint64_t)f_uhz * 4294967296ULL + 500000000ULL) / 1000000000ULL);
+        uint64_t num = (uint64_t)f_uhz << 32;                 /* f_uhz 2^32, < 2^57 */
+        c->phase_inc = (uint32_t)(num / 1000000000ULL);
+        uint64_t rem = num % 1000000000ULL;                   /* < 1e9 < 2^30 */
+        c->phase_inc_lo = (uint32_t)((rem << 32) / 1000000000ULL);
         float turns = r.traj_phase / (2.0f * PI_F);
         turns -= floorf(turns);
         float p0 = turns * 65536.0f;               /* two steps keep 32 bits */
@@ -159,13 +163,17 @@ uint8_t pfpa_cfg_load(pfpa_cfg_t *cfg, const uint8_t *payload, uint8_t len, uint
         float w = 2.0f * PI_F * r.traj_freq;
         /* the rotation step from the quantised DDS increment, so both agree */
         float step = (float)c->phase_inc * (2.0f * PI_F / 4294967296.0f);
-        c->rot_c = cosf(step);
+        float hs = sinf(0.5f * step);
+        c->rot_c = -2.0f * hs * hs;        /* cos(step) - 1 without cancellation */
         c->rot_s = sinf(step);
         c->xoff = r.traj_offset;
         c->amp = r.traj_amp;
         c->amp_w = r.traj_amp * w;
         c->amp_w2 = c->amp_w * w;
         c->amp_w3 = c->amp_w2 * w;
+        c->w1 = w;
+        c->mw2 = -w * w;
+        c->mw3 = -w * w * w;
     }
     c->x_min = r.x_min;
     c->x_max = r.x_max;
@@ -339,6 +347,14 @@ static inline void ref_from_phasor(const pfpa_cfg_t *c, float sn, float cs, floa
     out[3] = -c->amp_w3 * cs;
 }
 
+/* The same from the amplitude-scaled phasor (A sin, A cos): one multiplication less. */
+static inline void ref_from_scaled(const pfpa_cfg_t *c, float as, float ac, float out[4]) {
+    out[0] = c->xoff + as;
+    out[1] = c->w1 * ac;
+    out[2] = c->mw2 * as;
+    out[3] = c->mw3 * ac;
+}
+
 void pfpa_reference(const pfpa_cfg_t *c, uint32_t phase, float out[4]) {
     float sn, cs;
     pfpa_sincos(phase, &sn, &cs);
@@ -366,15 +382,25 @@ static float tick_core(pfpa_state_t *st, const pfpa_cfg_t *c, float x, float p,
     st->a = a;
     /* 3. reference at t_k: the phasor (sin, cos) is rotated by w Ts each tick and re-read
      * from the table every PFPA_REF_RESYNC ticks, so rounding cannot accumulate */
-    if ((st->k & (PFPA_REF_RESYNC - 1)) == 0) pfpa_sincos(st->phase, &st->sn, &st->cs);
-    float ref[4];
-    ref_from_phasor(c, st->sn, st->cs, ref);
-    {
-        float sn = st->sn, cs = st->cs;
-        st->sn = sn * c->rot_c + cs * c->rot_s;
-        st->cs = cs * c->rot_c - sn * c->rot_s;
+    if ((st->k & (PFPA_REF_RESYNC - 1)) == 0) {
+        pfpa_sincos(st->phase, &st->sn, &st->cs);
+        st->sn *= c->amp;
+        st->cs *= c->amp;
     }
-    st->phase += c->phase_inc;
+    float ref[4];
+    ref_from_scaled(c, st->sn, st->cs, ref);
+    {
+        /* rotation written as x + (x cm + y S), cm = cos(step) - 1 = -2 sin^2(step/2): the
+         * small increments carry the rounding, not the unit-size terms */
+        float sn = st->sn, cs = st->cs;
+        st->sn = sn + (sn * c->rot_c + cs * c->rot_s);
+        st->cs = cs + (cs * c->rot_c - sn * c->rot_s);
+    }
+    {
+        uint32_t lo = st->phase_lo + c->phase_inc_lo;
+        st->phase += c->phase_inc + (lo < st->phase_lo ? 1u : 0u);
+        st->phase_lo = lo;
+    }
     st->xd = ref[0];
     /* 4. control law */
     float u;
@@ -470,3 +496,27 @@ uint16_t pfpa_valve_counts(const pfpa_cfg_t *c, float u) {
     int16_t d = (int16_t)(c->duty_span * u + c->duty_null_r);
     return d < 0 ? 0 : (uint16_t)d;
 }
+
+/* ---- host-test accessors (tiny; also compiled for the AVR, where nothing calls them) ---- */
+void pfpa_state_get(const pfpa_state_t *st, float out[10]) {
+    out[0] = st->v; out[1] = st->a; out[2] = st->xd; out[3] = st->u_law; out[4] = st->u_filt;
+    out[5] = st->u; out[6] = st->s; out[7] = st->int_e; out[8] = (float)st->k;
+    out[9] = (float)st->g_guard;
+}
+
+float pfpa_table_value(uint8_t which, uint16_t code) {
+    code &= 1023u;
+    switch (which) {
+    case 0: return PFPA_READ_FLOAT(&pfpa_tab_x[code]);
+    case 1: return PFPA_READ_FLOAT(&pfpa_tab_p[code]);
+    case 2: return PFPA_READ_FLOAT(&pfpa_tab_b1[code]);
+    case 3: return PFPA_READ_FLOAT(&pfpa_tab_b0[code]);
+    case 4: return PFPA_READ_FLOAT(&pfpa_tab_inv_g[code]);
+    case 5: return PFPA_READ_FLOAT(&pfpa_tab_inv_psi_fill[code]);
+    case 6: return PFPA_READ_FLOAT(&pfpa_tab_inv_psi_vent[code]);
+    default: return 0.0f;
+    }
+}
+
+uint8_t pfpa_cfg_fast(const pfpa_cfg_t *cfg) { return cfg->fast; }
+uint16_t pfpa_cfg_hb_ticks(const pfpa_cfg_t *cfg) { return cfg->hb_ticks; }

@@ -43,8 +43,10 @@ typedef struct {
     float ev1, ev2, ea1, ea2;
     /* reference */
     uint32_t phase0, phase_inc;     /* DDS phase, 2^32 = one period */
-    float rot_c, rot_s;             /* cos, sin of the phase step w Ts */
+    uint32_t phase_inc_lo;          /* fractional part of the increment, 2^-32 units */
+    float rot_c, rot_s;             /* cos - 1, sin of the phase step w Ts */
     float xoff, amp, amp_w, amp_w2, amp_w3;
+    float w1, mw2, mw3;             /* w, -w^2, -w^3 */
     /* limits */
     float x_min, x_max, p_max;
     uint16_t hb_ticks;
@@ -71,7 +73,8 @@ typedef struct {
 typedef struct {
     uint32_t k;                     /* ticks since START */
     uint32_t phase;                 /* DDS phase of t_k */
-    float sn, cs;                   /* sin, cos of the reference phase (rotated each tick) */
+    uint32_t phase_lo;              /* its fraction */
+    float sn, cs;                   /* A sin, A cos of the reference phase (rotated each tick) */
     float x_prev, v, a;             /* estimator */
     float int_e;                    /* SMC integral of e = x - x_d */
     float pid_i, pid_d, pid_e_prev; /* PID */
@@ -134,6 +137,10 @@ uint16_t pfpa_valve_counts(const pfpa_cfg_t *cfg, float u);
 void pfpa_load_progress(void);
 
 /* Host-test helpers. */
+void pfpa_state_get(const pfpa_state_t *st, float out[10]);  /* v a xd u_law u_filt u s int_e k guard */
+float pfpa_table_value(uint8_t which, uint16_t code);        /* 0 x 1 p 2 b1 3 b0 4 1/G 5 1/Psi_fill 6 1/Psi_vent */
+uint8_t pfpa_cfg_fast(const pfpa_cfg_t *cfg);
+uint16_t pfpa_cfg_hb_ticks(const pfpa_cfg_t *cfg);
 uint16_t pfpa_cfg_size(void);
 uint16_t pfpa_state_size(void);
 

@@ -79,6 +79,47 @@ uint8_t pfpa_decoder_feed(pfpa_decoder_t *d, uint8_t byte) {
     return process(d);
 }
 
+uint8_t pfpa_decoder_next(pfpa_decoder_t *d) {
+    if (d->ready) {
+        d->ready = 0;
+        drop(d, d->frame_len);
+    }
+    return process(d);
+}
+
+uint8_t pfpa_decoder_flush(pfpa_decoder_t *d) {
+    if (d->ready) {
+        d->ready = 0;
+        drop(d, d->frame_len);
+    }
+    while (d->n) {              /* abandon the stale candidate at buf[0], rescan the rest */
+        d->discarded++;
+        drop(d, 1);
+        if (process(d)) return 1;
+    }
+    return 0;
+}
+
+uint32_t pfpa_decoder_flush_buf(pfpa_decoder_t *d, uint8_t *out, uint32_t out_cap, uint32_t *n_frames) {
+    uint32_t w = 0;
+    *n_frames = 0;
+    uint8_t got = pfpa_decoder_flush(d);
+    while (got) {
+        uint8_t len = pfpa_frame_len(d);
+        if (w + 4u + len > out_cap) return w;
+        out[w++] = pfpa_frame_type(d);
+        out[w++] = len;
+        out[w++] = d->buf[4];
+        out[w++] = d->buf[5];
+        memcpy(out + w, pfpa_frame_payload(d), len);
+        w += len;
+        (*n_frames)++;
+        got = pfpa_decoder_next(d);
+        if (!got) got = pfpa_decoder_flush(d);
+    }
+    return w;
+}
+
 uint32_t pfpa_decoder_feed_buf(pfpa_decoder_t *d, const uint8_t *data, uint32_t n,
                                uint8_t *out, uint32_t out_cap, uint32_t *n_frames) {
     uint32_t w = 0;

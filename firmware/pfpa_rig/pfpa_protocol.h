@@ -47,6 +47,15 @@ static inline uint16_t pfpa_frame_seq(const pfpa_decoder_t *d) {
 }
 static inline const uint8_t *pfpa_frame_payload(const pfpa_decoder_t *d) { return d->buf + PFPA_HEADER_LEN; }
 
+/* After handling a frame: drop it and look for another complete one already buffered. */
+uint8_t pfpa_decoder_next(pfpa_decoder_t *d);
+/* The line went quiet with a partial frame buffered (e.g. its length byte was corrupted
+ * and it claims more bytes than will come): abandon that candidate and rescan the rest.
+ * Returns 1 if that exposes a complete frame (then call pfpa_decoder_next for more). */
+uint8_t pfpa_decoder_flush(pfpa_decoder_t *d);
+/* Host-test helper: flush and write every frame recovered, as pfpa_decoder_feed_buf. */
+uint32_t pfpa_decoder_flush_buf(pfpa_decoder_t *d, uint8_t *out, uint32_t out_cap, uint32_t *n_frames);
+
 /* Host-test helper: feed n bytes, write each completed frame to out as
  * [type, len, seq_lo, seq_hi, payload...]; returns bytes written (stops before overflow). */
 uint32_t pfpa_decoder_feed_buf(pfpa_decoder_t *d, const uint8_t *data, uint32_t n,

@@ -181,7 +181,9 @@ static void tick_body(void) {
         else if (x > c->x_max) trip(PFPA_ERR_POS_RANGE, PFPA_FLAG_POS_RANGE, 1);
         else if (hb_ms >= c->hb_ticks) trip(PFPA_ERR_HB_TIMEOUT, PFPA_FLAG_HB_TIMEOUT, 0);
         else {
+            PORTA |= _BV(PA1);
             u = pfpa_ctl_tick_codes(&st, c, cx, cp);
+            PORTA &= (uint8_t)~_BV(PA1);
             last_xd = st.xd;
             if (st.saturated) f |= PFPA_FLAG_U_SATURATED;
             if (st.g_guard) f |= PFPA_FLAG_G_GUARD;
@@ -337,7 +339,7 @@ void pfpa_setup(void) {
     /* valve output low first: duty 0 is the vent end of the command range */
     PORTH &= (uint8_t)~_BV(PH3);
     DDRH |= _BV(PH3);
-    DDRA |= _BV(PA0);
+    DDRA |= _BV(PA0) | _BV(PA1);
     PORTA &= (uint8_t)~_BV(PA0);
     TIMSK0 = 0;                         /* no millis() interrupt */
 
@@ -400,16 +402,26 @@ void pfpa_loop(void) {
         fed_tick = t;
     }
     if (wdt_hang) return;               /* WDT_TEST: keep the tick, starve the watchdog */
-    while (oq_tail != oq_head) {        /* telemetry and errors from the tick */
-        uint8_t t = oq_tail;
-        tx_frame(outq[t].type, outq[t].payload, outq[t].len);
-        oq_tail = (uint8_t)((t + 1) & (OUTQ - 1));
-    }
+    static uint32_t last_rx_tick;
     while (rx_tail != rx_head) {
         uint8_t tl = rx_tail;
         uint8_t b = rx_buf[tl];
         rx_tail = (uint8_t)(tl + 1);
+        last_rx_tick = t;
         if (pfpa_decoder_feed(&dec, b)) handle_frame();
+    }
+    if (dec.n && !dec.ready && t - last_rx_tick > 5) {  /* quiet line, stale partial frame */
+        if (pfpa_decoder_flush(&dec)) {
+            do { handle_frame(); } while (pfpa_decoder_next(&dec));
+        }
+        last_rx_tick = t;
+    }
+    /* telemetry and errors from the tick, after the host's frames (a heartbeat must not
+     * wait behind a telemetry backlog); at most 4 per pass so RX is polled again soon */
+    for (uint8_t n = 0; n < 4 && oq_tail != oq_head; n++) {
+        uint8_t q = oq_tail;
+        tx_frame(outq[q].type, outq[q].payload, outq[q].len);
+        oq_tail = (uint8_t)((q + 1) & (OUTQ - 1));
     }
     uint32_t errs = dec.crc_errors + dec.length_errors;
     if (errs != errs_seen) { errs_seen = errs; rx_error_seen = 1; }

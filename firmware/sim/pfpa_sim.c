@@ -191,6 +191,7 @@ static pfpa_hello_t last_hello;
 static pfpa_ack_t last_ack;
 static pfpa_error_t last_error;
 static int got_ack, got_error;
+static unsigned n_rx_err_tel;
 
 /* tracking statistics during the main run */
 static struct { int on; double se2, emax; uint64_t n; double u_abs; uint64_t sat; } trk;
@@ -208,6 +209,7 @@ static void on_frame(uint8_t type, uint16_t seq, const uint8_t *pl, uint8_t len)
     case PFPA_MSG_TELEMETRY:
         if (len != PFPA_TELEMETRY_LEN) { rx.crc_errors++; return; }
         memcpy(&last_tel, pl, sizeof last_tel);
+        if (last_tel.flags & PFPA_FLAG_RX_ERROR) n_rx_err_tel++;
         if (cont.have_tick && last_tel.tick != cont.last_tick + 1 && cont.monitor)
             cont.tick_gaps += last_tel.tick - cont.last_tick - 1;
         cont.last_tick = last_tel.tick;
@@ -230,7 +232,7 @@ static void on_frame(uint8_t type, uint16_t seq, const uint8_t *pl, uint8_t len)
         break;
     case PFPA_MSG_ERROR:
         if (len == PFPA_ERROR_LEN) { memcpy(&last_error, pl, len); n_error++; got_error = 1; }
-        if (verbose) fprintf(stderr, "  ERROR code %d detail %d tick %u\n", last_error.code, last_error.detail, last_error.tick);
+        if (verbose) fprintf(stderr, "  ERROR code %d detail %d tick %u (rx-error telemetry so far %u)\n", last_error.code, last_error.detail, last_error.tick, n_rx_err_tel);
         break;
     }
 }
@@ -286,6 +288,14 @@ static void vec_nested(avr_irq_t *irq, uint32_t value, void *param) {
     if (!isr.in_t1) return;
     if (value) { if (isr.nested_depth++ == 0) isr.nested_start = avr->cycle; }
     else if (isr.nested_depth > 0 && --isr.nested_depth == 0) isr.nested_acc += avr->cycle - isr.nested_start;
+}
+
+static uint64_t pa1_start;
+static stat_t pa1[4];
+static void pin_a1(avr_irq_t *irq, uint32_t value, void *param) {
+    (void)irq; (void)param;
+    if (value) pa1_start = avr->cycle;
+    else if (pa1_start) stat_add(&pa1[isr.bucket], avr->cycle - pa1_start);
 }
 
 static void pin_a0(avr_irq_t *irq, uint32_t value, void *param) {
@@ -416,6 +426,7 @@ int main(int argc, char **argv) {
     adc_irq[1] = avr_io_getirq(avr, AVR_IOCTL_ADC_GETIRQ, ADC_IRQ_ADC1);
     avr_irq_register_notify(avr_io_getirq(avr, AVR_IOCTL_ADC_GETIRQ, ADC_IRQ_OUT_TRIGGER), adc_trigger, NULL);
     avr_irq_register_notify(avr_io_getirq(avr, AVR_IOCTL_IOPORT_GETIRQ('A'), 0), pin_a0, NULL);
+    avr_irq_register_notify(avr_io_getirq(avr, AVR_IOCTL_IOPORT_GETIRQ('A'), 1), pin_a1, NULL);
     avr_irq_t *vi = avr_get_interrupt_irq(avr, VEC_TIMER1_COMPA);
     if (!vi) { fprintf(stderr, "no TIMER1_COMPA vector irq\n"); return 2; }
     avr_irq_register_notify(vi + AVR_INT_IRQ_RUNNING, vec_t1, NULL);
@@ -427,6 +438,7 @@ int main(int argc, char **argv) {
 
     default_params(&P);
     P.controller = PFPA_CTRL_PIDSMC;
+    if (getenv("PFPA_SIM_CONTROLLER")) P.controller = (uint8_t)atoi(getenv("PFPA_SIM_CONTROLLER"));
     plant.x = 0.0; plant.v = 0.0; plant.p = P.p_atm;
     sensors_to_adc();
     avr_cycle_timer_register(avr, PLANT_DT_CYCLES, plant_timer, NULL);
@@ -469,14 +481,14 @@ int main(int argc, char **argv) {
     uint64_t c0 = avr->cycle;
     expect_ack(PFPA_MSG_SET_PARAMS, PFPA_ACK_OK, PFPA_NO_FIELD, "accept_params");
     double load_ms = (double)(avr->cycle - c0) / 16000.0;
-    settle_ticks(0.005);
+    settle_ticks(0.03);     /* telemetry queued during the load comes out after the ACK */
     check("params_ok_flag", (last_tel.flags & PFPA_FLAG_PARAMS_OK) && fabs(last_tel.xd - P.traj_offset) < 1e-7,
           "flags=0x%04x xd(stopped)=%.6f offset=%.6f load %.1f ms", last_tel.flags, last_tel.xd, P.traj_offset, load_ms);
     /* a rejected set leaves the previous one active: the stopped telemetry reports the
      * active set's trajectory offset */
     bad = P; bad.traj_offset = 0.015f; set_float_field(&bad, PFPA_SP_ETA, INFINITY); send_params(&bad);
     expect_ack(PFPA_MSG_SET_PARAMS, PFPA_ACK_NOT_FINITE, PFPA_SP_ETA, "reject_keeps_previous_ack");
-    settle_ticks(0.005);
+    settle_ticks(0.03);
     check("reject_keeps_previous", fabs(last_tel.xd - P.traj_offset) < 1e-7,
           "xd(stopped)=%.6f, accepted offset %.6f, rejected offset 0.015", last_tel.xd, P.traj_offset);
 
@@ -501,7 +513,7 @@ int main(int argc, char **argv) {
     check("run_no_trip", r == 0 && running_flag(), "running for %.3f s (flags 0x%04x, last error %d)",
           ticks_run / 1000.0, last_tel.flags, n_error ? last_error.code : 0);
     check("telemetry_every_tick", cont.tick_gaps == 0 && cont.seq_gaps == 0 &&
-          rx.crc_errors == crc0 && cont.telemetry >= (uint64_t)(run_seconds * 1000) - 5,
+          rx.crc_errors == crc0 && cont.telemetry + 2 >= ticks_run && ticks_run >= 10000,
           "%llu telemetry frames, %llu tick gaps, %llu seq gaps, %u CRC errors",
           (unsigned long long)cont.telemetry, (unsigned long long)cont.tick_gaps,
           (unsigned long long)cont.seq_gaps, rx.crc_errors - crc0);
@@ -646,6 +658,8 @@ int main(int argc, char **argv) {
     fprintf(o, "  \"isr_pin_avg_cycles\": %.1f,\n  \"isr_pin_max_cycles\": %llu,\n",
             stat_avg(&isr.pin[1]), (unsigned long long)isr.pin[1].max);
     fprintf(o, "  \"isr_idle_avg_cycles\": %.1f,\n", stat_avg(&isr.net[0]));
+    fprintf(o, "  \"control_law_pin_avg_cycles\": %.1f,\n  \"control_law_pin_max_cycles\": %llu,\n",
+            stat_avg(&pa1[1]), (unsigned long long)pa1[1].max);
     fprintf(o, "  \"smc_isr_avg_cycles\": %.1f,\n  \"smc_isr_max_cycles\": %.0f,\n", extra[0][0], extra[0][1]);
     fprintf(o, "  \"pid_isr_avg_cycles\": %.1f,\n  \"pid_isr_max_cycles\": %.0f,\n", extra[1][0], extra[1][1]);
     fprintf(o, "  \"ticks\": %llu,\n", (unsigned long long)isr.net[1].n);

@@ -352,6 +352,9 @@ class StreamDecoder:
 
     A truncated frame simply waits for more bytes; if a new frame starts in the meantime,
     the CRC fails once the claimed length has arrived and the rescan recovers the new one.
+    So a corrupted length byte can hold later frames back until up to
+    ``HEADER_LEN + MAX_PAYLOAD + CRC_LEN`` more bytes arrive; when the line goes quiet,
+    call :meth:`flush` (the firmware does so after 5 ms without a byte).
     """
 
     def __init__(self):
@@ -394,6 +397,16 @@ class StreamDecoder:
                 self.crc_errors += 1
                 del buf[0]
                 self.discarded += 1
+        return out
+
+    def flush(self) -> list:
+        """Abandon a stale partial candidate (drop its first byte, rescan, repeat until
+        the buffer is empty); return the frames this exposes."""
+        out = []
+        while self._buf:
+            del self._buf[0]
+            self.discarded += 1
+            out += self.feed(b"")
         return out
 
     @property

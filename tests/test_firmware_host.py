@@ -1,0 +1,617 @@
+"""The firmware's control and protocol sources, built for the host, against the Python side.
+
+``make -C firmware host`` builds ``firmware/build/host/libpfpa_fw.so`` from the same
+``pfpa_control.cpp`` and ``pfpa_protocol.cpp`` that run on the ATmega2560; ctypes calls it.
+
+Tolerance (the 1e-4 of the issue, and why it is not tighter or looser):
+the firmware computes in float32 (24-bit mantissa, eps = 6e-8), Python in float64. Inputs
+are rounded to float32 *before* both sides see them, so input rounding is not counted.
+What remains is (a) float32 rounding inside the law, which is at most a few eps of the
+*largest term* summed (the numerator ``x_d''' - f - 3 lam e'' - ...`` cancels terms of
+~1e4 m/s^3 down to ~1e2, and ``eta sat(s/phi)`` amplifies the rounding of ``s`` by
+``eta/phi`` = 5000 1/s inside the boundary layer), and (b) the flow-function table (129
+points, linear interpolation in ``d = 1 - Pd/Pu`` of a function that is smooth there):
+< 2e-6 relative for gamma = 1.4 (< 3e-6 up to 1.67), checked on its own below. So the error of ``u`` is measured relative to
+``|u| + (the same sum with every term taken in absolute value) / g``: float32 rounding
+alone is ~1e-6 of that, a missing or wrong term is of order 1, and 1e-4 leaves a factor
+~100 for rounding while still catching any term or branch mistake larger than 1e-4 of the
+law. A second assertion bounds the plain relative error ``|du|/|u|`` on the states where
+cancellation is mild.
+"""
+from __future__ import annotations
+
+import ctypes
+import math
+import struct
+import subprocess
+from pathlib import Path
+
+import numpy as np
+import pytest
+
+from conftest import require_tools
+from pfpa_blocks import controllers, physics, sampled
+from pfpa_blocks.params import FilterParams, PIDSMCGains, PlantParams, SMCGains, Trajectory
+from pfpa_blocks.rig import protocol as P
+
+ROOT = Path(__file__).resolve().parents[1]
+FW = ROOT / "firmware"
+LIB = FW / "build" / "host" / "libpfpa_fw.so"
+F32 = np.float32
+N_RANDOM = 10_000
+
+
+@pytest.fixture(scope="module")
+def lib():
+    require_tools("make", "g++")
+    subprocess.run(["make", "-C", str(FW), "host"], check=True, capture_output=True)
+    so = ctypes.CDLL(str(LIB))
+    fp = ctypes.POINTER(ctypes.c_float)
+    so.pfpa_cfg_size.restype = ctypes.c_uint16
+    so.pfpa_state_size.restype = ctypes.c_uint16
+    so.pfpa_cfg_load.restype = ctypes.c_uint8
+    so.pfpa_cfg_load.argtypes = [ctypes.c_void_p, ctypes.c_char_p, ctypes.c_uint8,
+                                 ctypes.c_uint16, ctypes.POINTER(ctypes.c_uint8)]
+    so.pfpa_smc_terms.argtypes = [ctypes.c_void_p] + [ctypes.c_float] * 4 + [fp] * 3
+    so.pfpa_smc_law.restype = ctypes.c_float
+    so.pfpa_smc_law.argtypes = ([ctypes.c_void_p] + [ctypes.c_float] * 9
+                                + [fp, ctypes.POINTER(ctypes.c_uint8)])
+    so.pfpa_smc_law_tab.restype = ctypes.c_float
+    so.pfpa_smc_law_tab.argtypes = ([ctypes.c_void_p, ctypes.c_uint16, ctypes.c_uint16]
+                                    + [ctypes.c_float] * 9 + [fp, ctypes.POINTER(ctypes.c_uint8)])
+    so.pfpa_psi.restype = ctypes.c_float
+    so.pfpa_psi.argtypes = [ctypes.c_void_p, ctypes.c_float, ctypes.c_float]
+    so.pfpa_ctl_start.argtypes = [ctypes.c_void_p, ctypes.c_void_p]
+    so.pfpa_ctl_tick.restype = ctypes.c_float
+    so.pfpa_ctl_tick.argtypes = [ctypes.c_void_p, ctypes.c_void_p, ctypes.c_float, ctypes.c_float]
+    so.pfpa_ctl_tick_codes.restype = ctypes.c_float
+    so.pfpa_ctl_tick_codes.argtypes = [ctypes.c_void_p, ctypes.c_void_p, ctypes.c_uint16,
+                                       ctypes.c_uint16]
+    so.pfpa_state_get.argtypes = [ctypes.c_void_p, fp]
+    so.pfpa_table_value.restype = ctypes.c_float
+    so.pfpa_table_value.argtypes = [ctypes.c_uint8, ctypes.c_uint16]
+    so.pfpa_cfg_fast.restype = ctypes.c_uint8
+    so.pfpa_cfg_fast.argtypes = [ctypes.c_void_p]
+    so.pfpa_cfg_hb_ticks.restype = ctypes.c_uint16
+    so.pfpa_cfg_hb_ticks.argtypes = [ctypes.c_void_p]
+    so.pfpa_position_from_adc.restype = ctypes.c_float
+    so.pfpa_position_from_adc.argtypes = [ctypes.c_void_p, ctypes.c_uint16]
+    so.pfpa_pressure_from_adc.restype = ctypes.c_float
+    so.pfpa_pressure_from_adc.argtypes = [ctypes.c_void_p, ctypes.c_uint16]
+    so.pfpa_valve_counts.restype = ctypes.c_uint16
+    so.pfpa_valve_counts.argtypes = [ctypes.c_void_p, ctypes.c_float]
+    so.pfpa_crc16.restype = ctypes.c_uint16
+    so.pfpa_crc16.argtypes = [ctypes.c_char_p, ctypes.c_uint16]
+    so.pfpa_decoder_size.restype = ctypes.c_uint16
+    so.pfpa_decoder_init.argtypes = [ctypes.c_void_p]
+    so.pfpa_decoder_feed_buf.restype = ctypes.c_uint32
+    so.pfpa_decoder_feed_buf.argtypes = [ctypes.c_void_p, ctypes.c_char_p, ctypes.c_uint32,
+                                         ctypes.c_void_p, ctypes.c_uint32,
+                                         ctypes.POINTER(ctypes.c_uint32)]
+    so.pfpa_decoder_flush_buf.restype = ctypes.c_uint32
+    so.pfpa_decoder_flush_buf.argtypes = [ctypes.c_void_p, ctypes.c_void_p, ctypes.c_uint32,
+                                          ctypes.POINTER(ctypes.c_uint32)]
+    so.pfpa_frame_encode.restype = ctypes.c_uint16
+    so.pfpa_frame_encode.argtypes = [ctypes.c_uint8, ctypes.c_uint16, ctypes.c_char_p,
+                                     ctypes.c_uint8, ctypes.c_void_p]
+    return so
+
+
+PWM_TOP = 1599
+
+
+class Cfg:
+    """A loaded firmware parameter set (the C struct as an opaque buffer)."""
+
+    def __init__(self, lib, values: dict | None = None, payload: bytes | None = None):
+        self.lib = lib
+        self.buf = ctypes.create_string_buffer(lib.pfpa_cfg_size())
+        if payload is None:
+            payload = P.pack_payload("SET_PARAMS", values or {})
+        field = ctypes.c_uint8(0)
+        self.result = lib.pfpa_cfg_load(self.buf, payload, len(payload), PWM_TOP,
+                                        ctypes.byref(field))
+        self.field = field.value
+
+    @property
+    def ptr(self):
+        return ctypes.cast(self.buf, ctypes.c_void_p)
+
+
+def f32(v):
+    return float(F32(v))
+
+
+def plant_f32(plant: PlantParams) -> PlantParams:
+    """The plant with every field the firmware receives rounded to float32."""
+    names = ("mass", "damping", "length0", "fiber_length", "turns", "stiffness_scale",
+             "p_tank", "p_atm", "gas_constant", "temperature", "gamma",
+             "discharge_coefficient", "valve_area_max")
+    return plant.replace(**{n: f32(getattr(plant, n)) for n in names})
+
+
+def random_plant(rng) -> PlantParams:
+    base = PlantParams()
+    scale = lambda: rng.uniform(0.8, 1.2)  # noqa: E731
+    return plant_f32(base.replace(
+        mass=base.mass * scale(), damping=base.damping * scale(),
+        stiffness_scale=base.stiffness_scale * scale(), p_tank=base.p_tank * scale(),
+        gas_constant=base.gas_constant * rng.uniform(0.95, 1.05),
+        temperature=rng.uniform(260.0, 320.0), gamma=rng.uniform(1.3, 1.67),
+        discharge_coefficient=rng.uniform(0.2, 0.35),
+        valve_area_max=base.valve_area_max * scale()))
+
+
+def random_gains(rng) -> SMCGains:
+    return SMCGains(lam=f32(rng.uniform(50.0, 400.0)), eta=f32(rng.uniform(0.1, 10.0)),
+                    phi=f32(10 ** rng.uniform(-5, -2)), kp=f32(rng.uniform(0.2, 2.0)))
+
+
+def random_state(rng, plant, x_range=(0.5e-3, 35e-3)):
+    x = rng.uniform(*x_range)
+    kind = rng.integers(0, 5)
+    if kind == 0:      # just below the supply pressure (fill branch near Psi -> 0)
+        p = plant.p_tank - rng.uniform(10.0, 3000.0)
+    elif kind == 1:    # just above atmosphere (vent branch near Psi -> 0)
+        p = plant.p_atm + rng.uniform(10.0, 3000.0)
+    else:
+        p = rng.uniform(plant.p_atm * 1.02, plant.p_tank * 0.98)
+    v = rng.uniform(-0.3, 0.3)
+    a = rng.uniform(-30.0, 30.0)
+    xd = x + rng.normal(0.0, 2e-3)
+    xd1 = v + rng.normal(0.0, 0.05)
+    xd2 = a + rng.normal(0.0, 5.0)
+    xd3 = rng.normal(0.0, 50.0)
+    int_e = rng.normal(0.0, 1e-6)
+    return [f32(z) for z in (x, v, a, p, xd, xd1, xd2, xd3, int_e)]
+
+
+def law_scale(x, v, a, p, xd, xd1, xd2, xd3, int_e, plant, gains):
+    """Sum of |terms| of the SMC numerator (with f's own terms and the boundary layer's
+    amplification of s), divided by |g| and A_max: the size the float32 error scales with."""
+    lam = gains.lam
+    e, e1, e2 = x - xd, v - xd1, a - xd2
+    s_terms = abs(e2) + abs(3 * lam * e1) + abs(3 * lam ** 2 * e) + abs(lam ** 3 * int_e)
+    s = controllers.sliding_surface(e, e1, e2, int_e, lam)
+    f_terms = (abs(physics.force_area_per_length(x, plant) * (p - plant.p_atm) * v)
+               + abs(physics.force_area(x, plant) ** 2 * p * v / physics.volume(x, plant))
+               + abs(plant.damping * a)
+               + abs(physics.spring_force_gradient(x, plant) * v)) / plant.mass
+    num_terms = (abs(xd3) + f_terms + abs(3 * lam * e2) + abs(3 * lam ** 2 * e1)
+                 + abs(lam ** 3 * e) + abs(gains.eta))
+    if abs(s) < gains.phi:
+        num_terms += gains.eta * s_terms / gains.phi
+    f, g_fill, g_vent = controllers.smc_terms(x, v, a, p, plant)
+    return num_terms, float(f), float(g_fill), float(g_vent)
+
+
+def c_law(lib, cfg, state):
+    s = ctypes.c_float(0.0)
+    guard = ctypes.c_uint8(0)
+    u = lib.pfpa_smc_law(cfg.ptr, *state, ctypes.byref(s), ctypes.byref(guard))
+    return u, s.value, guard.value
+
+
+def test_crc_check_value_and_python_agreement(lib):
+    assert lib.pfpa_crc16(b"123456789", 9) == 0x29B1
+    rng = np.random.default_rng(1)
+    for n in (0, 1, 7, 64, 200):
+        data = rng.integers(0, 256, n, dtype=np.uint8).tobytes()
+        assert lib.pfpa_crc16(data, n) == P.crc16_ccitt_false(data)
+
+
+def test_frame_encoder_matches_python(lib):
+    rng = np.random.default_rng(2)
+    out = ctypes.create_string_buffer(P.HEADER_LEN + P.MAX_PAYLOAD + P.CRC_LEN)
+    for _ in range(200):
+        n = int(rng.integers(0, P.MAX_PAYLOAD + 1))
+        payload = rng.integers(0, 256, n, dtype=np.uint8).tobytes()
+        t, seq = int(rng.integers(0, 256)), int(rng.integers(0, 65536))
+        m = lib.pfpa_frame_encode(t, seq, payload, n, out)
+        assert out.raw[:m] == P.encode_frame(t, seq, payload)
+
+
+def _c_decode(lib, data: bytes, dec=None):
+    if dec is None:
+        dec = ctypes.create_string_buffer(lib.pfpa_decoder_size())
+        lib.pfpa_decoder_init(dec)
+    cap = len(data) * 2 + 64
+    out = ctypes.create_string_buffer(cap)
+    nf = ctypes.c_uint32(0)
+    w = lib.pfpa_decoder_feed_buf(dec, data, len(data), out, cap, ctypes.byref(nf))
+    raw = out.raw[:w]
+    frames, i = [], 0
+    while i < w:
+        t, ln, s0, s1 = raw[i:i + 4]
+        frames.append((t, s0 | (s1 << 8), raw[i + 4:i + 4 + ln]))
+        i += 4 + ln
+    return frames, dec
+
+
+def _unpack_frames(raw):
+    frames, i = [], 0
+    while i < len(raw):
+        t, ln, s0, s1 = raw[i:i + 4]
+        frames.append((t, s0 | (s1 << 8), raw[i + 4:i + 4 + ln]))
+        i += 4 + ln
+    return frames
+
+
+def _c_flush(lib, dec):
+    cap = 4096
+    out = ctypes.create_string_buffer(cap)
+    nf = ctypes.c_uint32(0)
+    w = lib.pfpa_decoder_flush_buf(dec, out, cap, ctypes.byref(nf))
+    return _unpack_frames(out.raw[:w])
+
+
+def _counters(lib, dec):
+    # pfpa_decoder_t: buf[FRAME_MAX], n u16, ready u8, frame_len u16, 3 x u32 (host ABI)
+    import re
+    hdr = (FW / "pfpa_rig" / "pfpa_protocol.h").read_text()
+    assert re.search(r"uint32_t discarded, length_errors, crc_errors;", hdr)
+    raw = dec.raw
+    return struct.unpack_from("<III", raw, len(raw) - 12)
+
+
+def _random_stream(rng, n_frames):
+    """Valid frames, then damage: bit flips, truncation, garbage, concatenation."""
+    frames, stream = [], bytearray()
+    intact = []
+    for i in range(n_frames):
+        n = int(rng.integers(0, 40))
+        payload = rng.integers(0, 256, n, dtype=np.uint8).tobytes()
+        f = P.encode_frame(int(rng.integers(0, 256)), i, payload)
+        kind = rng.integers(0, 6)
+        if kind == 0:                                   # bit flip somewhere
+            b = bytearray(f)
+            j = int(rng.integers(0, len(b)))
+            b[j] ^= 1 << int(rng.integers(0, 8))
+            f = bytes(b)
+            ok = False
+        elif kind == 1:                                 # truncated
+            f = f[:int(rng.integers(1, len(f)))]
+            ok = False
+        elif kind == 2:                                 # garbage before it
+            stream += rng.integers(0, 256, int(rng.integers(1, 30)), dtype=np.uint8).tobytes()
+            ok = True
+        else:
+            ok = True
+        frames.append((f, ok))
+        stream += f
+    return bytes(stream), frames
+
+
+def test_decoder_fuzz_c_equals_python_and_recovers_intact_frames(lib):
+    rng = np.random.default_rng(3)
+    for trial in range(60):
+        stream, frames = _random_stream(rng, 40)
+        py = P.StreamDecoder()
+        # feed Python in random chunks, C byte stream in one go: same result expected
+        out_py, i = [], 0
+        while i < len(stream):
+            j = i + int(rng.integers(1, 50))
+            out_py += py.feed(stream[i:j])
+            i = j
+        out_c, dec = _c_decode(lib, stream)
+        assert [(f.type_id, f.seq, f.payload) for f in out_py] == out_c
+        assert _counters(lib, dec) == (py.discarded, py.length_errors, py.crc_errors)
+        # the stream ends: a truncated frame may still hold the last ones back; the quiet
+        # line flush (firmware: after 5 ms) releases them, identically on both sides
+        tail_py = py.flush()
+        tail_c = _c_flush(lib, dec)
+        assert [(f.type_id, f.seq, f.payload) for f in tail_py] == tail_c
+        assert _counters(lib, dec) == (py.discarded, py.length_errors, py.crc_errors)
+        assert py.pending == 0
+        out_c = out_c + tail_c
+        got = {(t, s, pl) for t, s, pl in out_c}
+        # every undamaged frame comes out (a damaged one before it cannot swallow it)
+        for f, ok in frames:
+            if ok:
+                t, ln, seq = f[2], f[3], f[4] | (f[5] << 8)
+                assert (t, seq, f[6:6 + ln]) in got
+        # nothing comes out that was not sent intact (CRC-16 makes a false frame from
+        # this much damage vanishingly unlikely)
+        sent = {(f[2], f[4] | (f[5] << 8), f[6:6 + f[3]]) for f, ok in frames if ok}
+        assert got <= sent
+
+
+def test_decoder_rejects_overlong_length_and_resyncs(lib):
+    good = P.encode("HEARTBEAT", 7, {"host_ms": 1234})
+    bad_header = bytes([0xA5, 0x5A, 0x05, P.MAX_PAYLOAD + 1, 0, 0])
+    frames, dec = _c_decode(lib, bad_header + good)
+    assert [(t, s) for t, s, _ in frames] == [(P.BY_NAME["HEARTBEAT"].type_id, 7)]
+    discarded, length_errors, crc_errors = _counters(lib, dec)
+    assert length_errors == 1 and crc_errors == 0
+
+
+# --- parameters -----------------------------------------------------------------------
+
+def test_default_parameters_are_accepted_and_use_the_tables(lib):
+    cfg = Cfg(lib, P.set_params_defaults())
+    assert cfg.result == P.ACK_RESULTS["OK"] and cfg.field == P.NO_FIELD
+    assert lib.pfpa_cfg_fast(cfg.ptr) == 1
+    assert lib.pfpa_cfg_hb_ticks(cfg.ptr) == 250
+    other = Cfg(lib, dict(P.set_params_defaults(), mass=0.06))
+    assert other.result == 0 and lib.pfpa_cfg_fast(other.ptr) == 0
+
+
+@pytest.mark.parametrize("bad", [float("nan"), float("inf"), float("-inf")])
+def test_every_float_field_rejects_non_finite(lib, bad):
+    spec = P.BY_NAME["SET_PARAMS"]
+    for i, f in enumerate(spec.fields):
+        if f.ctype != "f32":
+            continue
+        cfg = Cfg(lib, dict(P.set_params_defaults(), **{f.name: bad}))
+        assert (cfg.result, cfg.field) == (P.ACK_RESULTS["NOT_FINITE"], i), f.name
+
+
+def test_every_field_rejects_out_of_range(lib):
+    spec = P.BY_NAME["SET_PARAMS"]
+    for i, f in enumerate(spec.fields):
+        for v in (f.lo - (abs(f.lo) * 0.01 + 1.0), f.hi + abs(f.hi) * 0.01 + 1.0):
+            if f.ctype == "u8" and not 0 <= v <= 255:
+                continue
+            vals = dict(P.set_params_defaults(), **{f.name: int(v) if f.ctype == "u8" else v})
+            cfg = Cfg(lib, vals)
+            assert (cfg.result, cfg.field) == (P.ACK_RESULTS["OUT_OF_RANGE"], i), (f.name, v)
+
+
+@pytest.mark.parametrize("change, field", [
+    ({"x_min": 0.02, "x_max": 0.01}, "x_max"),
+    ({"traj_offset": 0.03, "traj_amp": 0.01}, "traj_amp"),
+    ({"x_max": 0.045}, "length0"),             # L0 - x_max below b / sqrt(3)
+    ({"p_tank": 1.2e5, "p_atm": 1.15e5, "p_max": 1.1e5}, "p_max"),
+    ({"valve_null": 0.3, "valve_span": 0.4}, "valve_span"),
+    ({"pos_gain": 0.0}, "pos_gain"),
+])
+def test_inconsistent_sets_are_rejected(lib, change, field):
+    cfg = Cfg(lib, dict(P.set_params_defaults(), **change))
+    idx = P.BY_NAME["SET_PARAMS"].field_index(field)
+    assert (cfg.result, cfg.field) == (P.ACK_RESULTS["INCONSISTENT"], idx)
+
+
+def test_wrong_length_is_rejected(lib):
+    payload = P.pack_payload("SET_PARAMS", {})
+    cfg = Cfg(lib, payload=payload[:-1])
+    assert cfg.result == P.ACK_RESULTS["BAD_LENGTH"]
+
+
+# --- the flow function and the model terms ----------------------------------------------
+
+def test_flow_function_table_error_below_3e_6(lib):
+    for gamma in (1.3, 1.4, 1.67):
+        plant = plant_f32(PlantParams().replace(gamma=gamma))
+        cfg = Cfg(lib, P.set_params_from(plant=plant))
+        assert cfg.result == 0
+        _, _, cr = physics.flow_constants(plant)
+        pu = plant.p_tank
+        ratios = np.concatenate([np.linspace(cr * 1.0001, 0.999999, 4000),
+                                 1.0 - np.geomspace(1e-6, 1e-2, 300)])
+        pd = np.array([f32(pu * r) for r in ratios])
+        exact = physics.mass_flux(pu, pd, plant)
+        got = np.array([lib.pfpa_psi(cfg.ptr, pu, d) for d in pd])
+        rel = np.abs(got / exact - 1.0)
+        assert rel.max() < (2e-6 if gamma == 1.4 else 3e-6), (gamma, rel.max())
+        # choked branch and no reverse flow
+        assert lib.pfpa_psi(cfg.ptr, pu, pu * 0.3) == pytest.approx(
+            float(physics.mass_flux(pu, pu * 0.3, plant)), rel=1e-6)
+        assert lib.pfpa_psi(cfg.ptr, pu, pu * 1.01) == 0.0
+
+
+def test_smc_terms_match_python_on_random_states(lib):
+    rng = np.random.default_rng(10)
+    worst_f = worst_g = 0.0
+    for _ in range(2000):
+        plant = random_plant(rng)
+        cfg = Cfg(lib, P.set_params_from(plant=plant))
+        assert cfg.result == 0
+        x, v, a, p = random_state(rng, plant)[:4]
+        out = [ctypes.c_float() for _ in range(3)]
+        lib.pfpa_smc_terms(cfg.ptr, x, v, a, p, *[ctypes.byref(o) for o in out])
+        f, gf, gv = (float(z) for z in controllers.smc_terms(x, v, a, p, plant))
+        scale, *_ = law_scale(x, v, a, p, x, v, a, 0.0, 0.0, plant, SMCGains())
+        worst_f = max(worst_f, abs(out[0].value - f) / scale)
+        worst_g = max(worst_g, abs(out[1].value - gf) / abs(gf), abs(out[2].value - gv) / abs(gv))
+    assert worst_f < 1e-5
+    assert worst_g < 1e-5
+
+
+def test_smc_law_matches_python_on_10000_random_states_and_parameter_sets(lib):
+    """The direct path (model terms from the formulas), random plants and gains."""
+    rng = np.random.default_rng(11)
+    errs, plain = [], []
+    guards = 0
+    branches = {True: 0, False: 0}
+    for _ in range(N_RANDOM):
+        plant, gains = random_plant(rng), random_gains(rng)
+        cfg = Cfg(lib, P.set_params_from(plant=plant, gains=gains))
+        assert cfg.result == 0
+        st = random_state(rng, plant)
+        u_c, s_c, guard = c_law(lib, cfg, st)
+        u_py, s_py = controllers.smc_law(*st, plant, gains)
+        u_py = float(u_py)
+        scale, f, gf, gv = law_scale(*st, plant, gains)
+        if guard:
+            guards += 1
+            assert u_c == pytest.approx(u_py, rel=1e-6)
+            continue
+        num_py = u_py * plant.valve_area_max / gains.kp
+        g = gf if num_py >= 0 else gv
+        branches[num_py >= 0] += 1
+        u_scale = gains.kp * scale / (g * plant.valve_area_max)
+        errs.append(abs(u_c - u_py) / (abs(u_py) + u_scale))
+        if abs(u_py) * 10 > u_scale:
+            plain.append(abs(u_c - u_py) / abs(u_py))
+    errs = np.array(errs)
+    assert errs.max() < 1e-4, errs.max()
+    assert np.percentile(errs, 99) < 1e-5
+    assert len(plain) > 1000 and max(plain) < 1e-4
+    assert min(branches.values()) > 1000          # both fill and vent branches exercised
+
+
+def test_table_path_matches_python_on_random_codes(lib):
+    """The fast path the ISR runs: model terms per ADC code (model_tables.h)."""
+    rng = np.random.default_rng(12)
+    plant = plant_f32(PlantParams())
+    d = P.set_params_defaults()
+    assert plant.stiffness_scale == f32(d["stiffness_scale"])
+    errs = []
+    x_codes = [c for c in range(1024) if lib.pfpa_table_value(0, c) < 0.036]
+    for _ in range(N_RANDOM):
+        gains = random_gains(rng)
+        cfg = Cfg(lib, P.set_params_from(gains=gains))
+        assert lib.pfpa_cfg_fast(cfg.ptr) == 1
+        cx = int(rng.choice(x_codes))
+        cp = int(rng.integers(0, 1024))
+        x, p = lib.pfpa_table_value(0, cx), lib.pfpa_table_value(1, cp)
+        _, v, a, _, xd, xd1, xd2, xd3, int_e = random_state(rng, plant)
+        xd = f32(x + rng.normal(0, 2e-3))
+        st = [x, v, a, p, xd, xd1, xd2, xd3, int_e]
+        s = ctypes.c_float()
+        guard = ctypes.c_uint8()
+        u_c = lib.pfpa_smc_law_tab(cfg.ptr, cx, cp, *st, ctypes.byref(s), ctypes.byref(guard))
+        u_py = float(controllers.smc_law(*st, plant, gains)[0])
+        if guard.value:
+            assert u_c == pytest.approx(u_py, rel=1e-6)
+            continue
+        scale, f, gf, gv = law_scale(*st, plant, gains)
+        g = gf if u_py >= 0 else gv
+        errs.append(abs(u_c - u_py) / (abs(u_py) + gains.kp * scale / (g * plant.valve_area_max)))
+    assert max(errs) < 1e-4 and np.percentile(errs, 99) < 1e-5
+
+
+def test_table_path_equals_direct_path_for_quantised_states(lib):
+    rng = np.random.default_rng(13)
+    cfg = Cfg(lib, P.set_params_defaults())
+    for _ in range(2000):
+        cx, cp = int(rng.integers(10, 700)), int(rng.integers(0, 1024))
+        x, p = lib.pfpa_table_value(0, cx), lib.pfpa_table_value(1, cp)
+        v, a = f32(rng.uniform(-0.2, 0.2)), f32(rng.uniform(-20, 20))
+        ref = [f32(x + rng.normal(0, 1e-3)), f32(v), f32(a), 0.0, 0.0]
+        s = ctypes.c_float()
+        gd = ctypes.c_uint8()
+        u_tab = lib.pfpa_smc_law_tab(cfg.ptr, cx, cp, x, v, a, p, *ref[:4], ref[4],
+                                     ctypes.byref(s), ctypes.byref(gd))
+        u_dir, _, gd2 = c_law(lib, cfg, [x, v, a, p] + ref)
+        assert gd.value == gd2
+        if not gd.value:
+            assert u_tab == pytest.approx(u_dir, rel=2e-4, abs=1e-6 * max(1.0, abs(u_dir)))
+
+
+def test_sensor_conversions_match_the_sensor_models(lib):
+    from pfpa_blocks import sensors
+    cfg = Cfg(lib, dict(P.set_params_defaults(), mass=0.06))     # formula path
+    fast = Cfg(lib, P.set_params_defaults())                      # table path
+    adc, pot, mpx = sensors.ADC(), sensors.Potentiometer(), sensors.PressureSensor()
+    for code in (0, 1, 100, 511, 777, 1023):
+        v = float(adc.volts(code))
+        for c in (cfg, fast):
+            assert lib.pfpa_position_from_adc(c.ptr, code) == pytest.approx(
+                float(pot.position(v)), rel=1e-6, abs=1e-9)
+            assert lib.pfpa_pressure_from_adc(c.ptr, code) == pytest.approx(
+                float(mpx.pressure(v)), rel=1e-6)
+
+
+def test_valve_mapping_null_span_and_safe_state(lib):
+    cfg = Cfg(lib, dict(P.set_params_defaults(), valve_null=0.6, valve_span=0.3))
+    assert lib.pfpa_valve_counts(cfg.ptr, 0.0) == round(0.6 * PWM_TOP)
+    assert lib.pfpa_valve_counts(cfg.ptr, 1.0) == round(0.9 * PWM_TOP)
+    assert lib.pfpa_valve_counts(cfg.ptr, -1.0) == round(0.3 * PWM_TOP)
+    dflt = Cfg(lib, P.set_params_defaults())
+    assert lib.pfpa_valve_counts(dflt.ptr, -1.0) == 0     # default vent = duty 0 = pin low
+
+
+# --- the whole tick against the Python sampled-data controller ------------------------
+
+def _tick_compare(lib, controller, gains, filt, n_ticks=3000, seed=20):
+    rng = np.random.default_rng(seed)
+    plant = plant_f32(PlantParams())
+    traj = Trajectory()
+    values = P.set_params_from(plant=plant, gains=gains, filt=filt, trajectory=traj,
+                               controller=P.CONTROLLERS[controller.upper()])
+    cfg = Cfg(lib, values)
+    assert cfg.result == 0
+    st = ctypes.create_string_buffer(lib.pfpa_state_size())
+    lib.pfpa_ctl_start(st, cfg.ptr)
+    ctrl = sampled.sampled_controller(controller, model=plant, gains=gains, trajectory=traj,
+                                      filter_params=filt)
+    # measurements: a smooth path near the reference, quantised like the ADC
+    t = np.arange(n_ticks) * 1e-3
+    x_true = traj.offset + traj.amplitude * np.sin(2 * np.pi * traj.freq_hz * t + 0.3) * 0.9
+    p_true = 2.0e5 + 6e4 * np.sin(2 * np.pi * 0.7 * t)
+    lsb = 0.0508 / 1024
+    xs = [f32((np.floor(xv / lsb) + 0.5) * lsb + rng.normal(0, 0.0)) for xv in x_true]
+    ps = [f32(pv) for pv in p_true]
+    state = sampled.initial_tick_state(ctrl, xs[0])
+    out = (ctypes.c_float * 10)()
+    worst = {"u_law": 0.0, "u_f": 0.0, "u": 0.0, "xd": 0.0, "v": 0.0, "a": 0.0}
+    for k in range(n_ticks):
+        u_py, state, info = sampled.controller_step(ctrl, state, xs[k], ps[k])
+        u_c = lib.pfpa_ctl_tick(st, cfg.ptr, xs[k], ps[k])
+        lib.pfpa_state_get(st, out)
+        v, a, xd, u_law, u_f = out[0], out[1], out[2], out[3], out[4]
+        worst["xd"] = max(worst["xd"], abs(xd - info.ref.xd) / traj.amplitude)
+        worst["v"] = max(worst["v"], abs(v - info.v) / (abs(info.v) + 1e-3))
+        worst["a"] = max(worst["a"], abs(a - info.a) / (abs(info.a) + 1.0))
+        worst["u_law"] = max(worst["u_law"], abs(u_law - info.u_law) / (abs(info.u_law) + 1.0))
+        worst["u_f"] = max(worst["u_f"], abs(u_f - info.u_f) / (abs(info.u_f) + 1.0))
+        worst["u"] = max(worst["u"], abs(u_c - u_py))
+    return worst
+
+
+@pytest.mark.parametrize("controller, gains, filt", [
+    ("pidsmc", PIDSMCGains(), FilterParams(order=1)),
+    ("pidsmc", PIDSMCGains(), FilterParams(order=2)),
+    ("smc", SMCGains(), FilterParams(order=1)),
+])
+def test_tick_matches_the_sampled_data_contract(lib, controller, gains, filt):
+    """docs/sampled-data.md steps 2-7, tick by tick, fed the same measurements."""
+    worst = _tick_compare(lib, controller, gains, filt)
+    assert worst["xd"] < 1e-6          # table + rotation vs exact sin
+    assert worst["v"] < 1e-4 and worst["a"] < 1e-4
+    assert worst["u_law"] < 1e-4 and worst["u_f"] < 1e-4
+    assert worst["u"] < 1e-4
+
+
+def test_tick_pid_matches_the_contract(lib):
+    from pfpa_blocks import pid
+    gains = pid.default_gains()
+    plant = plant_f32(PlantParams())
+    traj = Trajectory()
+    values = P.set_params_from(plant=plant, trajectory=traj,
+                               controller=P.CONTROLLERS["PID"], pid_kp=gains.kp,
+                               pid_ki=gains.ki, pid_kd=gains.kd, pid_tf=gains.tf)
+    cfg = Cfg(lib, values)
+    assert cfg.result == 0
+    st = ctypes.create_string_buffer(lib.pfpa_state_size())
+    lib.pfpa_ctl_start(st, cfg.ptr)
+    dp = pid.DiscretePID(pid.PIDGains(kp=f32(gains.kp), ki=f32(gains.ki), kd=f32(gains.kd),
+                                      tf=f32(gains.tf)))
+    filt = sampled.filter_coefficients(FilterParams(), 1e-3)
+    z = (0.0,)
+    out = (ctypes.c_float * 10)()
+    worst = 0.0
+    t = np.arange(3000) * 1e-3
+    for k, tk in enumerate(t):
+        x = f32(traj.offset + 0.8 * traj.amplitude * math.sin(2 * math.pi * 0.5 * tk + 0.5))
+        xd = traj.offset + traj.amplitude * math.sin(2 * math.pi * traj.freq_hz * tk)
+        u_c = dp.step(x, xd)
+        uf, z = sampled.df2t_step(filt[0], filt[1], z, u_c)
+        u_fw = lib.pfpa_ctl_tick(st, cfg.ptr, x, 2e5)
+        lib.pfpa_state_get(st, out)
+        worst = max(worst, abs(out[3] - u_c), abs(u_fw - min(max(uf, -1), 1)))
+    assert worst < 2e-4
+
+
+# --- generated files are up to date ----------------------------------------------------
+
+def test_generated_tables_are_up_to_date():
+    import importlib.util
+    for name, target in (("gen_model_tables", "model_tables.h"),
+                         ("gen_sine_table", "sine_table.h")):
+        spec = importlib.util.spec_from_file_location(name, FW / "tools" / f"{name}.py")
+        mod = importlib.util.module_from_spec(spec)
+        spec.loader.exec_module(mod)
+        assert (FW / "pfpa_rig" / target).read_text() == mod.generate(), \
+            f"{target} is stale: run python firmware/tools/{name}.py"
