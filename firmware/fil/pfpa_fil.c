@@ -65,7 +65,7 @@ static uint32_t in_head, in_tail;
 /* firmware -> host bytes, written to the pty once per simulated ms */
 static uint8_t out_ring[1 << 20];
 static uint32_t out_head, out_tail;
-static uint64_t out_dropped, bytes_in, bytes_out, ms_count;
+static uint64_t out_dropped, bytes_in, bytes_out, ms_count, behind_resets;
 static struct timespec wall0;
 
 static void on_signal(int sig) { (void)sig; quit = 1; }
@@ -178,11 +178,23 @@ static avr_cycle_count_t every_ms(avr_t *a, avr_cycle_count_t when, void *param)
             if (ans[4] == 1) quit = 1;
         }
     }
-    if (speed > 0.0) {                  /* throttle: simulated time <= speed x wall time */
-        double ahead = (double)ms_count * 1e-3 / speed - wall_s();
+    if (speed > 0.0) {
+        /* Throttle: simulated time never runs faster than speed x wall time, over any
+         * stretch. When the simulation falls behind (a busy machine, a slow plant step)
+         * the reference is moved instead of catching up in a burst: a burst would squeeze
+         * the host's wall-clock heartbeats apart in simulated time and trip the firmware's
+         * heartbeat timeout although the host is alive. */
+        static uint64_t base_ms;
+        static double base_wall;
+        double now = wall_s();
+        double ahead = (double)(ms_count - base_ms) * 1e-3 / speed - (now - base_wall);
         if (ahead > 0.0) {
             struct timespec ts = {(time_t)ahead, (long)((ahead - (double)(time_t)ahead) * 1e9)};
             nanosleep(&ts, NULL);
+        } else if (ahead < -0.002) {
+            base_ms = ms_count;
+            base_wall = now;
+            behind_resets++;
         }
     }
     return when + MS_CYCLES;
@@ -278,10 +290,11 @@ int main(int argc, char **argv) {
     }
     pump_pty();
     fprintf(stderr, "pfpa_fil: %s after %.3f s simulated (%.3f s wall), %llu B in, %llu B out, "
-            "%llu B dropped (host not reading)\n",
+            "%llu B dropped (host not reading), fell behind real time %llu times\n",
             state == cpu_Crashed ? "CPU crashed" : state == cpu_Done ? "CPU done" : "stopped",
             (double)ms_count * 1e-3, wall_s(), (unsigned long long)bytes_in,
-            (unsigned long long)bytes_out, (unsigned long long)out_dropped);
+            (unsigned long long)bytes_out, (unsigned long long)out_dropped,
+            (unsigned long long)behind_resets);
     if (link) unlink(link);
     return state == cpu_Crashed ? 3 : 0;
 }
