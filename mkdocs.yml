@@ -99,6 +99,7 @@ nav:
       - "02 Linearization and PID": labs/02_linearization_pid.ipynb
       - "03 Sliding mode control": labs/03_sliding_mode.ipynb
       - "04 PIDSMC and tuning": labs/04_pidsmc_tuning.ipynb
+      - "05 Running the rig": labs/05_running_the_rig.ipynb
   - Architecture: architecture.md
   - Simulation:
       - Sampled-data controller: sampled-data.md
