@@ -12,7 +12,10 @@ all four timed in one run on the same machine (ratios are what matter)::
 (c) ``scipy.integrate.solve_ivp`` on a flat right-hand side: the same physics functions
     (``pfpa_blocks.physics``/``controllers``) called directly, with the command filter and
     the PIDSMC action written inline (first-order filter), no block machinery;
-(d) ``pfpa_blocks.sampled.simulate_sampled``: the 1 kHz controller with zero-order hold.
+(d) ``pfpa_blocks.sampled.simulate_sampled``: the 1 kHz controller with zero-order hold,
+    in the ``"realistic"`` setting (10-bit sensors with noise, estimator, valve spool and
+    dead band; RK4, 8 steps per tick); the ``"sampled"`` setting (exact measurements) is
+    timed too (``t_sampled_exact_s``).
 
 All continuous runs use the package defaults: LSODA, rtol 1e-6, per-state atol.
 """
@@ -58,7 +61,7 @@ def flat_rhs(loop):
     return rhs
 
 
-def run(duration: float = 10.0, freq_hz: float = 1.0, repeat: int = 1) -> dict:
+def run(duration: float = 10.0, freq_hz: float = 1.0, repeat: int = 3) -> dict:
     import control as ct
     from pfpa_blocks import sampled
 
@@ -72,14 +75,6 @@ def run(duration: float = 10.0, freq_hz: float = 1.0, repeat: int = 1) -> dict:
                 'plant_x', 'plant_v', 'plant_p']
     if list(loop.state_labels) != expected:
         raise RuntimeError(f"unexpected state order {loop.state_labels}")
-
-    def best(fn):
-        times, out = [], None
-        for _ in range(repeat):
-            t0 = time.perf_counter()
-            out = fn()
-            times.append(time.perf_counter() - t0)
-        return min(times), out
 
     def run_ct():
         with np.errstate(all="ignore"):
@@ -98,12 +93,27 @@ def run(duration: float = 10.0, freq_hz: float = 1.0, repeat: int = 1) -> dict:
                              rtol=1e-6, atol=atol)
 
     def run_sampled():
-        return sampled.simulate_sampled("pidsmc", trajectory=traj, duration=duration)
+        return sampled.simulate_sampled("pidsmc", trajectory=traj, duration=duration,
+                                        sensor_suite="realistic")
 
-    t_fast, r_fast = best(run_fast)
-    t_flat, r_flat = best(run_flat)
-    t_sampled, r_s = best(run_sampled)
-    t_ct, r_ct = best(run_ct)
+    def run_sampled_exact():
+        return sampled.simulate_sampled("pidsmc", trajectory=traj, duration=duration,
+                                        sensor_suite="sampled")
+
+    # rounds: each round runs all five side by side; the best time of each is kept, so a
+    # burst of load from other processes does not bias one path
+    runs = {"fast": run_fast, "flat": run_flat, "sampled": run_sampled,
+            "sampled_exact": run_sampled_exact, "ct": run_ct}
+    times = {k: [] for k in runs}
+    out = {}
+    for _ in range(repeat):
+        for key, fn in runs.items():
+            t0 = time.perf_counter()
+            out[key] = fn()
+            times[key].append(time.perf_counter() - t0)
+    t_fast, t_flat, t_sampled, t_sampled_exact, t_ct = (
+        min(times[k]) for k in ("fast", "flat", "sampled", "sampled_exact", "ct"))
+    r_fast, r_flat, r_ct = out["fast"], out["flat"], out["ct"]
     x_ct = np.asarray(r_ct.outputs)[list(r_ct.output_labels).index("x")]
     return {
         "t_ct_s": t_ct, "t_fast_s": t_fast, "t_flat_s": t_flat, "t_sampled_s": t_sampled,
@@ -111,8 +121,10 @@ def run(duration: float = 10.0, freq_hz: float = 1.0, repeat: int = 1) -> dict:
         "ratio_sampled_over_fast": t_sampled / t_fast,
         "max_abs_dx_m": float(np.max(np.abs(x_ct - r_fast["x"]))),
         "max_abs_dx_flat_m": float(np.max(np.abs(r_flat.y[3] - r_fast["x"]))),
+        "t_sampled_exact_s": t_sampled_exact,
         "nfev_fast": int(getattr(r_fast, "nfev", -1)), "nfev_flat": int(r_flat.nfev),
-        "duration_s": duration, "freq_hz": freq_hz, "output_points": n,
+        "duration_s": duration, "freq_hz": freq_hz, "output_points": n, "rounds": repeat,
+        "all_times_s": times,
     }
 
 
@@ -120,7 +132,8 @@ def main(argv=None) -> int:
     ap = argparse.ArgumentParser(description=__doc__.splitlines()[0])
     ap.add_argument("--json", action="store_true", help="print one JSON object")
     ap.add_argument("--duration", type=float, default=10.0, help="simulated time [s]")
-    ap.add_argument("--repeat", type=int, default=1, help="best of N runs of each")
+    ap.add_argument("--repeat", type=int, default=3,
+                    help="rounds; the best time of each path is kept (default 3)")
     args = ap.parse_args(argv)
     r = run(args.duration, repeat=args.repeat)
     if args.json:
@@ -130,7 +143,8 @@ def main(argv=None) -> int:
     print(f"(a) ct.input_output_response : {r['t_ct_s']:8.3f} s")
     print(f"(b) fast path                : {r['t_fast_s']:8.3f} s  ({r['nfev_fast']} RHS evaluations)")
     print(f"(c) flat solve_ivp (floor)   : {r['t_flat_s']:8.3f} s  ({r['nfev_flat']} RHS evaluations)")
-    print(f"(d) sampled-data, 1 kHz      : {r['t_sampled_s']:8.3f} s")
+    print(f"(d) sampled-data, 1 kHz      : {r['t_sampled_s']:8.3f} s  (realistic; "
+          f"exact measurements: {r['t_sampled_exact_s']:.3f} s)")
     print(f"a/b = {r['ratio_ct_over_fast']:.2f}   b/c = {r['ratio_fast_over_flat']:.2f}   "
           f"d/b = {r['ratio_sampled_over_fast']:.2f}")
     print(f"max |x_ct - x_fast| = {r['max_abs_dx_m']:.3e} m   "
