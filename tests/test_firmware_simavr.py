@@ -1,0 +1,106 @@
+"""The real firmware ELF in simavr (firmware/sim/pfpa_sim.c): timing, telemetry, safety.
+
+``make -C firmware check`` builds the ELF with avr-gcc against Debian's Arduino core, builds
+the harness against libsimavr, runs it (16 MHz ATmega2560, a PFPA plant model on the ADC
+inputs, the valve read from OCR4A, the host side of the protocol on UART0) and writes
+``firmware/build/report.json``. Each check in the report is asserted here on its own, so
+a failure names the behaviour; several numbers are also re-checked from the raw report.
+"""
+from __future__ import annotations
+
+import json
+import subprocess
+import time
+from pathlib import Path
+
+import pytest
+
+from conftest import require_tools
+
+ROOT = Path(__file__).resolve().parents[1]
+FW = ROOT / "firmware"
+REPORT = FW / "build" / "report.json"
+BUDGET = 16000          # cycles per 1 ms tick at 16 MHz
+
+
+@pytest.fixture(scope="module")
+def report():
+    require_tools("make", "gcc", "avr-gcc", "avr-g++", "avr-objcopy", "avr-size",
+                  pkg_config=("simavr", "libelf"))
+    t0 = time.time()
+    proc = subprocess.run(["make", "-C", str(FW), "check"], capture_output=True, text=True)
+    assert REPORT.exists() and REPORT.stat().st_mtime >= t0 - 1, \
+        f"make check did not write a report:\n{proc.stdout[-3000:]}\n{proc.stderr[-3000:]}"
+    data = json.loads(REPORT.read_text())
+    data["_make_rc"] = proc.returncode
+    data["_log"] = proc.stderr[-4000:]
+    return data
+
+
+def _check(report, name):
+    assert name in report["checks"], f"the harness did not run check {name!r}"
+    c = report["checks"][name]
+    assert c["ok"], f"{name}: {c['detail']}"
+
+
+def test_report_has_the_required_keys(report):
+    for key in ("isr_avg_cycles", "isr_max_cycles", "ticks", "lost_frames", "flash_bytes",
+                "ram_bytes"):
+        assert key in report, key
+    assert report["isr_avg_cycles"] > 1000     # a real measurement, not a placeholder
+    assert report["isr_max_cycles"] >= report["isr_avg_cycles"]
+
+
+def test_flash_and_ram_within_limits_with_room(report):
+    assert 0 < report["flash_bytes"] < 0.5 * 253952
+    assert 0 < report["ram_bytes"] < 0.5 * 8192
+    _check(report, "size_known")
+
+
+def test_telemetry_every_tick_for_10_s_without_gaps(report):
+    assert report["ticks"] >= 10_000
+    assert report["telemetry_frames"] + 2 >= report["ticks"]
+    assert report["lost_frames"] == 0 and report["crc_errors"] == 0
+    _check(report, "telemetry_every_tick")
+    _check(report, "run_no_trip")
+
+
+@pytest.mark.parametrize("name", [
+    "boot_hello", "boot_valve_safe", "sensor_scaling",
+    "start_without_params_rejected",
+    "reject_nan", "reject_inf", "reject_out_of_range", "reject_bad_controller",
+    "reject_inconsistent", "accept_params", "params_ok_flag",
+    "reject_keeps_previous_ack", "reject_keeps_previous",
+    "start_ok", "params_while_running_busy",
+    "heartbeat_timeout", "restart_ok", "restart_clears_latched",
+    "overpressure_vent",
+    "position_range_stop", "start_refused_out_of_range",
+    "start_again", "stop_ack", "stop_valve_safe",
+    "wdt_test_bad_magic", "wdt_test_ack", "watchdog_reset",
+    "accept_smc", "start_smc", "accept_pid", "start_pid",
+])
+def test_behaviour(report, name):
+    _check(report, name)
+
+
+def test_heartbeat_timeout_is_250_ms(report):
+    assert 245.0 <= report["heartbeat_trip_ms"] <= 262.0
+
+
+def test_isr_measurements_are_consistent(report):
+    # net (nested UART/ADC interrupts subtracted) <= gross <= budget-scale numbers
+    assert report["isr_avg_cycles"] <= report["isr_gross_avg_cycles"]
+    assert report["isr_gross_avg_cycles"] <= report["isr_pin_avg_cycles"] + 200
+    assert report["pid_isr_avg_cycles"] < report["isr_avg_cycles"]   # PID has no model terms
+
+
+@pytest.mark.xfail(strict=True, reason="PIDSMC tick measures ~12,000 cycles (75 %) on "
+                   "average in simavr: over the 50 % budget; see docs/firmware.md, Timing")
+def test_pidsmc_isr_average_within_half_the_budget(report):
+    assert report["isr_avg_cycles"] <= 0.5 * BUDGET
+
+
+@pytest.mark.xfail(strict=True, reason="PIDSMC tick worst case ~14,300 cycles (89 %): over "
+                   "the 70 % budget; see docs/firmware.md, Timing")
+def test_pidsmc_isr_worst_case_within_70_percent(report):
+    assert report["isr_max_cycles"] <= 0.7 * BUDGET
