@@ -13,7 +13,8 @@ import pytest
 
 from conftest import require_tools
 from pfpa_blocks.params import Trajectory
-from pfpa_blocks.rig import (ParamsRejected, RunIncomplete, connect, load_result, read_log)
+from pfpa_blocks.rig import (ParamsRejected, RigNotFound, RunIncomplete, connect, find_mega,
+                             load_result, read_log)
 from pfpa_blocks.rig import protocol as P
 
 RIGS = ["sim", "fil", "board"]
@@ -27,7 +28,11 @@ def _open(kind):
         return connect("fil", stall_s=2.0)
     port = os.environ.get("PFPA_RIG_PORT")
     if not port:
-        pytest.skip("no board attached (set PFPA_RIG_PORT=/dev/ttyACM0 or auto to include one)")
+        try:
+            port = find_mega()
+        except (RigNotFound, ImportError):
+            pytest.skip("no board attached (none found by USB VID:PID; PFPA_RIG_PORT=... "
+                        "names one explicitly)")
     return connect(port)
 
 
@@ -110,8 +115,9 @@ def test_leaving_the_context_puts_the_valve_in_its_safe_state(kind):
     with r:
         r.set_params({"controller": 1})
         r.start()
-        t = r.read_telemetry()
-        assert t["flags"] & (1 << P.FLAGS["RUNNING"])
+        # START is acknowledged when accepted; the controller runs from the next tick
+        running = [r.read_telemetry()["flags"] & (1 << P.FLAGS["RUNNING"]) for _ in range(20)]
+        assert any(running)
     assert r.valve_safe_confirmed
     assert r.last_telemetry["u"] == -1.0
     assert not r.last_telemetry["flags"] & (1 << P.FLAGS["RUNNING"])
@@ -135,3 +141,20 @@ def test_silent_host_trips_the_heartbeat_timeout_and_keeps_the_samples(rig, tmp_
     # the firmware vented: the valve is back at its safe state
     t = rig.read_telemetry()
     assert t["u"] == -1.0 and t["flags"] & (1 << P.FLAGS["SAFE_VALVE"])
+
+
+def test_fil_is_reached_by_pyserial_on_its_pty_like_a_board():
+    require_tools("avr-gcc", "simavr", "make", pkg_config=("simavr",))
+    from pfpa_blocks.rig.fil import FilProcess
+    from pfpa_blocks.rig.serial_rig import Rig
+    from pfpa_blocks.rig.transport import SerialTransport
+
+    with FilProcess() as fil:
+        assert fil.port.startswith("/dev/")
+        with Rig(port=fil.port) as rig:
+            assert isinstance(rig._transport, SerialTransport)
+            assert rig.hello["set_params_len"] == P.BY_NAME["SET_PARAMS"].size
+            t = rig.read_telemetry()
+            # at rest at the reference offset (the plant waits for START there)
+            assert abs(t["x"] - 12.7e-3) < 1e-4
+            assert t["u"] == -1.0

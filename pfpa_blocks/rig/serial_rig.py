@@ -370,6 +370,10 @@ class Rig:
     def describe(self) -> str:
         return f"{self.kind} rig on {getattr(self._transport, 'name', self.port)}"
 
+    def __repr__(self) -> str:
+        state = f"firmware {self.firmware_version}" if self.hello else "not connected"
+        return f"<{type(self).__name__}: {self.describe()}, {state}>"
+
     def close(self, stop_first: bool = True) -> None:
         """Stop the controller (valve to its safe state), then close the link. Idempotent."""
         if not self._opened:
