@@ -175,3 +175,25 @@ def test_host_check_refuses_unknown_fields_and_inconsistent_limits():
     with pytest.raises(ValueError, match="controller"):
         rig.run("bang-bang", duration=1.0)
     rig.close()
+
+
+@pytest.mark.parametrize("make, name", [
+    (lambda: Rig(transport=memory_pair()[0], heartbeat_s=0.0, connect=False), "heartbeat_s"),
+    (lambda: Rig(transport=memory_pair()[0], timeout=-1, connect=False), "timeout"),
+    (lambda: SimulatedRig(speed=0.0), "speed"),
+    (lambda: SimulatedRig(substeps=0), "substeps"),
+    (lambda: __import__("pfpa_blocks.rig", fromlist=["connect"]).connect(""), "target"),
+    (lambda: __import__("pfpa_blocks.rig.fil", fromlist=["FilProcess"]).FilProcess(
+        speed=100, start=False), "speed"),
+])
+def test_bad_settings_are_refused_naming_them(make, name):
+    with pytest.raises(ValueError, match=name):
+        make()
+
+
+def test_a_run_of_bad_duration_is_refused_before_anything_is_sent():
+    with SimulatedRig() as rig:
+        for d in (0.0, -1.0, float("nan"), 1e6):
+            with pytest.raises(ValueError, match="duration"):
+                rig.run("smc", duration=d)
+        assert rig.run("smc", duration=0.05).complete

@@ -283,6 +283,10 @@ class SampledTickModel(TickModel):
         Initial position [m]; default: the reference's start at the first START (the
         plant is held at rest there, at its equilibrium pressure, until the first
         START, as :func:`pfpa_blocks.simulate` starts).
+    valve : ValveDynamics, optional
+        Spool lag and dead band (default: the ideal valve).
+    substeps : int
+        RK4 steps per tick (default 4, inside RK4's stability limit for this plant).
     """
 
     def __init__(self, plant=None, sensors=None, x0=None, valve=None, substeps: int = 4):
@@ -311,8 +315,10 @@ class SimulatedRig(Rig):
     ----------
     speed : float or None
         None (default): faster than real time, as fast as possible; 1.0: real time.
-    plant, sensors, x0 :
-        Passed to :class:`SampledTickModel`.
+    plant, sensors, x0, valve, substeps :
+        Passed to :class:`SampledTickModel` (``valve``: a
+        :class:`~pfpa_blocks.sensors.ValveDynamics`, default the ideal valve;
+        ``substeps``: RK4 steps per tick, default 4).
     model : TickModel, optional
         Replaces the sampled-data model (tests).
     transport_wrapper : callable, optional
@@ -328,12 +334,14 @@ class SimulatedRig(Rig):
     kind = "sim"
 
     def __init__(self, speed: float | None = None, *, plant=None, sensors=None, x0=None,
-                 model: TickModel | None = None, transport_wrapper=None,
+                 valve=None, substeps: int = 4, model: TickModel | None = None,
+                 transport_wrapper=None,
                  protocol_version: int = P.PROTOCOL_VERSION,
                  firmware_version: tuple = P.FIRMWARE_VERSION, connect: bool = True,
                  **rig_kwargs):
         host, device = memory_pair("sim")
-        model = SampledTickModel(plant=plant, sensors=sensors, x0=x0) if model is None else model
+        model = (SampledTickModel(plant=plant, sensors=sensors, x0=x0, valve=valve,
+                                  substeps=substeps) if model is None else model)
         self.firmware = EmulatedFirmware(device, model, speed=speed,
                                          protocol_version=protocol_version,
                                          firmware_version=firmware_version)
