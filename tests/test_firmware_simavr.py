@@ -75,6 +75,7 @@ def test_telemetry_every_tick_for_10_s_without_gaps(report):
     "heartbeat_timeout", "restart_ok", "restart_clears_latched",
     "overpressure_vent",
     "position_range_stop", "start_refused_out_of_range",
+    "accept_other_model", "start_refused_model_not_compiled", "accept_params_again",
     "start_again", "stop_ack", "stop_valve_safe",
     "wdt_test_bad_magic", "wdt_test_ack", "watchdog_reset",
     "accept_smc", "start_smc", "accept_pid", "start_pid",

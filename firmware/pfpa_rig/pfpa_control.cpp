@@ -305,9 +305,10 @@ float pfpa_smc_law(const pfpa_cfg_t *c, float x, float v, float a, float p,
     return law_finish(c, num, g, guard);
 }
 
-float pfpa_smc_law_tab(const pfpa_cfg_t *c, uint16_t cx, uint16_t cp, float x, float v,
-                       float a, float p, float xd, float xd1, float xd2, float xd3,
-                       float int_e, float *s_out, uint8_t *guard) {
+/* Inlined into the tick (saves ~500 cycles of call and register traffic on the AVR). */
+__attribute__((always_inline)) static inline float law_tab(
+        const pfpa_cfg_t *c, uint16_t cx, uint16_t cp, float x, float v, float a, float p,
+        float xd, float xd1, float xd2, float xd3, float int_e, float *s_out, uint8_t *guard) {
     float e = x - xd, e1 = v - xd1, e2 = a - xd2;
     float s = e2 + c->lam3 * e1 + c->lam2_3 * e + c->lam_cubed * int_e;
     float b1 = PFPA_READ_FLOAT(&pfpa_tab_b1[cx]), b0 = PFPA_READ_FLOAT(&pfpa_tab_b0[cx]);
@@ -328,6 +329,12 @@ float pfpa_smc_law_tab(const pfpa_cfg_t *c, uint16_t cx, uint16_t cp, float x, f
     }
     *guard = 1;
     return num > 0.0f ? c->amax_1e6 : (num < 0.0f ? -c->amax_1e6 : 0.0f);
+}
+
+float pfpa_smc_law_tab(const pfpa_cfg_t *c, uint16_t cx, uint16_t cp, float x, float v,
+                       float a, float p, float xd, float xd1, float xd2, float xd3,
+                       float int_e, float *s_out, uint8_t *guard) {
+    return law_tab(c, cx, cp, x, v, a, p, xd, xd1, xd2, xd3, int_e, s_out, guard);
 }
 
 void pfpa_sincos(uint32_t phase, float *sn_out, float *cs_out) {
@@ -367,8 +374,8 @@ void pfpa_ctl_start(pfpa_state_t *st, const pfpa_cfg_t *cfg) {
 }
 
 /* Steps 2-7. codes: NULL (model terms from the formulas) or {cx, cp} (from the tables). */
-static float tick_core(pfpa_state_t *st, const pfpa_cfg_t *c, float x, float p,
-                       const uint16_t *codes) {
+__attribute__((always_inline)) static inline float tick_core(
+        pfpa_state_t *st, const pfpa_cfg_t *c, float x, float p, const uint16_t *codes) {
     /* 2. estimator: cascaded filtered backward differences; x_{-1} = x_0, v_{-1} = a_{-1} = 0 */
     if (st->k == 0) {
         st->x_prev = x;
@@ -412,7 +419,7 @@ static float tick_core(pfpa_state_t *st, const pfpa_cfg_t *c, float x, float p,
         else
             st->int_e += PFPA_TS * e;
         if (codes)
-            u = pfpa_smc_law_tab(c, codes[0], codes[1], x, v, a, p, ref[0], ref[1], ref[2], ref[3],
+            u = law_tab(c, codes[0], codes[1], x, v, a, p, ref[0], ref[1], ref[2], ref[3],
                                  st->int_e, &st->s, &st->g_guard);
         else
             u = pfpa_smc_law(c, x, v, a, p, ref[0], ref[1], ref[2], ref[3], st->int_e, &st->s,

@@ -291,6 +291,7 @@ static void handle_frame(void) {
             float x = last_x, p = last_p;
             sei();
             if (p > c->p_max || x < c->x_min || x > c->x_max) res = PFPA_ACK_UNSAFE;
+            else if (c->controller != PFPA_CTRL_PID && !c->fast) res = PFPA_ACK_MODEL_NOT_COMPILED;
             else cmd_start = 1;
         }
         ack(type, seq, res, PFPA_NO_FIELD);

@@ -578,6 +578,19 @@ int main(int argc, char **argv) {
     plant.force_x = 0;
     settle_ticks(0.01);
 
+    /* a model other than the compiled tables: SMC/PIDSMC START refused (the formula path
+     * would not fit in the tick), the set itself is valid */
+    {
+        pfpa_set_params_t q = P;
+        q.mass = 0.06f;
+        send_params(&q);
+        expect_ack(PFPA_MSG_SET_PARAMS, PFPA_ACK_OK, -1, "accept_other_model");
+        send_empty(PFPA_MSG_START);
+        expect_ack(PFPA_MSG_START, PFPA_ACK_MODEL_NOT_COMPILED, -1, "start_refused_model_not_compiled");
+        send_params(&P);
+        expect_ack(PFPA_MSG_SET_PARAMS, PFPA_ACK_OK, -1, "accept_params_again");
+    }
+
     /* 8. explicit STOP */
     send_empty(PFPA_MSG_START);
     expect_ack(PFPA_MSG_START, PFPA_ACK_OK, -1, "start_again");

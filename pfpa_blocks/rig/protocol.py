@@ -125,6 +125,8 @@ ACK_RESULTS = {
     "UNSAFE": 6,         # START while x is out of range or P > p_max
     "BAD_LENGTH": 7,     # payload length does not match the message type
     "BAD_MAGIC": 8,      # WDT_TEST with a wrong key, or while running
+    "MODEL_NOT_COMPILED": 9,  # START of SMC/PIDSMC with a model or calibration other than
+                              # the compiled tables (the formula path would overrun 1 ms)
 }
 
 #: ERROR.code values (firmware->host, unsolicited).
