@@ -100,10 +100,15 @@ nav:
       - "03 Sliding mode control": labs/03_sliding_mode.ipynb
       - "04 PIDSMC and tuning": labs/04_pidsmc_tuning.ipynb
       - "05 Running the rig": labs/05_running_the_rig.ipynb
+      - "06 Robustness": labs/06_robustness.ipynb
   - Architecture: architecture.md
   - Simulation:
       - Sampled-data controller: sampled-data.md
   - Hardware: hardware.md
+  - Rig:
+      - Host interface: rig.md
+      - Protocol: protocol.md
+      - Firmware: firmware.md
   - API reference:
       - Overview: api/index.md
       - params: api/params.md
@@ -130,4 +135,6 @@ nav:
           - fil: api/rig/fil.md
           - log: api/rig/log.md
           - results: api/rig/results.md
+          - live: api/rig/live.md
+          - cli: api/rig/cli.md
   - Contributing: contributing.md
