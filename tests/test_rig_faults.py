@@ -197,3 +197,53 @@ def test_a_run_of_bad_duration_is_refused_before_anything_is_sent():
             with pytest.raises(ValueError, match="duration"):
                 rig.run("smc", duration=d)
         assert rig.run("smc", duration=0.05).complete
+
+
+class _BrokenModel:
+    """A tick model whose plant fails after a number of ticks (e.g. a non-finite state)."""
+
+    def __init__(self, fail_after):
+        self.n, self.fail_after = 0, fail_after
+
+    def measure(self):
+        return 0.0127, 2e5
+
+    def start(self, values):
+        self.n = 0
+
+    def control(self, x, p):
+        return 0.0, 0.0127, 0
+
+    def advance(self, u):
+        self.n += 1
+        if u != -1.0 and self.n > self.fail_after:
+            raise FloatingPointError("plant state became non-finite")
+
+
+def test_a_failing_emulated_plant_ends_the_run_saying_why(tmp_path):
+    out = tmp_path / "broken.csv"
+    with SimulatedRig(model=_BrokenModel(300)) as rig:
+        with pytest.raises(RunIncomplete) as exc:
+            rig.run("smc", duration=5.0, out=out)
+    assert "non-finite" in str(exc.value)
+    cols, meta = _assert_log_holds(out, exc.value.result)
+    assert meta["complete"] is False and len(cols["seq"]) >= 290
+
+
+def test_a_log_that_cannot_be_written_stops_the_run_with_the_reason(tmp_path, monkeypatch):
+    from pfpa_blocks.rig.log import RunLog
+
+    real_append = RunLog.append
+
+    def append(self, *a, **k):
+        if self.rows >= 150:
+            raise OSError(28, "No space left on device")
+        real_append(self, *a, **k)
+    monkeypatch.setattr(RunLog, "append", append)
+    out = tmp_path / "full.csv"
+    with SimulatedRig() as rig:
+        with pytest.raises(RunIncomplete) as exc:
+            rig.run("smc", duration=5.0, out=out)
+    assert "No space left" in str(exc.value)
+    cols, meta = read_log(out)
+    assert len(cols["seq"]) == 150 and meta["complete"] is False

@@ -23,7 +23,7 @@ import time
 from collections import deque
 
 from . import protocol as P
-from .serial_rig import Rig
+from .serial_rig import Rig, RunIncomplete
 from .transport import Transport, TransportClosed, memory_pair
 
 _SAFE_U = -1.0
@@ -106,6 +106,7 @@ class EmulatedFirmware:
         self.last_x, self.last_p = model.measure()
         self.valve_u = _SAFE_U
         self._rx_error_seen = False
+        self.failure: Exception | None = None   # why the emulated firmware stopped, if it failed
         self._stop = threading.Event()
         self._thread = threading.Thread(target=self._run, daemon=True, name="emulated-firmware")
         self._queue_hello(reset_cause=1)
@@ -260,6 +261,9 @@ class EmulatedFirmware:
                         t0 = None   # fell behind (a busy machine): do not rush to catch up
         except TransportClosed:
             return
+        except Exception as exc:  # noqa: BLE001 - the model failed: the "board" goes away
+            self.failure = exc
+            self.transport.close()
         finally:
             self.running = False
             self.valve_u = _SAFE_U
@@ -352,6 +356,16 @@ class SimulatedRig(Rig):
             device.close()
             self.firmware.close()
             raise
+
+    def run(self, *args, **kwargs):
+        try:
+            return super().run(*args, **kwargs)
+        except RunIncomplete as exc:
+            fail = self.firmware.failure
+            if fail is None:
+                raise
+            reason = f"the emulated plant/controller failed: {type(fail).__name__}: {fail}"
+            raise RunIncomplete(f"{exc} -- {reason}", reason, exc.result, exc.log_path) from fail
 
     def close(self, stop_first: bool = True) -> None:
         try:

@@ -383,7 +383,9 @@ class Rig:
                 self.stop(timeout=min(self.timeout, 1.0))
                 self.valve_safe_confirmed = self._wait_safe_valve(0.5)
             except RigError:
-                pass
+                self._emergency_stop()
+        elif stop_first:
+            self._emergency_stop()
         self._stop.set()
         try:
             self._transport.close()
@@ -412,6 +414,17 @@ class Rig:
                 self._link_error = exc
                 raise LinkLost(f"{self.describe()}: link closed ({exc})") from exc
         return seq
+
+    def _emergency_stop(self) -> None:
+        """Send STOP without waiting, whatever state the link is in (best effort; the
+        firmware's heartbeat timeout vents anyway once the heartbeats stop)."""
+        try:
+            with self._wlock:
+                seq = self._tx_seq
+                self._tx_seq = (self._tx_seq + 1) & 0xFFFF
+                self._transport.write(P.encode("STOP", seq))
+        except Exception:  # noqa: BLE001 - best effort by definition
+            pass
 
     def _check_link(self) -> None:
         if self._link_error is not None:
@@ -473,6 +486,17 @@ class Rig:
 
     # -- threads ------------------------------------------------------------------------
     def _reader(self) -> None:
+        try:
+            self._read_loop()
+        except Exception as exc:  # noqa: BLE001 - e.g. the disk is full: say so, stop the run
+            self._link_error = RigError(f"the reader thread failed: {type(exc).__name__}: {exc}")
+            with self._cond:
+                self._cond.notify_all()
+            rec = self._recorder
+            if rec is not None:
+                rec.event.set()
+
+    def _read_loop(self) -> None:
         telemetry_id = P.BY_NAME["TELEMETRY"].type_id
         error_id = P.BY_NAME["ERROR"].type_id
         while not self._stop.is_set():
@@ -687,7 +711,9 @@ class Rig:
                 try:
                     self.stop(timeout=min(self.timeout, 1.0))
                 except RigError:
-                    pass
+                    self._emergency_stop()
+            else:
+                self._emergency_stop()
             stats = self._run_stats(rec, stats0, n_err0)
             complete = rec.ended == "done" and reason is None
             if log is not None:
