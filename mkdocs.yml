@@ -103,6 +103,7 @@ nav:
       - "06 Robustness": labs/06_robustness.ipynb
   - Architecture: architecture.md
   - Simulation:
+      - Simulation paths: simulation.md
       - Sampled-data controller: sampled-data.md
   - Hardware: hardware.md
   - Rig:
