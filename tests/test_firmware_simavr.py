@@ -61,6 +61,7 @@ def test_telemetry_every_tick_for_10_s_without_gaps(report):
     assert report["ticks"] >= 10_000
     assert report["telemetry_frames"] + 2 >= report["ticks"]
     assert report["lost_frames"] == 0 and report["crc_errors"] == 0
+    assert report["lost_frames_all_phases"] == 0      # also across loads, trips, restarts
     _check(report, "telemetry_every_tick")
     _check(report, "run_no_trip")
 
@@ -75,6 +76,7 @@ def test_telemetry_every_tick_for_10_s_without_gaps(report):
     "heartbeat_timeout", "restart_ok", "restart_clears_latched",
     "overpressure_vent",
     "position_range_stop", "start_refused_out_of_range",
+    "accept_gamma_change",
     "accept_other_model", "start_refused_model_not_compiled", "accept_params_again",
     "start_again", "stop_ack", "stop_valve_safe",
     "wdt_test_bad_magic", "wdt_test_ack", "watchdog_reset",

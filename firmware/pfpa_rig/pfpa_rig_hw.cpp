@@ -325,13 +325,24 @@ static void handle_frame(void) {
     }
 }
 
-/* A table rebuild takes ~0.1 s: keep the watchdog fed while the tick advances. */
+/* Telemetry and errors queued by the tick -> TX ring (loop context only). */
+static void drain_outq(uint8_t max) {
+    for (uint8_t n = 0; n < max && oq_tail != oq_head; n++) {
+        uint8_t q = oq_tail;
+        tx_frame(outq[q].type, outq[q].payload, outq[q].len);
+        oq_tail = (uint8_t)((q + 1) & (OUTQ - 1));
+    }
+}
+
+/* A flow-table rebuild (a new gamma) takes ~0.13 s of loop() time: between table entries,
+ * keep the watchdog fed while the tick advances and keep the telemetry flowing. */
 static uint32_t fed_tick;
 extern "C" void pfpa_load_progress(void) {
     cli();
     uint32_t t = tick;
     sei();
     if (t != fed_tick) { wdt_reset(); fed_tick = t; }
+    drain_outq(OUTQ);
 }
 
 /* ---- setup and loop --------------------------------------------------------------------- */
@@ -419,11 +430,7 @@ void pfpa_loop(void) {
     }
     /* telemetry and errors from the tick, after the host's frames (a heartbeat must not
      * wait behind a telemetry backlog); at most 4 per pass so RX is polled again soon */
-    for (uint8_t n = 0; n < 4 && oq_tail != oq_head; n++) {
-        uint8_t q = oq_tail;
-        tx_frame(outq[q].type, outq[q].payload, outq[q].len);
-        oq_tail = (uint8_t)((q + 1) & (OUTQ - 1));
-    }
+    drain_outq(4);
     uint32_t errs = dec.crc_errors + dec.length_errors;
     if (errs != errs_seen) { errs_seen = errs; rx_error_seen = 1; }
 }

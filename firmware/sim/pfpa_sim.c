@@ -578,6 +578,34 @@ int main(int argc, char **argv) {
     plant.force_x = 0;
     settle_ticks(0.01);
 
+    /* a set with another gamma rebuilds the flow table (~0.1 s of loop() time): measure
+     * the ACK latency and the telemetry lost meanwhile (stopped, so nothing else runs) */
+    double gamma_load_ms = 0.0;
+    uint64_t gamma_gaps = 0;
+    {
+        pfpa_set_params_t q = P;
+        q.gamma = 1.3f;
+        int mon = cont.monitor;
+        uint64_t g0 = cont.tick_gaps;
+        cont.monitor = 1;
+        uint64_t c1 = avr->cycle;
+        send_params(&q);
+        got_ack = 0;
+        int ra = sim_until(0.5, c_ack);
+        gamma_load_ms = (double)(avr->cycle - c1) / 16000.0;
+        settle_ticks(0.05);
+        gamma_gaps = cont.tick_gaps - g0;
+        check("accept_gamma_change", ra == 1 && last_ack.result == PFPA_ACK_OK && gamma_gaps == 0,
+              "ACK result %d after %.1f ms, %llu telemetry frames lost meanwhile",
+              last_ack.result, gamma_load_ms, (unsigned long long)gamma_gaps);
+        cont.monitor = mon;
+        cont.tick_gaps = g0;
+        send_params(&P);
+        got_ack = 0;
+        sim_until(0.5, c_ack);
+        settle_ticks(0.05);
+    }
+
     /* a model other than the compiled tables: SMC/PIDSMC START refused (the formula path
      * would not fit in the tick), the set itself is valid */
     {
@@ -685,6 +713,8 @@ int main(int argc, char **argv) {
             trk.n ? sqrt(trk.se2 / trk.n) : -1.0, trk.emax);
     fprintf(o, "  \"saturated_fraction\": %.4f,\n", trk.n ? (double)trk.sat / trk.n : -1.0);
     fprintf(o, "  \"param_load_ms\": %.2f,\n", load_ms);
+    fprintf(o, "  \"param_load_gamma_change_ms\": %.1f,\n", gamma_load_ms);
+    fprintf(o, "  \"telemetry_lost_during_gamma_change\": %llu,\n", (unsigned long long)gamma_gaps);
     fprintf(o, "  \"heartbeat_trip_ms\": %.2f,\n", hb_ms);
     fprintf(o, "  \"watchdog_reset_ms\": %.1f,\n", wdt_ms);
     fprintf(o, "  \"flash_bytes\": %ld,\n  \"ram_bytes\": %ld,\n", flash, ram);
