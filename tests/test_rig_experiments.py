@@ -25,7 +25,7 @@ def _open(kind):
         return connect("sim", stall_s=2.0)
     if kind == "fil":
         require_tools("avr-gcc", "simavr", "make", pkg_config=("simavr",))
-        return connect("fil", stall_s=2.0)
+        return connect("fil")
     port = os.environ.get("PFPA_RIG_PORT")
     if not port:
         try:

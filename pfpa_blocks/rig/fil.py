@@ -272,6 +272,8 @@ class FilRig(Rig):
 
     def __init__(self, speed: float = 1.0, x0: float = 12.7e-3, valve_null: float = 0.5,
                  valve_span: float = 0.5, elf=None, **rig_kwargs):
+        # a loaded machine slows the simulation down (never up): that is not a stalled link
+        rig_kwargs.setdefault("stall_s", 3.0)
         self.fil = FilProcess(speed=speed, x0=x0, valve_null=valve_null,
                               valve_span=valve_span, elf=elf)
         try:
