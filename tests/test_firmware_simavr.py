@@ -97,13 +97,13 @@ def test_isr_measurements_are_consistent(report):
     assert report["pid_isr_avg_cycles"] < report["isr_avg_cycles"]   # PID has no model terms
 
 
-@pytest.mark.xfail(strict=True, reason="PIDSMC tick measures ~12,000 cycles (75 %) on "
+@pytest.mark.xfail(strict=True, reason="PIDSMC tick measures ~11,600 cycles (72 %) on "
                    "average in simavr: over the 50 % budget; see docs/firmware.md, Timing")
 def test_pidsmc_isr_average_within_half_the_budget(report):
     assert report["isr_avg_cycles"] <= 0.5 * BUDGET
 
 
-@pytest.mark.xfail(strict=True, reason="PIDSMC tick worst case ~14,300 cycles (89 %): over "
+@pytest.mark.xfail(strict=True, reason="PIDSMC tick worst case ~13,750 cycles (86 %): over "
                    "the 70 % budget; see docs/firmware.md, Timing")
 def test_pidsmc_isr_worst_case_within_70_percent(report):
     assert report["isr_max_cycles"] <= 0.7 * BUDGET
