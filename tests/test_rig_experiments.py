@@ -11,6 +11,8 @@ import os
 import numpy as np
 import pytest
 
+import pfpa_blocks
+
 from conftest import require_tools
 from pfpa_blocks.params import Trajectory
 from pfpa_blocks.rig import (ParamsRejected, RigNotFound, RunIncomplete, connect, find_mega,
@@ -75,6 +77,8 @@ def test_short_run_logs_one_row_per_tick_and_reads_back(rig, tmp_path):
     assert meta["complete"] is True
     assert len(cols["seq"]) == 1001
     assert meta["firmware_version"] == rig.firmware_version
+    assert meta["package_version"] == pfpa_blocks.__version__
+    assert meta["start_time"] <= meta["end_time"]
     assert meta["params"]["traj_freq"] == 1.0
     back = load_result(out)
     assert np.allclose(back["x"], res["x"], rtol=0, atol=1e-9)

@@ -9,7 +9,7 @@ import numpy as np
 import pytest
 
 from pfpa_blocks.metrics import tracking_metrics, response_metrics
-from pfpa_blocks.rig.log import CSV_COLUMNS, LinkStats, RunLog, read_log, sidecar_path
+from pfpa_blocks.rig.log import LinkStats, RunLog, read_log, sidecar_path
 from pfpa_blocks.rig.results import load_result, rig_result
 from pfpa_blocks.rig.transport import FaultyTransport, TransportClosed, memory_pair
 from pfpa_blocks.simulate import SimulationResult

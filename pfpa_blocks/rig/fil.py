@@ -37,11 +37,9 @@ import struct
 import subprocess
 import sys
 import threading
-import time
 import warnings
 from pathlib import Path
 
-from . import protocol as P
 from .serial_rig import Rig, RigError
 
 REPO = Path(__file__).resolve().parents[2]
