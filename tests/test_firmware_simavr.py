@@ -95,6 +95,10 @@ def test_isr_measurements_are_consistent(report):
     assert report["isr_avg_cycles"] <= report["isr_gross_avg_cycles"]
     assert report["isr_gross_avg_cycles"] <= report["isr_pin_avg_cycles"] + 200
     assert report["pid_isr_avg_cycles"] < report["isr_avg_cycles"]   # PID has no model terms
+    # the firmware's own Timer1 measurement (sent in telemetry, nested interrupts included)
+    # agrees with the simulator's cycle count of the same ticks
+    assert report["fw_reported_isr_avg_cycles"] == pytest.approx(
+        report["isr_gross_avg_cycles"], rel=0.03)
 
 
 @pytest.mark.xfail(strict=True, reason="PIDSMC tick measures ~11,600 cycles (72 %) on "

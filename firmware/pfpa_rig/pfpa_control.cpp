@@ -371,6 +371,11 @@ void pfpa_reference(const pfpa_cfg_t *c, uint32_t phase, float out[4]) {
 void pfpa_ctl_start(pfpa_state_t *st, const pfpa_cfg_t *cfg) {
     memset(st, 0, sizeof *st);
     st->phase = cfg->phase0;
+    st->pre_k = 0xFFFFFFFFUL;
+}
+
+uint32_t pfpa_phase_at(const pfpa_cfg_t *c, uint32_t k) {
+    return c->phase0 + k * c->phase_inc + (uint32_t)(((uint64_t)k * c->phase_inc_lo) >> 32);
 }
 
 /* Steps 2-7. codes: NULL (model terms from the formulas) or {cx, cp} (from the tables). */
@@ -390,7 +395,12 @@ __attribute__((always_inline)) static inline float tick_core(
     /* 3. reference at t_k: the phasor (sin, cos) is rotated by w Ts each tick and re-read
      * from the table every PFPA_REF_RESYNC ticks, so rounding cannot accumulate */
     if ((st->k & (PFPA_REF_RESYNC - 1)) == 0) {
-        pfpa_sincos(st->phase, &st->sn, &st->cs);
+        if (st->pre_k == st->k) {           /* computed ahead by loop(): same values */
+            st->sn = st->pre_sn;
+            st->cs = st->pre_cs;
+        } else {
+            pfpa_sincos(st->phase, &st->sn, &st->cs);
+        }
         st->sn *= c->amp;
         st->cs *= c->amp;
     }

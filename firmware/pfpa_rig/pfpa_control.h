@@ -75,6 +75,10 @@ typedef struct {
     uint32_t phase;                 /* DDS phase of t_k */
     uint32_t phase_lo;              /* its fraction */
     float sn, cs;                   /* A sin, A cos of the reference phase (rotated each tick) */
+    /* optional look-ahead for the next re-sync (written by the firmware's loop()):
+     * sin, cos at tick pre_k; used only if pre_k equals the re-sync tick */
+    volatile uint32_t pre_k;
+    float pre_sn, pre_cs;
     float x_prev, v, a;             /* estimator */
     float int_e;                    /* SMC integral of e = x - x_d */
     float pid_i, pid_d, pid_e_prev; /* PID */
@@ -114,6 +118,8 @@ float pfpa_smc_law_tab(const pfpa_cfg_t *cfg, uint16_t cx, uint16_t cp, float x,
 
 /* Reference at DDS phase: x_d and its first three derivatives (table interpolation). */
 void pfpa_reference(const pfpa_cfg_t *cfg, uint32_t phase, float out[4]);
+/* The DDS phase of tick k after START (exactly what the tick accumulates). */
+uint32_t pfpa_phase_at(const pfpa_cfg_t *cfg, uint32_t k);
 /* sin and cos of a DDS phase (4096-point table, linear interpolation). */
 void pfpa_sincos(uint32_t phase, float *sn, float *cs);
 #define PFPA_REF_RESYNC 64          /* ticks between exact re-syncs of the rotated phasor */

@@ -431,6 +431,23 @@ void pfpa_loop(void) {
     /* telemetry and errors from the tick, after the host's frames (a heartbeat must not
      * wait behind a telemetry backlog); at most 4 per pass so RX is polled again soon */
     drain_outq(4);
+    if (running) {                      /* the next phasor re-sync, computed ahead */
+        cli();
+        uint32_t k = st.k, pk = st.pre_k;
+        sei();
+        uint32_t target = (k | (PFPA_REF_RESYNC - 1)) + 1;
+        if (pk != target && target - k > 2) {
+            float sn, cs;
+            pfpa_sincos(pfpa_phase_at(&cfgs[cfg_active], target), &sn, &cs);
+            cli();
+            if (st.k < target) {        /* not too late: publish, k last */
+                st.pre_sn = sn;
+                st.pre_cs = cs;
+                st.pre_k = target;
+            }
+            sei();
+        }
+    }
     uint32_t errs = dec.crc_errors + dec.length_errors;
     if (errs != errs_seen) { errs_seen = errs; rx_error_seen = 1; }
 }

@@ -194,7 +194,7 @@ static int got_ack, got_error;
 static unsigned n_rx_err_tel;
 
 /* tracking statistics during the main run */
-static struct { int on; double se2, emax; uint64_t n; double u_abs; uint64_t sat; } trk;
+static struct { int on; double se2, emax; uint64_t n; double u_abs; uint64_t sat, overruns, fw_cycles_sum, fw_cycles_n; uint32_t fw_cycles_max; } trk;
 
 static void on_frame(uint8_t type, uint16_t seq, const uint8_t *pl, uint8_t len) {
     rx.frames++;
@@ -221,6 +221,12 @@ static void on_frame(uint8_t type, uint16_t seq, const uint8_t *pl, uint8_t len)
             if (fabs(e) > trk.emax) trk.emax = fabs(e);
             trk.u_abs += fabs(last_tel.u);
             if (last_tel.flags & PFPA_FLAG_U_SATURATED) trk.sat++;
+            if (last_tel.isr_cycles >= 16000) trk.overruns++;
+            else {
+                trk.fw_cycles_sum += last_tel.isr_cycles;
+                trk.fw_cycles_n++;
+                if (last_tel.isr_cycles > trk.fw_cycles_max) trk.fw_cycles_max = last_tel.isr_cycles;
+            }
         }
         break;
     case PFPA_MSG_HELLO:
@@ -712,6 +718,9 @@ int main(int argc, char **argv) {
     fprintf(o, "  \"tracking_rms_m\": %.6g,\n  \"tracking_max_m\": %.6g,\n",
             trk.n ? sqrt(trk.se2 / trk.n) : -1.0, trk.emax);
     fprintf(o, "  \"saturated_fraction\": %.4f,\n", trk.n ? (double)trk.sat / trk.n : -1.0);
+    fprintf(o, "  \"overrun_ticks\": %llu,\n", (unsigned long long)trk.overruns);
+    fprintf(o, "  \"fw_reported_isr_avg_cycles\": %.1f,\n  \"fw_reported_isr_max_cycles\": %u,\n",
+            trk.fw_cycles_n ? (double)trk.fw_cycles_sum / trk.fw_cycles_n : -1.0, trk.fw_cycles_max);
     fprintf(o, "  \"param_load_ms\": %.2f,\n", load_ms);
     fprintf(o, "  \"param_load_gamma_change_ms\": %.1f,\n", gamma_load_ms);
     fprintf(o, "  \"telemetry_lost_during_gamma_change\": %llu,\n", (unsigned long long)gamma_gaps);
