@@ -85,10 +85,13 @@ def test_short_run_logs_one_row_per_tick_and_reads_back(rig, tmp_path):
     assert np.allclose(back["p"], res["p"], rtol=1e-8)
 
 
-def test_result_works_with_the_metrics_of_simulations(rig):
+@pytest.mark.parametrize("controller", ["smc", "pid"])
+def test_result_works_with_the_metrics_of_simulations(rig, controller):
     from pfpa_blocks.metrics import response_metrics
 
-    res = rig.run("smc", Trajectory(), duration=0.6)
+    res = rig.run(controller, Trajectory(), duration=0.6)
+    assert res.meta["params"]["controller"] == P.CONTROLLERS[controller.upper()]
+    assert np.all(np.diff(res.tick) == 1)
     m = response_metrics(res, t_start=0.3)
     assert m.samples == 301
     e = np.asarray(res["x"] - res["xd"])[300:]

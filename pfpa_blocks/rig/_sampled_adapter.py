@@ -41,6 +41,17 @@ def model_from(values: dict) -> PlantParams:
 def sampled_controller_from(values: dict) -> sampled.SampledController:
     """The package's discrete controller for a SET_PARAMS parameter set."""
     name = controller_name(values)
+    if name == "pid":
+        from .. import pid as _pid  # registers its sampled-data law on import
+
+        gains = _pid.PIDGains(kp=values["pid_kp"], ki=values["pid_ki"], kd=values["pid_kd"],
+                              tf=values["pid_tf"])
+        order = int(values["filter_order"])
+        filt = FilterParams(cutoff_hz=values["filter_fc"], order=order) \
+            if order and int(values["pid_use_filter"]) else None
+        est = sensors.Estimator(f_v=values["est_fv"], f_a=values["est_fa"])
+        return sampled.sampled_controller("pid", model_from(values), gains,
+                                          trajectory_from(values), filt, 1.0 / P.TICK_HZ, est)
     if name not in sampled.SAMPLED_CONTROLLERS:
         raise ValueError(f"controller={name!r} has no sampled-data law in this package "
                          f"version; allowed here: {sorted(sampled.SAMPLED_CONTROLLERS)}")
