@@ -31,6 +31,7 @@ from __future__ import annotations
 
 import argparse
 import os
+import select
 import shutil
 import signal
 import struct
@@ -141,6 +142,15 @@ class FilPlant:
         return self.codes()
 
 
+def _die_with_parent() -> None:  # pragma: no cover - runs in the child before exec
+    """Linux: the child gets SIGTERM when its parent dies (no orphaned simulations)."""
+    try:
+        import ctypes
+        ctypes.CDLL("libc.so.6", use_errno=True).prctl(1, signal.SIGTERM)  # PR_SET_PDEATHSIG
+    except (OSError, AttributeError):
+        pass
+
+
 def _read_exact(fd: int, n: int) -> bytes:
     buf = b""
     while len(buf) < n:
@@ -160,7 +170,8 @@ def serve(elf: Path, speed: float = 1.0, x0: float = 12.7e-3, valve_null: float 
     cmd = [str(HARNESS), "--elf", str(elf), "--speed", repr(float(speed))]
     if link:
         cmd += ["--link", link]
-    proc = subprocess.Popen(cmd, stdin=subprocess.PIPE, stdout=subprocess.PIPE, bufsize=0)
+    proc = subprocess.Popen(cmd, stdin=subprocess.PIPE, stdout=subprocess.PIPE, bufsize=0,
+                            preexec_fn=_die_with_parent if sys.platform.startswith("linux") else None)
 
     def forward(signum, frame):
         proc.terminate()
@@ -228,10 +239,12 @@ class FilProcess:
                "--speed", repr(self.speed), "--x0", repr(self.x0),
                "--valve-null", repr(self.valve_null), "--valve-span", repr(self.valve_span)]
         env = {**os.environ, "PYTHONPATH": str(REPO) + os.pathsep + os.environ.get("PYTHONPATH", "")}
-        self.proc = subprocess.Popen(cmd, stdout=subprocess.PIPE, stderr=subprocess.PIPE,
-                                     text=True, env=env)
+        self.proc = subprocess.Popen(
+            cmd, stdout=subprocess.PIPE, stderr=subprocess.PIPE, text=True, env=env,
+            preexec_fn=_die_with_parent if sys.platform.startswith("linux") else None)
         threading.Thread(target=self._drain_stderr, daemon=True).start()
-        line = self.proc.stdout.readline().strip()
+        ready, _, _ = select.select([self.proc.stdout], [], [], 60.0)
+        line = self.proc.stdout.readline().strip() if ready else "(no answer within 60 s)"
         if not line.startswith("PTY "):
             self.close()
             raise FilUnavailable(f"the FIL plant server did not start ({line!r}); stderr: "
