@@ -247,3 +247,17 @@ def test_a_log_that_cannot_be_written_stops_the_run_with_the_reason(tmp_path, mo
     assert "No space left" in str(exc.value)
     cols, meta = read_log(out)
     assert len(cols["seq"]) == 150 and meta["complete"] is False
+
+
+def test_a_failing_live_plot_does_not_lose_the_run(tmp_path):
+    out = tmp_path / "plot.csv"
+
+    def broken_plot(partial):
+        if len(partial.time) > 50:
+            raise RuntimeError("the plot window was closed")
+    with SimulatedRig() as rig:
+        with pytest.raises(RunIncomplete) as exc:
+            rig.run("smc", duration=10.0, out=out, live=broken_plot, live_period_s=0.05)
+    assert "plot window" in exc.value.reason
+    cols, meta = _assert_log_holds(out, exc.value.result)
+    assert meta["complete"] is False and "plot window" in meta["reason"]

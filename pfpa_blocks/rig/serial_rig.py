@@ -701,7 +701,7 @@ class Rig:
                 reason = rec.ended
         except KeyboardInterrupt as exc:
             reason, cause = f"interrupted (Ctrl-C) after {rec.samples} samples", exc
-        except (RigError, OSError) as exc:
+        except Exception as exc:  # noqa: BLE001 - whatever it was, the samples are kept
             reason, cause = f"{type(exc).__name__}: {exc}", exc
         finally:
             self._recorder = None
