@@ -175,6 +175,14 @@ def _flag_names(flags: int) -> list[str]:
 
 
 _ACK_NAMES = {v: k for k, v in P.ACK_RESULTS.items()}
+_START_HINTS = {
+    "UNSAFE": ": the position is outside [x_min, x_max] or the pressure above p_max; "
+              "check the sensors and the limits sent",
+    "NO_PARAMS": ": upload a parameter set first (Rig.set_params or Rig.run)",
+    "MODEL_NOT_COMPILED": ": the firmware's SMC/PIDSMC tables are compiled for one plant "
+                          "model and sensor calibration; send those (the defaults) or rebuild "
+                          "the firmware's tables for yours (docs/firmware.md)",
+}
 _ERROR_NAMES = {v: k for k, v in P.ERROR_CODES.items()}
 _LATCHED = ("HB_TIMEOUT", "OVERPRESSURE", "POS_RANGE", "OVERRUN")
 
@@ -595,8 +603,9 @@ class Rig:
         if ack["result"] != P.ACK_RESULTS["OK"]:
             reason = _ACK_NAMES.get(ack["result"], f"code {ack['result']}")
             t = self.last_telemetry or {}
+            hint = _START_HINTS.get(reason, "")
             raise RigError(f"firmware refused START: {reason} (x={t.get('x', float('nan')) * 1e3:.3f} mm, "
-                           f"P={t.get('p', float('nan')) * 1e-3:.1f} kPa)")
+                           f"P={t.get('p', float('nan')) * 1e-3:.1f} kPa){hint}")
 
     def stop(self, timeout: float | None = None) -> None:
         """Stop the controller: the valve goes to its safe (vent) state."""
