@@ -261,3 +261,26 @@ def test_a_failing_live_plot_does_not_lose_the_run(tmp_path):
     assert "plot window" in exc.value.reason
     cols, meta = _assert_log_holds(out, exc.value.result)
     assert meta["complete"] is False and "plot window" in meta["reason"]
+
+
+def test_losing_the_first_running_frames_does_not_shift_the_time_axis():
+    import math
+    from pfpa_blocks.rig.serial_rig import _Recorder
+
+    values = P.set_params_defaults()
+    values.update(traj_offset=0.0127, traj_amp=0.008, traj_freq=0.5, traj_phase=0.0)
+    rec = _Recorder(n_samples=10, log=None, values=values)
+    run = 1 << P.FLAGS["RUNNING"]
+
+    def tel(tick, k, flags):
+        xd = 0.0127 + 0.008 * math.sin(2 * math.pi * 0.5 * k * 1e-3)
+        return {"tick": tick, "x": 0.0127, "p": 2e5, "xd": xd, "u": 0.0, "flags": flags,
+                "isr_cycles": 0}
+    rec.on_telemetry(1, tel(100, 0, 0))                       # stopped
+    # START took effect at tick 101 (k = 0); the frames of k = 0 and 1 were lost
+    rec.on_telemetry(4, tel(103, 2, run), gap_before=True)
+    for k in range(3, 10):
+        rec.on_telemetry(5 + k, tel(101 + k, k, run))
+    assert rec.cols["t"][0] == pytest.approx(0.002)
+    assert rec.missing_ticks == 2
+    assert rec.samples == 8 and rec.ended == "done"

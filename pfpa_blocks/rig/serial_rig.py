@@ -192,8 +192,9 @@ _LATCHED = ("HB_TIMEOUT", "OVERPRESSURE", "POS_RANGE", "OVERRUN")
 class _Recorder:
     """Collects the RUNNING telemetry of one run (reader-thread side)."""
 
-    def __init__(self, n_samples: int, log: RunLog | None):
+    def __init__(self, n_samples: int, log: RunLog | None, values: dict | None = None):
         self.n_samples = n_samples
+        self.values = values
         self.log = log
         self.cols = {k: [] for k in ("seq", "tick", "t", "x", "p", "xd", "u", "flags")}
         self.tick0 = None
@@ -204,7 +205,20 @@ class _Recorder:
         self.event = threading.Event()
         self.last_arrival = time.monotonic()
 
-    def on_telemetry(self, seq: int, t: dict) -> None:
+    def _first_index(self, xd: float) -> int:
+        """Controller tick index k of the first RUNNING frame received, when frames were
+        lost just before it: the reference it carries, x_d(k Ts), says which tick it is
+        (ties and a constant reference give 0)."""
+        v = self.values
+        if v is None or v["traj_amp"] == 0.0 or v["traj_freq"] == 0.0:
+            return 0
+        ks = range(0, 16)
+        w = 2.0 * math.pi * v["traj_freq"]
+        err = [abs(v["traj_offset"] + v["traj_amp"] * math.sin(w * k * 1e-3 + v["traj_phase"]) - xd)
+               for k in ks]
+        return min(ks, key=lambda k: (err[k], k))
+
+    def on_telemetry(self, seq: int, t: dict, gap_before: bool = False) -> None:
         if self.ended is not None:
             return
         flags = int(t["flags"])
@@ -212,7 +226,10 @@ class _Recorder:
         if self.tick0 is None:
             if not running:
                 return
-            self.tick0 = t["tick"]
+            k = self._first_index(t["xd"]) if gap_before else 0
+            self.tick0 = int(t["tick"]) - k
+            self.missing_ticks += k
+            self.last_tick = int(t["tick"])
         tick = int(t["tick"])
         if not running:
             latched = [n for n in _LATCHED if flags & (1 << P.FLAGS[n])]
@@ -531,6 +548,7 @@ class Rig:
                 if fr.type_id < 0x80:
                     self.stats.protocol_errors += 1   # a host->fw type coming back: not ours
                     continue
+                gap = 0
                 if self._rx_seq is not None:
                     gap = (fr.seq - self._rx_seq - 1) & 0xFFFF
                     self.stats.seq_gaps += gap
@@ -544,7 +562,7 @@ class Rig:
                     self.last_telemetry = fields
                     self._telemetry_count += 1
                     if rec is not None:
-                        rec.on_telemetry(fr.seq, fields)
+                        rec.on_telemetry(fr.seq, fields, gap_before=gap > 0)
                     notify = True
                 elif fr.type_id == error_id:
                     err = {"code": _ERROR_NAMES.get(fields["code"], fields["code"]),
@@ -681,7 +699,7 @@ class Rig:
                   "package_version": _package_version(), "hello": self.hello,
                   **(meta or {})}
         log = RunLog(out, header) if out is not None else None
-        rec = _Recorder(n_samples, log)
+        rec = _Recorder(n_samples, log, values)
         stats0 = LinkStats(**{k: getattr(self.stats, k) for k in
                               ("seq_gaps", "crc_errors", "length_errors", "discarded_bytes",
                                "protocol_errors")})
