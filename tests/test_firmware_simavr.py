@@ -107,7 +107,7 @@ def test_pidsmc_isr_average_within_half_the_budget(report):
     assert report["isr_avg_cycles"] <= 0.5 * BUDGET
 
 
-@pytest.mark.xfail(strict=True, reason="PIDSMC tick worst case ~13,750 cycles (86 %): over "
+@pytest.mark.xfail(strict=True, reason="PIDSMC tick worst case ~13,600 cycles (85 %): over "
                    "the 70 % budget; see docs/firmware.md, Timing")
 def test_pidsmc_isr_worst_case_within_70_percent(report):
     assert report["isr_max_cycles"] <= 0.7 * BUDGET

@@ -23,36 +23,40 @@ extern "C" {
 /* A validated parameter set plus the constants derived from it (computed once, outside
  * the tick, so that the tick only multiplies and adds). */
 typedef struct {
-    pfpa_set_params_t raw;          /* as received (little-endian, packed) */
-    /* SMC */
+    /* the fields the tick reads most come first: the AVR reaches offsets 0..63 from a
+     * pointer register directly (ldd), farther ones cost extra address arithmetic */
     float lam3;                     /* 3 lam */
     float lam2_3;                   /* 3 lam^2 */
     float lam_cubed;                /* lam^3 */
-    float inv_lam_cubed;
     float eta, inv_phi;
     float kp_over_amax;             /* kp / A_max */
-    float amax_1e6;                 /* A_max * 1e6: the law's "full opening" when g <= G_MIN */
-    /* PIDSMC after the filter */
-    float ki_ts, kd_inv_ts;
-    /* PID */
-    float pid_kp, pid_ki, pid_kd, pid_cd, pid_ce;
-    /* command filter, direct form II transposed */
-    float fb0, fb1, fb2, fa1, fa2;
-    uint8_t filter_order;           /* 0: no filter (pass through) */
-    /* estimator: v_k = ev1 v_{k-1} + ev2 (x_k - x_{k-1}); same for a */
-    float ev1, ev2, ea1, ea2;
+    float damp_over_m;              /* c / M */
+    float ki_ts, kd_inv_ts;         /* PIDSMC after the filter: Ki Ts, Kd / Ts */
+    float fb0, fa1;                 /* command filter (first order uses these two) */
+    float ev1, ev2, ea1, ea2;       /* estimator: v_k = ev1 v_{k-1} + ev2 (x_k - x_{k-1}); a alike */
+    uint8_t controller, filter_order, fast, pid_use_filter;
+    /* fast: 1 when model and calibration equal the compiled tables (model_tables.h) */
     /* reference */
+    float xoff, w1, mw2, mw3;       /* offset; w, -w^2, -w^3 */
+    float rot_c, rot_s;             /* cos - 1, sin of the phase step w Ts */
+    float amp, amp_w, amp_w2, amp_w3;
     uint32_t phase0, phase_inc;     /* DDS phase, 2^32 = one period */
     uint32_t phase_inc_lo;          /* fractional part of the increment, 2^-32 units */
-    float rot_c, rot_s;             /* cos - 1, sin of the phase step w Ts */
-    float xoff, amp, amp_w, amp_w2, amp_w3;
-    float w1, mw2, mw3;             /* w, -w^2, -w^3 */
-    /* limits */
+    /* valve and limits */
+    float duty_null_r, duty_span;   /* duty_null + 0.5 (rounding), span, in PWM counts */
+    float duty_null;
     float x_min, x_max, p_max;
     uint16_t hb_ticks;
-    /* plant model */
+    /* SMC, rest */
+    float inv_lam_cubed;
+    float amax_1e6;                 /* kp * 1e6: the law's "full opening" when g <= G_MIN */
+    /* PID */
+    float pid_kp, pid_ki, pid_kd, pid_cd, pid_ce;
+    /* second-order filter coefficients */
+    float fb1, fb2, fa2;
+    /* plant model (formula path) */
     float length0, cb, c1, c3, k6;  /* V = L (cb - c1 L^2); A_F = c3 L^2 - cb; dA_F/dL = k6 L */
-    float inv_mass, damping, rt_over_m, damp_over_m;
+    float inv_mass, damping, rt_over_m;
     float dkx[5];                   /* d(k(x) x)/dx = sum dkx[i] x^i  (x in m) */
     float p_tank, p_atm, inv_p_tank, cr;
     float psi_choked;               /* C1 Cf / sqrt(T) */
@@ -60,33 +64,30 @@ typedef struct {
     float psi_inv_step;
     float psi_gamma;                /* gamma the table was built for (0: none) */
     float psi_w[PFPA_PSI_N + 1];    /* w(d) = (1-d)^(1/gamma) sqrt((1-(1-d)^((gamma-1)/gamma))/d) */
-    /* sensors and valve */
+    /* sensors */
     float pos_offset, pos_gain, pres_gain, pres_offset;
-    float duty_null, duty_span;     /* in PWM counts */
-    float duty_null_r;              /* duty_null + 0.5 (rounding) */
-    uint8_t controller, pid_use_filter;
-    uint8_t fast;                   /* 1: model and calibration equal the compiled tables
-                                     * (model_tables.h): the tick uses them */
+    pfpa_set_params_t raw;          /* as received (little-endian, packed) */
 } pfpa_cfg_t;
 
-/* Controller state (reset by pfpa_ctl_start). */
+/* Controller state (reset by pfpa_ctl_start); hot fields first, as above. */
 typedef struct {
     uint32_t k;                     /* ticks since START */
+    float x_prev, v, a;             /* estimator */
+    float int_e;                    /* SMC integral of e = x - x_d */
+    float z1;                       /* filter state */
+    float uf_prev, j_sum;           /* PIDSMC: previous filtered command, sum of u_f */
+    float sn, cs;                   /* A sin, A cos of the reference phase (rotated each tick) */
     uint32_t phase;                 /* DDS phase of t_k */
     uint32_t phase_lo;              /* its fraction */
-    float sn, cs;                   /* A sin, A cos of the reference phase (rotated each tick) */
+    float xd, u;                    /* outputs of the last tick */
+    uint8_t saturated, g_guard;
     /* optional look-ahead for the next re-sync (written by the firmware's loop()):
      * sin, cos at tick pre_k; used only if pre_k equals the re-sync tick */
     volatile uint32_t pre_k;
     float pre_sn, pre_cs;
-    float x_prev, v, a;             /* estimator */
-    float int_e;                    /* SMC integral of e = x - x_d */
+    float z2;                       /* second-order filter state */
     float pid_i, pid_d, pid_e_prev; /* PID */
-    float z1, z2;                   /* filter state */
-    float uf_prev, j_sum;           /* PIDSMC: previous filtered command, sum of u_f */
-    /* outputs of the last tick, for telemetry and tests */
-    float xd, u_law, u_filt, u, s;
-    uint8_t saturated, g_guard;
+    float u_law, u_filt, s;         /* for tests and logging */
 } pfpa_state_t;
 
 /* Validate a SET_PARAMS payload and, only if it is acceptable, fill *cfg.
