@@ -73,7 +73,11 @@ def test_any_executor_gives_the_same_table():
 
 
 def test_dask_local_cluster_gives_the_same_table():
-    distributed = pytest.importorskip("distributed")   # optional extra: pfpa_blocks[dask]
+    from conftest import toolchain_required
+    if toolchain_required():          # CI: a missing optional extra fails, never skips
+        import distributed
+    else:
+        distributed = pytest.importorskip("distributed")   # optional extra: pfpa_blocks[dask]
     cases = mismatch_cases(6, seed=4)
     kw = dict(controller="pidsmc", setting="realistic", duration=0.1, t_start=0.02,
               progress=False)
