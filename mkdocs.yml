@@ -57,6 +57,9 @@ markdown_extensions:
       generic: true
   - pymdownx.details
   - pymdownx.highlight
+  - pymdownx.snippets:
+      base_path: ["."]
+      check_paths: true
   - pymdownx.superfences
   - pymdownx.tabbed:
       alternate_style: true
@@ -105,6 +108,7 @@ nav:
   - Simulation:
       - Simulation paths: simulation.md
       - Sampled-data controller: sampled-data.md
+  - Benchmark results: benchmarks.md
   - Hardware: hardware.md
   - Rig:
       - Host interface: rig.md
