@@ -133,21 +133,33 @@ def _gather(rows: np.ndarray, zero_index: int):
     return idx
 
 
+#: Absolute offsets [state/input units] of the probing perturbations (with 50 % relative).
+_PROBE_OFFSETS = (1e-3, 0.1, 1.0)
+
+
 def _probe_feedthrough(b: _Block, t, x, u, prm, rng) -> np.ndarray:
-    """Which outputs of block b change when one input changes (several points)."""
+    """Which outputs of block b change when one input changes.
+
+    Probed at the operating point and at perturbed states *and* inputs (relative 20-50 %
+    plus absolute offsets of 1e-3, 0.1 and 1), each input stepped up and down by small
+    and large amounts: a dependence that vanishes at one point (a closed valve, a dead
+    band, choked flow) shows at another. Non-finite outputs count as no information.
+    """
     ft = np.zeros((b.noutputs, len(u)), dtype=bool)
-    for trial in range(4):
-        if trial == 0:
-            ub = u.copy()
-        else:
-            ub = u + rng.standard_normal(len(u)) * (0.2 * np.abs(u) + 1e-3)
-        y0 = np.asarray(b.outfcn(t, x.copy(), ub.copy(), prm), dtype=float).reshape(-1)
+    trials = [(x, u)]
+    for c in _PROBE_OFFSETS:
+        for _ in range(2):
+            trials.append((x + rng.standard_normal(len(x)) * (0.5 * np.abs(x) + c),
+                           u + rng.standard_normal(len(u)) * (0.2 * np.abs(u) + c)))
+    for xt, ub in trials:
+        y0 = np.asarray(b.outfcn(t, xt.copy(), ub.copy(), prm), dtype=float).reshape(-1)
         for j in range(len(u)):
-            for step in (0.1 * abs(ub[j]) + 1e-3, -(0.05 * abs(ub[j]) + 2e-3)):
+            a = abs(ub[j])
+            for step in (0.1 * a + 1e-3, -(0.05 * a + 2e-3), 0.5 * a + 0.1, -(0.3 * a + 1.0)):
                 up = ub.copy()
                 up[j] += step
-                y1 = np.asarray(b.outfcn(t, x.copy(), up, prm), dtype=float).reshape(-1)
-                ft[:, j] |= ~((y1 == y0) | (np.isnan(y1) & np.isnan(y0)))
+                y1 = np.asarray(b.outfcn(t, xt.copy(), up, prm), dtype=float).reshape(-1)
+                ft[:, j] |= np.isfinite(y0) & np.isfinite(y1) & (y1 != y0)
     return ft
 
 
@@ -184,7 +196,7 @@ def _topological_order(blocks, deps) -> list:
     return order
 
 
-def _build_plan(loop, params=None) -> Plan:
+def _build_plan(loop, params=None, x0=None) -> Plan:
     if not isinstance(loop, ct.InterconnectedSystem):
         raise FastPathUnsupported(f"{type(loop).__name__} is not an interconnected system "
                                   "(the fast path composes the blocks of ct.interconnect)")
@@ -226,7 +238,7 @@ def _build_plan(loop, params=None) -> Plan:
         uo += sys.ninputs
 
     # a realistic operating point: python-control's own fixed point at the initial state
-    X0 = _default_state(loop)
+    X0 = _default_state(loop) if x0 is None else np.asarray(x0, dtype=float).reshape(-1)
     u_ext = np.zeros(next_)
     loop._update_params(params)
     try:
@@ -249,6 +261,10 @@ def _build_plan(loop, params=None) -> Plan:
         b.direct_out = _returns_vector(b.outfcn, X0[b.xsl], ulist[b.usl], prm, b.noutputs)
         b.direct_upd = b.nstates > 0 and _returns_vector(b.updfcn, X0[b.xsl], ulist[b.usl],
                                                          prm, b.nstates)
+        if b.nstates == 0:
+            # a memoryless block's outputs can only depend on t and its inputs: order it
+            # after every block that feeds it, whatever the probes saw
+            b.feedthrough |= np.any(full[b.usl, :ny] != 0, axis=1)[None, :]
         needed = np.flatnonzero(b.feedthrough.any(axis=0))
         src = set()
         for j in needed:
@@ -263,24 +279,32 @@ def _build_plan(loop, params=None) -> Plan:
 
 
 def _default_state(loop) -> np.ndarray:
+    """A representative state for probing: the package's initial state for a
+    ``closed_loop``, else twice each state's typical magnitude (``simulate.state_scales``:
+    p ~ 2e5 Pa, x ~ 2 cm, ...), so that the physics is not probed at p = 0."""
     try:
         from .loops import initial_state
         if hasattr(loop, "pfpa"):
             return np.asarray(initial_state(loop), dtype=float)
     except Exception:  # noqa: BLE001
         pass
-    return np.zeros(loop.nstates)
+    from .simulate import state_scales
+    return 2.0 * state_scales(loop.state_labels)
 
 
 def _verify(p: Plan, X0, params, rng) -> None:
-    """Compare the plan's signals and derivatives with python-control's at a few points."""
+    """Compare the plan's signals and derivatives with python-control's at several points
+    (the operating point and perturbed states and inputs, as in the probing)."""
     loop = p.loop
-    scales = np.abs(X0) * 0.02 + 1e-6
     ev = _Evaluator(p)
-    for k in range(4):
-        x = X0 if k == 0 else X0 + rng.standard_normal(len(X0)) * scales
-        t = 0.0 if k == 0 else float(rng.uniform(0.0, 1.0))
-        u = np.zeros(p.next_) if k < 2 else rng.standard_normal(p.next_) * 0.1
+    points = [(0.0, X0, np.zeros(p.next_))]
+    for c in _PROBE_OFFSETS[:2]:
+        for _ in range(3):
+            points.append((float(rng.uniform(0.0, 1.0)),
+                           X0 + rng.standard_normal(len(X0)) * (0.5 * np.abs(X0) + c),
+                           rng.standard_normal(p.next_) * 0.1))
+    checked = 0
+    for t, x, u in points:
         with np.errstate(all="ignore"):
             try:
                 ul_ct, yl_ct = loop._compute_static_io(t, x, u)
@@ -288,6 +312,7 @@ def _verify(p: Plan, X0, params, rng) -> None:
             except Exception:  # noqa: BLE001 - a point ct cannot evaluate proves nothing
                 continue
             ul, d = ev.signals_and_rhs(t, x, u)
+        checked += 1
         if not (np.allclose(ul, ul_ct, rtol=1e-12, atol=0.0, equal_nan=True)
                 and np.allclose(d, d_ct, rtol=1e-12, atol=0.0, equal_nan=True)):
             bad = int(np.argmax(~np.isclose(ul, ul_ct, rtol=1e-12, atol=0.0, equal_nan=True)))
@@ -295,6 +320,9 @@ def _verify(p: Plan, X0, params, rng) -> None:
                 "the fast evaluation disagrees with python-control's interconnection "
                 f"(block input {bad}: {ul[bad]!r} vs {ul_ct[bad]!r}); a block's output "
                 "probably depends on an input in a way probing did not reveal")
+    if checked == 0:
+        raise FastPathUnsupported("python-control could not evaluate the loop at any check "
+                                  "point, so the fast evaluation could not be verified")
 
 
 class _Evaluator:
@@ -383,8 +411,11 @@ def _as_vector(value, n):
 
 # --- public API ------------------------------------------------------------------------
 
-def plan(loop, params=None) -> Plan:
-    """The (cached) evaluation plan of ``loop``; raises :class:`FastPathUnsupported`."""
+def plan(loop, params=None, x0=None) -> Plan:
+    """The (cached) evaluation plan of ``loop``; raises :class:`FastPathUnsupported`.
+
+    ``x0`` is a representative state for probing and checking (default: the package's
+    initial state of a ``closed_loop``, else typical magnitudes of each state)."""
     cached = getattr(loop, "_pfpa_fast_plan", None)
     key = tuple(id(s) for s in getattr(loop, "syslist", ()))
     if cached is not None and cached[0] == key:
@@ -392,7 +423,7 @@ def plan(loop, params=None) -> Plan:
             raise cached[1]
         return cached[1]
     try:
-        p = _build_plan(loop, params)
+        p = _build_plan(loop, params, x0)
     except FastPathUnsupported as exc:
         _cache(loop, key, exc)
         raise

@@ -474,9 +474,6 @@ def simulate_sampled(controller="pidsmc", plant: PlantParams | None = None,
                  else info.blocks["valve"])
     side = _plant_side(valve_sys, info.blocks["plant"])
     side._update_params(None)
-    p = fast.plan(side)
-    ev = fast._Evaluator(p)
-    rhs = ev.rhs
     labels = list(side.output_labels)
     idx = {name: labels.index(name) for name in ("x", "v", "a", "p", "mdot")}
 
@@ -489,6 +486,10 @@ def simulate_sampled(controller="pidsmc", plant: PlantParams | None = None,
               "plant_p": float(equilibrium_pressure(xs0, info.plant))}
     s = np.array([state0.get(lbl.replace(".", "_"), 0.0) for lbl in side.state_labels])
     ix, iv, ip = (list(side.state_labels).index(f"plant_{q}") for q in ("x", "v", "p"))
+    p = fast.plan(side, x0=s)
+    side._update_params(None)
+    ev = fast._Evaluator(p)
+    rhs = ev.rhs
 
     # z indices of the plant side's v and a outputs (for exact measurements)
     zi = {q: int(np.flatnonzero(p.output_map[idx[q]])[0]) for q in ("v", "a")}

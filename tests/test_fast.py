@@ -148,3 +148,25 @@ def test_fast_path_input_validation():
         fast.simulate_fast(loop, np.array([0.0]), np.zeros(1), pb.initial_state(loop))
     with pytest.raises(ValueError, match="X0"):
         fast.simulate_fast(loop, np.linspace(0, 0.01, 3), np.zeros(3), np.zeros(2))
+
+
+def test_dependence_hidden_at_the_start_is_still_found():
+    # valve with spool lag and dead band + plant: at the start the spool is closed (inside
+    # the dead band), so mdot does not depend on p there; the plan must still order the
+    # plant before the valve, and agree with python-control once the spool opens
+    from pfpa_blocks import sampled
+    side = sampled._plant_side(sensors.valve_block(sensors.ValveDynamics(5e-3, 0.05)), pb.plant())
+    p = fast.plan(side)
+    names = [p.blocks[k].name for k in p.order]
+    assert names.index("plant") < names.index("valve")
+    x0 = 0.0127
+    X0 = np.array([0.0, x0, 0.0, float(physics.equilibrium_pressure(x0, P))])
+    T = np.linspace(0.0, 0.05, 51)
+    U = np.vstack([np.where(T < 0.02, 0.6, -0.6), np.zeros_like(T)])
+    atol = 1e-6 * state_scales(side.state_labels)
+    res_fast = fast.simulate_fast(side, T, U, X0, method="LSODA", rtol=1e-8, atol=atol)
+    res_ct = ct.input_output_response(side, T, U, X0, solve_ivp_method="LSODA",
+                                      solve_ivp_kwargs={"rtol": 1e-8, "atol": atol})
+    assert np.allclose(np.asarray(res_fast.states), np.asarray(res_ct.states),
+                       rtol=1e-9, atol=1e-12)
+    assert np.ptp(res_fast["x"]) > 1e-4
