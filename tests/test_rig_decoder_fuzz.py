@@ -88,3 +88,20 @@ def test_a_corrupted_frame_is_dropped_and_its_neighbours_survive(frames, flips):
     assert all(any(g == o for g in it) for o in others)
     if bytes(bad) != encoded[victim] and frame(*frames[victim]) not in stream:
         assert dec.crc_errors + dec.length_errors + dec.discarded > 0
+
+
+@settings(max_examples=300, deadline=None)
+@given(type_id=st.integers(0, 255), seq=st.integers(0, 0xFFFF),
+       payload=st.binary(max_size=P.MAX_PAYLOAD))
+def test_payload_decoding_raises_only_its_documented_error(type_id, seq, payload):
+    (fr,) = P.StreamDecoder().feed(frame(type_id, seq, payload) + TAIL)
+    msg = P.BY_TYPE.get(type_id)
+    if msg is not None and len(payload) == msg.size:
+        assert set(fr.fields()) == {f.name for f in msg.fields}
+    else:
+        try:
+            fr.fields()
+        except P.ProtocolError as exc:
+            assert exc.kind == ("unknown_type" if msg is None else "bad_length")
+        else:
+            raise AssertionError("a frame not matching the spec decoded without error")
