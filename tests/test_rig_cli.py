@@ -17,7 +17,7 @@ def test_rig_run_on_the_emulator_logs_every_tick(tmp_path, capsys):
 
 
 def test_rig_run_on_the_firmware_in_the_loop(tmp_path):
-    require_tools("avr-gcc", "simavr", "make", pkg_config=("simavr",))
+    require_tools("avr-gcc", "gcc", "simavr", "make", pkg_config=("simavr",))
     out = tmp_path / "fil.csv"
     assert main(["rig", "run", "--port", "fil", "--duration", "0.3", "--out", str(out)]) == 0
     cols, meta = read_log(out)

@@ -26,7 +26,7 @@ def _open(kind):
     if kind == "sim":
         return connect("sim", stall_s=2.0)
     if kind == "fil":
-        require_tools("avr-gcc", "simavr", "make", pkg_config=("simavr",))
+        require_tools("avr-gcc", "gcc", "simavr", "make", pkg_config=("simavr",))
         return connect("fil")
     port = os.environ.get("PFPA_RIG_PORT")
     if not port:
@@ -151,7 +151,7 @@ def test_silent_host_trips_the_heartbeat_timeout_and_keeps_the_samples(rig, tmp_
 
 
 def test_fil_is_reached_by_pyserial_on_its_pty_like_a_board():
-    require_tools("avr-gcc", "simavr", "make", pkg_config=("simavr",))
+    require_tools("avr-gcc", "gcc", "simavr", "make", pkg_config=("simavr",))
     from pfpa_blocks.rig.fil import FilProcess
     from pfpa_blocks.rig.serial_rig import Rig
     from pfpa_blocks.rig.transport import SerialTransport

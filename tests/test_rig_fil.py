@@ -34,7 +34,7 @@ T_START_S = 2.0
 
 @pytest.fixture(scope="module")
 def fil_run(tmp_path_factory):
-    require_tools("avr-gcc", "simavr", "make", pkg_config=("simavr",))
+    require_tools("avr-gcc", "gcc", "simavr", "make", pkg_config=("simavr",))
     out = tmp_path_factory.mktemp("fil") / "pidsmc_0.5hz.csv"
     with connect("fil") as rig:
         res = rig.run("pidsmc", Trajectory(freq_hz=0.5), duration=DURATION_S, out=out)
