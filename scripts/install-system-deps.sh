@@ -1,9 +1,10 @@
 #!/usr/bin/env bash
-# Install the Debian packages the firmware and docs tests need (AVR toolchain,
-# Arduino core, simavr, headless Chromium). Runs only as root with apt-get; on a
+# Install the Debian packages the firmware and docs tests need (host compiler for the
+# firmware's host build and the simavr harnesses, AVR toolchain, Arduino core, simavr,
+# headless Chromium). Runs only as root with apt-get; on a
 # laptop without root it prints what to install and leaves the tests to skip.
 set -euo pipefail
-pkgs="gcc-avr binutils-avr avr-libc arduino-core-avr simavr libsimavr-dev libelf-dev pkg-config chromium"
+pkgs="gcc g++ make gcc-avr binutils-avr avr-libc arduino-core-avr simavr libsimavr-dev libelf-dev pkg-config chromium"
 need=""
 for p in $pkgs; do
     dpkg-query -W -f='${Status}' "$p" 2>/dev/null | grep -q "install ok installed" || need="$need $p"

@@ -29,6 +29,7 @@ third of the line.
 from __future__ import annotations
 
 import argparse
+import binascii
 import struct
 import sys
 from dataclasses import dataclass, field
@@ -262,12 +263,12 @@ WDT_MAGIC = 0x57445420
 
 
 def crc16_ccitt_false(data: bytes, crc: int = 0xFFFF) -> int:
-    """CRC-16/CCITT-FALSE (poly 0x1021, init 0xFFFF, MSB first, no final xor)."""
-    for byte in data:
-        crc ^= byte << 8
-        for _ in range(8):
-            crc = ((crc << 1) ^ 0x1021) & 0xFFFF if crc & 0x8000 else (crc << 1) & 0xFFFF
-    return crc
+    """CRC-16/CCITT-FALSE (poly 0x1021, init 0xFFFF, MSB first, no final xor).
+
+    ``binascii.crc_hqx`` is exactly this CRC (the XMODEM polynomial, unreflected) when
+    seeded with 0xFFFF, in C: ~30x faster than a bitwise Python loop.
+    """
+    return binascii.crc_hqx(bytes(data), crc)
 
 
 def encode_frame(type_id: int, seq: int, payload: bytes = b"") -> bytes:
