@@ -159,6 +159,8 @@ def test_dependence_hidden_at_the_start_is_still_found():
     p = fast.plan(side)
     names = [p.blocks[k].name for k in p.order]
     assert names.index("plant") < names.index("valve")
+    ideal = fast.plan(sampled._plant_side(pb.valve(), pb.plant()))   # memoryless valve
+    assert [ideal.blocks[k].name for k in ideal.order] == ["plant", "valve"]
     x0 = 0.0127
     X0 = np.array([0.0, x0, 0.0, float(physics.equilibrium_pressure(x0, P))])
     T = np.linspace(0.0, 0.05, 51)

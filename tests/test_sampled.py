@@ -6,7 +6,7 @@ import pytest
 from scipy import signal
 
 import pfpa_blocks as pb
-from pfpa_blocks import controllers, sampled, sensors
+from pfpa_blocks import sampled, sensors
 from pfpa_blocks.metrics import response_metrics
 
 TR1 = pb.Trajectory(freq_hz=1.0)
