@@ -120,6 +120,32 @@ def test_every_public_module_has_an_api_page(site):
     assert not missing, f"public modules without an API page in docs/api/: {missing}"
 
 
+#: Public names left off the API pages on purpose, with the reason shown on the page.
+API_EXCLUDED = {"pfpa_blocks.rig.transport.FaultyTransport"}
+
+
+def test_api_reference_covers_every_public_function_and_class(site):
+    root, proc = site
+    assert proc.returncode == 0
+    import importlib
+    import inspect
+    import pkgutil
+
+    import pfpa_blocks
+    names = []
+    for info in pkgutil.walk_packages(pfpa_blocks.__path__, "pfpa_blocks."):
+        if any(part.startswith("_") for part in info.name.split(".")):
+            continue
+        mod = importlib.import_module(info.name)
+        for name, obj in vars(mod).items():
+            if (not name.startswith("_") and (inspect.isfunction(obj) or inspect.isclass(obj))
+                    and getattr(obj, "__module__", None) == info.name):
+                names.append(f"{info.name}.{name}")
+    html = "\n".join(p.read_text(encoding="utf-8") for p in (root / "api").rglob("*.html"))
+    missing = [n for n in names if f'id="{n}"' not in html and n not in API_EXCLUDED]
+    assert not missing, f"public names missing from the API reference: {missing}"
+
+
 def _chromium(*args, size="1280,900", timeout=120) -> subprocess.CompletedProcess:
     profile = tempfile.mkdtemp(prefix="pfpa-chromium-")
     cmd = ["chromium", "--headless", "--no-sandbox", "--disable-gpu", "--disable-quic",
