@@ -162,11 +162,11 @@ class SampledController:
     chain: SampledChain
     trajectory: Trajectory
     Ts: float = TS_DEFAULT
-    estimator: sensors.Estimator | None = field(default_factory=sensors.Estimator)
+    estimator: object = field(default_factory=sensors.Estimator)
     reference: Callable | None = None  # t -> (xd, xd1, xd2, xd3); default: trajectory
     b: tuple = ()
     a: tuple = ()
-    alphas: tuple = (1.0, 1.0)
+    alphas: tuple = (1.0, 1.0)   # the estimator's per-tick constants (estimator.gains(Ts))
 
     def ref(self, t: float) -> Reference:
         if self.reference is not None:
@@ -178,7 +178,7 @@ class TickState(NamedTuple):
     """The controller's memory between ticks (all floats; immutable)."""
 
     k: int                 # index of the next tick
-    x_prev: float          # x_{k-1} (measured)
+    x_prev: float          # x_{k-1} (measured; the estimate for a TrackingEstimator)
     v_prev: float          # v_{k-1} (estimated)
     a_prev: float          # a_{k-1}
     law: tuple | None      # the law's own state (None before the first tick)
@@ -206,7 +206,7 @@ def sampled_controller(controller: str = "pidsmc", model: PlantParams | None = N
                        gains=None, trajectory: Trajectory | None = None,
                        filter_params: FilterParams | None | str = "default",
                        Ts: float = TS_DEFAULT,
-                       estimator: sensors.Estimator | None | str = "default",
+                       estimator: object = "default",
                        reference: Callable | None = None) -> SampledController:
     """Build the discrete controller for a registered controller name.
 
@@ -225,8 +225,9 @@ def sampled_controller(controller: str = "pidsmc", model: PlantParams | None = N
         pre-warping.
     Ts : float
         Control period [s] (default 1 ms), in (0, 0.1].
-    estimator : Estimator, None or "default"
-        Velocity/acceleration estimator (step 2); None: the caller passes v and a.
+    estimator : Estimator, TrackingEstimator, None or "default"
+        Velocity/acceleration estimator (step 2; default: the contract's filtered
+        differences); None: the caller passes v and a.
     reference : callable, optional
         ``t -> (xd, xd1, xd2, xd3)``, default from ``trajectory``.
     """
@@ -257,7 +258,7 @@ def sampled_controller(controller: str = "pidsmc", model: PlantParams | None = N
         estimator = sensors.Estimator()
     chain = SAMPLED_CONTROLLERS[controller](model, gains, filter_params)
     b, a = filter_coefficients(chain.filter, Ts) if chain.filter is not None else ((), ())
-    alphas = estimator.alphas(Ts) if estimator is not None else (1.0, 1.0)
+    alphas = estimator.gains(Ts) if estimator is not None else (1.0, 1.0)
     return SampledController(controller, chain, trajectory, Ts, estimator, reference,
                              b, a, alphas)
 
@@ -296,13 +297,14 @@ def controller_step(ctrl: SampledController, state: TickState, x_meas: float,
     x = float(x_meas)
     # step 2: estimator
     if ctrl.estimator is not None:
-        v, a = sensors.estimator_step(x, state.x_prev, state.v_prev, state.a_prev,
-                                      ctrl.alphas[0], ctrl.alphas[1], Ts)
+        x_mem, v, a = ctrl.estimator.step(x, state.x_prev, state.v_prev, state.a_prev,
+                                          ctrl.alphas, Ts)
     else:
         if v_meas is None or a_meas is None:
             raise ValueError("v_meas and a_meas are required when the controller has no "
                              "estimator (estimator=None)")
         v, a = float(v_meas), float(a_meas)
+        x_mem = x
     # step 3: reference
     t = k * Ts
     ref = ctrl.ref(t)
@@ -325,7 +327,7 @@ def controller_step(ctrl: SampledController, state: TickState, x_meas: float,
         u = uf
     # step 7: saturate
     u = -1.0 if u < -1.0 else (1.0 if u > 1.0 else u)
-    new = TickState(k + 1, x, v, a, law_state, zf, uf, J)
+    new = TickState(k + 1, x_mem, v, a, law_state, zf, uf, J)
     return u, new, TickInfo(t, x, v, a, float(p_meas), ref, u_law, uf, s, u)
 
 

@@ -180,6 +180,58 @@ class Estimator:
                 1.0 - math.exp(-2.0 * math.pi * self.f_a * Ts))
 
 
+    def gains(self, Ts: float):
+        """Per-tick constants for :meth:`step` (here the smoothing factors)."""
+        return self.alphas(Ts)
+
+    def step(self, x_k, x_prev, v_prev, a_prev, gains, Ts):
+        """One tick: returns ``(x_memory, v_k, a_k)``; the memory is the measured x_k."""
+        v_k, a_k = estimator_step(x_k, x_prev, v_prev, a_prev, gains[0], gains[1], Ts)
+        return x_k, v_k, a_k
+
+
+@dataclass(frozen=True)
+class TrackingEstimator:
+    """An alternative to the contract's estimator (simulation only, not in the firmware):
+    a steady-state alpha-beta-gamma tracker on a constant-acceleration model,
+
+        predict  x- = x + Ts v + Ts^2 a / 2,  v- = v + Ts a,  a- = a
+        correct  r = x_k - x-;  (x, v, a) = (x-, v-, a-) + (k1, k2, k3) r
+
+    with the gains placing the three poles of the estimation error at
+    ``exp(-2 pi bandwidth Ts)`` (Ackermann). One tuning knob, ~12 multiplications per tick.
+
+    Parameters
+    ----------
+    bandwidth_hz : float
+        Pole location of the error dynamics [Hz], in (0, 1/(2 Ts)) (default 20).
+    """
+
+    bandwidth_hz: float = 20.0
+
+    def __post_init__(self):
+        _check("bandwidth_hz", self.bandwidth_hz, 0.0, None)
+
+    def gains(self, Ts: float):
+        """(k1, k2, k3) for sampling period Ts."""
+        _check("bandwidth_hz", self.bandwidth_hz, 0.0, 0.5 / Ts)
+        A = np.array([[1.0, Ts, 0.5 * Ts * Ts], [0.0, 1.0, Ts], [0.0, 0.0, 1.0]])
+        Cp = np.array([[1.0, 0.0, 0.0]]) @ A          # the error is corrected after predicting
+        pole = math.exp(-2.0 * math.pi * self.bandwidth_hz * Ts)
+        obs = np.vstack([Cp, Cp @ A, Cp @ A @ A])
+        phi = np.linalg.matrix_power(A - pole * np.eye(3), 3)
+        K = phi @ np.linalg.solve(obs, np.array([0.0, 0.0, 1.0]))
+        # filter form: e_k = (I - K C) A e_{k-1} = (A - K C A) e_{k-1}: Ackermann on (A, CA)
+        return tuple(float(k) for k in K)
+
+    def step(self, x_k, x_prev, v_prev, a_prev, gains, Ts):
+        """One tick: returns ``(x_hat, v_hat, a_hat)`` (the memory is the estimate)."""
+        xp = x_prev + Ts * v_prev + 0.5 * Ts * Ts * a_prev
+        vp = v_prev + Ts * a_prev
+        r = x_k - xp
+        return xp + gains[0] * r, vp + gains[1] * r, a_prev + gains[2] * r
+
+
 def estimator_step(x_k, x_prev, v_prev, a_prev, alpha_v, alpha_a, Ts):
     """One tick of the estimator; returns (v_k, a_k). Pure; vectorised.
 
@@ -212,7 +264,7 @@ class SensorSuite:
         2.5 mV, half a code), >= 0.
     seed : int or None
         Seed of the noise generator (same seed, same noise).
-    estimator : Estimator or None
+    estimator : Estimator, TrackingEstimator or None
     delay_ticks : int
         Ticks between sampling and use (default 1: the conversions started in the
         previous tick, ``docs/sampled-data.md`` step 1), 0..10.
@@ -223,7 +275,7 @@ class SensorSuite:
     adc: ADC = field(default_factory=ADC)
     noise_volts: float = 2.5e-3
     seed: int | None = 0
-    estimator: Estimator | None = field(default_factory=Estimator)
+    estimator: Estimator | TrackingEstimator | None = field(default_factory=Estimator)
     delay_ticks: int = 1
 
     def __post_init__(self):

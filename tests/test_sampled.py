@@ -211,3 +211,16 @@ def test_pfpa_compare_realistic_reports_each_setting(capsys):
     # the settings are really different simulations
     assert by[("ideal", 1.0)]["rms_mm"] != by[("realistic", 1.0)]["rms_mm"]
     assert by[("ideal", 1.0)]["rms_mm"] != by[("sampled", 1.0)]["rms_mm"]
+
+
+def test_tracking_estimator_plugs_into_the_tick_and_reduces_realistic_errors():
+    tr = pb.Trajectory(freq_hz=0.5)
+    runs = {}
+    for name, est in (("contract", sensors.Estimator()),
+                      ("tracker", sensors.TrackingEstimator(bandwidth_hz=40.0))):
+        suite = sensors.SensorSuite(estimator=est)
+        res = sampled.simulate_sampled("smc", trajectory=tr, duration=1.5, sensor_suite=suite,
+                                       valve=sensors.ValveDynamics())
+        runs[name] = response_metrics(res, 0.5)
+    assert runs["tracker"].max < runs["contract"].max
+    assert runs["tracker"].rms < runs["contract"].rms

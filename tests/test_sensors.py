@@ -136,3 +136,23 @@ def test_static_valve_block_without_lag():
 def test_bad_parameters_name_themselves(factory, name):
     with pytest.raises(ValueError, match=name):
         factory()
+
+
+def test_tracking_estimator_poles_and_exactness_on_its_model():
+    Ts, fb = 1e-3, 25.0
+    est = sensors.TrackingEstimator(bandwidth_hz=fb)
+    K = np.array(est.gains(Ts))
+    A = np.array([[1, Ts, Ts * Ts / 2], [0, 1, Ts], [0, 0, 1]])
+    C = np.array([[1.0, 0.0, 0.0]])
+    poles = np.linalg.eigvals((np.eye(3) - K[:, None] @ C) @ A)
+    assert np.allclose(poles, math.exp(-2 * math.pi * fb * Ts), atol=1e-4)
+    # constant acceleration is the tracker's own model: it converges to the exact v and a
+    xh, vh, ah = 0.0, 0.0, 0.0
+    for k in range(1, 1500):
+        x = 0.01 + 0.02 * k * Ts + 0.5 * 3.0 * (k * Ts) ** 2
+        xh, vh, ah = est.step(x, xh, vh, ah, tuple(K), Ts)
+    t = 1499 * Ts
+    assert vh == pytest.approx(0.02 + 3.0 * t, rel=1e-6)
+    assert ah == pytest.approx(3.0, rel=1e-6)
+    with pytest.raises(ValueError, match="bandwidth_hz"):
+        sensors.TrackingEstimator(bandwidth_hz=600.0).gains(1e-3)
