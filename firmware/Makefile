@@ -76,8 +76,14 @@ $(BUILD)/sketch/$(SKETCH).ino.o: $(SRC_DIR)/$(SKETCH).ino $(SKETCH_HDRS)
 
 # Sketch objects first, the core as an archive (only what is referenced is linked: the
 # core's HardwareSerial, whose USART0 vectors would clash with ours, is not), libm last.
+# The tables are read with pgm_read_* (LPM), which reaches the first 64 KB of flash only:
+# the linker puts PROGMEM data first, so its end (__ctors_start) must stay below 0x10000.
 $(BUILD)/$(SKETCH).elf: $(SKETCH_OBJS) $(BUILD)/core.a
-	$(AVR_CC) $(AVR_LDFLAGS) -o $@ $(SKETCH_OBJS) $(BUILD)/core.a -lm
+	$(AVR_CC) $(AVR_LDFLAGS) -o $@.tmp $(SKETCH_OBJS) $(BUILD)/core.a -lm
+	@end=$$(avr-nm $@.tmp | awk '/ __ctors_start$$/{print $$1}'); \
+	  if [ -z "$$end" ] || [ $$((0x$$end)) -ge 65536 ]; then \
+	    echo "PROGMEM data ends at 0x$$end: beyond the 64 KB that pgm_read_* reaches" >&2; exit 1; fi
+	mv $@.tmp $@
 
 $(BUILD)/$(SKETCH).hex: $(BUILD)/$(SKETCH).elf
 	$(AVR_OBJCOPY) -O ihex -R .eeprom $< $@

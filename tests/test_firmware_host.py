@@ -78,6 +78,8 @@ def lib():
     so.pfpa_position_from_adc.argtypes = [ctypes.c_void_p, ctypes.c_uint16]
     so.pfpa_pressure_from_adc.restype = ctypes.c_float
     so.pfpa_pressure_from_adc.argtypes = [ctypes.c_void_p, ctypes.c_uint16]
+    so.pfpa_limit_trip.restype = ctypes.c_uint8
+    so.pfpa_limit_trip.argtypes = [ctypes.c_void_p, ctypes.c_uint16, ctypes.c_uint16]
     so.pfpa_valve_counts.restype = ctypes.c_uint16
     so.pfpa_valve_counts.argtypes = [ctypes.c_void_p, ctypes.c_float]
     so.pfpa_crc16.restype = ctypes.c_uint16
@@ -511,6 +513,30 @@ def test_sensor_conversions_match_the_sensor_models(lib):
                 float(pot.position(v)), rel=1e-6, abs=1e-9)
             assert lib.pfpa_pressure_from_adc(c.ptr, code) == pytest.approx(
                 float(mpx.pressure(v)), rel=1e-6)
+
+
+@pytest.mark.parametrize("change", [
+    {},                                                        # table path
+    {"mass": 0.06},                                            # formula path
+    {"x_min": 0.0031, "x_max": 0.0302, "p_max": 3.5e5},
+    {"pos_gain": -4.96e-5, "pos_offset": 0.0508, "x_min": 0.01, "x_max": 0.03,
+     "traj_offset": 0.02, "traj_amp": 0.005},                  # x decreasing in the code
+    {"x_min": 0.0, "x_max": 0.036},
+])
+def test_limit_checks_on_codes_equal_the_float_comparisons(lib, change):
+    """The tick compares ADC codes with thresholds found at load time; for every code
+    pair that must give what the float comparisons of the converted values give, in the
+    order P > p_max, x < x_min, x > x_max (1 over-pressure, 2 below, 3 above)."""
+    vals = dict(P.set_params_defaults(), **change)
+    cfg = Cfg(lib, vals)
+    assert cfg.result == 0
+    pmax, xmin, xmax = (f32(vals[k]) for k in ("p_max", "x_min", "x_max"))
+    xs = [lib.pfpa_position_from_adc(cfg.ptr, c) for c in range(1024)]
+    ps = [lib.pfpa_pressure_from_adc(cfg.ptr, c) for c in range(1024)]
+    for cp in range(1024):
+        for cx in range(0, 1024, 1 if cp % 97 == 0 else 61):
+            want = 1 if ps[cp] > pmax else 2 if xs[cx] < xmin else 3 if xs[cx] > xmax else 0
+            assert lib.pfpa_limit_trip(cfg.ptr, cx, cp) == want, (cx, cp)
 
 
 def test_valve_mapping_null_span_and_safe_state(lib):

@@ -24,6 +24,29 @@ static uint8_t is_finite_bits(float v) {
     return (u & 0x7F800000UL) != 0x7F800000UL;
 }
 
+/* Sign and magnitude tests on the IEEE bits (no soft-float comparison call: ~60 cycles
+ * each on the AVR). Exactly the float comparisons named, NaN included. */
+static inline uint32_t fbits(float v) {
+    uint32_t u;
+    memcpy(&u, &v, sizeof u);
+    return u;
+}
+static inline uint8_t ge_zero(uint32_t b) { return b <= 0x7F800000UL || b == 0x80000000UL; }  /* v >= 0 */
+static inline uint8_t gt_zero(uint32_t b) { return (uint32_t)(b - 1u) < 0x7F800000UL; }       /* v > 0 */
+static inline uint8_t lt_zero(uint32_t b) { return b > 0x80000000UL && b <= 0xFF800000UL; }   /* v < 0 */
+/* |v| > 1 (false for NaN) */
+static inline uint8_t abs_gt_one(uint32_t b) {
+    uint32_t m = b & 0x7FFFFFFFUL;
+    return m > 0x3F800000UL && m <= 0x7F800000UL;
+}
+static inline uint8_t is_nan_bits(uint32_t b) { return (b & 0x7FFFFFFFUL) > 0x7F800000UL; }
+/* min(max(v, -1), 1) with the float semantics (NaN passes through) */
+static inline float clamp1(float v) {
+    uint32_t b = fbits(v);
+    if (abs_gt_one(b)) return (b & 0x80000000UL) ? -1.0f : 1.0f;
+    return v;
+}
+
 /* 1 - exp(-x) for x >= 0 without cancellation for small x. */
 static float one_minus_exp_neg(float x) {
     if (x < 0.05f) {
@@ -59,6 +82,46 @@ static float sp_float(const uint8_t *payload, uint8_t index) {
     float v;
     memcpy(&v, payload + PFPA_SP_N_U8 + 4u * (index - PFPA_SP_FIRST_FLOAT), sizeof v);
     return v;
+}
+
+/* The limits as ADC-code thresholds, so the tick compares integers: both sensor
+ * conversions are monotone in the code (x: by the sign of pos_gain; P: increasing), so
+ * each limit splits the 1024 codes at one place, found by bisection with the tick's own
+ * conversions. pfpa_limit_trip() then equals the float comparisons for every code. */
+typedef uint8_t (*code_pred_t)(const pfpa_cfg_t *, uint16_t);
+static uint16_t first_code(const pfpa_cfg_t *c, code_pred_t pred) {  /* pred monotone F..T */
+    uint16_t lo = 0, hi = PFPA_ADC_CODES;                            /* answer in [lo, hi] */
+    while (lo < hi) {
+        uint16_t mid = (uint16_t)((lo + hi) / 2);
+        if (pred(c, mid)) hi = mid; else lo = (uint16_t)(mid + 1);
+    }
+    return lo;
+}
+static uint8_t p_over(const pfpa_cfg_t *c, uint16_t k) { return pfpa_pressure_from_adc(c, k) > c->p_max; }
+static uint8_t x_below(const pfpa_cfg_t *c, uint16_t k) { return pfpa_position_from_adc(c, k) < c->x_min; }
+static uint8_t x_above(const pfpa_cfg_t *c, uint16_t k) { return pfpa_position_from_adc(c, k) > c->x_max; }
+static uint8_t x_not_below(const pfpa_cfg_t *c, uint16_t k) { return !x_below(c, k); }
+static uint8_t x_not_above(const pfpa_cfg_t *c, uint16_t k) { return !x_above(c, k); }
+static void limits_by_code(pfpa_cfg_t *c) {
+    c->cp_over = first_code(c, p_over);
+    if (c->pos_gain > 0.0f) {           /* x increasing: below at the low codes */
+        c->cx_lo = first_code(c, x_not_below);
+        c->cx_hi = first_code(c, x_above);
+        c->cx_lo_detail = 0;
+        c->cx_hi_detail = 1;
+    } else {                            /* decreasing: above at the low codes */
+        c->cx_lo = first_code(c, x_not_above);
+        c->cx_hi = first_code(c, x_below);
+        c->cx_lo_detail = 1;
+        c->cx_hi_detail = 0;
+    }
+}
+
+uint8_t pfpa_limit_trip(const pfpa_cfg_t *c, uint16_t cx, uint16_t cp) {
+    if (cp >= c->cp_over) return PFPA_TRIP_OVERPRESSURE;
+    if (cx < c->cx_lo) return c->cx_lo_detail ? PFPA_TRIP_X_ABOVE : PFPA_TRIP_X_BELOW;
+    if (cx >= c->cx_hi) return c->cx_hi_detail ? PFPA_TRIP_X_ABOVE : PFPA_TRIP_X_BELOW;
+    return PFPA_TRIP_NONE;
 }
 
 uint8_t pfpa_cfg_load(pfpa_cfg_t *cfg, const uint8_t *payload, uint8_t len, uint16_t pwm_counts,
@@ -111,7 +174,8 @@ uint8_t pfpa_cfg_load(pfpa_cfg_t *cfg, const uint8_t *payload, uint8_t len, uint
     c->lam3 = 3.0f * lam;
     c->lam2_3 = 3.0f * lam * lam;
     c->lam_cubed = lam * lam * lam;
-    c->inv_lam_cubed = 1.0f / c->lam_cubed;
+    c->lam_cubed_ts = c->lam_cubed * PFPA_TS;
+    c->inv_lam_cubed_ts = 1.0f / c->lam_cubed_ts;
     c->eta = r.eta;
     c->inv_phi = 1.0f / r.phi;
     c->kp_over_amax = r.kp / r.valve_area_max;
@@ -161,19 +225,13 @@ uint8_t pfpa_cfg_load(pfpa_cfg_t *cfg, const uint8_t *payload, uint8_t len, uint
         float lo = (p0 - (float)hi) * 65536.0f;
         c->phase0 = (hi << 16) + (uint32_t)(lo + 0.5f);
         float w = 2.0f * PI_F * r.traj_freq;
-        /* the rotation step from the quantised DDS increment, so both agree */
-        float step = (float)c->phase_inc * (2.0f * PI_F / 4294967296.0f);
-        float hs = sinf(0.5f * step);
-        c->rot_c = -2.0f * hs * hs;        /* cos(step) - 1 without cancellation */
-        c->rot_s = sinf(step);
         c->xoff = r.traj_offset;
         c->amp = r.traj_amp;
         c->amp_w = r.traj_amp * w;
         c->amp_w2 = c->amp_w * w;
         c->amp_w3 = c->amp_w2 * w;
-        c->w1 = w;
-        c->mw2 = -w * w;
-        c->mw3 = -w * w * w;
+        c->m_amp_w2 = -c->amp_w2;
+        c->m_amp_w3 = -c->amp_w3;
     }
     c->x_min = r.x_min;
     c->x_max = r.x_max;
@@ -235,6 +293,7 @@ uint8_t pfpa_cfg_load(pfpa_cfg_t *cfg, const uint8_t *payload, uint8_t len, uint
         float t = PFPA_READ_FLOAT(&pfpa_model_value[i]);
         if (memcmp(&v, &t, sizeof v) != 0) c->fast = 0;
     }
+    limits_by_code(c);
     c->duty_null = r.valve_null * (float)pwm_counts;
     c->duty_null_r = c->duty_null + 0.5f;
     c->duty_span = r.valve_span * (float)pwm_counts;
@@ -305,61 +364,59 @@ float pfpa_smc_law(const pfpa_cfg_t *c, float x, float v, float a, float p,
     return law_finish(c, num, g, guard);
 }
 
-/* Inlined into the tick (saves ~500 cycles of call and register traffic on the AVR). */
+/* Inlined into the tick (saves ~500 cycles of call and register traffic on the AVR).
+ * li is the integral term lam^3 I (the tick keeps I as a plain sum of e, so it passes
+ * lam^3 Ts sum). Returns the unsaturated u_smc = kp A_v / A_max. */
 __attribute__((always_inline)) static inline float law_tab(
         const pfpa_cfg_t *c, uint16_t cx, uint16_t cp, float x, float v, float a, float p,
-        float xd, float xd1, float xd2, float xd3, float int_e, float *s_out, uint8_t *guard) {
+        float xd, float xd1, float xd2, float xd3, float li, float *s_out, uint8_t *guard) {
     float e = x - xd, e1 = v - xd1, e2 = a - xd2;
-    float s = e2 + c->lam3 * e1 + c->lam2_3 * e + c->lam_cubed * int_e;
+    float s = e2 + c->lam3 * e1 + c->lam2_3 * e + li;
     float b1 = PFPA_READ_FLOAT(&pfpa_tab_b1[cx]), b0 = PFPA_READ_FLOAT(&pfpa_tab_b0[cx]);
     float f = -(v * (b1 * p + b0) + c->damp_over_m * a);
-    float sat = s * c->inv_phi;
-    if (sat > 1.0f) sat = 1.0f;
-    else if (sat < -1.0f) sat = -1.0f;
+    float sat = clamp1(s * c->inv_phi);
     float num = xd3 - f - c->lam3 * e2 - c->lam2_3 * e1 - c->lam_cubed * e - c->eta * sat;
+    uint32_t nb = fbits(num);
     /* 1/g = (1/G(x)) (1/Psi(P)), both tabulated (0 where G <= 0 or Psi = 0: there g is
      * not > G_MIN, and per code a nonzero g is always far above G_MIN) */
-    float inv_psi = num >= 0.0f ? PFPA_READ_FLOAT(&pfpa_tab_inv_psi_fill[cp])
+    float inv_psi = ge_zero(nb) ? PFPA_READ_FLOAT(&pfpa_tab_inv_psi_fill[cp])
                                 : PFPA_READ_FLOAT(&pfpa_tab_inv_psi_vent[cp]);
     float inv_g = PFPA_READ_FLOAT(&pfpa_tab_inv_g[cx]) * inv_psi;
     *s_out = s;
-    if (inv_g > 0.0f) {
+    if (gt_zero(fbits(inv_g))) {
         *guard = 0;
         return c->kp_over_amax * num * inv_g;
     }
     *guard = 1;
-    return num > 0.0f ? c->amax_1e6 : (num < 0.0f ? -c->amax_1e6 : 0.0f);
+    return gt_zero(nb) ? c->amax_1e6 : (lt_zero(nb) ? -c->amax_1e6 : 0.0f);
 }
 
 float pfpa_smc_law_tab(const pfpa_cfg_t *c, uint16_t cx, uint16_t cp, float x, float v,
                        float a, float p, float xd, float xd1, float xd2, float xd3,
                        float int_e, float *s_out, uint8_t *guard) {
-    return law_tab(c, cx, cp, x, v, a, p, xd, xd1, xd2, xd3, int_e, s_out, guard);
+    return law_tab(c, cx, cp, x, v, a, p, xd, xd1, xd2, xd3, c->lam_cubed * int_e, s_out, guard);
+}
+
+/* sin and cos at a DDS phase: table entry plus fraction times the tabulated step
+ * (sine_table.h: step = (s[i+1] - s[i]) 2^-16, so this is the plain linear interpolation). */
+__attribute__((always_inline)) static inline void sincos_tab(uint32_t phase, float *sn_out,
+                                                              float *cs_out) {
+    uint16_t i = (uint16_t)(phase >> (32 - PFPA_SINE_BITS));
+    float fr = (float)(uint16_t)(phase >> (16 - PFPA_SINE_BITS));     /* 0..65535, exact */
+    uint16_t j = (uint16_t)((i + (PFPA_SINE_N / 4)) & (PFPA_SINE_N - 1));
+    *sn_out = PFPA_READ_FLOAT(&pfpa_sine[i]) + fr * PFPA_READ_FLOAT(&pfpa_sine_step[i]);
+    *cs_out = PFPA_READ_FLOAT(&pfpa_sine[j]) + fr * PFPA_READ_FLOAT(&pfpa_sine_step[j]);
 }
 
 void pfpa_sincos(uint32_t phase, float *sn_out, float *cs_out) {
-    uint16_t i = (uint16_t)(phase >> (32 - PFPA_SINE_BITS));
-    float fr = (float)(uint16_t)(phase >> (16 - PFPA_SINE_BITS)) * (1.0f / 65536.0f);
-    uint16_t j = (uint16_t)((i + (PFPA_SINE_N / 4)) & (PFPA_SINE_N - 1));
-    float s0 = PFPA_READ_FLOAT(&pfpa_sine[i]);
-    float c0 = PFPA_READ_FLOAT(&pfpa_sine[j]);
-    *sn_out = s0 + fr * (PFPA_READ_FLOAT(&pfpa_sine[i + 1]) - s0);
-    *cs_out = c0 + fr * (PFPA_READ_FLOAT(&pfpa_sine[j + 1]) - c0);
+    sincos_tab(phase, sn_out, cs_out);
 }
 
 static inline void ref_from_phasor(const pfpa_cfg_t *c, float sn, float cs, float out[4]) {
     out[0] = c->xoff + c->amp * sn;
     out[1] = c->amp_w * cs;
-    out[2] = -c->amp_w2 * sn;
-    out[3] = -c->amp_w3 * cs;
-}
-
-/* The same from the amplitude-scaled phasor (A sin, A cos): one multiplication less. */
-static inline void ref_from_scaled(const pfpa_cfg_t *c, float as, float ac, float out[4]) {
-    out[0] = c->xoff + as;
-    out[1] = c->w1 * ac;
-    out[2] = c->mw2 * as;
-    out[3] = c->mw3 * ac;
+    out[2] = c->m_amp_w2 * sn;
+    out[3] = c->m_amp_w3 * cs;
 }
 
 void pfpa_reference(const pfpa_cfg_t *c, uint32_t phase, float out[4]) {
@@ -371,7 +428,6 @@ void pfpa_reference(const pfpa_cfg_t *c, uint32_t phase, float out[4]) {
 void pfpa_ctl_start(pfpa_state_t *st, const pfpa_cfg_t *cfg) {
     memset(st, 0, sizeof *st);
     st->phase = cfg->phase0;
-    st->pre_k = 0xFFFFFFFFUL;
 }
 
 uint32_t pfpa_phase_at(const pfpa_cfg_t *c, uint32_t k) {
@@ -392,26 +448,13 @@ __attribute__((always_inline)) static inline float tick_core(
     st->x_prev = x;
     st->v = v;
     st->a = a;
-    /* 3. reference at t_k: the phasor (sin, cos) is rotated by w Ts each tick and re-read
-     * from the table every PFPA_REF_RESYNC ticks, so rounding cannot accumulate */
-    if ((st->k & (PFPA_REF_RESYNC - 1)) == 0) {
-        if (st->pre_k == st->k) {           /* computed ahead by loop(): same values */
-            st->sn = st->pre_sn;
-            st->cs = st->pre_cs;
-        } else {
-            pfpa_sincos(st->phase, &st->sn, &st->cs);
-        }
-        st->sn *= c->amp;
-        st->cs *= c->amp;
-    }
+    /* 3. reference at t_k: read from the sine table at the DDS phase every tick (constant
+     * time; nothing accumulates, so no re-sync is needed) */
     float ref[4];
-    ref_from_scaled(c, st->sn, st->cs, ref);
     {
-        /* rotation written as x + (x cm + y S), cm = cos(step) - 1 = -2 sin^2(step/2): the
-         * small increments carry the rounding, not the unit-size terms */
-        float sn = st->sn, cs = st->cs;
-        st->sn = sn + (sn * c->rot_c + cs * c->rot_s);
-        st->cs = cs + (cs * c->rot_c - sn * c->rot_s);
+        float sn, cs;
+        sincos_tab(st->phase, &sn, &cs);
+        ref_from_phasor(c, sn, cs, ref);
     }
     {
         uint32_t lo = st->phase_lo + c->phase_inc_lo;
@@ -424,16 +467,17 @@ __attribute__((always_inline)) static inline float tick_core(
     uint8_t use_filter = c->filter_order != 0;
     if (c->controller != PFPA_CTRL_PID) {
         float e = x - ref[0];
+        /* int_e holds I / Ts (the plain sum of e): the tick multiplies once, by lam^3 Ts */
         if (st->k == 0)     /* I_0 such that s_0 = 0 (controllers.integral_for_zero_surface) */
-            st->int_e = -((a - ref[2]) + c->lam3 * (v - ref[1]) + c->lam2_3 * e) * c->inv_lam_cubed;
+            st->int_e = -((a - ref[2]) + c->lam3 * (v - ref[1]) + c->lam2_3 * e) * c->inv_lam_cubed_ts;
         else
-            st->int_e += PFPA_TS * e;
+            st->int_e += e;
         if (codes)
             u = law_tab(c, codes[0], codes[1], x, v, a, p, ref[0], ref[1], ref[2], ref[3],
-                                 st->int_e, &st->s, &st->g_guard);
+                        c->lam_cubed_ts * st->int_e, &st->s, &st->g_guard);
         else
-            u = pfpa_smc_law(c, x, v, a, p, ref[0], ref[1], ref[2], ref[3], st->int_e, &st->s,
-                             &st->g_guard);
+            u = pfpa_smc_law(c, x, v, a, p, ref[0], ref[1], ref[2], ref[3], PFPA_TS * st->int_e,
+                             &st->s, &st->g_guard);
     } else {
         /* docs/sampled-data.md, PID: filtered derivative, conditional integration */
         float ep = ref[0] - x;
@@ -442,12 +486,14 @@ __attribute__((always_inline)) static inline float tick_core(
         float i_new = st->pid_i + PFPA_TS * ep;
         float kpd = c->pid_kp * ep + c->pid_kd * st->pid_d;
         float vv = kpd + c->pid_ki * i_new;
-        if ((vv > 1.0f || vv < -1.0f) && ep * vv > 0.0f)
+        uint32_t vb = fbits(vv), eb = fbits(ep);
+        /* |v| > 1 and e v > 0: e nonzero, not NaN, of the sign of v (|v| > 1: no underflow) */
+        if (abs_gt_one(vb) && (eb & 0x7FFFFFFFUL) != 0 && !is_nan_bits(eb) &&
+                ((eb ^ vb) & 0x80000000UL) == 0)
             vv = kpd + c->pid_ki * st->pid_i;           /* 4e: hold I */
         else
             st->pid_i = i_new;
-        if (vv > 1.0f) vv = 1.0f;
-        else if (vv < -1.0f) vv = -1.0f;
+        vv = clamp1(vv);
         st->pid_e_prev = ep;
         u = vv;
         st->s = 0.0f;
@@ -477,9 +523,13 @@ __attribute__((always_inline)) static inline float tick_core(
     }
     /* 7. saturate */
     st->saturated = 0;
-    if (u > 1.0f) { u = 1.0f; st->saturated = 1; }
-    else if (u < -1.0f) { u = -1.0f; st->saturated = 1; }
-    else if (!(u == u)) { u = -1.0f; st->saturated = 1; }  /* NaN cannot pass: vent */
+    {
+        uint32_t ub = fbits(u), um = ub & 0x7FFFFFFFUL;
+        if (um > 0x3F800000UL) {            /* |u| > 1, or NaN (cannot pass: vent) */
+            u = (um > 0x7F800000UL || (ub & 0x80000000UL)) ? -1.0f : 1.0f;
+            st->saturated = 1;
+        }
+    }
     st->u = u;
     st->k++;
     return u;
@@ -517,7 +567,7 @@ uint16_t pfpa_valve_counts(const pfpa_cfg_t *c, float u) {
 /* ---- host-test accessors (tiny; also compiled for the AVR, where nothing calls them) ---- */
 void pfpa_state_get(const pfpa_state_t *st, float out[10]) {
     out[0] = st->v; out[1] = st->a; out[2] = st->xd; out[3] = st->u_law; out[4] = st->u_filt;
-    out[5] = st->u; out[6] = st->s; out[7] = st->int_e; out[8] = (float)st->k;
+    out[5] = st->u; out[6] = st->s; out[7] = st->int_e * PFPA_TS; out[8] = (float)st->k;
     out[9] = (float)st->g_guard;
 }
 

@@ -28,6 +28,7 @@ typedef struct {
     float lam3;                     /* 3 lam */
     float lam2_3;                   /* 3 lam^2 */
     float lam_cubed;                /* lam^3 */
+    float lam_cubed_ts;             /* lam^3 Ts (the tick's integral is a plain sum of e) */
     float eta, inv_phi;
     float kp_over_amax;             /* kp / A_max */
     float damp_over_m;              /* c / M */
@@ -37,18 +38,19 @@ typedef struct {
     uint8_t controller, filter_order, fast, pid_use_filter;
     /* fast: 1 when model and calibration equal the compiled tables (model_tables.h) */
     /* reference */
-    float xoff, w1, mw2, mw3;       /* offset; w, -w^2, -w^3 */
-    float rot_c, rot_s;             /* cos - 1, sin of the phase step w Ts */
-    float amp, amp_w, amp_w2, amp_w3;
+    float xoff, amp, amp_w, m_amp_w2, m_amp_w3;   /* offset; A, A w, -A w^2, -A w^3 */
+    float amp_w2, amp_w3;
     uint32_t phase0, phase_inc;     /* DDS phase, 2^32 = one period */
     uint32_t phase_inc_lo;          /* fractional part of the increment, 2^-32 units */
     /* valve and limits */
     float duty_null_r, duty_span;   /* duty_null + 0.5 (rounding), span, in PWM counts */
     float duty_null;
     float x_min, x_max, p_max;
+    uint16_t cp_over, cx_lo, cx_hi;  /* the limits as code thresholds (pfpa_limit_trip) */
+    uint8_t cx_lo_detail, cx_hi_detail;
     uint16_t hb_ticks;
     /* SMC, rest */
-    float inv_lam_cubed;
+    float inv_lam_cubed_ts;         /* 1 / (lam^3 Ts) */
     float amax_1e6;                 /* kp * 1e6: the law's "full opening" when g <= G_MIN */
     /* PID */
     float pid_kp, pid_ki, pid_kd, pid_cd, pid_ce;
@@ -73,18 +75,13 @@ typedef struct {
 typedef struct {
     uint32_t k;                     /* ticks since START */
     float x_prev, v, a;             /* estimator */
-    float int_e;                    /* SMC integral of e = x - x_d */
+    float int_e;                    /* SMC integral of e = x - x_d, divided by Ts (sum of e) */
     float z1;                       /* filter state */
     float uf_prev, j_sum;           /* PIDSMC: previous filtered command, sum of u_f */
-    float sn, cs;                   /* A sin, A cos of the reference phase (rotated each tick) */
     uint32_t phase;                 /* DDS phase of t_k */
     uint32_t phase_lo;              /* its fraction */
     float xd, u;                    /* outputs of the last tick */
     uint8_t saturated, g_guard;
-    /* optional look-ahead for the next re-sync (written by the firmware's loop()):
-     * sin, cos at tick pre_k; used only if pre_k equals the re-sync tick */
-    volatile uint32_t pre_k;
-    float pre_sn, pre_cs;
     float z2;                       /* second-order filter state */
     float pid_i, pid_d, pid_e_prev; /* PID */
     float u_law, u_filt, s;         /* for tests and logging */
@@ -123,7 +120,6 @@ void pfpa_reference(const pfpa_cfg_t *cfg, uint32_t phase, float out[4]);
 uint32_t pfpa_phase_at(const pfpa_cfg_t *cfg, uint32_t k);
 /* sin and cos of a DDS phase (4096-point table, linear interpolation). */
 void pfpa_sincos(uint32_t phase, float *sn, float *cs);
-#define PFPA_REF_RESYNC 64          /* ticks between exact re-syncs of the rotated phasor */
 
 /* START: zero the controller state (k = 0). */
 void pfpa_ctl_start(pfpa_state_t *st, const pfpa_cfg_t *cfg);
@@ -137,6 +133,15 @@ float pfpa_ctl_tick_codes(pfpa_state_t *st, const pfpa_cfg_t *cfg, uint16_t cx, 
 /* Sensor conversions from 10-bit ADC codes (read back at mid-code, code + 0.5). */
 float pfpa_position_from_adc(const pfpa_cfg_t *cfg, uint16_t code);
 float pfpa_pressure_from_adc(const pfpa_cfg_t *cfg, uint16_t code);
+/* The tick's limit checks on the ADC codes, equal to the float comparisons of the
+ * converted values in the order P > p_max, x < x_min, x > x_max. */
+#define PFPA_ADC_CODES 1024u
+#define PFPA_TRIP_NONE 0
+#define PFPA_TRIP_OVERPRESSURE 1
+#define PFPA_TRIP_X_BELOW 2
+#define PFPA_TRIP_X_ABOVE 3
+uint8_t pfpa_limit_trip(const pfpa_cfg_t *cfg, uint16_t cx, uint16_t cp);
+
 /* PWM compare value for a (saturated) command. */
 uint16_t pfpa_valve_counts(const pfpa_cfg_t *cfg, float u);
 

@@ -176,9 +176,10 @@ static void tick_body(void) {
     float u = SAFE_U;
     uint16_t f = flags & (uint16_t)~(PFPA_FLAG_U_SATURATED | PFPA_FLAG_G_GUARD);
     if (running) {
-        if (p > c->p_max) trip(PFPA_ERR_OVERPRESSURE, PFPA_FLAG_OVERPRESSURE, 0);
-        else if (x < c->x_min) trip(PFPA_ERR_POS_RANGE, PFPA_FLAG_POS_RANGE, 0);
-        else if (x > c->x_max) trip(PFPA_ERR_POS_RANGE, PFPA_FLAG_POS_RANGE, 1);
+        uint8_t lim = pfpa_limit_trip(c, cx, cp);   /* P > p_max, x < x_min, x > x_max */
+        if (lim == PFPA_TRIP_OVERPRESSURE) trip(PFPA_ERR_OVERPRESSURE, PFPA_FLAG_OVERPRESSURE, 0);
+        else if (lim == PFPA_TRIP_X_BELOW) trip(PFPA_ERR_POS_RANGE, PFPA_FLAG_POS_RANGE, 0);
+        else if (lim == PFPA_TRIP_X_ABOVE) trip(PFPA_ERR_POS_RANGE, PFPA_FLAG_POS_RANGE, 1);
         else if (hb_ms >= c->hb_ticks) trip(PFPA_ERR_HB_TIMEOUT, PFPA_FLAG_HB_TIMEOUT, 0);
         else {
             PORTA |= _BV(PA1);
@@ -202,15 +203,25 @@ static void tick_body(void) {
     else f &= (uint16_t)~PFPA_FLAG_RX_ERROR;
     flags = f;
 
-    pfpa_telemetry_t t;
-    t.tick = tick;
-    t.x = x;
-    t.p = p;
-    t.xd = running ? last_xd : c->xoff;
-    t.u = u;
-    t.flags = f;
-    t.isr_cycles = last_isr_cycles;
-    out_push(PFPA_MSG_TELEMETRY, &t, sizeof t);
+    /* the tick's record, written in place into the queue (loop() frames it) */
+    {
+        uint8_t h = oq_head, n = (uint8_t)((h + 1) & (OUTQ - 1));
+        if (n == oq_tail) tx_dropped = 1;
+        else {
+            out_msg_t *m = &outq[h];
+            pfpa_telemetry_t *t = (pfpa_telemetry_t *)m->payload;
+            m->type = PFPA_MSG_TELEMETRY;
+            m->len = sizeof *t;
+            t->tick = tick;
+            t->x = x;
+            t->p = p;
+            t->xd = running ? last_xd : c->xoff;
+            t->u = u;
+            t->flags = f;
+            t->isr_cycles = last_isr_cycles;
+            oq_head = n;
+        }
+    }
     tick++;
 }
 
@@ -431,23 +442,6 @@ void pfpa_loop(void) {
     /* telemetry and errors from the tick, after the host's frames (a heartbeat must not
      * wait behind a telemetry backlog); at most 4 per pass so RX is polled again soon */
     drain_outq(4);
-    if (running) {                      /* the next phasor re-sync, computed ahead */
-        cli();
-        uint32_t k = st.k, pk = st.pre_k;
-        sei();
-        uint32_t target = (k | (PFPA_REF_RESYNC - 1)) + 1;
-        if (pk != target && target - k > 2) {
-            float sn, cs;
-            pfpa_sincos(pfpa_phase_at(&cfgs[cfg_active], target), &sn, &cs);
-            cli();
-            if (st.k < target) {        /* not too late: publish, k last */
-                st.pre_sn = sn;
-                st.pre_cs = cs;
-                st.pre_k = target;
-            }
-            sei();
-        }
-    }
     uint32_t errs = dec.crc_errors + dec.length_errors;
     if (errs != errs_seen) { errs_seen = errs; rx_error_seen = 1; }
 }

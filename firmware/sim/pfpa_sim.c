@@ -267,6 +267,7 @@ static void uart_out(avr_irq_t *irq, uint32_t value, void *param) {
 }
 
 /* ---------------------------------------------------------------- ISR timing --------- */
+static double sim_s(void) { return (double)avr->cycle / F_CPU_HZ; }
 typedef struct { uint64_t n, sum, max; } stat_t;
 static void stat_add(stat_t *s, uint64_t v) { s->n++; s->sum += v; if (v > s->max) s->max = v; }
 static double stat_avg(const stat_t *s) { return s->n ? (double)s->sum / s->n : 0.0; }
@@ -310,6 +311,17 @@ static void pin_a0(avr_irq_t *irq, uint32_t value, void *param) {
     else if (isr.pin_start) stat_add(&isr.pin[isr.bucket], avr->cycle - isr.pin_start);
 }
 
+/* Optional PC-sampling profile of the control interrupt (PFPA_SIM_PROFILE=file): every
+ * PROF_PERIOD cycles, while the Timer1 interrupt of the main PIDSMC run executes outside
+ * nested interrupts, count the program counter. For tuning only; not in the report. */
+#define PROF_PERIOD 11
+static uint32_t *prof_hist;
+static avr_cycle_count_t prof_timer(avr_t *a, avr_cycle_count_t when, void *param) {
+    (void)param;
+    if (isr.in_t1 && isr.nested_depth == 0 && isr.bucket == 1) prof_hist[a->pc >> 1]++;
+    return when + PROF_PERIOD;
+}
+
 /* ---------------------------------------------------------------- checks ------------- */
 #define MAX_CHECKS 64
 static struct { char name[64]; int ok; char detail[160]; } checks[MAX_CHECKS];
@@ -331,7 +343,7 @@ static void check(const char *name, int ok, const char *fmt, ...) {
 }
 
 /* ---------------------------------------------------------------- host script -------- */
-static double sim_s(void) { return (double)avr->cycle / F_CPU_HZ; }
+
 
 static double run_seconds = 12.0;
 static int hb_on;
@@ -450,6 +462,11 @@ int main(int argc, char **argv) {
     avr_cycle_timer_register(avr, PLANT_DT_CYCLES, plant_timer, NULL);
     avr_cycle_timer_register(avr, UART_BYTE_CYCLES, uart_feed_timer, NULL);
     avr_cycle_timer_register(avr, HOST_PERIOD_CYCLES, host_timer, NULL);
+    const char *prof_file = getenv("PFPA_SIM_PROFILE");
+    if (prof_file) {
+        prof_hist = calloc(128 * 1024, sizeof *prof_hist);
+        avr_cycle_timer_register(avr, PROF_PERIOD, prof_timer, NULL);
+    }
 
     /* 1. boot: HELLO, valve at vent, not running */
     uint64_t boot0 = avr->cycle;
@@ -736,5 +753,13 @@ int main(int argc, char **argv) {
     fprintf(o, "  },\n  \"all_passed\": %s\n}\n", n_failed ? "false" : "true");
     fclose(o);
     fprintf(stderr, "%d checks, %d failed; report in %s\n", n_checks, n_failed, report);
+    if (prof_file) {
+        FILE *pf = fopen(prof_file, "w");
+        if (pf) {
+            for (uint32_t w = 0; w < 128 * 1024; w++)
+                if (prof_hist[w]) fprintf(pf, "%x %u\n", w * 2, prof_hist[w] * PROF_PERIOD);
+            fclose(pf);
+        }
+    }
     return n_failed ? 1 : 0;
 }

@@ -1,12 +1,19 @@
-"""Generate firmware/pfpa_rig/sine_table.h: sin(2 pi i / 4096), i = 0..4096, as float.
+"""Generate firmware/pfpa_rig/sine_table.h: sin(2 pi i / 4096), i = 0..4096, as float,
+and the interpolation steps (s[i+1] - s[i]) 2^-16, i = 0..4095, as float.
 
-The reference generator interpolates it linearly at a 32-bit DDS phase; the error is at
-most (2 pi / 4096)^2 / 8 = 2.9e-7 of the amplitude. Run: python3 firmware/tools/gen_sine_table.py
+The reference generator interpolates it linearly at a 32-bit DDS phase, every tick:
+s[i] + fr16 * step[i] with fr16 the next 16 bits of the phase (the step is the float32
+difference of the float32 entries, scaled by 2^-16 exactly, so this equals
+s[i] + (fr16 2^-16) (s[i+1] - s[i]) bit for bit and the tick saves a subtraction and a
+multiplication per value); the error is at most (2 pi / 4096)^2 / 8 = 2.9e-7 of the
+amplitude. Run: python3 firmware/tools/gen_sine_table.py
 (the test suite checks the committed file equals this output).
 """
 import math
 import sys
 from pathlib import Path
+
+import numpy as np
 
 BITS = 12
 
@@ -24,6 +31,11 @@ def generate() -> str:
              f"static const float pfpa_sine[{n + 1}] PFPA_PROGMEM = {{"]
     for i in range(0, n + 1, 8):
         lines.append("    " + ", ".join(vals[i:i + 8]) + ",")
+    f32 = np.array([float(v[:-1]) for v in vals], dtype=np.float32)
+    steps = (f32[1:] - f32[:-1]) * np.float32(2.0 ** -16)     # float32 arithmetic, exact scale
+    lines += ["};", f"static const float pfpa_sine_step[{n}] PFPA_PROGMEM = {{"]
+    for i in range(0, n, 8):
+        lines.append("    " + ", ".join("%.9ef" % float(v) for v in steps[i:i + 8]) + ",")
     lines += ["};", "#endif", ""]
     return "\n".join(lines)
 
