@@ -426,6 +426,9 @@ def simulate_sampled(controller="pidsmc", plant: PlantParams | None = None,
     if not np.isfinite(duration) or duration <= 0:
         raise ValueError(f"duration={duration!r} s is outside the allowed range (0, inf)")
     _check("Ts", Ts, 0.0, min(0.1, duration), high_open=False)
+    integrators = ("rk4", "LSODA", "Radau", "BDF", "RK45", "RK23", "DOP853")
+    if integrator not in integrators:
+        raise ValueError(f"integrator={integrator!r} is not known; allowed: {list(integrators)}")
     if not isinstance(substeps, (int, np.integer)) or not 1 <= substeps <= 1000:
         raise ValueError(f"substeps={substeps!r} is outside the allowed range 1..1000")
     setting_name = "custom"
@@ -528,7 +531,8 @@ def simulate_sampled(controller="pidsmc", plant: PlantParams | None = None,
                                 method=integrator, rtol=1e-10,
                                 atol=1e-10 * np.maximum(np.abs(s), 1e-3))
                 if not sol.success:
-                    raise RuntimeError(f"solve_ivp failed at t={T[k]:.6g} s: {sol.message}")
+                    from .simulate import SimulationError
+                    raise SimulationError(f"solve_ivp failed at t={T[k]:.6g} s: {sol.message}")
                 s = sol.y[:, -1]
             if not np.all(np.isfinite(s)):
                 from .simulate import SimulationError

@@ -193,6 +193,7 @@ def test_takes_a_closed_loop_and_its_replaced_blocks():
 @pytest.mark.parametrize("kwargs, name", [
     ({"Ts": 0.0}, "Ts"), ({"duration": -1.0}, "duration"), ({"substeps": 0}, "substeps"),
     ({"sensor_suite": "perfect"}, "setting"), ({"filter_params": "twenty"}, "filter_params"),
+    ({"integrator": "euler"}, "integrator"),
 ])
 def test_bad_arguments_name_the_parameter(kwargs, name):
     with pytest.raises(ValueError, match=name):
