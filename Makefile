@@ -15,7 +15,7 @@ venv: $(STAMP)
 $(STAMP): pyproject.toml
 	$(PYTHON) -m venv $(VENV)
 	$(BIN)/pip install -q --upgrade pip
-	$(BIN)/pip install -q -e '.[dev,docs]'
+	$(BIN)/pip install -q -e '.[dev,docs,dask]'
 	touch $(STAMP)
 
 ## demo: PID/SMC/PIDSMC on the paper's trajectories -> out/ (table, CSV, JSON, plots)

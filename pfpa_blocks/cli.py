@@ -60,6 +60,7 @@ def _cmd_linearize(args) -> int:
 
 
 def build_parser() -> argparse.ArgumentParser:
+    """The ``pfpa`` argument parser with its subcommands (compare, linearize, rig)."""
     parser = argparse.ArgumentParser(prog="pfpa", description=__doc__,
                                      formatter_class=argparse.RawDescriptionHelpFormatter)
     sub = parser.add_subparsers(dest="command", required=True)
@@ -92,6 +93,13 @@ def build_parser() -> argparse.ArgumentParser:
 
 
 def main(argv=None) -> int:
+    """Entry point of the ``pfpa`` command; returns the exit code (2 for bad input).
+
+    Parameters
+    ----------
+    argv : list of str, optional
+        Arguments without the program name (default: ``sys.argv[1:]``).
+    """
     args = build_parser().parse_args(argv)
     try:
         return args.func(args)

@@ -121,7 +121,7 @@ def test_every_public_module_has_an_api_page(site):
 
 
 #: Public names left off the API pages on purpose, with the reason shown on the page.
-API_EXCLUDED = {"pfpa_blocks.rig.transport.FaultyTransport"}
+API_EXCLUDED: set = set()
 
 
 def test_api_reference_covers_every_public_function_and_class(site):

@@ -80,7 +80,7 @@ class EmulatedFirmware:
     model : TickModel
         Plant and controller (see :class:`SampledTickModel`).
     speed : float or None
-        Ticks paced at ``speed`` x real time, or as fast as possible (None).
+        Pace [-]: ticks at ``speed`` times real time, or as fast as possible (None).
     protocol_version, firmware_version : optional
         What HELLO reports (tests use a wrong version to check the host refuses it).
     """

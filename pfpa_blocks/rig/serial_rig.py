@@ -279,7 +279,7 @@ class Rig:
     baud : int
         Line rate (default the firmware's 1,000,000 Bd).
     timeout : float
-        Seconds to wait for an answer to a command (and for HELLO at connect: a real
+        Time [s] to wait for an answer to a command (and for HELLO at connect: a real
         board resets when the port opens and its bootloader takes ~1-2 s).
     heartbeat_s : float
         Heartbeat period [s], in (0, 0.1] (the firmware's default timeout is 0.25 s).

@@ -194,7 +194,11 @@ class FaultyTransport(Transport):
     seed : int
         Seed of the fault pattern.
 
-    Counters ``corrupted``, ``dropped`` and ``delivered`` say what was done.
+    Attributes
+    ----------
+    corrupted, dropped, delivered : int
+        Counts of received bytes replaced, lost and passed through, so a test can say
+        what was done to the stream.
     """
 
     def __init__(self, inner: Transport, corrupt_rate: float = 0.0, drop_rate: float = 0.0,
