@@ -550,7 +550,7 @@ def test_valve_mapping_null_span_and_safe_state(lib):
 
 # --- the whole tick against the Python sampled-data controller ------------------------
 
-def _tick_compare(lib, controller, gains, filt, n_ticks=3000, seed=20):
+def _tick_compare(lib, controller, gains, filt, n_ticks=3000, seed=20, codes=False):
     rng = np.random.default_rng(seed)
     plant = plant_f32(PlantParams())
     traj = Trajectory()
@@ -569,12 +569,23 @@ def _tick_compare(lib, controller, gains, filt, n_ticks=3000, seed=20):
     lsb = 0.0508 / 1024
     xs = [f32((np.floor(xv / lsb) + 0.5) * lsb + rng.normal(0, 0.0)) for xv in x_true]
     ps = [f32(pv) for pv in p_true]
+    if codes:
+        # the firmware's own path (pfpa_ctl_tick_codes, model terms from the per-code
+        # tables): ADC codes in, and Python gets the values those codes stand for
+        cxs = [int(np.clip(np.floor(xv / lsb), 0, 1023)) for xv in x_true]
+        p_tab = np.array([lib.pfpa_table_value(1, c) for c in range(1024)])
+        cps = [int(np.argmin(np.abs(p_tab - pv))) for pv in p_true]
+        xs = [lib.pfpa_table_value(0, c) for c in cxs]
+        ps = [float(p_tab[c]) for c in cps]
     state = sampled.initial_tick_state(ctrl, xs[0])
     out = (ctypes.c_float * 10)()
     worst = {"u_law": 0.0, "u_f": 0.0, "u": 0.0, "xd": 0.0, "v": 0.0, "a": 0.0}
     for k in range(n_ticks):
         u_py, state, info = sampled.controller_step(ctrl, state, xs[k], ps[k])
-        u_c = lib.pfpa_ctl_tick(st, cfg.ptr, xs[k], ps[k])
+        if codes:
+            u_c = lib.pfpa_ctl_tick_codes(st, cfg.ptr, cxs[k], cps[k])
+        else:
+            u_c = lib.pfpa_ctl_tick(st, cfg.ptr, xs[k], ps[k])
         lib.pfpa_state_get(st, out)
         v, a, xd, u_law, u_f = out[0], out[1], out[2], out[3], out[4]
         worst["xd"] = max(worst["xd"], abs(xd - info.ref.xd) / traj.amplitude)
@@ -595,6 +606,21 @@ def test_tick_matches_the_sampled_data_contract(lib, controller, gains, filt):
     """docs/sampled-data.md steps 2-7, tick by tick, fed the same measurements."""
     worst = _tick_compare(lib, controller, gains, filt)
     assert worst["xd"] < 1e-6          # table + rotation vs exact sin
+    assert worst["v"] < 1e-4 and worst["a"] < 1e-4
+    assert worst["u_law"] < 1e-4 and worst["u_f"] < 1e-4
+    assert worst["u"] < 1e-4
+
+
+@pytest.mark.parametrize("controller, gains, filt", [
+    ("pidsmc", PIDSMCGains(), FilterParams(order=1)),
+    ("pidsmc", PIDSMCGains(), FilterParams(order=2)),
+    ("smc", SMCGains(), FilterParams(order=1)),
+])
+def test_tick_from_adc_codes_matches_the_sampled_data_contract(lib, controller, gains, filt):
+    """The same, through the entry point the control interrupt calls (ADC codes in,
+    model terms from model_tables.h); same tolerances."""
+    worst = _tick_compare(lib, controller, gains, filt, codes=True)
+    assert worst["xd"] < 1e-6
     assert worst["v"] < 1e-4 and worst["a"] < 1e-4
     assert worst["u_law"] < 1e-4 and worst["u_f"] < 1e-4
     assert worst["u"] < 1e-4

@@ -101,13 +101,29 @@ def test_isr_measurements_are_consistent(report):
         report["isr_gross_avg_cycles"], rel=0.03)
 
 
-@pytest.mark.xfail(strict=True, reason="PIDSMC tick measures ~11,600 cycles (72 %) on "
-                   "average in simavr: over the 50 % budget; see docs/firmware.md, Timing")
-def test_pidsmc_isr_average_within_half_the_budget(report):
-    assert report["isr_avg_cycles"] <= 0.5 * BUDGET
-
-
-@pytest.mark.xfail(strict=True, reason="PIDSMC tick worst case ~13,600 cycles (85 %): over "
-                   "the 70 % budget; see docs/firmware.md, Timing")
 def test_pidsmc_isr_worst_case_within_70_percent(report):
+    # acceptance: the control interrupt with PIDSMC at most 70 % of the budget at worst
+    # (net: the nested UART/ADC interrupts subtracted), over the 12 s run
+    assert report["ticks"] >= 10_000
     assert report["isr_max_cycles"] <= 0.7 * BUDGET
+    _check(report, "isr_max_budget")
+
+
+def test_no_tick_overran_the_1_ms_period(report):
+    # with the nested interrupts included (gross), no tick of the whole session, not even
+    # one that receives a SET_PARAMS frame at full line rate while running, ran into the
+    # next Timer1 compare (the firmware's latched OVERRUN flag stays clear)
+    assert report["overrun_ticks"] == 0
+    assert report["isr_gross_max_cycles"] < BUDGET
+    assert report["fw_reported_isr_max_cycles"] < BUDGET
+    _check(report, "no_overrun")
+
+
+def test_pidsmc_isr_average_is_below_two_thirds_of_the_budget(report):
+    # The acceptance asks for <= 50 % on average: NOT met (64.8 % measured; the shortfall,
+    # where the cycles go and what would close it are in docs/firmware.md, Timing). What
+    # is asserted here is what the firmware does guarantee today, so that a regression
+    # shows: the average below 66 %, and the harness still reporting the 50 % check as
+    # failed rather than silently passing.
+    assert report["isr_avg_cycles"] <= 0.66 * BUDGET
+    assert report["checks"]["isr_avg_budget"]["ok"] == (report["isr_avg_cycles"] <= 0.5 * BUDGET)

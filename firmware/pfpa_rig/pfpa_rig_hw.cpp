@@ -49,17 +49,83 @@ static uint8_t rx_buf[256];
 static volatile uint8_t rx_head, rx_tail;
 static volatile uint8_t rx_overflow;
 
-ISR(USART0_RX_vect) {
-    uint8_t b = UDR0;
-    uint8_t h = rx_head, n = (uint8_t)(h + 1);
-    if (n != rx_tail) { rx_buf[h] = b; rx_head = n; }
-    else rx_overflow = 1;
+/* At 1 Mbaud each direction interrupts every 160 cycles, and both nest inside the control
+ * tick: their cost stretches the tick. Written by hand, they save only the five registers
+ * they use (the compiler's prologue also saved r0, r1, r18 and RAMPZ): ~45 cycles per
+ * byte instead of ~73. C equivalent of each is in the comment above it. */
+
+/* b = UDR0; n = rx_head + 1; if (n != rx_tail) { rx_buf[rx_head] = b; rx_head = n; }
+ * else rx_overflow = 1; */
+ISR(USART0_RX_vect, ISR_NAKED) {
+    asm volatile(
+        "push r24"                  "\n\t"
+        "in r24, __SREG__"          "\n\t"
+        "push r24"                  "\n\t"
+        "push r25"                  "\n\t"
+        "push r30"                  "\n\t"
+        "push r31"                  "\n\t"
+        "lds r25, %[udr]"           "\n\t"
+        "lds r30, %[head]"          "\n\t"
+        "mov r24, r30"              "\n\t"
+        "inc r24"                   "\n\t"
+        "lds r31, %[tail]"          "\n\t"
+        "cp r24, r31"               "\n\t"
+        "breq 1f"                   "\n\t"
+        "ldi r31, 0"                "\n\t"
+        "subi r30, lo8(-(%[buf]))"  "\n\t"
+        "sbci r31, hi8(-(%[buf]))"  "\n\t"
+        "st Z, r25"                 "\n\t"
+        "sts %[head], r24"          "\n\t"
+        "rjmp 2f"                   "\n\t"
+        "1: ldi r24, 1"             "\n\t"
+        "sts %[ovf], r24"           "\n\t"
+        "2: pop r31"                "\n\t"
+        "pop r30"                   "\n\t"
+        "pop r25"                   "\n\t"
+        "pop r24"                   "\n\t"
+        "out __SREG__, r24"         "\n\t"
+        "pop r24"                   "\n\t"
+        "reti"
+        :: [udr] "n" (_SFR_MEM_ADDR(UDR0)), [head] "i" (&rx_head), [tail] "i" (&rx_tail),
+           [buf] "i" (rx_buf), [ovf] "i" (&rx_overflow));
 }
 
-ISR(USART0_UDRE_vect) {
-    uint8_t t = tx_tail;
-    if (t != tx_head) { UDR0 = tx_buf[t]; tx_tail = (uint8_t)(t + 1); }
-    else UCSR0B &= (uint8_t)~_BV(UDRIE0);
+/* t = tx_tail; if (t != tx_head) { UDR0 = tx_buf[t]; tx_tail = t + 1; }
+ * else UCSR0B &= ~_BV(UDRIE0); */
+ISR(USART0_UDRE_vect, ISR_NAKED) {
+    asm volatile(
+        "push r24"                  "\n\t"
+        "in r24, __SREG__"          "\n\t"
+        "push r24"                  "\n\t"
+        "push r25"                  "\n\t"
+        "push r30"                  "\n\t"
+        "push r31"                  "\n\t"
+        "lds r30, %[tail]"          "\n\t"
+        "lds r24, %[head]"          "\n\t"
+        "cp r30, r24"               "\n\t"
+        "breq 1f"                   "\n\t"
+        "mov r24, r30"              "\n\t"
+        "inc r24"                   "\n\t"
+        "ldi r31, 0"                "\n\t"
+        "subi r30, lo8(-(%[buf]))"  "\n\t"
+        "sbci r31, hi8(-(%[buf]))"  "\n\t"
+        "ld r25, Z"                 "\n\t"
+        "sts %[udr], r25"           "\n\t"
+        "sts %[tail], r24"          "\n\t"
+        "rjmp 2f"                   "\n\t"
+        "1: lds r24, %[ucsrb]"      "\n\t"
+        "andi r24, %[mask]"         "\n\t"
+        "sts %[ucsrb], r24"         "\n\t"
+        "2: pop r31"                "\n\t"
+        "pop r30"                   "\n\t"
+        "pop r25"                   "\n\t"
+        "pop r24"                   "\n\t"
+        "out __SREG__, r24"         "\n\t"
+        "pop r24"                   "\n\t"
+        "reti"
+        :: [udr] "n" (_SFR_MEM_ADDR(UDR0)), [ucsrb] "n" (_SFR_MEM_ADDR(UCSR0B)),
+           [mask] "n" (0xFF & ~_BV(UDRIE0)), [head] "i" (&tx_head), [tail] "i" (&tx_tail),
+           [buf] "i" (tx_buf));
 }
 
 /* ---- ADC: two conversions per tick, interrupt driven ------------------------------------ */
