@@ -120,7 +120,7 @@ def test_no_tick_overran_the_1_ms_period(report):
 
 
 def test_pidsmc_isr_average_is_below_two_thirds_of_the_budget(report):
-    # The acceptance asks for <= 50 % on average: NOT met (64.8 % measured; the shortfall,
+    # The acceptance asks for <= 50 % on average: NOT met (62.8 % measured; the shortfall,
     # where the cycles go and what would close it are in docs/firmware.md, Timing). What
     # is asserted here is what the firmware does guarantee today, so that a regression
     # shows: the average below 66 %, and the harness still reporting the 50 % check as

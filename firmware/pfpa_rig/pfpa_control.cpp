@@ -178,6 +178,9 @@ uint8_t pfpa_cfg_load(pfpa_cfg_t *cfg, const uint8_t *payload, uint8_t len, uint
     c->inv_lam_cubed_ts = 1.0f / c->lam_cubed_ts;
     c->eta = r.eta;
     c->inv_phi = 1.0f / r.phi;
+    c->eta_over_phi = r.eta / r.phi;
+    c->m_eta = -r.eta;
+    c->phi_bits = fbits(r.phi);         /* phi > 0: |s| >= phi iff |s|'s bits >= these */
     c->kp_over_amax = r.kp / r.valve_area_max;
     c->amax_1e6 = r.kp * 1e6f;   /* kp * (A_max * 1e6) / A_max */
     c->ki_ts = r.ki * PFPA_TS;
@@ -374,8 +377,12 @@ __attribute__((always_inline)) static inline float law_tab(
     float s = e2 + c->lam3 * e1 + c->lam2_3 * e + li;
     float b1 = PFPA_READ_FLOAT(&pfpa_tab_b1[cx]), b0 = PFPA_READ_FLOAT(&pfpa_tab_b0[cx]);
     float f = -(v * (b1 * p + b0) + c->damp_over_m * a);
-    float sat = clamp1(s * c->inv_phi);
-    float num = xd3 - f - c->lam3 * e2 - c->lam2_3 * e1 - c->lam_cubed * e - c->eta * sat;
+    /* eta sat(s/phi): +-eta outside the boundary layer (|s| >= phi, compared on the bits),
+     * (eta/phi) s inside: one multiplication at most */
+    uint32_t sb = fbits(s);
+    float eta_sat = (sb & 0x7FFFFFFFUL) >= c->phi_bits ? ((sb & 0x80000000UL) ? c->m_eta : c->eta)
+                                                       : c->eta_over_phi * s;
+    float num = xd3 - f - c->lam3 * e2 - c->lam2_3 * e1 - c->lam_cubed * e - eta_sat;
     uint32_t nb = fbits(num);
     /* 1/g = (1/G(x)) (1/Psi(P)), both tabulated (0 where G <= 0 or Psi = 0: there g is
      * not > G_MIN, and per code a nonzero g is always far above G_MIN) */

@@ -29,7 +29,8 @@ typedef struct {
     float lam2_3;                   /* 3 lam^2 */
     float lam_cubed;                /* lam^3 */
     float lam_cubed_ts;             /* lam^3 Ts (the tick's integral is a plain sum of e) */
-    float eta, inv_phi;
+    float eta, eta_over_phi, m_eta; /* eta, eta / phi, -eta */
+    uint32_t phi_bits;              /* the IEEE bits of phi (> 0) */
     float kp_over_amax;             /* kp / A_max */
     float damp_over_m;              /* c / M */
     float ki_ts, kd_inv_ts;         /* PIDSMC after the filter: Ki Ts, Kd / Ts */
@@ -50,6 +51,7 @@ typedef struct {
     uint8_t cx_lo_detail, cx_hi_detail;
     uint16_t hb_ticks;
     /* SMC, rest */
+    float inv_phi;
     float inv_lam_cubed_ts;         /* 1 / (lam^3 Ts) */
     float amax_1e6;                 /* kp * 1e6: the law's "full opening" when g <= G_MIN */
     /* PID */
