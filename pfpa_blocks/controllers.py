@@ -80,7 +80,12 @@ def integral_for_zero_surface(e, e_dot, e_ddot, lam):
 
 
 def smc_law(x, v, a, p, xd, xd1, xd2, xd3, int_e, model: PlantParams, gains: SMCGains):
-    """SMC command (Eq 29, corrected), normalised to the valve aperture, unsaturated.
+    """SMC command (Eq 29, corrected), normalised to the valve aperture, saturated.
+
+    The command is clipped to the valve's range [-1, 1] *here*, before the command
+    filter: a demand beyond the valve (e.g. venting a chamber near atmospheric pressure,
+    where g -> 0 and A_v = N/g grows without bound) carries no information and would
+    otherwise wind the filter's state up and hold the valve at a rail long after.
 
     Parameters
     ----------
@@ -100,7 +105,8 @@ def smc_law(x, v, a, p, xd, xd1, xd2, xd3, int_e, model: PlantParams, gains: SMC
     Returns
     -------
     u : ndarray
-        ``kp A_v / A_max`` [-]; |u| > 1 means the law asks for more than the valve gives.
+        ``clip(kp A_v / A_max, -1, 1)`` [-]; +/-1 where the law asks for at least the
+        valve's full opening (also where the needed branch has no authority, g <= G_MIN).
     s : ndarray
         Sliding surface [m/s^2].
     """
@@ -114,7 +120,7 @@ def smc_law(x, v, a, p, xd, xd1, xd2, xd3, int_e, model: PlantParams, gains: SMC
                  - gains.eta * _clip(s / gains.phi, -1.0, 1.0))
     g = _where(numerator >= 0.0, g_fill, g_vent)
     area = _where_div(g > G_MIN, numerator, g, _sign(numerator) * model.valve_area_max * 1e6)
-    return gains.kp * area / model.valve_area_max, s
+    return _clip(gains.kp * area / model.valve_area_max, -1.0, 1.0), s
 
 
 def smc(model: PlantParams | None = None, gains: SMCGains | None = None,

@@ -90,7 +90,28 @@ def test_law_without_authority_asks_for_full_opening():
     x = 0.0127
     g = pb.SMCGains()
     u, _ = smc_law(x, 0.0, 0.0, P.p_tank, x, 0, 0, 1.0, 0.0, P, g)  # chamber at tank pressure
-    assert u > 1.0
+    assert u == 1.0
+    u, _ = smc_law(x, 0.0, 0.0, P.p_atm, x, 0, 0, -1.0, 0.0, P, g)  # chamber at atmosphere
+    assert u == -1.0
+
+
+def test_law_output_is_clipped_to_the_valve_range_before_the_filter():
+    """A demand beyond the valve must not wind up the command filter: the law's output
+    stays in [-1, 1] even where N/g is huge (venting close to atmospheric pressure)."""
+    rng = np.random.default_rng(7)
+    g = pb.SMCGains()
+    x = rng.uniform(0.004, 0.021, 500)
+    p = P.p_atm + rng.uniform(1.0, 3e5, 500)
+    xd3 = rng.uniform(-2e5, 2e5, 500)  # [m/s^3]: about +/-5x the full-opening demand
+    u, _ = smc_law(x, 0.0, 0.0, p, x, 0, 0, xd3, 0.0, P, g)
+    assert np.all(np.abs(u) <= 1.0)
+    assert np.any(u == 1.0) and np.any(u == -1.0)
+    # and inside the range the law is the unclipped N/g
+    inside = np.abs(u) < 1.0
+    f, g_fill, g_vent = smc_terms(x, 0.0, 0.0, p, P)
+    num = xd3 - f - g.eta * np.clip(0.0 / g.phi, -1, 1)
+    gg = np.where(num >= 0, g_fill, g_vent)
+    assert np.allclose(u[inside], (num / gg / P.valve_area_max)[inside], rtol=1e-12)
 
 
 def test_controller_uses_its_own_model_copy():

@@ -341,14 +341,20 @@ void pfpa_smc_terms(const pfpa_cfg_t *c, float x, float v, float a, float p,
     *g_vent = gb * pfpa_psi(c, p, c->p_atm);
 }
 
+/* The law's command is clipped to the valve range before the filter
+ * (pfpa_blocks.controllers.smc_law): a demand beyond the valve must not wind the filter up. */
+static inline float clamp_unit(float u) {
+    return u > 1.0f ? 1.0f : (u < -1.0f ? -1.0f : u);
+}
+
 /* The common end of the law once the numerator and the input gain are known. */
 static inline float law_finish(const pfpa_cfg_t *c, float num, float g, uint8_t *guard) {
     if (g > PFPA_G_MIN) {
         *guard = 0;
-        return c->kp_over_amax * num / g;
+        return clamp_unit(c->kp_over_amax * num / g);
     }
     *guard = 1;     /* no authority on this branch: ask for full opening (controllers.G_MIN) */
-    return num > 0.0f ? c->amax_1e6 : (num < 0.0f ? -c->amax_1e6 : 0.0f);
+    return clamp_unit(num > 0.0f ? c->amax_1e6 : (num < 0.0f ? -c->amax_1e6 : 0.0f));
 }
 
 float pfpa_smc_law(const pfpa_cfg_t *c, float x, float v, float a, float p,
@@ -371,7 +377,7 @@ float pfpa_smc_law(const pfpa_cfg_t *c, float x, float v, float a, float p,
 
 /* Inlined into the tick (saves ~500 cycles of call and register traffic on the AVR).
  * li is the integral term lam^3 I (the tick keeps I as a plain sum of e, so it passes
- * lam^3 Ts sum). Returns the unsaturated u_smc = kp A_v / A_max. */
+ * lam^3 Ts sum). Returns u_smc = clip(kp A_v / A_max, -1, 1). */
 __attribute__((always_inline)) static inline float law_tab(
         const pfpa_cfg_t *c, uint16_t cx, uint16_t cp, float x, float v, float a, float p,
         float xd, float xd1, float xd2, float xd3, float li, float *s_out, uint8_t *guard) {
@@ -394,10 +400,10 @@ __attribute__((always_inline)) static inline float law_tab(
     *s_out = s;
     if (gt_zero(fbits(inv_g))) {
         *guard = 0;
-        return c->kp_over_amax * num * inv_g;
+        return clamp_unit(c->kp_over_amax * num * inv_g);
     }
     *guard = 1;
-    return gt_zero(nb) ? c->amax_1e6 : (lt_zero(nb) ? -c->amax_1e6 : 0.0f);
+    return clamp_unit(gt_zero(nb) ? c->amax_1e6 : (lt_zero(nb) ? -c->amax_1e6 : 0.0f));
 }
 
 float pfpa_smc_law_tab(const pfpa_cfg_t *c, uint16_t cx, uint16_t cp, float x, float v,

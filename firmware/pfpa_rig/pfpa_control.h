@@ -105,7 +105,7 @@ void pfpa_smc_terms(const pfpa_cfg_t *cfg, float x, float v, float a, float p,
 /* Area-normalised mass flux Psi(p_up, p_down) [kg/(s m^2)]; table for the unchoked branch. */
 float pfpa_psi(const pfpa_cfg_t *cfg, float p_up, float p_down);
 
-/* The SMC law, unsaturated u = kp A_v / A_max (pfpa_blocks.controllers.smc_law); *s gets
+/* The SMC law, u = clip(kp A_v / A_max, -1, 1) (pfpa_blocks.controllers.smc_law); *s gets
  * the sliding surface, *guard 1 when |g| <= G_MIN. Model terms from the formulas. */
 float pfpa_smc_law(const pfpa_cfg_t *cfg, float x, float v, float a, float p,
                    float xd, float xd1, float xd2, float xd3, float int_e,
