@@ -296,7 +296,7 @@ def _verify(p: Plan, X0, params, rng) -> None:
     """Compare the plan's signals and derivatives with python-control's at several points
     (the operating point and perturbed states and inputs, as in the probing)."""
     loop = p.loop
-    ev = _Evaluator(p)
+    ev = Evaluator(p)
     points = [(0.0, X0, np.zeros(p.next_))]
     for c in _PROBE_OFFSETS[:2]:
         for _ in range(3):
@@ -325,7 +325,7 @@ def _verify(p: Plan, X0, params, rng) -> None:
                                   "point, so the fast evaluation could not be verified")
 
 
-class _Evaluator:
+class Evaluator:
     """Right-hand side and signals of a plan (parameters bound at construction).
 
     The right-hand side is generated as straight-line Python (one statement per block,
@@ -480,7 +480,7 @@ def rhs_function(loop, T=None, U=None, params=None):
     """The fast right-hand side ``f(t, x)`` of ``loop`` (inputs U over T, default zero)."""
     p = plan(loop)
     loop._update_params(params)
-    ev = _Evaluator(p)
+    ev = Evaluator(p)
     if T is None:
         T = np.array([0.0, 1.0])
     U = np.zeros((p.next_, len(T))) if U is None else np.asarray(U, float).reshape(p.next_, -1)
@@ -492,7 +492,7 @@ def rhs_function(loop, T=None, U=None, params=None):
     return f
 
 
-def _vector_outputs(p: Plan, ev: _Evaluator, T, X, Uext):
+def _vector_outputs(p: Plan, ev: Evaluator, T, X, Uext):
     """All block outputs and inputs at every time point (vectorised per block)."""
     N = len(T)
     Z = np.zeros((p.nz, N))
@@ -579,7 +579,7 @@ def simulate_fast(loop, T, U, X0, params=None, method: str = "LSODA", rtol: floa
     if len(X0) != loop.nstates:
         raise ValueError(f"X0 has {len(X0)} values; the loop has {loop.nstates} states")
     loop._update_params(params)
-    ev = _Evaluator(p)
+    ev = Evaluator(p)
     ufun = _input_function(T, U)
     nfev = [0]
 

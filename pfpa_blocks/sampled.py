@@ -333,15 +333,18 @@ def controller_step(ctrl: SampledController, state: TickState, x_meas: float,
 
 # --- the plant side --------------------------------------------------------------------
 
-def _plant_side(valve_sys, plant_sys):
-    """valve + plant as one continuous system with inputs (u, f_load)."""
+def plant_side(valve_sys, plant_sys):
+    """Valve and plant as one continuous system with inputs ``u`` (held command) and
+    ``f_load`` [N]: what the controller's zero-order hold drives between ticks."""
     side = ct.interconnect([valve_sys, plant_sys], inputs=["u", "f_load"],
                            outputs=["x", "v", "a", "p", "mdot"], name="plant_side",
                            check_unused=False)
     return side
 
 
-def _rk4_tick(rhs, t, s, u_ext, Ts, substeps):
+def rk4_tick(rhs, t, s, u_ext, Ts, substeps):
+    """Advance the plant side over one control period ``Ts`` [s] with the command held
+    (zero-order hold): ``substeps`` classical RK4 steps of ``rhs(t, s, u_ext)``."""
     h = Ts / substeps
     for i in range(substeps):
         ti = t + i * h
@@ -477,7 +480,7 @@ def simulate_sampled(controller="pidsmc", plant: PlantParams | None = None,
                               info.filter, Ts, suite.estimator, reference_fn)
     valve_sys = (sensors.valve_block(valve, info.plant) if valve is not None
                  else info.blocks["valve"])
-    side = _plant_side(valve_sys, info.blocks["plant"])
+    side = plant_side(valve_sys, info.blocks["plant"])
     side._update_params(None)
     labels = list(side.output_labels)
     idx = {name: labels.index(name) for name in ("x", "v", "a", "p", "mdot")}
@@ -493,7 +496,7 @@ def simulate_sampled(controller="pidsmc", plant: PlantParams | None = None,
     ix, iv, ip = (list(side.state_labels).index(f"plant_{q}") for q in ("x", "v", "p"))
     p = fast.plan(side, x0=s)
     side._update_params(None)
-    ev = fast._Evaluator(p)
+    ev = fast.Evaluator(p)
     rhs = ev.rhs
 
     # z indices of the plant side's v and a outputs (for exact measurements)
@@ -525,7 +528,7 @@ def simulate_sampled(controller="pidsmc", plant: PlantParams | None = None,
                 break
             u_ext = np.array([u, fl[k]])
             if integrator == "rk4":
-                s = _rk4_tick(rhs, T[k], s, u_ext, Ts, substeps)
+                s = rk4_tick(rhs, T[k], s, u_ext, Ts, substeps)
             else:
                 sol = solve_ivp(lambda t, y: rhs(t, y, u_ext), (T[k], T[k] + Ts), s,
                                 method=integrator, rtol=1e-10,

@@ -155,11 +155,11 @@ def test_dependence_hidden_at_the_start_is_still_found():
     # the dead band), so mdot does not depend on p there; the plan must still order the
     # plant before the valve, and agree with python-control once the spool opens
     from pfpa_blocks import sampled
-    side = sampled._plant_side(sensors.valve_block(sensors.ValveDynamics(5e-3, 0.05)), pb.plant())
+    side = sampled.plant_side(sensors.valve_block(sensors.ValveDynamics(5e-3, 0.05)), pb.plant())
     p = fast.plan(side)
     names = [p.blocks[k].name for k in p.order]
     assert names.index("plant") < names.index("valve")
-    ideal = fast.plan(sampled._plant_side(pb.valve(), pb.plant()))   # memoryless valve
+    ideal = fast.plan(sampled.plant_side(pb.valve(), pb.plant()))   # memoryless valve
     assert [ideal.blocks[k].name for k in ideal.order] == ["plant", "valve"]
     x0 = 0.0127
     X0 = np.array([0.0, x0, 0.0, float(physics.equilibrium_pressure(x0, P))])

@@ -86,9 +86,9 @@ class PlantTicker:
         self.plant = PlantParams() if plant is None else plant
         valve_sys = sensors.valve_block(valve, self.plant) if valve is not None \
             else blocks.valve(self.plant)
-        side = sampled._plant_side(valve_sys, blocks.plant(self.plant))
+        side = sampled.plant_side(valve_sys, blocks.plant(self.plant))
         side._update_params(None)
-        self._ev = fast._Evaluator(fast.plan(side))
+        self._ev = fast.Evaluator(fast.plan(side))
         self.labels = list(side.state_labels)
         self._ix, self._ip = self.labels.index("plant_x"), self.labels.index("plant_p")
         self.substeps, self.Ts = substeps, Ts
@@ -111,7 +111,7 @@ class PlantTicker:
 
     def advance(self, u: float, f_load: float = 0.0) -> None:
         with np.errstate(all="ignore"):
-            self.s = sampled._rk4_tick(self._ev.rhs, self.t, self.s, np.array([u, f_load]),
+            self.s = sampled.rk4_tick(self._ev.rhs, self.t, self.s, np.array([u, f_load]),
                                        self.Ts, self.substeps)
         self.t += self.Ts
         if not np.all(np.isfinite(self.s)):
