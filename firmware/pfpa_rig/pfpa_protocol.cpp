@@ -100,19 +100,26 @@ uint8_t pfpa_decoder_flush(pfpa_decoder_t *d) {
     return 0;
 }
 
+/* Append the decoder's ready frame to out as type, len, seq (2), payload; 0 if it does
+ * not fit (the host-side batch decoders below stop there). */
+static uint8_t emit_frame(const pfpa_decoder_t *d, uint8_t *out, uint32_t *w, uint32_t out_cap) {
+    uint8_t len = pfpa_frame_len(d);
+    if (*w + 4u + len > out_cap) return 0;
+    out[(*w)++] = pfpa_frame_type(d);
+    out[(*w)++] = len;
+    out[(*w)++] = d->buf[4];
+    out[(*w)++] = d->buf[5];
+    memcpy(out + *w, pfpa_frame_payload(d), len);
+    *w += len;
+    return 1;
+}
+
 uint32_t pfpa_decoder_flush_buf(pfpa_decoder_t *d, uint8_t *out, uint32_t out_cap, uint32_t *n_frames) {
     uint32_t w = 0;
     *n_frames = 0;
     uint8_t got = pfpa_decoder_flush(d);
     while (got) {
-        uint8_t len = pfpa_frame_len(d);
-        if (w + 4u + len > out_cap) return w;
-        out[w++] = pfpa_frame_type(d);
-        out[w++] = len;
-        out[w++] = d->buf[4];
-        out[w++] = d->buf[5];
-        memcpy(out + w, pfpa_frame_payload(d), len);
-        w += len;
+        if (!emit_frame(d, out, &w, out_cap)) return w;
         (*n_frames)++;
         got = pfpa_decoder_next(d);
         if (!got) got = pfpa_decoder_flush(d);
@@ -126,14 +133,7 @@ uint32_t pfpa_decoder_feed_buf(pfpa_decoder_t *d, const uint8_t *data, uint32_t 
     *n_frames = 0;
     for (uint32_t i = 0; i < n; i++) {
         if (pfpa_decoder_feed(d, data[i])) {
-            uint8_t len = pfpa_frame_len(d);
-            if (w + 4u + len > out_cap) return w;
-            out[w++] = pfpa_frame_type(d);
-            out[w++] = len;
-            out[w++] = d->buf[4];
-            out[w++] = d->buf[5];
-            memcpy(out + w, pfpa_frame_payload(d), len);
-            w += len;
+            if (!emit_frame(d, out, &w, out_cap)) return w;
             (*n_frames)++;
         }
     }
