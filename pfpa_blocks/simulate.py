@@ -9,12 +9,8 @@ from __future__ import annotations
 import numpy as np
 import control as ct
 
+from . import fast as _fast_path  # composes the blocks without ct's per-call overhead
 from .loops import initial_state
-
-try:  # the fast path (pfpa_blocks/fast.py) composes the blocks without ct's overhead
-    from . import fast as _fast_path
-except ImportError:  # pragma: no cover - only while the fast path is not installed
-    _fast_path = None
 
 
 class SimulationError(RuntimeError):
@@ -108,7 +104,7 @@ def simulate(loop: ct.InputOutputSystem, duration: float = 10.0, dt: float = 1e-
     atol = atol_scale * state_scales(loop.state_labels)
     U = np.broadcast_to(np.asarray(f_load, dtype=float), (n,)).copy()
 
-    if fast and _fast_path is not None and _fast_path.supports(loop):
+    if fast and _fast_path.supports(loop):
         res = _fast_path.simulate_fast(loop, T, U, X0, params=params, method=method,
                                        rtol=rtol, atol=atol)
         _check_result(res, loop, duration=T[-1], message=getattr(res, "message", None))

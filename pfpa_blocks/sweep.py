@@ -206,21 +206,8 @@ class SweepTable(list):
 def _progress(total: int, enabled: bool, desc: str):
     if not enabled:
         return None
-    try:
-        from tqdm.auto import tqdm
-        return tqdm(total=total, desc=desc, file=sys.stderr)
-    except ImportError:  # minimal fallback
-        class _Bar:
-            def __init__(self):
-                self.n = 0
-
-            def update(self, k=1):
-                self.n += k
-                print(f"\r{desc}: {self.n}/{total}", end="", file=sys.stderr, flush=True)
-
-            def close(self):
-                print(file=sys.stderr)
-        return _Bar()
+    from tqdm.auto import tqdm  # a runtime dependency
+    return tqdm(total=total, desc=desc, file=sys.stderr)
 
 
 def sweep(cases, controller: str = "pidsmc", setting: str = "ideal", freq_hz: float = 1.0,
