@@ -12,7 +12,8 @@ import sys
 
 
 def _cmd_compare(args) -> int:
-    from .experiments import compare, markdown_table, paper_scenarios, write_outputs, claims
+    from .experiments import (JSON_KEYS, claim_lines, compare, markdown_table,
+                              paper_scenarios, write_outputs)
 
     settings = ("ideal", "sampled", "realistic") if args.realistic else ("ideal",)
     scenarios = paper_scenarios(args.controllers, duration=args.duration,
@@ -21,14 +22,12 @@ def _cmd_compare(args) -> int:
     if args.out is not None:
         write_outputs(rows, args.out)
     if args.json:
-        keys = ("controller", "freq_hz", "setting", "rms_mm", "mean_mm", "max_mm", "bias_mm")
-        print(json.dumps([{k: r[k] for k in keys} for r in rows], indent=2))
+        print(json.dumps([{k: r[k] for k in JSON_KEYS} for r in rows], indent=2))
     else:
         print(markdown_table(rows))
         print()
-        for c in claims(rows):
-            print(f"[{'holds' if c['holds'] else 'does not hold'}] {c['claim']} "
-                  f"({c['setting']}): {c['detail']}")
+        for line in claim_lines(rows):
+            print(line)
         if args.out is not None:
             print(f"\nwrote table, CSV, JSON and plots to {args.out}/")
     return 0

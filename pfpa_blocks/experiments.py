@@ -138,8 +138,17 @@ def markdown_table(rows: list[dict]) -> str:
     return "\n".join(lines)
 
 
-PUBLIC_KEYS = ("controller", "freq_hz", "setting", "rms_mm", "mean_mm", "max_mm", "bias_mm",
-               "paper_rms_mm", "paper_mean_mm", "paper_max_mm")
+def claim_lines(rows: list[dict]) -> list[str]:
+    """One line per tested claim: ``[holds|does not hold] claim (setting): detail``."""
+    return [f"[{'holds' if c['holds'] else 'does not hold'}] {c['claim']} ({c['setting']}): "
+            f"{c['detail']}" for c in claims(rows)]
+
+
+#: Keys of each row printed by ``pfpa compare --json``.
+JSON_KEYS = ("controller", "freq_hz", "setting", "rms_mm", "mean_mm", "max_mm", "bias_mm")
+
+#: Keys of each row in compare.csv / compare.json: ours, then the paper's Table 5.
+PUBLIC_KEYS = JSON_KEYS + ("paper_rms_mm", "paper_mean_mm", "paper_max_mm")
 
 
 def write_outputs(rows: list[dict], out_dir) -> dict:
@@ -152,10 +161,8 @@ def write_outputs(rows: list[dict], out_dir) -> dict:
     clean = [{k: r.get(k) for k in PUBLIC_KEYS} for r in rows]
     paths = {"markdown": out / "compare.md", "csv": out / "compare.csv",
              "json": out / "compare.json"}
-    verdicts = claims(rows)
     md = [markdown_table(rows), "", "Claims of the paper, tested here:", ""]
-    md += [f"- [{'holds' if c['holds'] else 'does not hold'}] {c['claim']} ({c['setting']}): "
-           f"{c['detail']}" for c in verdicts]
+    md += [f"- {line}" for line in claim_lines(rows)]
     paths["markdown"].write_text("\n".join(md) + "\n")
     with open(paths["csv"], "w", newline="") as fh:
         writer = csv.DictWriter(fh, fieldnames=PUBLIC_KEYS)
