@@ -18,6 +18,7 @@
 /* MPX5700GP: Vout = Vs (0.0012858 p_kPa + 0.04), ratiometric ADC: code/1024 = Vout/Vs. */
 #define MPX_SLOPE_PER_KPA 0.0012858f
 #define MPX_OFFSET 0.04f
+#define Q24_TO_UNIT 5.9604644775390625e-08f      /* 2^-24, exact */
 
 /* A float is finite iff its exponent bits are not all ones (independent of -ffast-math). */
 static uint8_t is_finite_bits(float v) {
@@ -177,7 +178,6 @@ uint8_t pfpa_cfg_load(pfpa_cfg_t *cfg, const uint8_t *payload, uint8_t len, uint
     c->lam2_3 = 3.0f * lam * lam;
     c->lam_cubed = lam * lam * lam;
     c->lam_cubed_ts = c->lam_cubed * PFPA_TS;
-    c->inv_lam_cubed_ts = 1.0f / c->lam_cubed_ts;
     c->eta = r.eta;
     c->inv_phi = 1.0f / r.phi;
     c->eta_over_phi = r.eta / r.phi;
@@ -229,14 +229,14 @@ uint8_t pfpa_cfg_load(pfpa_cfg_t *cfg, const uint8_t *payload, uint8_t len, uint
         uint32_t hi = (uint32_t)p0;
         float lo = (p0 - (float)hi) * 65536.0f;
         c->phase0 = (hi << 16) + (uint32_t)(lo + 0.5f);
+        /* the tick's sin and cos are integers times 2^24: the amplitudes carry 2^-24 */
         float w = 2.0f * PI_F * r.traj_freq;
+        float amp_w = r.traj_amp * w, amp_w2 = amp_w * w, amp_w3 = amp_w2 * w;
         c->xoff = r.traj_offset;
-        c->amp = r.traj_amp;
-        c->amp_w = r.traj_amp * w;
-        c->amp_w2 = c->amp_w * w;
-        c->amp_w3 = c->amp_w2 * w;
-        c->m_amp_w2 = -c->amp_w2;
-        c->m_amp_w3 = -c->amp_w3;
+        c->amp_q = r.traj_amp * Q24_TO_UNIT;
+        c->m_amp_w_q = -amp_w * Q24_TO_UNIT;
+        c->amp_w2_q = amp_w2 * Q24_TO_UNIT;
+        c->m_amp_w3_q = -amp_w3 * Q24_TO_UNIT;
     }
     c->x_min = r.x_min;
     c->x_max = r.x_max;
@@ -299,9 +299,18 @@ uint8_t pfpa_cfg_load(pfpa_cfg_t *cfg, const uint8_t *payload, uint8_t len, uint
         if (memcmp(&v, &t, sizeof v) != 0) c->fast = 0;
     }
     limits_by_code(c);
-    c->duty_null = r.valve_null * (float)pwm_counts;
-    c->duty_null_r = c->duty_null + 0.5f;
-    c->duty_span = r.valve_span * (float)pwm_counts;
+    /* the valve's duty in PWM counts, fixed point (pfpa_valve_counts) */
+    c->duty_null_q21 = (uint32_t)(r.valve_null * (float)pwm_counts * 2097152.0f + 0.5f);
+    c->duty_span_q6 = (uint16_t)(r.valve_span * (float)pwm_counts * 64.0f + 0.5f);
+    {   /* the tick's law hands the command filter b0 u (law_scale_t) */
+        uint8_t filtered = c->filter_order != 0 &&
+                           (c->controller != PFPA_CTRL_PID || c->pid_use_filter);
+        float lim = filtered ? c->fb0 : 1.0f;
+        c->tick_scale.k = c->kp_over_amax * lim;
+        c->tick_scale.k_guard = c->amax_1e6 * lim;
+        c->tick_scale.lim = lim;
+        c->tick_scale.lim_bits = fbits(lim);
+    }
     return PFPA_ACK_OK;
 }
 
@@ -341,56 +350,80 @@ void pfpa_smc_terms(const pfpa_cfg_t *c, float x, float v, float a, float p,
     *g_vent = gb * pfpa_psi(c, p, c->p_atm);
 }
 
-/* The law's command is clipped to the valve range before the filter
- * (pfpa_blocks.controllers.smc_law): a demand beyond the valve must not wind the filter up. */
-static inline float clamp_unit(float u) {
-    return u > 1.0f ? 1.0f : (u < -1.0f ? -1.0f : u);
+/* min(max(v, -lim), lim) for a positive finite lim given with its bits, on the bits (no
+ * soft-float comparison call); NaN passes through, as with the float comparisons. */
+static inline float clamp_mag(float v, float lim, uint32_t lim_bits) {
+    uint32_t b = fbits(v), m = b & 0x7FFFFFFFUL;
+    if (m > lim_bits && m <= 0x7F800000UL) return (b & 0x80000000UL) ? -lim : lim;
+    return v;
 }
 
-/* The common end of the law once the numerator and the input gain are known. */
-static inline float law_finish(const pfpa_cfg_t *c, float num, float g, uint8_t *guard) {
+static law_scale_t unit_scale(const pfpa_cfg_t *c) {
+    law_scale_t ls = {c->kp_over_amax, c->amax_1e6, 1.0f, 0x3F800000UL};
+    return ls;
+}
+
+/* The common end of the law once the numerator and the input gain are known
+ * (pfpa_blocks.controllers.smc_law: clipped to the valve range before the filter, so that a
+ * demand beyond the valve cannot wind the filter up). */
+static inline float law_finish(const law_scale_t *ls, float num, float g, uint8_t *guard) {
     if (g > PFPA_G_MIN) {
         *guard = 0;
-        return clamp_unit(c->kp_over_amax * num / g);
+        return clamp_mag(ls->k * num / g, ls->lim, ls->lim_bits);
     }
     *guard = 1;     /* no authority on this branch: ask for full opening (controllers.G_MIN) */
-    return clamp_unit(num > 0.0f ? c->amax_1e6 : (num < 0.0f ? -c->amax_1e6 : 0.0f));
+    return clamp_mag(num > 0.0f ? ls->k_guard : (num < 0.0f ? -ls->k_guard : 0.0f),
+                     ls->lim, ls->lim_bits);
 }
 
-float pfpa_smc_law(const pfpa_cfg_t *c, float x, float v, float a, float p,
-                   float xd, float xd1, float xd2, float xd3, float int_e,
-                   float *s_out, uint8_t *guard) {
-    float e = x - xd, e1 = v - xd1, e2 = a - xd2;
-    float s = e2 + c->lam3 * e1 + c->lam2_3 * e + c->lam_cubed * int_e;
+/* The law from the tracking errors e = x - x_d, e1 = v - x_d', e2 = a - x_d''. The
+ * reference's third derivative enters as k3 ph3 (the tick: -A w^3 2^-24 times the Q24
+ * cosine; the host API: 1 times x_d'''), the integral term as li = lam^3 I. Every a + b c
+ * is one fmaf: avr-libc's fma keeps the product unrounded for the addition (one rounding
+ * and one call instead of two). Model terms from the formulas. */
+static float law_formula(const pfpa_cfg_t *c, float x, float v, float a, float p, float e,
+                         float e1, float e2, float k3, float ph3, float li,
+                         const law_scale_t *ls, float *s_out, uint8_t *guard) {
+    float s = fmaf(c->lam3, e1, fmaf(c->lam2_3, e, e2 + li));
     float f, gb;
     terms_core(c, x, v, a, p, &f, &gb);
     float sat = s * c->inv_phi;
     if (sat > 1.0f) sat = 1.0f;
     else if (sat < -1.0f) sat = -1.0f;
-    float num = xd3 - f - c->lam3 * e2 - c->lam2_3 * e1 - c->lam_cubed * e - c->eta * sat;
+    float num = fmaf(-c->lam_cubed, e, fmaf(-c->lam2_3, e1, fmaf(-c->lam3, e2,
+                     fmaf(k3, ph3, -f - c->eta * sat))));
     float g;
     if (num >= 0.0f) g = gb * pfpa_psi(c, c->p_tank, p);   /* fill: Psi(P_tank, P) */
     else g = gb * pfpa_psi(c, p, c->p_atm);                 /* vent: Psi(P, P_atm) */
     *s_out = s;
-    return law_finish(c, num, g, guard);
+    return law_finish(ls, num, g, guard);
 }
 
-/* Inlined into the tick (saves ~500 cycles of call and register traffic on the AVR).
- * li is the integral term lam^3 I (the tick keeps I as a plain sum of e, so it passes
- * lam^3 Ts sum). Returns u_smc = clip(kp A_v / A_max, -1, 1). */
+float pfpa_smc_law(const pfpa_cfg_t *c, float x, float v, float a, float p,
+                   float xd, float xd1, float xd2, float xd3, float int_e,
+                   float *s_out, uint8_t *guard) {
+    law_scale_t ls = unit_scale(c);
+    return law_formula(c, x, v, a, p, x - xd, v - xd1, a - xd2, 1.0f, xd3, c->lam_cubed * int_e,
+                       &ls, s_out, guard);
+}
+
+/* The same law with the model terms per ADC code (model_tables.h); inlined into the tick
+ * (saves ~500 cycles of call and register traffic on the AVR). */
 __attribute__((always_inline)) static inline float law_tab(
-        const pfpa_cfg_t *c, uint16_t cx, uint16_t cp, float x, float v, float a, float p,
-        float xd, float xd1, float xd2, float xd3, float li, float *s_out, uint8_t *guard) {
-    float e = x - xd, e1 = v - xd1, e2 = a - xd2;
-    float s = e2 + c->lam3 * e1 + c->lam2_3 * e + li;
+        const pfpa_cfg_t *c, uint16_t cx, uint16_t cp, float v, float a, float p, float e,
+        float e1, float e2, float k3, float ph3, float li, const law_scale_t *ls,
+        float *s_out, uint8_t *guard) {
+    float s = fmaf(c->lam3, e1, fmaf(c->lam2_3, e, e2 + li));
     float b1 = PFPA_READ_FLOAT(&pfpa_tab_b1[cx]), b0 = PFPA_READ_FLOAT(&pfpa_tab_b0[cx]);
-    float f = -(v * (b1 * p + b0) + c->damp_over_m * a);
+    /* -f = v (b1 P + b0) + (c/M) a */
+    float m_f = fmaf(v, fmaf(b1, p, b0), c->damp_over_m * a);
     /* eta sat(s/phi): +-eta outside the boundary layer (|s| >= phi, compared on the bits),
      * (eta/phi) s inside: one multiplication at most */
     uint32_t sb = fbits(s);
     float eta_sat = (sb & 0x7FFFFFFFUL) >= c->phi_bits ? ((sb & 0x80000000UL) ? c->m_eta : c->eta)
                                                        : c->eta_over_phi * s;
-    float num = xd3 - f - c->lam3 * e2 - c->lam2_3 * e1 - c->lam_cubed * e - eta_sat;
+    float num = fmaf(-c->lam_cubed, e, fmaf(-c->lam2_3, e1, fmaf(-c->lam3, e2,
+                     fmaf(k3, ph3, m_f - eta_sat))));
     uint32_t nb = fbits(num);
     /* 1/g = (1/G(x)) (1/Psi(P)), both tabulated (0 where G <= 0 or Psi = 0: there g is
      * not > G_MIN, and per code a nonzero g is always far above G_MIN) */
@@ -400,49 +433,62 @@ __attribute__((always_inline)) static inline float law_tab(
     *s_out = s;
     if (gt_zero(fbits(inv_g))) {
         *guard = 0;
-        return clamp_unit(c->kp_over_amax * num * inv_g);
+        return clamp_mag(ls->k * num * inv_g, ls->lim, ls->lim_bits);
     }
     *guard = 1;
-    return clamp_unit(gt_zero(nb) ? c->amax_1e6 : (lt_zero(nb) ? -c->amax_1e6 : 0.0f));
+    return clamp_mag(gt_zero(nb) ? ls->k_guard : (lt_zero(nb) ? -ls->k_guard : 0.0f),
+                     ls->lim, ls->lim_bits);
 }
 
 float pfpa_smc_law_tab(const pfpa_cfg_t *c, uint16_t cx, uint16_t cp, float x, float v,
                        float a, float p, float xd, float xd1, float xd2, float xd3,
                        float int_e, float *s_out, uint8_t *guard) {
-    return law_tab(c, cx, cp, x, v, a, p, xd, xd1, xd2, xd3, c->lam_cubed * int_e, s_out, guard);
+    law_scale_t ls = unit_scale(c);     /* x = pfpa_tab_x[cx]: enters through e only */
+    return law_tab(c, cx, cp, v, a, p, x - xd, v - xd1, a - xd2, 1.0f, xd3, c->lam_cubed * int_e,
+                   &ls, s_out, guard);
 }
 
-/* sin and cos at a DDS phase: table entry plus fraction times the tabulated step
- * (sine_table.h: step = (s[i+1] - s[i]) 2^-16, so this is the plain linear interpolation). */
-__attribute__((always_inline)) static inline void sincos_tab(uint32_t phase, float *sn_out,
-                                                              float *cs_out) {
-    uint16_t i = (uint16_t)(phase >> (32 - PFPA_SINE_BITS));
-    float fr = (float)(uint16_t)(phase >> (16 - PFPA_SINE_BITS));     /* 0..65535, exact */
+/* sin and cos at a DDS phase, times 2^24 (sine_table.h): the table entry plus the fraction
+ * (the 16 phase bits below the 12-bit index) times the tabulated step, in integers (one
+ * 16x16-bit hardware multiply each, where the float multiply-add cost ~250 cycles). The
+ * shifts are by whole bytes where possible: at -Os avr-gcc makes a 32-bit shift by n bits
+ * a loop of 6n cycles. */
+__attribute__((always_inline)) static inline void sincos_q24(uint32_t phase, int32_t *sn_out,
+                                                              int32_t *cs_out) {
+    uint32_t ph4 = phase << (PFPA_SINE_BITS - 8);                     /* fraction at bits 16..31 */
+    uint16_t i = (uint16_t)((uint16_t)(phase >> 16) >> (PFPA_SINE_BITS - 8));
+    uint16_t fr = (uint16_t)(ph4 >> 16);                              /* 0..65535 */
     uint16_t j = (uint16_t)((i + (PFPA_SINE_N / 4)) & (PFPA_SINE_N - 1));
-    *sn_out = PFPA_READ_FLOAT(&pfpa_sine[i]) + fr * PFPA_READ_FLOAT(&pfpa_sine_step[i]);
-    *cs_out = PFPA_READ_FLOAT(&pfpa_sine[j]) + fr * PFPA_READ_FLOAT(&pfpa_sine_step[j]);
+    int16_t di = (int16_t)PFPA_READ_WORD(&pfpa_sine_dq24[i]);
+    int16_t dj = (int16_t)PFPA_READ_WORD(&pfpa_sine_dq24[j]);
+    /* step x fraction: 2^-40 units; >> 16 (bytes) gives 2^-24 */
+    *sn_out = (int32_t)PFPA_READ_DWORD(&pfpa_sine_q24[i]) + (((int32_t)di * fr) >> 16);
+    *cs_out = (int32_t)PFPA_READ_DWORD(&pfpa_sine_q24[j]) + (((int32_t)dj * fr) >> 16);
 }
 
 void pfpa_sincos(uint32_t phase, float *sn_out, float *cs_out) {
-    sincos_tab(phase, sn_out, cs_out);
-}
-
-static inline void ref_from_phasor(const pfpa_cfg_t *c, float sn, float cs, float out[4]) {
-    out[0] = c->xoff + c->amp * sn;
-    out[1] = c->amp_w * cs;
-    out[2] = c->m_amp_w2 * sn;
-    out[3] = c->m_amp_w3 * cs;
+    int32_t sq, cq;
+    sincos_q24(phase, &sq, &cq);
+    *sn_out = (float)sq * Q24_TO_UNIT;
+    *cs_out = (float)cq * Q24_TO_UNIT;
 }
 
 void pfpa_reference(const pfpa_cfg_t *c, uint32_t phase, float out[4]) {
-    float sn, cs;
-    pfpa_sincos(phase, &sn, &cs);
-    ref_from_phasor(c, sn, cs, out);
+    int32_t sq, cq;
+    sincos_q24(phase, &sq, &cq);
+    float sn = (float)sq, cs = (float)cq;
+    out[0] = fmaf(c->amp_q, sn, c->xoff);
+    out[1] = -c->m_amp_w_q * cs;
+    out[2] = -c->amp_w2_q * sn;
+    out[3] = c->m_amp_w3_q * cs;
 }
 
 void pfpa_ctl_start(pfpa_state_t *st, const pfpa_cfg_t *cfg) {
     memset(st, 0, sizeof *st);
     st->phase = cfg->phase0;
+    /* for pfpa_state_get only (the tick keeps lam^3 I and b0 u_law) */
+    st->inv_lam_cubed = 1.0f / cfg->lam_cubed;
+    st->inv_law_lim = cfg->controller == PFPA_CTRL_PID ? 1.0f : 1.0f / cfg->tick_scale.lim;
 }
 
 uint32_t pfpa_phase_at(const pfpa_cfg_t *c, uint32_t k) {
@@ -458,44 +504,47 @@ __attribute__((always_inline)) static inline float tick_core(
         st->v = 0.0f;
         st->a = 0.0f;
     }
-    float v = c->ev1 * st->v + c->ev2 * (x - st->x_prev);
-    float a = c->ea1 * st->a + c->ea2 * (v - st->v);
-    st->x_prev = x;
+    float v = fmaf(c->ev1, st->v, c->ev2 * (x - st->x_prev));
+    float a = fmaf(c->ea1, st->a, c->ea2 * (v - st->v));
+    st->x_prev = x;                 /* also the tick's sampled x and P, for telemetry */
+    st->p = p;
     st->v = v;
     st->a = a;
     /* 3. reference at t_k: read from the sine table at the DDS phase every tick (constant
-     * time; nothing accumulates, so no re-sync is needed) */
-    float ref[4];
-    {
-        float sn, cs;
-        sincos_tab(st->phase, &sn, &cs);
-        ref_from_phasor(c, sn, cs, ref);
-    }
+     * time; nothing accumulates, so no re-sync is needed). sn and cs are sin and cos times
+     * 2^24; the amplitudes carry the 2^-24. */
+    int32_t sq, cq;
+    sincos_q24(st->phase, &sq, &cq);
+    float sn = (float)sq, cs = (float)cq;
     {
         uint32_t lo = st->phase_lo + c->phase_inc_lo;
         st->phase += c->phase_inc + (lo < st->phase_lo ? 1u : 0u);
         st->phase_lo = lo;
     }
-    st->xd = ref[0];
-    /* 4. control law */
-    float u;
+    float xd = fmaf(c->amp_q, sn, c->xoff);         /* x_d = offset + A sin */
+    st->xd = xd;
+    float e = x - xd;
+    /* 4. control law. b0u: the command times the filter's b0 (the filter's input term) */
+    float b0u;
     uint8_t use_filter = c->filter_order != 0;
     if (c->controller != PFPA_CTRL_PID) {
-        float e = x - ref[0];
-        /* int_e holds I / Ts (the plain sum of e): the tick multiplies once, by lam^3 Ts */
+        float e1 = fmaf(c->m_amp_w_q, cs, v);       /* v - A w cos */
+        float e2 = fmaf(c->amp_w2_q, sn, a);        /* a + A w^2 sin */
+        /* st->li is lam^3 I, with I the integral of e (Ts e_k per tick) */
         if (st->k == 0)     /* I_0 such that s_0 = 0 (controllers.integral_for_zero_surface) */
-            st->int_e = -((a - ref[2]) + c->lam3 * (v - ref[1]) + c->lam2_3 * e) * c->inv_lam_cubed_ts;
+            st->li = -(e2 + c->lam3 * e1 + c->lam2_3 * e);
         else
-            st->int_e += e;
+            st->li = fmaf(c->lam_cubed_ts, e, st->li);
         if (codes)
-            u = law_tab(c, codes[0], codes[1], x, v, a, p, ref[0], ref[1], ref[2], ref[3],
-                        c->lam_cubed_ts * st->int_e, &st->s, &st->g_guard);
+            b0u = law_tab(c, codes[0], codes[1], v, a, p, e, e1, e2, c->m_amp_w3_q, cs, st->li,
+                          &c->tick_scale, &st->s, &st->g_guard);
         else
-            u = pfpa_smc_law(c, x, v, a, p, ref[0], ref[1], ref[2], ref[3], PFPA_TS * st->int_e,
-                             &st->s, &st->g_guard);
+            b0u = law_formula(c, x, v, a, p, e, e1, e2, c->m_amp_w3_q, cs, st->li,
+                              &c->tick_scale, &st->s, &st->g_guard);
+        st->u_law = b0u;
     } else {
         /* docs/sampled-data.md, PID: filtered derivative, conditional integration */
-        float ep = ref[0] - x;
+        float ep = -e;
         if (st->k == 0) st->pid_e_prev = ep;
         st->pid_d = c->pid_cd * st->pid_d + c->pid_ce * (ep - st->pid_e_prev);
         float i_new = st->pid_i + PFPA_TS * ep;
@@ -510,29 +559,32 @@ __attribute__((always_inline)) static inline float tick_core(
             st->pid_i = i_new;
         vv = clamp1(vv);
         st->pid_e_prev = ep;
-        u = vv;
         st->s = 0.0f;
         st->g_guard = 0;
         use_filter = use_filter && c->pid_use_filter;
+        b0u = use_filter ? c->fb0 * vv : vv;
+        st->u_law = vv;
     }
-    st->u_law = u;
-    /* 5. command filter (Tustin, pre-warped; DF2T, zero initial state) */
+    /* 5. command filter (Tustin, pre-warped; DF2T, zero initial state; b1 = b0 for the
+     * first-order section, b1 = 2 b0 and b2 = b0 for the second-order one) */
+    float u;
     if (use_filter) {
-        float b0u = c->fb0 * u;
         float y = b0u + st->z1;
         if (c->filter_order == 1) {
-            st->z1 = b0u - c->fa1 * y;          /* b1 = b0 for the first-order section */
+            st->z1 = fmaf(-c->fa1, y, b0u);
         } else {
-            st->z1 = c->fb1 * u - c->fa1 * y + st->z2;
-            st->z2 = c->fb2 * u - c->fa2 * y;
+            st->z1 = fmaf(-c->fa1, y, (b0u + b0u) + st->z2);
+            st->z2 = fmaf(-c->fa2, y, b0u);
         }
         u = y;
+    } else {
+        u = b0u;
     }
     st->u_filt = u;
     /* 6. PIDSMC: integral and derivative of the filtered command */
     if (c->controller == PFPA_CTRL_PIDSMC) {
         st->j_sum += u;
-        float uo = u + c->ki_ts * st->j_sum + c->kd_inv_ts * (u - st->uf_prev);
+        float uo = fmaf(c->ki_ts, st->j_sum, fmaf(c->kd_inv_ts, u - st->uf_prev, u));
         st->uf_prev = u;
         u = uo;
     }
@@ -574,15 +626,35 @@ float pfpa_pressure_from_adc(const pfpa_cfg_t *c, uint16_t code) {
 }
 
 uint16_t pfpa_valve_counts(const pfpa_cfg_t *c, float u) {
-    /* |u| <= 1 and null +/- span within [0, 1] (checked at load): no clamping needed */
-    int16_t d = (int16_t)(c->duty_span * u + c->duty_null_r);
-    return d < 0 ? 0 : (uint16_t)d;
+    /* duty = round(null + span u) in PWM counts, in integers (the float multiply, add and
+     * conversion cost ~300 cycles): |u| <= 1 (the tick saturates it) to 2^-15 units from its
+     * IEEE bits, span in 2^-6 counts, null in 2^-21 counts, so the product fits 32 bits and
+     * the duty is within 0.05 counts of the exact value. null - span >= 0 and null + span
+     * <= 1 are checked at load; NaN (the tick never gives it: step 7 vents) vents too. */
+    /* the IEEE bytes (little-endian), so that no 32-bit shift is needed (at -Os avr-gcc
+     * makes each a loop of 6 cycles per bit) */
+    uint8_t by[4];
+    memcpy(by, &u, sizeof by);
+    uint8_t neg = by[3] & 0x80u;
+    uint8_t ex = (uint8_t)((uint8_t)(by[3] << 1) | (by[2] >> 7));   /* biased exponent */
+    uint16_t mag;                                       /* |u| 2^15, truncated */
+    if (ex == 0xFFu && ((by[2] & 0x7Fu) | by[1] | by[0])) { mag = 32768u; neg = 1; }   /* NaN */
+    else if (ex >= 127) mag = 32768u;                   /* |u| >= 1 */
+    else if (ex < 127 - 15) mag = 0;                    /* |u| < 2^-15 */
+    else {
+        uint16_t m = (uint16_t)(((uint16_t)(by[2] | 0x80u) << 8) | by[1]);  /* 1.mantissa, top 16 */
+        mag = (uint16_t)(m >> (uint8_t)(127 - ex));
+    }
+    uint32_t d = (uint32_t)c->duty_span_q6 * mag;       /* 16 x 16 -> 32 bits, 2^-21 counts */
+    uint32_t q = neg ? (d >= c->duty_null_q21 ? 0 : c->duty_null_q21 - d) : c->duty_null_q21 + d;
+    q += 1UL << 20;                                     /* round to the nearest count */
+    return (uint16_t)((uint16_t)(q >> 16) >> 5);
 }
 
 /* ---- host-test accessors (tiny; also compiled for the AVR, where nothing calls them) ---- */
 void pfpa_state_get(const pfpa_state_t *st, float out[10]) {
-    out[0] = st->v; out[1] = st->a; out[2] = st->xd; out[3] = st->u_law; out[4] = st->u_filt;
-    out[5] = st->u; out[6] = st->s; out[7] = st->int_e * PFPA_TS; out[8] = (float)st->k;
+    out[0] = st->v; out[1] = st->a; out[2] = st->xd; out[3] = st->u_law * st->inv_law_lim; out[4] = st->u_filt;
+    out[5] = st->u; out[6] = st->s; out[7] = st->li * st->inv_lam_cubed; out[8] = (float)st->k;
     out[9] = (float)st->g_guard;
 }
 

@@ -20,6 +20,12 @@
 extern "C" {
 #endif
 
+/* How the SMC law's end scales its command (pfpa_control.cpp, law_finish): u_out =
+ * clip(k num / g, -lim, lim), k = lim kp / A_max, k_guard = lim kp 1e6 (full opening when g
+ * has no authority). lim = 1 for the host API; the tick uses lim = the command filter's b0
+ * (when the filter is on), so that the law hands the filter b0 u directly. */
+typedef struct { float k, k_guard, lim; uint32_t lim_bits; } law_scale_t;
+
 /* A validated parameter set plus the constants derived from it (computed once, outside
  * the tick, so that the tick only multiplies and adds). */
 typedef struct {
@@ -39,20 +45,20 @@ typedef struct {
     uint8_t controller, filter_order, fast, pid_use_filter;
     /* fast: 1 when model and calibration equal the compiled tables (model_tables.h) */
     /* reference */
-    float xoff, amp, amp_w, m_amp_w2, m_amp_w3;   /* offset; A, A w, -A w^2, -A w^3 */
-    float amp_w2, amp_w3;
+    /* offset; A, -A w, A w^2, -A w^3, each times 2^-24 (the tick's sin and cos are Q24) */
+    float xoff, amp_q, m_amp_w_q, amp_w2_q, m_amp_w3_q;
+    law_scale_t tick_scale;         /* the tick's law scaling (lim = b0 when filtered) */
     uint32_t phase0, phase_inc;     /* DDS phase, 2^32 = one period */
     uint32_t phase_inc_lo;          /* fractional part of the increment, 2^-32 units */
     /* valve and limits */
-    float duty_null_r, duty_span;   /* duty_null + 0.5 (rounding), span, in PWM counts */
-    float duty_null;
+    uint32_t duty_null_q21;         /* valve null, PWM counts times 2^21 */
+    uint16_t duty_span_q6;          /* valve span, PWM counts times 2^6 */
     float x_min, x_max, p_max;
     uint16_t cp_over, cx_lo, cx_hi;  /* the limits as code thresholds (pfpa_limit_trip) */
     uint8_t cx_lo_detail, cx_hi_detail;
     uint16_t hb_ticks;
     /* SMC, rest */
     float inv_phi;
-    float inv_lam_cubed_ts;         /* 1 / (lam^3 Ts) */
     float amax_1e6;                 /* kp * 1e6: the law's "full opening" when g <= G_MIN */
     /* PID */
     float pid_kp, pid_ki, pid_kd, pid_cd, pid_ce;
@@ -76,17 +82,18 @@ typedef struct {
 /* Controller state (reset by pfpa_ctl_start); hot fields first, as above. */
 typedef struct {
     uint32_t k;                     /* ticks since START */
-    float x_prev, v, a;             /* estimator */
-    float int_e;                    /* SMC integral of e = x - x_d, divided by Ts (sum of e) */
+    float x_prev, v, a;             /* estimator (x_prev: the last tick's x) */
+    float li;                       /* SMC integral term lam^3 I (I: integral of e = x - x_d) */
     float z1;                       /* filter state */
     float uf_prev, j_sum;           /* PIDSMC: previous filtered command, sum of u_f */
     uint32_t phase;                 /* DDS phase of t_k */
     uint32_t phase_lo;              /* its fraction */
-    float xd, u;                    /* outputs of the last tick */
+    float xd, u, p;                 /* outputs of the last tick, and its P */
     uint8_t saturated, g_guard;
     float z2;                       /* second-order filter state */
     float pid_i, pid_d, pid_e_prev; /* PID */
-    float u_law, u_filt, s;         /* for tests and logging */
+    float u_law, u_filt, s;         /* for tests and logging (u_law: times b0 for SMC/PIDSMC) */
+    float inv_lam_cubed, inv_law_lim;   /* for pfpa_state_get: I = li / lam^3, u_law / b0 */
 } pfpa_state_t;
 
 /* Validate a SET_PARAMS payload and, only if it is acceptable, fill *cfg.

@@ -221,10 +221,6 @@ static void tick_body(void) {
     adc_ch = 0;
     ADMUX = _BV(REFS0);
     ADCSRA |= _BV(ADSC);
-    float x = pfpa_position_from_adc(c, cx);   /* the same values the tick will use */
-    float p = pfpa_pressure_from_adc(c, cp);
-    last_x = x;
-    last_p = p;
 
     if (cmd_stop) { cmd_stop = 0; running = 0; }
     if (cmd_start) {
@@ -240,6 +236,7 @@ static void tick_body(void) {
     else if (hb_ms != 0xFFFFu) hb_ms++;
 
     float u = SAFE_U;
+    uint8_t ran = 0;
     uint16_t f = flags & (uint16_t)~(PFPA_FLAG_U_SATURATED | PFPA_FLAG_G_GUARD);
     if (running) {
         uint8_t lim = pfpa_limit_trip(c, cx, cp);   /* P > p_max, x < x_min, x > x_max */
@@ -251,6 +248,7 @@ static void tick_body(void) {
             PORTA |= _BV(PA1);
             u = pfpa_ctl_tick_codes(&st, c, cx, cp);
             PORTA &= (uint8_t)~_BV(PA1);
+            ran = 1;
             last_xd = st.xd;
             if (st.saturated) f |= PFPA_FLAG_U_SATURATED;
             if (st.g_guard) f |= PFPA_FLAG_G_GUARD;
@@ -260,9 +258,16 @@ static void tick_body(void) {
     /* 7. valve (safe state unless the controller ran) */
     OCR4A = pfpa_valve_counts(c, u);
     last_u = u;
+    /* the sampled values: those the tick used, or converted the same way (saves two calls
+     * and table reads per tick when the controller ran) */
+    float x, p;
+    if (ran) { x = st.x_prev; p = st.p; }
+    else { x = pfpa_position_from_adc(c, cx); p = pfpa_pressure_from_adc(c, cp); }
+    last_x = x;
+    last_p = p;
 
     if (running) f |= PFPA_FLAG_RUNNING; else f &= (uint16_t)~PFPA_FLAG_RUNNING;
-    if (u == SAFE_U && !running) f |= PFPA_FLAG_SAFE_VALVE; else f &= (uint16_t)~PFPA_FLAG_SAFE_VALVE;
+    if (!running) f |= PFPA_FLAG_SAFE_VALVE;     /* stopped: u is SAFE_U (no float compare) */ else f &= (uint16_t)~PFPA_FLAG_SAFE_VALVE;
     if (params_ok) f |= PFPA_FLAG_PARAMS_OK;
     if (tx_dropped) { f |= PFPA_FLAG_TX_DROPPED; tx_dropped = 0; } else f &= (uint16_t)~PFPA_FLAG_TX_DROPPED;
     if (rx_error_seen || rx_overflow) { f |= PFPA_FLAG_RX_ERROR; rx_error_seen = 0; rx_overflow = 0; }

@@ -8,10 +8,14 @@
 #include <avr/pgmspace.h>
 #define PFPA_PROGMEM PROGMEM
 #define PFPA_READ_FLOAT(p) pgm_read_float(p)
+#define PFPA_READ_WORD(p) pgm_read_word(p)
+#define PFPA_READ_DWORD(p) pgm_read_dword(p)
 #define PFPA_READ_BYTE(p) pgm_read_byte(p)
 #else
 #define PFPA_PROGMEM
 #define PFPA_READ_FLOAT(p) (*(p))
+#define PFPA_READ_WORD(p) (*(p))
+#define PFPA_READ_DWORD(p) (*(p))
 #define PFPA_READ_BYTE(p) (*(p))
 #endif
 
