@@ -455,9 +455,8 @@ float pfpa_smc_law_tab(const pfpa_cfg_t *c, uint16_t cx, uint16_t cp, float x, f
  * a loop of 6n cycles. */
 __attribute__((always_inline)) static inline void sincos_q24(uint32_t phase, int32_t *sn_out,
                                                               int32_t *cs_out) {
-    uint32_t ph4 = phase << (PFPA_SINE_BITS - 8);                     /* fraction at bits 16..31 */
-    uint16_t i = (uint16_t)((uint16_t)(phase >> 16) >> (PFPA_SINE_BITS - 8));
-    uint16_t fr = (uint16_t)(ph4 >> 16);                              /* 0..65535 */
+    uint16_t i = (uint16_t)((uint16_t)(phase >> 16) >> (32 - 16 - PFPA_SINE_BITS));  /* top 12 */
+    uint16_t fr = (uint16_t)(phase >> (32 - 16 - PFPA_SINE_BITS));    /* the next 16 bits */
     uint16_t j = (uint16_t)((i + (PFPA_SINE_N / 4)) & (PFPA_SINE_N - 1));
     int16_t di = (int16_t)PFPA_READ_WORD(&pfpa_sine_dq24[i]);
     int16_t dj = (int16_t)PFPA_READ_WORD(&pfpa_sine_dq24[j]);
