@@ -601,7 +601,8 @@ __attribute__((always_inline)) static inline float tick_core(
     return u;
 }
 
-float pfpa_ctl_tick(pfpa_state_t *st, const pfpa_cfg_t *c, float x, float p) {
+/* noinline: kept out of pfpa_ctl_tick_codes, whose table path the control interrupt runs */
+__attribute__((noinline)) float pfpa_ctl_tick(pfpa_state_t *st, const pfpa_cfg_t *c, float x, float p) {
     return tick_core(st, c, x, p, 0);
 }
 
@@ -611,7 +612,7 @@ float pfpa_ctl_tick_codes(pfpa_state_t *st, const pfpa_cfg_t *c, uint16_t cx, ui
         return tick_core(st, c, PFPA_READ_FLOAT(&pfpa_tab_x[codes[0]]),
                          PFPA_READ_FLOAT(&pfpa_tab_p[codes[1]]), codes);
     }
-    return tick_core(st, c, pfpa_position_from_adc(c, cx), pfpa_pressure_from_adc(c, cp), 0);
+    return pfpa_ctl_tick(st, c, pfpa_position_from_adc(c, cx), pfpa_pressure_from_adc(c, cp));
 }
 
 float pfpa_position_from_adc(const pfpa_cfg_t *c, uint16_t code) {
