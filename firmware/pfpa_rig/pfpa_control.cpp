@@ -177,12 +177,8 @@ uint8_t pfpa_cfg_load(pfpa_cfg_t *cfg, const uint8_t *payload, uint8_t len, uint
     c->lam3 = 3.0f * lam;
     c->lam2_3 = 3.0f * lam * lam;
     c->lam_cubed = lam * lam * lam;
-    c->lam_cubed_ts = c->lam_cubed * PFPA_TS;
     c->eta = r.eta;
     c->inv_phi = 1.0f / r.phi;
-    c->eta_over_phi = r.eta / r.phi;
-    c->m_eta = -r.eta;
-    c->phi_bits = fbits(r.phi);         /* phi > 0: |s| >= phi iff |s|'s bits >= these */
     c->kp_over_amax = r.kp / r.valve_area_max;
     c->amax_1e6 = r.kp * 1e6f;   /* kp * (A_max * 1e6) / A_max */
     c->ki_ts = r.ki * PFPA_TS;
@@ -216,6 +212,8 @@ uint8_t pfpa_cfg_load(pfpa_cfg_t *cfg, const uint8_t *payload, uint8_t len, uint
         c->ea1 = 1.0f - aa;
         c->ea2 = aa * PFPA_INV_TS;
     }
+    float w_traj = 2.0f * PI_F * r.traj_freq;     /* reference angular frequency [rad/s] */
+    float amp_w_q, amp_w2_q;                       /* A w, A w^2, times 2^-24 */
     {   /* DDS, 64-bit: phase_inc + phase_inc_lo 2^-32 = f Ts 2^32 (f quantised to 1 uHz),
          * so the reference frequency is exact to < 1e-15 Hz and the phase never drifts */
         uint32_t f_uhz = (uint32_t)(r.traj_freq * 1e6f + 0.5f);
@@ -230,12 +228,14 @@ uint8_t pfpa_cfg_load(pfpa_cfg_t *cfg, const uint8_t *payload, uint8_t len, uint
         float lo = (p0 - (float)hi) * 65536.0f;
         c->phase0 = (hi << 16) + (uint32_t)(lo + 0.5f);
         /* the tick's sin and cos are integers times 2^24: the amplitudes carry 2^-24 */
-        float w = 2.0f * PI_F * r.traj_freq;
+        float w = w_traj;
         float amp_w = r.traj_amp * w, amp_w2 = amp_w * w, amp_w3 = amp_w2 * w;
         c->xoff = r.traj_offset;
         c->amp_q = r.traj_amp * Q24_TO_UNIT;
-        c->m_amp_w_q = -amp_w * Q24_TO_UNIT;
-        c->amp_w2_q = amp_w2 * Q24_TO_UNIT;
+        amp_w_q = amp_w * Q24_TO_UNIT;
+        amp_w2_q = amp_w2 * Q24_TO_UNIT;
+        c->m_amp_w_q = -amp_w_q;
+        c->amp_w2_q = amp_w2_q;
         c->m_amp_w3_q = -amp_w3 * Q24_TO_UNIT;
     }
     c->x_min = r.x_min;
@@ -302,7 +302,7 @@ uint8_t pfpa_cfg_load(pfpa_cfg_t *cfg, const uint8_t *payload, uint8_t len, uint
     /* the valve's duty in PWM counts, fixed point (pfpa_valve_counts) */
     c->duty_null_q21 = (uint32_t)(r.valve_null * (float)pwm_counts * 2097152.0f + 0.5f);
     c->duty_span_q6 = (uint16_t)(r.valve_span * (float)pwm_counts * 64.0f + 0.5f);
-    {   /* the tick's law hands the command filter b0 u (law_scale_t) */
+    {   /* the tick's law hands the command filter b0 u (law_scale_t, law_k_t) */
         uint8_t filtered = c->filter_order != 0 &&
                            (c->controller != PFPA_CTRL_PID || c->pid_use_filter);
         float lim = filtered ? c->fb0 : 1.0f;
@@ -310,6 +310,46 @@ uint8_t pfpa_cfg_load(pfpa_cfg_t *cfg, const uint8_t *payload, uint8_t len, uint
         c->tick_scale.k_guard = c->amax_1e6 * lim;
         c->tick_scale.lim = lim;
         c->tick_scale.lim_bits = fbits(lim);
+        /* the physical law (host API) */
+        law_k_t *u = &c->law_unit;
+        u->s1 = c->lam3;
+        u->s0 = c->lam2_3;
+        u->n2 = -c->lam3;
+        u->n1 = -c->lam2_3;
+        u->n0 = -c->lam_cubed;
+        u->dm = c->damp_over_m;
+        u->bw = 0.0f;
+        u->eta = r.eta;
+        u->m_eta = -r.eta;
+        u->eta_over_phi = r.eta / r.phi;
+        u->phi_bits = fbits(r.phi);     /* phi > 0: |s| >= phi iff |s|'s bits >= these */
+        u->k = c->kp_over_amax;
+        u->k_guard = c->amax_1e6;
+        u->lim = 1.0f;
+        u->lim_bits = fbits(1.0f);
+        /* the tick's: V = v/ev2, A = a/kappa, e1/ev2, e2/kappa, s/kappa, num/ev2 */
+        float ev2 = c->ev2, kappa = c->ea2 * c->ev2, w2 = w_traj * w_traj;
+        c->kappa = kappa;
+        c->inv_kappa = 1.0f / kappa;
+        law_k_t *t = &c->law_tick;
+        t->s1 = c->lam3 * ev2 / kappa;
+        t->s0 = c->lam2_3 / kappa;
+        t->n2 = -c->lam3 * kappa / ev2;
+        t->n1 = w2 - c->lam2_3;         /* x_d''' = -w^2 x_d' = w^2 (e1 - v): w^2 e1 here, */
+        t->bw = -w2;                    /* and -w^2 v with the model term v (b1 P + b0) */
+        t->n0 = -c->lam_cubed / ev2;
+        t->dm = c->damp_over_m * kappa / ev2;
+        t->eta = r.eta / ev2;
+        t->m_eta = -t->eta;
+        t->eta_over_phi = u->eta_over_phi * kappa / ev2;
+        t->phi_bits = fbits(r.phi / kappa);
+        t->k = c->kp_over_amax * lim * ev2;
+        t->k_guard = c->amax_1e6 * lim;
+        t->lim = lim;
+        t->lim_bits = fbits(lim);
+        c->e1c = -amp_w_q / ev2;
+        c->e2c = amp_w2_q / kappa;
+        c->li_c = c->lam_cubed * PFPA_TS / kappa;
     }
     return PFPA_ACK_OK;
 }
@@ -407,23 +447,25 @@ float pfpa_smc_law(const pfpa_cfg_t *c, float x, float v, float a, float p,
                        &ls, s_out, guard);
 }
 
-/* The same law with the model terms per ADC code (model_tables.h); inlined into the tick
- * (saves ~500 cycles of call and register traffic on the AVR). */
+/* The same law with the model terms per ADC code (model_tables.h), with the coefficient
+ * set L (law_k_t: the physical one for the host API, the tick's scaled one); inlined into
+ * the tick (saves ~500 cycles of call and register traffic on the AVR). with_xd3: add the
+ * reference's third derivative (the host API; the tick's set has it in bw and n1). */
 __attribute__((always_inline)) static inline float law_tab(
-        const pfpa_cfg_t *c, uint16_t cx, uint16_t cp, float v, float a, float p, float e,
-        float e1, float e2, float k3, float ph3, float li, const law_scale_t *ls,
-        float *s_out, uint8_t *guard) {
-    float s = fmaf(c->lam3, e1, fmaf(c->lam2_3, e, e2 + li));
+        const law_k_t *L, uint16_t cx, uint16_t cp, float v, float a, float p, float e,
+        float e1, float e2, uint8_t with_xd3, float xd3, float li, float *s_out, uint8_t *guard) {
+    float s = fmaf(L->s1, e1, fmaf(L->s0, e, e2 + li));
     float b1 = PFPA_READ_FLOAT(&pfpa_tab_b1[cx]), b0 = PFPA_READ_FLOAT(&pfpa_tab_b0[cx]);
-    /* -f = v (b1 P + b0) + (c/M) a */
-    float m_f = fmaf(v, fmaf(b1, p, b0), c->damp_over_m * a);
+    /* -f = v (b1 P + b0) + (c/M) a (plus bw v: the tick's folded reference term) */
+    float m_f = fmaf(v, fmaf(b1, p, b0 + L->bw), L->dm * a);
     /* eta sat(s/phi): +-eta outside the boundary layer (|s| >= phi, compared on the bits),
      * (eta/phi) s inside: one multiplication at most */
     uint32_t sb = fbits(s);
-    float eta_sat = (sb & 0x7FFFFFFFUL) >= c->phi_bits ? ((sb & 0x80000000UL) ? c->m_eta : c->eta)
-                                                       : c->eta_over_phi * s;
-    float num = fmaf(-c->lam_cubed, e, fmaf(-c->lam2_3, e1, fmaf(-c->lam3, e2,
-                     fmaf(k3, ph3, m_f - eta_sat))));
+    float eta_sat = (sb & 0x7FFFFFFFUL) >= L->phi_bits ? ((sb & 0x80000000UL) ? L->m_eta : L->eta)
+                                                       : L->eta_over_phi * s;
+    float t = m_f - eta_sat;
+    if (with_xd3) t = t + xd3;
+    float num = fmaf(L->n0, e, fmaf(L->n1, e1, fmaf(L->n2, e2, t)));
     uint32_t nb = fbits(num);
     /* 1/g = (1/G(x)) (1/Psi(P)), both tabulated (0 where G <= 0 or Psi = 0: there g is
      * not > G_MIN, and per code a nonzero g is always far above G_MIN) */
@@ -433,19 +475,19 @@ __attribute__((always_inline)) static inline float law_tab(
     *s_out = s;
     if (gt_zero(fbits(inv_g))) {
         *guard = 0;
-        return clamp_mag(ls->k * num * inv_g, ls->lim, ls->lim_bits);
+        return clamp_mag(L->k * num * inv_g, L->lim, L->lim_bits);
     }
     *guard = 1;
-    return clamp_mag(gt_zero(nb) ? ls->k_guard : (lt_zero(nb) ? -ls->k_guard : 0.0f),
-                     ls->lim, ls->lim_bits);
+    return clamp_mag(gt_zero(nb) ? L->k_guard : (lt_zero(nb) ? -L->k_guard : 0.0f),
+                     L->lim, L->lim_bits);
 }
 
 float pfpa_smc_law_tab(const pfpa_cfg_t *c, uint16_t cx, uint16_t cp, float x, float v,
                        float a, float p, float xd, float xd1, float xd2, float xd3,
                        float int_e, float *s_out, uint8_t *guard) {
-    law_scale_t ls = unit_scale(c);     /* x = pfpa_tab_x[cx]: enters through e only */
-    return law_tab(c, cx, cp, v, a, p, x - xd, v - xd1, a - xd2, 1.0f, xd3, c->lam_cubed * int_e,
-                   &ls, s_out, guard);
+    /* x = pfpa_tab_x[cx]: the tables hold everything else of x */
+    return law_tab(&c->law_unit, cx, cp, v, a, p, x - xd, v - xd1, a - xd2, 1, xd3,
+                   c->lam_cubed * int_e, s_out, guard);
 }
 
 /* sin and cos at a DDS phase, times 2^24 (sine_table.h): the table entry plus the fraction
@@ -486,7 +528,9 @@ void pfpa_ctl_start(pfpa_state_t *st, const pfpa_cfg_t *cfg) {
     memset(st, 0, sizeof *st);
     st->phase = cfg->phase0;
     /* for pfpa_state_get only (the tick keeps lam^3 I and b0 u_law) */
-    st->inv_lam_cubed = 1.0f / cfg->lam_cubed;
+    st->v_scale = cfg->ev2;
+    st->a_scale = cfg->kappa;
+    st->i_scale = cfg->kappa / cfg->lam_cubed;
     st->inv_law_lim = cfg->controller == PFPA_CTRL_PID ? 1.0f : 1.0f / cfg->tick_scale.lim;
 }
 
@@ -497,14 +541,17 @@ uint32_t pfpa_phase_at(const pfpa_cfg_t *c, uint32_t k) {
 /* Steps 2-7. codes: NULL (model terms from the formulas) or {cx, cp} (from the tables). */
 __attribute__((always_inline)) static inline float tick_core(
         pfpa_state_t *st, const pfpa_cfg_t *c, float x, float p, const uint16_t *codes) {
-    /* 2. estimator: cascaded filtered backward differences; x_{-1} = x_0, v_{-1} = a_{-1} = 0 */
+    /* 2. estimator: cascaded filtered backward differences; x_{-1} = x_0, v_{-1} = a_{-1} = 0.
+     * v_k = ev1 v_{k-1} + ev2 (x_k - x_{k-1}), a_k = ea1 a_{k-1} + ea2 (v_k - v_{k-1}), kept
+     * scaled (V = v/ev2, A = a/kappa, kappa = ea2 ev2), so that each is one fmaf: the
+     * law's coefficients carry the scales (law_k_t). */
     if (st->k == 0) {
         st->x_prev = x;
         st->v = 0.0f;
         st->a = 0.0f;
     }
-    float v = fmaf(c->ev1, st->v, c->ev2 * (x - st->x_prev));
-    float a = fmaf(c->ea1, st->a, c->ea2 * (v - st->v));
+    float v = fmaf(c->ev1, st->v, x - st->x_prev);     /* V */
+    float a = fmaf(c->ea1, st->a, v - st->v);           /* A */
     st->x_prev = x;                 /* also the tick's sampled x and P, for telemetry */
     st->p = p;
     st->v = v;
@@ -527,19 +574,24 @@ __attribute__((always_inline)) static inline float tick_core(
     float b0u;
     uint8_t use_filter = c->filter_order != 0;
     if (c->controller != PFPA_CTRL_PID) {
-        float e1 = fmaf(c->m_amp_w_q, cs, v);       /* v - A w cos */
-        float e2 = fmaf(c->amp_w2_q, sn, a);        /* a + A w^2 sin */
-        /* st->li is lam^3 I, with I the integral of e (Ts e_k per tick) */
+        const law_k_t *L = &c->law_tick;
+        float e1 = fmaf(c->e1c, cs, v);             /* (v - A w cos) / ev2 */
+        float e2 = fmaf(c->e2c, sn, a);             /* (a + A w^2 sin) / kappa */
+        /* st->li is lam^3 I / kappa, with I the integral of e (Ts e_k per tick) */
         if (st->k == 0)     /* I_0 such that s_0 = 0 (controllers.integral_for_zero_surface) */
-            st->li = -(e2 + c->lam3 * e1 + c->lam2_3 * e);
+            st->li = -(e2 + L->s1 * e1 + L->s0 * e);
         else
-            st->li = fmaf(c->lam_cubed_ts, e, st->li);
-        if (codes)
-            b0u = law_tab(c, codes[0], codes[1], v, a, p, e, e1, e2, c->m_amp_w3_q, cs, st->li,
-                          &c->tick_scale, &st->s, &st->g_guard);
-        else
-            b0u = law_formula(c, x, v, a, p, e, e1, e2, c->m_amp_w3_q, cs, st->li,
-                              &c->tick_scale, &st->s, &st->g_guard);
+            st->li = fmaf(c->li_c, e, st->li);
+        if (codes) {
+            b0u = law_tab(L, codes[0], codes[1], v, a, p, e, e1, e2, 0, 0.0f, st->li,
+                          &st->s, &st->g_guard);
+        } else {    /* the formula path takes the physical values */
+            float s_phys;
+            b0u = law_formula(c, x, c->ev2 * v, c->kappa * a, p, e, c->ev2 * e1, c->kappa * e2,
+                              c->m_amp_w3_q, cs, c->kappa * st->li, &c->tick_scale, &s_phys,
+                              &st->g_guard);
+            st->s = s_phys * c->inv_kappa;
+        }
         st->u_law = b0u;
     } else {
         /* docs/sampled-data.md, PID: filtered derivative, conditional integration */
@@ -653,8 +705,8 @@ uint16_t pfpa_valve_counts(const pfpa_cfg_t *c, float u) {
 
 /* ---- host-test accessors (tiny; also compiled for the AVR, where nothing calls them) ---- */
 void pfpa_state_get(const pfpa_state_t *st, float out[10]) {
-    out[0] = st->v; out[1] = st->a; out[2] = st->xd; out[3] = st->u_law * st->inv_law_lim; out[4] = st->u_filt;
-    out[5] = st->u; out[6] = st->s; out[7] = st->li * st->inv_lam_cubed; out[8] = (float)st->k;
+    out[0] = st->v * st->v_scale; out[1] = st->a * st->a_scale; out[2] = st->xd; out[3] = st->u_law * st->inv_law_lim; out[4] = st->u_filt;
+    out[5] = st->u; out[6] = st->s * st->a_scale; out[7] = st->li * st->i_scale; out[8] = (float)st->k;
     out[9] = (float)st->g_guard;
 }
 

@@ -26,22 +26,44 @@ extern "C" {
  * (when the filter is on), so that the law hands the filter b0 u directly. */
 typedef struct { float k, k_guard, lim; uint32_t lim_bits; } law_scale_t;
 
+/* The coefficients of the table-path law (pfpa_control.cpp, law_tab), one set per use:
+ *   s   = e2 + s1 e1 + s0 e + li
+ *   num = v (b1(x) P + b0(x) + bw) + dm a + n2 e2 + n1 e1 + n0 e [+ x_d'''] - eta sat(s/phi)
+ *   u   = clip(k num (1/g), -lim, lim), or +-k_guard clipped alike when g has no authority.
+ * law_unit: the physical law of pfpa_blocks.controllers (s1 = 3 lam, s0 = 3 lam^2,
+ * n2 = -3 lam, n1 = -3 lam^2, n0 = -lam^3, dm = c/M, bw = 0, k = kp/A_max, lim = 1).
+ * law_tick: the same law on the tick's scaled quantities (v/ev2, a/kappa, e1/ev2, e2/kappa,
+ * s/kappa, num/ev2 with kappa = ea2 ev2, so that the estimator needs no multiplication
+ * by ev2 or ea2), with x_d''' = -w^2 x_d' folded into bw and n1 (the reference is a
+ * sinusoid) and lim = the command filter's b0 (the law hands the filter b0 u). */
+typedef struct {
+    float s1, s0, n2, n1, n0, dm, bw;
+    float eta, m_eta, eta_over_phi; /* eta, -eta, eta / phi (scaled alike) */
+    uint32_t phi_bits;              /* the IEEE bits of phi (> 0; scaled alike) */
+    float k, k_guard, lim;
+    uint32_t lim_bits;
+} law_k_t;
+
 /* A validated parameter set plus the constants derived from it (computed once, outside
  * the tick, so that the tick only multiplies and adds). */
 typedef struct {
     /* the fields the tick reads most come first: the AVR reaches offsets 0..63 from a
      * pointer register directly (ldd), farther ones cost extra address arithmetic */
+    law_k_t law_tick;               /* the tick's (scaled) law */
+    float ev1, ea1;                 /* estimator on the scaled states (see tick_core) */
+    float e1c, e2c;                 /* e1/ev2 = V + e1c cos_q24, e2/kappa = A + e2c sin_q24 */
+    float li_c;                     /* lam^3 Ts / kappa: the scaled integral's increment per e */
+    float ki_ts, kd_inv_ts;         /* PIDSMC after the filter: Ki Ts, Kd / Ts */
+    float fb0, fa1;                 /* command filter (first order uses these two) */
+    float ev2, kappa;               /* v = ev2 V, a = kappa A (kappa = ea2 ev2) */
+    float inv_kappa;
+    law_k_t law_unit;               /* the physical law (host API) */
     float lam3;                     /* 3 lam */
     float lam2_3;                   /* 3 lam^2 */
     float lam_cubed;                /* lam^3 */
-    float lam_cubed_ts;             /* lam^3 Ts (the tick's integral is a plain sum of e) */
-    float eta, eta_over_phi, m_eta; /* eta, eta / phi, -eta */
-    uint32_t phi_bits;              /* the IEEE bits of phi (> 0) */
+    float eta;
     float kp_over_amax;             /* kp / A_max */
     float damp_over_m;              /* c / M */
-    float ki_ts, kd_inv_ts;         /* PIDSMC after the filter: Ki Ts, Kd / Ts */
-    float fb0, fa1;                 /* command filter (first order uses these two) */
-    float ev1, ev2, ea1, ea2;       /* estimator: v_k = ev1 v_{k-1} + ev2 (x_k - x_{k-1}); a alike */
     uint8_t controller, filter_order, fast, pid_use_filter;
     /* fast: 1 when model and calibration equal the compiled tables (model_tables.h) */
     /* reference */
@@ -59,6 +81,7 @@ typedef struct {
     uint16_t hb_ticks;
     /* SMC, rest */
     float inv_phi;
+    float ea2;                      /* a_k = ea1 a_{k-1} + ea2 (v_k - v_{k-1}) */
     float amax_1e6;                 /* kp * 1e6: the law's "full opening" when g <= G_MIN */
     /* PID */
     float pid_kp, pid_ki, pid_kd, pid_cd, pid_ce;
@@ -82,8 +105,8 @@ typedef struct {
 /* Controller state (reset by pfpa_ctl_start); hot fields first, as above. */
 typedef struct {
     uint32_t k;                     /* ticks since START */
-    float x_prev, v, a;             /* estimator (x_prev: the last tick's x) */
-    float li;                       /* SMC integral term lam^3 I (I: integral of e = x - x_d) */
+    float x_prev, v, a;             /* estimator, scaled: v/ev2 and a/kappa (x_prev: last x) */
+    float li;                       /* SMC integral term lam^3 I / kappa (I: integral of e) */
     float z1;                       /* filter state */
     float uf_prev, j_sum;           /* PIDSMC: previous filtered command, sum of u_f */
     uint32_t phase;                 /* DDS phase of t_k */
@@ -92,8 +115,9 @@ typedef struct {
     uint8_t saturated, g_guard;
     float z2;                       /* second-order filter state */
     float pid_i, pid_d, pid_e_prev; /* PID */
-    float u_law, u_filt, s;         /* for tests and logging (u_law: times b0 for SMC/PIDSMC) */
-    float inv_lam_cubed, inv_law_lim;   /* for pfpa_state_get: I = li / lam^3, u_law / b0 */
+    float u_law, u_filt, s;         /* for tests and logging (u_law: times b0 for SMC/PIDSMC,
+                                     * s: divided by kappa) */
+    float v_scale, a_scale, i_scale, inv_law_lim;   /* for pfpa_state_get */
 } pfpa_state_t;
 
 /* Validate a SET_PARAMS payload and, only if it is acceptable, fill *cfg.
