@@ -27,7 +27,7 @@ AVR_AR   := avr-gcc-ar
 MCU_FLAGS := -mmcu=atmega2560 -DF_CPU=16000000L -DARDUINO=10807 -DARDUINO_AVR_MEGA2560 \
              -DARDUINO_ARCH_AVR -DDECIMAL_DIG=9
 # -Os as the Arduino IDE uses; the tick's float code is in avr-libc's assembler routines.
-OPT       := -Os
+OPT       := -Os -mstrict-X
 COMMON    := $(MCU_FLAGS) $(OPT) -g -ffunction-sections -fdata-sections -Wall \
              -I$(CORE_DIR) -I$(VARIANT)
 AVR_CFLAGS   := $(COMMON) -std=gnu11

@@ -119,11 +119,9 @@ def test_no_tick_overran_the_1_ms_period(report):
     _check(report, "no_overrun")
 
 
-def test_pidsmc_isr_average_is_below_two_thirds_of_the_budget(report):
-    # The acceptance asks for <= 50 % on average: NOT met (62.8 % measured; the shortfall,
-    # where the cycles go and what would close it are in docs/firmware.md, Timing). What
-    # is asserted here is what the firmware does guarantee today, so that a regression
-    # shows: the average below 66 %, and the harness still reporting the 50 % check as
-    # failed rather than silently passing.
-    assert report["isr_avg_cycles"] <= 0.66 * BUDGET
-    assert report["checks"]["isr_avg_budget"]["ok"] == (report["isr_avg_cycles"] <= 0.5 * BUDGET)
+def test_pidsmc_isr_average_is_at_most_half_the_budget(report):
+    # acceptance: the control interrupt with PIDSMC at most 50 % of the budget on average
+    # (net, over the 12 s run of the paper's trajectory); the harness's own check agrees
+    assert report["ticks"] >= 10_000
+    assert report["isr_avg_cycles"] <= 0.5 * BUDGET
+    _check(report, "isr_avg_budget")

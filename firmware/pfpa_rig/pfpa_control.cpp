@@ -455,24 +455,24 @@ __attribute__((always_inline)) static inline float law_tab(
         const law_k_t *L, uint16_t cx, uint16_t cp, float v, float a, float p, float e,
         float e1, float e2, uint8_t with_xd3, float xd3, float li, float *s_out, uint8_t *guard) {
     float s = fmaf(L->s1, e1, fmaf(L->s0, e, e2 + li));
-    float b1 = PFPA_READ_FLOAT(&pfpa_tab_b1[cx]), b0 = PFPA_READ_FLOAT(&pfpa_tab_b0[cx]);
-    /* -f = v (b1 P + b0) + (c/M) a (plus bw v: the tick's folded reference term) */
-    float m_f = fmaf(v, fmaf(b1, p, b0 + L->bw), L->dm * a);
+    *s_out = s;
     /* eta sat(s/phi): +-eta outside the boundary layer (|s| >= phi, compared on the bits),
      * (eta/phi) s inside: one multiplication at most */
     uint32_t sb = fbits(s);
-    float eta_sat = (sb & 0x7FFFFFFFUL) >= L->phi_bits ? ((sb & 0x80000000UL) ? L->m_eta : L->eta)
-                                                       : L->eta_over_phi * s;
-    float t = m_f - eta_sat;
-    if (with_xd3) t = t + xd3;
-    float num = fmaf(L->n0, e, fmaf(L->n1, e1, fmaf(L->n2, e2, t)));
+    float m_eta_sat = (sb & 0x7FFFFFFFUL) >= L->phi_bits ? ((sb & 0x80000000UL) ? L->eta : L->m_eta)
+                                                         : -(L->eta_over_phi * s);
+    /* num, in an order that lets each error term die early (fewer values held across the
+     * float calls); -f = v (b1 P + b0) + (c/M) a, plus bw v (the tick's folded x_d''') */
+    float num = fmaf(L->n0, e, fmaf(L->n1, e1, fmaf(L->n2, e2, fmaf(L->dm, a, m_eta_sat))));
+    if (with_xd3) num = num + xd3;
+    float b1 = PFPA_READ_FLOAT(&pfpa_tab_b1[cx]), b0 = PFPA_READ_FLOAT(&pfpa_tab_b0[cx]);
+    num = fmaf(v, fmaf(b1, p, b0 + L->bw), num);
     uint32_t nb = fbits(num);
     /* 1/g = (1/G(x)) (1/Psi(P)), both tabulated (0 where G <= 0 or Psi = 0: there g is
      * not > G_MIN, and per code a nonzero g is always far above G_MIN) */
     float inv_psi = ge_zero(nb) ? PFPA_READ_FLOAT(&pfpa_tab_inv_psi_fill[cp])
                                 : PFPA_READ_FLOAT(&pfpa_tab_inv_psi_vent[cp]);
     float inv_g = PFPA_READ_FLOAT(&pfpa_tab_inv_g[cx]) * inv_psi;
-    *s_out = s;
     if (gt_zero(fbits(inv_g))) {
         *guard = 0;
         return clamp_mag(L->k * num * inv_g, L->lim, L->lim_bits);
@@ -658,13 +658,27 @@ __attribute__((noinline)) float pfpa_ctl_tick(pfpa_state_t *st, const pfpa_cfg_t
     return tick_core(st, c, x, p, 0);
 }
 
-float pfpa_ctl_tick_codes(pfpa_state_t *st, const pfpa_cfg_t *c, uint16_t cx, uint16_t cp) {
+__attribute__((always_inline)) static inline float tick_codes(
+        pfpa_state_t *st, const pfpa_cfg_t *c, uint16_t cx, uint16_t cp) {
     if (c->fast) {
         uint16_t codes[2] = {(uint16_t)(cx & 1023u), (uint16_t)(cp & 1023u)};
         return tick_core(st, c, PFPA_READ_FLOAT(&pfpa_tab_x[codes[0]]),
                          PFPA_READ_FLOAT(&pfpa_tab_p[codes[1]]), codes);
     }
     return pfpa_ctl_tick(st, c, pfpa_position_from_adc(c, cx), pfpa_pressure_from_adc(c, cp));
+}
+
+float pfpa_ctl_tick_codes(pfpa_state_t *st, const pfpa_cfg_t *c, uint16_t cx, uint16_t cp) {
+    return tick_codes(st, c, cx, cp);
+}
+
+/* The firmware's controller state, at a fixed address: the tick reaches it with absolute
+ * loads and stores, which leaves the AVR's pointer registers to the parameter set (~200
+ * cycles per tick of pointer reloads saved). */
+pfpa_state_t pfpa_fw_state;
+
+float pfpa_fw_tick_codes(const pfpa_cfg_t *c, uint16_t cx, uint16_t cp) {
+    return tick_codes(&pfpa_fw_state, c, cx, cp);
 }
 
 float pfpa_position_from_adc(const pfpa_cfg_t *c, uint16_t code) {

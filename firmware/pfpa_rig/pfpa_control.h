@@ -163,6 +163,11 @@ float pfpa_ctl_tick(pfpa_state_t *st, const pfpa_cfg_t *cfg, float x, float p);
 /* The firmware's tick: from ADC codes (cfg->fast: model terms from the tables). */
 float pfpa_ctl_tick_codes(pfpa_state_t *st, const pfpa_cfg_t *cfg, uint16_t cx, uint16_t cp);
 
+/* The firmware's tick: pfpa_ctl_tick_codes on the state pfpa_fw_state (a global, so that
+ * the AVR addresses it directly). */
+extern pfpa_state_t pfpa_fw_state;
+float pfpa_fw_tick_codes(const pfpa_cfg_t *cfg, uint16_t cx, uint16_t cp);
+
 /* Sensor conversions from 10-bit ADC codes (read back at mid-code, code + 0.5). */
 float pfpa_position_from_adc(const pfpa_cfg_t *cfg, uint16_t code);
 float pfpa_pressure_from_adc(const pfpa_cfg_t *cfg, uint16_t code);

@@ -147,7 +147,7 @@ ISR(ADC_vect) {
 /* ---- shared state ---------------------------------------------------------------------- */
 static pfpa_cfg_t cfgs[2];
 static volatile uint8_t cfg_active;
-static pfpa_state_t st;
+#define st pfpa_fw_state      /* the controller state (pfpa_control.cpp) */
 static volatile uint8_t running, params_ok;
 static volatile uint8_t cmd_start, cmd_stop, hb_seen, rx_error_seen, wdt_hang;
 static volatile uint16_t flags;
@@ -246,7 +246,7 @@ static void tick_body(void) {
         else if (hb_ms >= c->hb_ticks) trip(PFPA_ERR_HB_TIMEOUT, PFPA_FLAG_HB_TIMEOUT, 0);
         else {
             PORTA |= _BV(PA1);
-            u = pfpa_ctl_tick_codes(&st, c, cx, cp);
+            u = pfpa_fw_tick_codes(c, cx, cp);
             PORTA &= (uint8_t)~_BV(PA1);
             ran = 1;
             last_xd = st.xd;
