@@ -171,8 +171,8 @@ uint8_t pfpa_cfg_load(pfpa_cfg_t *cfg, const uint8_t *payload, uint8_t len, uint
     /* accepted: derive the constants */
     pfpa_cfg_t *c = cfg;
     c->raw = r;
-    c->controller = r.controller;
-    c->pid_use_filter = r.pid_use_filter;
+    c->tk.controller = r.controller;
+    c->tk.pid_use_filter = r.pid_use_filter;
     float lam = r.lam;
     c->lam3 = 3.0f * lam;
     c->lam2_3 = 3.0f * lam * lam;
@@ -181,35 +181,35 @@ uint8_t pfpa_cfg_load(pfpa_cfg_t *cfg, const uint8_t *payload, uint8_t len, uint
     c->inv_phi = 1.0f / r.phi;
     c->kp_over_amax = r.kp / r.valve_area_max;
     c->amax_1e6 = r.kp * 1e6f;   /* kp * (A_max * 1e6) / A_max */
-    c->ki_ts = r.ki * PFPA_TS;
-    c->kd_inv_ts = r.kd * PFPA_INV_TS;
+    c->tk.ki_ts = r.ki * PFPA_TS;
+    c->tk.kd_inv_ts = r.kd * PFPA_INV_TS;
     c->pid_kp = r.pid_kp;
     c->pid_ki = r.pid_ki;
     c->pid_kd = r.pid_kd;
     c->pid_cd = r.pid_tf / (r.pid_tf + PFPA_TS);
     c->pid_ce = 1.0f / (r.pid_tf + PFPA_TS);
-    c->filter_order = r.filter_order;
+    c->tk.filter_order = r.filter_order;
     {
         float om = tanf(PI_F * r.filter_fc * PFPA_TS);
         if (r.filter_order == 1) {
-            c->fb0 = c->fb1 = om / (1.0f + om);
-            c->fa1 = (om - 1.0f) / (om + 1.0f);
-            c->fb2 = c->fa2 = 0.0f;
+            c->tk.fb0 = c->fb1 = om / (1.0f + om);
+            c->tk.fa1 = (om - 1.0f) / (om + 1.0f);
+            c->fb2 = c->tk.fa2 = 0.0f;
         } else {
             float d = 1.0f + 1.41421356f * om + om * om;
-            c->fb0 = om * om / d;
-            c->fb1 = 2.0f * c->fb0;
-            c->fb2 = c->fb0;
-            c->fa1 = 2.0f * (om * om - 1.0f) / d;
-            c->fa2 = (1.0f - 1.41421356f * om + om * om) / d;
+            c->tk.fb0 = om * om / d;
+            c->fb1 = 2.0f * c->tk.fb0;
+            c->fb2 = c->tk.fb0;
+            c->tk.fa1 = 2.0f * (om * om - 1.0f) / d;
+            c->tk.fa2 = (1.0f - 1.41421356f * om + om * om) / d;
         }
     }
     {
         float av = one_minus_exp_neg(2.0f * PI_F * r.est_fv * PFPA_TS);
         float aa = one_minus_exp_neg(2.0f * PI_F * r.est_fa * PFPA_TS);
-        c->ev1 = 1.0f - av;
+        c->tk.ev1 = 1.0f - av;
         c->ev2 = av * PFPA_INV_TS;
-        c->ea1 = 1.0f - aa;
+        c->tk.ea1 = 1.0f - aa;
         c->ea2 = aa * PFPA_INV_TS;
     }
     float w_traj = 2.0f * PI_F * r.traj_freq;     /* reference angular frequency [rad/s] */
@@ -218,9 +218,9 @@ uint8_t pfpa_cfg_load(pfpa_cfg_t *cfg, const uint8_t *payload, uint8_t len, uint
          * so the reference frequency is exact to < 1e-15 Hz and the phase never drifts */
         uint32_t f_uhz = (uint32_t)(r.traj_freq * 1e6f + 0.5f);
         uint64_t num = (uint64_t)f_uhz << 32;                 /* f_uhz 2^32, < 2^57 */
-        c->phase_inc = (uint32_t)(num / 1000000000ULL);
+        c->tk.phase_inc = (uint32_t)(num / 1000000000ULL);
         uint64_t rem = num % 1000000000ULL;                   /* < 1e9 < 2^30 */
-        c->phase_inc_lo = (uint32_t)((rem << 32) / 1000000000ULL);
+        c->tk.phase_inc_lo = (uint32_t)((rem << 32) / 1000000000ULL);
         float turns = r.traj_phase / (2.0f * PI_F);
         turns -= floorf(turns);
         float p0 = turns * 65536.0f;               /* two steps keep 32 bits */
@@ -230,8 +230,8 @@ uint8_t pfpa_cfg_load(pfpa_cfg_t *cfg, const uint8_t *payload, uint8_t len, uint
         /* the tick's sin and cos are integers times 2^24: the amplitudes carry 2^-24 */
         float w = w_traj;
         float amp_w = r.traj_amp * w, amp_w2 = amp_w * w, amp_w3 = amp_w2 * w;
-        c->xoff = r.traj_offset;
-        c->amp_q = r.traj_amp * Q24_TO_UNIT;
+        c->tk.xoff = r.traj_offset;
+        c->tk.amp_q = r.traj_amp * Q24_TO_UNIT;
         amp_w_q = amp_w * Q24_TO_UNIT;
         amp_w2_q = amp_w2 * Q24_TO_UNIT;
         c->m_amp_w_q = -amp_w_q;
@@ -292,20 +292,20 @@ uint8_t pfpa_cfg_load(pfpa_cfg_t *cfg, const uint8_t *payload, uint8_t len, uint
     c->pos_gain = r.pos_gain;
     c->pres_gain = 1000.0f / (1024.0f * MPX_SLOPE_PER_KPA);
     c->pres_offset = r.p_atm + r.pres_offset - 1000.0f * MPX_OFFSET / MPX_SLOPE_PER_KPA;
-    c->fast = 1;
+    c->tk.fast = 1;
     for (uint8_t i = 0; i < PFPA_MODEL_N; i++) {
         float v = sp_float(payload, PFPA_READ_BYTE(&pfpa_model_field[i]));
         float t = PFPA_READ_FLOAT(&pfpa_model_value[i]);
-        if (memcmp(&v, &t, sizeof v) != 0) c->fast = 0;
+        if (memcmp(&v, &t, sizeof v) != 0) c->tk.fast = 0;
     }
     limits_by_code(c);
     /* the valve's duty in PWM counts, fixed point (pfpa_valve_counts) */
     c->duty_null_q21 = (uint32_t)(r.valve_null * (float)pwm_counts * 2097152.0f + 0.5f);
     c->duty_span_q6 = (uint16_t)(r.valve_span * (float)pwm_counts * 64.0f + 0.5f);
     {   /* the tick's law hands the command filter b0 u (law_scale_t, law_k_t) */
-        uint8_t filtered = c->filter_order != 0 &&
-                           (c->controller != PFPA_CTRL_PID || c->pid_use_filter);
-        float lim = filtered ? c->fb0 : 1.0f;
+        uint8_t filtered = c->tk.filter_order != 0 &&
+                           (c->tk.controller != PFPA_CTRL_PID || c->tk.pid_use_filter);
+        float lim = filtered ? c->tk.fb0 : 1.0f;
         c->tick_scale.k = c->kp_over_amax * lim;
         c->tick_scale.k_guard = c->amax_1e6 * lim;
         c->tick_scale.lim = lim;
@@ -331,7 +331,7 @@ uint8_t pfpa_cfg_load(pfpa_cfg_t *cfg, const uint8_t *payload, uint8_t len, uint
         float ev2 = c->ev2, kappa = c->ea2 * c->ev2, w2 = w_traj * w_traj;
         c->kappa = kappa;
         c->inv_kappa = 1.0f / kappa;
-        law_k_t *t = &c->law_tick;
+        law_k_t *t = &c->tk.law;
         t->s1 = c->lam3 * ev2 / kappa;
         t->s0 = c->lam2_3 / kappa;
         t->n2 = -c->lam3 * kappa / ev2;
@@ -347,9 +347,9 @@ uint8_t pfpa_cfg_load(pfpa_cfg_t *cfg, const uint8_t *payload, uint8_t len, uint
         t->k_guard = c->amax_1e6 * lim;
         t->lim = lim;
         t->lim_bits = fbits(lim);
-        c->e1c = -amp_w_q / ev2;
-        c->e2c = amp_w2_q / kappa;
-        c->li_c = c->lam_cubed * PFPA_TS / kappa;
+        c->tk.e1c = -amp_w_q / ev2;
+        c->tk.e2c = amp_w2_q / kappa;
+        c->tk.li_c = c->lam_cubed * PFPA_TS / kappa;
     }
     return PFPA_ACK_OK;
 }
@@ -518,7 +518,7 @@ void pfpa_reference(const pfpa_cfg_t *c, uint32_t phase, float out[4]) {
     int32_t sq, cq;
     sincos_q24(phase, &sq, &cq);
     float sn = (float)sq, cs = (float)cq;
-    out[0] = fmaf(c->amp_q, sn, c->xoff);
+    out[0] = fmaf(c->tk.amp_q, sn, c->tk.xoff);
     out[1] = -c->m_amp_w_q * cs;
     out[2] = -c->amp_w2_q * sn;
     out[3] = c->m_amp_w3_q * cs;
@@ -531,16 +531,17 @@ void pfpa_ctl_start(pfpa_state_t *st, const pfpa_cfg_t *cfg) {
     st->v_scale = cfg->ev2;
     st->a_scale = cfg->kappa;
     st->i_scale = cfg->kappa / cfg->lam_cubed;
-    st->inv_law_lim = cfg->controller == PFPA_CTRL_PID ? 1.0f : 1.0f / cfg->tick_scale.lim;
+    st->inv_law_lim = cfg->tk.controller == PFPA_CTRL_PID ? 1.0f : 1.0f / cfg->tick_scale.lim;
 }
 
 uint32_t pfpa_phase_at(const pfpa_cfg_t *c, uint32_t k) {
-    return c->phase0 + k * c->phase_inc + (uint32_t)(((uint64_t)k * c->phase_inc_lo) >> 32);
+    return c->phase0 + k * c->tk.phase_inc + (uint32_t)(((uint64_t)k * c->tk.phase_inc_lo) >> 32);
 }
 
 /* Steps 2-7. codes: NULL (model terms from the formulas) or {cx, cp} (from the tables). */
 __attribute__((always_inline)) static inline float tick_core(
-        pfpa_state_t *st, const pfpa_cfg_t *c, float x, float p, const uint16_t *codes) {
+        pfpa_state_t *st, const pfpa_cfg_t *c, const pfpa_tick_k_t *T, float x, float p,
+        const uint16_t *codes) {
     /* 2. estimator: cascaded filtered backward differences; x_{-1} = x_0, v_{-1} = a_{-1} = 0.
      * v_k = ev1 v_{k-1} + ev2 (x_k - x_{k-1}), a_k = ea1 a_{k-1} + ea2 (v_k - v_{k-1}), kept
      * scaled (V = v/ev2, A = a/kappa, kappa = ea2 ev2), so that each is one fmaf: the
@@ -550,8 +551,8 @@ __attribute__((always_inline)) static inline float tick_core(
         st->v = 0.0f;
         st->a = 0.0f;
     }
-    float v = fmaf(c->ev1, st->v, x - st->x_prev);     /* V */
-    float a = fmaf(c->ea1, st->a, v - st->v);           /* A */
+    float v = fmaf(T->ev1, st->v, x - st->x_prev);     /* V */
+    float a = fmaf(T->ea1, st->a, v - st->v);           /* A */
     st->x_prev = x;                 /* also the tick's sampled x and P, for telemetry */
     st->p = p;
     st->v = v;
@@ -563,25 +564,25 @@ __attribute__((always_inline)) static inline float tick_core(
     sincos_q24(st->phase, &sq, &cq);
     float sn = (float)sq, cs = (float)cq;
     {
-        uint32_t lo = st->phase_lo + c->phase_inc_lo;
-        st->phase += c->phase_inc + (lo < st->phase_lo ? 1u : 0u);
+        uint32_t lo = st->phase_lo + T->phase_inc_lo;
+        st->phase += T->phase_inc + (lo < st->phase_lo ? 1u : 0u);
         st->phase_lo = lo;
     }
-    float xd = fmaf(c->amp_q, sn, c->xoff);         /* x_d = offset + A sin */
+    float xd = fmaf(T->amp_q, sn, T->xoff);         /* x_d = offset + A sin */
     st->xd = xd;
     float e = x - xd;
     /* 4. control law. b0u: the command times the filter's b0 (the filter's input term) */
     float b0u;
-    uint8_t use_filter = c->filter_order != 0;
-    if (c->controller != PFPA_CTRL_PID) {
-        const law_k_t *L = &c->law_tick;
-        float e1 = fmaf(c->e1c, cs, v);             /* (v - A w cos) / ev2 */
-        float e2 = fmaf(c->e2c, sn, a);             /* (a + A w^2 sin) / kappa */
+    uint8_t use_filter = T->filter_order != 0;
+    if (T->controller != PFPA_CTRL_PID) {
+        const law_k_t *L = &T->law;
+        float e1 = fmaf(T->e1c, cs, v);             /* (v - A w cos) / ev2 */
+        float e2 = fmaf(T->e2c, sn, a);             /* (a + A w^2 sin) / kappa */
         /* st->li is lam^3 I / kappa, with I the integral of e (Ts e_k per tick) */
         if (st->k == 0)     /* I_0 such that s_0 = 0 (controllers.integral_for_zero_surface) */
             st->li = -(e2 + L->s1 * e1 + L->s0 * e);
         else
-            st->li = fmaf(c->li_c, e, st->li);
+            st->li = fmaf(T->li_c, e, st->li);
         if (codes) {
             b0u = law_tab(L, codes[0], codes[1], v, a, p, e, e1, e2, 0, 0.0f, st->li,
                           &st->s, &st->g_guard);
@@ -612,8 +613,8 @@ __attribute__((always_inline)) static inline float tick_core(
         st->pid_e_prev = ep;
         st->s = 0.0f;
         st->g_guard = 0;
-        use_filter = use_filter && c->pid_use_filter;
-        b0u = use_filter ? c->fb0 * vv : vv;
+        use_filter = use_filter && T->pid_use_filter;
+        b0u = use_filter ? T->fb0 * vv : vv;
         st->u_law = vv;
     }
     /* 5. command filter (Tustin, pre-warped; DF2T, zero initial state; b1 = b0 for the
@@ -621,11 +622,11 @@ __attribute__((always_inline)) static inline float tick_core(
     float u;
     if (use_filter) {
         float y = b0u + st->z1;
-        if (c->filter_order == 1) {
-            st->z1 = fmaf(-c->fa1, y, b0u);
+        if (T->filter_order == 1) {
+            st->z1 = fmaf(-T->fa1, y, b0u);
         } else {
-            st->z1 = fmaf(-c->fa1, y, (b0u + b0u) + st->z2);
-            st->z2 = fmaf(-c->fa2, y, b0u);
+            st->z1 = fmaf(-T->fa1, y, (b0u + b0u) + st->z2);
+            st->z2 = fmaf(-T->fa2, y, b0u);
         }
         u = y;
     } else {
@@ -633,9 +634,9 @@ __attribute__((always_inline)) static inline float tick_core(
     }
     st->u_filt = u;
     /* 6. PIDSMC: integral and derivative of the filtered command */
-    if (c->controller == PFPA_CTRL_PIDSMC) {
+    if (T->controller == PFPA_CTRL_PIDSMC) {
         st->j_sum += u;
-        float uo = fmaf(c->ki_ts, st->j_sum, fmaf(c->kd_inv_ts, u - st->uf_prev, u));
+        float uo = fmaf(T->ki_ts, st->j_sum, fmaf(T->kd_inv_ts, u - st->uf_prev, u));
         st->uf_prev = u;
         u = uo;
     }
@@ -655,39 +656,40 @@ __attribute__((always_inline)) static inline float tick_core(
 
 /* noinline: kept out of pfpa_ctl_tick_codes, whose table path the control interrupt runs */
 __attribute__((noinline)) float pfpa_ctl_tick(pfpa_state_t *st, const pfpa_cfg_t *c, float x, float p) {
-    return tick_core(st, c, x, p, 0);
+    return tick_core(st, c, &c->tk, x, p, 0);
 }
 
 __attribute__((always_inline)) static inline float tick_codes(
-        pfpa_state_t *st, const pfpa_cfg_t *c, uint16_t cx, uint16_t cp) {
-    if (c->fast) {
+        pfpa_state_t *st, const pfpa_cfg_t *c, const pfpa_tick_k_t *T, uint16_t cx, uint16_t cp) {
+    if (T->fast) {
         uint16_t codes[2] = {(uint16_t)(cx & 1023u), (uint16_t)(cp & 1023u)};
-        return tick_core(st, c, PFPA_READ_FLOAT(&pfpa_tab_x[codes[0]]),
+        return tick_core(st, c, T, PFPA_READ_FLOAT(&pfpa_tab_x[codes[0]]),
                          PFPA_READ_FLOAT(&pfpa_tab_p[codes[1]]), codes);
     }
     return pfpa_ctl_tick(st, c, pfpa_position_from_adc(c, cx), pfpa_pressure_from_adc(c, cp));
 }
 
 float pfpa_ctl_tick_codes(pfpa_state_t *st, const pfpa_cfg_t *c, uint16_t cx, uint16_t cp) {
-    return tick_codes(st, c, cx, cp);
+    return tick_codes(st, c, &c->tk, cx, cp);
 }
 
-/* The firmware's controller state, at a fixed address: the tick reaches it with absolute
- * loads and stores, which leaves the AVR's pointer registers to the parameter set (~200
- * cycles per tick of pointer reloads saved). */
+/* The firmware's controller state and the running set's tick constants, at fixed
+ * addresses: the interrupt's tick reaches them with absolute loads and stores instead of
+ * through pointer registers (~160 cycles per tick saved on the AVR). */
 pfpa_state_t pfpa_fw_state;
+pfpa_tick_k_t pfpa_fw_tick;
 
 float pfpa_fw_tick_codes(const pfpa_cfg_t *c, uint16_t cx, uint16_t cp) {
-    return tick_codes(&pfpa_fw_state, c, cx, cp);
+    return tick_codes(&pfpa_fw_state, c, &pfpa_fw_tick, cx, cp);
 }
 
 float pfpa_position_from_adc(const pfpa_cfg_t *c, uint16_t code) {
-    if (c->fast) return PFPA_READ_FLOAT(&pfpa_tab_x[code & 1023u]);
+    if (c->tk.fast) return PFPA_READ_FLOAT(&pfpa_tab_x[code & 1023u]);
     return c->pos_offset + c->pos_gain * ((float)code + 0.5f);
 }
 
 float pfpa_pressure_from_adc(const pfpa_cfg_t *c, uint16_t code) {
-    if (c->fast) return PFPA_READ_FLOAT(&pfpa_tab_p[code & 1023u]);
+    if (c->tk.fast) return PFPA_READ_FLOAT(&pfpa_tab_p[code & 1023u]);
     return c->pres_offset + c->pres_gain * ((float)code + 0.5f);
 }
 
@@ -738,5 +740,5 @@ float pfpa_table_value(uint8_t which, uint16_t code) {
     }
 }
 
-uint8_t pfpa_cfg_fast(const pfpa_cfg_t *cfg) { return cfg->fast; }
+uint8_t pfpa_cfg_fast(const pfpa_cfg_t *cfg) { return cfg->tk.fast; }
 uint16_t pfpa_cfg_hb_ticks(const pfpa_cfg_t *cfg) { return cfg->hb_ticks; }

@@ -44,17 +44,30 @@ typedef struct {
     uint32_t lim_bits;
 } law_k_t;
 
+/* The constants the tick reads (the table path reads no other field of pfpa_cfg_t), in
+ * one block: the firmware copies the running set's block to a fixed address at START
+ * (pfpa_fw_tick), so that the interrupt addresses it directly. */
+typedef struct {
+    law_k_t law;                    /* the tick's (scaled) law */
+    float ev1, ea1;                 /* estimator on the scaled states (see tick_core) */
+    float e1c, e2c;                 /* e1/ev2 = V + e1c cos_q24, e2/kappa = A + e2c sin_q24 */
+    float li_c;                     /* lam^3 Ts / kappa: the scaled integral's increment per e */
+    float ki_ts, kd_inv_ts;         /* PIDSMC after the filter: Ki Ts, Kd / Ts */
+    float fb0, fa1, fa2;            /* command filter (first order uses fb0 and fa1) */
+    /* reference: offset, A 2^-24 (the tick's sin and cos are Q24) */
+    float xoff, amp_q;
+    uint32_t phase_inc;             /* DDS phase increment, 2^32 = one period */
+    uint32_t phase_inc_lo;          /* its fractional part, 2^-32 units */
+    uint8_t controller, filter_order, fast, pid_use_filter;
+    /* fast: 1 when model and calibration equal the compiled tables (model_tables.h) */
+} pfpa_tick_k_t;
+
 /* A validated parameter set plus the constants derived from it (computed once, outside
  * the tick, so that the tick only multiplies and adds). */
 typedef struct {
     /* the fields the tick reads most come first: the AVR reaches offsets 0..63 from a
      * pointer register directly (ldd), farther ones cost extra address arithmetic */
-    law_k_t law_tick;               /* the tick's (scaled) law */
-    float ev1, ea1;                 /* estimator on the scaled states (see tick_core) */
-    float e1c, e2c;                 /* e1/ev2 = V + e1c cos_q24, e2/kappa = A + e2c sin_q24 */
-    float li_c;                     /* lam^3 Ts / kappa: the scaled integral's increment per e */
-    float ki_ts, kd_inv_ts;         /* PIDSMC after the filter: Ki Ts, Kd / Ts */
-    float fb0, fa1;                 /* command filter (first order uses these two) */
+    pfpa_tick_k_t tk;               /* what the tick reads */
     float ev2, kappa;               /* v = ev2 V, a = kappa A (kappa = ea2 ev2) */
     float inv_kappa;
     law_k_t law_unit;               /* the physical law (host API) */
@@ -64,14 +77,10 @@ typedef struct {
     float eta;
     float kp_over_amax;             /* kp / A_max */
     float damp_over_m;              /* c / M */
-    uint8_t controller, filter_order, fast, pid_use_filter;
-    /* fast: 1 when model and calibration equal the compiled tables (model_tables.h) */
-    /* reference */
-    /* offset; A, -A w, A w^2, -A w^3, each times 2^-24 (the tick's sin and cos are Q24) */
-    float xoff, amp_q, m_amp_w_q, amp_w2_q, m_amp_w3_q;
+    /* reference: -A w, A w^2, -A w^3, each times 2^-24 (the tick's sin and cos are Q24) */
+    float m_amp_w_q, amp_w2_q, m_amp_w3_q;
     law_scale_t tick_scale;         /* the tick's law scaling (lim = b0 when filtered) */
-    uint32_t phase0, phase_inc;     /* DDS phase, 2^32 = one period */
-    uint32_t phase_inc_lo;          /* fractional part of the increment, 2^-32 units */
+    uint32_t phase0;                /* DDS phase at START, 2^32 = one period */
     /* valve and limits */
     uint32_t duty_null_q21;         /* valve null, PWM counts times 2^21 */
     uint16_t duty_span_q6;          /* valve span, PWM counts times 2^6 */
@@ -86,7 +95,7 @@ typedef struct {
     /* PID */
     float pid_kp, pid_ki, pid_kd, pid_cd, pid_ce;
     /* second-order filter coefficients */
-    float fb1, fb2, fa2;
+    float fb1, fb2;
     /* plant model (formula path) */
     float length0, cb, c1, c3, k6;  /* V = L (cb - c1 L^2); A_F = c3 L^2 - cb; dA_F/dL = k6 L */
     float inv_mass, damping, rt_over_m;
@@ -163,9 +172,11 @@ float pfpa_ctl_tick(pfpa_state_t *st, const pfpa_cfg_t *cfg, float x, float p);
 /* The firmware's tick: from ADC codes (cfg->fast: model terms from the tables). */
 float pfpa_ctl_tick_codes(pfpa_state_t *st, const pfpa_cfg_t *cfg, uint16_t cx, uint16_t cp);
 
-/* The firmware's tick: pfpa_ctl_tick_codes on the state pfpa_fw_state (a global, so that
- * the AVR addresses it directly). */
+/* The firmware's tick: pfpa_ctl_tick_codes on the state pfpa_fw_state with the tick
+ * constants pfpa_fw_tick (globals, so that the AVR addresses them directly). The caller
+ * copies cfg->tk to pfpa_fw_tick before START and leaves both alone while running. */
 extern pfpa_state_t pfpa_fw_state;
+extern pfpa_tick_k_t pfpa_fw_tick;
 float pfpa_fw_tick_codes(const pfpa_cfg_t *cfg, uint16_t cx, uint16_t cp);
 
 /* Sensor conversions from 10-bit ADC codes (read back at mid-code, code + 0.5). */

@@ -286,7 +286,7 @@ static void tick_body(void) {
             t->tick = tick;
             t->x = x;
             t->p = p;
-            t->xd = running ? last_xd : c->xoff;
+            t->xd = running ? last_xd : c->tk.xoff;
             t->u = u;
             t->flags = f;
             t->isr_cycles = last_isr_cycles;
@@ -373,8 +373,13 @@ static void handle_frame(void) {
             float x = last_x, p = last_p;
             sei();
             if (p > c->p_max || x < c->x_min || x > c->x_max) res = PFPA_ACK_UNSAFE;
-            else if (c->controller != PFPA_CTRL_PID && !c->fast) res = PFPA_ACK_MODEL_NOT_COMPILED;
-            else cmd_start = 1;
+            else if (c->tk.controller != PFPA_CTRL_PID && !c->tk.fast) res = PFPA_ACK_MODEL_NOT_COMPILED;
+            else {
+                /* the tick's constants to their fixed address (pfpa_fw_tick); never while
+                 * running: then the set cannot have changed (SET_PARAMS is BUSY) */
+                if (!running) memcpy(&pfpa_fw_tick, &c->tk, sizeof pfpa_fw_tick);
+                cmd_start = 1;
+            }
         }
         ack(type, seq, res, PFPA_NO_FIELD);
         break;
