@@ -3,7 +3,7 @@
  * timing, telemetry continuity and every safety behaviour. Writes a JSON report.
  *
  *   pfpa_sim --elf build/pfpa_rig.elf [--seconds 12] [--size-json build/size.json]
- *            [--report build/report.json] [--verbose]
+ *            [--report build/report.json] [--traj-freq HZ] [--verbose]
  *
  * Exit status 0 only if every check passed. The checks are listed in the report under
  * "checks" (name -> true/false) with the numbers behind them.
@@ -346,6 +346,7 @@ static void check(const char *name, int ok, const char *fmt, ...) {
 
 
 static double run_seconds = 12.0;
+static double traj_freq;              /* --traj-freq: the reference frequency [Hz] (0: default) */
 static int hb_on;
 static uint64_t hb_last_cycle;
 static uint64_t last_host_frame_cycle;
@@ -420,8 +421,9 @@ int main(int argc, char **argv) {
         else if (!strcmp(argv[i], "--seconds") && i + 1 < argc) run_seconds = atof(argv[++i]);
         else if (!strcmp(argv[i], "--report") && i + 1 < argc) report = argv[++i];
         else if (!strcmp(argv[i], "--size-json") && i + 1 < argc) size_json = argv[++i];
+        else if (!strcmp(argv[i], "--traj-freq") && i + 1 < argc) traj_freq = atof(argv[++i]);
         else if (!strcmp(argv[i], "--verbose")) verbose = 1;
-        else { fprintf(stderr, "usage: %s --elf F [--seconds S] [--report F] [--size-json F]\n", argv[0]); return 2; }
+        else { fprintf(stderr, "usage: %s --elf F [--seconds S] [--report F] [--size-json F] [--traj-freq HZ]\n", argv[0]); return 2; }
     }
     elf_firmware_t fw;
     memset(&fw, 0, sizeof fw);
@@ -455,6 +457,7 @@ int main(int argc, char **argv) {
     }
 
     default_params(&P);
+    if (traj_freq > 0.0) P.traj_freq = (float)traj_freq;   /* else the protocol default */
     P.controller = PFPA_CTRL_PIDSMC;
     if (getenv("PFPA_SIM_CONTROLLER")) P.controller = (uint8_t)atoi(getenv("PFPA_SIM_CONTROLLER"));
     plant.x = 0.0; plant.v = 0.0; plant.p = P.p_atm;
