@@ -21,7 +21,7 @@
 
 #define PFPA_PROTOCOL_VERSION 1
 #define PFPA_FW_MAJOR 1
-#define PFPA_FW_MINOR 0
+#define PFPA_FW_MINOR 1
 #define PFPA_FW_PATCH 0
 #define PFPA_SYNC0 0xA5
 #define PFPA_SYNC1 0x5A

@@ -45,7 +45,7 @@ TICK_HZ = 1000
 F_CPU = 16_000_000
 
 #: Firmware version reported in HELLO (major, minor, patch).
-FIRMWARE_VERSION = (1, 0, 0)
+FIRMWARE_VERSION = (1, 1, 0)
 
 _CTYPES = {"u8": ("B", "uint8_t"), "u16": ("H", "uint16_t"), "u32": ("I", "uint32_t"),
            "i16": ("h", "int16_t"), "f32": ("f", "float")}
