@@ -6,6 +6,8 @@
 #   make sim        build/pfpa_sim: the simavr harness (C, libsimavr)
 #   make check      all of the above, run the harness, write build/report.json
 #   make header     regenerate pfpa_rig/protocol_gen.h from pfpa_blocks/rig/protocol.py
+#   make upload     flash build/pfpa_rig.hex to a MEGA 2560 on PORT (default /dev/ttyACM0;
+#                   needs avrdude: apt-get install avrdude, or upload from the Arduino IDE)
 #   make clean
 #
 # Keep parallel builds at -j2 or less on shared machines.
@@ -47,7 +49,7 @@ HOST_SRCS := $(SRC_DIR)/pfpa_control.cpp $(SRC_DIR)/pfpa_protocol.cpp
 HOST_LIB  := $(BUILD)/host/libpfpa_fw.so
 SIM_BIN   := $(BUILD)/pfpa_sim
 
-.PHONY: all host sim check header size clean
+.PHONY: all host sim check header size upload clean
 
 all: $(BUILD)/$(SKETCH).hex size
 
@@ -114,6 +116,11 @@ check: all host sim
 
 header:
 	cd .. && $(PYTHON) -m pfpa_blocks.rig.protocol --header firmware/$(SRC_DIR)/protocol_gen.h
+
+PORT ?= /dev/ttyACM0
+upload: $(BUILD)/$(SKETCH).hex
+	@command -v avrdude >/dev/null || { echo "avrdude not found: apt-get install avrdude, or upload pfpa_rig/pfpa_rig.ino from the Arduino IDE" >&2; exit 1; }
+	avrdude -p atmega2560 -c wiring -P $(PORT) -b 115200 -D -U flash:w:$<:i
 
 clean:
 	rm -rf $(BUILD)

@@ -40,3 +40,35 @@ def test_rig_run_refuses_bad_arguments_naming_them(tmp_path, capsys, argv, word,
     monkeypatch.chdir(tmp_path)
     assert main(["rig", "run", "--port", "sim", *argv]) == 2
     assert word in capsys.readouterr().err
+
+
+def test_rig_diagnose_names_a_board_with_other_firmware(capsys, monkeypatch):
+    # an emulated board still on firmware 1.0.0 (same protocol): diagnose says to flash
+    # this package's firmware, and only then
+    from pfpa_blocks.rig import cli, emulator, protocol as P
+    monkeypatch.setattr(cli, "_connect",
+                        lambda port, speed=None: emulator.SimulatedRig(firmware_version=(1, 0, 0)))
+    assert main(["rig", "diagnose", "--port", "sim"]) == 0
+    text = capsys.readouterr().out
+    shipped = ".".join(map(str, P.FIRMWARE_VERSION))
+    assert shipped != "1.0.0"
+    assert f"board runs firmware 1.0.0, this package ships {shipped}" in text
+    assert "make -C firmware upload" in text
+    monkeypatch.undo()
+    assert main(["rig", "diagnose", "--port", "sim"]) == 0
+    assert "this package ships" not in capsys.readouterr().out
+
+
+def test_firmware_upload_target_exists_and_uses_the_port():
+    # the host's messages tell users to run `make -C firmware upload`: the target must exist
+    # and flash the built hex through avrdude on PORT (dry run: make -n runs nothing)
+    import subprocess
+    from pathlib import Path
+    require_tools("make")
+    fw = Path(__file__).resolve().parents[1] / "firmware"
+    r = subprocess.run(["make", "-n", "-C", str(fw), "upload", "PORT=/dev/ttyFAKE0"],
+                       capture_output=True, text=True)
+    assert r.returncode == 0, r.stderr
+    line = [ln for ln in r.stdout.splitlines() if ln.startswith("avrdude")]
+    assert line and "-P /dev/ttyFAKE0" in line[0] and "-p atmega2560" in line[0]
+    assert "flash:w:build/pfpa_rig.hex:i" in line[0]

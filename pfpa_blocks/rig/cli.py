@@ -83,6 +83,11 @@ def cmd_diagnose(args) -> int:
         print(f"firmware {rig.firmware_version}, protocol {h['protocol_version']} "
               f"(host speaks {P.PROTOCOL_VERSION}), reset cause 0x{h['reset_cause']:02x}, "
               f"F_CPU {h['f_cpu']} Hz, tick {h['tick_hz']} Hz, {h['baud']} Bd")
+        shipped = ".".join(map(str, P.FIRMWARE_VERSION))
+        if rig.firmware_version != shipped:
+            # same protocol (else connecting failed), so it works; but not this package's tick
+            print(f"note: the board runs firmware {rig.firmware_version}, this package ships "
+                  f"{shipped}: flash it (make -C firmware upload PORT=..., or the Arduino IDE)")
         n0, s0 = rig._telemetry_count, rig.stats.seq_gaps
         t0 = time.monotonic()
         time.sleep(0.5)
