@@ -1,8 +1,9 @@
-/* pfpa_control.cpp -- the 1 kHz control algorithm (docs/sampled-data.md), float only.
+/* pfpa_control.cpp -- the 1 kHz control algorithm (docs/sampled-data.md), in float.
  *
  * Everything that needs powf, expf, tanf or a division by a constant happens once, in
  * pfpa_cfg_load(), outside the tick. The firmware's tick (table path, model terms per ADC
- * code from model_tables.h) uses only +, * and comparisons on the IEEE bits; the formula
+ * code from model_tables.h) uses only +, *, fused multiply-adds, integer table arithmetic
+ * (the sine, the valve duty) and comparisons on the IEEE bits; the formula
  * path (host tests, other models) adds three divisions and one sqrtf (the flow function's
  * unchoked branch goes through a 129-point table built at load time; see
  * docs/firmware.md for its error bound).
