@@ -6,6 +6,7 @@
 #   make sim        build/pfpa_sim: the simavr harness (C, libsimavr)
 #   make check      all of the above, run the harness, write build/report.json
 #   make header     regenerate pfpa_rig/protocol_gen.h from pfpa_blocks/rig/protocol.py
+#   make profile    where the PIDSMC tick's cycles go, per function (tools/profile_tick.py)
 #   make upload     flash build/pfpa_rig.hex to a MEGA 2560 on PORT (default /dev/ttyACM0;
 #                   needs avrdude: apt-get install avrdude, or upload from the Arduino IDE)
 #   make clean
@@ -49,7 +50,7 @@ HOST_SRCS := $(SRC_DIR)/pfpa_control.cpp $(SRC_DIR)/pfpa_protocol.cpp
 HOST_LIB  := $(BUILD)/host/libpfpa_fw.so
 SIM_BIN   := $(BUILD)/pfpa_sim
 
-.PHONY: all host sim check header size upload clean
+.PHONY: all host sim check header size profile upload clean
 
 all: $(BUILD)/$(SKETCH).hex size
 
@@ -116,6 +117,9 @@ check: all host sim
 
 header:
 	cd .. && $(PYTHON) -m pfpa_blocks.rig.protocol --header firmware/$(SRC_DIR)/protocol_gen.h
+
+profile: all sim
+	$(PYTHON) tools/profile_tick.py
 
 PORT ?= /dev/ttyACM0
 upload: $(BUILD)/$(SKETCH).hex

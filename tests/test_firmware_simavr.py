@@ -125,3 +125,26 @@ def test_pidsmc_isr_average_is_at_most_half_the_budget(report):
     assert report["ticks"] >= 10_000
     assert report["isr_avg_cycles"] <= 0.5 * BUDGET
     _check(report, "isr_avg_budget")
+
+
+def test_tick_profile_names_where_the_cycles_go(report):
+    # firmware/tools/profile_tick.py (make -C firmware profile): the harness's PC samples of
+    # the PIDSMC interrupt, per function. On an AVR without FPU most of the tick is
+    # avr-libc's soft-float routines, and the rest is the tick function and the ISR.
+    import sys
+    sys.path.insert(0, str(FW / "tools"))
+    try:
+        import profile_tick
+    finally:
+        sys.path.pop(0)
+    require_tools("avr-nm")
+    per, rep = profile_tick.profile(FW / "build" / "pfpa_rig.elf", FW / "build" / "pfpa_sim", 1.0)
+    total = sum(per.values())
+    assert total > 0 and rep["ticks"] >= 900
+    share = {name: n / total for name, n in per.items()}
+    soft_float = sum(v for k, v in share.items() if k.startswith(("__mulsf3", "__addsf3",
+                                                                   "__subsf3", "__fp_", "fma")))
+    assert 0.4 < soft_float < 0.9, share
+    assert share.get("pfpa_fw_tick_codes", 0) > 0.05 and share.get("__vector_17", 0) > 0.01
+    # nothing outside a known function: the map from addresses to symbols is complete
+    assert sum(v for k, v in share.items() if k.startswith("?")) < 0.01
