@@ -548,6 +548,25 @@ def test_valve_mapping_null_span_and_safe_state(lib):
     assert lib.pfpa_valve_counts(dflt.ptr, -1.0) == 0     # default vent = duty 0 = pin low
 
 
+@pytest.mark.parametrize("null, span", [(0.5, 0.5), (0.6, 0.3), (0.37, 0.21)])
+def test_valve_counts_are_the_rounded_duty_for_any_command(lib, null, span):
+    # the firmware forms the duty in integers (fixed point from the bits of u): within
+    # 0.05 PWM counts of null + span u, so it is the rounded exact duty except where that
+    # lies within 0.05 of a half count; NaN vents (as u = -1)
+    cfg = Cfg(lib, dict(P.set_params_defaults(), valve_null=null, valve_span=span))
+    rng = np.random.default_rng(7)
+    us = np.concatenate([rng.uniform(-1, 1, 20000), rng.uniform(-1e-3, 1e-3, 2000),
+                         [0.0, -0.0, 1.0, -1.0, 2.0 ** -16, -2.0 ** -16]]).astype(np.float32)
+    nf, sf = np.float32(null) * PWM_TOP, np.float32(span) * PWM_TOP
+    exact = np.float64(nf) + np.float64(sf) * us.astype(np.float64)
+    got = np.array([lib.pfpa_valve_counts(cfg.ptr, float(u)) for u in us])
+    away = np.abs(exact - np.floor(exact) - 0.5) > 0.05
+    assert away.mean() > 0.8
+    assert np.array_equal(got[away], np.floor(exact[away] + 0.5).astype(int))
+    assert np.all(np.abs(got - exact) <= 0.55)
+    assert lib.pfpa_valve_counts(cfg.ptr, float("nan")) == lib.pfpa_valve_counts(cfg.ptr, -1.0)
+
+
 # --- the whole tick against the Python sampled-data controller ------------------------
 
 def _tick_compare(lib, controller, gains, filt, n_ticks=3000, seed=20, codes=False):
