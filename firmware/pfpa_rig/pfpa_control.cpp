@@ -528,7 +528,8 @@ void pfpa_reference(const pfpa_cfg_t *c, uint32_t phase, float out[4]) {
 void pfpa_ctl_start(pfpa_state_t *st, const pfpa_cfg_t *cfg) {
     memset(st, 0, sizeof *st);
     st->phase = cfg->phase0;
-    /* for pfpa_state_get only (the tick keeps lam^3 I and b0 u_law) */
+    /* for pfpa_state_get only: the tick keeps v/ev2, a/kappa, s/kappa, lam^3 I/kappa and
+     * (SMC, PIDSMC) b0 u_law */
     st->v_scale = cfg->ev2;
     st->a_scale = cfg->kappa;
     st->i_scale = cfg->kappa / cfg->lam_cubed;
