@@ -141,5 +141,6 @@ nav:
           - log: api/rig/log.md
           - results: api/rig/results.md
           - live: api/rig/live.md
+          - model_file: api/rig/model_file.md
           - cli: api/rig/cli.md
   - Contributing: contributing.md

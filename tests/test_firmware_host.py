@@ -45,7 +45,12 @@ N_RANDOM = 10_000
 def lib():
     require_tools("make", "g++")
     subprocess.run(["make", "-C", str(FW), "host"], check=True, capture_output=True)
-    so = ctypes.CDLL(str(LIB))
+    return load_lib(LIB)
+
+
+def load_lib(path):
+    """The host-built firmware library at path, with the ctypes signatures declared."""
+    so = ctypes.CDLL(str(path))
     fp = ctypes.POINTER(ctypes.c_float)
     so.pfpa_cfg_size.restype = ctypes.c_uint16
     so.pfpa_state_size.restype = ctypes.c_uint16
@@ -569,12 +574,13 @@ def test_valve_counts_are_the_rounded_duty_for_any_command(lib, null, span):
 
 # --- the whole tick against the Python sampled-data controller ------------------------
 
-def _tick_compare(lib, controller, gains, filt, n_ticks=3000, seed=20, codes=False):
+def _tick_compare(lib, controller, gains, filt, n_ticks=3000, seed=20, codes=False,
+                  plant=None, overrides=None):
     rng = np.random.default_rng(seed)
-    plant = plant_f32(PlantParams())
+    plant = plant_f32(PlantParams() if plant is None else plant)
     traj = Trajectory()
     values = P.set_params_from(plant=plant, gains=gains, filt=filt, trajectory=traj,
-                               controller=P.CONTROLLERS[controller.upper()])
+                               controller=P.CONTROLLERS[controller.upper()], **(overrides or {}))
     cfg = Cfg(lib, values)
     assert cfg.result == 0
     st = ctypes.create_string_buffer(lib.pfpa_state_size())
@@ -677,12 +683,70 @@ def test_tick_pid_matches_the_contract(lib):
 
 # --- generated files are up to date ----------------------------------------------------
 
-def test_generated_tables_are_up_to_date():
+def _tool(name):
     import importlib.util
+    spec = importlib.util.spec_from_file_location(name, FW / "tools" / f"{name}.py")
+    mod = importlib.util.module_from_spec(spec)
+    spec.loader.exec_module(mod)
+    return mod
+
+
+def test_generated_tables_are_up_to_date():
     for name, target in (("gen_model_tables", "model_tables.h"),
                          ("gen_sine_table", "sine_table.h")):
-        spec = importlib.util.spec_from_file_location(name, FW / "tools" / f"{name}.py")
-        mod = importlib.util.module_from_spec(spec)
-        spec.loader.exec_module(mod)
-        assert (FW / "pfpa_rig" / target).read_text() == mod.generate(), \
+        assert (FW / "pfpa_rig" / target).read_text() == _tool(name).generate(), \
             f"{target} is stale: run python firmware/tools/{name}.py"
+
+
+# --- your own actuator: a rig model file compiled into the tables ------------------------
+
+def test_a_rig_model_file_gives_tables_the_tick_uses(tmp_path, lib):
+    # another actuator and pressure calibration, in a rig model file: its tables, built
+    # into a copy of the firmware sources, make the table path (fast) run for exactly that
+    # model, and the tick from ADC codes matches the contract for that plant
+    import json
+    import shutil
+    from pfpa_blocks.rig import load_rig_model
+    base = PlantParams()
+    spec = {"mass": base.mass * 1.3, "damping": base.damping * 0.8,
+            "discharge_coefficient": base.discharge_coefficient * 0.9,
+            "p_tank": 400e3, "pres_offset": 1500.0}
+    (tmp_path / "rig.json").write_text(json.dumps(spec))
+    model = load_rig_model(tmp_path / "rig.json")
+    src = tmp_path / "pfpa_rig"
+    shutil.copytree(FW / "pfpa_rig", src)
+    (src / "model_tables.h").write_text(_tool("gen_model_tables").generate(model))
+    so = tmp_path / "libpfpa_fw.so"
+    subprocess.run(["g++", "-std=c++11", "-O2", "-fPIC", "-shared", "-o", str(so),
+                    str(src / "pfpa_control.cpp"), str(src / "pfpa_protocol.cpp")], check=True)
+    mine = load_lib(so)
+    ours = Cfg(mine, model.set_params())
+    assert ours.result == 0 and mine.pfpa_cfg_fast(ours.ptr) == 1
+    assert mine.pfpa_cfg_fast(Cfg(mine, P.set_params_defaults()).ptr) == 0
+    assert lib.pfpa_cfg_fast(Cfg(lib, model.set_params()).ptr) == 0   # the paper's build
+    worst = _tick_compare(mine, "pidsmc", PIDSMCGains(), FilterParams(order=1), codes=True,
+                          plant=model.plant, overrides=model.calibration)
+    assert worst["xd"] < 1e-6
+    assert worst["v"] < 1e-4 and worst["a"] < 1e-4
+    assert worst["u_law"] < 1e-4 and worst["u_f"] < 1e-4 and worst["u"] < 1e-4
+    # the tables are the model's: B1 = (...)/M scales with 1/M (the geometry is the same),
+    # and the pressure reading carries the calibration's offset
+    codes = range(0, 1024, 7)
+    b1 = np.array([[so_.pfpa_table_value(2, c) for c in codes] for so_ in (mine, lib)])
+    assert np.allclose(b1[0] * 1.3, b1[1], rtol=1e-5)
+    p = np.array([[so_.pfpa_table_value(1, c) for c in codes] for so_ in (mine, lib)])
+    assert np.allclose(p[0] - p[1], 1500.0, atol=0.05)
+
+
+def test_rig_model_file_errors_name_the_field(tmp_path):
+    from pfpa_blocks.rig import load_rig_model
+    cases = [({"mas": 1.0}, "mas"), ({"mass": -1.0}, "mass"), ({"pos_gain": 1.0}, "pos_gain"),
+             ({"stiffness_poly": [1, 2, 3, 4, 5]}, "stiffness polynomial")]
+    for i, (spec, word) in enumerate(cases):
+        f = tmp_path / f"bad{i}.json"
+        f.write_text(__import__("json").dumps(spec))
+        with pytest.raises(ValueError, match=word):
+            load_rig_model(f)
+    (tmp_path / "list.json").write_text("[1, 2]")
+    with pytest.raises(ValueError, match="one JSON object"):
+        load_rig_model(tmp_path / "list.json")

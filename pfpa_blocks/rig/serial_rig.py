@@ -180,8 +180,9 @@ _START_HINTS = {
               "check the sensors and the limits sent",
     "NO_PARAMS": ": upload a parameter set first (Rig.set_params or Rig.run)",
     "MODEL_NOT_COMPILED": ": the firmware's SMC/PIDSMC tables are compiled for one plant "
-                          "model and sensor calibration; send those (the defaults) or rebuild "
-                          "the firmware's tables for yours (docs/firmware.md)",
+                          "model and sensor calibration; send those, or compile yours: "
+                          "python firmware/tools/gen_model_tables.py --model my_rig.json, "
+                          "re-flash, and run with load_rig_model('my_rig.json')",
 }
 _ERROR_NAMES = {v: k for k, v in P.ERROR_CODES.items()}
 _LATCHED = ("HB_TIMEOUT", "OVERPRESSURE", "POS_RANGE", "OVERRUN")

@@ -1,0 +1,102 @@
+"""Your own actuator on the firmware: one JSON file for the compiled tables and the host.
+
+The firmware's SMC and PIDSMC run on model terms tabulated per ADC code for one plant and
+one sensor calibration (``firmware/pfpa_rig/model_tables.h``); a parameter set whose
+model or calibration differs is refused at START (``MODEL_NOT_COMPILED``). For a rig
+whose actuator or sensors differ from the paper's, write them in a *rig model file* and
+use the same file on both sides::
+
+    python firmware/tools/gen_model_tables.py --model my_rig.json   # the tables
+    make -C firmware upload PORT=/dev/ttyACM0                       # re-flash
+
+and, on the host::
+
+    from pfpa_blocks import Trajectory
+    from pfpa_blocks.rig import connect, load_rig_model
+    m = load_rig_model("my_rig.json")
+    with connect("auto") as rig:
+        run = rig.run("pidsmc", Trajectory(), plant=m.plant, **m.calibration)
+
+The file is a JSON object whose keys are :class:`~pfpa_blocks.params.PlantParams` fields
+(any subset; the others keep the paper's values) and, optionally, the sensor
+calibration fields of SET_PARAMS (``pos_offset``, ``pos_gain``, ``pres_offset``), e.g.
+``{"mass": 0.9, "turns": 1.6, "pos_gain": 9.92e-5}``.
+"""
+from __future__ import annotations
+
+import dataclasses
+import json
+from dataclasses import dataclass, field
+from pathlib import Path
+
+from ..params import PlantParams
+from . import protocol as P
+from .serial_rig import check_set_params
+
+#: SET_PARAMS fields of the sensor calibration that the compiled tables depend on.
+CALIBRATION_FIELDS = ("pos_offset", "pos_gain", "pres_offset")
+
+
+@dataclass(frozen=True)
+class RigModel:
+    """A rig's plant and sensor calibration, as read from a rig model file.
+
+    Attributes
+    ----------
+    plant : PlantParams
+        The actuator, valve and supply.
+    calibration : dict
+        SET_PARAMS overrides for the sensor calibration (``pos_offset`` [m], ``pos_gain``
+        [m per ADC code], ``pres_offset`` [Pa]); empty for the defaults.
+    source : str
+        Where it was read from (for the generated header's comment).
+    """
+
+    plant: PlantParams = field(default_factory=PlantParams)
+    calibration: dict = field(default_factory=dict)
+    source: str = "the defaults"
+
+    def set_params(self, **more) -> dict:
+        """The SET_PARAMS values of this model (plus any other fields given), checked
+        against the protocol's ranges."""
+        values = P.set_params_from(plant=self.plant, **self.calibration, **more)
+        return check_set_params(values)
+
+
+def load_rig_model(path) -> RigModel:
+    """Read and check a rig model file (see the module docstring for the format).
+
+    Raises
+    ------
+    ValueError
+        The file is not a JSON object, names an unknown field (the message lists the
+        allowed ones), or a value is outside its allowed range (the message names the
+        field and the range).
+    """
+    path = Path(path)
+    try:
+        data = json.loads(path.read_text())
+    except json.JSONDecodeError as exc:
+        raise ValueError(f"{path}: not JSON ({exc})") from None
+    if not isinstance(data, dict):
+        raise ValueError(f"{path}: a rig model file holds one JSON object, got "
+                         f"{type(data).__name__}")
+    plant_names = {f.name for f in dataclasses.fields(PlantParams)}
+    unknown = sorted(set(data) - plant_names - set(CALIBRATION_FIELDS))
+    if unknown:
+        raise ValueError(f"{path}: unknown fields {unknown}; allowed are the PlantParams "
+                         f"fields {sorted(plant_names)} and the calibration fields "
+                         f"{list(CALIBRATION_FIELDS)}")
+    plant_kw = {k: (tuple(v) if isinstance(v, list) else v)
+                for k, v in data.items() if k in plant_names}
+    try:
+        plant = PlantParams(**plant_kw)
+    except (TypeError, ValueError) as exc:
+        raise ValueError(f"{path}: {exc}") from None
+    calibration = {k: float(data[k]) for k in CALIBRATION_FIELDS if k in data}
+    model = RigModel(plant=plant, calibration=calibration, source=str(path))
+    try:
+        model.set_params()          # the firmware's ranges (and its fixed stiffness polynomial)
+    except (KeyError, ValueError) as exc:
+        raise ValueError(f"{path}: {exc}") from None
+    return model
