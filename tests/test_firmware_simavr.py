@@ -66,6 +66,12 @@ def test_telemetry_every_tick_for_10_s_without_gaps(report):
     _check(report, "run_no_trip")
 
 
+def test_telemetry_run_tick_counts_from_start(report):
+    # protocol 2: every run's TELEMETRY carries k since START (0 first), stopped frames
+    # the STOPPED marker, over all the session's runs (PIDSMC, restarts, SMC, PID)
+    _check(report, "run_tick_counts")
+
+
 @pytest.mark.parametrize("name", [
     "boot_hello", "boot_valve_safe", "sensor_scaling",
     "start_without_params_rejected",

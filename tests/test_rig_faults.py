@@ -264,23 +264,21 @@ def test_a_failing_live_plot_does_not_lose_the_run(tmp_path):
 
 
 def test_losing_the_first_running_frames_does_not_shift_the_time_axis():
-    import math
+    # TELEMETRY says which controller tick k since START it reports (protocol 2), so frames
+    # lost right after START, however many, leave the time axis where it is
     from pfpa_blocks.rig.serial_rig import _Recorder
 
-    values = P.set_params_defaults()
-    values.update(traj_offset=0.0127, traj_amp=0.008, traj_freq=0.5, traj_phase=0.0)
-    rec = _Recorder(n_samples=10, log=None, values=values)
+    rec = _Recorder(n_samples=60, log=None)
     run = 1 << P.FLAGS["RUNNING"]
 
     def tel(tick, k, flags):
-        xd = 0.0127 + 0.008 * math.sin(2 * math.pi * 0.5 * k * 1e-3)
-        return {"tick": tick, "x": 0.0127, "p": 2e5, "xd": xd, "u": 0.0, "flags": flags,
-                "isr_cycles": 0}
+        return {"tick": tick, "run_tick": k if flags & run else P.RUN_TICK_STOPPED,
+                "x": 0.0127, "p": 2e5, "xd": 0.0127, "u": 0.0, "flags": flags, "isr_cycles": 0}
     rec.on_telemetry(1, tel(100, 0, 0))                       # stopped
-    # START took effect at tick 101 (k = 0); the frames of k = 0 and 1 were lost
-    rec.on_telemetry(4, tel(103, 2, run), gap_before=True)
-    for k in range(3, 10):
-        rec.on_telemetry(5 + k, tel(101 + k, k, run))
-    assert rec.cols["t"][0] == pytest.approx(0.002)
-    assert rec.missing_ticks == 2
-    assert rec.samples == 8 and rec.ended == "done"
+    # START took effect at tick 101 (k = 0); the frames of k = 0 .. 39 were lost
+    for k in range(40, 60):
+        rec.on_telemetry(2 + k, tel(101 + k, k, run))
+    assert rec.cols["t"][0] == pytest.approx(0.040)
+    assert rec.cols["t"][-1] == pytest.approx(0.059)
+    assert rec.missing_ticks == 40
+    assert rec.samples == 20 and rec.ended == "done"

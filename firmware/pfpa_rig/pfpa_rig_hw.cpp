@@ -160,7 +160,7 @@ static float last_xd, last_u = SAFE_U;
 /* Control interrupt -> loop() queue of outgoing messages (telemetry, errors). loop() is
  * the only producer of the TX ring: it frames these (sequence number, CRC) in order with
  * its own replies. 16 entries = 16 ms of telemetry if loop() is held up. */
-typedef struct { uint8_t type, len; uint8_t payload[24]; } out_msg_t;
+typedef struct { uint8_t type, len; uint8_t payload[sizeof(pfpa_telemetry_t)]; } out_msg_t;
 #define OUTQ 16
 static out_msg_t outq[OUTQ];
 static volatile uint8_t oq_head, oq_tail;
@@ -284,6 +284,7 @@ static void tick_body(void) {
             m->type = PFPA_MSG_TELEMETRY;
             m->len = sizeof *t;
             t->tick = tick;
+            t->run_tick = ran ? st.k - 1u : PFPA_RUN_TICK_STOPPED;   /* the k this tick ran */
             t->x = x;
             t->p = p;
             t->xd = running ? last_xd : c->tk.xoff;

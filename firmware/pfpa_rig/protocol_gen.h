@@ -19,9 +19,9 @@
 #define PFPA_READ_BYTE(p) (*(p))
 #endif
 
-#define PFPA_PROTOCOL_VERSION 1
-#define PFPA_FW_MAJOR 1
-#define PFPA_FW_MINOR 1
+#define PFPA_PROTOCOL_VERSION 2
+#define PFPA_FW_MAJOR 2
+#define PFPA_FW_MINOR 0
 #define PFPA_FW_PATCH 0
 #define PFPA_SYNC0 0xA5
 #define PFPA_SYNC1 0x5A
@@ -32,6 +32,7 @@
 #define PFPA_TICK_HZ 1000
 #define PFPA_WDT_MAGIC 0x57445420UL
 #define PFPA_NO_FIELD 0xFF
+#define PFPA_RUN_TICK_STOPPED 0xFFFFFFFFUL
 #define PFPA_G_MIN 1e-12f
 
 #define PFPA_CTRL_SMC 0
@@ -182,9 +183,10 @@ typedef char pfpa_ack_size_check[(sizeof(pfpa_ack_t) == 5) ? 1 : -1];
 
 /* TELEMETRY (fw->host): Sent every 1 ms tick from the control interrupt. */
 #define PFPA_MSG_TELEMETRY 0x83
-#define PFPA_TELEMETRY_LEN 24
+#define PFPA_TELEMETRY_LEN 28
 typedef struct __attribute__((packed)) {
     uint32_t tick; /* [ms] tick counter since boot (time = tick * 1 ms) */
+    uint32_t run_tick; /* [ms] the controller tick k since START that this frame reports (0 at the first tick of a run, t = k * 1 ms); RUN_TICK_STOPPED when the controller did not run */
     float x; /* [m] measured position */
     float p; /* [Pa] measured absolute pressure */
     float xd; /* [m] reference (NaN-free; offset when stopped) */
@@ -192,7 +194,7 @@ typedef struct __attribute__((packed)) {
     uint16_t flags; /* [-] FLAGS bits */
     uint16_t isr_cycles; /* [cycles] duration of the previous control tick (Timer1, 8-cycle resolution) */
 } pfpa_telemetry_t;
-typedef char pfpa_telemetry_size_check[(sizeof(pfpa_telemetry_t) == 24) ? 1 : -1];
+typedef char pfpa_telemetry_size_check[(sizeof(pfpa_telemetry_t) == 28) ? 1 : -1];
 
 /* ERROR (fw->host): Unsolicited fault report. */
 #define PFPA_MSG_ERROR 0x84

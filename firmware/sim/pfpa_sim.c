@@ -186,6 +186,8 @@ static struct {
 } cont;
 
 static pfpa_telemetry_t last_tel;
+/* run_tick: 0 at the first running frame after START, then +1 per tick; STOPPED otherwise */
+static struct { int in_run; uint32_t base; uint64_t first_bad, bad, bad_stopped, runs; } rtk;
 static int n_hello, n_ack, n_error;
 static pfpa_hello_t last_hello;
 static pfpa_ack_t last_ack;
@@ -214,6 +216,14 @@ static void on_frame(uint8_t type, uint16_t seq, const uint8_t *pl, uint8_t len)
             cont.tick_gaps += last_tel.tick - cont.last_tick - 1;
         cont.last_tick = last_tel.tick;
         cont.have_tick = 1;
+        if (last_tel.flags & PFPA_FLAG_RUNNING) {
+            if (!rtk.in_run) { rtk.in_run = 1; rtk.runs++; rtk.first_bad += last_tel.run_tick != 0;
+                               rtk.base = last_tel.tick - last_tel.run_tick; }
+            else if (last_tel.tick - last_tel.run_tick != rtk.base) rtk.bad++;
+        } else {
+            rtk.in_run = 0;
+            if (last_tel.run_tick != PFPA_RUN_TICK_STOPPED) rtk.bad_stopped++;
+        }
         if (cont.monitor) cont.telemetry++;
         if (trk.on && (last_tel.flags & PFPA_FLAG_RUNNING)) {
             double e = last_tel.x - last_tel.xd;
@@ -711,6 +721,13 @@ int main(int argc, char **argv) {
             if (q) ram = strtol(q + 12, NULL, 10);
         }
     }
+    /* every run of the session: TELEMETRY's run_tick is 0 at the first running frame and
+     * counts with the tick; stopped frames carry the STOPPED marker */
+    check("run_tick_counts", rtk.first_bad == 0 && rtk.bad == 0 && rtk.bad_stopped == 0 && rtk.runs >= 4,
+          "%llu runs, %llu not starting at k=0, %llu frames off the count, %llu stopped frames "
+          "without the STOPPED marker", (unsigned long long)rtk.runs,
+          (unsigned long long)rtk.first_bad, (unsigned long long)rtk.bad,
+          (unsigned long long)rtk.bad_stopped);
     check("size_known", flash > 0 && ram > 0 && flash < 253952 / 2 && ram < 8192 / 2,
           "flash %ld B, static RAM %ld B", flash, ram);
     FILE *o = fopen(report, "w");

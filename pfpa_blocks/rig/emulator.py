@@ -100,6 +100,7 @@ class EmulatedFirmware:
         self.running = False
         self.flags = 0
         self.tick = 0
+        self.run_tick = 0               # the controller's k since START (TELEMETRY run_tick)
         self.tx_seq = 0
         self.replies: deque = deque()
         self.last_host_frame = time.monotonic()
@@ -186,8 +187,9 @@ class EmulatedFirmware:
                 self.flags &= ~_LATCHED
                 self.last_host_frame = time.monotonic()
                 self.running = True
+                self.run_tick = 0
         u, xd, extra = _SAFE_U, v["traj_offset"], 0
-        trip = None
+        trip, ran = None, False
         if self.running:
             if p > v["p_max"]:
                 trip = ("OVERPRESSURE", "OVERPRESSURE", 0)
@@ -199,6 +201,7 @@ class EmulatedFirmware:
                 trip = ("HB_TIMEOUT", "HB_TIMEOUT", 0)
             else:
                 u, xd, extra = self.model.control(x, p)
+                ran = True
         out = b""
         if trip is not None:
             code, flag, detail = trip
@@ -217,8 +220,12 @@ class EmulatedFirmware:
         if self._rx_error_seen:
             f |= _FLAG["RX_ERROR"]
             self._rx_error_seen = False
-        out += self._frame("TELEMETRY", {"tick": self.tick, "x": x, "p": p, "xd": xd, "u": u,
-                                         "flags": f, "isr_cycles": 0})
+        out += self._frame("TELEMETRY", {"tick": self.tick,
+                                         "run_tick": self.run_tick if ran else P.RUN_TICK_STOPPED,
+                                         "x": x, "p": p, "xd": xd, "u": u, "flags": f,
+                                         "isr_cycles": 0})
+        if ran:
+            self.run_tick += 1
         if self.replies:
             name, values = self.replies.popleft()
             out += self._frame(name, values)

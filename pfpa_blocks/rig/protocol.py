@@ -23,8 +23,8 @@ Frame (all multi-byte values little-endian, the AVR's native order)::
   byte first.
 
 Line: 1,000,000 baud, 8N1 (UBRR = 1 with U2X on a 16 MHz AVR: exact, 0 % error). One
-telemetry frame is 32 bytes = 320 us of line time, so a frame every 1 ms tick uses a
-third of the line.
+telemetry frame is 36 bytes = 360 us of line time, so a frame every 1 ms tick uses
+36 % of the line.
 """
 from __future__ import annotations
 
@@ -35,7 +35,7 @@ import sys
 from dataclasses import dataclass, field
 from pathlib import Path
 
-PROTOCOL_VERSION = 1
+PROTOCOL_VERSION = 2
 SYNC = b"\xa5\x5a"
 HEADER_LEN = 6          # sync(2) type(1) len(1) seq(2)
 CRC_LEN = 2
@@ -45,7 +45,7 @@ TICK_HZ = 1000
 F_CPU = 16_000_000
 
 #: Firmware version reported in HELLO (major, minor, patch).
-FIRMWARE_VERSION = (1, 1, 0)
+FIRMWARE_VERSION = (2, 0, 0)
 
 _CTYPES = {"u8": ("B", "uint8_t"), "u16": ("H", "uint16_t"), "u32": ("I", "uint32_t"),
            "i16": ("h", "int16_t"), "f32": ("f", "float")}
@@ -141,6 +141,9 @@ ERROR_CODES = {
 
 #: ACK.field value when no particular field is meant.
 NO_FIELD = 0xFF
+
+#: TELEMETRY run_tick of a frame whose tick did not run the controller (stopped, or a trip).
+RUN_TICK_STOPPED = 0xFFFFFFFF
 
 #: Sentinel below which the SMC input gain counts as zero (mirrors controllers.G_MIN).
 G_MIN = 1e-12
@@ -240,6 +243,9 @@ MESSAGES = (
     )),
     Message("TELEMETRY", 0x83, "fw->host", "Sent every 1 ms tick from the control interrupt.", (
         Field("tick", "u32", "ms", "tick counter since boot (time = tick * 1 ms)"),
+        Field("run_tick", "u32", "ms", "the controller tick k since START that this frame "
+              "reports (0 at the first tick of a run, t = k * 1 ms); RUN_TICK_STOPPED "
+              "when the controller did not run"),
         Field("x", "f32", "m", "measured position"),
         Field("p", "f32", "Pa", "measured absolute pressure"),
         Field("xd", "f32", "m", "reference (NaN-free; offset when stopped)"),
@@ -515,6 +521,7 @@ def generate_c_header() -> str:
     w(f"#define PFPA_TICK_HZ {TICK_HZ}")
     w(f"#define PFPA_WDT_MAGIC 0x{WDT_MAGIC:08X}UL")
     w(f"#define PFPA_NO_FIELD 0x{NO_FIELD:02X}")
+    w(f"#define PFPA_RUN_TICK_STOPPED 0x{RUN_TICK_STOPPED:08X}UL")
     w(f"#define PFPA_G_MIN {_c_float(G_MIN)}")
     w("")
     for name, value in CONTROLLERS.items():

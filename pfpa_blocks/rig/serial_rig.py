@@ -193,9 +193,8 @@ _LATCHED = ("HB_TIMEOUT", "OVERPRESSURE", "POS_RANGE", "OVERRUN")
 class _Recorder:
     """Collects the RUNNING telemetry of one run (reader-thread side)."""
 
-    def __init__(self, n_samples: int, log: RunLog | None, values: dict | None = None):
+    def __init__(self, n_samples: int, log: RunLog | None):
         self.n_samples = n_samples
-        self.values = values
         self.log = log
         self.cols = {k: [] for k in ("seq", "tick", "t", "x", "p", "xd", "u", "flags")}
         self.tick0 = None
@@ -206,20 +205,7 @@ class _Recorder:
         self.event = threading.Event()
         self.last_arrival = time.monotonic()
 
-    def _first_index(self, xd: float) -> int:
-        """Controller tick index k of the first RUNNING frame received, when frames were
-        lost just before it: the reference it carries, x_d(k Ts), says which tick it is
-        (ties and a constant reference give 0)."""
-        v = self.values
-        if v is None or v["traj_amp"] == 0.0 or v["traj_freq"] == 0.0:
-            return 0
-        ks = range(0, 16)
-        w = 2.0 * math.pi * v["traj_freq"]
-        err = [abs(v["traj_offset"] + v["traj_amp"] * math.sin(w * k * 1e-3 + v["traj_phase"]) - xd)
-               for k in ks]
-        return min(ks, key=lambda k: (err[k], k))
-
-    def on_telemetry(self, seq: int, t: dict, gap_before: bool = False) -> None:
+    def on_telemetry(self, seq: int, t: dict) -> None:
         if self.ended is not None:
             return
         flags = int(t["flags"])
@@ -227,7 +213,9 @@ class _Recorder:
         if self.tick0 is None:
             if not running:
                 return
-            k = self._first_index(t["xd"]) if gap_before else 0
+            # the frame says which controller tick k since START it reports: frames lost
+            # right after START shift nothing (t = k * 1 ms), they are counted as missing
+            k = int(t["run_tick"])
             self.tick0 = int(t["tick"]) - k
             self.missing_ticks += k
             self.last_tick = int(t["tick"])
@@ -563,7 +551,7 @@ class Rig:
                     self.last_telemetry = fields
                     self._telemetry_count += 1
                     if rec is not None:
-                        rec.on_telemetry(fr.seq, fields, gap_before=gap > 0)
+                        rec.on_telemetry(fr.seq, fields)
                     notify = True
                 elif fr.type_id == error_id:
                     err = {"code": _ERROR_NAMES.get(fields["code"], fields["code"]),
@@ -700,7 +688,7 @@ class Rig:
                   "package_version": _package_version(), "hello": self.hello,
                   **(meta or {})}
         log = RunLog(out, header) if out is not None else None
-        rec = _Recorder(n_samples, log, values)
+        rec = _Recorder(n_samples, log)
         stats0 = LinkStats(**{k: getattr(self.stats, k) for k in
                               ("seq_gaps", "crc_errors", "length_errors", "discarded_bytes",
                                "protocol_errors")})
