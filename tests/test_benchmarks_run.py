@@ -1,0 +1,32 @@
+"""The benchmark scripts still run against the current package (they are not timed here:
+performance is what the scripts themselves report, as ratios; this only keeps them from
+rotting when an API or a message layout changes)."""
+import json
+import subprocess
+import sys
+from pathlib import Path
+
+BENCH = Path(__file__).resolve().parents[1] / "benchmarks"
+
+
+def _run(script, *args):
+    proc = subprocess.run([sys.executable, str(BENCH / script), *args, "--json"],
+                          capture_output=True, text=True, timeout=600)
+    assert proc.returncode == 0, proc.stderr[-2000:]
+    return json.loads(proc.stdout)
+
+
+def test_bench_rig_runs_and_reports_every_quantity():
+    out = _run("bench_rig.py", "--no-fil", "--duration", "0.3")
+    for key in ("encode_us_per_frame", "decode_us_per_frame", "tick_measure_us",
+                "tick_control_us", "tick_plant_us", "emulator_realtime_factor"):
+        assert out[key] > 0, key
+
+
+def test_bench_simulate_runs_and_reports_the_ratios():
+    out = _run("bench_simulate.py", "--duration", "0.5", "--repeat", "1")
+    for key in ("ratio_ct_over_fast", "ratio_fast_over_flat", "ratio_sampled_over_fast"):
+        assert out[key] > 0, key
+    # the fast path and the flat solve_ivp are the same computation as ct's
+    assert out["max_abs_dx_m"] < 1e-9 and out["max_abs_dx_flat_m"] < 1e-9
+    assert out["nfev_fast"] == out["nfev_flat"] > 0
