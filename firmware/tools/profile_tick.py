@@ -2,9 +2,10 @@
 
 Runs the simavr harness with its PC-sampling profile on (``PFPA_SIM_PROFILE``: every 11
 cycles, while the Timer1 interrupt of the main PIDSMC run executes outside nested
-interrupts, the program counter is counted), maps the sampled addresses to the ELF's
-functions (``avr-nm``) and prints each function's share of the samples and its estimated
-cycles per tick (share times the measured net average of the interrupt).
+interrupts, the program counter is counted; the harness writes the counts times 11, i.e.
+cycles), maps the sampled addresses to the ELF's functions (``avr-nm``) and prints each
+function's share and its estimated cycles per tick (share times the measured net average
+of the interrupt).
 
     python firmware/tools/profile_tick.py              # after make -C firmware all sim
     make -C firmware profile                           # the same, building first
@@ -40,7 +41,7 @@ def text_symbols(elf: Path) -> list[tuple[int, int, str]]:
 
 
 def attribute(samples: dict[int, int], syms: list[tuple[int, int, str]]) -> Counter:
-    """Samples per function; an address inside no symbol is named by its address."""
+    """Sampled cycles per function; an address inside no symbol is named by its address."""
     starts = [s[0] for s in syms]
     per = Counter()
     for addr, n in samples.items():
@@ -94,7 +95,7 @@ def main(argv: list[str] | None = None) -> int:
     avg = report["isr_avg_cycles"]
     print(f"PIDSMC control interrupt: {avg:.0f} cycles per tick on average "
           f"({100 * avg / report['isr_budget_cycles']:.1f} % of the budget), "
-          f"{total} samples over {report['ticks']} ticks")
+          f"{total} cycles sampled (every 11th) over {report['ticks']} ticks")
     print(f"{'share':>7} {'cycles/tick':>11}  function")
     for name, n in per.most_common(args.top):
         print(f"{100 * n / total:6.2f}% {avg * n / total:11.0f}  {name}")
