@@ -175,13 +175,12 @@ uint8_t pfpa_cfg_load(pfpa_cfg_t *cfg, const uint8_t *payload, uint8_t len, uint
     c->tk.controller = r.controller;
     c->tk.pid_use_filter = r.pid_use_filter;
     float lam = r.lam;
-    c->lam3 = 3.0f * lam;
-    c->lam2_3 = 3.0f * lam * lam;
+    float lam3 = 3.0f * lam, lam2_3 = 3.0f * lam * lam;
     c->lam_cubed = lam * lam * lam;
-    c->eta = r.eta;
     c->inv_phi = 1.0f / r.phi;
-    c->kp_over_amax = r.kp / r.valve_area_max;
-    c->amax_1e6 = r.kp * 1e6f;   /* kp * (A_max * 1e6) / A_max */
+    float kp_over_amax = r.kp / r.valve_area_max;
+    float amax_1e6 = r.kp * 1e6f;   /* kp * (A_max * 1e6) / A_max: "full opening" when g <= G_MIN */
+    float damp_over_m = r.damping / r.mass;
     c->tk.ki_ts = r.ki * PFPA_TS;
     c->tk.kd_inv_ts = r.kd * PFPA_INV_TS;
     c->pid_kp = r.pid_kp;
@@ -253,7 +252,6 @@ uint8_t pfpa_cfg_load(pfpa_cfg_t *cfg, const uint8_t *payload, uint8_t len, uint
         c->inv_mass = 1.0f / r.mass;
         c->damping = r.damping;
         c->rt_over_m = r.gas_constant * r.temperature / r.mass;
-        c->damp_over_m = r.damping / r.mass;
         const float lam_poly[5] = {PFPA_STIFFNESS_POLY0, PFPA_STIFFNESS_POLY1, PFPA_STIFFNESS_POLY2,
                                    PFPA_STIFFNESS_POLY3, PFPA_STIFFNESS_POLY4};
         float inch_pow = 1.0f;
@@ -303,29 +301,25 @@ uint8_t pfpa_cfg_load(pfpa_cfg_t *cfg, const uint8_t *payload, uint8_t len, uint
     /* the valve's duty in PWM counts, fixed point (pfpa_valve_counts) */
     c->duty_null_q21 = (uint32_t)(r.valve_null * (float)pwm_counts * 2097152.0f + 0.5f);
     c->duty_span_q6 = (uint16_t)(r.valve_span * (float)pwm_counts * 64.0f + 0.5f);
-    {   /* the tick's law hands the command filter b0 u (law_scale_t, law_k_t) */
+    {   /* the tick's law hands the command filter b0 u (law_k_t) */
         uint8_t filtered = c->tk.filter_order != 0 &&
                            (c->tk.controller != PFPA_CTRL_PID || c->tk.pid_use_filter);
         float lim = filtered ? c->tk.fb0 : 1.0f;
-        c->tick_scale.k = c->kp_over_amax * lim;
-        c->tick_scale.k_guard = c->amax_1e6 * lim;
-        c->tick_scale.lim = lim;
-        c->tick_scale.lim_bits = fbits(lim);
-        /* the physical law (host API) */
+        /* the physical law (host API, formula path) */
         law_k_t *u = &c->law_unit;
-        u->s1 = c->lam3;
-        u->s0 = c->lam2_3;
-        u->n2 = -c->lam3;
-        u->n1 = -c->lam2_3;
+        u->s1 = lam3;
+        u->s0 = lam2_3;
+        u->n2 = -lam3;
+        u->n1 = -lam2_3;
         u->n0 = -c->lam_cubed;
-        u->dm = c->damp_over_m;
+        u->dm = damp_over_m;
         u->bw = 0.0f;
         u->eta = r.eta;
         u->m_eta = -r.eta;
         u->eta_over_phi = r.eta / r.phi;
         u->phi_bits = fbits(r.phi);     /* phi > 0: |s| >= phi iff |s|'s bits >= these */
-        u->k = c->kp_over_amax;
-        u->k_guard = c->amax_1e6;
+        u->k = kp_over_amax;
+        u->k_guard = amax_1e6;
         u->lim = 1.0f;
         u->lim_bits = fbits(1.0f);
         /* the tick's: V = v/ev2, A = a/kappa, e1/ev2, e2/kappa, s/kappa, num/ev2 */
@@ -333,19 +327,19 @@ uint8_t pfpa_cfg_load(pfpa_cfg_t *cfg, const uint8_t *payload, uint8_t len, uint
         c->kappa = kappa;
         c->inv_kappa = 1.0f / kappa;
         law_k_t *t = &c->tk.law;
-        t->s1 = c->lam3 * ev2 / kappa;
-        t->s0 = c->lam2_3 / kappa;
-        t->n2 = -c->lam3 * kappa / ev2;
-        t->n1 = w2 - c->lam2_3;         /* x_d''' = -w^2 x_d' = w^2 (e1 - v): w^2 e1 here, */
+        t->s1 = lam3 * ev2 / kappa;
+        t->s0 = lam2_3 / kappa;
+        t->n2 = -lam3 * kappa / ev2;
+        t->n1 = w2 - lam2_3;         /* x_d''' = -w^2 x_d' = w^2 (e1 - v): w^2 e1 here, */
         t->bw = -w2;                    /* and -w^2 v with the model term v (b1 P + b0) */
         t->n0 = -c->lam_cubed / ev2;
-        t->dm = c->damp_over_m * kappa / ev2;
+        t->dm = damp_over_m * kappa / ev2;
         t->eta = r.eta / ev2;
         t->m_eta = -t->eta;
         t->eta_over_phi = u->eta_over_phi * kappa / ev2;
         t->phi_bits = fbits(r.phi / kappa);
-        t->k = c->kp_over_amax * lim * ev2;
-        t->k_guard = c->amax_1e6 * lim;
+        t->k = kp_over_amax * lim * ev2;
+        t->k_guard = amax_1e6 * lim;
         t->lim = lim;
         t->lim_bits = fbits(lim);
         c->tk.e1c = -amp_w_q / ev2;
@@ -399,53 +393,48 @@ static inline float clamp_mag(float v, float lim, uint32_t lim_bits) {
     return v;
 }
 
-static law_scale_t unit_scale(const pfpa_cfg_t *c) {
-    law_scale_t ls = {c->kp_over_amax, c->amax_1e6, 1.0f, 0x3F800000UL};
-    return ls;
-}
-
 /* The common end of the law once the numerator and the input gain are known
  * (pfpa_blocks.controllers.smc_law: clipped to the valve range before the filter, so that a
  * demand beyond the valve cannot wind the filter up). */
-static inline float law_finish(const law_scale_t *ls, float num, float g, uint8_t *guard) {
+static inline float law_finish(const law_k_t *L, float num, float g, uint8_t *guard) {
     if (g > PFPA_G_MIN) {
         *guard = 0;
-        return clamp_mag(ls->k * num / g, ls->lim, ls->lim_bits);
+        return clamp_mag(L->k * num / g, L->lim, L->lim_bits);
     }
     *guard = 1;     /* no authority on this branch: ask for full opening (controllers.G_MIN) */
-    return clamp_mag(num > 0.0f ? ls->k_guard : (num < 0.0f ? -ls->k_guard : 0.0f),
-                     ls->lim, ls->lim_bits);
+    return clamp_mag(num > 0.0f ? L->k_guard : (num < 0.0f ? -L->k_guard : 0.0f),
+                     L->lim, L->lim_bits);
 }
 
-/* The law from the tracking errors e = x - x_d, e1 = v - x_d', e2 = a - x_d''. The
- * reference's third derivative enters as k3 ph3 (the tick: -A w^3 2^-24 times the Q24
- * cosine; the host API: 1 times x_d'''), the integral term as li = lam^3 I. Every a + b c
- * is one fmaf: avr-libc's fma keeps the product unrounded for the addition (one rounding
- * and one call instead of two). Model terms from the formulas. */
-static float law_formula(const pfpa_cfg_t *c, float x, float v, float a, float p, float e,
-                         float e1, float e2, float k3, float ph3, float li,
-                         const law_scale_t *ls, float *s_out, uint8_t *guard) {
-    float s = fmaf(c->lam3, e1, fmaf(c->lam2_3, e, e2 + li));
+/* The law from the tracking errors e = x - x_d, e1 = v - x_d', e2 = a - x_d'', with the
+ * physical coefficient set L (law_unit). The reference's third derivative enters as
+ * k3 ph3 (the tick: -A w^3 2^-24 times the Q24 cosine; the host API: 1 times x_d'''), the
+ * integral term as li = lam^3 I. Every a + b c is one fmaf: avr-libc's fma keeps the
+ * product unrounded for the addition (one rounding and one call instead of two). Model
+ * terms from the formulas. */
+static float law_formula(const pfpa_cfg_t *c, const law_k_t *L, float x, float v, float a,
+                         float p, float e, float e1, float e2, float k3, float ph3, float li,
+                         float *s_out, uint8_t *guard) {
+    float s = fmaf(L->s1, e1, fmaf(L->s0, e, e2 + li));
     float f, gb;
     terms_core(c, x, v, a, p, &f, &gb);
     float sat = s * c->inv_phi;
     if (sat > 1.0f) sat = 1.0f;
     else if (sat < -1.0f) sat = -1.0f;
-    float num = fmaf(-c->lam_cubed, e, fmaf(-c->lam2_3, e1, fmaf(-c->lam3, e2,
-                     fmaf(k3, ph3, -f - c->eta * sat))));
+    float num = fmaf(L->n0, e, fmaf(L->n1, e1, fmaf(L->n2, e2,
+                     fmaf(k3, ph3, -f - L->eta * sat))));
     float g;
     if (num >= 0.0f) g = gb * pfpa_psi(c, c->p_tank, p);   /* fill: Psi(P_tank, P) */
     else g = gb * pfpa_psi(c, p, c->p_atm);                 /* vent: Psi(P, P_atm) */
     *s_out = s;
-    return law_finish(ls, num, g, guard);
+    return law_finish(L, num, g, guard);
 }
 
 float pfpa_smc_law(const pfpa_cfg_t *c, float x, float v, float a, float p,
                    float xd, float xd1, float xd2, float xd3, float int_e,
                    float *s_out, uint8_t *guard) {
-    law_scale_t ls = unit_scale(c);
-    return law_formula(c, x, v, a, p, x - xd, v - xd1, a - xd2, 1.0f, xd3, c->lam_cubed * int_e,
-                       &ls, s_out, guard);
+    return law_formula(c, &c->law_unit, x, v, a, p, x - xd, v - xd1, a - xd2, 1.0f, xd3,
+                       c->lam_cubed * int_e, s_out, guard);
 }
 
 /* The same law with the model terms per ADC code (model_tables.h), with the coefficient
@@ -533,7 +522,7 @@ void pfpa_ctl_start(pfpa_state_t *st, const pfpa_cfg_t *cfg) {
     st->v_scale = cfg->ev2;
     st->a_scale = cfg->kappa;
     st->i_scale = cfg->kappa / cfg->lam_cubed;
-    st->inv_law_lim = cfg->tk.controller == PFPA_CTRL_PID ? 1.0f : 1.0f / cfg->tick_scale.lim;
+    st->inv_law_lim = cfg->tk.controller == PFPA_CTRL_PID ? 1.0f : 1.0f / cfg->tk.law.lim;
 }
 
 uint32_t pfpa_phase_at(const pfpa_cfg_t *c, uint32_t k) {
@@ -588,11 +577,11 @@ __attribute__((always_inline)) static inline float tick_core(
         if (codes) {
             b0u = law_tab(L, codes[0], codes[1], v, a, p, e, e1, e2, 0, 0.0f, st->li,
                           &st->s, &st->g_guard);
-        } else {    /* the formula path takes the physical values */
+        } else {    /* the formula path: the physical law on the physical values, times b0 */
             float s_phys;
-            b0u = law_formula(c, x, c->ev2 * v, c->kappa * a, p, e, c->ev2 * e1, c->kappa * e2,
-                              c->m_amp_w3_q, cs, c->kappa * st->li, &c->tick_scale, &s_phys,
-                              &st->g_guard);
+            b0u = L->lim * law_formula(c, &c->law_unit, x, c->ev2 * v, c->kappa * a, p, e,
+                                       c->ev2 * e1, c->kappa * e2, c->m_amp_w3_q, cs,
+                                       c->kappa * st->li, &s_phys, &st->g_guard);
             st->s = s_phys * c->inv_kappa;
         }
         st->u_law = b0u;

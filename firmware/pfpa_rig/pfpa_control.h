@@ -20,12 +20,6 @@
 extern "C" {
 #endif
 
-/* How the SMC law's end scales its command (pfpa_control.cpp, law_finish): u_out =
- * clip(k num / g, -lim, lim), k = lim kp / A_max, k_guard = lim kp 1e6 (full opening when g
- * has no authority). lim = 1 for the host API; the tick uses lim = the command filter's b0
- * (when the filter is on), so that the law hands the filter b0 u directly. */
-typedef struct { float k, k_guard, lim; uint32_t lim_bits; } law_scale_t;
-
 /* The coefficients of the table-path law (pfpa_control.cpp, law_tab), one set per use:
  *   s   = e2 + s1 e1 + s0 e + li
  *   num = v (b1(x) P + b0(x) + bw) + dm a + n2 e2 + n1 e1 + n0 e [+ x_d'''] - eta sat(s/phi)
@@ -70,16 +64,10 @@ typedef struct {
     pfpa_tick_k_t tk;               /* what the tick reads */
     float ev2, kappa;               /* v = ev2 V, a = kappa A (kappa = ea2 ev2) */
     float inv_kappa;
-    law_k_t law_unit;               /* the physical law (host API) */
-    float lam3;                     /* 3 lam */
-    float lam2_3;                   /* 3 lam^2 */
+    law_k_t law_unit;               /* the physical law (host API, formula path) */
     float lam_cubed;                /* lam^3 */
-    float eta;
-    float kp_over_amax;             /* kp / A_max */
-    float damp_over_m;              /* c / M */
     /* reference: -A w, A w^2, -A w^3, each times 2^-24 (the tick's sin and cos are Q24) */
     float m_amp_w_q, amp_w2_q, m_amp_w3_q;
-    law_scale_t tick_scale;         /* the tick's law scaling (lim = b0 when filtered) */
     uint32_t phase0;                /* DDS phase at START, 2^32 = one period */
     /* valve and limits */
     uint32_t duty_null_q21;         /* valve null, PWM counts times 2^21 */
@@ -91,7 +79,6 @@ typedef struct {
     /* SMC, rest */
     float inv_phi;
     float ea2;                      /* a_k = ea1 a_{k-1} + ea2 (v_k - v_{k-1}) */
-    float amax_1e6;                 /* kp * 1e6: the law's "full opening" when g <= G_MIN */
     /* PID */
     float pid_kp, pid_ki, pid_kd, pid_cd, pid_ce;
     /* second-order filter coefficients */
