@@ -340,32 +340,32 @@ class Evaluator:
         lines = ["def rhs(t, x, u_ext):"]
         if p.next_:
             lines.append(f"    z[{p.ny}:{p.ny + p.next_}] = u_ext")
-        for k in p.order:
+        for k in p.order:               # outputs, in evaluation order
             b = p.blocks[k]
-            if _scalar_ss(b):
-                lines += _scalar_ss_lines(b, b.sys.C, b.sys.D, f"z[{b.ysl.start} + {{i}}]")
-                continue
-            env[f"o{k}"], env[f"p{k}"] = b.outfcn, b.sys._current_params
-            ub = self._ub_expr(b, k, env)
-            call = f"o{k}(t, x[{b.xsl.start}:{b.xsl.stop}], {ub}, p{k})"
-            wrap = call if b.direct_out else f"_asv({call}, {b.noutputs})"
-            lines.append(f"    z[{b.ysl.start}:{b.ysl.stop}] = {wrap}")
+            lines += self._eval_lines(b, k, env, "o", b.outfcn, ("C", "D"), "z", b.ysl,
+                                      b.direct_out, b.noutputs)
         lines.append(f"    xdot = np.empty({self.nstates})")
-        for k, b in enumerate(p.blocks):
-            if b.nstates == 0:
-                continue
-            if _scalar_ss(b):
-                lines += _scalar_ss_lines(b, b.sys.A, b.sys.B, f"xdot[{b.xsl.start} + {{i}}]")
-                continue
-            env[f"f{k}"], env[f"p{k}"] = b.updfcn, b.sys._current_params
-            ub = self._ub_expr(b, k, env)
-            call = f"f{k}(t, x[{b.xsl.start}:{b.xsl.stop}], {ub}, p{k})"
-            wrap = call if b.direct_upd else f"_asv({call}, {b.nstates})"
-            lines.append(f"    xdot[{b.xsl.start}:{b.xsl.stop}] = {wrap}")
+        for k, b in enumerate(p.blocks):    # state derivatives
+            if b.nstates:
+                lines += self._eval_lines(b, k, env, "f", b.updfcn, ("A", "B"), "xdot", b.xsl,
+                                          b.direct_upd, b.nstates)
         lines.append("    return xdot")
         self.source = "\n".join(lines)
         exec(compile(self.source, f"<pfpa fast rhs {p.loop.name}>", "exec"), env)
         self.rhs = env["rhs"]
+
+    def _eval_lines(self, b, k, env, prefix, fcn, mats, dest, dest_slice, direct, width):
+        """Source lines setting ``dest[dest_slice]`` to block k's output (``prefix`` "o",
+        matrices C, D) or state derivative ("f", A, B): inline arithmetic for a scalar
+        linear block, else a call of its function (wrapped to a vector unless direct)."""
+        if _scalar_ss(b):
+            M, N = (getattr(b.sys, m) for m in mats)
+            return _scalar_ss_lines(b, M, N, f"{dest}[{dest_slice.start} + {{i}}]")
+        env[f"{prefix}{k}"], env[f"p{k}"] = fcn, b.sys._current_params
+        ub = self._ub_expr(b, k, env)
+        call = f"{prefix}{k}(t, x[{b.xsl.start}:{b.xsl.stop}], {ub}, p{k})"
+        wrap = call if direct else f"_asv({call}, {width})"
+        return [f"    {dest}[{dest_slice.start}:{dest_slice.stop}] = {wrap}"]
 
     @staticmethod
     def _ub_expr(b, k, env) -> str:
