@@ -108,6 +108,7 @@ nav:
   - Simulation:
       - Simulation paths: simulation.md
       - Sampled-data controller: sampled-data.md
+      - State estimation: estimation.md
   - Benchmark results: benchmarks.md
   - Hardware: hardware.md
   - Rig:
@@ -127,6 +128,7 @@ nav:
       - pid: api/pid.md
       - sampled: api/sampled.md
       - sensors: api/sensors.md
+      - estimators: api/estimators.md
       - sweep: api/sweep.md
       - metrics: api/metrics.md
       - experiments: api/experiments.md

@@ -17,7 +17,8 @@ def _cmd_compare(args) -> int:
 
     settings = ("ideal", "sampled", "realistic") if args.realistic else ("ideal",)
     scenarios = paper_scenarios(args.controllers, duration=args.duration,
-                                t_start=args.t_start, settings=settings)
+                                t_start=args.t_start, settings=settings,
+                                estimator=args.estimator)
     rows = compare(scenarios, keep_results=args.out is not None)
     if args.out is not None:
         write_outputs(rows, args.out)
@@ -75,6 +76,9 @@ def build_parser() -> argparse.ArgumentParser:
                    help="also run each test as the 1 kHz sampled-data loop, with exact "
                         "measurements ('sampled') and with 10-bit sensors, noise, the "
                         "estimator and valve dynamics ('realistic'), beside 'ideal'")
+    p.add_argument("--estimator", default="default",
+                   help="the realistic setting's estimator: differences, tracking, kalman, "
+                        "model or default (docs/estimation.md)")
     p.set_defaults(func=_cmd_compare)
     p = sub.add_parser("linearize", help="operating point, poles, zeros and PID margins at x")
     p.add_argument("--x-mm", type=float, default=12.7, help="position [mm] (default 12.7)")

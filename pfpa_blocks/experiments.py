@@ -14,6 +14,7 @@ from pathlib import Path
 
 import numpy as np
 
+from .estimators import DEFAULT_ESTIMATOR, make_estimator
 from .loops import CONTROLLERS, closed_loop
 from .metrics import response_metrics
 from .params import PAPER_FREQUENCIES_HZ, PAPER_TABLE5_MM, Trajectory
@@ -34,11 +35,19 @@ class Scenario:
     t_start: float = T_START_S
     options: dict = field(default_factory=dict)  # passed on to closed_loop
     setting: str = "ideal"  # "ideal" (continuous), or "sampled"/"realistic" (1 kHz, sampled.py)
+    estimator: str = "default"  # the realistic setting's estimator (pfpa_blocks.estimators)
 
     @property
     def name(self) -> str:
         suffix = "" if self.setting == "ideal" else f"_{self.setting}"
         return f"{self.controller}_{self.freq_hz:g}hz{suffix}"
+
+    @property
+    def estimator_used(self) -> str | None:
+        """Registry name of the estimator the run uses (None: exact or continuous)."""
+        if self.setting != "realistic":
+            return None
+        return DEFAULT_ESTIMATOR if self.estimator == "default" else self.estimator
 
     def trajectory(self) -> Trajectory:
         return Trajectory(freq_hz=self.freq_hz)
@@ -48,17 +57,22 @@ class Scenario:
         loop = closed_loop(self.controller, trajectory=self.trajectory(), **self.options)
         if self.setting != "ideal":
             from .sampled import simulate_sampled
-            return simulate_sampled(loop, sensor_suite=self.setting, duration=self.duration)
+            est = self.estimator if self.setting == "realistic" else None
+            return simulate_sampled(loop, sensor_suite=self.setting, duration=self.duration,
+                                    estimator=est)
         return simulate(loop, duration=self.duration)
 
 
 def paper_scenarios(controllers=None, frequencies=PAPER_FREQUENCIES_HZ,
                     duration: float = DURATION_S, t_start: float = T_START_S,
-                    settings=("ideal",)) -> list[Scenario]:
+                    settings=("ideal",), estimator: str = "default") -> list[Scenario]:
     """The paper's tests for each controller (default: every registered one), in each
     simulation setting: ``"ideal"`` (continuous), ``"sampled"`` (1 kHz zero-order hold,
     exact measurements) and ``"realistic"`` (1 kHz with 10-bit sensors, noise, the
-    estimator, valve spool lag and dead band; :mod:`pfpa_blocks.sampled`)."""
+    estimator, valve spool lag and dead band; :mod:`pfpa_blocks.sampled`). ``estimator``
+    names the realistic setting's estimator (:data:`pfpa_blocks.estimators.ESTIMATORS`,
+    default :data:`~pfpa_blocks.estimators.DEFAULT_ESTIMATOR`)."""
+    make_estimator(estimator)  # ValueError naming an unknown estimator
     for st in settings:
         if st not in ("ideal", "sampled", "realistic"):
             raise ValueError(f"setting={st!r} is not known; allowed: "
@@ -67,7 +81,7 @@ def paper_scenarios(controllers=None, frequencies=PAPER_FREQUENCIES_HZ,
     for c in names:
         if c not in CONTROLLERS:
             raise ValueError(f"controller={c!r} is not registered; allowed: {sorted(CONTROLLERS)}")
-    return [Scenario(c, f, duration, t_start, setting=st)
+    return [Scenario(c, f, duration, t_start, setting=st, estimator=estimator)
             for st in settings for c in names for f in frequencies]
 
 
@@ -75,7 +89,7 @@ def compare(scenarios=None, keep_results: bool = False) -> list[dict]:
     """Run the scenarios and return one row per test.
 
     Each row has ``controller``, ``freq_hz``, ``rms_mm``, ``mean_mm``, ``max_mm``,
-    ``bias_mm``, ``setting`` and, where the paper has the test, ``paper_rms_mm``,
+    ``bias_mm``, ``setting``, ``estimator`` (the realistic setting's, else None) and, where the paper has the test, ``paper_rms_mm``,
     ``paper_mean_mm``, ``paper_max_mm``. With ``keep_results`` the simulation result is
     under ``"result"``.
     """
@@ -84,6 +98,7 @@ def compare(scenarios=None, keep_results: bool = False) -> list[dict]:
         t0 = time.perf_counter()
         res = sc.run()
         row = {"controller": sc.controller, "freq_hz": sc.freq_hz, "setting": sc.setting,
+               "estimator": sc.estimator_used,
                **response_metrics(res, sc.t_start).as_mm(),
                "wall_s": time.perf_counter() - t0}
         for key, value in PAPER_TABLE5_MM.get((sc.controller, sc.freq_hz), {}).items():
@@ -145,7 +160,8 @@ def claim_lines(rows: list[dict]) -> list[str]:
 
 
 #: Keys of each row printed by ``pfpa compare --json``.
-JSON_KEYS = ("controller", "freq_hz", "setting", "rms_mm", "mean_mm", "max_mm", "bias_mm")
+JSON_KEYS = ("controller", "freq_hz", "setting", "estimator", "rms_mm", "mean_mm", "max_mm",
+             "bias_mm")
 
 #: Keys of each row in compare.csv / compare.json: ours, then the paper's Table 5.
 PUBLIC_KEYS = JSON_KEYS + ("paper_rms_mm", "paper_mean_mm", "paper_max_mm")

@@ -30,7 +30,7 @@ import numpy as np
 from scipy import signal
 from scipy.integrate import solve_ivp
 
-from . import blocks, controllers, fast, sensors
+from . import blocks, controllers, estimators, fast, sensors
 from .params import FilterParams, PlantParams, Trajectory, _check
 
 #: The paper's control period [s] (1 kHz on the Arduino MEGA 2560).
@@ -178,13 +178,14 @@ class TickState(NamedTuple):
     """The controller's memory between ticks (all floats; immutable)."""
 
     k: int                 # index of the next tick
-    x_prev: float          # x_{k-1} (measured; the estimate for a TrackingEstimator)
-    v_prev: float          # v_{k-1} (estimated)
-    a_prev: float          # a_{k-1}
+    x_prev: float          # the estimator's memory: x_{k-1} (measured for "differences",
+    v_prev: float          # else estimated), v_{k-1}, a_{k-1} (estimated)
+    a_prev: float
     law: tuple | None      # the law's own state (None before the first tick)
     filt: tuple            # direct form II transposed state
     uf_prev: float         # u_f,k-1
     J: float               # integral of u_f (PIDSMC)
+    u_prev: float = 0.0    # u_{k-1}, the command applied in the previous tick
 
 
 class TickInfo(NamedTuple):
@@ -225,9 +226,12 @@ def sampled_controller(controller: str = "pidsmc", model: PlantParams | None = N
         pre-warping.
     Ts : float
         Control period [s] (default 1 ms), in (0, 0.1].
-    estimator : Estimator, TrackingEstimator, None or "default"
-        Velocity/acceleration estimator (step 2; default: the contract's filtered
-        differences); None: the caller passes v and a.
+    estimator : object, str or None
+        Velocity/acceleration estimator (step 2): an instance or a registered name of
+        :data:`pfpa_blocks.estimators.ESTIMATORS`; ``"default"`` (default): the
+        contract's filtered differences, :data:`pfpa_blocks.estimators.FIRMWARE_ESTIMATOR`,
+        what the firmware runs; None: the caller passes v and a. A model-aided
+        estimator without a model gets ``model``.
     reference : callable, optional
         ``t -> (xd, xd1, xd2, xd3)``, default from ``trajectory``.
     """
@@ -253,9 +257,10 @@ def sampled_controller(controller: str = "pidsmc", model: PlantParams | None = N
                              "or 'default'")
         filter_params = FilterParams()
     if isinstance(estimator, str):
-        if estimator != "default":
-            raise ValueError(f"estimator={estimator!r}: give an Estimator, None or 'default'")
-        estimator = sensors.Estimator()
+        estimator = estimators.make_estimator(
+            estimators.FIRMWARE_ESTIMATOR if estimator == "default" else estimator)
+    if estimator is not None:
+        estimator = estimators.bind_model(estimator, model)
     chain = SAMPLED_CONTROLLERS[controller](model, gains, filter_params)
     b, a = filter_coefficients(chain.filter, Ts) if chain.filter is not None else ((), ())
     alphas = estimator.gains(Ts) if estimator is not None else (1.0, 1.0)
@@ -297,14 +302,14 @@ def controller_step(ctrl: SampledController, state: TickState, x_meas: float,
     x = float(x_meas)
     # step 2: estimator
     if ctrl.estimator is not None:
-        x_mem, v, a = ctrl.estimator.step(x, state.x_prev, state.v_prev, state.a_prev,
-                                          ctrl.alphas, Ts)
+        mem, x, v, a = ctrl.estimator.step((state.x_prev, state.v_prev, state.a_prev), x,
+                                           float(p_meas), state.u_prev, ctrl.alphas, Ts)
     else:
         if v_meas is None or a_meas is None:
             raise ValueError("v_meas and a_meas are required when the controller has no "
                              "estimator (estimator=None)")
         v, a = float(v_meas), float(a_meas)
-        x_mem = x
+        mem = (x, v, a)
     # step 3: reference
     t = k * Ts
     ref = ctrl.ref(t)
@@ -327,7 +332,7 @@ def controller_step(ctrl: SampledController, state: TickState, x_meas: float,
         u = uf
     # step 7: saturate
     u = -1.0 if u < -1.0 else (1.0 if u > 1.0 else u)
-    new = TickState(k + 1, x_mem, v, a, law_state, zf, uf, J)
+    new = TickState(k + 1, *mem, law_state, zf, uf, J, u)
     return u, new, TickInfo(t, x, v, a, float(p_meas), ref, u_law, uf, s, u)
 
 
@@ -362,11 +367,13 @@ SETTINGS = ("sampled", "realistic")
 def setting(name: str):
     """(SensorSuite, ValveDynamics or None) of a named setting: ``"sampled"`` (exact
     measurements at the tick, ideal valve) or ``"realistic"`` (10-bit sensors with noise,
-    the estimator, one tick of delay, valve spool lag and dead band)."""
+    the default estimator :data:`pfpa_blocks.estimators.DEFAULT_ESTIMATOR`, one tick of
+    delay, valve spool lag and dead band)."""
     if name == "sampled":
         return sensors.SensorSuite.exact(), None
     if name == "realistic":
-        return sensors.SensorSuite(), sensors.ValveDynamics()
+        return (sensors.SensorSuite(estimator=estimators.make_estimator("default")),
+                sensors.ValveDynamics())
     raise ValueError(f"setting={name!r} is not known; allowed: {list(SETTINGS)}")
 
 
@@ -378,7 +385,7 @@ def simulate_sampled(controller="pidsmc", plant: PlantParams | None = None,
                      valve: sensors.ValveDynamics | None = None,
                      duration: float = 10.0, Ts: float = TS_DEFAULT, x0: float | None = None,
                      f_load=0.0, integrator: str = "rk4", substeps: int = 8,
-                     seed: int | None = None):
+                     seed: int | None = None, estimator=None):
     """Simulate the sampled-data loop: discrete controller at ``Ts``, zero-order hold,
     continuous valve and plant.
 
@@ -413,14 +420,18 @@ def simulate_sampled(controller="pidsmc", plant: PlantParams | None = None,
         plant's fast mode, -c/M = -8800 1/s), 1..1000.
     seed : int, optional
         Overrides the sensor suite's noise seed.
+    estimator : object or str, optional
+        Overrides the sensor suite's estimator: an instance or a registered name of
+        :data:`pfpa_blocks.estimators.ESTIMATORS` (``"default"``: the realistic
+        setting's).
 
     Returns
     -------
     SimulationResult
         At the ticks ``t_k``: outputs ``x, v, a, p`` (true plant), ``xd..xd_dddot``,
         ``u_c`` (law output), ``u_f`` (filtered), ``u`` (held command), ``s``, ``mdot``,
-        ``x_meas``, ``p_meas``, ``v_est``, ``a_est``; the plant-side states; attribute
-        ``setting``.
+        ``x_meas``, ``p_meas``, ``x_est``, ``v_est``, ``a_est`` (what the law used); the
+        plant-side states; attribute ``setting``.
     """
     from .loops import LoopInfo
     from .physics import equilibrium_pressure
@@ -445,6 +456,9 @@ def simulate_sampled(controller="pidsmc", plant: PlantParams | None = None,
         suite = sensor_suite
     if seed is not None:
         suite = _dc_replace(suite, seed=seed)
+    if estimator is not None:
+        suite = _dc_replace(suite, estimator=estimators.make_estimator(estimator)
+                            if isinstance(estimator, str) else estimator)
 
     if isinstance(controller, ct.InterconnectedSystem):
         loop = controller
@@ -505,7 +519,7 @@ def simulate_sampled(controller="pidsmc", plant: PlantParams | None = None,
     rng = suite.rng()
     tick = initial_tick_state(ctrl, xs0)
     S = np.empty((len(s), n))
-    log = np.empty((12, n))
+    log = np.empty((13, n))
     delay = suite.delay_ticks
     p_atm_true = info.plant.p_atm
     need_exact = ctrl.estimator is None
@@ -522,7 +536,7 @@ def simulate_sampled(controller="pidsmc", plant: PlantParams | None = None,
             else:
                 u, tick, ti = controller_step(ctrl, tick, xm, pm)
             log[:, k] = (ti.ref.xd, ti.ref.xd1, ti.ref.xd2, ti.ref.xd3, ti.u_law, ti.u_f,
-                         u, ti.s, xm, pm, ti.v, ti.a)
+                         u, ti.s, xm, pm, ti.x, ti.v, ti.a)
             u_prev = u
             if k == n - 1:
                 break
@@ -545,9 +559,9 @@ def simulate_sampled(controller="pidsmc", plant: PlantParams | None = None,
         Y, ulist = fast._vector_outputs(p, ev, T, S, np.vstack([log[6], fl]))
         plant_out = p.output_map @ np.vstack([Y, ulist])
     names = ["x", "v", "a", "p", "xd", "xd_dot", "xd_ddot", "xd_dddot", "u_c", "u_f", "u",
-             "s", "mdot", "x_meas", "p_meas", "v_est", "a_est"]
+             "s", "mdot", "x_meas", "p_meas", "x_est", "v_est", "a_est"]
     rows = ([plant_out[idx[q]] for q in ("x", "v", "a", "p")] + [log[i] for i in range(8)]
-            + [plant_out[idx["mdot"]]] + [log[i] for i in range(8, 12)])
+            + [plant_out[idx["mdot"]]] + [log[i] for i in range(8, 13)])
     outputs = np.vstack(rows)
     resp = ct.TimeResponseData(
         T, outputs, S, fl, output_labels=names, input_labels=["f_load"],

@@ -179,15 +179,35 @@ class Estimator:
         return (1.0 - math.exp(-2.0 * math.pi * self.f_v * Ts),
                 1.0 - math.exp(-2.0 * math.pi * self.f_a * Ts))
 
-
     def gains(self, Ts: float):
         """Per-tick constants for :meth:`step` (here the smoothing factors)."""
         return self.alphas(Ts)
 
-    def step(self, x_k, x_prev, v_prev, a_prev, gains, Ts):
-        """One tick: returns ``(x_memory, v_k, a_k)``; the memory is the measured x_k."""
-        v_k, a_k = estimator_step(x_k, x_prev, v_prev, a_prev, gains[0], gains[1], Ts)
-        return x_k, v_k, a_k
+    def step(self, memory, x_k, p_k, u_prev, gains, Ts):
+        """One tick (the estimator interface of :mod:`pfpa_blocks.estimators`).
+
+        Parameters
+        ----------
+        memory : tuple
+            ``(x_{k-1}, v_{k-1}, a_{k-1})``: the previous *measured* position [m] and
+            the previous estimates [m/s, m/s^2].
+        x_k, p_k : float
+            Measured position [m] and pressure [Pa] (the pressure is not used).
+        u_prev : float
+            Command applied in the previous tick [-] (not used).
+        gains : tuple
+            :meth:`gains` at ``Ts``.
+        Ts : float
+            Control period [s].
+
+        Returns
+        -------
+        memory, x_hat, v_hat, a_hat
+            The new memory and the estimates; ``x_hat`` is the measured ``x_k``.
+        """
+        v_k, a_k = estimator_step(x_k, memory[0], memory[1], memory[2], gains[0], gains[1],
+                                  Ts)
+        return (x_k, v_k, a_k), x_k, v_k, a_k
 
 
 @dataclass(frozen=True)
@@ -215,7 +235,7 @@ class TrackingEstimator:
     def gains(self, Ts: float):
         """(k1, k2, k3) for sampling period Ts."""
         _check("bandwidth_hz", self.bandwidth_hz, 0.0, 0.5 / Ts)
-        A = np.array([[1.0, Ts, 0.5 * Ts * Ts], [0.0, 1.0, Ts], [0.0, 0.0, 1.0]])
+        A = kinematic_matrix(Ts)
         Cp = np.array([[1.0, 0.0, 0.0]]) @ A          # the error is corrected after predicting
         pole = math.exp(-2.0 * math.pi * self.bandwidth_hz * Ts)
         obs = np.vstack([Cp, Cp @ A, Cp @ A @ A])
@@ -224,12 +244,32 @@ class TrackingEstimator:
         # filter form: e_k = (I - K C) A e_{k-1} = (A - K C A) e_{k-1}: Ackermann on (A, CA)
         return tuple(float(k) for k in K)
 
-    def step(self, x_k, x_prev, v_prev, a_prev, gains, Ts):
-        """One tick: returns ``(x_hat, v_hat, a_hat)`` (the memory is the estimate)."""
-        xp = x_prev + Ts * v_prev + 0.5 * Ts * Ts * a_prev
-        vp = v_prev + Ts * a_prev
-        r = x_k - xp
-        return xp + gains[0] * r, vp + gains[1] * r, a_prev + gains[2] * r
+    def step(self, memory, x_k, p_k, u_prev, gains, Ts):
+        """One tick, as :meth:`Estimator.step`; the memory is the estimate
+        ``(x_hat, v_hat, a_hat)`` of the previous tick."""
+        est = tracker_step(memory, x_k, gains, Ts)
+        return (est,) + est
+
+
+def kinematic_matrix(Ts: float) -> np.ndarray:
+    """One tick of the constant-acceleration model, state ``(x, v, a)``:
+    ``[[1, Ts, Ts^2/2], [0, 1, Ts], [0, 0, 1]]``."""
+    return np.array([[1.0, Ts, 0.5 * Ts * Ts], [0.0, 1.0, Ts], [0.0, 0.0, 1.0]])
+
+
+def tracker_step(memory, x_k, gains, Ts, a_predicted=None):
+    """Predict with :func:`kinematic_matrix`, correct with the position residual. Pure.
+
+    ``x- = x + Ts v + Ts^2 a / 2``, ``v- = v + Ts a``, ``a- = a`` (or ``a_predicted``
+    when a model predicts the acceleration), ``r = x_k - x-``,
+    ``(x, v, a) = (x-, v-, a-) + (k1, k2, k3) r``. Returns the new ``(x, v, a)``.
+    """
+    x, v, a = memory
+    xp = x + Ts * v + 0.5 * Ts * Ts * a
+    vp = v + Ts * a
+    ap = a if a_predicted is None else a_predicted
+    r = x_k - xp
+    return xp + gains[0] * r, vp + gains[1] * r, ap + gains[2] * r
 
 
 def estimator_step(x_k, x_prev, v_prev, a_prev, alpha_v, alpha_a, Ts):
@@ -264,7 +304,9 @@ class SensorSuite:
         2.5 mV, half a code), >= 0.
     seed : int or None
         Seed of the noise generator (same seed, same noise).
-    estimator : Estimator, TrackingEstimator or None
+    estimator : object or None
+        Velocity/acceleration estimator (any of :data:`pfpa_blocks.estimators.ESTIMATORS`;
+        default :class:`Estimator`, the firmware's filtered differences).
     delay_ticks : int
         Ticks between sampling and use (default 1: the conversions started in the
         previous tick, ``docs/sampled-data.md`` step 1), 0..10.
@@ -275,7 +317,7 @@ class SensorSuite:
     adc: ADC = field(default_factory=ADC)
     noise_volts: float = 2.5e-3
     seed: int | None = 0
-    estimator: Estimator | TrackingEstimator | None = field(default_factory=Estimator)
+    estimator: object = field(default_factory=Estimator)
     delay_ticks: int = 1
 
     def __post_init__(self):
@@ -288,6 +330,18 @@ class SensorSuite:
         """Exact x, v, a, P at the tick, no delay (the ``"sampled"`` setting)."""
         return cls(potentiometer=None, pressure=None, noise_volts=0.0, estimator=None,
                    delay_ticks=0)
+
+    def position_noise_variance(self) -> float:
+        """Variance [m^2] of the measured position about the true one: the ADC's
+        quantisation, ``LSB^2 / 12``, plus the noise voltage mapped to metres,
+        ``(noise_volts stroke / supply)^2`` (the two are independent). 0 without a
+        potentiometer (exact position)."""
+        pot = self.potentiometer
+        if pot is None:
+            return 0.0
+        lsb_m = pot.stroke * self.adc.lsb / pot.supply
+        noise_m = self.noise_volts * pot.stroke / pot.supply
+        return lsb_m * lsb_m / 12.0 + noise_m * noise_m
 
     def rng(self) -> np.random.Generator:
         return np.random.default_rng(self.seed)

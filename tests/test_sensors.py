@@ -147,10 +147,10 @@ def test_tracking_estimator_poles_and_exactness_on_its_model():
     poles = np.linalg.eigvals((np.eye(3) - K[:, None] @ C) @ A)
     assert np.allclose(poles, math.exp(-2 * math.pi * fb * Ts), atol=1e-4)
     # constant acceleration is the tracker's own model: it converges to the exact v and a
-    xh, vh, ah = 0.0, 0.0, 0.0
+    mem = (0.0, 0.0, 0.0)
     for k in range(1, 1500):
         x = 0.01 + 0.02 * k * Ts + 0.5 * 3.0 * (k * Ts) ** 2
-        xh, vh, ah = est.step(x, xh, vh, ah, tuple(K), Ts)
+        mem, xh, vh, ah = est.step(mem, x, 2e5, 0.0, tuple(K), Ts)
     t = 1499 * Ts
     assert vh == pytest.approx(0.02 + 3.0 * t, rel=1e-6)
     assert ah == pytest.approx(3.0, rel=1e-6)

@@ -1,0 +1,339 @@
+"""State estimation for the 1 kHz controller: x_meas, p_meas (and the previous command)
+in, x_hat, v_hat, a_hat out.
+
+Every estimator is a frozen dataclass with the same two faces:
+
+* ``step(memory, x_k, p_k, u_prev, gains, Ts) -> (memory, x_hat, v_hat, a_hat)``, the
+  cheap per-tick function :func:`pfpa_blocks.sampled.controller_step` calls, with
+  ``gains(Ts)`` the constants it needs (computed once);
+* :func:`estimator_system`: the same ``step`` as a python-control discrete-time system
+  (``dt = Ts``) with named signals -- inputs ``x_meas``, ``p_meas`` (and ``u_prev`` for
+  the model-aided one), outputs ``x_hat``, ``v_hat``, ``a_hat`` -- for frequency
+  responses, noise gains and interconnection. Linear estimators give a ``ct.ss`` whose
+  matrices are read off ``step`` itself (it is linear), so the two cannot disagree.
+
+The registry :data:`ESTIMATORS` names them:
+
+``"differences"``  :class:`pfpa_blocks.sensors.Estimator` -- the firmware's cascaded
+                   filtered backward differences (100 / 50 Hz), the sampled-data contract.
+``"tracking"``     :class:`pfpa_blocks.sensors.TrackingEstimator` -- alpha-beta-gamma
+                   tracker with its poles placed at one bandwidth.
+``"kalman"``       :class:`KalmanEstimator` -- steady-state Kalman filter on a
+                   jerk-driven triple integrator, gains from ``ct.dlqe``.
+``"model"``        :class:`ModelAidedEstimator` -- the same filter structure, predicting
+                   the acceleration with the controller's model ``x''' = f + g A_v``
+                   (:func:`pfpa_blocks.controllers.smc_terms`) and the command applied in
+                   the previous tick.
+
+Design choices (process noise, the default and the rule that chose it) are in
+``docs/estimation.md``.
+"""
+from __future__ import annotations
+
+import math
+from dataclasses import dataclass, replace
+from typing import NamedTuple
+
+import control as ct
+import numpy as np
+
+from . import controllers, physics, sensors
+from .params import PlantParams, _check
+
+#: The control period the estimators are designed for by default [s].
+TS_DEFAULT = 1e-3
+
+#: Standard deviation of the white jerk [m/s^3] the Kalman filters are designed for
+#: (docs/estimation.md, "Process noise"): 1 % of the smallest full-valve jerk
+#: ``g A_max`` over the paper's trajectories (1.31e4 m/s^3, venting at 4.4 mm), i.e. the
+#: jerk of a valve command change of 0.01 per tick; the trajectories themselves need at
+#: most ``A w^3`` = 2.05 m/s^3 (1 Hz).
+JERK_STD = 130.0
+
+
+def _default_position_noise_std() -> float:
+    """Position noise [m] of the realistic sensors (:class:`sensors.SensorSuite` defaults)."""
+    return math.sqrt(sensors.SensorSuite().position_noise_variance())
+
+
+class KalmanDesign(NamedTuple):
+    """A steady-state Kalman design ``x_{k+1} = A x_k + G w_k``, ``y_k = C x_k + n_k``.
+
+    ``L`` is ``ct.dlqe``'s predictor gain, ``P`` the prior covariance, ``M = P C^T (C P
+    C^T + R)^-1`` the filter gain the tick uses (``x_k|k = x_k|k-1 + M r_k``), ``poles``
+    the eigenvalues of ``(I - M C) A`` (the estimation error's dynamics)."""
+
+    A: np.ndarray
+    G: np.ndarray
+    C: np.ndarray
+    Q: float
+    R: float
+    L: np.ndarray
+    P: np.ndarray
+    M: np.ndarray
+    poles: np.ndarray
+
+
+def kalman_design(A, G, jerk_std: float, x_noise_std: float) -> KalmanDesign:
+    """Steady-state gains for white jerk of std ``jerk_std`` [m/s^3] entering through G
+    and white position noise of std ``x_noise_std`` [m] (``ct.dlqe``)."""
+    C = np.array([[1.0, 0.0, 0.0]])
+    Q, R = jerk_std ** 2, x_noise_std ** 2
+    L, P, _ = ct.dlqe(A, G, C, Q, R)
+    M = P @ C.T / ((C @ P @ C.T).item() + R)
+    poles = np.linalg.eigvals((np.eye(3) - M @ C) @ A)
+    return KalmanDesign(A, G, C, Q, R, np.asarray(L), P, M, poles)
+
+
+def _check_noise(name: str, value):
+    if value is not None:
+        _check(name, float(value), 0.0, None)
+
+
+@dataclass(frozen=True)
+class KalmanEstimator:
+    """Steady-state Kalman filter on the triple integrator ``x''' = w``, ``w`` white jerk
+    held over each tick (``G = [Ts^3/6, Ts^2/2, Ts]``), position measured with white noise.
+
+    Per tick it is the tracker of :func:`pfpa_blocks.sensors.tracker_step` with the
+    filter gains ``M`` of :func:`kalman_design`.
+
+    Parameters
+    ----------
+    jerk_std : float
+        Process noise, std of the jerk [m/s^3] (default :data:`JERK_STD`), > 0.
+    x_noise_std : float or None
+        Measurement noise, std of the measured position [m], > 0; None (default): from
+        the realistic sensors, ``sqrt(LSB^2/12 + (noise volts in metres)^2)``
+        (:meth:`pfpa_blocks.sensors.SensorSuite.position_noise_variance`).
+    """
+
+    jerk_std: float = JERK_STD
+    x_noise_std: float | None = None
+
+    def __post_init__(self):
+        _check_noise("jerk_std", self.jerk_std)
+        _check_noise("x_noise_std", self.x_noise_std)
+
+    def noise_std(self) -> float:
+        """The measurement noise std the design uses [m]."""
+        return _default_position_noise_std() if self.x_noise_std is None \
+            else float(self.x_noise_std)
+
+    def design(self, Ts: float = TS_DEFAULT) -> KalmanDesign:
+        """The Kalman design at sampling period Ts [s]."""
+        G = np.array([[Ts ** 3 / 6.0], [Ts * Ts / 2.0], [Ts]])
+        return kalman_design(sensors.kinematic_matrix(Ts), G, self.jerk_std, self.noise_std())
+
+    def gains(self, Ts: float):
+        """Filter gains (m1, m2, m3) for :meth:`step`."""
+        return tuple(float(m) for m in self.design(Ts).M[:, 0])
+
+    def step(self, memory, x_k, p_k, u_prev, gains, Ts):
+        """One tick, as :meth:`pfpa_blocks.sensors.Estimator.step`; the memory is the
+        estimate ``(x_hat, v_hat, a_hat)`` of the previous tick."""
+        est = sensors.tracker_step(memory, x_k, gains, Ts)
+        return (est,) + est
+
+
+@dataclass(frozen=True)
+class ModelAidedEstimator:
+    """Kalman filter whose acceleration prediction is the controller's model.
+
+    The model ``x''' = f + g A_v`` (:func:`pfpa_blocks.controllers.smc_terms`, the
+    terms the SMC law evaluates every tick) is linear in ``a`` through the damping,
+    ``f = f_0 - beta a`` with ``beta = c / M`` (8800 1/s: far faster than the tick, so a
+    one-tick Euler step of it would be unstable). Over one tick with the previous
+    command held, ``a`` therefore follows its exact zero-order-hold solution
+
+        a- = phi a + (1 - phi) / beta (f_0 + g A_v(u_{k-1})),   phi = exp(-beta Ts),
+
+    with ``f_0``, ``g`` from the previous estimate and the measured pressure, ``g`` on the
+    fill branch for ``A_v >= 0``, else the vent branch. ``x-``, ``v-`` follow the
+    kinematics and the position residual corrects all three with the gains of
+    :func:`kalman_design` for this model (``A = [[1, Ts, Ts^2/2], [0, 1, Ts], [0, 0,
+    phi]]``, jerk entering ``a`` through ``(1 - phi) / beta``).
+
+    Parameters
+    ----------
+    jerk_std : float
+        Std of the model's jerk error [m/s^3] (default :data:`JERK_STD`, as the Kalman
+        filter's, so that the two differ only by the model), > 0.
+    x_noise_std : float or None
+        As :class:`KalmanEstimator`.
+    model : PlantParams or None
+        The plant model; None: the controller's own (``sampled_controller`` binds it;
+        on its own the paper's).
+    """
+
+    jerk_std: float = JERK_STD
+    x_noise_std: float | None = None
+    model: PlantParams | None = None
+
+    def __post_init__(self):
+        _check_noise("jerk_std", self.jerk_std)
+        _check_noise("x_noise_std", self.x_noise_std)
+
+    noise_std = KalmanEstimator.noise_std
+
+    def plant_model(self) -> PlantParams:
+        return PlantParams() if self.model is None else self.model
+
+    def design(self, Ts: float = TS_DEFAULT) -> KalmanDesign:
+        """The Kalman design of the model's linear part at sampling period Ts [s]."""
+        beta = self.plant_model().damping / self.plant_model().mass
+        phi = math.exp(-beta * Ts)
+        A = sensors.kinematic_matrix(Ts)
+        A[2, 2] = phi
+        G = np.array([[Ts ** 3 / 6.0], [Ts * Ts / 2.0], [(1.0 - phi) / beta]])
+        return kalman_design(A, G, self.jerk_std, self.noise_std())
+
+    def gains(self, Ts: float):
+        """``(m1, m2, m3, phi, (1 - phi)/beta)`` for :meth:`step`."""
+        d = self.design(Ts)
+        return tuple(float(m) for m in d.M[:, 0]) + (float(d.A[2, 2]), float(d.G[2, 0]))
+
+    def step(self, memory, x_k, p_k, u_prev, gains, Ts):
+        """One tick, as :meth:`pfpa_blocks.sensors.Estimator.step`; the memory is the
+        estimate ``(x_hat, v_hat, a_hat)`` of the previous tick."""
+        model = self.plant_model()
+        x, v, a = memory
+        f0, g_fill, g_vent = controllers.smc_terms(x, v, 0.0, p_k, model)
+        area = float(physics.valve_aperture(u_prev, model))
+        jerk_in = float(f0) + float(g_fill if area >= 0.0 else g_vent) * area
+        a_pred = gains[3] * a + gains[4] * jerk_in
+        est = sensors.tracker_step(memory, x_k, gains, Ts, a_predicted=a_pred)
+        return (est,) + est
+
+
+#: The estimators by name: name -> class (its defaults are the named estimator).
+ESTIMATORS: dict[str, type] = {}
+
+
+def register_estimator(name: str, cls: type) -> None:
+    """Register an estimator class (``gains(Ts)`` and ``step`` as above) under a name."""
+    ESTIMATORS[name] = cls
+
+
+register_estimator("differences", sensors.Estimator)
+register_estimator("tracking", sensors.TrackingEstimator)
+register_estimator("kalman", KalmanEstimator)
+register_estimator("model", ModelAidedEstimator)
+
+#: The estimator of the ``"realistic"`` setting and of ``pfpa compare --realistic``,
+#: chosen by the rule of docs/estimation.md from the estimation scores.
+DEFAULT_ESTIMATOR = "differences"
+
+#: The estimator the firmware runs (and so the emulated rig and FIL): the contract's.
+FIRMWARE_ESTIMATOR = "differences"
+
+
+def make_estimator(name: str, **params):
+    """The estimator registered as ``name`` ("default": :data:`DEFAULT_ESTIMATOR`), with
+    its dataclass fields overridden by ``params``."""
+    key = DEFAULT_ESTIMATOR if name == "default" else name
+    if key not in ESTIMATORS:
+        raise ValueError(f"estimator={name!r} is not registered; allowed: "
+                         f"{sorted(ESTIMATORS)} or 'default'")
+    return ESTIMATORS[key](**params)
+
+
+def estimator_name(est) -> str:
+    """The registry name of an estimator instance (ValueError if its class is not
+    registered)."""
+    for name, cls in ESTIMATORS.items():
+        if type(est) is cls:
+            return name
+    raise ValueError(f"estimator={est!r} is not an instance of a registered estimator; "
+                     f"allowed: {sorted(ESTIMATORS)}")
+
+
+def bind_model(est, model: PlantParams):
+    """The estimator with ``model`` filled in where it uses the plant model and has none."""
+    if hasattr(est, "model") and est.model is None:
+        return replace(est, model=model)
+    return est
+
+
+def uses_command(est) -> bool:
+    """Whether the estimator reads the pressure and the previous command (model-aided)."""
+    return hasattr(est, "model")
+
+
+ESTIMATOR_STATES = ["x_mem", "v_mem", "a_mem"]
+ESTIMATOR_OUTPUTS = ["x_hat", "v_hat", "a_hat"]
+
+
+def estimator_system(est, Ts: float = TS_DEFAULT, name: str = "estimator"):
+    """The estimator as a python-control discrete-time system (``dt = Ts``).
+
+    Parameters
+    ----------
+    est : object
+        An estimator instance (see :data:`ESTIMATORS`) or a registered name.
+    Ts : float
+        Sampling period [s], in (0, 0.1].
+    name : str
+        System name.
+
+    Returns
+    -------
+    ct.StateSpace or ct.NonlinearIOSystem
+        State: the estimator's memory (``x_mem, v_mem, a_mem``); inputs ``x_meas`` [m],
+        ``p_meas`` [Pa] (and ``u_prev`` [-] for the model-aided estimator); outputs
+        ``x_hat`` [m], ``v_hat`` [m/s], ``a_hat`` [m/s^2]. Linear estimators are a
+        ``ct.ss`` (matrices read off ``step`` by superposition, exact for a linear step);
+        the model-aided one is a ``ct.nlsys`` calling ``step``.
+    """
+    _check("Ts", Ts, 0.0, 0.1, high_open=False)
+    if isinstance(est, str):
+        est = make_estimator(est)
+    gains = est.gains(Ts)
+    if uses_command(est):
+        est = bind_model(est, est.plant_model())
+
+        def update(t, z, u, prm):
+            return np.array(est.step(tuple(z), u[0], u[1], u[2], gains, Ts)[0])
+
+        def output(t, z, u, prm):
+            return np.array(est.step(tuple(z), u[0], u[1], u[2], gains, Ts)[1:])
+
+        return ct.nlsys(update, output, dt=Ts, name=name, states=ESTIMATOR_STATES,
+                        inputs=["x_meas", "p_meas", "u_prev"], outputs=ESTIMATOR_OUTPUTS)
+
+    def run(z, x, p):
+        out = est.step(tuple(z), x, p, 0.0, gains, Ts)
+        return np.array(out[0]), np.array(out[1:])
+
+    n, m = 3, 2
+    A, C = np.zeros((n, n)), np.zeros((n, n))
+    B, D = np.zeros((n, m)), np.zeros((n, m))
+    for i in range(n):
+        A[:, i], C[:, i] = run(np.eye(n)[i], 0.0, 0.0)
+    for j in range(m):
+        B[:, j], D[:, j] = run(np.zeros(n), *np.eye(m)[j])
+    return ct.ss(A, B, C, D, dt=Ts, name=name, states=ESTIMATOR_STATES,
+                 inputs=["x_meas", "p_meas"], outputs=ESTIMATOR_OUTPUTS)
+
+
+def noise_gain(est, Ts: float = TS_DEFAULT, x_noise_std: float | None = None,
+               n: int = 20000, seed: int = 0, x0: float = 12.7e-3):
+    """Std of (v_hat, a_hat) [m/s, m/s^2] when the measured position is a constant
+    ``x0`` [m] plus white noise of std ``x_noise_std`` [m] (default: the realistic
+    sensors'), pressure at its equilibrium and no command: the noise the estimator passes
+    to the law at rest. Run through ``step`` for ``n`` ticks (the first 10 % dropped)."""
+    est = make_estimator(est) if isinstance(est, str) else est
+    model = PlantParams()
+    est = bind_model(est, model)
+    sigma = _default_position_noise_std() if x_noise_std is None else float(x_noise_std)
+    _check_noise("x_noise_std", sigma)
+    gains = est.gains(Ts)
+    rng = np.random.default_rng(seed)
+    p0 = float(physics.equilibrium_pressure(x0, model))
+    mem = (x0, 0.0, 0.0)
+    out = np.empty((n, 2))
+    for k, w in enumerate(rng.standard_normal(n)):
+        mem, _, v, a = est.step(mem, x0 + sigma * w, p0, 0.0, gains, Ts)
+        out[k] = v, a
+    tail = out[n // 10:]
+    return float(np.std(tail[:, 0])), float(np.std(tail[:, 1]))
