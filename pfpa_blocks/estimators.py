@@ -222,7 +222,7 @@ register_estimator("model", ModelAidedEstimator)
 
 #: The estimator of the ``"realistic"`` setting and of ``pfpa compare --realistic``,
 #: chosen by the rule of docs/estimation.md from the estimation scores.
-DEFAULT_ESTIMATOR = "differences"
+DEFAULT_ESTIMATOR = "tracking"
 
 #: The estimator the firmware runs (and so the emulated rig and FIL): the contract's.
 FIRMWARE_ESTIMATOR = "differences"
@@ -337,3 +337,23 @@ def noise_gain(est, Ts: float = TS_DEFAULT, x_noise_std: float | None = None,
         out[k] = v, a
     tail = out[n // 10:]
     return float(np.std(tail[:, 0])), float(np.std(tail[:, 1]))
+
+
+def estimation_errors(result, t_start: float = 2.0) -> dict:
+    """RMS and max of ``v_hat - v`` [m/s] and ``a_hat - a`` [m/s^2] over ``t >= t_start``
+    of a :func:`pfpa_blocks.sampled.simulate_sampled` result: the estimates the law used
+    at each tick against the plant's true states at that tick.
+
+    Returns a dict with ``v_rms_err``, ``v_max_err``, ``a_rms_err``, ``a_max_err``.
+    """
+    t = np.asarray(result.time)
+    keep = t >= t_start
+    if not np.any(keep):
+        raise ValueError(f"t_start={t_start!r} s is outside the allowed range "
+                         f"[0, {t[-1]:g}] s of the result")
+    out = {}
+    for q in ("v", "a"):
+        err = (np.asarray(result[f"{q}_est"]) - np.asarray(result[q]))[keep]
+        out[f"{q}_rms_err"] = float(np.sqrt(np.mean(err * err)))
+        out[f"{q}_max_err"] = float(np.max(np.abs(err)))
+    return out
