@@ -220,9 +220,21 @@ register_estimator("tracking", sensors.TrackingEstimator)
 register_estimator("kalman", KalmanEstimator)
 register_estimator("model", ModelAidedEstimator)
 
+
+def estimator_name(est) -> str:
+    """The registry name of an estimator instance (ValueError if its class is not
+    registered)."""
+    for name, cls in ESTIMATORS.items():
+        if type(est) is cls:
+            return name
+    raise ValueError(f"estimator={est!r} is not an instance of a registered estimator; "
+                     f"allowed: {sorted(ESTIMATORS)}")
+
+
 #: The estimator of the ``"realistic"`` setting and of ``pfpa compare --realistic``,
-#: chosen by the rule of docs/estimation.md from the estimation scores.
-DEFAULT_ESTIMATOR = "tracking"
+#: chosen by the rule of docs/estimation.md from the estimation scores: the default of
+#: :class:`pfpa_blocks.sensors.SensorSuite` (one place), named here.
+DEFAULT_ESTIMATOR = estimator_name(sensors.SensorSuite().estimator)
 
 #: The estimator the firmware runs (and so the emulated rig and FIL): the contract's.
 FIRMWARE_ESTIMATOR = "differences"
@@ -236,16 +248,6 @@ def make_estimator(name: str, **params):
         raise ValueError(f"estimator={name!r} is not registered; allowed: "
                          f"{sorted(ESTIMATORS)} or 'default'")
     return ESTIMATORS[key](**params)
-
-
-def estimator_name(est) -> str:
-    """The registry name of an estimator instance (ValueError if its class is not
-    registered)."""
-    for name, cls in ESTIMATORS.items():
-        if type(est) is cls:
-            return name
-    raise ValueError(f"estimator={est!r} is not an instance of a registered estimator; "
-                     f"allowed: {sorted(ESTIMATORS)}")
 
 
 def bind_model(est, model: PlantParams):

@@ -372,8 +372,7 @@ def setting(name: str):
     if name == "sampled":
         return sensors.SensorSuite.exact(), None
     if name == "realistic":
-        return (sensors.SensorSuite(estimator=estimators.make_estimator("default")),
-                sensors.ValveDynamics())
+        return sensors.SensorSuite(), sensors.ValveDynamics()
     raise ValueError(f"setting={name!r} is not known; allowed: {list(SETTINGS)}")
 
 

@@ -292,7 +292,9 @@ class SensorSuite:
     ``None`` for a sensor means the exact value; ``estimator=None`` means the exact
     velocity and acceleration of the plant (the ``"sampled"`` setting). The default
     instance is the ``"realistic"`` setting: both sensors through the 10-bit ADC with
-    noise, and the estimator.
+    noise, and the default estimator (:class:`TrackingEstimator`, chosen by the rule of
+    ``docs/estimation.md``; the firmware still runs :class:`Estimator`, pass it to
+    compare with the rig).
 
     Parameters
     ----------
@@ -306,7 +308,8 @@ class SensorSuite:
         Seed of the noise generator (same seed, same noise).
     estimator : object or None
         Velocity/acceleration estimator (any of :data:`pfpa_blocks.estimators.ESTIMATORS`;
-        default :class:`Estimator`, the firmware's filtered differences).
+        default ``TrackingEstimator()``, the package's default estimator,
+        :data:`pfpa_blocks.estimators.DEFAULT_ESTIMATOR`).
     delay_ticks : int
         Ticks between sampling and use (default 1: the conversions started in the
         previous tick, ``docs/sampled-data.md`` step 1), 0..10.
@@ -317,7 +320,7 @@ class SensorSuite:
     adc: ADC = field(default_factory=ADC)
     noise_volts: float = 2.5e-3
     seed: int | None = 0
-    estimator: object = field(default_factory=Estimator)
+    estimator: object = field(default_factory=TrackingEstimator)  # docs/estimation.md
     delay_ticks: int = 1
 
     def __post_init__(self):

@@ -30,3 +30,20 @@ def test_bench_simulate_runs_and_reports_the_ratios():
     # the fast path and the flat solve_ivp are the same computation as ct's
     assert out["max_abs_dx_m"] < 1e-9 and out["max_abs_dx_flat_m"] < 1e-9
     assert out["nfev_fast"] == out["nfev_flat"] > 0
+
+
+def test_bench_estimators_runs_and_reports_every_key():
+    rows = _run("bench_estimators.py", "--duration", "0.2", "--t-start", "0.05",
+                "--controllers", "smc", "--estimators", "differences", "tracking",
+                "--freqs", "0.5", "--jobs", "1")
+    keys = {"controller", "estimator", "freq_hz", "default", "rms_mm", "mean_mm", "max_mm",
+            "v_rms_err", "a_rms_err"}
+    assert len(rows) == 2
+    for r in rows:
+        assert keys <= set(r), keys - set(r)
+        assert r["controller"] == "smc" and r["freq_hz"] == 0.5
+        assert r["v_rms_err"] > 0 and r["a_rms_err"] > 0 and r["max_mm"] >= r["rms_mm"] > 0
+    from pfpa_blocks.estimators import DEFAULT_ESTIMATOR
+    assert [r["default"] for r in rows] == [r["estimator"] == DEFAULT_ESTIMATOR for r in rows]
+    # same seed, different estimators: really different runs
+    assert rows[0]["a_rms_err"] != rows[1]["a_rms_err"]

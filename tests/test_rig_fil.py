@@ -26,7 +26,7 @@ from pfpa_blocks.params import Trajectory
 from pfpa_blocks.rig import connect, read_log
 from pfpa_blocks.rig import protocol as P
 from pfpa_blocks.sampled import simulate_sampled
-from pfpa_blocks.sensors import SensorSuite
+from pfpa_blocks.sensors import Estimator, SensorSuite
 
 DURATION_S = 20.0
 T_START_S = 2.0
@@ -69,7 +69,7 @@ def test_fil_ran_the_real_firmware(fil_run):
 def test_fil_tracking_agrees_with_the_sampled_data_simulation(fil_run):
     res, _, _ = fil_run
     sim = simulate_sampled("pidsmc", trajectory=Trajectory(freq_hz=0.5), duration=DURATION_S,
-                           sensor_suite=SensorSuite(noise_volts=0.0))
+                           sensor_suite=SensorSuite(noise_volts=0.0, estimator=Estimator()))
     # compare what each controller saw: the measured position (the rig logs its sensors)
     sim_meas = type(sim)(sim.time, np.vstack([sim["x_meas"], sim["xd"]]), None, None,
                          output_labels=["x", "xd"], issiso=False, squeeze=False)

@@ -151,13 +151,17 @@ def _chattering(res, t0=0.1):
 
 
 def test_the_20hz_filter_reduces_command_chattering_with_realistic_sensors():
-    filtered = sampled.simulate_sampled("smc", trajectory=TR1, duration=0.4,
-                                        sensor_suite="realistic")
-    raw = sampled.simulate_sampled("smc", trajectory=TR1, duration=0.4,
-                                   sensor_suite="realistic", filter_params=None)
+    # with the firmware's estimator (filtered differences) the estimates are noise-dominated
+    kw = dict(trajectory=TR1, duration=0.4, sensor_suite="realistic", estimator="differences")
+    filtered = sampled.simulate_sampled("smc", **kw)
+    raw = sampled.simulate_sampled("smc", filter_params=None, **kw)
     c_f, c_r = _chattering(filtered), _chattering(raw)
     assert c_r > 0.3            # without the filter the command chatters (full-scale jumps)
     assert c_f < 0.3 * c_r
+    # the default estimator removes most of that chattering before the filter
+    raw_default = sampled.simulate_sampled("smc", trajectory=TR1, duration=0.4,
+                                           sensor_suite="realistic", filter_params=None)
+    assert _chattering(raw_default) < 0.3 * c_r
 
 
 def test_noise_seed_reproducibility():
