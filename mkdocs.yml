@@ -104,6 +104,7 @@ nav:
       - "04 PIDSMC and tuning": labs/04_pidsmc_tuning.ipynb
       - "05 Running the rig": labs/05_running_the_rig.ipynb
       - "06 Robustness": labs/06_robustness.ipynb
+      - "07 State estimation": labs/07_state_estimation.ipynb
   - Architecture: architecture.md
   - Simulation:
       - Simulation paths: simulation.md
