@@ -56,6 +56,10 @@ def _default_position_noise_std() -> float:
     return math.sqrt(sensors.SensorSuite().position_noise_variance())
 
 
+def _noise_std_or_default(x_noise_std) -> float:
+    return _default_position_noise_std() if x_noise_std is None else float(x_noise_std)
+
+
 class KalmanDesign(NamedTuple):
     """A steady-state Kalman design ``x_{k+1} = A x_k + G w_k``, ``y_k = C x_k + n_k``.
 
@@ -117,8 +121,7 @@ class KalmanEstimator:
 
     def noise_std(self) -> float:
         """The measurement noise std the design uses [m]."""
-        return _default_position_noise_std() if self.x_noise_std is None \
-            else float(self.x_noise_std)
+        return _noise_std_or_default(self.x_noise_std)
 
     def design(self, Ts: float = TS_DEFAULT) -> KalmanDesign:
         """The Kalman design at sampling period Ts [s]."""
@@ -174,7 +177,9 @@ class ModelAidedEstimator:
         _check_noise("jerk_std", self.jerk_std)
         _check_noise("x_noise_std", self.x_noise_std)
 
-    noise_std = KalmanEstimator.noise_std
+    def noise_std(self) -> float:
+        """The measurement noise std the design uses [m]."""
+        return _noise_std_or_default(self.x_noise_std)
 
     def plant_model(self) -> PlantParams:
         return PlantParams() if self.model is None else self.model
@@ -327,7 +332,7 @@ def noise_gain(est, Ts: float = TS_DEFAULT, x_noise_std: float | None = None,
     est = make_estimator(est) if isinstance(est, str) else est
     model = PlantParams()
     est = bind_model(est, model)
-    sigma = _default_position_noise_std() if x_noise_std is None else float(x_noise_std)
+    sigma = _noise_std_or_default(x_noise_std)
     _check_noise("x_noise_std", sigma)
     gains = est.gains(Ts)
     rng = np.random.default_rng(seed)

@@ -177,3 +177,22 @@ def test_pfpa_compare_names_an_unknown_estimator(capsys):
                  "smc", "--duration", "0.05", "--t-start", "0.0"]) == 2
     err = capsys.readouterr().err
     assert "estimator='luenberger'" in err and "kalman" in err
+
+
+def test_pfpa_compare_realistic_names_its_estimator_in_the_json_rows(capsys):
+    import json
+    from pfpa_blocks.cli import main
+    rows = {}
+    for arg in (None, "kalman"):
+        extra = [] if arg is None else ["--estimator", arg]
+        assert main(["compare", "--realistic", "--controllers", "smc", "--duration", "0.06",
+                     "--t-start", "0.01", "--json", *extra]) == 0
+        rows[arg] = json.loads(capsys.readouterr().out)
+    for arg, want in ((None, E.DEFAULT_ESTIMATOR), ("kalman", "kalman")):
+        by = {r["setting"]: r["estimator"] for r in rows[arg]}
+        assert by == {"ideal": None, "sampled": None, "realistic": want}
+    # the estimator really changes the realistic run, and nothing else
+    real = {arg: [r for r in rows[arg] if r["setting"] == "realistic"] for arg in rows}
+    assert real[None][0]["rms_mm"] != real["kalman"][0]["rms_mm"]
+    ideal = {arg: [r["rms_mm"] for r in rows[arg] if r["setting"] == "ideal"] for arg in rows}
+    assert ideal[None] == ideal["kalman"]
