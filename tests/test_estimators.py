@@ -196,3 +196,17 @@ def test_pfpa_compare_realistic_names_its_estimator_in_the_json_rows(capsys):
     assert real[None][0]["rms_mm"] != real["kalman"][0]["rms_mm"]
     ideal = {arg: [r["rms_mm"] for r in rows[arg] if r["setting"] == "ideal"] for arg in rows}
     assert ideal[None] == ideal["kalman"]
+
+
+def test_the_default_is_one_estimator_everywhere_and_the_rig_keeps_the_firmwares():
+    default = E.make_estimator("default")
+    assert default == sensors.SensorSuite().estimator == sampled.setting("realistic")[0].estimator
+    assert E.estimator_name(default) == E.DEFAULT_ESTIMATOR
+    # the discrete controller (what the firmware, the emulated rig and FIL run) keeps the
+    # contract's filtered differences until the firmware's tick changes
+    assert E.FIRMWARE_ESTIMATOR == "differences"
+    assert sampled.sampled_controller("pidsmc").estimator == sensors.Estimator()
+    from pfpa_blocks.rig import _sampled_adapter as adapter
+    from pfpa_blocks.rig import protocol as P
+    assert isinstance(adapter.sampled_controller_from(P.set_params_defaults()).estimator,
+                      sensors.Estimator)
