@@ -21,6 +21,7 @@ cancellation is mild.
 from __future__ import annotations
 
 import ctypes
+import itertools
 import math
 import struct
 import subprocess
@@ -33,6 +34,8 @@ from conftest import require_tools
 from pfpa_blocks import controllers, physics, sampled
 from pfpa_blocks.params import FilterParams, PIDSMCGains, PlantParams, SMCGains, Trajectory
 from pfpa_blocks.rig import protocol as P
+from pfpa_blocks.rig.emulator import SimulatedRig
+from pfpa_blocks.rig.serial_rig import ParamsRejected, check_set_params
 
 ROOT = Path(__file__).resolve().parents[1]
 FW = ROOT / "firmware"
@@ -382,6 +385,114 @@ def test_wrong_length_is_rejected(lib):
     payload = P.pack_payload("SET_PARAMS", {})
     cfg = Cfg(lib, payload=payload[:-1])
     assert cfg.result == P.ACK_RESULTS["BAD_LENGTH"]
+
+
+# --- one rule table: the firmware, the emulator and the host check agree ---------------
+
+def _f32_key(v: float) -> int:
+    """float32 v as an integer that orders like the float (adjacent floats differ by 1)."""
+    b = int(np.array(v, dtype=F32).view(np.int32))
+    return b if b >= 0 else -(b & 0x7FFFFFFF)
+
+
+def _f32_of_key(k: int) -> float:
+    b = k if k >= 0 else (-k) | -0x80000000
+    return float(np.array(b, dtype=np.int32).view(F32))
+
+
+def _boundary(holds, good: float, bad: float) -> tuple[float, float]:
+    """Adjacent float32 values (g, b) between good and bad with holds(g) and not holds(b)."""
+    kg, kb = _f32_key(good), _f32_key(bad)
+    while abs(kb - kg) > 1:
+        mid = (kg + kb) // 2
+        if holds(_f32_of_key(mid)):
+            kg = mid
+        else:
+            kb = mid
+    return _f32_of_key(kg), _f32_of_key(kb)
+
+
+def _field(name):
+    return P.SET_PARAMS_FIELDS[P.Rule.index_of(name)]
+
+
+def set_params_cases():
+    """(kind, field or rule, values): both sides of every range bound, and for every rule
+    and every field it reads, the two adjacent float32 values where the rule flips (found
+    by bisection from the defaults, which keep every rule, towards a value that breaks it)."""
+    base = P.set_params_defaults()
+    cases = []
+    for f in P.SET_PARAMS_FIELDS:
+        if f.ctype == "u8":
+            sides = [v for v in (f.lo - 1, f.lo, f.hi, f.hi + 1) if 0 <= v <= 255]
+            sides = [int(v) for v in sides]
+        else:
+            lo, hi = f32(f.lo), f32(f.hi)
+            sides = [float(np.nextafter(F32(lo), F32(-np.inf))), lo, hi,
+                     float(np.nextafter(F32(hi), F32(np.inf)))]
+        cases += [("range", f, dict(base, **{f.name: v})) for v in sides]
+    base32 = {k: f32(v) for k, v in base.items()}
+    for rule in P.SET_PARAMS_RULES:
+        assert rule.cond.holds(base32), rule.doc
+        names = sorted(rule.cond.fields())
+        found = False
+        for name in names:
+            f = P.SET_PARAMS_FIELDS[P.Rule.index_of(name)]
+            others = [n for n in names if n != name]
+            # the other fields at their defaults first, then at corners of their ranges
+            # (p_tank > p_atm cannot be broken by moving one field from the defaults)
+            corners = itertools.product(*[(base[n], _field(n).lo, _field(n).hi) for n in others])
+            for corner in corners:
+                start = dict(base32, **{n: f32(v) for n, v in zip(others, corner)})
+                def holds(v, start=start, name=name):
+                    return rule.cond.holds(dict(start, **{name: v}))
+                tries = sorted({min(max(f32(v), f32(f.lo)), f32(f.hi))
+                                for v in [base[name], f.lo, f.hi, 0.0] + [base[n] for n in names]})
+                good = [v for v in tries if holds(v)]
+                bad = [v for v in tries if not holds(v)]
+                if good and bad:
+                    g, b = _boundary(holds, good[0], bad[0])
+                    cases += [("rule", rule, {**start, name: v}) for v in (g, b)]
+                    found = True
+                    break
+        assert found, f"no boundary found for rule {rule.cond}"
+    return cases
+
+
+def test_the_three_set_params_checkers_agree_on_every_boundary(lib):
+    """The host-built firmware (pfpa_cfg_load with the generated pfpa_sp_rules), the
+    emulator (over its wire, ACK frames) and the host check (check_set_params) give the
+    same result and field on every case; the sides of a range bound fall on either side."""
+    def by_name(exc):
+        return P.ACK_RESULTS[exc.reason], P.Rule.index_of(exc.field)
+
+    cases = set_params_cases()
+    with SimulatedRig() as rig:
+        for kind, what, vals in cases:
+            cfg = Cfg(lib, vals)
+            fw = (cfg.result, cfg.field)
+            try:
+                rig.set_params(vals, check=False)
+                emu = (P.ACK_RESULTS["OK"], P.NO_FIELD)
+            except ParamsRejected as exc:
+                emu = by_name(exc)
+            try:
+                check_set_params(vals)
+                host = (P.ACK_RESULTS["OK"], P.NO_FIELD)
+            except ParamsRejected as exc:
+                host = by_name(exc)
+            label = (kind, getattr(what, "name", None) or str(what.cond),
+                     {k: v for k, v in vals.items() if f32(v) != f32(P.set_params_defaults()[k])})
+            assert fw == emu == host == P.validate_set_params(vals).ack, label
+            if kind == "range":
+                inside = f32(what.lo) <= vals[what.name] <= f32(what.hi)   # as sent
+                rejected_here = fw == (P.ACK_RESULTS["OUT_OF_RANGE"], P.Rule.index_of(what.name))
+                assert rejected_here != inside, label
+    for rule in P.SET_PARAMS_RULES:     # every rule is seen deciding a case
+        flips = [vals for kind, what, vals in cases if kind == "rule" and what is rule
+                 and Cfg(lib, vals).result == P.ACK_RESULTS["INCONSISTENT"]
+                 and Cfg(lib, vals).field == rule.index]
+        assert flips, f"rule {rule.cond} never decided a case"
 
 
 # --- the flow function and the model terms ----------------------------------------------

@@ -151,23 +151,9 @@ uint8_t pfpa_cfg_load(pfpa_cfg_t *cfg, const uint8_t *payload, uint8_t len, uint
     }
     pfpa_set_params_t r;
     memcpy(&r, payload, sizeof r);
-    /* consistency between fields */
-    if (!(r.x_min < r.x_max)) { *field = PFPA_SP_X_MAX; return PFPA_ACK_INCONSISTENT; }
-    if (r.traj_offset - r.traj_amp < r.x_min || r.traj_offset + r.traj_amp > r.x_max) {
-        *field = PFPA_SP_TRAJ_AMP; return PFPA_ACK_INCONSISTENT;
-    }
-    {   /* geometry valid over [x_min, x_max]: b/sqrt(3) < L < b */
-        float lmin = r.length0 - r.x_max, lmax = r.length0 - r.x_min;
-        if (!(3.0f * lmin * lmin > r.fiber_length * r.fiber_length) || !(lmax < r.fiber_length)) {
-            *field = PFPA_SP_LENGTH0; return PFPA_ACK_INCONSISTENT;
-        }
-    }
-    if (!(r.p_tank > r.p_atm)) { *field = PFPA_SP_P_TANK; return PFPA_ACK_INCONSISTENT; }
-    if (!(r.p_max > r.p_atm)) { *field = PFPA_SP_P_MAX; return PFPA_ACK_INCONSISTENT; }
-    if (r.valve_null - r.valve_span < 0.0f || r.valve_null + r.valve_span > 1.0f) {
-        *field = PFPA_SP_VALVE_SPAN; return PFPA_ACK_INCONSISTENT;
-    }
-    if (r.pos_gain == 0.0f) { *field = PFPA_SP_POS_GAIN; return PFPA_ACK_INCONSISTENT; }
+    /* the rules between fields (generated from protocol.py's SET_PARAMS_RULES) */
+    uint8_t rule = pfpa_sp_rules(&r, field);
+    if (rule != PFPA_ACK_OK) return rule;
 
     /* accepted: derive the constants */
     pfpa_cfg_t *c = cfg;

@@ -2,6 +2,7 @@
  * Do not edit: the source of truth is pfpa_blocks/rig/protocol.py. */
 #ifndef PFPA_PROTOCOL_GEN_H
 #define PFPA_PROTOCOL_GEN_H
+#include <math.h>
 #include <stdint.h>
 
 #ifdef __AVR__
@@ -257,6 +258,31 @@ static const uint8_t pfpa_sp_u8_lo[PFPA_SP_N_U8] PFPA_PROGMEM = {0, 0, 0, 0};
 static const uint8_t pfpa_sp_u8_hi[PFPA_SP_N_U8] PFPA_PROGMEM = {2, 2, 1, 0};
 static const float pfpa_sp_lo[PFPA_SP_N_FLOAT] PFPA_PROGMEM = {1.0f, 0.0f, 1e-09f, 0.0f, 0.0f, 0.0f, 0.0f, 0.0f, 0.0f, 0.0f, 0.1f, 0.1f, 0.1f, -0.05f, 0.0f, 0.0f, -7.0f, -0.05f, -0.05f, 110000.0f, 0.02f, 0.001f, 0.0f, 0.01f, 0.01f, 0.1f, 0.0f, 110000.0f, 50000.0f, 100.0f, 100.0f, 1.05f, 0.01f, 1e-09f, -1.0f, -0.001f, -50000.0f, 0.05f, 0.01f};
 static const float pfpa_sp_hi[PFPA_SP_N_FLOAT] PFPA_PROGMEM = {5000.0f, 10000.0f, 10.0f, 100.0f, 1000.0f, 1.0f, 1000000.0f, 100000000.0f, 10000.0f, 1.0f, 450.0f, 450.0f, 450.0f, 0.1f, 0.05f, 20.0f, 7.0f, 0.1f, 0.1f, 800000.0f, 5.0f, 10.0f, 100000.0f, 1.0f, 2.0f, 100.0f, 100000.0f, 1000000.0f, 120000.0f, 1000.0f, 500.0f, 1.8f, 1.0f, 0.001f, 1.0f, 0.001f, 50000.0f, 0.95f, 0.5f};
+/* SET_PARAMS_RULES: the rules between fields, after the ranges; the first that fails
+ * names its field (ACK.field) with PFPA_ACK_INCONSISTENT. */
+static inline uint8_t pfpa_sp_rules(const pfpa_set_params_t *r, uint8_t *field) {
+    /* the position limits are ordered */
+    if (!(r->x_min < r->x_max)) { *field = PFPA_SP_X_MAX; return PFPA_ACK_INCONSISTENT; }
+    /* the reference stays above x_min */
+    if (!((r->traj_offset - r->traj_amp) >= r->x_min)) { *field = PFPA_SP_TRAJ_AMP; return PFPA_ACK_INCONSISTENT; }
+    /* the reference stays below x_max */
+    if (!((r->traj_offset + r->traj_amp) <= r->x_max)) { *field = PFPA_SP_TRAJ_AMP; return PFPA_ACK_INCONSISTENT; }
+    /* the geometry holds at x_max: L > b / sqrt(3) */
+    if (!(((3.0f * (r->length0 - r->x_max)) * (r->length0 - r->x_max)) > (r->fiber_length * r->fiber_length))) { *field = PFPA_SP_LENGTH0; return PFPA_ACK_INCONSISTENT; }
+    /* the geometry holds at x_min: L < b */
+    if (!((r->length0 - r->x_min) < r->fiber_length)) { *field = PFPA_SP_LENGTH0; return PFPA_ACK_INCONSISTENT; }
+    /* the supply is above atmosphere */
+    if (!(r->p_tank > r->p_atm)) { *field = PFPA_SP_P_TANK; return PFPA_ACK_INCONSISTENT; }
+    /* the pressure limit is above atmosphere */
+    if (!(r->p_max > r->p_atm)) { *field = PFPA_SP_P_MAX; return PFPA_ACK_INCONSISTENT; }
+    /* the valve duty stays >= 0 */
+    if (!((r->valve_null - r->valve_span) >= 0.0f)) { *field = PFPA_SP_VALVE_SPAN; return PFPA_ACK_INCONSISTENT; }
+    /* the valve duty stays <= 1 */
+    if (!((r->valve_null + r->valve_span) <= 1.0f)) { *field = PFPA_SP_VALVE_SPAN; return PFPA_ACK_INCONSISTENT; }
+    /* the position gain is nonzero */
+    if (!(fabsf(r->pos_gain) > 0.0f)) { *field = PFPA_SP_POS_GAIN; return PFPA_ACK_INCONSISTENT; }
+    return PFPA_ACK_OK;
+}
 /* default parameter set (loaded at boot, reported as not yet validated by the host) */
 static const uint8_t pfpa_sp_u8_default[PFPA_SP_N_U8] PFPA_PROGMEM = {1, 1, 1, 0};
 static const float pfpa_sp_default[PFPA_SP_N_FLOAT] PFPA_PROGMEM = {125.0f, 1.27f, 0.000254f, 1.0f, 0.01f, 0.01f, 493.42f, 3100.27f, 10.357f, 0.0031831f, 20.0f, 100.0f, 50.0f, 0.0127f, 0.008255f, 0.5f, 0.0f, -0.002f, 0.035f, 500000.0f, 0.25f, 0.05f, 440.0f, 0.127f, 0.1519f, 1.0f, 605.303858f, 441300.0f, 101300.0f, 287.1f, 273.0f, 1.4f, 0.28f, 5.161e-06f, 0.0f, 4.9609375e-05f, 0.0f, 0.5f, 0.5f};

@@ -17,7 +17,6 @@ in *wall-clock* time in both cases (it detects a dead host, whatever the pace).
 """
 from __future__ import annotations
 
-import math
 import threading
 import time
 from collections import deque
@@ -29,22 +28,6 @@ from .transport import Transport, TransportClosed, memory_pair
 _SAFE_U = -1.0
 _FLAG = {name: 1 << bit for name, bit in P.FLAGS.items()}
 _LATCHED = _FLAG["HB_TIMEOUT"] | _FLAG["OVERPRESSURE"] | _FLAG["POS_RANGE"] | _FLAG["OVERRUN"]
-
-
-def validate_like_firmware(values: dict) -> tuple[int, int]:
-    """(ACK result, field index) the firmware gives a SET_PARAMS payload's values."""
-    for i, f in enumerate(P.SET_PARAMS_FIELDS):
-        v = values[f.name]
-        if f.ctype == "f32" and not math.isfinite(v):
-            return P.ACK_RESULTS["NOT_FINITE"], i
-        if not f.lo <= v <= f.hi:
-            return P.ACK_RESULTS["OUT_OF_RANGE"], i
-    names = [f.name for f in P.SET_PARAMS_FIELDS]
-    if values["pos_gain"] == 0.0:
-        return P.ACK_RESULTS["INCONSISTENT"], names.index("pos_gain")
-    if values["x_min"] >= values["x_max"]:
-        return P.ACK_RESULTS["INCONSISTENT"], names.index("x_min")
-    return P.ACK_RESULTS["OK"], P.NO_FIELD
 
 
 class TickModel:
@@ -149,7 +132,7 @@ class EmulatedFirmware:
                 self._ack(fr, P.ACK_RESULTS["BUSY"])
                 return
             values = fr.fields()
-            result, field = validate_like_firmware(values)
+            result, field = P.validate_set_params(values).ack
             if result == P.ACK_RESULTS["OK"]:
                 self.values, self.params_ok = values, True
             self._ack(fr, result, field)

@@ -30,10 +30,14 @@ from __future__ import annotations
 
 import argparse
 import binascii
+import math
 import struct
 import sys
 from dataclasses import dataclass, field
 from pathlib import Path
+from typing import NamedTuple
+
+import numpy as np
 
 PROTOCOL_VERSION = 2
 SYNC = b"\xa5\x5a"
@@ -130,6 +134,9 @@ ACK_RESULTS = {
                               # the compiled tables (the formula path would overrun 1 ms)
 }
 
+#: ACK.result names by code.
+ACK_NAMES = {v: k for k, v in ACK_RESULTS.items()}
+
 #: ERROR.code values (firmware->host, unsolicited).
 ERROR_CODES = {
     "HB_TIMEOUT": 1,     # detail: 0
@@ -208,6 +215,203 @@ SET_PARAMS_FIELDS = (
     _f("valve_null", "duty", 0.05, 0.95, 0.5, "PWM duty at u = 0 (valve null/centre)"),
     _f("valve_span", "duty", 0.01, 0.5, 0.5, "duty = valve_null + valve_span * u"),
 )
+
+# --- SET_PARAMS consistency rules --------------------------------------------------------
+#
+# Each rule is a comparison of two float32 expressions over SET_PARAMS fields, written once
+# here: :func:`validate_set_params` evaluates it in float32 (the firmware's arithmetic,
+# exactly), :func:`generate_c_header` emits it as C into ``pfpa_sp_rules()``. A new rule is
+# one line of SET_PARAMS_RULES.
+
+
+class Expr:
+    """A float32 expression over SET_PARAMS fields (``+``, ``-``, ``*``, ``abs``, constants).
+
+    Evaluated in float32 in the written order, as the firmware's C evaluates it (no
+    reassociation, no fused multiply-add: neither the AVR nor x86-64 without -mfma fuses).
+    """
+
+    def __add__(self, other): return _Bin("+", self, _lift(other))
+    def __radd__(self, other): return _Bin("+", _lift(other), self)
+    def __sub__(self, other): return _Bin("-", self, _lift(other))
+    def __rsub__(self, other): return _Bin("-", _lift(other), self)
+    def __mul__(self, other): return _Bin("*", self, _lift(other))
+    def __rmul__(self, other): return _Bin("*", _lift(other), self)
+    def __abs__(self): return _Abs(self)
+    def __lt__(self, other): return Cond("<", self, _lift(other))
+    def __le__(self, other): return Cond("<=", self, _lift(other))
+    def __gt__(self, other): return Cond(">", self, _lift(other))
+    def __ge__(self, other): return Cond(">=", self, _lift(other))
+
+
+def _lift(v) -> Expr:
+    return v if isinstance(v, Expr) else Const(float(v))
+
+
+class F(Expr):
+    """The value of SET_PARAMS field ``name`` (as received: float32, or u8 as a float)."""
+
+    def __init__(self, name: str):
+        self.name = name
+
+    def eval(self, vals): return np.float32(vals[self.name])
+    def c(self):
+        cast = "" if SET_PARAMS_FIELDS[Rule.index_of(self.name)].ctype == "f32" else "(float)"
+        return f"{cast}r->{self.name}"
+    def fields(self): return {self.name}
+    def __str__(self): return self.name
+
+
+class Const(Expr):
+    """A constant (rounded to float32 in both languages)."""
+
+    def __init__(self, value: float):
+        self.value = value
+
+    def eval(self, vals): return np.float32(self.value)
+    def c(self): return _c_float(self.value)
+    def fields(self): return set()
+    def __str__(self): return f"{self.value:g}"
+
+
+class _Bin(Expr):
+    _OPS = {"+": np.add, "-": np.subtract, "*": np.multiply}
+
+    def __init__(self, op, a, b):
+        self.op, self.a, self.b = op, a, b
+
+    def eval(self, vals): return self._OPS[self.op](self.a.eval(vals), self.b.eval(vals))
+    def c(self): return f"({self.a.c()} {self.op} {self.b.c()})"
+    def fields(self): return self.a.fields() | self.b.fields()
+    def __str__(self): return f"({self.a} {self.op} {self.b})"
+
+
+class _Abs(Expr):
+    def __init__(self, a):
+        self.a = a
+
+    def eval(self, vals): return np.abs(self.a.eval(vals))
+    def c(self): return f"fabsf({self.a.c()})"
+    def fields(self): return self.a.fields()
+    def __str__(self): return f"|{self.a}|"
+
+
+class Cond:
+    """``a op b``; it holds or fails (the operands are finite: the ranges come first)."""
+
+    _OPS = {"<": np.less, "<=": np.less_equal, ">": np.greater, ">=": np.greater_equal}
+
+    def __init__(self, op, a, b):
+        self.op, self.a, self.b = op, a, b
+
+    def holds(self, vals) -> bool:
+        return bool(self._OPS[self.op](self.a.eval(vals), self.b.eval(vals)))
+
+    def c(self): return f"{self.a.c()} {self.op} {self.b.c()}"
+    def fields(self): return self.a.fields() | self.b.fields()
+    def __str__(self): return f"{self.a} {self.op} {self.b}"
+
+
+@dataclass(frozen=True)
+class Rule:
+    """A cross-field rule: ``cond`` must hold; if not, ACK names ``field`` (INCONSISTENT)."""
+
+    field: str
+    cond: Cond
+    doc: str
+
+    @property
+    def index(self) -> int:
+        return self.index_of(self.field)
+
+    @staticmethod
+    def index_of(name: str) -> int:
+        """The SET_PARAMS index of field ``name`` (KeyError if there is none)."""
+        for i, f in enumerate(SET_PARAMS_FIELDS):
+            if f.name == name:
+                return i
+        raise KeyError(f"SET_PARAMS has no field {name!r}")
+
+
+_x_min, _x_max = F("x_min"), F("x_max")
+_traj_lo, _traj_hi = F("traj_offset") - F("traj_amp"), F("traj_offset") + F("traj_amp")
+_fiber = F("fiber_length")
+_l_short, _l_long = F("length0") - _x_max, F("length0") - _x_min   # L = L0 - x at the limits
+_duty_lo, _duty_hi = F("valve_null") - F("valve_span"), F("valve_null") + F("valve_span")
+
+#: The SET_PARAMS rules between fields, checked in this order after every field's range.
+SET_PARAMS_RULES = (
+    Rule("x_max", _x_min < _x_max, "the position limits are ordered"),
+    Rule("traj_amp", _traj_lo >= _x_min, "the reference stays above x_min"),
+    Rule("traj_amp", _traj_hi <= _x_max, "the reference stays below x_max"),
+    Rule("length0", 3.0 * _l_short * _l_short > _fiber * _fiber,
+         "the geometry holds at x_max: L > b / sqrt(3)"),
+    Rule("length0", _l_long < _fiber, "the geometry holds at x_min: L < b"),
+    Rule("p_tank", F("p_tank") > F("p_atm"), "the supply is above atmosphere"),
+    Rule("p_max", F("p_max") > F("p_atm"), "the pressure limit is above atmosphere"),
+    Rule("valve_span", _duty_lo >= 0.0, "the valve duty stays >= 0"),
+    Rule("valve_span", _duty_hi <= 1.0, "the valve duty stays <= 1"),
+    Rule("pos_gain", abs(F("pos_gain")) > 0.0, "the position gain is nonzero"),
+)
+
+
+class Verdict(NamedTuple):
+    """What the firmware answers a SET_PARAMS: ACK ``result``, ACK ``field`` and, for
+    INCONSISTENT, the :class:`Rule` that failed."""
+
+    result: int
+    field: int
+    rule: Rule | None = None
+
+    @property
+    def ack(self) -> tuple[int, int]:
+        return self.result, self.field
+
+
+def _f32(v: float) -> np.float32:
+    with np.errstate(over="ignore"):        # beyond float32: inf, outside every range
+        return np.float32(v)
+
+
+def validate_set_params(values: dict) -> Verdict:
+    """The firmware's verdict on a complete SET_PARAMS dict, with its float32 arithmetic.
+
+    Order (as ``pfpa_cfg_load``): each field in payload order, non-finite then range
+    ``[lo, hi]``; then :data:`SET_PARAMS_RULES` in order. The first failure decides.
+    """
+    sent = {}
+    for i, f in enumerate(SET_PARAMS_FIELDS):
+        v = values[f.name]
+        if f.ctype == "f32":
+            if not math.isfinite(v):
+                return Verdict(ACK_RESULTS["NOT_FINITE"], i)
+            v = _f32(v)
+            if not _f32(f.lo) <= v <= _f32(f.hi):
+                return Verdict(ACK_RESULTS["OUT_OF_RANGE"], i)
+        elif not f.lo <= v <= f.hi:
+            return Verdict(ACK_RESULTS["OUT_OF_RANGE"], i)
+        sent[f.name] = v
+    for rule in SET_PARAMS_RULES:
+        if not rule.cond.holds(sent):
+            return Verdict(ACK_RESULTS["INCONSISTENT"], rule.index, rule)
+    return Verdict(ACK_RESULTS["OK"], NO_FIELD)
+
+
+def describe_rejection(values: dict, verdict: Verdict) -> str:
+    """A sentence naming the rejected field, its value and what is allowed."""
+    name = ACK_NAMES.get(verdict.result, str(verdict.result))
+    if verdict.field == NO_FIELD or verdict.field >= len(SET_PARAMS_FIELDS):
+        return name
+    f = SET_PARAMS_FIELDS[verdict.field]
+    rules = [verdict.rule] if verdict.rule else [r for r in SET_PARAMS_RULES if r.field == f.name]
+    if verdict.result == ACK_RESULTS["INCONSISTENT"] and rules:
+        involved = sorted(set().union(*(r.cond.fields() for r in rules)))
+        return (f"{name}: {f.name}={values.get(f.name)!r} breaks "
+                + "; ".join(f"{r.cond} ({r.doc})" for r in rules)
+                + " with " + ", ".join(f"{n}={values.get(n)!r}" for n in involved))
+    return (f"{name}: {f.name}={values.get(f.name)!r} is outside the allowed range "
+            f"[{f.lo:g}, {f.hi:g}] {f.unit} ({f.doc})")
+
 
 MESSAGES = (
     Message("HELLO_REQ", 0x01, "host->fw", "Ask for HELLO. Reply: HELLO."),
@@ -491,6 +695,7 @@ def generate_c_header() -> str:
     w(" * Do not edit: the source of truth is pfpa_blocks/rig/protocol.py. */")
     w("#ifndef PFPA_PROTOCOL_GEN_H")
     w("#define PFPA_PROTOCOL_GEN_H")
+    w("#include <math.h>")
     w("#include <stdint.h>")
     w("")
     w("#ifdef __AVR__")
@@ -571,6 +776,15 @@ def generate_c_header() -> str:
       + ", ".join(_c_float(f.lo) for f in floats) + "};")
     w("static const float pfpa_sp_hi[PFPA_SP_N_FLOAT] PFPA_PROGMEM = {"
       + ", ".join(_c_float(f.hi) for f in floats) + "};")
+    w("/* SET_PARAMS_RULES: the rules between fields, after the ranges; the first that fails")
+    w(" * names its field (ACK.field) with PFPA_ACK_INCONSISTENT. */")
+    w("static inline uint8_t pfpa_sp_rules(const pfpa_set_params_t *r, uint8_t *field) {")
+    for rule in SET_PARAMS_RULES:
+        w(f"    /* {rule.doc} */")
+        w(f"    if (!({rule.cond.c()})) {{ *field = PFPA_SP_{rule.field.upper()}; "
+          "return PFPA_ACK_INCONSISTENT; }")
+    w("    return PFPA_ACK_OK;")
+    w("}")
     w("/* default parameter set (loaded at boot, reported as not yet validated by the host) */")
     w("static const uint8_t pfpa_sp_u8_default[PFPA_SP_N_U8] PFPA_PROGMEM = {"
       + ", ".join(str(int(f.default)) for f in ints) + "};")

@@ -117,10 +117,12 @@ def find_mega(comports=None) -> str:
 # --- parameters ----------------------------------------------------------------------------
 
 def check_set_params(values: dict) -> dict:
-    """Validate a SET_PARAMS dict on the host, with the firmware's own ranges.
+    """Validate a SET_PARAMS dict on the host, with the firmware's own rules.
 
-    Returns the complete dict (defaults filled in). Raises ValueError naming the field,
-    its value and the allowed range [lo, hi] (the firmware would reject the same set).
+    Returns the complete dict (defaults filled in). Raises :class:`ParamsRejected` (a
+    ValueError) naming the field, its value and the allowed range or the rule between
+    fields it breaks (:func:`~pfpa_blocks.rig.protocol.validate_set_params`: the firmware
+    would reject the same set, with the same reason and field).
     """
     known = {f.name for f in P.SET_PARAMS_FIELDS}
     unknown = set(values) - known
@@ -137,13 +139,12 @@ def check_set_params(values: dict) -> dict:
                              f"{f.unit})") from None
         if f.ctype != "f32" and math.isfinite(fv) and fv != int(fv):
             raise ValueError(f"{f.name}={v!r} must be an integer in [{f.lo:g}, {f.hi:g}]")
-        if not math.isfinite(fv) or not f.lo <= fv <= f.hi:
-            raise ValueError(f"{f.name}={v!r} is outside the allowed range [{f.lo:g}, {f.hi:g}] "
-                             f"{f.unit} ({f.doc})")
-    if out["x_min"] >= out["x_max"]:
-        raise ValueError(f"x_min={out['x_min']!r} must be below x_max={out['x_max']!r}")
-    if out["pos_gain"] == 0:
-        raise ValueError("pos_gain=0 is outside the allowed range: nonzero, in [-1e-3, 1e-3] m/count")
+        out[f.name] = fv if f.ctype == "f32" or not math.isfinite(fv) else int(fv)
+    verdict = P.validate_set_params(out)
+    if verdict.result != P.ACK_RESULTS["OK"]:
+        name = P.SET_PARAMS_FIELDS[verdict.field].name
+        raise ParamsRejected(P.describe_rejection(out, verdict), _ACK_NAMES[verdict.result],
+                             name, out[name])
     return out
 
 
@@ -174,7 +175,7 @@ def _flag_names(flags: int) -> list[str]:
     return [name for name, bit in P.FLAGS.items() if flags & (1 << bit)]
 
 
-_ACK_NAMES = {v: k for k, v in P.ACK_RESULTS.items()}
+_ACK_NAMES = P.ACK_NAMES
 _START_HINTS = {
     "UNSAFE": ": the position is outside [x_min, x_max] or the pressure above p_max; "
               "check the sensors and the limits sent",
@@ -596,10 +597,9 @@ class Rig:
             fld = ack["field"]
             if fld != P.NO_FIELD and fld < len(P.SET_PARAMS_FIELDS):
                 f = P.SET_PARAMS_FIELDS[fld]
-                raise ParamsRejected(
-                    f"firmware rejected the parameters: {reason} in field {f.name}="
-                    f"{vals.get(f.name)!r} (allowed range [{f.lo:g}, {f.hi:g}] {f.unit}); "
-                    "the previous parameter set stays active", reason, f.name, vals.get(f.name))
+                why = P.describe_rejection(vals, P.Verdict(ack["result"], fld))
+                raise ParamsRejected(f"firmware rejected the parameters: {why}; the previous "
+                                     "parameter set stays active", reason, f.name, vals.get(f.name))
             raise ParamsRejected(f"firmware rejected the parameters: {reason}; the previous "
                                  "parameter set stays active", reason)
         return vals
