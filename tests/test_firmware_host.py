@@ -374,6 +374,15 @@ def test_every_field_rejects_out_of_range(lib):
     ({"p_tank": 1.2e5, "p_atm": 1.15e5, "p_max": 1.1e5}, "p_max"),
     ({"valve_null": 0.3, "valve_span": 0.4}, "valve_span"),
     ({"pos_gain": 0.0}, "pos_gain"),
+    # calibrations that would make the readings meaningless (issue 12): a full scale of
+    # 1 um or a denormal gain, a full scale reaching outside POS_BAND, a pressure sensor
+    # whose full scale reads below p_max (OVERPRESSURE could never trip)
+    ({"pos_gain": 1e-9}, "pos_gain"),
+    ({"pos_gain": 1e-40}, "pos_gain"),
+    ({"pos_offset": 0.08}, "pos_offset"),
+    ({"pos_gain": -4.96e-5, "pos_offset": 0.0}, "pos_offset"),
+    ({"pres_offset": -5e4, "p_max": 8e5}, "pres_offset"),
+    ({"p_atm": 5e4, "pres_offset": -4e4}, "pres_offset"),
 ])
 def test_inconsistent_sets_are_rejected(lib, change, field):
     cfg = Cfg(lib, dict(P.set_params_defaults(), **change))
@@ -651,8 +660,29 @@ def test_limit_checks_on_codes_equal_the_float_comparisons(lib, change):
     ps = [lib.pfpa_pressure_from_adc(cfg.ptr, c) for c in range(1024)]
     for cp in range(1024):
         for cx in range(0, 1024, 1 if cp % 97 == 0 else 61):
-            want = 1 if ps[cp] > pmax else 2 if xs[cx] < xmin else 3 if xs[cx] > xmax else 0
+            rail = 4 if cx == 0 else 5 if cx == 1023 else 0     # the pot's rails
+            want = (1 if ps[cp] > pmax else rail or
+                    (2 if xs[cx] < xmin else 3 if xs[cx] > xmax else 0))
             assert lib.pfpa_limit_trip(cfg.ptr, cx, cp) == want, (cx, cp)
+
+
+@pytest.mark.parametrize("change", [
+    {}, {"pos_gain": -4.96e-5, "pos_offset": 0.0508, "x_min": 0.01, "x_max": 0.03,
+         "traj_offset": 0.02, "traj_amp": 0.005},
+    {"pos_offset": -0.04, "pos_gain": 1.3e-4, "x_min": -0.045, "x_max": 0.095,
+     "length0": 0.34, "fiber_length": 0.4},       # limits beyond the pot's full scale
+])
+def test_the_pot_rails_trip_whatever_the_calibration(lib, change):
+    """Raw position code 0 or 1023 (a broken wire, a pot beyond its travel) trips POS_RANGE
+    for every accepted calibration, even where the converted x lies inside [x_min, x_max]."""
+    cfg = Cfg(lib, dict(P.set_params_defaults(), **change))
+    assert cfg.result == 0, cfg.field
+    cp_ok = 300
+    assert lib.pfpa_limit_trip(cfg.ptr, 512, cp_ok) == 0
+    assert lib.pfpa_limit_trip(cfg.ptr, 0, cp_ok) == 4
+    assert lib.pfpa_limit_trip(cfg.ptr, 1023, cp_ok) == 5
+    for code in (1, 1022):
+        assert lib.pfpa_limit_trip(cfg.ptr, code, cp_ok) not in (4, 5)
 
 
 def test_valve_mapping_null_span_and_safe_state(lib):

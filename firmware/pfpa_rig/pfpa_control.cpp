@@ -16,9 +16,6 @@
 
 #define PI_F 3.14159265358979f
 #define INCH_M 0.0254f
-/* MPX5700GP: Vout = Vs (0.0012858 p_kPa + 0.04), ratiometric ADC: code/1024 = Vout/Vs. */
-#define MPX_SLOPE_PER_KPA 0.0012858f
-#define MPX_OFFSET 0.04f
 #define Q24_TO_UNIT 5.9604644775390625e-08f      /* 2^-24, exact */
 
 /* A float is finite iff its exponent bits are not all ones (independent of -ffast-math). */
@@ -123,6 +120,9 @@ static void limits_by_code(pfpa_cfg_t *c) {
 
 uint8_t pfpa_limit_trip(const pfpa_cfg_t *c, uint16_t cx, uint16_t cp) {
     if (cp >= c->cp_over) return PFPA_TRIP_OVERPRESSURE;
+    /* the pot at a rail (a broken wire, or beyond its travel): whatever the calibration */
+    if (cx == 0) return PFPA_TRIP_X_RAIL_LO;
+    if (cx >= PFPA_ADC_CODES - 1u) return PFPA_TRIP_X_RAIL_HI;
     if (cx < c->cx_lo) return c->cx_lo_detail ? PFPA_TRIP_X_ABOVE : PFPA_TRIP_X_BELOW;
     if (cx >= c->cx_hi) return c->cx_hi_detail ? PFPA_TRIP_X_ABOVE : PFPA_TRIP_X_BELOW;
     return PFPA_TRIP_NONE;
@@ -275,8 +275,9 @@ uint8_t pfpa_cfg_load(pfpa_cfg_t *cfg, const uint8_t *payload, uint8_t len, uint
     }
     c->pos_offset = r.pos_offset;
     c->pos_gain = r.pos_gain;
-    c->pres_gain = 1000.0f / (1024.0f * MPX_SLOPE_PER_KPA);
-    c->pres_offset = r.p_atm + r.pres_offset - 1000.0f * MPX_OFFSET / MPX_SLOPE_PER_KPA;
+    /* MPX5700GP, Vout = Vs (0.0012858 p_kPa + 0.04), ratiometric ADC: code/1024 = Vout/Vs */
+    c->pres_gain = PFPA_PRES_GAIN;
+    c->pres_offset = r.p_atm + r.pres_offset - PFPA_PRES_ZERO;
     c->tk.fast = 1;
     for (uint8_t i = 0; i < PFPA_MODEL_N; i++) {
         float v = sp_float(payload, PFPA_READ_BYTE(&pfpa_model_field[i]));

@@ -170,12 +170,15 @@ float pfpa_fw_tick_codes(const pfpa_cfg_t *cfg, uint16_t cx, uint16_t cp);
 float pfpa_position_from_adc(const pfpa_cfg_t *cfg, uint16_t code);
 float pfpa_pressure_from_adc(const pfpa_cfg_t *cfg, uint16_t code);
 /* The tick's limit checks on the ADC codes, equal to the float comparisons of the
- * converted values in the order P > p_max, x < x_min, x > x_max. */
+ * converted values in the order P > p_max, (position code 0, code 1023,) x < x_min,
+ * x > x_max. */
 #define PFPA_ADC_CODES 1024u
 #define PFPA_TRIP_NONE 0
 #define PFPA_TRIP_OVERPRESSURE 1
 #define PFPA_TRIP_X_BELOW 2
 #define PFPA_TRIP_X_ABOVE 3
+#define PFPA_TRIP_X_RAIL_LO 4       /* position code 0 (ERROR POS_RANGE detail 2) */
+#define PFPA_TRIP_X_RAIL_HI 5       /* position code 1023 (detail 3) */
 uint8_t pfpa_limit_trip(const pfpa_cfg_t *cfg, uint16_t cx, uint16_t cp);
 
 /* PWM compare value for a (saturated) command. */

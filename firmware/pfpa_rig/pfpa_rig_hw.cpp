@@ -154,7 +154,7 @@ static volatile uint16_t flags;
 static volatile uint32_t tick;
 static uint16_t hb_ms, last_isr_cycles, tx_seq;
 static uint8_t tx_dropped;
-static volatile float last_x, last_p;
+static volatile uint16_t last_cx, last_cp;  /* the last tick's ADC codes (START's check) */
 static float last_xd, last_u = SAFE_U;
 
 /* Control interrupt -> loop() queue of outgoing messages (telemetry, errors). loop() is
@@ -243,6 +243,8 @@ static void tick_body(void) {
         if (lim == PFPA_TRIP_OVERPRESSURE) trip(PFPA_ERR_OVERPRESSURE, PFPA_FLAG_OVERPRESSURE, 0);
         else if (lim == PFPA_TRIP_X_BELOW) trip(PFPA_ERR_POS_RANGE, PFPA_FLAG_POS_RANGE, 0);
         else if (lim == PFPA_TRIP_X_ABOVE) trip(PFPA_ERR_POS_RANGE, PFPA_FLAG_POS_RANGE, 1);
+        else if (lim == PFPA_TRIP_X_RAIL_LO) trip(PFPA_ERR_POS_RANGE, PFPA_FLAG_POS_RANGE, 2);
+        else if (lim == PFPA_TRIP_X_RAIL_HI) trip(PFPA_ERR_POS_RANGE, PFPA_FLAG_POS_RANGE, 3);
         else if (hb_ms >= c->hb_ticks) trip(PFPA_ERR_HB_TIMEOUT, PFPA_FLAG_HB_TIMEOUT, 0);
         else {
             PORTA |= _BV(PA1);
@@ -263,8 +265,8 @@ static void tick_body(void) {
     float x, p;
     if (ran) { x = st.x_prev; p = st.p; }
     else { x = pfpa_position_from_adc(c, cx); p = pfpa_pressure_from_adc(c, cp); }
-    last_x = x;
-    last_p = p;
+    last_cx = cx;
+    last_cp = cp;
 
     if (running) f |= PFPA_FLAG_RUNNING; else f &= (uint16_t)~PFPA_FLAG_RUNNING;
     if (!running) f |= PFPA_FLAG_SAFE_VALVE;     /* stopped: u is SAFE_U (no float compare) */ else f &= (uint16_t)~PFPA_FLAG_SAFE_VALVE;
@@ -371,9 +373,9 @@ static void handle_frame(void) {
         else {
             const pfpa_cfg_t *c = &cfgs[cfg_active];
             cli();
-            float x = last_x, p = last_p;
+            uint16_t cx = last_cx, cp = last_cp;
             sei();
-            if (p > c->p_max || x < c->x_min || x > c->x_max) res = PFPA_ACK_UNSAFE;
+            if (pfpa_limit_trip(c, cx, cp) != PFPA_TRIP_NONE) res = PFPA_ACK_UNSAFE;
             else if (c->tk.controller != PFPA_CTRL_PID && !c->tk.fast) res = PFPA_ACK_MODEL_NOT_COMPILED;
             else {
                 /* the tick's constants to their fixed address (pfpa_fw_tick); never while

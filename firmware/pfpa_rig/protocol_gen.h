@@ -35,6 +35,8 @@
 #define PFPA_NO_FIELD 0xFF
 #define PFPA_RUN_TICK_STOPPED 0xFFFFFFFFUL
 #define PFPA_G_MIN 1e-12f
+#define PFPA_PRES_GAIN 759.497986f /* Pa per ADC code */
+#define PFPA_PRES_ZERO 31109.0371f /* Pa: the reading at 0 V is p_atm + pres_offset - this */
 
 #define PFPA_CTRL_SMC 0
 #define PFPA_CTRL_PIDSMC 1
@@ -279,8 +281,20 @@ static inline uint8_t pfpa_sp_rules(const pfpa_set_params_t *r, uint8_t *field) 
     if (!((r->valve_null - r->valve_span) >= 0.0f)) { *field = PFPA_SP_VALVE_SPAN; return PFPA_ACK_INCONSISTENT; }
     /* the valve duty stays <= 1 */
     if (!((r->valve_null + r->valve_span) <= 1.0f)) { *field = PFPA_SP_VALVE_SPAN; return PFPA_ACK_INCONSISTENT; }
-    /* the position gain is nonzero */
-    if (!(fabsf(r->pos_gain) > 0.0f)) { *field = PFPA_SP_POS_GAIN; return PFPA_ACK_INCONSISTENT; }
+    /* the potentiometer's full scale spans at least POS_SPAN_MIN */
+    if (!((fabsf(r->pos_gain) * 1024.0f) >= 0.005f)) { *field = PFPA_SP_POS_GAIN; return PFPA_ACK_INCONSISTENT; }
+    /* code 0 reads inside POS_BAND */
+    if (!((r->pos_offset + (r->pos_gain * 0.5f)) >= -0.05f)) { *field = PFPA_SP_POS_OFFSET; return PFPA_ACK_INCONSISTENT; }
+    /* code 0 reads inside POS_BAND */
+    if (!((r->pos_offset + (r->pos_gain * 0.5f)) <= 0.1f)) { *field = PFPA_SP_POS_OFFSET; return PFPA_ACK_INCONSISTENT; }
+    /* code 1023 reads inside POS_BAND */
+    if (!((r->pos_offset + (r->pos_gain * 1023.5f)) >= -0.05f)) { *field = PFPA_SP_POS_OFFSET; return PFPA_ACK_INCONSISTENT; }
+    /* code 1023 reads inside POS_BAND */
+    if (!((r->pos_offset + (r->pos_gain * 1023.5f)) <= 0.1f)) { *field = PFPA_SP_POS_OFFSET; return PFPA_ACK_INCONSISTENT; }
+    /* code 0 reads a non-negative absolute pressure */
+    if (!((((r->p_atm + r->pres_offset) - 31109.0371f) + (759.497986f * 0.5f)) >= 0.0f)) { *field = PFPA_SP_PRES_OFFSET; return PFPA_ACK_INCONSISTENT; }
+    /* the sensor's full scale reads above p_max (OVERPRESSURE can trip) */
+    if (!((((r->p_atm + r->pres_offset) - 31109.0371f) + (759.497986f * 1023.5f)) > r->p_max)) { *field = PFPA_SP_PRES_OFFSET; return PFPA_ACK_INCONSISTENT; }
     return PFPA_ACK_OK;
 }
 /* default parameter set (loaded at boot, reported as not yet validated by the host) */

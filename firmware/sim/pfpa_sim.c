@@ -62,6 +62,7 @@ static struct {
     double u;                            /* valve command seen [-1, 1] */
     int force_x;                         /* sensor override (position fault injection) */
     double forced_x;
+    int held;                            /* at rest, not integrated (plant_hold_at_reference) */
 } plant;
 
 static double psi(double pu, double pd) {
@@ -76,15 +77,37 @@ static double psi(double pu, double pd) {
     return c2 * scale * pow(r, 1.0 / g) * sqrt(fmax(1.0 - pow(r, (g - 1.0) / g), 0.0));
 }
 
+/* The actuator at x: force area af = dV/dx [m^2], spring force kx [N]; returns V [m^3]. */
+static double plant_geometry(double x, double *af, double *kx) {
+    const double pi = 3.14159265358979323846;
+    double n2 = 4.0 * pi * P.turns * P.turns;
+    double L = P.length0 - x, b = P.fiber_length;
+    double z = x / 0.0254;
+    double poly = 18.2 + z * (-4.72 + z * (0.430 + z * (-0.0184 + z * 0.000339)));
+    *af = (3.0 * L * L - b * b) / n2;
+    *kx = P.stiffness_scale * poly * x;
+    return L * (b * b - L * L) / n2;
+}
+
+/* A bench rig rests vented at x = 0, where the default calibration's potentiometer reads
+ * code 0, its rail (START is refused there: issue 12). As the FIL rig does, each START of
+ * the script finds the plant at rest on the reference offset at its equilibrium pressure,
+ * held there until the valve leaves its safe state. */
+static void plant_hold_at_reference(void) {
+    double af, kx;
+    plant.x = P.traj_offset;
+    plant.v = 0.0;
+    plant_geometry(plant.x, &af, &kx);
+    plant.p = P.p_atm + kx / af;
+    plant.held = 1;
+}
+
 static void plant_step(double dt) {
     const double pi = 3.14159265358979323846;
     double n2 = 4.0 * pi * P.turns * P.turns;
     double L = P.length0 - plant.x, b = P.fiber_length;
-    double V = L * (b * b - L * L) / n2;
-    double af = (3.0 * L * L - b * b) / n2;
-    double z = plant.x / 0.0254;
-    double poly = 18.2 + z * (-4.72 + z * (0.430 + z * (-0.0184 + z * 0.000339)));
-    double kx = P.stiffness_scale * poly * plant.x;
+    double af, kx;
+    double V = plant_geometry(plant.x, &af, &kx);
     double F = af * (plant.p - P.p_atm);
     double acc = (F - P.damping * plant.v - kx) / P.mass;
     double area = fmax(-1.0, fmin(1.0, plant.u)) * P.valve_area_max;
@@ -107,9 +130,10 @@ static void sensors_to_adc(void) {
     double vp = 5.0 * (0.0012858 * pk + 0.04);
     vx = fmin(fmax(vx, 0.0), 5.0);
     vp = fmin(fmax(vp, 0.0), 5.0);
-    /* simavr converts mV to a code with 1023/AVCC; scale so it gives the real 1024/Vref */
-    avr_raise_irq(adc_irq[0], (uint32_t)lround(vx * 1000.0 * 1023.0 / 1024.0));
-    avr_raise_irq(adc_irq[1], (uint32_t)lround(vp * 1000.0 * 1023.0 / 1024.0));
+    /* simavr converts mV to a code with 1023/AVCC; scale so it gives the real 1024/Vref,
+     * and reach the top code (the real ADC reads 1023 from Vref 1023/1024 up) */
+    avr_raise_irq(adc_irq[0], vx >= 5.0 * 1023.0 / 1024.0 ? 5000u : (uint32_t)lround(vx * 1000.0 * 1023.0 / 1024.0));
+    avr_raise_irq(adc_irq[1], vp >= 5.0 * 1023.0 / 1024.0 ? 5000u : (uint32_t)lround(vp * 1000.0 * 1023.0 / 1024.0));
 }
 
 static double valve_u_from_ocr(void) {
@@ -122,10 +146,13 @@ static uint16_t ocr4a(void) {
     return (uint16_t)(avr->data[OCR4A_ADDR] | (avr->data[OCR4A_ADDR + 1] << 8));
 }
 
+static uint16_t vent_counts(void);
 static avr_cycle_count_t plant_timer(avr_t *a, avr_cycle_count_t when, void *param) {
     (void)a; (void)param;
     plant.u = valve_u_from_ocr();
-    for (int i = 0; i < 2; i++) plant_step(PLANT_DT_CYCLES / 2.0 / F_CPU_HZ);
+    if (plant.held && ocr4a() != vent_counts()) plant.held = 0;
+    if (!plant.held)
+        for (int i = 0; i < 2; i++) plant_step(PLANT_DT_CYCLES / 2.0 / F_CPU_HZ);
     sensors_to_adc();
     return when + PLANT_DT_CYCLES;
 }
@@ -193,6 +220,7 @@ static pfpa_hello_t last_hello;
 static pfpa_ack_t last_ack;
 static pfpa_error_t last_error;
 static int got_ack, got_error;
+static uint64_t error_cycle;             /* when the last ERROR frame arrived */
 static unsigned n_rx_err_tel;
 
 /* tracking statistics during the main run */
@@ -247,7 +275,7 @@ static void on_frame(uint8_t type, uint16_t seq, const uint8_t *pl, uint8_t len)
         if (verbose) fprintf(stderr, "  ACK type 0x%02x result %d field %d\n", last_ack.cmd_type, last_ack.result, last_ack.field);
         break;
     case PFPA_MSG_ERROR:
-        if (len == PFPA_ERROR_LEN) { memcpy(&last_error, pl, len); n_error++; got_error = 1; }
+        if (len == PFPA_ERROR_LEN) { memcpy(&last_error, pl, len); n_error++; got_error = 1; error_cycle = avr->cycle; }
         if (verbose) fprintf(stderr, "  ERROR code %d detail %d tick %u (rx-error telemetry so far %u)\n", last_error.code, last_error.detail, last_error.tick, n_rx_err_tel);
         break;
     }
@@ -356,6 +384,7 @@ static void check(const char *name, int ok, const char *fmt, ...) {
 
 
 static double run_seconds = 12.0;
+static double rail_trip_ms[2];        /* code 0, code 1023: forcing to the ERROR frame */
 static double traj_freq;              /* --traj-freq: the reference frequency [Hz] (0: default) */
 static int hb_on;
 static uint64_t hb_last_cycle;
@@ -366,6 +395,15 @@ static void send_params(const pfpa_set_params_t *p) {
     last_host_frame_cycle = avr->cycle;
 }
 static void send_empty(uint8_t type) { host_send(type, NULL, 0); last_host_frame_cycle = avr->cycle; }
+/* START, from rest on the reference when stopped (plant_hold_at_reference) */
+static void settle_ticks(double s);
+static void send_start(void) {
+    if (!(last_tel.flags & PFPA_FLAG_RUNNING)) {
+        plant_hold_at_reference();
+        settle_ticks(0.003);            /* the firmware samples the held plant first */
+    }
+    send_empty(PFPA_MSG_START);
+}
 
 /* run the simulation until cond() or timeout (seconds of simulated time) */
 static int running_flag(void) { return (last_tel.flags & PFPA_FLAG_RUNNING) != 0; }
@@ -531,7 +569,7 @@ int main(int argc, char **argv) {
     /* 4. the main run: PIDSMC for run_seconds, heartbeats every 50 ms */
     hb_on = 1;
     hb_last_cycle = avr->cycle;
-    send_empty(PFPA_MSG_START);
+    send_start();
     expect_ack(PFPA_MSG_START, PFPA_ACK_OK, -1, "start_ok");
     settle_ticks(0.003);
     send_params(&P);
@@ -576,7 +614,7 @@ int main(int argc, char **argv) {
 
     /* 6. over-pressure: the supply jumps (fault injection on the plant); expect a vent */
     hb_on = 1;
-    send_empty(PFPA_MSG_START);
+    send_start();
     expect_ack(PFPA_MSG_START, PFPA_ACK_OK, -1, "restart_ok");
     settle_ticks(0.5);
     check("restart_clears_latched", running_flag() && !(last_tel.flags & PFPA_FLAG_HB_TIMEOUT),
@@ -593,13 +631,13 @@ int main(int argc, char **argv) {
           (last_tel.flags & PFPA_FLAG_OVERPRESSURE) && !(last_tel.flags & PFPA_FLAG_RUNNING) && plant.p < p0,
           "error %d, P at trip %.0f Pa, OCR4A vent %d, flags 0x%04x, chamber %.0f -> %.0f Pa",
           last_error.code, p_at_trip, vent_ok, last_tel.flags, p0, plant.p);
-    send_empty(PFPA_MSG_START);
+    send_start();
     settle_ticks(0.01);
     check("start_unsafe_or_ok", last_ack.cmd_type == PFPA_MSG_START, "start after vent: result %d", last_ack.result);
     settle_ticks(0.5);
 
     /* 7. position out of range: the pot reads beyond x_max (fault injection) */
-    if (!running_flag()) { send_empty(PFPA_MSG_START); settle_ticks(0.5); }
+    if (!running_flag()) { send_start(); settle_ticks(0.5); }
     got_error = 0;
     plant.force_x = 1;
     plant.forced_x = P.x_max + 2e-3;
@@ -609,10 +647,37 @@ int main(int argc, char **argv) {
           (last_tel.flags & PFPA_FLAG_POS_RANGE) && !(last_tel.flags & PFPA_FLAG_RUNNING) &&
           ocr4a() == vent_counts(), "error %d detail %d, flags 0x%04x, OCR4A %u (vent %u)",
           last_error.code, last_error.detail, last_tel.flags, ocr4a(), vent_counts());
-    send_empty(PFPA_MSG_START);
+    send_start();
     expect_ack(PFPA_MSG_START, PFPA_ACK_UNSAFE, -1, "start_refused_out_of_range");
     plant.force_x = 0;
     settle_ticks(0.01);
+
+    /* 7b. the pot at a rail (code 0: a broken wire; 1023: beyond its travel) trips
+     * whatever the calibration, within a tick of the first sample that sees it; START
+     * is refused there */
+    for (int k = 0; k < 2; k++) {
+        send_start();
+        expect_ack(PFPA_MSG_START, PFPA_ACK_OK, -1, k ? "start_before_rail_hi" : "start_before_rail_lo");
+        settle_ticks(0.2);
+        got_error = 0;
+        plant.force_x = 1;
+        plant.forced_x = k ? P.pos_offset + P.pos_gain * 1100.0 : P.pos_offset - 1e-3;
+        uint64_t c_force = avr->cycle;
+        r = sim_until(0.05, c_error);
+        double lag_ms = (double)(error_cycle - c_force) / 16000.0;
+        settle_ticks(0.003);
+        /* the conversions run between ticks: the first sample of the rail is used (and
+         * trips) by the next tick, so at most 2 ms after the wire breaks, plus the frame */
+        check(k ? "rail_hi_trip" : "rail_lo_trip", r == 1 && last_error.code == PFPA_ERR_POS_RANGE &&
+              last_error.detail == 2 + k && lag_ms <= 2.5 && ocr4a() == vent_counts() && !running_flag(),
+              "error %d detail %d %.2f ms after the code changed, flags 0x%04x, OCR4A %u",
+              last_error.code, last_error.detail, lag_ms, last_tel.flags, ocr4a());
+        if (k) rail_trip_ms[1] = lag_ms; else rail_trip_ms[0] = lag_ms;
+        send_start();
+        expect_ack(PFPA_MSG_START, PFPA_ACK_UNSAFE, -1, k ? "start_refused_rail_hi" : "start_refused_rail_lo");
+        plant.force_x = 0;
+        settle_ticks(0.01);
+    }
 
     /* a set with another gamma rebuilds the flow table (~0.1 s of loop() time): measure
      * the ACK latency and the telemetry lost meanwhile (stopped, so nothing else runs) */
@@ -649,14 +714,14 @@ int main(int argc, char **argv) {
         q.mass = 0.06f;
         send_params(&q);
         expect_ack(PFPA_MSG_SET_PARAMS, PFPA_ACK_OK, -1, "accept_other_model");
-        send_empty(PFPA_MSG_START);
+        send_start();
         expect_ack(PFPA_MSG_START, PFPA_ACK_MODEL_NOT_COMPILED, -1, "start_refused_model_not_compiled");
         send_params(&P);
         expect_ack(PFPA_MSG_SET_PARAMS, PFPA_ACK_OK, -1, "accept_params_again");
     }
 
     /* 8. explicit STOP */
-    send_empty(PFPA_MSG_START);
+    send_start();
     expect_ack(PFPA_MSG_START, PFPA_ACK_OK, -1, "start_again");
     settle_ticks(0.2);
     send_empty(PFPA_MSG_STOP);
@@ -695,7 +760,7 @@ int main(int argc, char **argv) {
         if (ctrls[k] == PFPA_CTRL_PID) { q.pid_kp = 493.42f; q.pid_ki = 3100.27f; q.pid_kd = 10.357f; }
         send_params(&q);
         expect_ack(PFPA_MSG_SET_PARAMS, PFPA_ACK_OK, -1, k ? "accept_pid" : "accept_smc");
-        send_empty(PFPA_MSG_START);
+        send_start();
         expect_ack(PFPA_MSG_START, PFPA_ACK_OK, -1, k ? "start_pid" : "start_smc");
         isr.bucket = 2 + k;
         settle_ticks(1.0);
@@ -762,6 +827,7 @@ int main(int argc, char **argv) {
     fprintf(o, "  \"param_load_gamma_change_ms\": %.1f,\n", gamma_load_ms);
     fprintf(o, "  \"telemetry_lost_during_gamma_change\": %llu,\n", (unsigned long long)gamma_gaps);
     fprintf(o, "  \"heartbeat_trip_ms\": %.2f,\n", hb_ms);
+    fprintf(o, "  \"rail_trip_ms\": [%.2f, %.2f],\n", rail_trip_ms[0], rail_trip_ms[1]);
     fprintf(o, "  \"watchdog_reset_ms\": %.1f,\n", wdt_ms);
     fprintf(o, "  \"flash_bytes\": %ld,\n  \"ram_bytes\": %ld,\n", flash, ram);
     fprintf(o, "  \"elf_text_data_bytes\": %u,\n", fw.flashsize + fw.datasize);

@@ -39,6 +39,8 @@ from typing import NamedTuple
 
 import numpy as np
 
+from ..sensors import MPX5700_OFFSET, MPX5700_SLOPE_PER_KPA
+
 PROTOCOL_VERSION = 2
 SYNC = b"\xa5\x5a"
 HEADER_LEN = 6          # sync(2) type(1) len(1) seq(2)
@@ -141,7 +143,9 @@ ACK_NAMES = {v: k for k, v in ACK_RESULTS.items()}
 ERROR_CODES = {
     "HB_TIMEOUT": 1,     # detail: 0
     "OVERPRESSURE": 2,   # detail: 0
-    "POS_RANGE": 3,      # detail: 0 below x_min, 1 above x_max
+    "POS_RANGE": 3,      # detail: 0 below x_min, 1 above x_max, 2 raw code 0, 3 raw code
+                         # 1023 (the pot at a rail: a broken wire or beyond its travel;
+                         # trips whatever the calibration)
     "OVERRUN": 4,        # detail: 0
     "UNKNOWN_TYPE": 5,   # detail: the unknown type id
 }
@@ -333,6 +337,31 @@ class Rule:
         raise KeyError(f"SET_PARAMS has no field {name!r}")
 
 
+#: 10-bit ADC: codes 0 .. ADC_CODES - 1; a reading is taken at mid-code (code + 0.5).
+ADC_CODES = 1024
+#: The MPX5700GP read through the ratiometric ADC, in float32 as the firmware computes it:
+#: P = p_atm + pres_offset - PRES_ZERO + PRES_GAIN (code + 0.5) [Pa].
+PRES_GAIN = float(np.float32(1000.0) / (np.float32(1024.0) * np.float32(MPX5700_SLOPE_PER_KPA)))
+PRES_ZERO = float(np.float32(1000.0) * np.float32(MPX5700_OFFSET) / np.float32(MPX5700_SLOPE_PER_KPA))
+#: The band every position reading must fall in: the range allowed for x_min and x_max
+#: (a reading outside it is of no use to any limit or trajectory) [m].
+POS_BAND = (-0.05, 0.1)
+#: The shortest potentiometer full scale accepted (1024 codes of at most 4.9 um) [m]:
+#: below it the calibration is taken for an error (pos_gain = 1e-9 would read every
+#: code as ~0 m and defeat the position limits).
+POS_SPAN_MIN = 5e-3
+
+
+def _x_at(code: float) -> Expr:
+    """The position the firmware reads at ADC code ``code`` [m]."""
+    return F("pos_offset") + F("pos_gain") * (code + 0.5)
+
+
+def _p_at(code: float) -> Expr:
+    """The pressure the firmware reads at ADC code ``code`` [Pa]."""
+    return (F("p_atm") + F("pres_offset") - PRES_ZERO) + Const(PRES_GAIN) * (code + 0.5)
+
+
 _x_min, _x_max = F("x_min"), F("x_max")
 _traj_lo, _traj_hi = F("traj_offset") - F("traj_amp"), F("traj_offset") + F("traj_amp")
 _fiber = F("fiber_length")
@@ -351,7 +380,15 @@ SET_PARAMS_RULES = (
     Rule("p_max", F("p_max") > F("p_atm"), "the pressure limit is above atmosphere"),
     Rule("valve_span", _duty_lo >= 0.0, "the valve duty stays >= 0"),
     Rule("valve_span", _duty_hi <= 1.0, "the valve duty stays <= 1"),
-    Rule("pos_gain", abs(F("pos_gain")) > 0.0, "the position gain is nonzero"),
+    Rule("pos_gain", abs(F("pos_gain")) * float(ADC_CODES) >= POS_SPAN_MIN,
+         "the potentiometer's full scale spans at least POS_SPAN_MIN"),
+    Rule("pos_offset", _x_at(0) >= POS_BAND[0], "code 0 reads inside POS_BAND"),
+    Rule("pos_offset", _x_at(0) <= POS_BAND[1], "code 0 reads inside POS_BAND"),
+    Rule("pos_offset", _x_at(ADC_CODES - 1) >= POS_BAND[0], "code 1023 reads inside POS_BAND"),
+    Rule("pos_offset", _x_at(ADC_CODES - 1) <= POS_BAND[1], "code 1023 reads inside POS_BAND"),
+    Rule("pres_offset", _p_at(0) >= 0.0, "code 0 reads a non-negative absolute pressure"),
+    Rule("pres_offset", _p_at(ADC_CODES - 1) > F("p_max"),
+         "the sensor's full scale reads above p_max (OVERPRESSURE can trip)"),
 )
 
 
@@ -728,6 +765,8 @@ def generate_c_header() -> str:
     w(f"#define PFPA_NO_FIELD 0x{NO_FIELD:02X}")
     w(f"#define PFPA_RUN_TICK_STOPPED 0x{RUN_TICK_STOPPED:08X}UL")
     w(f"#define PFPA_G_MIN {_c_float(G_MIN)}")
+    w(f"#define PFPA_PRES_GAIN {_c_float(PRES_GAIN)} /* Pa per ADC code */")
+    w(f"#define PFPA_PRES_ZERO {_c_float(PRES_ZERO)} /* Pa: the reading at 0 V is p_atm + pres_offset - this */")
     w("")
     for name, value in CONTROLLERS.items():
         w(f"#define PFPA_CTRL_{name} {value}")
