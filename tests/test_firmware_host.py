@@ -383,6 +383,10 @@ def test_every_field_rejects_out_of_range(lib):
     ({"pos_gain": -4.96e-5, "pos_offset": 0.0}, "pos_offset"),
     ({"pres_offset": -5e4, "p_max": 8e5}, "pres_offset"),
     ({"p_atm": 5e4, "pres_offset": -4e4}, "pres_offset"),
+    # estimator gains whose error dynamics are not stable (a pole on or outside |z| = 1)
+    ({"est_k3": 0.0}, "est_k3"),
+    ({"est_k2": 3500.0}, "est_k2"),
+    ({"est_k3": 1e6}, "est_k3"),
 ])
 def test_inconsistent_sets_are_rejected(lib, change, field):
     cfg = Cfg(lib, dict(P.set_params_defaults(), **change))

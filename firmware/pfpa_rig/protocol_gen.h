@@ -20,8 +20,8 @@
 #define PFPA_READ_BYTE(p) (*(p))
 #endif
 
-#define PFPA_PROTOCOL_VERSION 2
-#define PFPA_FW_MAJOR 2
+#define PFPA_PROTOCOL_VERSION 3
+#define PFPA_FW_MAJOR 3
 #define PFPA_FW_MINOR 0
 #define PFPA_FW_PATCH 0
 #define PFPA_SYNC0 0xA5
@@ -84,12 +84,12 @@
 
 /* SET_PARAMS (host->fw): Load a complete parameter set (only while stopped). Reply: ACK; on rejection the previous set stays active. */
 #define PFPA_MSG_SET_PARAMS 0x02
-#define PFPA_SET_PARAMS_LEN 160
+#define PFPA_SET_PARAMS_LEN 172
 typedef struct __attribute__((packed)) {
     uint8_t controller; /* [-] 0 SMC, 1 PIDSMC, 2 PID */
     uint8_t filter_order; /* [-] command filter: 0 none, 1 or 2 (Butterworth, Tustin, pre-warped) */
     uint8_t pid_use_filter; /* [-] PID only: 1 passes the PID output through the filter */
-    uint8_t reserved; /* [-] must be 0 */
+    uint8_t estimator; /* [-] 0 filtered differences (est_fv, est_fa), 1 tracking, 2 kalman (predict-correct with est_k1..3; FIRMWARE_ESTIMATORS) */
     float lam; /* [rad/s] SMC lambda */
     float eta; /* [m/s^3] SMC reaching gain */
     float phi; /* [m/s^2] SMC boundary layer width */
@@ -129,8 +129,11 @@ typedef struct __attribute__((packed)) {
     float pres_offset; /* [Pa] added to the MPX5700GP reading P = p_atm + ((code + 0.5)/1024 - 0.04)/0.0012858 kPa + pres_offset */
     float valve_null; /* [duty] PWM duty at u = 0 (valve null/centre) */
     float valve_span; /* [duty] duty = valve_null + valve_span * u */
+    float est_k1; /* [-] predict-correct estimator: position gain (x += k1 r, r the position residual) */
+    float est_k2; /* [1/s] predict-correct estimator: velocity gain (v += k2 r) */
+    float est_k3; /* [1/s^2] predict-correct estimator: acceleration gain (a += k3 r) */
 } pfpa_set_params_t;
-typedef char pfpa_set_params_size_check[(sizeof(pfpa_set_params_t) == 160) ? 1 : -1];
+typedef char pfpa_set_params_size_check[(sizeof(pfpa_set_params_t) == 172) ? 1 : -1];
 
 /* START (host->fw): Start the controller at t = 0. Reply: ACK. Clears latched faults. */
 #define PFPA_MSG_START 0x03
@@ -213,7 +216,7 @@ typedef char pfpa_error_size_check[(sizeof(pfpa_error_t) == 6) ? 1 : -1];
 #define PFPA_SP_CONTROLLER 0
 #define PFPA_SP_FILTER_ORDER 1
 #define PFPA_SP_PID_USE_FILTER 2
-#define PFPA_SP_RESERVED 3
+#define PFPA_SP_ESTIMATOR 3
 #define PFPA_SP_LAM 4
 #define PFPA_SP_ETA 5
 #define PFPA_SP_PHI 6
@@ -253,13 +256,16 @@ typedef char pfpa_error_size_check[(sizeof(pfpa_error_t) == 6) ? 1 : -1];
 #define PFPA_SP_PRES_OFFSET 40
 #define PFPA_SP_VALVE_NULL 41
 #define PFPA_SP_VALVE_SPAN 42
+#define PFPA_SP_EST_K1 43
+#define PFPA_SP_EST_K2 44
+#define PFPA_SP_EST_K3 45
 #define PFPA_SP_N_U8 4
 #define PFPA_SP_FIRST_FLOAT 4
-#define PFPA_SP_N_FLOAT 39
+#define PFPA_SP_N_FLOAT 42
 static const uint8_t pfpa_sp_u8_lo[PFPA_SP_N_U8] PFPA_PROGMEM = {0, 0, 0, 0};
-static const uint8_t pfpa_sp_u8_hi[PFPA_SP_N_U8] PFPA_PROGMEM = {2, 2, 1, 0};
-static const float pfpa_sp_lo[PFPA_SP_N_FLOAT] PFPA_PROGMEM = {1.0f, 0.0f, 1e-09f, 0.0f, 0.0f, 0.0f, 0.0f, 0.0f, 0.0f, 0.0f, 0.1f, 0.1f, 0.1f, -0.05f, 0.0f, 0.0f, -7.0f, -0.05f, -0.05f, 110000.0f, 0.02f, 0.001f, 0.0f, 0.01f, 0.01f, 0.1f, 0.0f, 110000.0f, 50000.0f, 100.0f, 100.0f, 1.05f, 0.01f, 1e-09f, -1.0f, -0.001f, -50000.0f, 0.05f, 0.01f};
-static const float pfpa_sp_hi[PFPA_SP_N_FLOAT] PFPA_PROGMEM = {5000.0f, 10000.0f, 10.0f, 100.0f, 1000.0f, 1.0f, 1000000.0f, 100000000.0f, 10000.0f, 1.0f, 450.0f, 450.0f, 450.0f, 0.1f, 0.05f, 20.0f, 7.0f, 0.1f, 0.1f, 800000.0f, 5.0f, 10.0f, 100000.0f, 1.0f, 2.0f, 100.0f, 100000.0f, 1000000.0f, 120000.0f, 1000.0f, 500.0f, 1.8f, 1.0f, 0.001f, 1.0f, 0.001f, 50000.0f, 0.95f, 0.5f};
+static const uint8_t pfpa_sp_u8_hi[PFPA_SP_N_U8] PFPA_PROGMEM = {2, 2, 1, 2};
+static const float pfpa_sp_lo[PFPA_SP_N_FLOAT] PFPA_PROGMEM = {1.0f, 0.0f, 1e-09f, 0.0f, 0.0f, 0.0f, 0.0f, 0.0f, 0.0f, 0.0f, 0.1f, 0.1f, 0.1f, -0.05f, 0.0f, 0.0f, -7.0f, -0.05f, -0.05f, 110000.0f, 0.02f, 0.001f, 0.0f, 0.01f, 0.01f, 0.1f, 0.0f, 110000.0f, 50000.0f, 100.0f, 100.0f, 1.05f, 0.01f, 1e-09f, -1.0f, -0.001f, -50000.0f, 0.05f, 0.01f, 0.0f, 0.0f, 0.0f};
+static const float pfpa_sp_hi[PFPA_SP_N_FLOAT] PFPA_PROGMEM = {5000.0f, 10000.0f, 10.0f, 100.0f, 1000.0f, 1.0f, 1000000.0f, 100000000.0f, 10000.0f, 1.0f, 450.0f, 450.0f, 450.0f, 0.1f, 0.05f, 20.0f, 7.0f, 0.1f, 0.1f, 800000.0f, 5.0f, 10.0f, 100000.0f, 1.0f, 2.0f, 100.0f, 100000.0f, 1000000.0f, 120000.0f, 1000.0f, 500.0f, 1.8f, 1.0f, 0.001f, 1.0f, 0.001f, 50000.0f, 0.95f, 0.5f, 2.0f, 4000.0f, 10000000.0f};
 /* SET_PARAMS_RULES: the rules between fields, after the ranges; the first that fails
  * names its field (ACK.field) with PFPA_ACK_INCONSISTENT. */
 static inline uint8_t pfpa_sp_rules(const pfpa_set_params_t *r, uint8_t *field) {
@@ -295,10 +301,16 @@ static inline uint8_t pfpa_sp_rules(const pfpa_set_params_t *r, uint8_t *field) 
     if (!((((r->p_atm + r->pres_offset) - 31109.0371f) + (759.497986f * 0.5f)) >= 0.0f)) { *field = PFPA_SP_PRES_OFFSET; return PFPA_ACK_INCONSISTENT; }
     /* the sensor's full scale reads above p_max (OVERPRESSURE can trip) */
     if (!((((r->p_atm + r->pres_offset) - 31109.0371f) + (759.497986f * 1023.5f)) > r->p_max)) { *field = PFPA_SP_PRES_OFFSET; return PFPA_ACK_INCONSISTENT; }
+    /* the estimator's error decays: p(1) = 2 k3 Ts^2/2 > 0 */
+    if (!((r->est_k3 * 5e-07f) > 0.0f)) { *field = PFPA_SP_EST_K3; return PFPA_ACK_INCONSISTENT; }
+    /* the estimator's error decays: p(-1) < 0, 2 k1 + k2 Ts < 4 */
+    if (!(((2.0f * r->est_k1) + (r->est_k2 * 0.001f)) < 4.0f)) { *field = PFPA_SP_EST_K2; return PFPA_ACK_INCONSISTENT; }
+    /* the estimator's error decays: Jury, k1 k2 Ts > (2 - k1) k3 Ts^2/2 */
+    if (!((r->est_k1 * (r->est_k2 * 0.001f)) > ((2.0f - r->est_k1) * (r->est_k3 * 5e-07f)))) { *field = PFPA_SP_EST_K3; return PFPA_ACK_INCONSISTENT; }
     return PFPA_ACK_OK;
 }
 /* default parameter set (loaded at boot, reported as not yet validated by the host) */
 static const uint8_t pfpa_sp_u8_default[PFPA_SP_N_U8] PFPA_PROGMEM = {1, 1, 1, 0};
-static const float pfpa_sp_default[PFPA_SP_N_FLOAT] PFPA_PROGMEM = {125.0f, 1.27f, 0.000254f, 1.0f, 0.01f, 0.01f, 493.42f, 3100.27f, 10.357f, 0.0031831f, 20.0f, 100.0f, 50.0f, 0.0127f, 0.008255f, 0.5f, 0.0f, -0.002f, 0.035f, 500000.0f, 0.25f, 0.05f, 440.0f, 0.127f, 0.1519f, 1.0f, 605.303858f, 441300.0f, 101300.0f, 287.1f, 273.0f, 1.4f, 0.28f, 5.161e-06f, 0.0f, 4.9609375e-05f, 0.0f, 0.5f, 0.5f};
+static const float pfpa_sp_default[PFPA_SP_N_FLOAT] PFPA_PROGMEM = {125.0f, 1.27f, 0.000254f, 1.0f, 0.01f, 0.01f, 493.42f, 3100.27f, 10.357f, 0.0031831f, 20.0f, 100.0f, 50.0f, 0.0127f, 0.008255f, 0.5f, 0.0f, -0.002f, 0.035f, 500000.0f, 0.25f, 0.05f, 440.0f, 0.127f, 0.1519f, 1.0f, 605.303858f, 441300.0f, 101300.0f, 287.1f, 273.0f, 1.4f, 0.28f, 5.161e-06f, 0.0f, 4.9609375e-05f, 0.0f, 0.5f, 0.5f, 0.314077834f, 39.3646627f, 1646.73669f};
 
 #endif /* PFPA_PROTOCOL_GEN_H */

@@ -39,9 +39,10 @@ from typing import NamedTuple
 
 import numpy as np
 
+from .. import estimators
 from ..sensors import MPX5700_OFFSET, MPX5700_SLOPE_PER_KPA
 
-PROTOCOL_VERSION = 2
+PROTOCOL_VERSION = 3
 SYNC = b"\xa5\x5a"
 HEADER_LEN = 6          # sync(2) type(1) len(1) seq(2)
 CRC_LEN = 2
@@ -51,7 +52,7 @@ TICK_HZ = 1000
 F_CPU = 16_000_000
 
 #: Firmware version reported in HELLO (major, minor, patch).
-FIRMWARE_VERSION = (2, 0, 0)
+FIRMWARE_VERSION = (3, 0, 0)
 
 _CTYPES = {"u8": ("B", "uint8_t"), "u16": ("H", "uint16_t"), "u32": ("I", "uint32_t"),
            "i16": ("h", "int16_t"), "f32": ("f", "float")}
@@ -168,13 +169,35 @@ def _f(name, unit, lo, hi, default, doc):
     return Field(name, "f32", unit, doc, lo, hi, default)
 
 
+#: SET_PARAMS ``estimator``: the estimators of :data:`pfpa_blocks.estimators.ESTIMATORS`
+#: the firmware runs, by code. 0 is the contract's filtered differences (``est_fv``,
+#: ``est_fa``); the others are the predict-correct tracker of
+#: :func:`pfpa_blocks.sensors.tracker_step` with the gains ``est_k1..3`` their
+#: ``gains(Ts)`` give (the same code the simulation runs).
+FIRMWARE_ESTIMATORS = {"differences": 0, "tracking": 1, "kalman": 2}
+
+
+def _predict_correct_defaults() -> tuple:
+    """The default ``est_k1..3``: the firmware's default estimator's gains, or the
+    tracking estimator's when that default is the filtered differences."""
+    name = estimators.FIRMWARE_ESTIMATOR
+    if FIRMWARE_ESTIMATORS[name] == 0:
+        name = "tracking"
+    return estimators.make_estimator(name).gains(1.0 / TICK_HZ)
+
+
+_K_DEFAULT = _predict_correct_defaults()
+
+
 SET_PARAMS_FIELDS = (
     Field("controller", "u8", "-", "0 SMC, 1 PIDSMC, 2 PID", 0, 2, 1),
     Field("filter_order", "u8", "-", "command filter: 0 none, 1 or 2 (Butterworth, Tustin, "
           "pre-warped)", 0, 2, 1),
     Field("pid_use_filter", "u8", "-", "PID only: 1 passes the PID output through the filter",
           0, 1, 1),
-    Field("reserved", "u8", "-", "must be 0", 0, 0, 0),
+    Field("estimator", "u8", "-", "0 filtered differences (est_fv, est_fa), 1 tracking, "
+          "2 kalman (predict-correct with est_k1..3; FIRMWARE_ESTIMATORS)", 0, 2,
+          FIRMWARE_ESTIMATORS[estimators.FIRMWARE_ESTIMATOR]),
     _f("lam", "rad/s", 1.0, 5000.0, 125.0, "SMC lambda"),
     _f("eta", "m/s^3", 0.0, 1e4, 1.27, "SMC reaching gain"),
     _f("phi", "m/s^2", 1e-9, 10.0, 2.54e-4, "SMC boundary layer width"),
@@ -218,6 +241,12 @@ SET_PARAMS_FIELDS = (
        "P = p_atm + ((code + 0.5)/1024 - 0.04)/0.0012858 kPa + pres_offset"),
     _f("valve_null", "duty", 0.05, 0.95, 0.5, "PWM duty at u = 0 (valve null/centre)"),
     _f("valve_span", "duty", 0.01, 0.5, 0.5, "duty = valve_null + valve_span * u"),
+    _f("est_k1", "-", 0.0, 2.0, _K_DEFAULT[0], "predict-correct estimator: position gain "
+       "(x += k1 r, r the position residual)"),
+    _f("est_k2", "1/s", 0.0, 4000.0, _K_DEFAULT[1], "predict-correct estimator: velocity "
+       "gain (v += k2 r)"),
+    _f("est_k3", "1/s^2", 0.0, 1e7, _K_DEFAULT[2], "predict-correct estimator: "
+       "acceleration gain (a += k3 r)"),
 )
 
 # --- SET_PARAMS consistency rules --------------------------------------------------------
@@ -367,6 +396,15 @@ _traj_lo, _traj_hi = F("traj_offset") - F("traj_amp"), F("traj_offset") + F("tra
 _fiber = F("fiber_length")
 _l_short, _l_long = F("length0") - _x_max, F("length0") - _x_min   # L = L0 - x at the limits
 _duty_lo, _duty_hi = F("valve_null") - F("valve_span"), F("valve_null") + F("valve_span")
+# The predict-correct estimator's error e_k = (I - K C) A e_{k-1} on the tick-scaled state
+# (x, v Ts, a Ts^2/2), gains g = (k1, k2 Ts, k3 Ts^2/2), has the characteristic polynomial
+# z^3 + a2 z^2 + a1 z + a0 with a2 = g1 + g2 + g3 - 3, a1 = 3 - 2 g1 - g2 + g3, a0 = g1 - 1.
+# Jury's conditions for its three poles inside the unit circle reduce to p(1) = 2 g3 > 0,
+# -p(-1) = 8 - 4 g1 - 2 g2 > 0 and 1 - a0^2 > |a0 a2 - a1|, whose two sides are
+# g1 (4 - 2 g1 - g2) + g3 (2 - g1) > 0 (implied by the others) and g1 g2 > (2 - g1) g3
+# (which also gives 0 < g1 < 2). The gains are checked whatever estimator runs.
+_TS = 1.0 / TICK_HZ
+_g1, _g2, _g3 = F("est_k1"), F("est_k2") * _TS, F("est_k3") * (0.5 * _TS * _TS)
 
 #: The SET_PARAMS rules between fields, checked in this order after every field's range.
 SET_PARAMS_RULES = (
@@ -389,6 +427,11 @@ SET_PARAMS_RULES = (
     Rule("pres_offset", _p_at(0) >= 0.0, "code 0 reads a non-negative absolute pressure"),
     Rule("pres_offset", _p_at(ADC_CODES - 1) > F("p_max"),
          "the sensor's full scale reads above p_max (OVERPRESSURE can trip)"),
+    Rule("est_k3", _g3 > 0.0, "the estimator's error decays: p(1) = 2 k3 Ts^2/2 > 0"),
+    Rule("est_k2", 2.0 * _g1 + _g2 < 4.0, "the estimator's error decays: p(-1) < 0, "
+         "2 k1 + k2 Ts < 4"),
+    Rule("est_k3", _g1 * _g2 > (2.0 - _g1) * _g3, "the estimator's error decays: Jury, "
+         "k1 k2 Ts > (2 - k1) k3 Ts^2/2"),
 )
 
 
@@ -673,13 +716,45 @@ def set_params_defaults() -> dict:
     return {f.name: f.default for f in SET_PARAMS_FIELDS}
 
 
-def set_params_from(plant=None, gains=None, filt=None, trajectory=None, **overrides) -> dict:
+def estimator_fields(estimator) -> dict:
+    """The SET_PARAMS fields that make the firmware run ``estimator``.
+
+    Parameters
+    ----------
+    estimator : object or str
+        An instance of :data:`pfpa_blocks.estimators.ESTIMATORS` or a registered name
+        (``"default"``: :data:`~pfpa_blocks.estimators.FIRMWARE_ESTIMATOR`) of one the
+        firmware runs (:data:`FIRMWARE_ESTIMATORS`).
+
+    Returns
+    -------
+    dict
+        ``estimator`` and, for the filtered differences, ``est_fv``, ``est_fa`` [Hz], else
+        ``est_k1..3`` [-, 1/s, 1/s^2]: the instance's own ``gains(Ts)`` at the tick.
+    """
+    if isinstance(estimator, str):
+        name = estimators.FIRMWARE_ESTIMATOR if estimator == "default" else estimator
+        estimator = estimators.make_estimator(name)
+    name = estimators.estimator_name(estimator)
+    if name not in FIRMWARE_ESTIMATORS:
+        raise ValueError(f"estimator={name!r} does not run in the firmware; allowed: "
+                         f"{sorted(FIRMWARE_ESTIMATORS)}")
+    code = FIRMWARE_ESTIMATORS[name]
+    if code == 0:
+        return {"estimator": code, "est_fv": float(estimator.f_v), "est_fa": float(estimator.f_a)}
+    k1, k2, k3 = estimator.gains(1.0 / TICK_HZ)
+    return {"estimator": code, "est_k1": k1, "est_k2": k2, "est_k3": k3}
+
+
+def set_params_from(plant=None, gains=None, filt=None, trajectory=None, estimator=None,
+                    **overrides) -> dict:
     """SET_PARAMS values from the package's parameter dataclasses.
 
     ``plant`` (:class:`~pfpa_blocks.params.PlantParams`), ``gains``
     (:class:`~pfpa_blocks.params.SMCGains`/``PIDSMCGains``), ``filt``
     (:class:`~pfpa_blocks.params.FilterParams`, order 1 or 2 only), ``trajectory``
-    (:class:`~pfpa_blocks.params.Trajectory`); any field can be overridden by keyword.
+    (:class:`~pfpa_blocks.params.Trajectory`), ``estimator`` (an instance or registry name,
+    :func:`estimator_fields`); any field can be overridden by keyword.
     """
     vals = set_params_defaults()
     if plant is not None:
@@ -704,6 +779,8 @@ def set_params_from(plant=None, gains=None, filt=None, trajectory=None, **overri
         vals["traj_amp"] = float(trajectory.amplitude)
         vals["traj_freq"] = float(trajectory.freq_hz)
         vals["traj_phase"] = float(trajectory.phase)
+    if estimator is not None:
+        vals.update(estimator_fields(estimator))
     unknown = set(overrides) - set(vals)
     if unknown:
         raise KeyError(f"unknown SET_PARAMS fields {sorted(unknown)}")
