@@ -720,18 +720,19 @@ def test_valve_counts_are_the_rounded_duty_for_any_command(lib, null, span):
 # --- the whole tick against the Python sampled-data controller ------------------------
 
 def _tick_compare(lib, controller, gains, filt, n_ticks=3000, seed=20, codes=False,
-                  plant=None, overrides=None):
+                  plant=None, overrides=None, estimator="differences"):
     rng = np.random.default_rng(seed)
     plant = plant_f32(PlantParams() if plant is None else plant)
     traj = Trajectory()
     values = P.set_params_from(plant=plant, gains=gains, filt=filt, trajectory=traj,
-                               controller=P.CONTROLLERS[controller.upper()], **(overrides or {}))
+                               controller=P.CONTROLLERS[controller.upper()],
+                               estimator=estimator, **(overrides or {}))
     cfg = Cfg(lib, values)
     assert cfg.result == 0
     st = ctypes.create_string_buffer(lib.pfpa_state_size())
     lib.pfpa_ctl_start(st, cfg.ptr)
     ctrl = sampled.sampled_controller(controller, model=plant, gains=gains, trajectory=traj,
-                                      filter_params=filt)
+                                      filter_params=filt, estimator=estimator)
     # measurements: a smooth path near the reference, quantised like the ADC
     t = np.arange(n_ticks) * 1e-3
     x_true = traj.offset + traj.amplitude * np.sin(2 * np.pi * traj.freq_hz * t + 0.3) * 0.9
@@ -767,33 +768,78 @@ def _tick_compare(lib, controller, gains, filt, n_ticks=3000, seed=20, codes=Fal
     return worst
 
 
-@pytest.mark.parametrize("controller, gains, filt", [
-    ("pidsmc", PIDSMCGains(), FilterParams(order=1)),
-    ("pidsmc", PIDSMCGains(), FilterParams(order=2)),
-    ("smc", SMCGains(), FilterParams(order=1)),
-])
-def test_tick_matches_the_sampled_data_contract(lib, controller, gains, filt):
+#: Tolerances of the tick against the contract, per estimator and path (docs/sampled-data.md,
+#: "Parity"). The filtered differences are float32 like the law: 1e-4 everywhere (see the
+#: module docstring). The predict-correct estimators run in fixed point (Q24 position
+#: codes): the rounding of their states (2^-24 code, 3e-12 m) is amplified by the slow
+#: error dynamics ((I - M)^-1, poles ~0.9) to ~1e-7 m/s and ~2e-5 m/s^2 (measured: v 8e-5,
+#: a 3e-5 of the scales below), so v and a get 3e-4. On the table path their law reads the
+#: model terms at the ADC code nearest x_hat, up to half a code (25 um) from x_hat, where
+#: the contract evaluates them at x_hat itself: the law alone moves by up to 3.5e-4 of
+#: |u| + 1 over half a code (measured in Python), so u gets 1e-3 there.
+PARITY = {
+    ("differences", False): {"v": 1e-4, "a": 1e-4, "u": 1e-4},
+    ("differences", True): {"v": 1e-4, "a": 1e-4, "u": 1e-4},
+    ("tracking", False): {"v": 3e-4, "a": 3e-4, "u": 1e-4},
+    ("tracking", True): {"v": 3e-4, "a": 3e-4, "u": 1e-3},
+    ("kalman", False): {"v": 3e-4, "a": 3e-4, "u": 1e-4},
+    ("kalman", True): {"v": 3e-4, "a": 3e-4, "u": 1e-3},
+}
+TICK_CASES = [("pidsmc", PIDSMCGains(), FilterParams(order=1)),
+              ("pidsmc", PIDSMCGains(), FilterParams(order=2)),
+              ("smc", SMCGains(), FilterParams(order=1))]
+
+
+@pytest.mark.parametrize("estimator", sorted(P.FIRMWARE_ESTIMATORS))
+@pytest.mark.parametrize("controller, gains, filt", TICK_CASES)
+def test_tick_matches_the_sampled_data_contract(lib, controller, gains, filt, estimator):
     """docs/sampled-data.md steps 2-7, tick by tick, fed the same measurements."""
-    worst = _tick_compare(lib, controller, gains, filt)
+    worst = _tick_compare(lib, controller, gains, filt, estimator=estimator)
+    tol = PARITY[estimator, False]
     assert worst["xd"] < 1e-6          # table + rotation vs exact sin
-    assert worst["v"] < 1e-4 and worst["a"] < 1e-4
-    assert worst["u_law"] < 1e-4 and worst["u_f"] < 1e-4
-    assert worst["u"] < 1e-4
+    assert worst["v"] < tol["v"] and worst["a"] < tol["a"], worst
+    assert worst["u_law"] < tol["u"] and worst["u_f"] < tol["u"], worst
+    assert worst["u"] < tol["u"], worst
 
 
-@pytest.mark.parametrize("controller, gains, filt", [
-    ("pidsmc", PIDSMCGains(), FilterParams(order=1)),
-    ("pidsmc", PIDSMCGains(), FilterParams(order=2)),
-    ("smc", SMCGains(), FilterParams(order=1)),
-])
-def test_tick_from_adc_codes_matches_the_sampled_data_contract(lib, controller, gains, filt):
+@pytest.mark.parametrize("estimator", sorted(P.FIRMWARE_ESTIMATORS))
+@pytest.mark.parametrize("controller, gains, filt", TICK_CASES)
+def test_tick_from_adc_codes_matches_the_sampled_data_contract(lib, controller, gains, filt,
+                                                               estimator):
     """The same, through the entry point the control interrupt calls (ADC codes in,
-    model terms from model_tables.h); same tolerances."""
-    worst = _tick_compare(lib, controller, gains, filt, codes=True)
+    model terms from model_tables.h); tolerances as PARITY states."""
+    worst = _tick_compare(lib, controller, gains, filt, codes=True, estimator=estimator)
+    tol = PARITY[estimator, True]
     assert worst["xd"] < 1e-6
-    assert worst["v"] < 1e-4 and worst["a"] < 1e-4
-    assert worst["u_law"] < 1e-4 and worst["u_f"] < 1e-4
-    assert worst["u"] < 1e-4
+    assert worst["v"] < tol["v"] and worst["a"] < tol["a"], worst
+    assert worst["u_law"] < tol["u"] and worst["u_f"] < tol["u"], worst
+    assert worst["u"] < tol["u"], worst
+
+
+@pytest.mark.parametrize("estimator", ["tracking", "kalman"])
+def test_a_position_glitch_saturates_the_fixed_point_estimator_and_it_recovers(lib, estimator):
+    """A code jumping by 600 for one tick (a sensor glitch) must not overflow the Q24
+    states: the estimates stay finite and within the stated bounds (16 codes per tick and
+    16 codes per tick^2 / 2), and return to rest as the contract's do."""
+    values = P.set_params_from(estimator=estimator)
+    cfg = Cfg(lib, values)
+    assert cfg.result == 0
+    st = ctypes.create_string_buffer(lib.pfpa_state_size())
+    lib.pfpa_ctl_start(st, cfg.ptr)
+    out = (ctypes.c_float * 10)()
+    lsb, ts = values["pos_gain"], 1e-3
+    vs, as_ = [], []
+    for k in range(600):
+        lib.pfpa_ctl_tick_codes(st, cfg.ptr, 900 if k == 100 else 300, 200)
+        lib.pfpa_state_get(st, out)
+        vs.append(out[0])
+        as_.append(out[1])
+    vs, as_ = np.array(vs), np.array(as_)
+    assert np.all(np.isfinite(vs)) and np.all(np.isfinite(as_))
+    assert np.max(np.abs(vs)) <= 16 * lsb / ts * 1.0001
+    assert np.max(np.abs(as_)) <= 16 * lsb * 2 / ts ** 2 * 1.0001
+    assert np.max(np.abs(vs[101:])) > 1e-3          # the glitch was seen
+    assert abs(vs[-1]) < 1e-6 and abs(as_[-1]) < 1e-3
 
 
 def test_tick_pid_matches_the_contract(lib):
@@ -801,7 +847,8 @@ def test_tick_pid_matches_the_contract(lib):
     gains = pid.default_gains()
     plant = plant_f32(PlantParams())
     traj = Trajectory()
-    values = P.set_params_from(plant=plant, trajectory=traj,
+    # the PID law on the measured x: the contract's differences (x_hat = x)
+    values = P.set_params_from(plant=plant, trajectory=traj, estimator="differences",
                                controller=P.CONTROLLERS["PID"], pid_kp=gains.kp,
                                pid_ki=gains.ki, pid_kd=gains.kd, pid_tf=gains.tf)
     cfg = Cfg(lib, values)

@@ -17,6 +17,35 @@
 #define PI_F 3.14159265358979f
 #define INCH_M 0.0254f
 #define Q24_TO_UNIT 5.9604644775390625e-08f      /* 2^-24, exact */
+#define Q29 536870912.0f                         /* 2^29, exact */
+#define Q24_UNIT 16777216L                       /* 2^24: one position code in Q24 */
+/* the predict-correct estimator's bounds (Q24 codes; tick_core): the residual below 16
+ * codes and the measured step below 31, so that r 8 and every sum fit 32 bits; V and A
+ * (v Ts, a Ts^2/2) below 16 codes (0.79 m/s, 1,590 m/s^2 at the default 0.0496 mm) */
+#define Q_R_MAX (16L * Q24_UNIT - 1)
+#define Q_S_MAX (16L * Q24_UNIT)
+#define Q_DX_CODES 31
+
+/* x clamped to [-m, m] */
+static inline int32_t clamp_q(int32_t x, int32_t m) { return x > m ? m : (x < -m ? -m : x); }
+/* r g for g = q 2^-29 (|g| < 4) and |r| < 2^28: the high word of (8 r) q, rounded to
+ * nearest (truncation's bias of half a unit would be amplified by the estimator's slow
+ * error dynamics, (I - M)^-1, to hundreds of units). From four 16x16-bit products (the
+ * AVR's 64-bit multiply and shift cost ~280 cycles, these ~100): with p = 8 r =
+ * ph 2^16 + pl, q = qh 2^16 + ql (ph, qh signed), p q + 2^31 = (ph qh + bh + ch) 2^32 +
+ * (bl + cl + (pl ql >> 16) + 2^15) 2^16 + (pl ql mod 2^16), b = ph ql, c = qh pl. */
+__attribute__((always_inline)) static inline int32_t mul_q29(int32_t r, int32_t q) {
+    int32_t p = r * 8;
+    int16_t ph = (int16_t)(p >> 16), qh = (int16_t)(q >> 16);
+    uint16_t pl = (uint16_t)p, ql = (uint16_t)q;
+    /* an empty asm hides where the halves came from: else avr-gcc merges the products
+     * back into four full 32x32-bit multiplies (__mulsi3) */
+    __asm__("" : "+r"(ph), "+r"(qh), "+r"(pl), "+r"(ql));
+    int32_t b = (int32_t)ph * (int32_t)ql, c = (int32_t)qh * (int32_t)pl;
+    uint32_t d = (uint32_t)pl * ql;
+    uint32_t x = (uint32_t)(uint16_t)b + (uint16_t)c + (uint16_t)(d >> 16) + 0x8000u;
+    return (int32_t)ph * qh + (b >> 16) + (c >> 16) + (int32_t)(x >> 16);
+}
 
 /* A float is finite iff its exponent bits are not all ones (independent of -ffast-math). */
 static uint8_t is_finite_bits(float v) {
@@ -194,9 +223,24 @@ uint8_t pfpa_cfg_load(pfpa_cfg_t *cfg, const uint8_t *payload, uint8_t len, uint
         float av = one_minus_exp_neg(2.0f * PI_F * r.est_fv * PFPA_TS);
         float aa = one_minus_exp_neg(2.0f * PI_F * r.est_fa * PFPA_TS);
         c->tk.ev1 = 1.0f - av;
-        c->ev2 = av * PFPA_INV_TS;
         c->tk.ea1 = 1.0f - aa;
-        c->ea2 = aa * PFPA_INV_TS;
+        c->tk.estimator = r.estimator;
+        /* the gains times 2^29 (|g| < 4 by the SET_PARAMS rules), rounded */
+        c->tk.q_c1 = (int32_t)lrintf((r.est_k1 - 1.0f) * Q29);
+        c->tk.q_g2 = (int32_t)lrintf(r.est_k2 * PFPA_TS * Q29);
+        c->tk.q_g3 = (int32_t)lrintf(r.est_k3 * (0.5f * PFPA_TS * PFPA_TS) * Q29);
+        c->tk.code_neg = r.pos_gain < 0.0f;
+        c->tk.q_x = fabsf(r.pos_gain) * Q24_TO_UNIT;
+        c->tk.q_per_m = 1.0f / c->tk.q_x;
+        /* the scaled states (tick_core): differences V = v/ev2, A = a/(ea2 ev2) with
+         * ev2 = av/Ts, ea2 = aa/Ts; predict-correct V = v Ts/q_x, A = a Ts^2/(2 q_x) */
+        if (r.estimator == 0) {
+            c->v_sc = av * PFPA_INV_TS;
+            c->a_sc = aa * PFPA_INV_TS * c->v_sc;
+        } else {
+            c->v_sc = c->tk.q_x * PFPA_INV_TS;
+            c->a_sc = 2.0f * c->tk.q_x * PFPA_INV_TS * PFPA_INV_TS;
+        }
     }
     float w_traj = 2.0f * PI_F * r.traj_freq;     /* reference angular frequency [rad/s] */
     float amp_w_q, amp_w2_q;                       /* A w, A w^2, times 2^-24 */
@@ -309,29 +353,29 @@ uint8_t pfpa_cfg_load(pfpa_cfg_t *cfg, const uint8_t *payload, uint8_t len, uint
         u->k_guard = amax_1e6;
         u->lim = 1.0f;
         u->lim_bits = fbits(1.0f);
-        /* the tick's: V = v/ev2, A = a/kappa, e1/ev2, e2/kappa, s/kappa, num/ev2 */
-        float ev2 = c->ev2, kappa = c->ea2 * c->ev2, w2 = w_traj * w_traj;
-        c->kappa = kappa;
-        c->inv_kappa = 1.0f / kappa;
+        /* the tick's: V = v/vsc, A = a/asc, e1/vsc, e2/asc, s/asc, num/vsc with
+         * vsc, asc the estimator's state scales (v_sc, a_sc) */
+        float vsc = c->v_sc, asc = c->a_sc, w2 = w_traj * w_traj;
+        c->inv_a_sc = 1.0f / asc;
         law_k_t *t = &c->tk.law;
-        t->s1 = lam3 * ev2 / kappa;
-        t->s0 = lam2_3 / kappa;
-        t->n2 = -lam3 * kappa / ev2;
+        t->s1 = lam3 * vsc / asc;
+        t->s0 = lam2_3 / asc;
+        t->n2 = -lam3 * asc / vsc;
         t->n1 = w2 - lam2_3;         /* x_d''' = -w^2 x_d' = w^2 (e1 - v): w^2 e1 here, */
         t->bw = -w2;                    /* and -w^2 v with the model term v (b1 P + b0) */
-        t->n0 = -c->lam_cubed / ev2;
-        t->dm = damp_over_m * kappa / ev2;
-        t->eta = r.eta / ev2;
+        t->n0 = -c->lam_cubed / vsc;
+        t->dm = damp_over_m * asc / vsc;
+        t->eta = r.eta / vsc;
         t->m_eta = -t->eta;
-        t->eta_over_phi = u->eta_over_phi * kappa / ev2;
-        t->phi_bits = fbits(r.phi / kappa);
-        t->k = kp_over_amax * lim * ev2;
+        t->eta_over_phi = u->eta_over_phi * asc / vsc;
+        t->phi_bits = fbits(r.phi / asc);
+        t->k = kp_over_amax * lim * vsc;
         t->k_guard = amax_1e6 * lim;
         t->lim = lim;
         t->lim_bits = fbits(lim);
-        c->tk.e1c = -amp_w_q / ev2;
-        c->tk.e2c = amp_w2_q / kappa;
-        c->tk.li_c = c->lam_cubed * PFPA_TS / kappa;
+        c->tk.e1c = -amp_w_q / vsc;
+        c->tk.e2c = amp_w2_q / asc;
+        c->tk.li_c = c->lam_cubed * PFPA_TS / asc;
     }
     return PFPA_ACK_OK;
 }
@@ -504,11 +548,11 @@ void pfpa_reference(const pfpa_cfg_t *c, uint32_t phase, float out[4]) {
 void pfpa_ctl_start(pfpa_state_t *st, const pfpa_cfg_t *cfg) {
     memset(st, 0, sizeof *st);
     st->phase = cfg->phase0;
-    /* for pfpa_state_get only: the tick keeps v/ev2, a/kappa, s/kappa, lam^3 I/kappa and
+    /* for pfpa_state_get only: the tick keeps v/v_sc, a/a_sc, s/a_sc, lam^3 I/a_sc and
      * (SMC, PIDSMC) b0 u_law */
-    st->v_scale = cfg->ev2;
-    st->a_scale = cfg->kappa;
-    st->i_scale = cfg->kappa / cfg->lam_cubed;
+    st->v_scale = cfg->v_sc;
+    st->a_scale = cfg->a_sc;
+    st->i_scale = cfg->a_sc / cfg->lam_cubed;
     st->inv_law_lim = cfg->tk.controller == PFPA_CTRL_PID ? 1.0f : 1.0f / cfg->tk.law.lim;
 }
 
@@ -520,19 +564,65 @@ uint32_t pfpa_phase_at(const pfpa_cfg_t *c, uint32_t k) {
 __attribute__((always_inline)) static inline float tick_core(
         pfpa_state_t *st, const pfpa_cfg_t *c, const pfpa_tick_k_t *T, float x, float p,
         const uint16_t *codes) {
-    /* 2. estimator: cascaded filtered backward differences; x_{-1} = x_0, v_{-1} = a_{-1} = 0.
-     * v_k = ev1 v_{k-1} + ev2 (x_k - x_{k-1}), a_k = ea1 a_{k-1} + ea2 (v_k - v_{k-1}), kept
-     * scaled (V = v/ev2, A = a/kappa, kappa = ea2 ev2), so that each is one fmaf: the
-     * law's coefficients carry the scales (law_k_t). */
-    if (st->k == 0) {
+    /* 2. estimator; x_{-1} = x_0 (x_hat_{-1} = x_0 too), v_{-1} = a_{-1} = 0. The states
+     * are kept scaled (V = v/v_sc, A = a/a_sc) so that each update is one fmaf: the law's
+     * coefficients carry the scales (law_k_t). */
+    if (st->k == 0) {         /* (pfpa_ctl_start zeroed the fixed-point states) */
         st->x_prev = x;
+        if (codes) st->cx_prev = codes[0];
         st->v = 0.0f;
         st->a = 0.0f;
     }
-    float v = fmaf(T->ev1, st->v, x - st->x_prev);     /* V */
-    float a = fmaf(T->ea1, st->a, v - st->v);           /* A */
-    st->x_prev = x;                 /* also the tick's sampled x and P, for telemetry */
-    st->p = p;
+    float v, a;
+    uint16_t lc[2];                 /* the codes the law's model terms are read at */
+    if (T->estimator == 0) {
+        /* cascaded filtered backward differences (sensors.Estimator):
+         * v_k = ev1 v_{k-1} + ev2 (x_k - x_{k-1}), a_k = ea1 a_{k-1} + ea2 (v_k - v_{k-1}),
+         * on V = v/ev2, A = a/(ea2 ev2); the law sees the measured x */
+        v = fmaf(T->ev1, st->v, x - st->x_prev);        /* V */
+        a = fmaf(T->ea1, st->a, v - st->v);             /* A */
+        st->x_prev = x;
+        if (codes) { lc[0] = codes[0]; lc[1] = codes[1]; }
+    } else {
+        /* predict-correct (sensors.tracker_step): x- = x_hat + V + A, V- = V + 2 A,
+         * A- = A; r = x_k - x-; (x_hat, V, A) = (x-, V-, A-) + (k1, k2 Ts, k3 Ts^2/2) r.
+         * In fixed point: Q24 position codes signed along x (2^24 = one code), with
+         * d = x_hat - x_k = (k1 - 1) r, V = v Ts, A = a Ts^2/2, so that r = (x_k -
+         * x_{k-1}) - (d + V + A) is integer adds and the gains three 32x32-bit products
+         * (in float the recursion cost ~900 cycles more on the AVR). The law sees x_hat
+         * and V, A as floats (their scales are in law_k_t). Bounds: Q_R_MAX etc. */
+        int32_t dx;
+        if (codes) {
+            int16_t dc = (int16_t)(codes[0] - st->cx_prev);
+            st->cx_prev = codes[0];
+            if (T->code_neg) dc = (int16_t)-dc;
+            if (dc > Q_DX_CODES) dc = Q_DX_CODES;
+            else if (dc < -Q_DX_CODES) dc = -Q_DX_CODES;
+            dx = (int32_t)dc * Q24_UNIT;
+        } else {            /* the formula path (host API, other calibrations) */
+            float q = (x - st->x_prev) * T->q_per_m;
+            const float qmax = (float)Q_DX_CODES * (float)Q24_UNIT;
+            dx = (int32_t)lrintf(q > qmax ? qmax : (q < -qmax ? -qmax : q));
+        }
+        int32_t r = clamp_q(dx - (st->qd + st->qv + st->qa), Q_R_MAX);
+        int32_t qa = st->qa;
+        st->qd = mul_q29(r, T->q_c1);
+        st->qv = clamp_q(st->qv + 2 * qa + mul_q29(r, T->q_g2), Q_S_MAX);
+        st->qa = clamp_q(qa + mul_q29(r, T->q_g3), Q_S_MAX);
+        st->x_prev = x;
+        x = fmaf(T->q_x, (float)st->qd, x);
+        v = (float)st->qv;
+        a = (float)st->qa;
+        if (codes) {
+            /* the model tables at the code nearest x_hat */
+            int16_t n = (int16_t)((st->qd + Q24_UNIT / 2) >> 24);
+            int16_t cxh = (int16_t)(T->code_neg ? codes[0] - n : codes[0] + n);
+            lc[0] = cxh < 0 ? 0u : (cxh > (int16_t)(PFPA_ADC_CODES - 1u) ? (uint16_t)(PFPA_ADC_CODES - 1u)
+                                                                     : (uint16_t)cxh);
+            lc[1] = codes[1];
+        }
+    }
+    st->p = p;                      /* x_prev and p: also the tick's samples, for telemetry */
     st->v = v;
     st->a = a;
     /* 3. reference at t_k: read from the sine table at the DDS phase every tick (constant
@@ -554,22 +644,22 @@ __attribute__((always_inline)) static inline float tick_core(
     uint8_t use_filter = T->filter_order != 0;
     if (T->controller != PFPA_CTRL_PID) {
         const law_k_t *L = &T->law;
-        float e1 = fmaf(T->e1c, cs, v);             /* (v - A w cos) / ev2 */
-        float e2 = fmaf(T->e2c, sn, a);             /* (a + A w^2 sin) / kappa */
-        /* st->li is lam^3 I / kappa, with I the integral of e (Ts e_k per tick) */
+        float e1 = fmaf(T->e1c, cs, v);             /* (v - A w cos) / v_sc */
+        float e2 = fmaf(T->e2c, sn, a);             /* (a + A w^2 sin) / a_sc */
+        /* st->li is lam^3 I / a_sc, with I the integral of e (Ts e_k per tick) */
         if (st->k == 0)     /* I_0 such that s_0 = 0 (controllers.integral_for_zero_surface) */
             st->li = -(e2 + L->s1 * e1 + L->s0 * e);
         else
             st->li = fmaf(T->li_c, e, st->li);
         if (codes) {
-            b0u = law_tab(L, codes[0], codes[1], v, a, p, e, e1, e2, 0, 0.0f, st->li,
+            b0u = law_tab(L, lc[0], lc[1], v, a, p, e, e1, e2, 0, 0.0f, st->li,
                           &st->s, &st->g_guard);
         } else {    /* the formula path: the physical law on the physical values, times b0 */
             float s_phys;
-            b0u = L->lim * law_formula(c, &c->law_unit, x, c->ev2 * v, c->kappa * a, p, e,
-                                       c->ev2 * e1, c->kappa * e2, c->m_amp_w3_q, cs,
-                                       c->kappa * st->li, &s_phys, &st->g_guard);
-            st->s = s_phys * c->inv_kappa;
+            b0u = L->lim * law_formula(c, &c->law_unit, x, c->v_sc * v, c->a_sc * a, p, e,
+                                       c->v_sc * e1, c->a_sc * e2, c->m_amp_w3_q, cs,
+                                       c->a_sc * st->li, &s_phys, &st->g_guard);
+            st->s = s_phys * c->inv_a_sc;
         }
         st->u_law = b0u;
     } else {

@@ -26,9 +26,9 @@ extern "C" {
  *   u   = clip(k num (1/g), -lim, lim), or +-k_guard clipped alike when g has no authority.
  * law_unit: the physical law of pfpa_blocks.controllers (s1 = 3 lam, s0 = 3 lam^2,
  * n2 = -3 lam, n1 = -3 lam^2, n0 = -lam^3, dm = c/M, bw = 0, k = kp/A_max, lim = 1).
- * law_tick: the same law on the tick's scaled quantities (v/ev2, a/kappa, e1/ev2, e2/kappa,
- * s/kappa, num/ev2 with kappa = ea2 ev2, so that the estimator needs no multiplication
- * by ev2 or ea2), with x_d''' = -w^2 x_d' folded into bw and n1 (the reference is a
+ * law_tick: the same law on the tick's scaled quantities (v/v_sc, a/a_sc, e1/v_sc,
+ * e2/a_sc, s/a_sc, num/v_sc with v_sc, a_sc the estimator's state scales, see tick_core,
+ * so that the estimator needs no multiplication by them), with x_d''' = -w^2 x_d' folded into bw and n1 (the reference is a
  * sinusoid) and lim = the command filter's b0 (the law hands the filter b0 u). */
 typedef struct {
     float s1, s0, n2, n1, n0, dm, bw;
@@ -43,9 +43,12 @@ typedef struct {
  * (pfpa_fw_tick), so that the interrupt addresses it directly. */
 typedef struct {
     law_k_t law;                    /* the tick's (scaled) law */
-    float ev1, ea1;                 /* estimator on the scaled states (see tick_core) */
-    float e1c, e2c;                 /* e1/ev2 = V + e1c cos_q24, e2/kappa = A + e2c sin_q24 */
-    float li_c;                     /* lam^3 Ts / kappa: the scaled integral's increment per e */
+    float ev1, ea1;                 /* differences, on the scaled states (see tick_core) */
+    int32_t q_c1, q_g2, q_g3;       /* predict-correct: k1 - 1, k2 Ts, k3 Ts^2/2, times 2^29 */
+    float q_x;                      /* |pos_gain| 2^-24: metres per unit of its Q24 states */
+    float q_per_m;                  /* 2^24 / |pos_gain| (the formula path's x to Q24) */
+    float e1c, e2c;                 /* e1/v_sc = V + e1c cos_q24, e2/a_sc = A + e2c sin_q24 */
+    float li_c;                     /* lam^3 Ts / a_sc: the scaled integral's increment per e */
     float ki_ts, kd_inv_ts;         /* PIDSMC after the filter: Ki Ts, Kd / Ts */
     float fb0, fa1, fa2;            /* command filter (first order uses fb0 and fa1) */
     /* reference: offset, A 2^-24 (the tick's sin and cos are Q24) */
@@ -53,6 +56,8 @@ typedef struct {
     uint32_t phase_inc;             /* DDS phase increment, 2^32 = one period */
     uint32_t phase_inc_lo;          /* its fractional part, 2^-32 units */
     uint8_t controller, filter_order, fast, pid_use_filter;
+    uint8_t estimator;              /* SET_PARAMS estimator: 0 differences, else predict-correct */
+    uint8_t code_neg;               /* pos_gain < 0: the codes count against x */
     /* fast: 1 when model and calibration equal the compiled tables (model_tables.h) */
 } pfpa_tick_k_t;
 
@@ -62,8 +67,8 @@ typedef struct {
     /* the fields the tick reads most come first: the AVR reaches offsets 0..63 from a
      * pointer register directly (ldd), farther ones cost extra address arithmetic */
     pfpa_tick_k_t tk;               /* what the tick reads */
-    float ev2, kappa;               /* v = ev2 V, a = kappa A (kappa = ea2 ev2) */
-    float inv_kappa;
+    float v_sc, a_sc;               /* v = v_sc V, a = a_sc A (the estimator's state scales) */
+    float inv_a_sc;
     law_k_t law_unit;               /* the physical law (host API, formula path) */
     float lam_cubed;                /* lam^3 */
     /* reference: -A w, A w^2, -A w^3, each times 2^-24 (the tick's sin and cos are Q24) */
@@ -78,7 +83,6 @@ typedef struct {
     uint16_t hb_ticks;
     /* SMC, rest */
     float inv_phi;
-    float ea2;                      /* a_k = ea1 a_{k-1} + ea2 (v_k - v_{k-1}) */
     /* PID */
     float pid_kp, pid_ki, pid_kd, pid_cd, pid_ce;
     /* second-order filter coefficients */
@@ -101,8 +105,10 @@ typedef struct {
 /* Controller state (reset by pfpa_ctl_start); hot fields first, as above. */
 typedef struct {
     uint32_t k;                     /* ticks since START */
-    float x_prev, v, a;             /* estimator, scaled: v/ev2 and a/kappa (x_prev: last x) */
-    float li;                       /* SMC integral term lam^3 I / kappa (I: integral of e) */
+    float x_prev, v, a;             /* estimator, scaled: v/v_sc and a/a_sc (x_prev: last x) */
+    int32_t qd, qv, qa;             /* predict-correct, Q24 codes: x_hat - x, v Ts, a Ts^2/2 */
+    uint16_t cx_prev;               /* predict-correct: the last position code */
+    float li;                       /* SMC integral term lam^3 I / a_sc (I: integral of e) */
     float z1;                       /* filter state */
     float uf_prev, j_sum;           /* PIDSMC: previous filtered command, sum of u_f */
     uint32_t phase;                 /* DDS phase of t_k */
@@ -112,7 +118,7 @@ typedef struct {
     float z2;                       /* second-order filter state */
     float pid_i, pid_d, pid_e_prev; /* PID */
     float u_law, u_filt, s;         /* for tests and logging (u_law: times b0 for SMC/PIDSMC,
-                                     * s: divided by kappa) */
+                                     * s: divided by a_sc) */
     float v_scale, a_scale, i_scale, inv_law_lim;   /* for pfpa_state_get */
 } pfpa_state_t;
 

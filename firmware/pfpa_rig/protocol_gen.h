@@ -310,7 +310,7 @@ static inline uint8_t pfpa_sp_rules(const pfpa_set_params_t *r, uint8_t *field) 
     return PFPA_ACK_OK;
 }
 /* default parameter set (loaded at boot, reported as not yet validated by the host) */
-static const uint8_t pfpa_sp_u8_default[PFPA_SP_N_U8] PFPA_PROGMEM = {1, 1, 1, 0};
+static const uint8_t pfpa_sp_u8_default[PFPA_SP_N_U8] PFPA_PROGMEM = {1, 1, 1, 1};
 static const float pfpa_sp_default[PFPA_SP_N_FLOAT] PFPA_PROGMEM = {125.0f, 1.27f, 0.000254f, 1.0f, 0.01f, 0.01f, 493.42f, 3100.27f, 10.357f, 0.0031831f, 20.0f, 100.0f, 50.0f, 0.0127f, 0.008255f, 0.5f, 0.0f, -0.002f, 0.035f, 500000.0f, 0.25f, 0.05f, 440.0f, 0.127f, 0.1519f, 1.0f, 605.303858f, 441300.0f, 101300.0f, 287.1f, 273.0f, 1.4f, 0.28f, 5.161e-06f, 0.0f, 4.9609375e-05f, 0.0f, 0.5f, 0.5f, 0.314077834f, 39.3646627f, 1646.73669f};
 
 #endif /* PFPA_PROTOCOL_GEN_H */
