@@ -206,6 +206,30 @@ class ModelAidedEstimator:
         return (est,) + est
 
 
+@dataclass(frozen=True)
+class GivenGainsTracker:
+    """The predict-correct step of :func:`pfpa_blocks.sensors.tracker_step` with its
+    filter gains given rather than designed: what the firmware runs for ``"tracking"`` and
+    ``"kalman"``, with the gains a SET_PARAMS carries (the emulated rig uses it). Not a
+    design of its own, so not in :data:`ESTIMATORS`.
+
+    Parameters
+    ----------
+    k1, k2, k3 : float
+        Position [-], velocity [1/s] and acceleration [1/s^2] gains on the residual.
+    """
+
+    k1: float
+    k2: float
+    k3: float
+
+    def gains(self, Ts: float):
+        """(k1, k2, k3), whatever Ts."""
+        return (float(self.k1), float(self.k2), float(self.k3))
+
+    step = sensors.TrackingEstimator.step
+
+
 #: The estimators by name: name -> class (its defaults are the named estimator).
 ESTIMATORS: dict[str, type] = {}
 
@@ -224,8 +248,10 @@ register_estimator("model", ModelAidedEstimator)
 #: chosen by the rule of docs/estimation.md from the estimation scores.
 DEFAULT_ESTIMATOR = "tracking"
 
-#: The estimator the firmware runs (and so the emulated rig and FIL): the contract's.
-FIRMWARE_ESTIMATOR = "differences"
+#: The estimator the firmware runs by default (SET_PARAMS ``estimator``; so the emulated
+#: rig, FIL and the contract's default, :func:`pfpa_blocks.sampled.sampled_controller`):
+#: the default above, which the firmware runs in fixed point (docs/firmware.md).
+FIRMWARE_ESTIMATOR = DEFAULT_ESTIMATOR
 
 
 def make_estimator(name: str, **params):

@@ -228,9 +228,9 @@ def sampled_controller(controller: str = "pidsmc", model: PlantParams | None = N
         Control period [s] (default 1 ms), in (0, 0.1].
     estimator : object, str or None
         Velocity/acceleration estimator (step 2): an instance or a registered name of
-        :data:`pfpa_blocks.estimators.ESTIMATORS`; ``"default"`` (default): the
-        contract's filtered differences, :data:`pfpa_blocks.estimators.FIRMWARE_ESTIMATOR`,
-        what the firmware runs; None: the caller passes v and a. A model-aided
+        :data:`pfpa_blocks.estimators.ESTIMATORS`; ``"default"`` (default):
+        :data:`pfpa_blocks.estimators.FIRMWARE_ESTIMATOR`, what the firmware runs by
+        default; None: the caller passes v and a. A model-aided
         estimator without a model gets ``model``.
     reference : callable, optional
         ``t -> (xd, xd1, xd2, xd3)``, default from ``trajectory``.

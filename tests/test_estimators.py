@@ -123,7 +123,9 @@ def test_sampled_controller_takes_an_estimator_name_and_binds_the_model():
     ctrl = sampled.sampled_controller("smc", model=model, estimator="model")
     assert isinstance(ctrl.estimator, E.ModelAidedEstimator)
     assert ctrl.estimator.model is model
-    assert isinstance(sampled.sampled_controller("smc").estimator, sensors.Estimator)
+    # the contract's default is what the firmware runs
+    assert isinstance(sampled.sampled_controller("smc").estimator,
+                      E.ESTIMATORS[E.FIRMWARE_ESTIMATOR])
     assert E.estimator_name(ctrl.estimator) == "model"
 
 

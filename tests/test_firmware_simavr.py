@@ -16,6 +16,8 @@ from pathlib import Path
 import pytest
 
 from conftest import require_tools
+from pfpa_blocks.estimators import FIRMWARE_ESTIMATOR
+from pfpa_blocks.rig import protocol as P
 
 ROOT = Path(__file__).resolve().parents[1]
 FW = ROOT / "firmware"
@@ -125,12 +127,23 @@ def test_no_tick_overran_the_1_ms_period(report):
     _check(report, "no_overrun")
 
 
-def test_pidsmc_isr_average_is_at_most_half_the_budget(report):
-    # acceptance: the control interrupt with PIDSMC at most 50 % of the budget on average
-    # (net, over the 12 s run of the paper's trajectory); the harness's own check agrees
+def test_pidsmc_isr_average_is_at_most_55_percent_of_the_budget(report):
+    # acceptance (issue 11): the control interrupt with PIDSMC and the default estimator at
+    # most 55 % of the budget on average (net, over the 12 s run of the paper's
+    # trajectory; the old 50 % was given up for the predict-correct estimator); the
+    # harness's own check agrees
     assert report["ticks"] >= 10_000
-    assert report["isr_avg_cycles"] <= 0.5 * BUDGET
+    assert report["estimator"] == P.FIRMWARE_ESTIMATORS[FIRMWARE_ESTIMATOR]
+    assert report["isr_avg_cycles"] <= 0.55 * BUDGET
     _check(report, "isr_avg_budget")
+
+
+def test_the_contracts_differences_stay_timed_and_cheaper(report):
+    # the old estimator stays selectable (SET_PARAMS estimator 0): a PIDSMC run with it is
+    # timed too, and the predict-correct estimator is the one that costs more
+    _check(report, "accept_pidsmc_differences")
+    _check(report, "start_pidsmc_differences")
+    assert 0 < report["pidsmc_differences_isr_avg_cycles"] < report["isr_avg_cycles"]
 
 
 def test_tick_profile_names_where_the_cycles_go(report):

@@ -21,6 +21,7 @@ import numpy as np
 import pytest
 
 from conftest import require_tools
+from pfpa_blocks.estimators import FIRMWARE_ESTIMATOR, make_estimator
 from pfpa_blocks.metrics import response_metrics
 from pfpa_blocks.params import Trajectory
 from pfpa_blocks.rig import connect, read_log
@@ -68,8 +69,10 @@ def test_fil_ran_the_real_firmware(fil_run):
 
 def test_fil_tracking_agrees_with_the_sampled_data_simulation(fil_run):
     res, _, _ = fil_run
+    # the firmware's default estimator (SET_PARAMS defaults), as the simulation runs it
     sim = simulate_sampled("pidsmc", trajectory=Trajectory(freq_hz=0.5), duration=DURATION_S,
-                           sensor_suite=SensorSuite(noise_volts=0.0))
+                           sensor_suite=SensorSuite(noise_volts=0.0,
+                                                    estimator=make_estimator(FIRMWARE_ESTIMATOR)))
     # compare what each controller saw: the measured position (the rig logs its sensors)
     sim_meas = type(sim)(sim.time, np.vstack([sim["x_meas"], sim["xd"]]), None, None,
                          output_labels=["x", "xd"], issiso=False, squeeze=False)

@@ -13,7 +13,7 @@ from collections import deque
 
 import numpy as np
 
-from .. import blocks, fast, sampled, sensors
+from .. import blocks, estimators, fast, sampled, sensors
 from ..params import FilterParams, PIDSMCGains, PlantParams, SMCGains, Trajectory
 from ..physics import equilibrium_pressure
 from . import protocol as P
@@ -38,6 +38,15 @@ def model_from(values: dict) -> PlantParams:
     return PlantParams(**{k: float(values[k]) for k in _PLANT_FIELDS})
 
 
+def estimator_from(values: dict):
+    """The estimator a SET_PARAMS parameter set selects, as the firmware runs it: the
+    filtered differences at ``est_fv``, ``est_fa``, or the predict-correct tracker with the
+    gains ``est_k1..3`` it carries (:data:`protocol.FIRMWARE_ESTIMATORS`)."""
+    if int(values["estimator"]) == P.FIRMWARE_ESTIMATORS["differences"]:
+        return sensors.Estimator(f_v=values["est_fv"], f_a=values["est_fa"])
+    return estimators.GivenGainsTracker(values["est_k1"], values["est_k2"], values["est_k3"])
+
+
 def sampled_controller_from(values: dict) -> sampled.SampledController:
     """The package's discrete controller for a SET_PARAMS parameter set."""
     name = controller_name(values)
@@ -49,7 +58,7 @@ def sampled_controller_from(values: dict) -> sampled.SampledController:
         order = int(values["filter_order"])
         filt = FilterParams(cutoff_hz=values["filter_fc"], order=order) \
             if order and int(values["pid_use_filter"]) else None
-        est = sensors.Estimator(f_v=values["est_fv"], f_a=values["est_fa"])
+        est = estimator_from(values)
         return sampled.sampled_controller("pid", model_from(values), gains,
                                           trajectory_from(values), filt, 1.0 / P.TICK_HZ, est)
     if name not in sampled.SAMPLED_CONTROLLERS:
@@ -60,7 +69,7 @@ def sampled_controller_from(values: dict) -> sampled.SampledController:
         else SMCGains(**smc)
     order = int(values["filter_order"])
     filt = FilterParams(cutoff_hz=values["filter_fc"], order=order) if order else None
-    est = sensors.Estimator(f_v=values["est_fv"], f_a=values["est_fa"])
+    est = estimator_from(values)
     return sampled.sampled_controller(name, model_from(values), gains, trajectory_from(values),
                                       filt, 1.0 / P.TICK_HZ, est)
 
