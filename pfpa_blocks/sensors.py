@@ -212,7 +212,7 @@ class Estimator:
 
 @dataclass(frozen=True)
 class TrackingEstimator:
-    """An alternative to the contract's estimator (simulation only, not in the firmware):
+    """The default estimator (``"tracking"``; the firmware runs it: SET_PARAMS ``estimator`` 1):
     a steady-state alpha-beta-gamma tracker on a constant-acceleration model,
 
         predict  x- = x + Ts v + Ts^2 a / 2,  v- = v + Ts a,  a- = a
@@ -306,7 +306,7 @@ class SensorSuite:
         Seed of the noise generator (same seed, same noise).
     estimator : object or None
         Velocity/acceleration estimator (any of :data:`pfpa_blocks.estimators.ESTIMATORS`;
-        default :class:`Estimator`, the firmware's filtered differences).
+        default :class:`Estimator`, the filtered differences, the firmware's estimator 0).
     delay_ticks : int
         Ticks between sampling and use (default 1: the conversions started in the
         previous tick, ``docs/sampled-data.md`` step 1), 0..10.

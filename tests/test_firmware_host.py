@@ -772,7 +772,7 @@ def _tick_compare(lib, controller, gains, filt, n_ticks=3000, seed=20, codes=Fal
 #: "Parity"). The filtered differences are float32 like the law: 1e-4 everywhere (see the
 #: module docstring). The predict-correct estimators run in fixed point (Q24 position
 #: codes): the rounding of their states (2^-24 code, 3e-12 m) is amplified by the slow
-#: error dynamics ((I - M)^-1, poles ~0.9) to ~1e-7 m/s and ~2e-5 m/s^2 (measured: v 8e-5,
+#: error dynamics ((I - M)^-1, poles ~0.9) to ~1e-7 m/s and ~3e-5 m/s^2 (measured: v 1.0e-4,
 #: a 3e-5 of the scales below), so v and a get 3e-4. On the table path their law reads the
 #: model terms at the ADC code nearest x_hat, up to half a code (25 um) from x_hat, where
 #: the contract evaluates them at x_hat itself: the law alone moves by up to 3.5e-4 of

@@ -28,12 +28,15 @@
 
 /* x clamped to [-m, m] */
 static inline int32_t clamp_q(int32_t x, int32_t m) { return x > m ? m : (x < -m ? -m : x); }
-/* r g for g = q 2^-29 (|g| < 4) and |r| < 2^28: the high word of (8 r) q, rounded to
- * nearest (truncation's bias of half a unit would be amplified by the estimator's slow
- * error dynamics, (I - M)^-1, to hundreds of units). From four 16x16-bit products (the
- * AVR's 64-bit multiply and shift cost ~280 cycles, these ~100): with p = 8 r =
- * ph 2^16 + pl, q = qh 2^16 + ql (ph, qh signed), p q + 2^31 = (ph qh + bh + ch) 2^32 +
- * (bl + cl + (pl ql >> 16) + 2^15) 2^16 + (pl ql mod 2^16), b = ph ql, c = qh pl. */
+/* r g for g = q 2^-29 (|g| < 4) and |r| < 2^28: the high word of (8 r) q + 2^31, i.e.
+ * rounded, within one unit and without bias (truncation's bias of half a unit would be
+ * amplified by the estimator's slow error dynamics, (I - M)^-1, to hundreds of units).
+ * From three 16x16-bit products (the AVR's 64-bit multiply and shift cost ~280 cycles):
+ * with p = 8 r = ph 2^16 + pl, q = qh 2^16 + ql (ph, qh signed), p q + 2^31 =
+ * (ph qh + bh + ch) 2^32 + (bl + cl + (pl ql >> 16) + 2^15) 2^16 + (pl ql mod 2^16) for
+ * b = ph ql, c = qh pl; pl ql >> 16 is replaced by its mean over pl, ql / 2 (one multiply
+ * less, ~90 cycles per tick; the result then differs from the rounded one by at most one
+ * unit, 2^-24 code, either way). */
 __attribute__((always_inline)) static inline int32_t mul_q29(int32_t r, int32_t q) {
     int32_t p = r * 8;
     int16_t ph = (int16_t)(p >> 16), qh = (int16_t)(q >> 16);
@@ -42,8 +45,7 @@ __attribute__((always_inline)) static inline int32_t mul_q29(int32_t r, int32_t 
      * back into four full 32x32-bit multiplies (__mulsi3) */
     __asm__("" : "+r"(ph), "+r"(qh), "+r"(pl), "+r"(ql));
     int32_t b = (int32_t)ph * (int32_t)ql, c = (int32_t)qh * (int32_t)pl;
-    uint32_t d = (uint32_t)pl * ql;
-    uint32_t x = (uint32_t)(uint16_t)b + (uint16_t)c + (uint16_t)(d >> 16) + 0x8000u;
+    uint32_t x = (uint32_t)(uint16_t)b + (uint16_t)c + (ql >> 1) + 0x8000u;
     return (int32_t)ph * qh + (b >> 16) + (c >> 16) + (int32_t)(x >> 16);
 }
 
