@@ -816,6 +816,22 @@ def test_tick_from_adc_codes_matches_the_sampled_data_contract(lib, controller, 
     assert worst["u"] < tol["u"], worst
 
 
+@pytest.mark.parametrize("codes", [False, True])
+@pytest.mark.parametrize("estimator", sorted(P.FIRMWARE_ESTIMATORS))
+def test_pid_tick_sees_each_estimator_as_the_contract_does(lib, estimator, codes):
+    """PID's error is x_d - x_hat with the predict-correct estimators (the estimate, not
+    the measurement); it reads no model terms, so both paths get the float path's
+    tolerances."""
+    from pfpa_blocks import pid
+    g = pid.default_gains()
+    worst = _tick_compare(lib, "pid", None, FilterParams(order=1), codes=codes,
+                          estimator=estimator,
+                          overrides=dict(pid_kp=g.kp, pid_ki=g.ki, pid_kd=g.kd, pid_tf=g.tf))
+    tol = PARITY[estimator, False]
+    assert worst["v"] < tol["v"] and worst["a"] < tol["a"], worst
+    assert worst["u_law"] < tol["u"] and worst["u_f"] < tol["u"] and worst["u"] < tol["u"], worst
+
+
 @pytest.mark.parametrize("estimator", ["tracking", "kalman"])
 def test_a_position_glitch_saturates_the_fixed_point_estimator_and_it_recovers(lib, estimator):
     """A code jumping by 600 for one tick (a sensor glitch) must not overflow the Q24

@@ -78,6 +78,7 @@ def test_telemetry_run_tick_counts_from_start(report):
     "boot_hello", "boot_valve_safe", "sensor_scaling",
     "start_without_params_rejected",
     "reject_nan", "reject_inf", "reject_out_of_range", "reject_bad_controller",
+    "reject_unstable_estimator",
     "reject_inconsistent", "accept_params", "params_ok_flag",
     "reject_keeps_previous_ack", "reject_keeps_previous",
     "start_ok", "params_while_running_busy",

@@ -551,6 +551,8 @@ int main(int argc, char **argv) {
     expect_ack(PFPA_MSG_SET_PARAMS, PFPA_ACK_OUT_OF_RANGE, PFPA_SP_CONTROLLER, "reject_bad_controller");
     bad = P; bad.x_min = 0.03f; bad.x_max = 0.02f; send_params(&bad);
     expect_ack(PFPA_MSG_SET_PARAMS, PFPA_ACK_INCONSISTENT, PFPA_SP_X_MAX, "reject_inconsistent");
+    bad = P; bad.est_k3 = 0.0f; send_params(&bad);   /* an estimator pole on z = 1 */
+    expect_ack(PFPA_MSG_SET_PARAMS, PFPA_ACK_INCONSISTENT, PFPA_SP_EST_K3, "reject_unstable_estimator");
     send_params(&P);
     uint64_t c0 = avr->cycle;
     expect_ack(PFPA_MSG_SET_PARAMS, PFPA_ACK_OK, PFPA_NO_FIELD, "accept_params");
