@@ -591,7 +591,7 @@ __attribute__((always_inline)) static inline float tick_core(
          * In fixed point: Q24 position codes signed along x (2^24 = one code), with
          * d = x_hat - x_k = (k1 - 1) r, V = v Ts, A = a Ts^2/2, so that r = (x_k -
          * x_{k-1}) - (d + V + A) is integer adds and the gains three 32x32-bit products
-         * (in float the recursion cost ~900 cycles more on the AVR). The law sees x_hat
+         * (in float the recursion cost ~600 cycles more on the AVR). The law sees x_hat
          * and V, A as floats (their scales are in law_k_t). Bounds: Q_R_MAX etc. */
         int32_t dx;
         if (codes) {
