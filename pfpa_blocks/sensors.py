@@ -306,7 +306,7 @@ class SensorSuite:
         Seed of the noise generator (same seed, same noise).
     estimator : object or None
         Velocity/acceleration estimator (any of :data:`pfpa_blocks.estimators.ESTIMATORS`;
-        default :class:`Estimator`, the filtered differences, the firmware's estimator 0).
+        default :class:`Estimator`, the firmware's filtered differences).
     delay_ticks : int
         Ticks between sampling and use (default 1: the conversions started in the
         previous tick, ``docs/sampled-data.md`` step 1), 0..10.
