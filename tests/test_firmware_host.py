@@ -750,7 +750,8 @@ def _tick_compare(lib, controller, gains, filt, n_ticks=3000, seed=20, codes=Fal
         ps = [float(p_tab[c]) for c in cps]
     state = sampled.initial_tick_state(ctrl, xs[0])
     out = (ctypes.c_float * 10)()
-    worst = {"u_law": 0.0, "u_f": 0.0, "u": 0.0, "xd": 0.0, "v": 0.0, "a": 0.0}
+    worst = {"u_law": 0.0, "u_f": 0.0, "u": 0.0, "xd": 0.0, "v": 0.0, "a": 0.0,
+             "u_law_at_code": 0.0}
     for k in range(n_ticks):
         u_py, state, info = sampled.controller_step(ctrl, state, xs[k], ps[k])
         if codes:
@@ -765,6 +766,20 @@ def _tick_compare(lib, controller, gains, filt, n_ticks=3000, seed=20, codes=Fal
         worst["u_law"] = max(worst["u_law"], abs(u_law - info.u_law) / (abs(info.u_law) + 1.0))
         worst["u_f"] = max(worst["u_f"], abs(u_f - info.u_f) / (abs(info.u_f) + 1.0))
         worst["u"] = max(worst["u"], abs(u_c - u_py))
+        if codes and controller != "pid":
+            # the contract's law with its model terms at the code nearest x_hat (what the
+            # table path reads; e stays x_hat - x_d): skipped where x_hat is within 1e-4
+            # code of the middle between two codes (either is nearest)
+            c = (info.x - xs[k]) / lsb + cxs[k]
+            if abs(c - np.floor(c) - 0.5) < 1e-4:
+                continue
+            near = int(np.clip(np.floor(c + 0.5), 0, 1023))
+            xq = lib.pfpa_table_value(0, near)
+            r = info.ref
+            u_at, _ = controllers.smc_law(xq, info.v, info.a, info.p, r.xd + (xq - info.x),
+                                          r.xd1, r.xd2, r.xd3, state.law[0], plant, gains)
+            worst["u_law_at_code"] = max(worst["u_law_at_code"],
+                                         abs(u_law - float(u_at)) / (abs(float(u_at)) + 1.0))
     return worst
 
 
@@ -776,7 +791,9 @@ def _tick_compare(lib, controller, gains, filt, n_ticks=3000, seed=20, codes=Fal
 #: a 3e-5 of the scales below), so v and a get 3e-4. On the table path their law reads the
 #: model terms at the ADC code nearest x_hat, up to half a code (25 um) from x_hat, where
 #: the contract evaluates them at x_hat itself: the law alone moves by up to 3.5e-4 of
-#: |u| + 1 over half a code (measured in Python), so u gets 1e-3 there.
+#: |u| + 1 over half a code (measured in Python), so u gets 1e-3 there; against the
+#: contract's law with the model terms at that code ("u_law_at_code") the law is held to
+#: 1e-4 again.
 PARITY = {
     ("differences", False): {"v": 1e-4, "a": 1e-4, "u": 1e-4},
     ("differences", True): {"v": 1e-4, "a": 1e-4, "u": 1e-4},
@@ -810,6 +827,7 @@ def test_tick_from_adc_codes_matches_the_sampled_data_contract(lib, controller, 
     model terms from model_tables.h); tolerances as PARITY states."""
     worst = _tick_compare(lib, controller, gains, filt, codes=True, estimator=estimator)
     tol = PARITY[estimator, True]
+    assert worst["u_law_at_code"] < 1e-4, worst
     assert worst["xd"] < 1e-6
     assert worst["v"] < tol["v"] and worst["a"] < tol["a"], worst
     assert worst["u_law"] < tol["u"] and worst["u_f"] < tol["u"], worst
