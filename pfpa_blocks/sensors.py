@@ -212,7 +212,7 @@ class Estimator:
 
 @dataclass(frozen=True)
 class TrackingEstimator:
-    """An alternative to the contract's estimator (simulation only, not in the firmware):
+    """The default estimator (``"tracking"``; the firmware runs it: SET_PARAMS ``estimator`` 1):
     a steady-state alpha-beta-gamma tracker on a constant-acceleration model,
 
         predict  x- = x + Ts v + Ts^2 a / 2,  v- = v + Ts a,  a- = a

@@ -21,6 +21,7 @@ cancellation is mild.
 from __future__ import annotations
 
 import ctypes
+import itertools
 import math
 import struct
 import subprocess
@@ -33,6 +34,8 @@ from conftest import require_tools
 from pfpa_blocks import controllers, physics, sampled
 from pfpa_blocks.params import FilterParams, PIDSMCGains, PlantParams, SMCGains, Trajectory
 from pfpa_blocks.rig import protocol as P
+from pfpa_blocks.rig.emulator import SimulatedRig
+from pfpa_blocks.rig.serial_rig import ParamsRejected, check_set_params
 
 ROOT = Path(__file__).resolve().parents[1]
 FW = ROOT / "firmware"
@@ -371,6 +374,19 @@ def test_every_field_rejects_out_of_range(lib):
     ({"p_tank": 1.2e5, "p_atm": 1.15e5, "p_max": 1.1e5}, "p_max"),
     ({"valve_null": 0.3, "valve_span": 0.4}, "valve_span"),
     ({"pos_gain": 0.0}, "pos_gain"),
+    # calibrations that would make the readings meaningless (issue 12): a full scale of
+    # 1 um or a denormal gain, a full scale reaching outside POS_BAND, a pressure sensor
+    # whose full scale reads below p_max (OVERPRESSURE could never trip)
+    ({"pos_gain": 1e-9}, "pos_gain"),
+    ({"pos_gain": 1e-40}, "pos_gain"),
+    ({"pos_offset": 0.08}, "pos_offset"),
+    ({"pos_gain": -4.96e-5, "pos_offset": 0.0}, "pos_offset"),
+    ({"pres_offset": -5e4, "p_max": 8e5}, "pres_offset"),
+    ({"p_atm": 5e4, "pres_offset": -4e4}, "pres_offset"),
+    # estimator gains whose error dynamics are not stable (a pole on or outside |z| = 1)
+    ({"est_k3": 0.0}, "est_k3"),
+    ({"est_k2": 3500.0}, "est_k2"),
+    ({"est_k3": 1e6}, "est_k3"),
 ])
 def test_inconsistent_sets_are_rejected(lib, change, field):
     cfg = Cfg(lib, dict(P.set_params_defaults(), **change))
@@ -382,6 +398,114 @@ def test_wrong_length_is_rejected(lib):
     payload = P.pack_payload("SET_PARAMS", {})
     cfg = Cfg(lib, payload=payload[:-1])
     assert cfg.result == P.ACK_RESULTS["BAD_LENGTH"]
+
+
+# --- one rule table: the firmware, the emulator and the host check agree ---------------
+
+def _f32_key(v: float) -> int:
+    """float32 v as an integer that orders like the float (adjacent floats differ by 1)."""
+    b = int(np.array(v, dtype=F32).view(np.int32))
+    return b if b >= 0 else -(b & 0x7FFFFFFF)
+
+
+def _f32_of_key(k: int) -> float:
+    b = k if k >= 0 else (-k) | -0x80000000
+    return float(np.array(b, dtype=np.int32).view(F32))
+
+
+def _boundary(holds, good: float, bad: float) -> tuple[float, float]:
+    """Adjacent float32 values (g, b) between good and bad with holds(g) and not holds(b)."""
+    kg, kb = _f32_key(good), _f32_key(bad)
+    while abs(kb - kg) > 1:
+        mid = (kg + kb) // 2
+        if holds(_f32_of_key(mid)):
+            kg = mid
+        else:
+            kb = mid
+    return _f32_of_key(kg), _f32_of_key(kb)
+
+
+def _field(name):
+    return P.SET_PARAMS_FIELDS[P.Rule.index_of(name)]
+
+
+def set_params_cases():
+    """(kind, field or rule, values): both sides of every range bound, and for every rule
+    and every field it reads, the two adjacent float32 values where the rule flips (found
+    by bisection from the defaults, which keep every rule, towards a value that breaks it)."""
+    base = P.set_params_defaults()
+    cases = []
+    for f in P.SET_PARAMS_FIELDS:
+        if f.ctype == "u8":
+            sides = [v for v in (f.lo - 1, f.lo, f.hi, f.hi + 1) if 0 <= v <= 255]
+            sides = [int(v) for v in sides]
+        else:
+            lo, hi = f32(f.lo), f32(f.hi)
+            sides = [float(np.nextafter(F32(lo), F32(-np.inf))), lo, hi,
+                     float(np.nextafter(F32(hi), F32(np.inf)))]
+        cases += [("range", f, dict(base, **{f.name: v})) for v in sides]
+    base32 = {k: f32(v) for k, v in base.items()}
+    for rule in P.SET_PARAMS_RULES:
+        assert rule.cond.holds(base32), rule.doc
+        names = sorted(rule.cond.fields())
+        found = False
+        for name in names:
+            f = P.SET_PARAMS_FIELDS[P.Rule.index_of(name)]
+            others = [n for n in names if n != name]
+            # the other fields at their defaults first, then at corners of their ranges
+            # (p_tank > p_atm cannot be broken by moving one field from the defaults)
+            corners = itertools.product(*[(base[n], _field(n).lo, _field(n).hi) for n in others])
+            for corner in corners:
+                start = dict(base32, **{n: f32(v) for n, v in zip(others, corner)})
+                def holds(v, start=start, name=name):
+                    return rule.cond.holds(dict(start, **{name: v}))
+                tries = sorted({min(max(f32(v), f32(f.lo)), f32(f.hi))
+                                for v in [base[name], f.lo, f.hi, 0.0] + [base[n] for n in names]})
+                good = [v for v in tries if holds(v)]
+                bad = [v for v in tries if not holds(v)]
+                if good and bad:
+                    g, b = _boundary(holds, good[0], bad[0])
+                    cases += [("rule", rule, {**start, name: v}) for v in (g, b)]
+                    found = True
+                    break
+        assert found, f"no boundary found for rule {rule.cond}"
+    return cases
+
+
+def test_the_three_set_params_checkers_agree_on_every_boundary(lib):
+    """The host-built firmware (pfpa_cfg_load with the generated pfpa_sp_rules), the
+    emulator (over its wire, ACK frames) and the host check (check_set_params) give the
+    same result and field on every case; the sides of a range bound fall on either side."""
+    def by_name(exc):
+        return P.ACK_RESULTS[exc.reason], P.Rule.index_of(exc.field)
+
+    cases = set_params_cases()
+    with SimulatedRig() as rig:
+        for kind, what, vals in cases:
+            cfg = Cfg(lib, vals)
+            fw = (cfg.result, cfg.field)
+            try:
+                rig.set_params(vals, check=False)
+                emu = (P.ACK_RESULTS["OK"], P.NO_FIELD)
+            except ParamsRejected as exc:
+                emu = by_name(exc)
+            try:
+                check_set_params(vals)
+                host = (P.ACK_RESULTS["OK"], P.NO_FIELD)
+            except ParamsRejected as exc:
+                host = by_name(exc)
+            label = (kind, getattr(what, "name", None) or str(what.cond),
+                     {k: v for k, v in vals.items() if f32(v) != f32(P.set_params_defaults()[k])})
+            assert fw == emu == host == P.validate_set_params(vals).ack, label
+            if kind == "range":
+                inside = f32(what.lo) <= vals[what.name] <= f32(what.hi)   # as sent
+                rejected_here = fw == (P.ACK_RESULTS["OUT_OF_RANGE"], P.Rule.index_of(what.name))
+                assert rejected_here != inside, label
+    for rule in P.SET_PARAMS_RULES:     # every rule is seen deciding a case
+        flips = [vals for kind, what, vals in cases if kind == "rule" and what is rule
+                 and Cfg(lib, vals).result == P.ACK_RESULTS["INCONSISTENT"]
+                 and Cfg(lib, vals).field == rule.index]
+        assert flips, f"rule {rule.cond} never decided a case"
 
 
 # --- the flow function and the model terms ----------------------------------------------
@@ -540,8 +664,29 @@ def test_limit_checks_on_codes_equal_the_float_comparisons(lib, change):
     ps = [lib.pfpa_pressure_from_adc(cfg.ptr, c) for c in range(1024)]
     for cp in range(1024):
         for cx in range(0, 1024, 1 if cp % 97 == 0 else 61):
-            want = 1 if ps[cp] > pmax else 2 if xs[cx] < xmin else 3 if xs[cx] > xmax else 0
+            rail = 4 if cx == 0 else 5 if cx == 1023 else 0     # the pot's rails
+            want = (1 if ps[cp] > pmax else rail or
+                    (2 if xs[cx] < xmin else 3 if xs[cx] > xmax else 0))
             assert lib.pfpa_limit_trip(cfg.ptr, cx, cp) == want, (cx, cp)
+
+
+@pytest.mark.parametrize("change", [
+    {}, {"pos_gain": -4.96e-5, "pos_offset": 0.0508, "x_min": 0.01, "x_max": 0.03,
+         "traj_offset": 0.02, "traj_amp": 0.005},
+    {"pos_offset": -0.04, "pos_gain": 1.3e-4, "x_min": -0.045, "x_max": 0.095,
+     "length0": 0.34, "fiber_length": 0.4},       # limits beyond the pot's full scale
+])
+def test_the_pot_rails_trip_whatever_the_calibration(lib, change):
+    """Raw position code 0 or 1023 (a broken wire, a pot beyond its travel) trips POS_RANGE
+    for every accepted calibration, even where the converted x lies inside [x_min, x_max]."""
+    cfg = Cfg(lib, dict(P.set_params_defaults(), **change))
+    assert cfg.result == 0, cfg.field
+    cp_ok = 300
+    assert lib.pfpa_limit_trip(cfg.ptr, 512, cp_ok) == 0
+    assert lib.pfpa_limit_trip(cfg.ptr, 0, cp_ok) == 4
+    assert lib.pfpa_limit_trip(cfg.ptr, 1023, cp_ok) == 5
+    for code in (1, 1022):
+        assert lib.pfpa_limit_trip(cfg.ptr, code, cp_ok) not in (4, 5)
 
 
 def test_valve_mapping_null_span_and_safe_state(lib):
@@ -575,18 +720,19 @@ def test_valve_counts_are_the_rounded_duty_for_any_command(lib, null, span):
 # --- the whole tick against the Python sampled-data controller ------------------------
 
 def _tick_compare(lib, controller, gains, filt, n_ticks=3000, seed=20, codes=False,
-                  plant=None, overrides=None):
+                  plant=None, overrides=None, estimator="differences"):
     rng = np.random.default_rng(seed)
     plant = plant_f32(PlantParams() if plant is None else plant)
     traj = Trajectory()
     values = P.set_params_from(plant=plant, gains=gains, filt=filt, trajectory=traj,
-                               controller=P.CONTROLLERS[controller.upper()], **(overrides or {}))
+                               controller=P.CONTROLLERS[controller.upper()],
+                               estimator=estimator, **(overrides or {}))
     cfg = Cfg(lib, values)
     assert cfg.result == 0
     st = ctypes.create_string_buffer(lib.pfpa_state_size())
     lib.pfpa_ctl_start(st, cfg.ptr)
     ctrl = sampled.sampled_controller(controller, model=plant, gains=gains, trajectory=traj,
-                                      filter_params=filt)
+                                      filter_params=filt, estimator=estimator)
     # measurements: a smooth path near the reference, quantised like the ADC
     t = np.arange(n_ticks) * 1e-3
     x_true = traj.offset + traj.amplitude * np.sin(2 * np.pi * traj.freq_hz * t + 0.3) * 0.9
@@ -604,7 +750,8 @@ def _tick_compare(lib, controller, gains, filt, n_ticks=3000, seed=20, codes=Fal
         ps = [float(p_tab[c]) for c in cps]
     state = sampled.initial_tick_state(ctrl, xs[0])
     out = (ctypes.c_float * 10)()
-    worst = {"u_law": 0.0, "u_f": 0.0, "u": 0.0, "xd": 0.0, "v": 0.0, "a": 0.0}
+    worst = {"u_law": 0.0, "u_f": 0.0, "u": 0.0, "xd": 0.0, "v": 0.0, "a": 0.0,
+             "u_law_at_code": 0.0}
     for k in range(n_ticks):
         u_py, state, info = sampled.controller_step(ctrl, state, xs[k], ps[k])
         if codes:
@@ -619,36 +766,114 @@ def _tick_compare(lib, controller, gains, filt, n_ticks=3000, seed=20, codes=Fal
         worst["u_law"] = max(worst["u_law"], abs(u_law - info.u_law) / (abs(info.u_law) + 1.0))
         worst["u_f"] = max(worst["u_f"], abs(u_f - info.u_f) / (abs(info.u_f) + 1.0))
         worst["u"] = max(worst["u"], abs(u_c - u_py))
+        if codes and controller != "pid":
+            # the contract's law with its model terms at the code nearest x_hat (what the
+            # table path reads; e stays x_hat - x_d): skipped where x_hat is within 1e-4
+            # code of the middle between two codes (either is nearest)
+            c = (info.x - xs[k]) / lsb + cxs[k]
+            if abs(c - np.floor(c) - 0.5) < 1e-4:
+                continue
+            near = int(np.clip(np.floor(c + 0.5), 0, 1023))
+            xq = lib.pfpa_table_value(0, near)
+            r = info.ref
+            u_at, _ = controllers.smc_law(xq, info.v, info.a, info.p, r.xd + (xq - info.x),
+                                          r.xd1, r.xd2, r.xd3, state.law[0], plant, gains)
+            worst["u_law_at_code"] = max(worst["u_law_at_code"],
+                                         abs(u_law - float(u_at)) / (abs(float(u_at)) + 1.0))
     return worst
 
 
-@pytest.mark.parametrize("controller, gains, filt", [
-    ("pidsmc", PIDSMCGains(), FilterParams(order=1)),
-    ("pidsmc", PIDSMCGains(), FilterParams(order=2)),
-    ("smc", SMCGains(), FilterParams(order=1)),
-])
-def test_tick_matches_the_sampled_data_contract(lib, controller, gains, filt):
+#: Tolerances of the tick against the contract, per estimator and path (docs/sampled-data.md,
+#: "Parity"). The filtered differences are float32 like the law: 1e-4 everywhere (see the
+#: module docstring). The predict-correct estimators run in fixed point (Q24 position
+#: codes): the rounding of their states (2^-24 code, 3e-12 m) is amplified by the slow
+#: error dynamics ((I - M)^-1, poles ~0.9) to ~1e-7 m/s and ~3e-5 m/s^2 (measured: v 1.0e-4,
+#: a 3e-5 of the scales below), so v and a get 3e-4. On the table path their law reads the
+#: model terms at the ADC code nearest x_hat, up to half a code (25 um) from x_hat, where
+#: the contract evaluates them at x_hat itself: the law alone moves by up to 3.5e-4 of
+#: |u| + 1 over half a code (measured in Python), so u gets 1e-3 there; against the
+#: contract's law with the model terms at that code ("u_law_at_code") the law is held to
+#: 1e-4 again.
+PARITY = {
+    ("differences", False): {"v": 1e-4, "a": 1e-4, "u": 1e-4},
+    ("differences", True): {"v": 1e-4, "a": 1e-4, "u": 1e-4},
+    ("tracking", False): {"v": 3e-4, "a": 3e-4, "u": 1e-4},
+    ("tracking", True): {"v": 3e-4, "a": 3e-4, "u": 1e-3},
+    ("kalman", False): {"v": 3e-4, "a": 3e-4, "u": 1e-4},
+    ("kalman", True): {"v": 3e-4, "a": 3e-4, "u": 1e-3},
+}
+TICK_CASES = [("pidsmc", PIDSMCGains(), FilterParams(order=1)),
+              ("pidsmc", PIDSMCGains(), FilterParams(order=2)),
+              ("smc", SMCGains(), FilterParams(order=1))]
+
+
+@pytest.mark.parametrize("estimator", sorted(P.FIRMWARE_ESTIMATORS))
+@pytest.mark.parametrize("controller, gains, filt", TICK_CASES)
+def test_tick_matches_the_sampled_data_contract(lib, controller, gains, filt, estimator):
     """docs/sampled-data.md steps 2-7, tick by tick, fed the same measurements."""
-    worst = _tick_compare(lib, controller, gains, filt)
+    worst = _tick_compare(lib, controller, gains, filt, estimator=estimator)
+    tol = PARITY[estimator, False]
     assert worst["xd"] < 1e-6          # table + rotation vs exact sin
-    assert worst["v"] < 1e-4 and worst["a"] < 1e-4
-    assert worst["u_law"] < 1e-4 and worst["u_f"] < 1e-4
-    assert worst["u"] < 1e-4
+    assert worst["v"] < tol["v"] and worst["a"] < tol["a"], worst
+    assert worst["u_law"] < tol["u"] and worst["u_f"] < tol["u"], worst
+    assert worst["u"] < tol["u"], worst
 
 
-@pytest.mark.parametrize("controller, gains, filt", [
-    ("pidsmc", PIDSMCGains(), FilterParams(order=1)),
-    ("pidsmc", PIDSMCGains(), FilterParams(order=2)),
-    ("smc", SMCGains(), FilterParams(order=1)),
-])
-def test_tick_from_adc_codes_matches_the_sampled_data_contract(lib, controller, gains, filt):
+@pytest.mark.parametrize("estimator", sorted(P.FIRMWARE_ESTIMATORS))
+@pytest.mark.parametrize("controller, gains, filt", TICK_CASES)
+def test_tick_from_adc_codes_matches_the_sampled_data_contract(lib, controller, gains, filt,
+                                                               estimator):
     """The same, through the entry point the control interrupt calls (ADC codes in,
-    model terms from model_tables.h); same tolerances."""
-    worst = _tick_compare(lib, controller, gains, filt, codes=True)
+    model terms from model_tables.h); tolerances as PARITY states."""
+    worst = _tick_compare(lib, controller, gains, filt, codes=True, estimator=estimator)
+    tol = PARITY[estimator, True]
+    assert worst["u_law_at_code"] < 1e-4, worst
     assert worst["xd"] < 1e-6
-    assert worst["v"] < 1e-4 and worst["a"] < 1e-4
-    assert worst["u_law"] < 1e-4 and worst["u_f"] < 1e-4
-    assert worst["u"] < 1e-4
+    assert worst["v"] < tol["v"] and worst["a"] < tol["a"], worst
+    assert worst["u_law"] < tol["u"] and worst["u_f"] < tol["u"], worst
+    assert worst["u"] < tol["u"], worst
+
+
+@pytest.mark.parametrize("codes", [False, True])
+@pytest.mark.parametrize("estimator", sorted(P.FIRMWARE_ESTIMATORS))
+def test_pid_tick_sees_each_estimator_as_the_contract_does(lib, estimator, codes):
+    """PID's error is x_d - x_hat with the predict-correct estimators (the estimate, not
+    the measurement); it reads no model terms, so both paths get the float path's
+    tolerances."""
+    from pfpa_blocks import pid
+    g = pid.default_gains()
+    worst = _tick_compare(lib, "pid", None, FilterParams(order=1), codes=codes,
+                          estimator=estimator,
+                          overrides=dict(pid_kp=g.kp, pid_ki=g.ki, pid_kd=g.kd, pid_tf=g.tf))
+    tol = PARITY[estimator, False]
+    assert worst["v"] < tol["v"] and worst["a"] < tol["a"], worst
+    assert worst["u_law"] < tol["u"] and worst["u_f"] < tol["u"] and worst["u"] < tol["u"], worst
+
+
+@pytest.mark.parametrize("estimator", ["tracking", "kalman"])
+def test_a_position_glitch_saturates_the_fixed_point_estimator_and_it_recovers(lib, estimator):
+    """A code jumping by 600 for one tick (a sensor glitch) must not overflow the Q24
+    states: the estimates stay finite and within the stated bounds (16 codes per tick and
+    16 codes per tick^2 / 2), and return to rest as the contract's do."""
+    values = P.set_params_from(estimator=estimator)
+    cfg = Cfg(lib, values)
+    assert cfg.result == 0
+    st = ctypes.create_string_buffer(lib.pfpa_state_size())
+    lib.pfpa_ctl_start(st, cfg.ptr)
+    out = (ctypes.c_float * 10)()
+    lsb, ts = values["pos_gain"], 1e-3
+    vs, as_ = [], []
+    for k in range(600):
+        lib.pfpa_ctl_tick_codes(st, cfg.ptr, 900 if k == 100 else 300, 200)
+        lib.pfpa_state_get(st, out)
+        vs.append(out[0])
+        as_.append(out[1])
+    vs, as_ = np.array(vs), np.array(as_)
+    assert np.all(np.isfinite(vs)) and np.all(np.isfinite(as_))
+    assert np.max(np.abs(vs)) <= 16 * lsb / ts * 1.0001
+    assert np.max(np.abs(as_)) <= 16 * lsb * 2 / ts ** 2 * 1.0001
+    assert np.max(np.abs(vs[101:])) > 1e-3          # the glitch was seen
+    assert abs(vs[-1]) < 1e-6 and abs(as_[-1]) < 1e-3
 
 
 def test_tick_pid_matches_the_contract(lib):
@@ -656,7 +881,8 @@ def test_tick_pid_matches_the_contract(lib):
     gains = pid.default_gains()
     plant = plant_f32(PlantParams())
     traj = Trajectory()
-    values = P.set_params_from(plant=plant, trajectory=traj,
+    # the PID law on the measured x: the contract's differences (x_hat = x)
+    values = P.set_params_from(plant=plant, trajectory=traj, estimator="differences",
                                controller=P.CONTROLLERS["PID"], pid_kp=gains.kp,
                                pid_ki=gains.ki, pid_kd=gains.kd, pid_tf=gains.tf)
     cfg = Cfg(lib, values)

@@ -21,12 +21,13 @@ import numpy as np
 import pytest
 
 from conftest import require_tools
+from pfpa_blocks.estimators import FIRMWARE_ESTIMATOR, make_estimator
 from pfpa_blocks.metrics import response_metrics
 from pfpa_blocks.params import Trajectory
 from pfpa_blocks.rig import connect, read_log
 from pfpa_blocks.rig import protocol as P
 from pfpa_blocks.sampled import simulate_sampled
-from pfpa_blocks.sensors import Estimator, SensorSuite
+from pfpa_blocks.sensors import SensorSuite
 
 DURATION_S = 20.0
 T_START_S = 2.0
@@ -68,13 +69,16 @@ def test_fil_ran_the_real_firmware(fil_run):
 
 def test_fil_tracking_agrees_with_the_sampled_data_simulation(fil_run):
     res, _, _ = fil_run
+    # the firmware's default estimator (SET_PARAMS defaults), as the simulation runs it
     sim = simulate_sampled("pidsmc", trajectory=Trajectory(freq_hz=0.5), duration=DURATION_S,
-                           sensor_suite=SensorSuite(noise_volts=0.0, estimator=Estimator()))
-    # compare what each controller saw: the measured position (the rig logs its sensors)
+                           sensor_suite=SensorSuite(noise_volts=0.0,
+                                                    estimator=make_estimator(FIRMWARE_ESTIMATOR)))
+    # the acceptance: within 1 % on RMS, mean and max (docs/rig.md). Compare what each
+    # controller saw: the measured position (the rig logs its sensors)
     sim_meas = type(sim)(sim.time, np.vstack([sim["x_meas"], sim["xd"]]), None, None,
                          output_labels=["x", "xd"], issiso=False, squeeze=False)
     m_rig = response_metrics(res, T_START_S)
     m_sim = response_metrics(sim_meas, T_START_S)
     for key in ("rms", "mean", "max"):
         a, b = getattr(m_rig, key), getattr(m_sim, key)
-        assert abs(a - b) <= 0.10 * b, f"{key}: FIL {a * 1e3:.4f} mm vs sampled {b * 1e3:.4f} mm"
+        assert abs(a - b) <= 0.01 * b, f"{key}: FIL {a * 1e3:.4f} mm vs sampled {b * 1e3:.4f} mm"

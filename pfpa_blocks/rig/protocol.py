@@ -30,12 +30,19 @@ from __future__ import annotations
 
 import argparse
 import binascii
+import math
 import struct
 import sys
 from dataclasses import dataclass, field
 from pathlib import Path
+from typing import NamedTuple
 
-PROTOCOL_VERSION = 2
+import numpy as np
+
+from .. import estimators
+from ..sensors import MPX5700_OFFSET, MPX5700_SLOPE_PER_KPA
+
+PROTOCOL_VERSION = 3
 SYNC = b"\xa5\x5a"
 HEADER_LEN = 6          # sync(2) type(1) len(1) seq(2)
 CRC_LEN = 2
@@ -45,7 +52,7 @@ TICK_HZ = 1000
 F_CPU = 16_000_000
 
 #: Firmware version reported in HELLO (major, minor, patch).
-FIRMWARE_VERSION = (2, 0, 0)
+FIRMWARE_VERSION = (3, 0, 0)
 
 _CTYPES = {"u8": ("B", "uint8_t"), "u16": ("H", "uint16_t"), "u32": ("I", "uint32_t"),
            "i16": ("h", "int16_t"), "f32": ("f", "float")}
@@ -130,11 +137,16 @@ ACK_RESULTS = {
                               # the compiled tables (the formula path would overrun 1 ms)
 }
 
+#: ACK.result names by code.
+ACK_NAMES = {v: k for k, v in ACK_RESULTS.items()}
+
 #: ERROR.code values (firmware->host, unsolicited).
 ERROR_CODES = {
     "HB_TIMEOUT": 1,     # detail: 0
     "OVERPRESSURE": 2,   # detail: 0
-    "POS_RANGE": 3,      # detail: 0 below x_min, 1 above x_max
+    "POS_RANGE": 3,      # detail: 0 below x_min, 1 above x_max, 2 raw code 0, 3 raw code
+                         # 1023 (the pot at a rail: a broken wire or beyond its travel;
+                         # trips whatever the calibration)
     "OVERRUN": 4,        # detail: 0
     "UNKNOWN_TYPE": 5,   # detail: the unknown type id
 }
@@ -157,13 +169,35 @@ def _f(name, unit, lo, hi, default, doc):
     return Field(name, "f32", unit, doc, lo, hi, default)
 
 
+#: SET_PARAMS ``estimator``: the estimators of :data:`pfpa_blocks.estimators.ESTIMATORS`
+#: the firmware runs, by code. 0 is the contract's filtered differences (``est_fv``,
+#: ``est_fa``); the others are the predict-correct tracker of
+#: :func:`pfpa_blocks.sensors.tracker_step` with the gains ``est_k1..3`` their
+#: ``gains(Ts)`` give (the same code the simulation runs).
+FIRMWARE_ESTIMATORS = {"differences": 0, "tracking": 1, "kalman": 2}
+
+
+def _predict_correct_defaults() -> tuple:
+    """The default ``est_k1..3``: the firmware's default estimator's gains, or the
+    tracking estimator's when that default is the filtered differences."""
+    name = estimators.FIRMWARE_ESTIMATOR
+    if FIRMWARE_ESTIMATORS[name] == 0:
+        name = "tracking"
+    return estimators.make_estimator(name).gains(1.0 / TICK_HZ)
+
+
+_K_DEFAULT = _predict_correct_defaults()
+
+
 SET_PARAMS_FIELDS = (
     Field("controller", "u8", "-", "0 SMC, 1 PIDSMC, 2 PID", 0, 2, 1),
     Field("filter_order", "u8", "-", "command filter: 0 none, 1 or 2 (Butterworth, Tustin, "
           "pre-warped)", 0, 2, 1),
     Field("pid_use_filter", "u8", "-", "PID only: 1 passes the PID output through the filter",
           0, 1, 1),
-    Field("reserved", "u8", "-", "must be 0", 0, 0, 0),
+    Field("estimator", "u8", "-", "0 filtered differences (est_fv, est_fa), 1 tracking, "
+          "2 kalman (predict-correct with est_k1..3; FIRMWARE_ESTIMATORS)", 0, 2,
+          FIRMWARE_ESTIMATORS[estimators.FIRMWARE_ESTIMATOR]),
     _f("lam", "rad/s", 1.0, 5000.0, 125.0, "SMC lambda"),
     _f("eta", "m/s^3", 0.0, 1e4, 1.27, "SMC reaching gain"),
     _f("phi", "m/s^2", 1e-9, 10.0, 2.54e-4, "SMC boundary layer width"),
@@ -207,7 +241,257 @@ SET_PARAMS_FIELDS = (
        "P = p_atm + ((code + 0.5)/1024 - 0.04)/0.0012858 kPa + pres_offset"),
     _f("valve_null", "duty", 0.05, 0.95, 0.5, "PWM duty at u = 0 (valve null/centre)"),
     _f("valve_span", "duty", 0.01, 0.5, 0.5, "duty = valve_null + valve_span * u"),
+    _f("est_k1", "-", 0.0, 2.0, _K_DEFAULT[0], "predict-correct estimator: position gain "
+       "(x += k1 r, r the position residual)"),
+    _f("est_k2", "1/s", 0.0, 4000.0, _K_DEFAULT[1], "predict-correct estimator: velocity "
+       "gain (v += k2 r)"),
+    _f("est_k3", "1/s^2", 0.0, 1e7, _K_DEFAULT[2], "predict-correct estimator: "
+       "acceleration gain (a += k3 r)"),
 )
+
+# --- SET_PARAMS consistency rules --------------------------------------------------------
+#
+# Each rule is a comparison of two float32 expressions over SET_PARAMS fields, written once
+# here: :func:`validate_set_params` evaluates it in float32 (the firmware's arithmetic,
+# exactly), :func:`generate_c_header` emits it as C into ``pfpa_sp_rules()``. A new rule is
+# one line of SET_PARAMS_RULES.
+
+
+class Expr:
+    """A float32 expression over SET_PARAMS fields (``+``, ``-``, ``*``, ``abs``, constants).
+
+    Evaluated in float32 in the written order, as the firmware's C evaluates it (no
+    reassociation, no fused multiply-add: neither the AVR nor x86-64 without -mfma fuses).
+    """
+
+    def __add__(self, other): return _Bin("+", self, _lift(other))
+    def __radd__(self, other): return _Bin("+", _lift(other), self)
+    def __sub__(self, other): return _Bin("-", self, _lift(other))
+    def __rsub__(self, other): return _Bin("-", _lift(other), self)
+    def __mul__(self, other): return _Bin("*", self, _lift(other))
+    def __rmul__(self, other): return _Bin("*", _lift(other), self)
+    def __abs__(self): return _Abs(self)
+    def __lt__(self, other): return Cond("<", self, _lift(other))
+    def __le__(self, other): return Cond("<=", self, _lift(other))
+    def __gt__(self, other): return Cond(">", self, _lift(other))
+    def __ge__(self, other): return Cond(">=", self, _lift(other))
+
+
+def _lift(v) -> Expr:
+    return v if isinstance(v, Expr) else Const(float(v))
+
+
+class F(Expr):
+    """The value of SET_PARAMS field ``name`` (as received: float32, or u8 as a float)."""
+
+    def __init__(self, name: str):
+        self.name = name
+
+    def eval(self, vals): return np.float32(vals[self.name])
+    def c(self):
+        cast = "" if SET_PARAMS_FIELDS[Rule.index_of(self.name)].ctype == "f32" else "(float)"
+        return f"{cast}r->{self.name}"
+    def fields(self): return {self.name}
+    def __str__(self): return self.name
+
+
+class Const(Expr):
+    """A constant (rounded to float32 in both languages)."""
+
+    def __init__(self, value: float):
+        self.value = value
+
+    def eval(self, vals): return np.float32(self.value)
+    def c(self): return _c_float(self.value)
+    def fields(self): return set()
+    def __str__(self): return f"{self.value:g}"
+
+
+class _Bin(Expr):
+    _OPS = {"+": np.add, "-": np.subtract, "*": np.multiply}
+
+    def __init__(self, op, a, b):
+        self.op, self.a, self.b = op, a, b
+
+    def eval(self, vals): return self._OPS[self.op](self.a.eval(vals), self.b.eval(vals))
+    def c(self): return f"({self.a.c()} {self.op} {self.b.c()})"
+    def fields(self): return self.a.fields() | self.b.fields()
+    def __str__(self): return f"({self.a} {self.op} {self.b})"
+
+
+class _Abs(Expr):
+    def __init__(self, a):
+        self.a = a
+
+    def eval(self, vals): return np.abs(self.a.eval(vals))
+    def c(self): return f"fabsf({self.a.c()})"
+    def fields(self): return self.a.fields()
+    def __str__(self): return f"|{self.a}|"
+
+
+class Cond:
+    """``a op b``; it holds or fails (the operands are finite: the ranges come first)."""
+
+    _OPS = {"<": np.less, "<=": np.less_equal, ">": np.greater, ">=": np.greater_equal}
+
+    def __init__(self, op, a, b):
+        self.op, self.a, self.b = op, a, b
+
+    def holds(self, vals) -> bool:
+        return bool(self._OPS[self.op](self.a.eval(vals), self.b.eval(vals)))
+
+    def c(self): return f"{self.a.c()} {self.op} {self.b.c()}"
+    def fields(self): return self.a.fields() | self.b.fields()
+    def __str__(self): return f"{self.a} {self.op} {self.b}"
+
+
+@dataclass(frozen=True)
+class Rule:
+    """A cross-field rule: ``cond`` must hold; if not, ACK names ``field`` (INCONSISTENT)."""
+
+    field: str
+    cond: Cond
+    doc: str
+
+    @property
+    def index(self) -> int:
+        return self.index_of(self.field)
+
+    @staticmethod
+    def index_of(name: str) -> int:
+        """The SET_PARAMS index of field ``name`` (KeyError if there is none)."""
+        for i, f in enumerate(SET_PARAMS_FIELDS):
+            if f.name == name:
+                return i
+        raise KeyError(f"SET_PARAMS has no field {name!r}")
+
+
+#: 10-bit ADC: codes 0 .. ADC_CODES - 1; a reading is taken at mid-code (code + 0.5).
+ADC_CODES = 1024
+#: The MPX5700GP read through the ratiometric ADC, in float32 as the firmware computes it:
+#: P = p_atm + pres_offset - PRES_ZERO + PRES_GAIN (code + 0.5) [Pa].
+PRES_GAIN = float(np.float32(1000.0) / (np.float32(1024.0) * np.float32(MPX5700_SLOPE_PER_KPA)))
+PRES_ZERO = float(np.float32(1000.0) * np.float32(MPX5700_OFFSET) / np.float32(MPX5700_SLOPE_PER_KPA))
+#: The band every position reading must fall in: the range allowed for x_min and x_max
+#: (a reading outside it is of no use to any limit or trajectory) [m].
+POS_BAND = (-0.05, 0.1)
+#: The shortest potentiometer full scale accepted (1024 codes of at most 4.9 um) [m]:
+#: below it the calibration is taken for an error (pos_gain = 1e-9 would read every
+#: code as ~0 m and defeat the position limits).
+POS_SPAN_MIN = 5e-3
+
+
+def _x_at(code: float) -> Expr:
+    """The position the firmware reads at ADC code ``code`` [m]."""
+    return F("pos_offset") + F("pos_gain") * (code + 0.5)
+
+
+def _p_at(code: float) -> Expr:
+    """The pressure the firmware reads at ADC code ``code`` [Pa]."""
+    return (F("p_atm") + F("pres_offset") - PRES_ZERO) + Const(PRES_GAIN) * (code + 0.5)
+
+
+_x_min, _x_max = F("x_min"), F("x_max")
+_traj_lo, _traj_hi = F("traj_offset") - F("traj_amp"), F("traj_offset") + F("traj_amp")
+_fiber = F("fiber_length")
+_l_short, _l_long = F("length0") - _x_max, F("length0") - _x_min   # L = L0 - x at the limits
+_duty_lo, _duty_hi = F("valve_null") - F("valve_span"), F("valve_null") + F("valve_span")
+# The predict-correct estimator's error e_k = (I - K C) A e_{k-1} on the tick-scaled state
+# (x, v Ts, a Ts^2/2), gains g = (k1, k2 Ts, k3 Ts^2/2), has the characteristic polynomial
+# z^3 + a2 z^2 + a1 z + a0 with a2 = g1 + g2 + g3 - 3, a1 = 3 - 2 g1 - g2 + g3, a0 = g1 - 1.
+# Jury's conditions for its three poles inside the unit circle reduce to p(1) = 2 g3 > 0,
+# -p(-1) = 8 - 4 g1 - 2 g2 > 0 and 1 - a0^2 > |a0 a2 - a1|, whose two sides are
+# g1 (4 - 2 g1 - g2) + g3 (2 - g1) > 0 (implied by the others) and g1 g2 > (2 - g1) g3
+# (which also gives 0 < g1 < 2). The gains are checked whatever estimator runs.
+_TS = 1.0 / TICK_HZ
+_g1, _g2, _g3 = F("est_k1"), F("est_k2") * _TS, F("est_k3") * (0.5 * _TS * _TS)
+
+#: The SET_PARAMS rules between fields, checked in this order after every field's range.
+SET_PARAMS_RULES = (
+    Rule("x_max", _x_min < _x_max, "the position limits are ordered"),
+    Rule("traj_amp", _traj_lo >= _x_min, "the reference stays above x_min"),
+    Rule("traj_amp", _traj_hi <= _x_max, "the reference stays below x_max"),
+    Rule("length0", 3.0 * _l_short * _l_short > _fiber * _fiber,
+         "the geometry holds at x_max: L > b / sqrt(3)"),
+    Rule("length0", _l_long < _fiber, "the geometry holds at x_min: L < b"),
+    Rule("p_tank", F("p_tank") > F("p_atm"), "the supply is above atmosphere"),
+    Rule("p_max", F("p_max") > F("p_atm"), "the pressure limit is above atmosphere"),
+    Rule("valve_span", _duty_lo >= 0.0, "the valve duty stays >= 0"),
+    Rule("valve_span", _duty_hi <= 1.0, "the valve duty stays <= 1"),
+    Rule("pos_gain", abs(F("pos_gain")) * float(ADC_CODES) >= POS_SPAN_MIN,
+         "the potentiometer's full scale spans at least POS_SPAN_MIN"),
+    Rule("pos_offset", _x_at(0) >= POS_BAND[0], "code 0 reads inside POS_BAND"),
+    Rule("pos_offset", _x_at(0) <= POS_BAND[1], "code 0 reads inside POS_BAND"),
+    Rule("pos_offset", _x_at(ADC_CODES - 1) >= POS_BAND[0], "code 1023 reads inside POS_BAND"),
+    Rule("pos_offset", _x_at(ADC_CODES - 1) <= POS_BAND[1], "code 1023 reads inside POS_BAND"),
+    Rule("pres_offset", _p_at(0) >= 0.0, "code 0 reads a non-negative absolute pressure"),
+    Rule("pres_offset", _p_at(ADC_CODES - 1) > F("p_max"),
+         "the sensor's full scale reads above p_max (OVERPRESSURE can trip)"),
+    Rule("est_k3", _g3 > 0.0, "the estimator's error decays: p(1) = 2 k3 Ts^2/2 > 0"),
+    Rule("est_k2", 2.0 * _g1 + _g2 < 4.0, "the estimator's error decays: p(-1) < 0, "
+         "2 k1 + k2 Ts < 4"),
+    Rule("est_k3", _g1 * _g2 > (2.0 - _g1) * _g3, "the estimator's error decays: Jury, "
+         "k1 k2 Ts > (2 - k1) k3 Ts^2/2"),
+)
+
+
+class Verdict(NamedTuple):
+    """What the firmware answers a SET_PARAMS: ACK ``result``, ACK ``field`` and, for
+    INCONSISTENT, the :class:`Rule` that failed."""
+
+    result: int
+    field: int
+    rule: Rule | None = None
+
+    @property
+    def ack(self) -> tuple[int, int]:
+        return self.result, self.field
+
+
+def _f32(v: float) -> np.float32:
+    with np.errstate(over="ignore"):        # beyond float32: inf, outside every range
+        return np.float32(v)
+
+
+def validate_set_params(values: dict) -> Verdict:
+    """The firmware's verdict on a complete SET_PARAMS dict, with its float32 arithmetic.
+
+    Order (as ``pfpa_cfg_load``): each field in payload order, non-finite then range
+    ``[lo, hi]``; then :data:`SET_PARAMS_RULES` in order. The first failure decides.
+    """
+    sent = {}
+    for i, f in enumerate(SET_PARAMS_FIELDS):
+        v = values[f.name]
+        if f.ctype == "f32":
+            if not math.isfinite(v):
+                return Verdict(ACK_RESULTS["NOT_FINITE"], i)
+            v = _f32(v)
+            if not _f32(f.lo) <= v <= _f32(f.hi):
+                return Verdict(ACK_RESULTS["OUT_OF_RANGE"], i)
+        elif not f.lo <= v <= f.hi:
+            return Verdict(ACK_RESULTS["OUT_OF_RANGE"], i)
+        sent[f.name] = v
+    for rule in SET_PARAMS_RULES:
+        if not rule.cond.holds(sent):
+            return Verdict(ACK_RESULTS["INCONSISTENT"], rule.index, rule)
+    return Verdict(ACK_RESULTS["OK"], NO_FIELD)
+
+
+def describe_rejection(values: dict, verdict: Verdict) -> str:
+    """A sentence naming the rejected field, its value and what is allowed."""
+    name = ACK_NAMES.get(verdict.result, str(verdict.result))
+    if verdict.field == NO_FIELD or verdict.field >= len(SET_PARAMS_FIELDS):
+        return name
+    f = SET_PARAMS_FIELDS[verdict.field]
+    rules = [verdict.rule] if verdict.rule else [r for r in SET_PARAMS_RULES if r.field == f.name]
+    if verdict.result == ACK_RESULTS["INCONSISTENT"] and rules:
+        involved = sorted(set().union(*(r.cond.fields() for r in rules)))
+        return (f"{name}: {f.name}={values.get(f.name)!r} breaks "
+                + "; ".join(f"{r.cond} ({r.doc})" for r in rules)
+                + " with " + ", ".join(f"{n}={values.get(n)!r}" for n in involved))
+    return (f"{name}: {f.name}={values.get(f.name)!r} is outside the allowed range "
+            f"[{f.lo:g}, {f.hi:g}] {f.unit} ({f.doc})")
+
 
 MESSAGES = (
     Message("HELLO_REQ", 0x01, "host->fw", "Ask for HELLO. Reply: HELLO."),
@@ -432,13 +716,45 @@ def set_params_defaults() -> dict:
     return {f.name: f.default for f in SET_PARAMS_FIELDS}
 
 
-def set_params_from(plant=None, gains=None, filt=None, trajectory=None, **overrides) -> dict:
+def estimator_fields(estimator) -> dict:
+    """The SET_PARAMS fields that make the firmware run ``estimator``.
+
+    Parameters
+    ----------
+    estimator : object or str
+        An instance of :data:`pfpa_blocks.estimators.ESTIMATORS` or a registered name
+        (``"default"``: :data:`~pfpa_blocks.estimators.FIRMWARE_ESTIMATOR`) of one the
+        firmware runs (:data:`FIRMWARE_ESTIMATORS`).
+
+    Returns
+    -------
+    dict
+        ``estimator`` and, for the filtered differences, ``est_fv``, ``est_fa`` [Hz], else
+        ``est_k1..3`` [-, 1/s, 1/s^2]: the instance's own ``gains(Ts)`` at the tick.
+    """
+    if isinstance(estimator, str):
+        name = estimators.FIRMWARE_ESTIMATOR if estimator == "default" else estimator
+        estimator = estimators.make_estimator(name)
+    name = estimators.estimator_name(estimator)
+    if name not in FIRMWARE_ESTIMATORS:
+        raise ValueError(f"estimator={name!r} does not run in the firmware; allowed: "
+                         f"{sorted(FIRMWARE_ESTIMATORS)}")
+    code = FIRMWARE_ESTIMATORS[name]
+    if code == 0:
+        return {"estimator": code, "est_fv": float(estimator.f_v), "est_fa": float(estimator.f_a)}
+    k1, k2, k3 = estimator.gains(1.0 / TICK_HZ)
+    return {"estimator": code, "est_k1": k1, "est_k2": k2, "est_k3": k3}
+
+
+def set_params_from(plant=None, gains=None, filt=None, trajectory=None, estimator=None,
+                    **overrides) -> dict:
     """SET_PARAMS values from the package's parameter dataclasses.
 
     ``plant`` (:class:`~pfpa_blocks.params.PlantParams`), ``gains``
     (:class:`~pfpa_blocks.params.SMCGains`/``PIDSMCGains``), ``filt``
     (:class:`~pfpa_blocks.params.FilterParams`, order 1 or 2 only), ``trajectory``
-    (:class:`~pfpa_blocks.params.Trajectory`); any field can be overridden by keyword.
+    (:class:`~pfpa_blocks.params.Trajectory`), ``estimator`` (an instance or registry name,
+    :func:`estimator_fields`); any field can be overridden by keyword.
     """
     vals = set_params_defaults()
     if plant is not None:
@@ -463,6 +779,8 @@ def set_params_from(plant=None, gains=None, filt=None, trajectory=None, **overri
         vals["traj_amp"] = float(trajectory.amplitude)
         vals["traj_freq"] = float(trajectory.freq_hz)
         vals["traj_phase"] = float(trajectory.phase)
+    if estimator is not None:
+        vals.update(estimator_fields(estimator))
     unknown = set(overrides) - set(vals)
     if unknown:
         raise KeyError(f"unknown SET_PARAMS fields {sorted(unknown)}")
@@ -491,6 +809,7 @@ def generate_c_header() -> str:
     w(" * Do not edit: the source of truth is pfpa_blocks/rig/protocol.py. */")
     w("#ifndef PFPA_PROTOCOL_GEN_H")
     w("#define PFPA_PROTOCOL_GEN_H")
+    w("#include <math.h>")
     w("#include <stdint.h>")
     w("")
     w("#ifdef __AVR__")
@@ -523,6 +842,8 @@ def generate_c_header() -> str:
     w(f"#define PFPA_NO_FIELD 0x{NO_FIELD:02X}")
     w(f"#define PFPA_RUN_TICK_STOPPED 0x{RUN_TICK_STOPPED:08X}UL")
     w(f"#define PFPA_G_MIN {_c_float(G_MIN)}")
+    w(f"#define PFPA_PRES_GAIN {_c_float(PRES_GAIN)} /* Pa per ADC code */")
+    w(f"#define PFPA_PRES_ZERO {_c_float(PRES_ZERO)} /* Pa: the reading at 0 V is p_atm + pres_offset - this */")
     w("")
     for name, value in CONTROLLERS.items():
         w(f"#define PFPA_CTRL_{name} {value}")
@@ -571,6 +892,15 @@ def generate_c_header() -> str:
       + ", ".join(_c_float(f.lo) for f in floats) + "};")
     w("static const float pfpa_sp_hi[PFPA_SP_N_FLOAT] PFPA_PROGMEM = {"
       + ", ".join(_c_float(f.hi) for f in floats) + "};")
+    w("/* SET_PARAMS_RULES: the rules between fields, after the ranges; the first that fails")
+    w(" * names its field (ACK.field) with PFPA_ACK_INCONSISTENT. */")
+    w("static inline uint8_t pfpa_sp_rules(const pfpa_set_params_t *r, uint8_t *field) {")
+    for rule in SET_PARAMS_RULES:
+        w(f"    /* {rule.doc} */")
+        w(f"    if (!({rule.cond.c()})) {{ *field = PFPA_SP_{rule.field.upper()}; "
+          "return PFPA_ACK_INCONSISTENT; }")
+    w("    return PFPA_ACK_OK;")
+    w("}")
     w("/* default parameter set (loaded at boot, reported as not yet validated by the host) */")
     w("static const uint8_t pfpa_sp_u8_default[PFPA_SP_N_U8] PFPA_PROGMEM = {"
       + ", ".join(str(int(f.default)) for f in ints) + "};")
