@@ -16,10 +16,11 @@ from .params import (FilterParams, PIDSMCGains, PlantParams, SMCGains, Trajector
                      PAPER_FREQUENCIES_HZ, PAPER_TABLE5_MM)
 from .blocks import command_filter, plant, reference, valve
 from .controllers import pid_action, smc
-from .loops import CONTROLLERS, closed_loop, initial_state, register_controller
+from .registry import CONTROLLERS, register_controller
+from .loops import closed_loop, initial_state
 from .simulate import SimulationError, SimulationResult, simulate
 from .metrics import TrackingMetrics, response_metrics, tracking_metrics
-from .pid import PIDGains, design_pid  # registers the "pid" controller
+from .pid import PIDGains, design_pid
 
 __version__ = "0.1.0"
 

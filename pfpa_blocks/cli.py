@@ -34,7 +34,7 @@ def _cmd_compare(args) -> int:
 
 
 def _cmd_linearize(args) -> int:
-    from .linear import linearize_report
+    from .analysis import linearize_report
     from .pid import design_pid
 
     design = None

@@ -20,6 +20,8 @@ through the same :mod:`pfpa_blocks.physics` functions as the plant.
 """
 from __future__ import annotations
 
+from dataclasses import dataclass
+
 import control as ct
 import numpy as np
 
@@ -180,3 +182,35 @@ def pid_action(gains: PIDSMCGains | None = None, name: str = "pid_action",
 
     return ct.nlsys(update, output_fn, name=name, params={"action_gains": gains},
                     inputs=[input, input + "_dot"], states=["int_u_f"], outputs=[output])
+
+
+@dataclass(frozen=True)
+class SMCLaw:
+    """Step 4 of the sampled-data loop (``docs/sampled-data.md``) for SMC and the PIDSMC
+    core: the integral of the error is updated first, ``I_k = I_{k-1} + Ts e_k``, except
+    at the first tick (``state is None``) where ``I_0`` is set so that ``s_0 = 0``; then
+    :func:`smc_law`. State: ``(I,)`` [m s].
+
+    Parameters
+    ----------
+    model : PlantParams
+        The controller's plant model.
+    gains : SMCGains
+        The SMC (or PIDSMC) gains.
+    """
+
+    model: PlantParams
+    gains: SMCGains
+
+    def step(self, state, k: int, m, r, Ts: float):
+        """``(u_law, (I,), s)`` for one tick from the measurement ``m`` (``x, v, a, p``)
+        and the reference ``r`` (``xd, xd1, xd2, xd3``), with period ``Ts`` [s]."""
+        lam = self.gains.lam
+        e = m.x - r.xd
+        if state is None:
+            integral = float(integral_for_zero_surface(e, m.v - r.xd1, m.a - r.xd2, lam))
+        else:
+            integral = state[0] + Ts * e
+        u, s = smc_law(m.x, m.v, m.a, m.p, r.xd, r.xd1, r.xd2, r.xd3,
+                       integral, self.model, self.gains)
+        return float(u), (integral,), float(s)

@@ -14,9 +14,10 @@ from pathlib import Path
 
 import numpy as np
 
-from .loops import CONTROLLERS, closed_loop
+from .loops import closed_loop
 from .metrics import response_metrics
 from .params import PAPER_FREQUENCIES_HZ, PAPER_TABLE5_MM, Trajectory
+from .registry import CONTROLLERS
 from .simulate import simulate
 
 #: Length of each simulated test [s] and end of the reaching phase [s] for the metrics.

@@ -42,6 +42,9 @@ import control as ct
 import numpy as np
 from scipy.integrate import solve_ivp
 
+from .loops import initial_state
+from .results import SimulationResult, state_scales
+
 __all__ = ["FastPathUnsupported", "FastPathWarning", "supports", "why_unsupported",
            "simulate_fast", "plan", "Plan"]
 
@@ -280,15 +283,11 @@ def _build_plan(loop, params=None, x0=None) -> Plan:
 
 def _default_state(loop) -> np.ndarray:
     """A representative state for probing: the package's initial state for a
-    ``closed_loop``, else twice each state's typical magnitude (``simulate.state_scales``:
-    p ~ 2e5 Pa, x ~ 2 cm, ...), so that the physics is not probed at p = 0."""
-    try:
-        from .loops import initial_state
-        if hasattr(loop, "pfpa"):
-            return np.asarray(initial_state(loop), dtype=float)
-    except Exception:  # noqa: BLE001
-        pass
-    from .simulate import state_scales
+    ``closed_loop`` (it carries ``loop.pfpa``), else twice each state's typical magnitude
+    (:func:`pfpa_blocks.results.state_scales`: p ~ 2e5 Pa, x ~ 2 cm, ...), so that the
+    physics is not probed at p = 0."""
+    if hasattr(loop, "pfpa"):
+        return np.asarray(initial_state(loop), dtype=float)
     return 2.0 * state_scales(loop.state_labels)
 
 
@@ -559,7 +558,7 @@ def simulate_fast(loop, T, U, X0, params=None, method: str = "LSODA", rtol: floa
 
     Returns
     -------
-    pfpa_blocks.simulate.SimulationResult
+    pfpa_blocks.results.SimulationResult
         With extra attributes ``nfev`` (right-hand side evaluations), ``path = "fast"``,
         ``success`` and ``message`` (None on success).
 
@@ -568,8 +567,6 @@ def simulate_fast(loop, T, U, X0, params=None, method: str = "LSODA", rtol: floa
     FastPathUnsupported
         If the loop cannot be composed (the message says why).
     """
-    from .simulate import SimulationResult
-
     p = plan(loop)
     T = np.asarray(T, dtype=float)
     if T.ndim != 1 or len(T) < 2 or not np.all(np.diff(T) > 0):

@@ -1,83 +1,29 @@
 """The closed loop: blocks wired by signal name with ``ct.interconnect``.
 
-A controller is registered by name with a *chain factory*: a function that returns the
-blocks between the measurements and the valve command ``u``. The package registers
-
-* ``"smc"``:    smc (``u_c``) -> command filter (``u``)
-* ``"pidsmc"``: smc (``u_c``) -> command filter (``u_f``) -> pid_action (``u``)
-
-and the classical PID joins through :func:`register_controller`. Every chain sees the
-same inputs (:data:`pfpa_blocks.controllers.CONTROLLER_INPUTS`) and ends in ``u``.
+A controller is found by name in :mod:`pfpa_blocks.registry`, whose *chain* returns
+the blocks between the measurements and the valve command ``u``; :func:`closed_loop`
+puts the reference before the chain and the valve and plant after it. Every chain sees
+the same inputs (:data:`pfpa_blocks.controllers.CONTROLLER_INPUTS`) and ends in ``u``;
+the chains and their signal names are in ``docs/architecture.md``.
 """
 from __future__ import annotations
 
 from dataclasses import dataclass, field
-from typing import Callable
 
 import control as ct
 import numpy as np
 
 from . import blocks, controllers
-from .params import FilterParams, PIDSMCGains, PlantParams, SMCGains, Trajectory
+from .blocks import reference_signals
+from .params import FilterParams, PlantParams, Trajectory
+from .physics import equilibrium_pressure
+from .registry import CONTROLLERS, ControllerSpec, register_controller  # noqa: F401
 
 #: Signals every package-built loop exposes as outputs (when its blocks provide them).
 LOOP_OUTPUTS = ("x", "v", "a", "p", "xd", "xd_dot", "xd_ddot", "xd_dddot",
                 "u_c", "u", "mdot", "s")
-
-
-@dataclass(frozen=True)
-class ControllerSpec:
-    """A registered controller: how to build its chain and its default gains."""
-
-    name: str
-    chain: Callable  # chain(model, gains, filter_params) -> list of ct systems ending in "u"
-    default_gains: Callable
-    description: str = ""
-
-
-CONTROLLERS: dict[str, ControllerSpec] = {}
-
-
-def register_controller(name: str, chain: Callable, default_gains: Callable,
-                        description: str = "") -> None:
-    """Register a controller so :func:`closed_loop` and ``pfpa compare`` know it.
-
-    Parameters
-    ----------
-    name : str
-        Key, e.g. ``"pid"``.
-    chain : callable
-        ``chain(model, gains, filter_params)`` -> list of python-control systems whose
-        inputs are among the measurements and reference signals and whose last output is
-        the valve command ``u``. ``filter_params`` may be None (no command filter).
-    default_gains : callable
-        ``default_gains(model)`` -> the gains object used when none is given.
-    description : str
-        One line for tables and help text.
-    """
-    CONTROLLERS[name] = ControllerSpec(name, chain, default_gains, description)
-
-
-def _smc_chain(model, gains, filter_params):
-    if filter_params is None:
-        return [controllers.smc(model, gains, output="u")]
-    return [controllers.smc(model, gains, output="u_c"),
-            blocks.command_filter(filter_params, input="u_c", output="u")]
-
-
-def _pidsmc_chain(model, gains, filter_params):
-    if filter_params is None:
-        raise ValueError("filter_params=None is not allowed for 'pidsmc': its integral and "
-                         "derivative act on the filtered command (Eq 30); give a FilterParams")
-    return [controllers.smc(model, gains, output="u_c"),
-            blocks.command_filter(filter_params, input="u_c", output="u_f"),
-            controllers.pid_action(gains, input="u_f", output="u")]
-
-
-register_controller("smc", _smc_chain, lambda model: SMCGains(),
-                    "sliding mode control (Eq 29, corrected), Table 3 gains")
-register_controller("pidsmc", _pidsmc_chain, lambda model: PIDSMCGains(),
-                    "SMC + integral/derivative after the 20 Hz filter (Eq 30), Table 4 gains")
+#: External inputs of every package-built loop.
+LOOP_INPUTS = ("f_load",)
 
 
 @dataclass
@@ -165,9 +111,6 @@ def initial_state(loop: ct.InterconnectedSystem, x0: float | None = None) -> np.
     reference's start), chamber at the equilibrium pressure, filters at zero, and the
     SMC integral set so the sliding surface starts at zero.
     """
-    from .physics import equilibrium_pressure
-    from .blocks import reference_signals
-
     info: LoopInfo = loop.pfpa
     xd, xd1, xd2, _ = (float(z) for z in reference_signals(0.0, info.trajectory))
     x0 = xd if x0 is None else float(x0)

@@ -15,9 +15,9 @@ from __future__ import annotations
 
 import dataclasses
 import math
-from dataclasses import dataclass, field
+from dataclasses import dataclass
 
-INCH = 0.0254  #: one inch in metres; the paper's lambda polynomial is in inches (notes item 1)
+from .physics import INCH, calibrate_stiffness_scale
 
 #: Table 1's stiffness polynomial coefficients lambda_0..lambda_4, for x in inches.
 PAPER_LAMBDA = (18.2, -4.72, 0.430, -0.0184, 0.000339)
@@ -39,6 +39,26 @@ def _check(name: str, value: float, low: float | None = None, high: float | None
         raise ValueError(f"{name}={value!r} is outside the allowed range {lb}{lo}, {hi}{hb}")
 
 
+class _StiffnessScale:
+    """The ``stiffness_scale`` field of :class:`PlantParams`: reads as k_s [N/m], either
+    the value given or, when None was given, the calibrated one; stores only what was
+    given, so a copy with another ``stiffness_calibration_x`` recalibrates."""
+
+    def __set_name__(self, owner, name):
+        self.given, self.value = f"_{name}_given", f"_{name}_value"
+
+    def __get__(self, obj, owner=None):
+        if obj is None:
+            return None  # the field's default: calibrate
+        return obj.__dict__[self.value]
+
+    def __set__(self, obj, value):
+        # the frozen dataclass's __init__ assigns through object.__setattr__, so this runs
+        # once, at construction; __post_init__ fills in the calibrated value
+        obj.__dict__[self.given] = value
+        obj.__dict__[self.value] = value
+
+
 @dataclass(frozen=True)
 class PlantParams:
     """Actuator (Table 1) and pneumatic system (Table 2) parameters, in SI.
@@ -56,20 +76,27 @@ class PlantParams:
     turns : float
         n, number of turns of one fibre around the tube [-] (paper: 1).
     radius : float
-        r, mean tube radius [m] (paper: 7.62 mm). Kept for Eq 6; unused by the model.
+        r, mean tube radius [m] (paper: 7.62 mm).
     thickness : float
-        t, tube wall thickness [m] (paper: 3.175 mm). Kept for Eq 6; unused by the model.
+        t, tube wall thickness [m] (paper: 3.175 mm).
     youngs_modulus : float
-        E [Pa] (paper: 3447 kPa). Kept for Eq 6; unused by the model.
+        E [Pa] (paper: 3447 kPa).
     poisson_ratio : float
-        nu [-], in (0, 0.5) (paper: 0.49).
+        nu [-], in (0, 0.5) (paper: 0.49). ``radius``, ``thickness``, ``youngs_modulus``
+        and ``poisson_ratio`` are Eq 6's material prefactor ``tE/(r L0) (2 - 1/nu)``,
+        which is negative for nu < 0.5 and so cannot be a stiffness; the model uses the
+        calibrated ``stiffness_scale`` instead (``docs/paper-vs-package.md``, row 1).
+        They stay so that the parameter set is Table 1 complete and
+        :func:`pfpa_blocks.physics.eq6_prefactor` can show that sign.
     stiffness_poly : tuple of 5 floats
-        lambda_0..lambda_4 of Eq 7, applied to x in **inches** (paper-notes item 1).
+        lambda_0..lambda_4 of Eq 7, applied to x in **inches**.
     stiffness_scale : float or None
-        k_s [N/m], replaces Eq 6's prefactor ``tE/(r L0) (2 - 1/nu)``, which is negative
-        and not a stiffness. ``None`` (default) calibrates it so that the static
-        equilibrium at full supply gauge pressure is ``stiffness_calibration_x`` (see
-        :func:`pfpa_blocks.physics.calibrate_stiffness_scale`).
+        k_s [N/m], replaces Eq 6's prefactor. Give a value to use your rig's; ``None``
+        (default) calibrates it so that the static equilibrium at full supply gauge
+        pressure is ``stiffness_calibration_x``
+        (:func:`pfpa_blocks.physics.calibrate_stiffness_scale`). Reading the attribute
+        always gives k_s in N/m (the calibrated value when None was given); copies made
+        with :meth:`replace` recalibrate unless k_s was given.
     stiffness_calibration_x : float
         x [m] reached at rest with the chamber at full supply pressure, used when
         ``stiffness_scale`` is None (default 1 in = 25.4 mm, 4.4 mm beyond the top of
@@ -100,7 +127,7 @@ class PlantParams:
     youngs_modulus: float = 3447e3
     poisson_ratio: float = 0.49
     stiffness_poly: tuple = PAPER_LAMBDA
-    stiffness_scale: float | None = None
+    stiffness_scale: float | None = _StiffnessScale()
     stiffness_calibration_x: float = INCH
     p_tank: float = 441.3e3
     p_atm: float = 101.3e3
@@ -127,9 +154,8 @@ class PlantParams:
                              "coefficients lambda_0..lambda_4")
         _check("stiffness_calibration_x", self.stiffness_calibration_x,
                0.0, self.x_max)
-        if self.stiffness_scale is None:
-            from .physics import calibrate_stiffness_scale  # physics imports params
-            object.__setattr__(self, "stiffness_scale", calibrate_stiffness_scale(self))
+        if self._stiffness_scale_given is None:
+            self.__dict__["_stiffness_scale_value"] = calibrate_stiffness_scale(self)
         _check("stiffness_scale", float(self.stiffness_scale), 0.0, None)
 
     @property
@@ -145,9 +171,13 @@ class PlantParams:
     def replace(self, **changes) -> "PlantParams":
         """Return a copy with some fields changed (validated again).
 
-        A calibrated ``stiffness_scale`` is kept unless changed explicitly, so that
-        ``replace(damping=...)`` perturbs one parameter only.
+        ``stiffness_scale`` is carried as it was given: a given k_s is kept, a
+        calibrated one is calibrated again for the copy (so
+        ``PlantParams().replace(stiffness_calibration_x=0.03)`` equals
+        ``PlantParams(stiffness_calibration_x=0.03)``). Use this rather than
+        ``dataclasses.replace``, which would copy the calibrated value as if given.
         """
+        changes.setdefault("stiffness_scale", self._stiffness_scale_given)
         return dataclasses.replace(self, **changes)
 
 
@@ -159,7 +189,7 @@ class SMCGains:
     ----------
     lam : float
         lambda, bandwidth of the sliding surface [rad/s] (paper: "125 Hz"; we read
-        125 rad/s, notes item 8; pass ``2*pi*125`` for the other reading).
+        125 rad/s, ``docs/paper-vs-package.md``; pass ``2*pi*125`` for the other reading).
     eta : float
         Reaching gain [m/s^3] (paper: 1270 mm/s^3).
     phi : float

@@ -7,15 +7,25 @@ paper's; departures from the printed text are listed in ``docs/paper-vs-package.
 
 Conventions: ``x`` is the contraction of the free end [m] (x > 0 shortens the actuator),
 ``L = L0 - x`` the length, ``p`` the absolute chamber pressure [Pa], ``v = dx/dt``.
+
+The functions read the plant's parameters from ``params``, a
+:class:`pfpa_blocks.params.PlantParams`. This module does not import
+:mod:`pfpa_blocks.params` at run time (only for type checking): the parameter set uses
+:func:`calibrate_stiffness_scale` to fill in its default k_s, so the equations sit
+below the dataclasses that validate their inputs.
 """
 from __future__ import annotations
 
 import math
+from typing import TYPE_CHECKING
 
 import numpy as np
 from scipy.optimize import brentq
 
-from .params import INCH, PlantParams
+if TYPE_CHECKING:  # annotations only; params imports this module
+    from .params import PlantParams
+
+INCH = 0.0254  #: one inch [m]; Table 1's lambda polynomial reads x in inches
 
 
 # --- Scalar-or-array kernels -----------------------------------------------------------
@@ -172,13 +182,28 @@ def _unscaled_force_balance(x, p_gauge, params: PlantParams):
 
 def calibrate_stiffness_scale(params: PlantParams) -> float:
     """Stiffness scale k_s [N/m] that puts the rest position at full supply pressure at
-    ``params.stiffness_calibration_x`` (paper-notes item 1).
+    ``params.stiffness_calibration_x`` (``docs/paper-vs-package.md``, row 1).
+
+    :class:`~pfpa_blocks.params.PlantParams` calls this once per parameter set when no
+    ``stiffness_scale`` is given; it reads only the geometry, the polynomial, the
+    calibration position and the pressures (never ``stiffness_scale`` itself).
 
     At rest with the valve closed, ``A_F(x) (p - p_atm) = k_s poly(x) x``; solving it at
     ``x = stiffness_calibration_x`` and ``p = p_tank`` gives k_s.
     """
     return float(_unscaled_force_balance(params.stiffness_calibration_x,
                                          params.p_tank - params.p_atm, params))
+
+
+def eq6_prefactor(params: PlantParams) -> float:
+    """Eq 6's material prefactor ``t E / (r L0) (2 - 1/nu)`` [Pa/m], as printed.
+
+    Negative for every nu < 0.5 (with the paper's nu = 0.49, 2 - 1/nu is -0.04), so
+    it cannot scale a restoring stiffness; the model uses the calibrated k_s of
+    :func:`calibrate_stiffness_scale` instead (``docs/paper-vs-package.md``, row 1).
+    """
+    return (params.thickness * params.youngs_modulus / (params.radius * params.length0)
+            * (2.0 - 1.0 / params.poisson_ratio))
 
 
 # --- Mass flow (Eqs 10-16) -------------------------------------------------------------

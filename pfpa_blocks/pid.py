@@ -39,7 +39,6 @@ import control as ct
 import numpy as np
 
 from . import blocks, linear
-from .loops import register_controller
 from .params import FilterParams, PlantParams, _check
 
 #: Default design targets.
@@ -313,18 +312,6 @@ def pid(gains: PIDGains | None = None, name: str = "pid", output: str = "u_c",
                     inputs=["x", "xd"], states=["I", "z"], outputs=[output])
 
 
-def _pid_chain(model, gains, filter_params):
-    if filter_params is None:
-        return [pid(gains, output="u")]
-    return [pid(gains, output="u_c"),
-            blocks.command_filter(filter_params, input="u_c", output="u")]
-
-
-register_controller("pid", _pid_chain, default_gains,
-                    "classical PID, loop-shaped at mid-stroke (5 Hz, 60 deg), "
-                    "clamping anti-windup, 20 Hz command filter")
-
-
 def pid_tick(gains: PIDGains, ts: float, state, x: float, xd: float):
     """One 1 kHz tick of the firmware's PID (``docs/sampled-data.md``, "PID", 4a-4f). Pure.
 
@@ -423,73 +410,3 @@ class SampledPIDLaw:
         """``(u_law, new_state, nan)`` for one tick (the sampled loop's law interface)."""
         u, new = pid_tick(self.gains, Ts, state, meas.x, ref.xd)
         return u, new, float("nan")
-
-
-def _register_sampled():
-    try:
-        from . import sampled
-    except ImportError:  # pragma: no cover - the sampled-data path is optional here
-        return
-    if hasattr(sampled, "register_sampled_controller") and hasattr(sampled, "SampledChain"):
-        sampled.register_sampled_controller(
-            "pid", lambda model, gains, filter_params: sampled.SampledChain(
-                SampledPIDLaw(gains), filter_params, None))
-
-
-_register_sampled()
-
-
-def tracking_comparison(controllers=("pid", "smc", "pidsmc"), frequencies=(0.5, 1.0),
-                        duration: float = 10.0, t_start: float = 2.0) -> list[dict]:
-    """PID vs SMC vs PIDSMC on the paper's trajectories, in the same nonlinear loop.
-
-    Runs :func:`pfpa_blocks.experiments.compare` (continuous time, 20 Hz command filter
-    for every controller) and keeps the results for :func:`plot_tracking_comparison`.
-
-    Parameters
-    ----------
-    controllers : sequence of str
-        Registered controller names.
-    frequencies : sequence of float
-        Trajectory frequencies [Hz].
-    duration : float
-        Length of each run [s].
-    t_start : float
-        Metrics start [s] (end of the reaching phase).
-
-    Returns
-    -------
-    list of dict
-        The rows of ``compare`` (``rms_mm``, ``mean_mm``, ``max_mm``, ...) with
-        ``"result"`` holding each simulation.
-    """
-    from .experiments import Scenario, compare
-
-    return compare([Scenario(c, f, duration, t_start) for f in frequencies for c in controllers],
-                   keep_results=True)
-
-
-def plot_tracking_comparison(rows: list[dict], path, t_start: float = 2.0):
-    """Tracking errors of several controllers, one panel per frequency, saved to path
-    (``t_start`` [s] marks where the metrics in the legend start)."""
-    import matplotlib
-    matplotlib.use("Agg", force=False)
-    import matplotlib.pyplot as plt
-
-    freqs = sorted({r["freq_hz"] for r in rows})
-    fig, axes = plt.subplots(len(freqs), 1, figsize=(9, 3.2 * len(freqs)), squeeze=False)
-    for ax, f in zip(axes[:, 0], freqs):
-        for r in (r for r in rows if r["freq_hz"] == f):
-            res = r["result"]
-            ax.plot(res.time, (res["x"] - res["xd"]) * 1e3, lw=1,
-                    label=f"{r['controller'].upper()} (RMS {r['rms_mm']:.3f} mm)")
-        ax.axvline(t_start, color="0.5", ls=":", lw=1)
-        ax.set_title(f"tracking error x - x_d at {f:g} Hz (8.255 mm about 12.7 mm)", fontsize=10)
-        ax.set_ylabel("error [mm]")
-        ax.grid(True, alpha=0.3)
-        ax.legend(loc="upper right", fontsize=8)
-    axes[-1, 0].set_xlabel("time [s]")
-    fig.tight_layout()
-    fig.savefig(path, dpi=100)
-    plt.close(fig)
-    return path

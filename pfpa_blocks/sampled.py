@@ -13,11 +13,10 @@ firmware implements too):
   by :mod:`pfpa_blocks.fast`), with the sensors of :mod:`pfpa_blocks.sensors`, and
   returns the same :class:`~pfpa_blocks.simulate.SimulationResult` as ``simulate``.
 
-Controllers are plugged in by name through :func:`register_sampled_controller`: a
-builder returns a :class:`SampledChain` -- a *law* (step 4; any object with
+Controllers are found by name in :mod:`pfpa_blocks.registry`: each entry's
+``sampled_chain`` builds a :class:`SampledChain` -- a *law* (step 4; any object with
 ``step(state, k, meas, ref, Ts) -> (u_law, new_state, s)``), the command filter (step 5,
-or None) and the post-filter integral/derivative gains (step 6, or None). ``"smc"`` and
-``"pidsmc"`` are registered here; the classical PID registers its own law the same way.
+or None) and the post-filter integral/derivative gains (step 6, or None).
 """
 from __future__ import annotations
 
@@ -30,8 +29,11 @@ import numpy as np
 from scipy import signal
 from scipy.integrate import solve_ivp
 
-from . import blocks, controllers, fast, sensors
+from . import blocks, fast, sensors
+from .controllers import SMCLaw  # noqa: F401 - step 4 for SMC/PIDSMC, re-exported
 from .params import FilterParams, PlantParams, Trajectory, _check
+from .registry import (CONTROLLERS, SAMPLED_CONTROLLERS, SampledChain,  # noqa: F401
+                       register_sampled_controller)  # the registry's entries for this loop
 
 #: The paper's control period [s] (1 kHz on the Arduino MEGA 2560).
 TS_DEFAULT = 1e-3
@@ -54,75 +56,6 @@ class Reference(NamedTuple):
     xd1: float
     xd2: float
     xd3: float
-
-
-# --- laws (step 4) ---------------------------------------------------------------------
-
-@dataclass(frozen=True)
-class SMCLaw:
-    """Step 4 for SMC and the PIDSMC core: the integral of the error is updated first,
-    ``I_k = I_{k-1} + Ts e_k``, except at the first tick (``state is None``) where
-    ``I_0`` is set so that ``s_0 = 0``; then :func:`pfpa_blocks.controllers.smc_law`.
-    State: ``(I,)``."""
-
-    model: PlantParams
-    gains: object
-
-    def step(self, state, k: int, m: Measurement, r: Reference, Ts: float):
-        lam = self.gains.lam
-        e = m.x - r.xd
-        if state is None:
-            integral = float(controllers.integral_for_zero_surface(
-                e, m.v - r.xd1, m.a - r.xd2, lam))
-        else:
-            integral = state[0] + Ts * e
-        u, s = controllers.smc_law(m.x, m.v, m.a, m.p, r.xd, r.xd1, r.xd2, r.xd3,
-                                   integral, self.model, self.gains)
-        return float(u), (integral,), float(s)
-
-
-@dataclass(frozen=True)
-class SampledChain:
-    """A controller's discrete chain: law (step 4), filter (step 5), post gains (step 6).
-
-    Parameters
-    ----------
-    law : object
-        ``law.step(state, k, meas, ref, Ts) -> (u_law, new_state, s)``; ``state`` is
-        None at the first tick; return ``s = nan`` if the law has no sliding surface.
-    filter : FilterParams or None
-        Command filter, or None to feed the law's command straight to step 6/7.
-    post : tuple (ki, kd) or None
-        PIDSMC integral and derivative gains after the filter, or None.
-    """
-
-    law: object
-    filter: FilterParams | None
-    post: tuple | None = None
-
-
-SAMPLED_CONTROLLERS: dict[str, Callable] = {}
-
-
-def register_sampled_controller(name: str, builder: Callable) -> None:
-    """Register ``builder(model, gains, filter_params) -> SampledChain`` for a controller
-    name of :data:`pfpa_blocks.loops.CONTROLLERS` (``filter_params`` may be None)."""
-    SAMPLED_CONTROLLERS[name] = builder
-
-
-def _smc_builder(model, gains, filter_params):
-    return SampledChain(SMCLaw(model, gains), filter_params, None)
-
-
-def _pidsmc_builder(model, gains, filter_params):
-    if filter_params is None:
-        raise ValueError("filter_params=None is not allowed for 'pidsmc': its integral and "
-                         "derivative act on the filtered command (Eq 30); give a FilterParams")
-    return SampledChain(SMCLaw(model, gains), filter_params, (gains.ki, gains.kd))
-
-
-register_sampled_controller("smc", _smc_builder)
-register_sampled_controller("pidsmc", _pidsmc_builder)
 
 
 # --- the discrete controller -----------------------------------------------------------
@@ -231,8 +164,6 @@ def sampled_controller(controller: str = "pidsmc", model: PlantParams | None = N
     reference : callable, optional
         ``t -> (xd, xd1, xd2, xd3)``, default from ``trajectory``.
     """
-    from .loops import CONTROLLERS
-
     _check("Ts", Ts, 0.0, 0.1, high_open=False)
     if controller not in SAMPLED_CONTROLLERS:
         if controller in CONTROLLERS:

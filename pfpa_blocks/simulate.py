@@ -11,45 +11,9 @@ import control as ct
 
 from . import fast as _fast_path  # composes the blocks without ct's per-call overhead
 from .loops import initial_state
+from .results import SimulationError, SimulationResult, state_scales
 
-
-class SimulationError(RuntimeError):
-    """The ODE solver failed or produced a non-finite state; says when and where."""
-
-
-#: Typical magnitude of a state, by the end of its label (for per-state atol).
-_STATE_SCALES = (("_p", 1e5), ("_x", 1e-2), ("_v", 1e-1), ("int_e", 1e-4),
-                 ("int_u_f", 1.0))
-
-
-def state_scales(labels) -> np.ndarray:
-    """Typical magnitude of each state from its label (1.0 when unknown)."""
-    out = []
-    for lbl in labels:
-        out.append(next((s for suffix, s in _STATE_SCALES if lbl.endswith(suffix)), 1.0))
-    return np.asarray(out)
-
-
-class SimulationResult(ct.TimeResponseData):
-    """``ct.TimeResponseData`` plus access to signals by name: ``res["x"]``."""
-
-    def __getitem__(self, name: str) -> np.ndarray:
-        labels = list(self.output_labels)
-        if name in labels:
-            return np.asarray(self.outputs)[labels.index(name)]
-        if self.state_labels is not None and name in self.state_labels:
-            return np.asarray(self.states)[list(self.state_labels).index(name)]
-        raise KeyError(f"signal {name!r} not in outputs {labels}")
-
-    @classmethod
-    def from_response(cls, resp: ct.TimeResponseData, **extra) -> "SimulationResult":
-        res = cls(resp.time, resp.outputs, resp.states, resp.inputs,
-                  output_labels=resp.output_labels, input_labels=resp.input_labels,
-                  state_labels=resp.state_labels, sysname=resp.sysname,
-                  title=resp.title, params=resp.params, return_x=True, squeeze=False)
-        for key, value in extra.items():
-            setattr(res, key, value)
-        return res
+__all__ = ["SimulationError", "SimulationResult", "simulate", "state_scales"]
 
 
 def simulate(loop: ct.InputOutputSystem, duration: float = 10.0, dt: float = 1e-3,

@@ -10,7 +10,7 @@ import numpy as np
 import pytest
 
 import pfpa_blocks as pb
-from pfpa_blocks import cli, linear, physics
+from pfpa_blocks import analysis, cli, linear, physics
 
 P = pb.PlantParams()
 POSITIONS = [x * 1e-3 for x in linear.STROKE_POSITIONS_MM]
@@ -155,7 +155,7 @@ def test_bode_plot_writes_a_png(tmp_path):
 
 @pytest.fixture(scope="module")
 def steps():
-    return {s: linear.step_comparison(s * 1e-3, params=P, duration=0.4)
+    return {s: analysis.step_comparison(s * 1e-3, params=P, duration=0.4)
             for s in (0.1, -0.1, 0.01, 8.0)}
 
 
@@ -196,13 +196,13 @@ def test_large_step_departs_from_the_linear_model(steps):
 def test_step_features_on_a_known_curve():
     t = np.linspace(0, 1, 1001)
     y = 1 - np.exp(-t / 0.1)  # first order: t90 = 0.1 ln 10
-    peak, t90 = linear.step_features(t, 2.0 * y, 2.0)
+    peak, t90 = analysis.step_features(t, 2.0 * y, 2.0)
     assert t90 == pytest.approx(0.1 * math.log(10), abs=1e-4)
     assert peak == pytest.approx(y.max())
 
 
 def test_step_plot(tmp_path, steps):
-    path = linear.plot_step_comparison([steps[0.1], steps[8.0]], tmp_path / "s.png")
+    path = analysis.plot_step_comparison([steps[0.1], steps[8.0]], tmp_path / "s.png")
     assert path.stat().st_size > 10_000
 
 

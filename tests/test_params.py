@@ -3,6 +3,7 @@ import math
 
 import pytest
 
+from pfpa_blocks import physics
 from pfpa_blocks.params import (FilterParams, PIDSMCGains, PlantParams, SMCGains, Trajectory)
 
 POSITIVE_PLANT_FIELDS = ["mass", "damping", "length0", "fiber_length", "turns", "radius",
@@ -112,6 +113,26 @@ def test_replace_keeps_calibrated_scale_and_revalidates():
     assert q.stiffness_scale == p.stiffness_scale and q.damping == 500.0
     with pytest.raises(ValueError, match="mass="):
         p.replace(mass=-1.0)
+
+
+def test_replace_recalibrates_the_stiffness_like_the_constructor():
+    via_replace = PlantParams().replace(stiffness_calibration_x=0.030)
+    direct = PlantParams(stiffness_calibration_x=0.030)
+    assert via_replace.stiffness_scale == direct.stiffness_scale
+    assert via_replace.stiffness_scale != PlantParams().stiffness_scale
+    assert via_replace == direct
+    # the muscle then rests at the calibration position at full supply
+    assert physics.equilibrium_position(via_replace.p_tank, via_replace) == pytest.approx(
+        0.030, abs=1e-9)
+
+
+def test_a_given_stiffness_scale_is_kept_by_replace_and_not_recalibrated():
+    given = PlantParams(stiffness_scale=500.0)
+    assert given.stiffness_scale == 500.0
+    assert given.replace(stiffness_calibration_x=0.030).stiffness_scale == 500.0
+    assert given.replace(damping=1.0).stiffness_scale == 500.0
+    # the calibrated value is derived, not an input: the default field is still None
+    assert PlantParams.__dataclass_fields__["stiffness_scale"].default is None
 
 
 def test_discharge_coefficient_is_table2_and_kp_is_one_for_a_normalised_command():

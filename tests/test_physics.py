@@ -5,7 +5,8 @@ import numpy as np
 import pytest
 
 from pfpa_blocks import physics as ph
-from pfpa_blocks.params import INCH, PAPER_LAMBDA, PlantParams
+from pfpa_blocks.params import PAPER_LAMBDA, PlantParams
+from pfpa_blocks.physics import INCH
 
 P = PlantParams()
 

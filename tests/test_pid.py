@@ -7,7 +7,7 @@ import numpy as np
 import pytest
 
 import pfpa_blocks as pb
-from pfpa_blocks import linear, pid
+from pfpa_blocks import analysis, linear, pid
 from pfpa_blocks.experiments import Scenario, compare, paper_scenarios
 
 P = pb.PlantParams()
@@ -208,6 +208,6 @@ def test_documented_gains_are_the_current_design():
 
 
 def test_tracking_comparison_plot(tracking_rows, tmp_path):
-    path = pid.plot_tracking_comparison(list(tracking_rows.values()), tmp_path / "t.png",
+    path = analysis.plot_tracking_comparison(list(tracking_rows.values()), tmp_path / "t.png",
                                         t_start=1.0)
     assert path.stat().st_size > 10_000

@@ -100,7 +100,7 @@ def test_unregistered_controller_is_refused_with_the_way_to_register():
         with pytest.raises(ValueError, match="register_sampled_controller"):
             sampled.sampled_controller("pid_test_only")
     finally:
-        pb.loops.CONTROLLERS.pop("pid_test_only")
+        pb.CONTROLLERS.pop("pid_test_only")
     with pytest.raises(ValueError, match="controller='nope'"):
         sampled.simulate_sampled("nope", duration=0.01)
 
@@ -110,13 +110,14 @@ def test_a_plugged_in_law_is_used_and_the_closed_valve_holds_the_plant():
         def step(self, state, k, m, r, Ts):
             return 0.0, (state or 0) + 1, float("nan")
 
-    sampled.register_sampled_controller(
-        "closed_test_only", lambda model, gains, fp: sampled.SampledChain(ClosedValveLaw(), fp))
+    pb.register_controller(
+        "closed_test_only", lambda m, g, f: [], lambda m: None,
+        sampled_chain=lambda model, gains, fp: sampled.SampledChain(ClosedValveLaw(), fp))
     try:
         res = sampled.simulate_sampled("closed_test_only", gains=object(), duration=0.1,
                                        sensor_suite="sampled")
     finally:
-        sampled.SAMPLED_CONTROLLERS.pop("closed_test_only")
+        pb.CONTROLLERS.pop("closed_test_only")
     assert np.all(res["u"] == 0.0)
     # valve closed, starting at rest at the equilibrium pressure: nothing moves
     assert np.max(np.abs(res["x"] - res["x"][0])) < 1e-12

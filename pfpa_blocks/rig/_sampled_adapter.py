@@ -42,7 +42,7 @@ def sampled_controller_from(values: dict) -> sampled.SampledController:
     """The package's discrete controller for a SET_PARAMS parameter set."""
     name = controller_name(values)
     if name == "pid":
-        from .. import pid as _pid  # registers its sampled-data law on import
+        from .. import pid as _pid
 
         gains = _pid.PIDGains(kp=values["pid_kp"], ki=values["pid_ki"], kd=values["pid_kd"],
                               tf=values["pid_tf"])

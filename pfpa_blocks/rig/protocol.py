@@ -35,6 +35,8 @@ import sys
 from dataclasses import dataclass, field
 from pathlib import Path
 
+from .. import registry as _registry
+
 PROTOCOL_VERSION = 2
 SYNC = b"\xa5\x5a"
 HEADER_LEN = 6          # sync(2) type(1) len(1) seq(2)
@@ -96,8 +98,9 @@ class Message:
 
 # --- enumerations ------------------------------------------------------------------------
 
-#: Controller selected at run time (SET_PARAMS.controller).
-CONTROLLERS = {"SMC": 0, "PIDSMC": 1, "PID": 2}
+#: Controller selected at run time (SET_PARAMS.controller): the registry's firmware ids.
+CONTROLLERS = {name.upper(): spec.firmware_id for name, spec in _registry.CONTROLLERS.items()
+               if spec.firmware_id is not None}
 
 #: Telemetry flag bits. Latched faults (HB_TIMEOUT .. OVERRUN) stay set until START.
 FLAGS = {
