@@ -26,7 +26,7 @@ import control as ct
 import numpy as np
 
 from . import physics
-from .physics import _clip, _num, _sign, _where, _where_div
+from .numeric import clip, sign, where
 from .blocks import PLANT_OUTPUTS, REFERENCE_OUTPUTS
 from .params import PIDSMCGains, PlantParams, SMCGains
 
@@ -36,6 +36,9 @@ CONTROLLER_INPUTS = PLANT_OUTPUTS + REFERENCE_OUTPUTS
 #: Below this |g| [m/(s^3 m^2)] the valve branch has no authority (e.g. filling at tank
 #: pressure); the law then asks for full opening in the needed direction.
 G_MIN = 1e-12
+#: Where its branch has no authority the law asks for this many times the valve's full
+#: aperture in the needed direction (saturated to +/-1 afterwards; the firmware's guard).
+FULL_DEMAND = 1e6
 
 
 def smc_terms(x, v, a, p, model: PlantParams):
@@ -57,7 +60,6 @@ def smc_terms(x, v, a, p, model: PlantParams):
     g_fill, g_vent : ndarray
         Input gains [m/(s^3 m^2)] on the fill and vent branches (Eq 25 with Eq 16).
     """
-    x, v, a, p = (_num(z) for z in (x, v, a, p))
     area = physics.force_area(x, model)
     vol = physics.volume(x, model)
     f = (-physics.force_area_per_length(x, model) * (p - model.p_atm) * v
@@ -113,16 +115,16 @@ def smc_law(x, v, a, p, xd, xd1, xd2, xd3, int_e, model: PlantParams, gains: SMC
         Sliding surface [m/s^2].
     """
     lam = gains.lam
-    x, v, a, p, xd, xd1, xd2, xd3, int_e = (_num(z) for z in (x, v, a, p, xd, xd1, xd2,
-                                                                 xd3, int_e))
     e, e1, e2 = x - xd, v - xd1, a - xd2
     s = sliding_surface(e, e1, e2, int_e, lam)
     f, g_fill, g_vent = smc_terms(x, v, a, p, model)
     numerator = (xd3 - f - 3.0 * lam * e2 - 3.0 * lam ** 2 * e1 - lam ** 3 * e
-                 - gains.eta * _clip(s / gains.phi, -1.0, 1.0))
-    g = _where(numerator >= 0.0, g_fill, g_vent)
-    area = _where_div(g > G_MIN, numerator, g, _sign(numerator) * model.valve_area_max * 1e6)
-    return _clip(gains.kp * area / model.valve_area_max, -1.0, 1.0), s
+                 - gains.eta * clip(s / gains.phi, -1.0, 1.0))
+    g = where(numerator >= 0.0, g_fill, g_vent)   # fill to push x up, vent to pull it down
+    authority = g > G_MIN
+    area = where(authority, numerator / where(authority, g, 1.0),   # A_v = N / g
+                 sign(numerator) * FULL_DEMAND * model.valve_area_max)
+    return clip(gains.kp * area / model.valve_area_max, -1.0, 1.0), s
 
 
 def smc(model: PlantParams | None = None, gains: SMCGains | None = None,

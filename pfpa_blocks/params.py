@@ -23,9 +23,22 @@ from .physics import INCH, calibrate_stiffness_scale
 PAPER_LAMBDA = (18.2, -4.72, 0.430, -0.0184, 0.000339)
 
 
-def _check(name: str, value: float, low: float | None = None, high: float | None = None,
-           low_open: bool = True, high_open: bool = True) -> None:
-    """Raise ValueError unless ``low < value < high`` (or <= for closed ends)."""
+def check_range(name: str, value: float, low: float | None = None, high: float | None = None,
+                low_open: bool = True, high_open: bool = True) -> None:
+    """Raise ValueError naming the parameter, its value and the allowed range unless
+    ``low < value < high`` (``<=`` at a closed end; ``None`` is an open infinite end).
+
+    Parameters
+    ----------
+    name : str
+        The parameter's name, as the caller spells it.
+    value : float
+        Its value (NaN and infinities are refused).
+    low, high : float or None
+        The bounds, in the parameter's unit.
+    low_open, high_open : bool
+        Whether each end is excluded (default True).
+    """
     ok = math.isfinite(value)
     if ok and low is not None:
         ok = value > low if low_open else value >= low
@@ -141,22 +154,22 @@ class PlantParams:
         for name in ("mass", "damping", "length0", "fiber_length", "turns", "radius",
                      "thickness", "youngs_modulus", "p_atm", "gas_constant",
                      "temperature", "valve_area_max"):
-            _check(name, float(getattr(self, name)), 0.0, None)
-        _check("poisson_ratio", self.poisson_ratio, 0.0, 0.5)
-        _check("gamma", self.gamma, 1.0, None)
-        _check("discharge_coefficient", self.discharge_coefficient, 0.0, 1.0,
-               high_open=False)
+            check_range(name, float(getattr(self, name)), 0.0, None)
+        check_range("poisson_ratio", self.poisson_ratio, 0.0, 0.5)
+        check_range("gamma", self.gamma, 1.0, None)
+        check_range("discharge_coefficient", self.discharge_coefficient, 0.0, 1.0,
+                    high_open=False)
         b = self.fiber_length
-        _check("length0", self.length0, b / math.sqrt(3.0), b)
-        _check("p_tank", self.p_tank, self.p_atm, None)
+        check_range("length0", self.length0, b / math.sqrt(3.0), b)
+        check_range("p_tank", self.p_tank, self.p_atm, None)
         if len(self.stiffness_poly) != 5 or not all(map(math.isfinite, self.stiffness_poly)):
             raise ValueError(f"stiffness_poly={self.stiffness_poly!r} must be 5 finite "
                              "coefficients lambda_0..lambda_4")
-        _check("stiffness_calibration_x", self.stiffness_calibration_x,
-               0.0, self.x_max)
+        check_range("stiffness_calibration_x", self.stiffness_calibration_x,
+                    0.0, self.x_max)
         if self._stiffness_scale_given is None:
             self.__dict__["_stiffness_scale_value"] = calibrate_stiffness_scale(self)
-        _check("stiffness_scale", float(self.stiffness_scale), 0.0, None)
+        check_range("stiffness_scale", float(self.stiffness_scale), 0.0, None)
 
     @property
     def x_max(self) -> float:
@@ -206,10 +219,10 @@ class SMCGains:
     kp: float = 1.0
 
     def __post_init__(self):
-        _check("lam", self.lam, 0.0, None)
-        _check("eta", self.eta, 0.0, None, low_open=False)
-        _check("phi", self.phi, 0.0, None)
-        _check("kp", self.kp, 0.0, None)
+        check_range("lam", self.lam, 0.0, None)
+        check_range("eta", self.eta, 0.0, None, low_open=False)
+        check_range("phi", self.phi, 0.0, None)
+        check_range("kp", self.kp, 0.0, None)
 
 
 @dataclass(frozen=True)
@@ -230,8 +243,8 @@ class PIDSMCGains(SMCGains):
 
     def __post_init__(self):
         super().__post_init__()
-        _check("ki", self.ki, 0.0, None, low_open=False)
-        _check("kd", self.kd, 0.0, None, low_open=False)
+        check_range("ki", self.ki, 0.0, None, low_open=False)
+        check_range("kd", self.kd, 0.0, None, low_open=False)
 
 
 @dataclass(frozen=True)
@@ -250,7 +263,7 @@ class FilterParams:
     order: int = 1
 
     def __post_init__(self):
-        _check("cutoff_hz", self.cutoff_hz, 0.0, None)
+        check_range("cutoff_hz", self.cutoff_hz, 0.0, None)
         if self.order not in (1, 2, 3, 4):
             raise ValueError(f"order={self.order!r} is outside the allowed range 1..4")
 
@@ -277,10 +290,10 @@ class Trajectory:
     phase: float = 0.0
 
     def __post_init__(self):
-        _check("freq_hz", self.freq_hz, 0.0, 20.0, high_open=False)
-        _check("amplitude", self.amplitude, 0.0, None, low_open=False)
-        _check("offset", self.offset, None, None)
-        _check("phase", self.phase, None, None)
+        check_range("freq_hz", self.freq_hz, 0.0, 20.0, high_open=False)
+        check_range("amplitude", self.amplitude, 0.0, None, low_open=False)
+        check_range("offset", self.offset, None, None)
+        check_range("phase", self.phase, None, None)
 
     @property
     def x_low(self) -> float:

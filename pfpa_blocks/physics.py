@@ -19,101 +19,23 @@ from __future__ import annotations
 import math
 from typing import TYPE_CHECKING
 
-import numpy as np
 from scipy.optimize import brentq
+
+from .numeric import clip, maximum, sqrt, where
 
 if TYPE_CHECKING:  # annotations only; params imports this module
     from .params import PlantParams
 
 INCH = 0.0254  #: one inch [m]; Table 1's lambda polynomial reads x in inches
-
-
-# --- Scalar-or-array kernels -----------------------------------------------------------
-# Every equation below is written once and works on floats and on arrays. A numpy
-# operation on a Python scalar costs ~1 us (0-d arrays, ufunc dispatch, errstate), which
-# dominates a simulation's right-hand side; these helpers keep scalars as Python floats
-# (same IEEE results) and use numpy only for arrays.
-
-def _num(x):
-    """``x`` as a Python float (scalars, 0-d arrays) or a float ndarray."""
-    if type(x) is float:
-        return x
-    if isinstance(x, float):  # numpy.float64
-        return float(x)
-    if isinstance(x, np.ndarray) and x.ndim > 0:
-        return x if x.dtype == np.float64 else x.astype(float)
-    a = np.asarray(x, dtype=float)
-    return float(a) if a.ndim == 0 else a
-
-
-_ND = np.ndarray
-
-
-def _is_arr(*values) -> bool:
-    for v in values:
-        if isinstance(v, _ND):
-            return True
-    return False
-
-
-def _where(cond, a, b):
-    """``np.where(cond, a, b)``; a plain conditional for scalars."""
-    if isinstance(cond, _ND) or isinstance(a, _ND) or isinstance(b, _ND):
-        return np.where(cond, a, b)
-    return a if cond else b
-
-
-def _select(cond, a, b):
-    """``np.where(cond, a(), b())`` for zero-argument callables; for a scalar ``cond``
-    only the selected branch is evaluated."""
-    if isinstance(cond, _ND):
-        return np.where(cond, a(), b())
-    return a() if cond else b()
-
-
-def _clip(x, low, high):
-    """``np.clip(x, low, high)`` (NaN passes through)."""
-    if isinstance(x, np.ndarray):
-        return np.clip(x, low, high)
-    return low if x < low else (high if x > high else x)
-
-
-def _maximum(x, low):
-    """``np.maximum(x, low)`` for a scalar ``low`` (NaN passes through)."""
-    if isinstance(x, np.ndarray):
-        return np.maximum(x, low)
-    return low if x < low else x
-
-
-def _sqrt(x):
-    """``np.sqrt`` (NaN for negative scalars too)."""
-    if isinstance(x, np.ndarray):
-        return np.sqrt(x)
-    return math.sqrt(x) if x >= 0.0 else math.nan
-
-
-def _sign(x):
-    """``np.sign``."""
-    if isinstance(x, np.ndarray):
-        return np.sign(x)
-    return 1.0 if x > 0.0 else (-1.0 if x < 0.0 else (0.0 if x == 0.0 else math.nan))
-
-
-def _where_div(cond, num, den, other):
-    """``np.where(cond, num / den, other)`` without dividing where ``cond`` is false for
-    scalars, and without warnings for arrays."""
-    if (isinstance(cond, _ND) or isinstance(num, _ND) or isinstance(den, _ND)
-            or isinstance(other, _ND)):
-        with np.errstate(divide="ignore", invalid="ignore"):
-            return np.where(cond, num / den, other)
-    return num / den if cond else other
+#: Smallest upstream pressure [Pa] a flow ratio divides by (far below any real one).
+P_FLOOR = 1e-9
 
 
 # --- Geometry (Eqs 1, 4, 17, 18) -------------------------------------------------------
 
 def length(x, params: PlantParams):
     """Actuator length L = L0 - x [m] (Eq 1)."""
-    return params.length0 - _num(x)
+    return params.length0 - x
 
 
 def volume(x, params: PlantParams):
@@ -130,7 +52,7 @@ def volume_per_length(x, params: PlantParams):
 
 def volume_rate(x, v, params: PlantParams):
     """dV/dt = dV/dL * dL/dt with dL/dt = -v [m^3/s] (Eq 18)."""
-    return -volume_per_length(x, params) * _num(v)
+    return -volume_per_length(x, params) * v
 
 
 def force_area(x, params: PlantParams):
@@ -145,14 +67,14 @@ def force_area_per_length(x, params: PlantParams):
 
 def actuator_force(x, p, params: PlantParams):
     """Pressure force F = A_F (p - p_atm) [N] (Eq 4 on gauge pressure, notes item 2)."""
-    return force_area(x, params) * (_num(p) - params.p_atm)
+    return force_area(x, params) * (p - params.p_atm)
 
 
 # --- Stiffness (Eqs 6-7) ---------------------------------------------------------------
 
 def _poly(x, params: PlantParams):
     """lambda polynomial of Eq 7 and its derivative in x, with x read in inches."""
-    z = _num(x) / INCH
+    z = x / INCH
     l0, l1, l2, l3, l4 = params.stiffness_poly
     value = l0 + z * (l1 + z * (l2 + z * (l3 + z * l4)))
     dvalue_dz = l1 + z * (2 * l2 + z * (3 * l3 + z * 4 * l4))
@@ -166,13 +88,13 @@ def stiffness(x, params: PlantParams):
 
 def spring_force(x, params: PlantParams):
     """Elastic restoring force k(x) x [N] (Eq 5)."""
-    return stiffness(x, params) * _num(x)
+    return stiffness(x, params) * x
 
 
 def spring_force_gradient(x, params: PlantParams):
     """d(k(x) x)/dx = k(x) + x k'(x) [N/m], the term Eq 23 drops (notes item 5)."""
     value, slope = _poly(x, params)
-    return params.stiffness_scale * (value + _num(x) * slope)
+    return params.stiffness_scale * (value + x * slope)
 
 
 def _unscaled_force_balance(x, p_gauge, params: PlantParams):
@@ -238,20 +160,21 @@ def mass_flux(p_up, p_down, params: PlantParams):
         Psi >= 0; zero where ``p_down >= p_up`` (no reverse flow through this branch).
     """
     c1, c2, cr = flow_constants(params)
-    pu = _num(p_up)
-    pd = _num(p_down)
     g = params.gamma
-    scale = params.discharge_coefficient * pu / math.sqrt(params.temperature)
-    ratio = _clip(_where_div(pu > 0, pd, pu, 1.0), 0.0, 1.0)
-    unchoked = c2 * scale * ratio ** (1.0 / g) * _sqrt(
-        _maximum(1.0 - ratio ** ((g - 1.0) / g), 0.0))
-    psi = _where(ratio <= cr, c1 * scale, unchoked)
-    return _where(pd < pu, psi, 0.0)
+    scale = params.discharge_coefficient * p_up / math.sqrt(params.temperature)
+    # p_up > 0 wherever flow is possible (the tank, or the chamber above atmosphere);
+    # the floor only keeps the division finite where the flow is zero anyway
+    ratio = clip(p_down / maximum(p_up, P_FLOOR), 0.0, 1.0)
+    choked = c1 * scale                                                     # Eq 11
+    unchoked = c2 * scale * ratio ** (1.0 / g) * sqrt(
+        maximum(1.0 - ratio ** ((g - 1.0) / g), 0.0))                      # Eq 12
+    psi = where(ratio <= cr, choked, unchoked)
+    return where(p_down < p_up, psi, 0.0)                                  # Eq 13
 
 
 def valve_aperture(u, params: PlantParams):
     """Signed aperture A_v = sat(u) * A_max [m^2] for a command u (clipped to [-1, 1])."""
-    return _clip(_num(u), -1.0, 1.0) * params.valve_area_max
+    return clip(u, -1.0, 1.0) * params.valve_area_max
 
 
 def valve_mass_flow(u, p, params: PlantParams):
@@ -261,8 +184,9 @@ def valve_mass_flow(u, p, params: PlantParams):
     atmosphere (Psi(P, P_atm)), giving a negative flow. The command is clipped to [-1, 1].
     """
     area = valve_aperture(u, params)
-    return area * _select(area >= 0.0, lambda: mass_flux(params.p_tank, p, params),
-                          lambda: mass_flux(p, params.p_atm, params))
+    fill = mass_flux(params.p_tank, p, params)
+    vent = mass_flux(p, params.p_atm, params)
+    return area * where(area >= 0.0, fill, vent)
 
 
 # --- Chamber and mechanics (Eqs 5, 9) --------------------------------------------------
@@ -270,19 +194,19 @@ def valve_mass_flow(u, p, params: PlantParams):
 def chamber_pressure_rate(x, v, p, mdot, params: PlantParams):
     """Isothermal pressure rate dP/dt = (R T mdot - P dV/dt) / V [Pa/s] (Eq 9)."""
     V = volume(x, params)
-    return (params.gas_constant * params.temperature * _num(mdot)
-            - _num(p) * volume_rate(x, v, params)) / V
+    return (params.gas_constant * params.temperature * mdot
+            - p * volume_rate(x, v, params)) / V
 
 
 def acceleration(x, v, p, params: PlantParams, f_load=0.0):
     """Acceleration of the free end, (F - c v - k(x) x + f_load) / M [m/s^2] (Eq 5)."""
-    return (actuator_force(x, p, params) - params.damping * _num(v)
+    return (actuator_force(x, p, params) - params.damping * v
             - spring_force(x, params) + f_load) / params.mass
 
 
 def plant_derivatives(x, v, p, mdot, params: PlantParams, f_load=0.0):
     """Time derivatives (dx/dt, dv/dt, dP/dt) of the plant state."""
-    return (_num(v), acceleration(x, v, p, params, f_load),
+    return (v, acceleration(x, v, p, params, f_load),
             chamber_pressure_rate(x, v, p, mdot, params))
 
 

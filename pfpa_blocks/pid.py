@@ -39,7 +39,7 @@ import control as ct
 import numpy as np
 
 from . import blocks, linear
-from .params import FilterParams, PlantParams, _check
+from .params import FilterParams, PlantParams, check_range
 
 #: Default design targets.
 DEFAULT_CROSSOVER_HZ = 5.0
@@ -73,10 +73,10 @@ class PIDGains:
     tf: float
 
     def __post_init__(self):
-        _check("kp", float(self.kp), 0.0, None)
-        _check("ki", float(self.ki), 0.0, None, low_open=False)
-        _check("kd", float(self.kd), 0.0, None, low_open=False)
-        _check("tf", float(self.tf), 0.0, None)
+        check_range("kp", float(self.kp), 0.0, None)
+        check_range("ki", float(self.ki), 0.0, None, low_open=False)
+        check_range("kd", float(self.kd), 0.0, None, low_open=False)
+        check_range("tf", float(self.tf), 0.0, None)
 
     def transfer_function(self) -> ct.TransferFunction:
         """``C(s) = Kp + Ki / s + Kd s / (Tf s + 1)`` (error in, command out, unsaturated)."""
@@ -201,10 +201,10 @@ def design_pid(x: float = linear.MID_STROKE, params: PlantParams | None = None,
         unstable.
     """
     params = PlantParams() if params is None else params
-    _check("crossover_hz", float(crossover_hz), 0.0, None)
-    _check("phase_margin_deg", float(phase_margin_deg), 0.0, 180.0)
-    _check("integral_ratio", float(integral_ratio), 0.0, None)
-    _check("derivative_ratio", float(derivative_ratio), 0.0, None)
+    check_range("crossover_hz", float(crossover_hz), 0.0, None)
+    check_range("phase_margin_deg", float(phase_margin_deg), 0.0, 180.0)
+    check_range("integral_ratio", float(integral_ratio), 0.0, None)
+    check_range("derivative_ratio", float(derivative_ratio), 0.0, None)
     linear.check_branch(branch)
     filter_params = FilterParams() if filter_params == "default" else filter_params
     x = linear.check_position(x, params)
@@ -360,7 +360,7 @@ class DiscretePID:
     """
 
     def __init__(self, gains: PIDGains, ts: float = 1e-3):
-        _check("ts", float(ts), 0.0, None)
+        check_range("ts", float(ts), 0.0, None)
         self.gains, self.ts = gains, float(ts)
         self.reset()
 

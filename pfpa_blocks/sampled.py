@@ -31,7 +31,7 @@ from scipy.integrate import solve_ivp
 
 from . import blocks, fast, sensors
 from .controllers import SMCLaw  # noqa: F401 - step 4 for SMC/PIDSMC, re-exported
-from .params import FilterParams, PlantParams, Trajectory, _check
+from .params import FilterParams, PlantParams, Trajectory, check_range as _check
 from .registry import (CONTROLLERS, SAMPLED_CONTROLLERS, SampledChain,  # noqa: F401
                        register_sampled_controller)  # the registry's entries for this loop
 

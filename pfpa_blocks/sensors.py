@@ -36,8 +36,8 @@ import control as ct
 import numpy as np
 
 from . import physics
-from .physics import _clip, _maximum, _num, _sign
-from .params import PlantParams, _check
+from .numeric import as_float as _num, clip as _clip, maximum as _maximum, sign as _sign
+from .params import PlantParams, check_range as _check
 
 #: MPX5700GP transfer function coefficients (datasheet): Vout = Vs (A p_kPa + B).
 MPX5700_SLOPE_PER_KPA = 0.0012858

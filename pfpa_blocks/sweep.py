@@ -30,7 +30,7 @@ from dataclasses import dataclass, field
 
 import numpy as np
 
-from .params import PlantParams, Trajectory, _check
+from .params import PlantParams, Trajectory, check_range
 
 #: Plant parameters a mismatch case can scale, and how each multiplier is applied.
 FACTORS = ("stiffness_scale", "damping", "discharge_coefficient", "p_supply_gauge")
@@ -55,7 +55,7 @@ def perturbed_plant(nominal: PlantParams, factors: dict) -> PlantParams:
     (capped at 1) and ``p_supply_gauge`` (on ``p_tank - p_atm``)."""
     changes = {}
     for name, f in factors.items():
-        _check(f"factors[{name!r}]", float(f), 0.0, None)
+        check_range(f"factors[{name!r}]", float(f), 0.0, None)
         if name == "stiffness_scale":
             changes[name] = nominal.stiffness_scale * f
         elif name == "damping":
@@ -96,7 +96,7 @@ def mismatch_cases(n: int = 64, spread: float | dict = 0.2, seed: int = 0,
             raise ValueError(f"factor {name!r} is not known; allowed: {list(FACTORS)}")
     spreads = {f: (spread[f] if isinstance(spread, dict) else spread) for f in factors}
     for f, s in spreads.items():
-        _check(f"spread[{f!r}]", float(s), 0.0, 1.0, low_open=False)
+        check_range(f"spread[{f!r}]", float(s), 0.0, 1.0, low_open=False)
     rng = np.random.default_rng(seed)
     d = len(factors)
     if design == "random":
@@ -134,8 +134,8 @@ class SweepConfig:
     def __post_init__(self):
         if self.setting not in SETTINGS:
             raise ValueError(f"setting={self.setting!r} is not known; allowed: {list(SETTINGS)}")
-        _check("duration", self.duration, 0.0, None)
-        _check("t_start", self.t_start, 0.0, self.duration, low_open=False)
+        check_range("duration", self.duration, 0.0, None)
+        check_range("t_start", self.t_start, 0.0, self.duration, low_open=False)
 
 
 def run_case(case: Case, config: SweepConfig) -> dict:

@@ -132,3 +132,23 @@ def test_functions_are_vectorised():
         assert np.shape(fn(x, P)) == (7,)
     assert np.shape(ph.valve_mass_flow(np.linspace(-1, 1, 7), p, P)) == (7,)
     assert np.shape(ph.mass_flux(p, x * 0 + 1.5e5, P)) == (7,)
+
+
+def test_the_scalar_fast_helpers_give_numpys_values_on_floats_and_arrays():
+    from pfpa_blocks import numeric
+    values = [-2.0, -0.5, 0.0, 0.3, 1.7, float("nan")]
+    arr = np.array(values)
+    pairs = [(numeric.clip(v, -1.0, 1.0), np.clip(v, -1.0, 1.0)) for v in values]
+    pairs += [(numeric.maximum(v, 0.1), np.maximum(v, 0.1)) for v in values]
+    pairs += [(numeric.sign(v), np.sign(v)) for v in values]
+    pairs += [(numeric.where(v > 0, v, -v), np.where(v > 0, v, -v)) for v in values]
+    with np.errstate(invalid="ignore"):
+        pairs += [(numeric.sqrt(v), np.sqrt(v)) for v in values]
+        pairs.append((numeric.sqrt(arr), np.sqrt(arr)))
+    pairs += [(numeric.clip(arr, -1.0, 1.0), np.clip(arr, -1.0, 1.0)),
+              (numeric.sign(arr), np.sign(arr)), (numeric.maximum(arr, 0.1), np.maximum(arr, 0.1))]
+    for got, want in pairs:
+        np.testing.assert_array_equal(np.asarray(got, float), np.asarray(want, float))
+    assert type(numeric.clip(0.3, -1.0, 1.0)) is float
+    assert type(numeric.as_float(np.float64(2.0))) is float
+    assert numeric.as_float([1, 2]).dtype == np.float64
