@@ -1,0 +1,57 @@
+"""The one controller registry: every entry declares its chains, gains and firmware id."""
+import ast
+from pathlib import Path
+
+import pytest
+
+import pfpa_blocks as pb
+from pfpa_blocks import registry, sampled
+from pfpa_blocks.rig import protocol
+
+PACKAGE = Path(pb.__file__).parent
+
+
+@pytest.mark.parametrize("name", ["smc", "pidsmc", "pid"])
+def test_each_controller_declares_both_chains_gains_and_a_firmware_id(name):
+    spec = registry.CONTROLLERS[name]
+    model = pb.PlantParams()
+    gains = spec.default_gains(model)
+    chain = spec.chain(model, gains, pb.FilterParams())
+    assert "u" in chain[-1].output_labels
+    discrete = spec.sampled_chain(model, gains, pb.FilterParams())
+    assert isinstance(discrete, registry.SampledChain) and hasattr(discrete.law, "step")
+    assert protocol.CONTROLLERS[name.upper()] == spec.firmware_id
+
+
+def test_the_sampled_and_firmware_tables_are_views_of_the_registry():
+    with_sampled = {n for n, s in registry.CONTROLLERS.items() if s.sampled_chain is not None}
+    assert set(sampled.SAMPLED_CONTROLLERS) == with_sampled
+    assert sampled.SAMPLED_CONTROLLERS is registry.SAMPLED_CONTROLLERS
+    ids = [s.firmware_id for s in registry.CONTROLLERS.values() if s.firmware_id is not None]
+    assert len(ids) == len(set(ids)) == len(protocol.CONTROLLERS)
+
+
+def test_a_firmware_id_cannot_be_taken_twice():
+    with pytest.raises(ValueError, match=r"firmware_id=0 is already used by 'smc'"):
+        registry.register_controller("clash_test_only", lambda m, g, f: [], lambda m: None,
+                                     firmware_id=0)
+    assert "clash_test_only" not in registry.CONTROLLERS
+
+
+def test_a_sampled_chain_needs_a_registered_controller():
+    with pytest.raises(ValueError, match=r"controller='nope' is not registered"):
+        registry.register_sampled_controller("nope", lambda m, g, f: None)
+
+
+def test_no_module_registers_a_controller_on_import_except_the_registry():
+    for path in PACKAGE.rglob("*.py"):
+        if path.name == "registry.py":
+            continue
+        tree = ast.parse(path.read_text())
+        for node in tree.body:  # module-level statements run on import
+            for call in ast.walk(node):
+                if isinstance(call, ast.Call) and getattr(call.func, "id", getattr(
+                        call.func, "attr", "")) in ("register_controller",
+                                                    "register_sampled_controller"):
+                    if not isinstance(node, (ast.FunctionDef, ast.ClassDef)):
+                        pytest.fail(f"{path.name}:{call.lineno} registers a controller on import")
