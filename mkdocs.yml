@@ -117,14 +117,18 @@ nav:
   - API reference:
       - Overview: api/index.md
       - params: api/params.md
+      - numeric: api/numeric.md
       - physics: api/physics.md
       - blocks: api/blocks.md
       - controllers: api/controllers.md
+      - registry: api/registry.md
       - loops: api/loops.md
+      - results: api/results.md
       - simulate: api/simulate.md
       - fast: api/fast.md
       - linear: api/linear.md
       - pid: api/pid.md
+      - analysis: api/analysis.md
       - sampled: api/sampled.md
       - sensors: api/sensors.md
       - sweep: api/sweep.md

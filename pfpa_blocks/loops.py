@@ -28,7 +28,26 @@ LOOP_INPUTS = ("f_load",)
 
 @dataclass
 class LoopInfo:
-    """What :func:`closed_loop` built, kept on the loop as ``loop.pfpa``."""
+    """What :func:`closed_loop` built, kept on the loop as ``loop.pfpa``.
+
+    Attributes
+    ----------
+    controller : str
+        The registered controller's name.
+    plant, model : PlantParams
+        The physical plant and the controller's model of it.
+    gains : object
+        The controller's gains.
+    trajectory : Trajectory
+        The reference.
+    filter : FilterParams or None
+        The package-built command filter's parameters; None when the loop has no
+        filter or its ``"command_filter"`` was replaced (see ``replaced``).
+    blocks : dict
+        ``{block name: system}`` as wired, replacements included.
+    replaced : tuple of str
+        The block names given in ``replace=``.
+    """
 
     controller: str
     plant: PlantParams
@@ -37,6 +56,64 @@ class LoopInfo:
     trajectory: Trajectory
     filter: FilterParams | None
     blocks: dict = field(default_factory=dict)
+    replaced: tuple = ()
+
+
+def _labels(sys) -> list[str]:
+    return list(sys.input_labels), list(sys.output_labels)
+
+
+def check_wiring(by_name: dict, defaults: dict, replaced) -> None:
+    """Raise ValueError unless the blocks connect by name, completely and unambiguously.
+
+    Every block input must be some block's output or a loop input (:data:`LOOP_INPUTS`);
+    no signal may be the output of two blocks; a replaced block must keep every output
+    of the block it replaces that another block reads. The messages name the block, the
+    signals at fault and, for a replaced block, the names the package's block uses.
+
+    Parameters
+    ----------
+    by_name : dict
+        ``{block name: system}`` as it will be wired.
+    defaults : dict
+        ``{block name: system}`` as the package builds it (before ``replace``).
+    replaced : iterable of str
+        The names of the replaced blocks.
+    """
+    replaced = set(replaced)
+
+    def expected(key):
+        ins, outs = _labels(defaults[key])
+        return f"the package's {key!r} has inputs {ins} and outputs {outs}"
+
+    readers = {}
+    for key, sys in by_name.items():
+        for sig in sys.input_labels:
+            readers.setdefault(sig, []).append(key)
+    for key in sorted(replaced):
+        lost = [sig for sig in defaults[key].output_labels
+                if sig not in by_name[key].output_labels
+                and any(r != key for r in readers.get(sig, ()))]
+        if lost:
+            who = sorted({r for sig in lost for r in readers[sig] if r != key})
+            raise ValueError(f"replace[{key!r}] has outputs {_labels(by_name[key])[1]}: it lacks "
+                             f"{lost}, which {who} read; {expected(key)}")
+    source = {sig: None for sig in LOOP_INPUTS}
+    for key, sys in by_name.items():
+        for sig in sys.output_labels:
+            if sig in source:
+                other = "a loop input" if source[sig] is None else repr(source[sig])
+                hint = "; " + expected(key) if key in replaced else ""
+                raise ValueError(f"signal {sig!r} is an output of both {key!r} and {other}: "
+                                 f"each signal needs one source{hint}")
+            source[sig] = key
+    for key, sys in by_name.items():
+        loose = [sig for sig in sys.input_labels if sig not in source]
+        if loose:
+            hint = "; " + expected(key) if key in replaced else ""
+            raise ValueError(f"block {key!r} has inputs {loose} that no block provides "
+                             f"(outputs here: {sorted(s for s in source if s not in LOOP_INPUTS)}, "
+                             f"loop inputs: {list(LOOP_INPUTS)}){hint}")
 
 
 def closed_loop(controller: str = "pidsmc", plant: PlantParams | None = None,
@@ -64,7 +141,10 @@ def closed_loop(controller: str = "pidsmc", plant: PlantParams | None = None,
     replace : dict, optional
         ``{block_name: system}`` replaces a block (``"reference"``, ``"valve"``,
         ``"plant"``, or a chain block such as ``"smc"``, ``"command_filter"``) with any
-        python-control system carrying the same signal names.
+        python-control system carrying the same signal names (each controller's chain
+        and its signal names: ``docs/architecture.md``). A replacement that leaves an
+        input unconnected, drops an output another block reads, or duplicates an output
+        is refused (:func:`check_wiring`).
     name : str, optional
         Name of the interconnected system (default ``"<controller>_loop"``).
 
@@ -90,19 +170,25 @@ def closed_loop(controller: str = "pidsmc", plant: PlantParams | None = None,
 
     syslist = ([blocks.reference(trajectory)] + spec.chain(model, gains, filter_params)
                + [blocks.valve(plant), blocks.plant(plant)])
-    by_name = {sys.name: sys for sys in syslist}
-    for key, sys in (replace or {}).items():
+    defaults = {sys.name: sys for sys in syslist}
+    by_name = dict(defaults)
+    replace = replace or {}
+    for key, sys in replace.items():
         if key not in by_name:
             raise ValueError(f"replace key {key!r} is not a block of this loop; "
                              f"allowed: {sorted(by_name)}")
         by_name[key] = sys
+    check_wiring(by_name, defaults, replace)
     syslist = list(by_name.values())
 
     provided = {lbl for sys in syslist for lbl in sys.output_labels}
     outputs = [sig for sig in LOOP_OUTPUTS if sig in provided]
-    loop = ct.interconnect(syslist, inputs=["f_load"], outputs=outputs,
+    loop = ct.interconnect(syslist, inputs=list(LOOP_INPUTS), outputs=outputs,
                            name=name or f"{controller}_loop", check_unused=False)
-    loop.pfpa = LoopInfo(controller, plant, model, gains, trajectory, filter_params, by_name)
+    if "command_filter" in replace:
+        filter_params = None
+    loop.pfpa = LoopInfo(controller, plant, model, gains, trajectory, filter_params, by_name,
+                         tuple(replace))
     return loop
 
 

@@ -383,6 +383,10 @@ def simulate_sampled(controller="pidsmc", plant: PlantParams | None = None,
         if info is None:
             raise ValueError("controller: give a controller name or a loop built by "
                              "pfpa_blocks.closed_loop (it has no .pfpa information)")
+        chain_replaced = sorted(set(info.replaced) - {"reference", "valve", "plant"})
+        if chain_replaced:  # the discrete chain is the registry's, not the loop's blocks
+            raise ValueError(f"controller: the loop's {chain_replaced} were replaced; the "
+                             "sampled-data loop runs the registered discrete chain only")
         loop_params = loop.params
     else:
         if not isinstance(controller, str):

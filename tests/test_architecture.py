@@ -115,3 +115,72 @@ def test_the_package_has_no_import_cycle():
     assert "pfpa_blocks.physics" in graph and "pfpa_blocks.rig.protocol" in graph
     cycle = find_cycle(graph)
     assert cycle is None, "import cycle: " + " -> ".join(cycle)
+
+
+DOC = PACKAGE.parent / "docs" / "architecture.md"
+
+
+def documented_layers() -> list[set[str]]:
+    """The ```layers block of docs/architecture.md, bottom layer first."""
+    text = DOC.read_text()
+    block = text.split("```layers\n", 1)[1].split("```", 1)[0]
+    return [{name.strip() for name in line.split(",")} for line in block.splitlines()
+            if line.strip()]
+
+
+def _layer_of(module: str, layers) -> int:
+    """Index of a module's layer; ``pfpa_blocks.rig.*`` belong to ``rig``."""
+    short = module[len("pfpa_blocks."):] if module != "pfpa_blocks" else module
+    top = short.split(".")[0]
+    for i, layer in enumerate(layers):
+        if short in layer or top in layer:
+            return i
+    raise AssertionError(f"{module} is in no layer of docs/architecture.md")
+
+
+def test_every_module_imports_only_lower_layers_of_the_documented_layering():
+    layers = documented_layers()
+    graph = import_graph()
+    wrong = []
+    for module, targets in graph.items():
+        here = _layer_of(module, layers)
+        for target in targets:
+            inside_rig = module.startswith("pfpa_blocks.rig") and target.startswith(
+                "pfpa_blocks.rig")
+            if not inside_rig and _layer_of(target, layers) >= here:
+                wrong.append(f"{module} (layer {here}) imports {target} "
+                             f"(layer {_layer_of(target, layers)})")
+    assert not wrong, "\n".join(wrong)
+
+
+def test_the_layering_check_would_catch_an_upward_import():
+    layers = [{"physics"}, {"params"}]
+    assert _layer_of("pfpa_blocks.params", layers) > _layer_of("pfpa_blocks.physics", layers)
+    with pytest.raises(AssertionError, match="in no layer"):
+        _layer_of("pfpa_blocks.nowhere", layers)
+
+
+def _documented_chains() -> dict[str, list[tuple]]:
+    """Rows of the chains table: ``{controller: [(block, inputs, outputs, states)]}``."""
+    rows: dict[str, list[tuple]] = {}
+    for line in DOC.read_text().splitlines():
+        cells = [c.strip().strip("`") for c in line.strip().strip("|").split("|")]
+        if len(cells) == 5 and cells[0] in ("smc", "pidsmc", "pid"):
+            split = [[s.strip() for s in c.replace("`", "").split(",")] for c in cells[2:]]
+            rows.setdefault(cells[0], []).append((cells[1], *split))
+    return rows
+
+
+@pytest.mark.parametrize("controller", ["smc", "pidsmc", "pid"])
+def test_the_documented_chain_is_the_registered_one(controller):
+    import pfpa_blocks as pb
+
+    loop = pb.closed_loop(controller)
+    chain = [k for k in loop.pfpa.blocks if k not in ("reference", "valve", "plant")]
+    documented = _documented_chains()[controller]
+    assert [row[0] for row in documented] == chain
+    for name, inputs, outputs, states in documented:
+        sys = loop.pfpa.blocks[name]
+        assert list(sys.input_labels) == inputs
+        assert list(sys.output_labels) == outputs
+        assert list(sys.state_labels) == states

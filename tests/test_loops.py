@@ -81,6 +81,53 @@ def test_bad_loop_arguments_are_named():
         pb.closed_loop("smc", trajectory=pb.Trajectory(offset=0.036, amplitude=0.008))
 
 
+def _pidsmc_filter(output, with_derivative=True):
+    f = pb.command_filter(pb.FilterParams(), input="u_c", output=output)
+    if with_derivative:
+        return f
+    return ct.ss(f.A, f.B, f.C[:1], f.D[:1], inputs=["u_c"], outputs=[output],
+                 name="command_filter")
+
+
+def test_a_filter_without_its_derivative_output_is_refused_with_the_expected_names():
+    with pytest.raises(ValueError) as exc:
+        pb.closed_loop("pidsmc", replace={"command_filter": _pidsmc_filter("u_f", False)})
+    msg = str(exc.value)
+    assert "lacks ['u_f_dot']" in msg and "'pid_action'" in msg
+    assert "outputs ['u_f', 'u_f_dot']" in msg  # what the package's filter provides
+
+
+def test_a_filter_whose_output_is_named_u_in_pidsmc_is_refused():
+    with pytest.raises(ValueError, match=r"lacks \['u_f', 'u_f_dot'\].*pid_action"):
+        pb.closed_loop("pidsmc", replace={"command_filter": _pidsmc_filter("u")})
+
+
+def test_an_unconnected_input_of_a_replacement_is_named():
+    valve = ct.nlsys(None, lambda t, x, u, prm: np.zeros(1), inputs=["cmd", "p"],
+                     outputs=["mdot"], name="valve")
+    with pytest.raises(ValueError, match=r"block 'valve' has inputs \['cmd'\].*inputs \['u', 'p'\]"):
+        pb.closed_loop("smc", replace={"valve": valve})
+
+
+def test_two_sources_of_one_signal_are_refused():
+    # a valve that also reports a pressure "p" would fight the plant's measurement
+    valve = ct.nlsys(None, lambda t, x, u, prm: np.zeros(2), inputs=["u", "p"],
+                     outputs=["mdot", "p"], name="valve")
+    with pytest.raises(ValueError, match=r"signal 'p' is an output of both"):
+        pb.closed_loop("smc", replace={"valve": valve})
+    with pytest.raises(ValueError, match=r"lacks \['u_c'\], which \['command_filter'\] read"):
+        pb.closed_loop("smc", replace={"smc": pb.smc(output="u")})
+
+
+def test_loop_info_says_the_filter_was_replaced():
+    loop = pb.closed_loop("pidsmc", replace={"command_filter": _pidsmc_filter("u_f")})
+    assert loop.pfpa.filter is None and loop.pfpa.replaced == ("command_filter",)
+    assert pb.closed_loop("pidsmc").pfpa.filter == pb.FilterParams()
+    from pfpa_blocks import sampled
+    with pytest.raises(ValueError, match=r"\['command_filter'\] were replaced"):
+        sampled.simulate_sampled(loop, duration=0.01)
+
+
 def test_simulate_rejects_bad_times():
     loop = pb.closed_loop("smc")
     with pytest.raises(ValueError, match=r"duration=-1.*\(0, inf\)"):
