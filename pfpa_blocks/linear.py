@@ -69,17 +69,10 @@ def check_branch(branch: str) -> str:
 
 
 def usable_stroke(params: PlantParams) -> tuple[float, float]:
-    """Open interval (x_lo, x_hi) [m] of positions that have an operating point.
-
-    x_lo = 0 (unpressurised; no vent authority at p = p_atm); x_hi is the rest position
-    at full supply pressure (beyond it the tank cannot hold the actuator) or the
-    geometric limit, whichever is smaller.
-    """
-    try:
-        x_hi = physics.equilibrium_position(params.p_tank, params)
-    except ValueError:  # the tank pushes beyond the geometric stroke
-        x_hi = params.x_max
-    return params.x_min, min(x_hi, params.x_max)
+    """Positions (x_lo, x_hi) [m] that have an operating point: the open interval inside
+    :func:`pfpa_blocks.physics.reachable_stroke` (x_lo = 0 has no vent authority at
+    p = p_atm; above x_hi the tank cannot hold the actuator)."""
+    return physics.reachable_stroke(params)
 
 
 def check_position(x: float, params: PlantParams) -> float:

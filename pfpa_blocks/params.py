@@ -17,7 +17,7 @@ import dataclasses
 import math
 from dataclasses import dataclass
 
-from .physics import INCH, calibrate_stiffness_scale
+from .physics import INCH, calibrate_stiffness_scale, reachable_stroke
 
 #: Table 1's stiffness polynomial coefficients lambda_0..lambda_4, for x in inches.
 PAPER_LAMBDA = (18.2, -4.72, 0.430, -0.0184, 0.000339)
@@ -306,12 +306,21 @@ class Trajectory:
         return self.offset + self.amplitude
 
     def check_stroke(self, plant: PlantParams) -> None:
-        """Raise ValueError if the trajectory leaves the plant's valid stroke."""
-        if self.x_low < plant.x_min or self.x_high >= plant.x_max:
+        """Raise ValueError if the trajectory leaves the stroke the supply can reach.
+
+        The reachable stroke (:func:`pfpa_blocks.physics.reachable_stroke`) runs from the
+        rest position at atmospheric pressure to the rest position at full supply
+        pressure (25.4 mm for the paper's plant), inside the geometric stroke
+        ``[x_min, x_max)`` (39.3 mm): above it no valve command can hold the actuator.
+        """
+        lo, hi = reachable_stroke(plant)
+        if self.x_low < lo or self.x_high > hi:
             raise ValueError(
                 f"trajectory from {self.x_low * 1e3:.3f} mm to {self.x_high * 1e3:.3f} mm "
-                f"leaves the valid stroke [{plant.x_min * 1e3:.3f}, {plant.x_max * 1e3:.3f}) mm "
-                "(offset +/- amplitude)")
+                f"(offset +/- amplitude) leaves the reachable stroke [{lo * 1e3:.3f}, "
+                f"{hi * 1e3:.3f}] mm: the rest positions between atmospheric pressure and "
+                f"the full supply p_tank={plant.p_tank:g} Pa (geometric stroke "
+                f"[{plant.x_min * 1e3:.3f}, {plant.x_max * 1e3:.3f}) mm)")
 
 
 #: The paper's two test frequencies [Hz].

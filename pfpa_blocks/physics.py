@@ -235,3 +235,19 @@ def equilibrium_position(p, params: PlantParams, f_load=0.0) -> float:
         raise ValueError(f"p={p!r} Pa pushes the actuator beyond the valid stroke "
                          f"(x_max={params.x_max * 1e3:.2f} mm)")
     return brentq(residual, 0.0, hi, xtol=1e-14)
+
+
+def reachable_stroke(params: PlantParams) -> tuple[float, float]:
+    """Positions [m] the supply can hold the actuator at rest: ``(x_lo, x_hi)``.
+
+    ``x_lo`` is the rest position at atmospheric pressure (``params.x_min`` = 0: the
+    unpressurised length); ``x_hi`` the rest position at full supply pressure
+    (:func:`equilibrium_position` at ``p_tank``; 25.4 mm for the paper's values), or the
+    geometric limit ``params.x_max`` (39.3 mm) if the tank would push beyond it. A
+    trajectory above ``x_hi`` needs more pressure than the tank has.
+    """
+    try:
+        x_hi = equilibrium_position(params.p_tank, params)
+    except ValueError:  # the tank pushes beyond the geometric stroke
+        x_hi = params.x_max
+    return params.x_min, min(x_hi, params.x_max)

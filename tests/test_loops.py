@@ -77,8 +77,10 @@ def test_bad_loop_arguments_are_named():
         pb.closed_loop("smc", replace={"pump": pb.valve()})
     with pytest.raises(ValueError, match=r"filter_params=None is not allowed for 'pidsmc'"):
         pb.closed_loop("pidsmc", filter_params=None)
-    with pytest.raises(ValueError, match="leaves the valid stroke"):
+    with pytest.raises(ValueError, match="leaves the reachable stroke"):
         pb.closed_loop("smc", trajectory=pb.Trajectory(offset=0.036, amplitude=0.008))
+    with pytest.raises(ValueError, match=r"10\.000 mm to 34\.000 mm .*reachable stroke"):
+        pb.closed_loop("pidsmc", trajectory=pb.Trajectory(offset=0.022, amplitude=0.012))
 
 
 def _pidsmc_filter(output, with_derivative=True):

@@ -88,11 +88,27 @@ def test_trajectory_fields(field, bad):
 
 def test_trajectory_leaving_stroke_is_rejected_with_the_range():
     plant = PlantParams()
-    with pytest.raises(ValueError, match=r"leaves the valid stroke \[0\.000, 39\.3"):
+    reach = physics.equilibrium_position(plant.p_tank, plant)  # rest at full supply
+    assert reach < plant.x_max
+    with pytest.raises(ValueError, match=rf"leaves the reachable stroke \[0\.000, "
+                                         rf"{reach * 1e3:.3f}\] mm"):
         Trajectory(offset=0.035, amplitude=0.01).check_stroke(plant)
     with pytest.raises(ValueError, match=r"from -2\.000 mm"):
         Trajectory(offset=0.003, amplitude=0.005).check_stroke(plant)
     Trajectory().check_stroke(plant)  # the paper's trajectory fits: must not raise
+
+
+def test_a_trajectory_inside_the_geometry_but_beyond_the_supply_is_refused():
+    plant = PlantParams()
+    lo, hi = physics.reachable_stroke(plant)
+    ten_to_34 = Trajectory(offset=0.022, amplitude=0.012)
+    assert ten_to_34.x_high < plant.x_max  # inside the geometric stroke ...
+    with pytest.raises(ValueError, match=r"from 10\.000 mm to 34\.000 mm .*reachable stroke "
+                                         rf"\[0\.000, {hi * 1e3:.3f}\]"):
+        ten_to_34.check_stroke(plant)  # ... but above what the tank can hold
+    # a softer spring (calibrated to rest at 36 mm at full supply) reaches it
+    Trajectory(offset=0.022, amplitude=0.012).check_stroke(
+        plant.replace(stiffness_calibration_x=0.036))
 
 
 def test_defaults_are_the_papers_tables_in_si():
