@@ -8,7 +8,10 @@ from __future__ import annotations
 
 import argparse
 import json
+import os
 import sys
+
+from .params import PAPER_FREQUENCIES_HZ, Trajectory
 
 
 def _cmd_compare(args) -> int:
@@ -16,8 +19,10 @@ def _cmd_compare(args) -> int:
                               paper_scenarios, write_outputs)
 
     settings = ("ideal", "sampled", "realistic") if args.realistic else ("ideal",)
-    scenarios = paper_scenarios(args.controllers, duration=args.duration,
-                                t_start=args.t_start, settings=settings)
+    scenarios = paper_scenarios(args.controllers, frequencies=args.freq,
+                                duration=args.duration, t_start=args.t_start,
+                                settings=settings, amplitude=args.amplitude_mm * 1e-3,
+                                offset=args.offset_mm * 1e-3)
     rows = compare(scenarios, keep_results=args.out is not None)
     if args.out is not None:
         write_outputs(rows, args.out)
@@ -68,6 +73,12 @@ def build_parser() -> argparse.ArgumentParser:
     p.add_argument("--out", default=None, help="directory for compare.md/.csv/.json and plots")
     p.add_argument("--controllers", nargs="+", default=None,
                    help="controllers to run (default: all registered)")
+    p.add_argument("--freq", type=float, nargs="+", default=list(PAPER_FREQUENCIES_HZ),
+                   metavar="HZ", help="sinusoid frequencies [Hz] (default: 0.5 1.0)")
+    p.add_argument("--amplitude-mm", type=float, default=Trajectory().amplitude * 1e3,
+                   help="sinusoid amplitude [mm] (default 8.255)")
+    p.add_argument("--offset-mm", type=float, default=Trajectory().offset * 1e3,
+                   help="sinusoid mean position [mm] (default 12.7)")
     p.add_argument("--duration", type=float, default=10.0, help="length of each test [s]")
     p.add_argument("--t-start", type=float, default=2.0,
                    help="end of the reaching phase for the metrics [s]")
@@ -92,7 +103,8 @@ def build_parser() -> argparse.ArgumentParser:
 
 
 def main(argv=None) -> int:
-    """Entry point of the ``pfpa`` command; returns the exit code (2 for bad input).
+    """Entry point of the ``pfpa`` command; returns the exit code (2 for bad input, 1 if
+    the reader of its output closed the pipe early).
 
     Parameters
     ----------
@@ -101,10 +113,17 @@ def main(argv=None) -> int:
     """
     args = build_parser().parse_args(argv)
     try:
-        return args.func(args)
+        code = args.func(args)
+        sys.stdout.flush()  # a closed pipe shows here, not at interpreter exit
+        return code
     except ValueError as exc:
         print(f"pfpa: error: {exc}", file=sys.stderr)
         return 2
+    except BrokenPipeError:
+        # the reader (e.g. `pfpa linearize --json | head`) stopped reading: end quietly,
+        # with stdout pointed at /dev/null so the interpreter's final flush cannot fail
+        os.dup2(os.open(os.devnull, os.O_WRONLY), sys.stdout.fileno())
+        return 1
 
 
 if __name__ == "__main__":  # pragma: no cover

@@ -16,67 +16,112 @@ import numpy as np
 
 from .loops import closed_loop
 from .metrics import response_metrics
-from .params import PAPER_FREQUENCIES_HZ, PAPER_TABLE5_MM, Trajectory
+from .params import PAPER_FREQUENCIES_HZ, PAPER_TABLE5_MM, PlantParams, Trajectory
 from .registry import CONTROLLERS
+from .sampled import simulate_sampled
 from .simulate import simulate
 
 #: Length of each simulated test [s] and end of the reaching phase [s] for the metrics.
 DURATION_S = 10.0
 T_START_S = 2.0
+#: The paper's sinusoid: amplitude [m] and offset [m] (Trajectory's defaults).
+PAPER_AMPLITUDE = Trajectory().amplitude
+PAPER_OFFSET = Trajectory().offset
+#: Simulation settings: continuous, or the 1 kHz sampled-data loop (:mod:`pfpa_blocks.sampled`).
+SETTINGS = ("ideal", "sampled", "realistic")
 
 
 @dataclass(frozen=True)
 class Scenario:
-    """One tracking test: a controller on a sinusoid."""
+    """One tracking test: a controller on a sinusoid.
+
+    Parameters
+    ----------
+    controller : str
+        A registered controller name (``pfpa_blocks.CONTROLLERS``).
+    freq_hz : float
+        Frequency of the sinusoid [Hz].
+    duration : float
+        Simulated time [s].
+    t_start : float
+        Start of the metrics [s] (end of the reaching phase).
+    options : dict
+        Keyword arguments passed on to :func:`pfpa_blocks.closed_loop`, e.g.
+        ``{"plant": PlantParams(damping=500.0)}``, ``{"model": ...}``, ``{"gains": ...}``,
+        ``{"filter_params": FilterParams(cutoff_hz=10.0)}`` or ``{"replace": {...}}``
+        (not ``trajectory``: the scenario builds it from its own fields).
+    setting : str
+        ``"ideal"`` (continuous), ``"sampled"`` (1 kHz, exact measurements) or
+        ``"realistic"`` (1 kHz with sensors, estimator and valve dynamics).
+    amplitude, offset : float
+        Amplitude [m] and mean position [m] of the sinusoid (default: the paper's
+        8.255 mm about 12.7 mm).
+    """
 
     controller: str
     freq_hz: float
     duration: float = DURATION_S
     t_start: float = T_START_S
-    options: dict = field(default_factory=dict)  # passed on to closed_loop
-    setting: str = "ideal"  # "ideal" (continuous), or "sampled"/"realistic" (1 kHz, sampled.py)
+    options: dict = field(default_factory=dict)
+    setting: str = "ideal"
+    amplitude: float = PAPER_AMPLITUDE
+    offset: float = PAPER_OFFSET
 
     @property
     def name(self) -> str:
         suffix = "" if self.setting == "ideal" else f"_{self.setting}"
         return f"{self.controller}_{self.freq_hz:g}hz{suffix}"
 
+    @property
+    def is_paper_test(self) -> bool:
+        """True for the paper's sinusoid (its Table 5 values then apply)."""
+        return self.amplitude == PAPER_AMPLITUDE and self.offset == PAPER_OFFSET
+
     def trajectory(self) -> Trajectory:
-        return Trajectory(freq_hz=self.freq_hz)
+        """The scenario's reference."""
+        return Trajectory(freq_hz=self.freq_hz, amplitude=self.amplitude, offset=self.offset)
 
     def run(self):
-        """Simulate the scenario; returns the :class:`~pfpa_blocks.simulate.SimulationResult`."""
+        """Simulate the scenario; returns the :class:`~pfpa_blocks.results.SimulationResult`."""
         loop = closed_loop(self.controller, trajectory=self.trajectory(), **self.options)
         if self.setting != "ideal":
-            from .sampled import simulate_sampled
             return simulate_sampled(loop, sensor_suite=self.setting, duration=self.duration)
         return simulate(loop, duration=self.duration)
 
 
 def paper_scenarios(controllers=None, frequencies=PAPER_FREQUENCIES_HZ,
                     duration: float = DURATION_S, t_start: float = T_START_S,
-                    settings=("ideal",)) -> list[Scenario]:
+                    settings=("ideal",), amplitude: float = PAPER_AMPLITUDE,
+                    offset: float = PAPER_OFFSET) -> list[Scenario]:
     """The paper's tests for each controller (default: every registered one), in each
     simulation setting: ``"ideal"`` (continuous), ``"sampled"`` (1 kHz zero-order hold,
     exact measurements) and ``"realistic"`` (1 kHz with 10-bit sensors, noise, the
-    estimator, valve spool lag and dead band; :mod:`pfpa_blocks.sampled`)."""
+    estimator, valve spool lag and dead band; :mod:`pfpa_blocks.sampled`).
+
+    ``frequencies`` [Hz], ``amplitude`` [m] and ``offset`` [m] change the sinusoid
+    (default: the paper's 0.5 and 1.0 Hz, 8.255 mm about 12.7 mm); each trajectory is
+    checked against the reachable stroke before anything runs."""
     for st in settings:
-        if st not in ("ideal", "sampled", "realistic"):
-            raise ValueError(f"setting={st!r} is not known; allowed: "
-                             "['ideal', 'sampled', 'realistic']")
+        if st not in SETTINGS:
+            raise ValueError(f"setting={st!r} is not known; allowed: {list(SETTINGS)}")
     names = list(CONTROLLERS) if controllers is None else list(controllers)
     for c in names:
         if c not in CONTROLLERS:
             raise ValueError(f"controller={c!r} is not registered; allowed: {sorted(CONTROLLERS)}")
-    return [Scenario(c, f, duration, t_start, setting=st)
-            for st in settings for c in names for f in frequencies]
+    scenarios = [Scenario(c, f, duration, t_start, setting=st, amplitude=amplitude,
+                          offset=offset)
+                 for st in settings for c in names for f in frequencies]
+    for sc in scenarios:
+        sc.trajectory().check_stroke(sc.options.get("plant") or PlantParams())
+    return scenarios
 
 
 def compare(scenarios=None, keep_results: bool = False) -> list[dict]:
     """Run the scenarios and return one row per test.
 
-    Each row has ``controller``, ``freq_hz``, ``rms_mm``, ``mean_mm``, ``max_mm``,
-    ``bias_mm``, ``setting`` and, where the paper has the test, ``paper_rms_mm``,
+    Each row has ``controller``, ``freq_hz``, ``amplitude_mm``, ``offset_mm``,
+    ``rms_mm``, ``mean_mm``, ``max_mm``, ``bias_mm``, ``setting`` and, where the paper
+    has the test (its sinusoid and frequency), ``paper_rms_mm``,
     ``paper_mean_mm``, ``paper_max_mm``. With ``keep_results`` the simulation result is
     under ``"result"``.
     """
@@ -85,9 +130,11 @@ def compare(scenarios=None, keep_results: bool = False) -> list[dict]:
         t0 = time.perf_counter()
         res = sc.run()
         row = {"controller": sc.controller, "freq_hz": sc.freq_hz, "setting": sc.setting,
+               "amplitude_mm": sc.amplitude * 1e3, "offset_mm": sc.offset * 1e3,
                **response_metrics(res, sc.t_start).as_mm(),
                "wall_s": time.perf_counter() - t0}
-        for key, value in PAPER_TABLE5_MM.get((sc.controller, sc.freq_hz), {}).items():
+        paper = PAPER_TABLE5_MM.get((sc.controller, sc.freq_hz), {}) if sc.is_paper_test else {}
+        for key, value in paper.items():
             row["paper_" + key] = value
         if keep_results:
             row["result"] = res
@@ -132,7 +179,12 @@ def markdown_table(rows: list[dict]) -> str:
     def fmt(v):
         return "" if v is None else f"{v:.4g}"
     for r in rows:
-        lines.append(f"| {r['controller'].upper()} {r['freq_hz']:g} Hz | {r['setting']} "
+        label = f"{r['controller'].upper()} {r['freq_hz']:g} Hz"
+        sinusoid = (r.get("amplitude_mm", PAPER_AMPLITUDE * 1e3),
+                    r.get("offset_mm", PAPER_OFFSET * 1e3))
+        if sinusoid != (PAPER_AMPLITUDE * 1e3, PAPER_OFFSET * 1e3):
+            label += " ({:g} mm about {:g} mm)".format(*sinusoid)
+        lines.append(f"| {label} | {r['setting']} "
                      f"| {r['rms_mm']:.4f} | {r['mean_mm']:.4f} | {r['max_mm']:.4f} "
                      f"| {fmt(r.get('paper_rms_mm'))} | {fmt(r.get('paper_mean_mm'))} "
                      f"| {fmt(r.get('paper_max_mm'))} |")
@@ -146,7 +198,8 @@ def claim_lines(rows: list[dict]) -> list[str]:
 
 
 #: Keys of each row printed by ``pfpa compare --json``.
-JSON_KEYS = ("controller", "freq_hz", "setting", "rms_mm", "mean_mm", "max_mm", "bias_mm")
+JSON_KEYS = ("controller", "freq_hz", "amplitude_mm", "offset_mm", "setting", "rms_mm",
+             "mean_mm", "max_mm", "bias_mm")
 
 #: Keys of each row in compare.csv / compare.json: ours, then the paper's Table 5.
 PUBLIC_KEYS = JSON_KEYS + ("paper_rms_mm", "paper_mean_mm", "paper_max_mm")

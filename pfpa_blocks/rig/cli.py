@@ -121,8 +121,9 @@ def cmd_diagnose(args) -> int:
 def cmd_run(args) -> int:
     from ..metrics import response_metrics
     from ..params import Trajectory
-    from .serial_rig import RigError, RunIncomplete
+    from .serial_rig import RigError, RunIncomplete, check_run_duration
 
+    check_run_duration(args.duration)  # before connecting: a bad value costs no board time
     traj = Trajectory(freq_hz=args.freq, amplitude=args.amplitude_mm * 1e-3,
                       offset=args.offset_mm * 1e-3)
     if not args.out.lower().endswith(".csv"):

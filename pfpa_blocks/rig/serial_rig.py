@@ -174,6 +174,18 @@ def _flag_names(flags: int) -> list[str]:
     return [name for name, bit in P.FLAGS.items() if flags & (1 << bit)]
 
 
+#: Longest run [s] :meth:`Rig.run` accepts.
+MAX_RUN_S = 3600.0
+
+
+def check_run_duration(duration) -> None:
+    """Raise ValueError unless ``duration`` [s] is a number in (0, MAX_RUN_S]."""
+    if not (isinstance(duration, (int, float)) and math.isfinite(duration)
+            and 0 < duration <= MAX_RUN_S):
+        raise ValueError(f"duration={duration!r} is outside the allowed range "
+                         f"(0, {MAX_RUN_S:g}] s")
+
+
 _ACK_NAMES = {v: k for k, v in P.ACK_RESULTS.items()}
 _START_HINTS = {
     "UNSAFE": ": the position is outside [x_min, x_max] or the pressure above p_max; "
@@ -668,9 +680,7 @@ class Rig:
             The run ended early (firmware fault, link lost, stalled, Ctrl-C): the samples
             received are in ``exc.result`` and in the log, marked incomplete.
         """
-        if not (isinstance(duration, (int, float)) and math.isfinite(duration)
-                and 0 < duration <= 3600):
-            raise ValueError(f"duration={duration!r} is outside the allowed range (0, 3600] s")
+        check_run_duration(duration)
         values = run_params(controller, trajectory, gains, plant, filt, **overrides)
         n_samples = int(round(duration * P.TICK_HZ)) + 1
         self._check_link()
