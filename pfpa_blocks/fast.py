@@ -422,7 +422,12 @@ def plan(loop, params=None, x0=None) -> Plan:
             raise cached[1]
         return cached[1]
     try:
-        p = _build_plan(loop, params, x0)
+        try:
+            p = _build_plan(loop, params, x0)
+        except AttributeError as exc:  # a python-control internal this module reads is gone
+            raise FastPathUnsupported(
+                f"python-control {ct.__version__} lacks an attribute the fast path reads "
+                f"({exc}); docs/architecture.md lists them") from exc
     except FastPathUnsupported as exc:
         _cache(loop, key, exc)
         raise

@@ -172,3 +172,11 @@ def test_dependence_hidden_at_the_start_is_still_found():
     assert np.allclose(np.asarray(res_fast.states), np.asarray(res_ct.states),
                        rtol=1e-9, atol=1e-12)
     assert np.ptp(res_fast["x"]) > 1e-4
+
+
+def test_a_missing_python_control_internal_is_a_refusal_naming_it(monkeypatch):
+    loop = pb.closed_loop("smc")  # built before the attribute goes
+    monkeypatch.delattr(ct.NonlinearIOSystem, "_rhs")
+    reason = fast.why_unsupported(loop)
+    assert reason is not None and "lacks an attribute" in reason
+    assert "_rhs" in reason and ct.__version__ in reason
