@@ -56,7 +56,7 @@ def _cmd_linearize(args) -> int:
               f"{rep['branch']} branch, K_v = {rep['kv_mm_s']:.2f} mm/s per unit u")
         print(f"poles [rad/s]: {rep['poles']}   zeros: {rep['zeros']}")
         print(f"PID (designed at {rep['design']['x_mm']:g} mm): Kp={g['kp']:.4g} 1/m, "
-              f"Ki={g['ki']:.4g} 1/(m s), Kd={g['kd']:.4g} s/m, Tf={g['tf']:.4g} s")
+              f"Ki={g['ki']:.4g} 1/(m s), Kd={g['kd']:.4g} s/m, Tf={g['t_f']:.4g} s")
         for br, m in rep["branch_margins"].items():
             print(f"  {br:8s} GM {m['gain_margin_db']:.1f} dB, PM {m['phase_margin_deg']:.1f} deg "
                   f"at {m['gain_crossover_hz']:.2f} Hz")

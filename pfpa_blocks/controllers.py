@@ -1,7 +1,7 @@
 """Sliding mode controllers: SMC (Eqs 20-29, re-derived) and PIDSMC (Eq 30).
 
 Derivation (``docs/theory.md`` has it in full). Differentiating Eq 5 gives the
-third-order dynamics ``M x''' = dF/dt - c x'' - (k + x k') x'`` (notes item 5). With
+third-order dynamics ``M x''' = dF/dt - c x'' - (k + x k') x'`` (paper-vs-package row 12). With
 ``F = A_F(L) (P - P_atm)``, ``dL/dt = -v`` and the isothermal chamber (Eq 9),
 
     x''' = f + g A_v,
@@ -14,7 +14,7 @@ and the reaching law ``s' = -eta sat(s/phi)`` give
 
     A_v = (x_d''' - f - 3 lam e'' - 3 lam^2 e' - lam^3 e - eta sat(s/phi)) / g
 
-(Eq 29 as misprinted has x_d'', +f and derivative orders one too low; notes item 6).
+(Eq 29 as misprinted has x_d'', +f and derivative orders one too low; paper-vs-package row 14).
 The controllers evaluate f and g with their *own* :class:`PlantParams` (key ``"model"``),
 through the same :mod:`pfpa_blocks.physics` functions as the plant.
 """
@@ -165,7 +165,7 @@ def smc(model: PlantParams | None = None, gains: SMCGains | None = None,
 
 def pid_action(gains: PIDSMCGains | None = None, name: str = "pid_action",
                input: str = "u_f", output: str = "u") -> ct.NonlinearIOSystem:
-    """Integral and derivative action after the command filter (Eq 30, notes item 9):
+    """Integral and derivative action after the command filter (Eq 30, paper-vs-package row 17):
 
         u = u_f + K_i int(u_f) dt + K_d du_f/dt.
 

@@ -13,7 +13,7 @@ is linearised two independent ways, which a test holds together:
   (:func:`numeric_jacobian`), with a finite-difference step chosen *per state and
   input* from its physical scale (``ct.linearize`` takes one absolute ``eps`` for all
   columns: the default 1e-6 is 1e-11 of a pressure in pascals and drowns in round-off,
-  notes item 10, so each column comes from its own call).
+  so each column comes from its own call).
 
 The valve's flow is not differentiable at u = 0: filling uses ``Psi(P_tank, P)``,
 venting ``Psi(P, P_atm)``, and at mid-stroke the fill gain is about 2.2 times the vent
@@ -44,7 +44,8 @@ import numpy as np
 from . import blocks, physics
 from .params import PlantParams
 
-#: Positions [mm] at which the stroke analysis is reported (the issue's list).
+#: Positions [mm] at which the stroke analysis is reported: from near the bottom of the
+#: paper's trajectory (4.4 mm) through mid-stroke to near its top (21 mm).
 STROKE_POSITIONS_MM = (4.4, 8.0, 12.7, 17.0, 21.0)
 #: Mid-stroke [m]: the paper's trajectory offset, where the PID is designed.
 MID_STROKE = 12.7e-3

@@ -7,7 +7,7 @@ phase" (Table 5). We compute them on ``e = x - x_d`` over ``t >= t_start``:
 * ``mean = mean(|e|)`` (mean absolute error; the signed mean is reported as ``bias``)
 * ``max  = max(|e|)``
 
-Table 5 is not self-consistent (an RMS 400x below the maximum, notes item 11), so its
+Table 5 is not self-consistent (an RMS 400x below the maximum, paper-vs-package row 20), so its
 numbers are shown beside ours, never used as expectations.
 """
 from __future__ import annotations

@@ -202,7 +202,7 @@ class SMCGains:
     ----------
     lam : float
         lambda, bandwidth of the sliding surface [rad/s] (paper: "125 Hz"; we read
-        125 rad/s, ``docs/paper-vs-package.md``; pass ``2*pi*125`` for the other reading).
+        125 rad/s, paper-vs-package row 16; pass ``2*pi*125`` for the other reading).
     eta : float
         Reaching gain [m/s^3] (paper: 1270 mm/s^3).
     phi : float
@@ -210,7 +210,7 @@ class SMCGains:
     kp : float
         Gain on the command [-]. With the command normalised to the valve aperture,
         ``kp = 1`` is the consistent value; the paper's 1e-9 belongs to its own mixed
-        units (notes item 8).
+        units (paper-vs-package row 16).
     """
 
     lam: float = 125.0
@@ -228,7 +228,7 @@ class SMCGains:
 @dataclass(frozen=True)
 class PIDSMCGains(SMCGains):
     """PIDSMC gains (Table 4): the SMC gains plus integral and derivative action
-    applied after the command filter (Eq 30, notes item 9).
+    applied after the command filter (Eq 30, paper-vs-package row 17).
 
     Parameters
     ----------

@@ -66,7 +66,7 @@ def force_area_per_length(x, params: PlantParams):
 
 
 def actuator_force(x, p, params: PlantParams):
-    """Pressure force F = A_F (p - p_atm) [N] (Eq 4 on gauge pressure, notes item 2)."""
+    """Pressure force F = A_F (p - p_atm) [N] (Eq 4 on gauge pressure, paper-vs-package row 2)."""
     return force_area(x, params) * (p - params.p_atm)
 
 
@@ -92,7 +92,7 @@ def spring_force(x, params: PlantParams):
 
 
 def spring_force_gradient(x, params: PlantParams):
-    """d(k(x) x)/dx = k(x) + x k'(x) [N/m], the term Eq 23 drops (notes item 5)."""
+    """d(k(x) x)/dx = k(x) + x k'(x) [N/m], the term Eq 23 drops (paper-vs-package row 12)."""
     value, slope = _poly(x, params)
     return params.stiffness_scale * (value + x * slope)
 

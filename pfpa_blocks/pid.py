@@ -26,8 +26,8 @@ design branch and on both valve branches, and the closed loop's poles are checke
 Defaults: crossover 5 Hz, phase margin 60 deg, integral_ratio 5, derivative_ratio 10.
 They are a conventional, moderately aggressive single-loop design (crossover well below
 the filter's 20 Hz and the plant's 6 Hz lag, so the loop is robust to the 2.2x fill/vent
-gain difference); they were fixed before any tracking comparison was run and not tuned
-against SMC/PIDSMC.
+gain difference). They follow from those loop-shaping criteria alone and are not tuned
+against the SMC/PIDSMC tracking results.
 """
 from __future__ import annotations
 
@@ -63,28 +63,29 @@ class PIDGains:
         Integral gain [1/(m s)], >= 0.
     kd : float
         Derivative gain [s/m], >= 0.
-    tf : float
-        Time constant of the derivative filter [s], > 0.
+    t_f : float
+        Time constant T_f of the derivative filter [s], > 0.
     """
 
     kp: float
     ki: float
     kd: float
-    tf: float
+    t_f: float
 
     def __post_init__(self):
         check_range("kp", float(self.kp), 0.0, None)
         check_range("ki", float(self.ki), 0.0, None, low_open=False)
         check_range("kd", float(self.kd), 0.0, None, low_open=False)
-        check_range("tf", float(self.tf), 0.0, None)
+        check_range("t_f", float(self.t_f), 0.0, None)
 
     def transfer_function(self) -> ct.TransferFunction:
         """``C(s) = Kp + Ki / s + Kd s / (Tf s + 1)`` (error in, command out, unsaturated)."""
         s = ct.tf("s")
-        return ct.tf(self.kp + self.ki / s + self.kd * s / (self.tf * s + 1.0),
+        return ct.tf(self.kp + self.ki / s + self.kd * s / (self.t_f * s + 1.0),
                      inputs="e_p", outputs="u_c", name="pid_linear")
 
     def to_dict(self) -> dict:
+        """``{"kp", "ki", "kd", "t_f"}`` in the units above."""
         return asdict(self)
 
 
@@ -213,9 +214,9 @@ def design_pid(x: float = linear.MID_STROKE, params: PlantParams | None = None,
     g = ct.tf(linear.siso(linear.analytic_jacobian(x, params, branch)))
     fg = complex(np.squeeze((_filter_tf(filter_params) * g)(1j * wc)))
     wanted = np.exp(1j * math.radians(-180.0 + phase_margin_deg)) / fg  # C(j wc)
-    tf_ = 1.0 / (derivative_ratio * wc)
+    t_f = 1.0 / (derivative_ratio * wc)
     a = 1.0 - 1j / integral_ratio                 # Kp (1 + wc/(integral_ratio j wc))
-    b = 1j * wc / (1.0 + 1j * wc * tf_)           # Kd j wc / (1 + j wc Tf)
+    b = 1j * wc / (1.0 + 1j * wc * t_f)           # Kd j wc / (1 + j wc Tf)
     kp, kd = np.linalg.solve([[a.real, b.real], [a.imag, b.imag]], [wanted.real, wanted.imag])
     need = math.degrees(np.angle(wanted))
     if kp <= 0 or kd < 0:
@@ -226,7 +227,7 @@ def design_pid(x: float = linear.MID_STROKE, params: PlantParams | None = None,
             f"Kp > 0, Kd >= 0 it gives only {lo:.1f} to {hi:.1f} deg "
             f"(reachable phase margins about {phase_margin_deg - need + lo:.1f} to "
             f"{phase_margin_deg - need + hi:.1f} deg)")
-    gains = PIDGains(kp=float(kp), ki=float(kp * wc / integral_ratio), kd=float(kd), tf=tf_)
+    gains = PIDGains(kp=float(kp), ki=float(kp * wc / integral_ratio), kd=float(kd), t_f=t_f)
 
     L = loop_transfer(gains, x, params, branch, filter_params)
     gm, pm, wgc, wpc = margins(L)
@@ -298,7 +299,7 @@ def pid(gains: PIDGains | None = None, name: str = "pid", output: str = "u_c",
         x, xd = inputs
         integral, z = state
         e = xd - x
-        d = (e - z) / g.tf
+        d = (e - z) / g.t_f
         _, _, integrating = saturated_command(e, integral, d, g)
         return np.array([e if integrating else 0.0, d])
 
@@ -306,7 +307,7 @@ def pid(gains: PIDGains | None = None, name: str = "pid", output: str = "u_c",
         g = prm["pid_gains"]
         x, xd = inputs
         e = xd - x
-        return np.array([saturated_command(e, state[0], (e - state[1]) / g.tf, g)[1]])
+        return np.array([saturated_command(e, state[0], (e - state[1]) / g.t_f, g)[1]])
 
     return ct.nlsys(update, out, name=name, params={"pid_gains": gains},
                     inputs=["x", "xd"], states=["I", "z"], outputs=[output])
@@ -336,7 +337,7 @@ def pid_tick(gains: PIDGains, ts: float, state, x: float, xd: float):
     """
     e = float(xd) - float(x)
     integral, deriv, e_prev = (0.0, 0.0, e) if state is None else state
-    deriv = (gains.tf * deriv + (e - e_prev)) / (gains.tf + ts)
+    deriv = (gains.t_f * deriv + (e - e_prev)) / (gains.t_f + ts)
     candidate = integral + ts * e
     _, u, integrating = saturated_command(e, candidate, deriv, gains)
     if integrating:

@@ -1,6 +1,6 @@
 """Simulating a loop: solver defaults for this stiff plant, and errors that say where.
 
-The plant is stiff (M/c ~ 0.1 ms against ~1 s of motion, notes item 12): explicit RK45
+The plant is stiff (M/c ~ 0.1 ms against ~1 s of motion, paper-vs-package row 22): explicit RK45
 takes ~100x more steps than LSODA, so LSODA is the default. Absolute tolerances are set
 per state from its physical scale (pascals and metres differ by 10^7).
 """

@@ -658,13 +658,13 @@ def test_tick_pid_matches_the_contract(lib):
     traj = Trajectory()
     values = P.set_params_from(plant=plant, trajectory=traj,
                                controller=P.CONTROLLERS["PID"], pid_kp=gains.kp,
-                               pid_ki=gains.ki, pid_kd=gains.kd, pid_tf=gains.tf)
+                               pid_ki=gains.ki, pid_kd=gains.kd, pid_tf=gains.t_f)
     cfg = Cfg(lib, values)
     assert cfg.result == 0
     st = ctypes.create_string_buffer(lib.pfpa_state_size())
     lib.pfpa_ctl_start(st, cfg.ptr)
     dp = pid.DiscretePID(pid.PIDGains(kp=f32(gains.kp), ki=f32(gains.ki), kd=f32(gains.kd),
-                                      tf=f32(gains.tf)))
+                                      t_f=f32(gains.t_f)))
     filt = sampled.filter_coefficients(FilterParams(), 1e-3)
     z = (0.0,)
     out = (ctypes.c_float * 10)()

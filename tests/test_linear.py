@@ -220,7 +220,7 @@ def test_cli_linearize_json():
     assert rep["p_eq_kpa"] == pytest.approx(physics.equilibrium_pressure(0.017, P) / 1e3,
                                             rel=1e-9)
     assert len(rep["poles"]) == 3 and min(abs(p) for p in rep["poles"]) < 1e-6
-    assert set(rep["pid_gains"]) == {"kp", "ki", "kd", "tf"}
+    assert set(rep["pid_gains"]) == {"kp", "ki", "kd", "t_f"}
     assert rep["gain_margin"] > 1 and rep["phase_margin_deg"] > 45
 
 

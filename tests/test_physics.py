@@ -88,7 +88,7 @@ def test_stiffness_polynomial_is_read_in_inches():
     x = np.linspace(0.0, 0.025, 200)
     k = ph.stiffness(x, P)
     assert np.all(k > 0) and np.all(np.diff(k) < 0)  # softens smoothly, never changes sign
-    # the printed mm reading changes sign twice inside the tracking range (notes item 1)
+    # the printed mm reading changes sign twice inside the tracking range (paper-vs-package row 1)
     xm = np.linspace(4.4, 21.0, 400)
     poly_mm = sum(c * xm ** i for i, c in enumerate(PAPER_LAMBDA))
     assert np.sum(np.diff(np.sign(poly_mm)) != 0) == 2
@@ -152,3 +152,12 @@ def test_the_scalar_fast_helpers_give_numpys_values_on_floats_and_arrays():
     assert type(numeric.clip(0.3, -1.0, 1.0)) is float
     assert type(numeric.as_float(np.float64(2.0))) is float
     assert numeric.as_float([1, 2]).dtype == np.float64
+
+
+def test_eq6_prefactor_is_negative_so_the_model_uses_a_calibrated_scale():
+    # Table 1's material fields give Eq 6's prefactor tE/(r L0) (2 - 1/nu): for any
+    # nu < 0.5 it is negative, which is why k_s is calibrated instead
+    for nu in (0.3, 0.49, 0.4999):
+        assert ph.eq6_prefactor(P.replace(poisson_ratio=nu)) < 0.0
+    thicker = P.replace(thickness=2 * P.thickness)
+    assert ph.eq6_prefactor(thicker) == pytest.approx(2 * ph.eq6_prefactor(P), rel=1e-12)

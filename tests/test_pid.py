@@ -23,7 +23,7 @@ def _loop_frequency_response(gains, x, branch, w):
     wf = 2 * math.pi * 20.0
     F = wf / (1j * w + wf)
     s = 1j * w
-    C = gains.kp + gains.ki / s + gains.kd * s / (gains.tf * s + 1)
+    C = gains.kp + gains.ki / s + gains.kd * s / (gains.t_f * s + 1)
     return C * F * G
 
 
@@ -95,13 +95,13 @@ def test_bad_design_inputs_are_rejected_by_value(kw, name):
 
 def test_gains_validate():
     with pytest.raises(ValueError, match="kp=0.0"):
-        pid.PIDGains(kp=0.0, ki=1.0, kd=1.0, tf=1e-3)
-    with pytest.raises(ValueError, match="tf=0"):
-        pid.PIDGains(kp=1.0, ki=1.0, kd=1.0, tf=0)
+        pid.PIDGains(kp=0.0, ki=1.0, kd=1.0, t_f=1e-3)
+    with pytest.raises(ValueError, match="t_f=0"):
+        pid.PIDGains(kp=1.0, ki=1.0, kd=1.0, t_f=0)
 
 
 def test_continuous_block_saturates_and_clamps():
-    g = pid.PIDGains(kp=500.0, ki=3000.0, kd=10.0, tf=3e-3)
+    g = pid.PIDGains(kp=500.0, ki=3000.0, kd=10.0, t_f=3e-3)
     blk = pid.pid(g)
     e = 0.01  # 10 mm error: Kp e = 5, far beyond the valve
     state = np.array([0.0, e])  # z = e: no derivative
@@ -203,7 +203,7 @@ def test_documented_gains_are_the_current_design():
     assert quoted["Kp"] == pytest.approx(g.kp, rel=1e-4)
     assert quoted["Ki"] == pytest.approx(g.ki, rel=1e-4)
     assert quoted["Kd"] == pytest.approx(g.kd, rel=1e-4)
-    assert quoted["Tf"] == pytest.approx(g.tf, rel=1e-4)
+    assert quoted["Tf"] == pytest.approx(g.t_f, rel=1e-4)
     assert f"{g.kp:.2f}" in (root / "linearization.md").read_text()
 
 

@@ -85,7 +85,7 @@ def test_set_params_defaults_equal_the_package_defaults():
     from pfpa_blocks import pid, sensors
     pg = pid.default_gains()
     for ours, theirs in (("pid_kp", pg.kp), ("pid_ki", pg.ki), ("pid_kd", pg.kd),
-                         ("pid_tf", pg.tf)):
+                         ("pid_tf", pg.t_f)):
         assert d[ours] == pytest.approx(theirs, rel=1e-4), ours
     est = sensors.Estimator()
     assert (d["est_fv"], d["est_fa"]) == (est.f_v, est.f_a)

@@ -45,7 +45,7 @@ def sampled_controller_from(values: dict) -> sampled.SampledController:
         from .. import pid as _pid
 
         gains = _pid.PIDGains(kp=values["pid_kp"], ki=values["pid_ki"], kd=values["pid_kd"],
-                              tf=values["pid_tf"])
+                              t_f=values["pid_tf"])
         order = int(values["filter_order"])
         filt = FilterParams(cutoff_hz=values["filter_fc"], order=order) \
             if order and int(values["pid_use_filter"]) else None
