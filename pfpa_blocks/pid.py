@@ -213,22 +213,8 @@ def design_pid(x: float = linear.MID_STROKE, params: PlantParams | None = None,
     wc = 2.0 * math.pi * crossover_hz
     g = ct.tf(linear.siso(linear.analytic_jacobian(x, params, branch)))
     fg = complex(np.squeeze((_filter_tf(filter_params) * g)(1j * wc)))
-    wanted = np.exp(1j * math.radians(-180.0 + phase_margin_deg)) / fg  # C(j wc)
-    t_f = 1.0 / (derivative_ratio * wc)
-    a = 1.0 - 1j / integral_ratio                 # Kp (1 + wc/(integral_ratio j wc))
-    b = 1j * wc / (1.0 + 1j * wc * t_f)           # Kd j wc / (1 + j wc Tf)
-    kp, kd = np.linalg.solve([[a.real, b.real], [a.imag, b.imag]], [wanted.real, wanted.imag])
-    need = math.degrees(np.angle(wanted))
-    if kp <= 0 or kd < 0:
-        lo, hi = math.degrees(np.angle(a)), math.degrees(np.angle(b))
-        raise ValueError(
-            f"phase_margin_deg={phase_margin_deg!r} cannot be met at crossover_hz="
-            f"{crossover_hz!r}: the PID would need {need:.1f} deg of phase there, but with "
-            f"Kp > 0, Kd >= 0 it gives only {lo:.1f} to {hi:.1f} deg "
-            f"(reachable phase margins about {phase_margin_deg - need + lo:.1f} to "
-            f"{phase_margin_deg - need + hi:.1f} deg)")
-    gains = PIDGains(kp=float(kp), ki=float(kp * wc / integral_ratio), kd=float(kd), t_f=t_f)
-
+    gains = _gains_for_crossover(fg, crossover_hz, phase_margin_deg, integral_ratio,
+                                 derivative_ratio)
     L = loop_transfer(gains, x, params, branch, filter_params)
     gm, pm, wgc, wpc = margins(L)
     cl_poles = np.asarray(ct.poles(ct.feedback(L, 1)))
@@ -247,6 +233,30 @@ def design_pid(x: float = linear.MID_STROKE, params: PlantParams | None = None,
                      phase_margin_deg=float(phase_margin_deg), gain_margin=gm,
                      phase_margin=pm, gain_crossover_hz=wgc, phase_crossover_hz=wpc,
                      branch_margins=by_branch, closed_loop_poles=cl_poles)
+
+
+def _gains_for_crossover(fg: complex, crossover_hz: float, phase_margin_deg: float,
+                         integral_ratio: float, derivative_ratio: float) -> PIDGains:
+    """The PID whose loop ``C F G`` has gain 1 and phase ``-180 deg + PM`` at the
+    crossover, given ``fg = F(j w_c) G(j w_c)``: ``C(j w_c)`` is linear in (Kp, Kd) once
+    ``Ki = Kp w_c / integral_ratio`` and ``Tf = 1 / (derivative_ratio w_c)``, so one
+    2x2 real solve gives them. Raises ValueError if that needs Kp <= 0 or Kd < 0."""
+    wc = 2.0 * math.pi * crossover_hz
+    wanted = np.exp(1j * math.radians(-180.0 + phase_margin_deg)) / fg  # C(j wc)
+    t_f = 1.0 / (derivative_ratio * wc)
+    a = 1.0 - 1j / integral_ratio                 # Kp (1 + wc/(integral_ratio j wc))
+    b = 1j * wc / (1.0 + 1j * wc * t_f)           # Kd j wc / (1 + j wc Tf)
+    kp, kd = np.linalg.solve([[a.real, b.real], [a.imag, b.imag]], [wanted.real, wanted.imag])
+    if kp <= 0 or kd < 0:
+        need = math.degrees(np.angle(wanted))
+        lo, hi = math.degrees(np.angle(a)), math.degrees(np.angle(b))
+        raise ValueError(
+            f"phase_margin_deg={phase_margin_deg!r} cannot be met at crossover_hz="
+            f"{crossover_hz!r}: the PID would need {need:.1f} deg of phase there, but with "
+            f"Kp > 0, Kd >= 0 it gives only {lo:.1f} to {hi:.1f} deg "
+            f"(reachable phase margins about {phase_margin_deg - need + lo:.1f} to "
+            f"{phase_margin_deg - need + hi:.1f} deg)")
+    return PIDGains(kp=float(kp), ki=float(kp * wc / integral_ratio), kd=float(kd), t_f=t_f)
 
 
 @functools.lru_cache(maxsize=16)

@@ -41,7 +41,11 @@ def simulate(loop: ct.InputOutputSystem, duration: float = 10.0, dt: float = 1e-
     rtol : float
         Relative tolerance.
     atol_scale : float
-        Absolute tolerance as a fraction of each state's typical magnitude.
+        Absolute tolerance as a fraction of each state's typical magnitude: the solver's
+        ``atol`` is ``atol_scale * state_scales(loop.state_labels)``
+        (:func:`pfpa_blocks.results.state_scales`: 1e5 Pa for a pressure, 1e-2 m for a
+        position, ...), so with the default 1e-6 a pressure is resolved to 0.1 Pa and a
+        position to 10 nm.
     fast : bool
         Use the package's fast path (blocks composed directly, without
         python-control's per-call overhead) when one is available for this loop;
@@ -58,27 +62,37 @@ def simulate(loop: ct.InputOutputSystem, duration: float = 10.0, dt: float = 1e-
         If the solver fails or a state becomes non-finite: the message gives the time
         and the state at the last good point.
     """
+    T = _time_points(duration, dt)
+    X0 = initial_state(loop) if initial is None else np.asarray(initial, dtype=float)
+    atol = atol_scale * state_scales(loop.state_labels)
+    U = np.broadcast_to(np.asarray(f_load, dtype=float), T.shape).copy()
+    if fast and _fast_path.supports(loop):
+        res = _fast_path.simulate_fast(loop, T, U, X0, params=params, method=method,
+                                       rtol=rtol, atol=atol)
+    else:
+        res = _reference_path(loop, T, U, X0, params, method, rtol, atol)
+    _check_result(res, loop, duration=T[-1], message=getattr(res, "message", None))
+    return res
+
+
+def _time_points(duration: float, dt: float) -> np.ndarray:
+    """Output times 0, dt, ..., ~duration [s], after checking both."""
     if not np.isfinite(duration) or duration <= 0:
         raise ValueError(f"duration={duration!r} s is outside the allowed range (0, inf)")
     if not np.isfinite(dt) or not 0 < dt <= duration:
         raise ValueError(f"dt={dt!r} s is outside the allowed range (0, duration={duration}]")
     n = int(round(duration / dt)) + 1
-    T = np.linspace(0.0, (n - 1) * dt, n)
-    X0 = initial_state(loop) if initial is None else np.asarray(initial, dtype=float)
-    atol = atol_scale * state_scales(loop.state_labels)
-    U = np.broadcast_to(np.asarray(f_load, dtype=float), (n,)).copy()
+    return np.linspace(0.0, (n - 1) * dt, n)
 
-    if fast and _fast_path.supports(loop):
-        res = _fast_path.simulate_fast(loop, T, U, X0, params=params, method=method,
-                                       rtol=rtol, atol=atol)
-        _check_result(res, loop, duration=T[-1], message=getattr(res, "message", None))
-        return res
 
+def _reference_path(loop, T, U, X0, params, method, rtol, atol) -> SimulationResult:
+    """``ct.input_output_response`` with the same solver settings; a solver exception
+    becomes a :class:`SimulationError` giving the last time and state with a finite
+    derivative (recorded by shadowing ``loop._rhs`` for the duration of the call)."""
     last_good = {"t": 0.0, "x": X0}
     rhs = loop._rhs
 
     def watched_rhs(t, x, u):
-        # remember the last finite point, so a failure can say when and where
         dx = rhs(t, x, u)
         if np.all(np.isfinite(dx)):
             last_good["t"], last_good["x"] = t, np.array(x)
@@ -95,9 +109,7 @@ def simulate(loop: ct.InputOutputSystem, duration: float = 10.0, dt: float = 1e-
             + _describe(loop.state_labels, last_good["x"])) from exc
     finally:
         del loop._rhs
-    res = SimulationResult.from_response(resp)
-    _check_result(res, loop, duration=T[-1], message=getattr(resp, "message", None))
-    return res
+    return SimulationResult.from_response(resp, message=getattr(resp, "message", None))
 
 
 def _check_result(res, loop, duration=None, message=None) -> None:
