@@ -1,15 +1,17 @@
 """pfpa_blocks: a prolate flexible pneumatic actuator (McKibben muscle), its valve, and
 sliding mode controllers, as python-control systems.
 
-Where things are (the block diagram, left to right):
+Where things are (the block diagram, left to right; ``docs/architecture.md`` has the layers):
 
 * :mod:`pfpa_blocks.params`      -- Tables 1-4 and the trajectory, in SI, validated
 * :mod:`pfpa_blocks.physics`     -- every equation, once (geometry, force, stiffness, flow)
 * :mod:`pfpa_blocks.blocks`      -- reference, command filter, valve, plant (python-control)
 * :mod:`pfpa_blocks.controllers` -- SMC and PIDSMC laws and blocks
+* :mod:`pfpa_blocks.registry`    -- the controllers by name (chains, gains, firmware ids)
 * :mod:`pfpa_blocks.loops`       -- ``closed_loop``: the blocks wired by signal name
 * :mod:`pfpa_blocks.simulate`    -- ``simulate``: stiff-solver defaults, clear failures
 * :mod:`pfpa_blocks.linear`, :mod:`pfpa_blocks.pid` -- operating points, linear models, classical PID
+* :mod:`pfpa_blocks.analysis`    -- linear vs nonlinear, the ``pfpa linearize`` report
 * :mod:`pfpa_blocks.metrics`, :mod:`pfpa_blocks.experiments` -- Table 5 and Figures 6-13
 """
 from .params import (FilterParams, PIDSMCGains, PlantParams, SMCGains, Trajectory,
