@@ -15,10 +15,10 @@ from .params import PAPER_FREQUENCIES_HZ, Trajectory
 
 
 def _cmd_compare(args) -> int:
-    from .experiments import (JSON_KEYS, claim_lines, compare, markdown_table,
+    from .experiments import (JSON_KEYS, SETTINGS, claim_lines, compare, markdown_table,
                               paper_scenarios, write_outputs)
 
-    settings = ("ideal", "sampled", "realistic") if args.realistic else ("ideal",)
+    settings = SETTINGS if args.realistic else ("ideal",)
     scenarios = paper_scenarios(args.controllers, frequencies=args.freq,
                                 duration=args.duration, t_start=args.t_start,
                                 settings=settings, amplitude=args.amplitude_mm * 1e-3,

@@ -18,6 +18,7 @@ from .loops import closed_loop
 from .metrics import response_metrics
 from .params import PAPER_FREQUENCIES_HZ, PAPER_TABLE5_MM, PlantParams, Trajectory
 from .registry import CONTROLLERS
+from . import sampled
 from .sampled import simulate_sampled
 from .simulate import simulate
 
@@ -27,8 +28,9 @@ T_START_S = 2.0
 #: The paper's sinusoid: amplitude [m] and offset [m] (Trajectory's defaults).
 PAPER_AMPLITUDE = Trajectory().amplitude
 PAPER_OFFSET = Trajectory().offset
-#: Simulation settings: continuous, or the 1 kHz sampled-data loop (:mod:`pfpa_blocks.sampled`).
-SETTINGS = ("ideal", "sampled", "realistic")
+#: Simulation settings: ``"ideal"`` (continuous), then the 1 kHz sampled-data loop's
+#: (:data:`pfpa_blocks.sampled.SETTINGS`).
+SETTINGS = ("ideal",) + sampled.SETTINGS
 
 
 @dataclass(frozen=True)

@@ -30,11 +30,15 @@ from dataclasses import dataclass, field
 
 import numpy as np
 
+from .experiments import SETTINGS
+from .loops import closed_loop
+from .metrics import response_metrics
 from .params import PlantParams, Trajectory, check_range
+from .sampled import simulate_sampled
+from .simulate import simulate
 
 #: Plant parameters a mismatch case can scale, and how each multiplier is applied.
 FACTORS = ("stiffness_scale", "damping", "discharge_coefficient", "p_supply_gauge")
-SETTINGS = ("ideal", "sampled", "realistic")
 
 
 @dataclass(frozen=True)
@@ -140,11 +144,6 @@ class SweepConfig:
 
 def run_case(case: Case, config: SweepConfig) -> dict:
     """Simulate one case and return its row (metrics in mm; NaN and ``error`` on failure)."""
-    from .loops import closed_loop
-    from .metrics import response_metrics
-    from .sampled import simulate_sampled
-    from .simulate import simulate
-
     row = {"case": case.index, "seed": case.seed, "controller": config.controller,
            "setting": config.setting, "freq_hz": config.freq_hz, "duration_s": config.duration}
     row.update({f"{k}_factor": v for k, v in case.factors.items()})
