@@ -155,3 +155,15 @@ def test_discharge_coefficient_is_table2_and_kp_is_one_for_a_normalised_command(
     # paper-vs-package: C_f from Table 2 (0.2800), not the text's 0.2939; K_p = 1, not 1e-9
     assert PlantParams().discharge_coefficient == pytest.approx(0.28)
     assert SMCGains().kp == 1.0 and SMCGains().lam == 125.0
+
+
+def test_a_calibrated_plant_survives_pickling_and_copying():
+    import copy
+    import pickle
+    soft = PlantParams(stiffness_calibration_x=0.030)
+    for clone in (pickle.loads(pickle.dumps(soft)), copy.deepcopy(soft)):
+        assert clone == soft and clone.stiffness_scale == soft.stiffness_scale
+        # still recalibrates on replace, like the original
+        assert clone.replace(stiffness_calibration_x=physics.INCH).stiffness_scale == \
+            PlantParams().stiffness_scale
+
