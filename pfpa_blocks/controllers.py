@@ -1,7 +1,7 @@
 """Sliding mode controllers: SMC (Eqs 20-29, re-derived) and PIDSMC (Eq 30).
 
 Derivation (``docs/theory.md`` has it in full). Differentiating Eq 5 gives the
-third-order dynamics ``M x''' = dF/dt - c x'' - (k + x k') x'`` (notes item 5). With
+third-order dynamics ``M x''' = dF/dt - c x'' - (k + x k') x'`` (paper-vs-package row 12). With
 ``F = A_F(L) (P - P_atm)``, ``dL/dt = -v`` and the isothermal chamber (Eq 9),
 
     x''' = f + g A_v,
@@ -14,17 +14,19 @@ and the reaching law ``s' = -eta sat(s/phi)`` give
 
     A_v = (x_d''' - f - 3 lam e'' - 3 lam^2 e' - lam^3 e - eta sat(s/phi)) / g
 
-(Eq 29 as misprinted has x_d'', +f and derivative orders one too low; notes item 6).
+(Eq 29 as misprinted has x_d'', +f and derivative orders one too low; paper-vs-package row 14).
 The controllers evaluate f and g with their *own* :class:`PlantParams` (key ``"model"``),
 through the same :mod:`pfpa_blocks.physics` functions as the plant.
 """
 from __future__ import annotations
 
+from dataclasses import dataclass
+
 import control as ct
 import numpy as np
 
 from . import physics
-from .physics import _clip, _num, _sign, _where, _where_div
+from .numeric import clip, sign, where
 from .blocks import PLANT_OUTPUTS, REFERENCE_OUTPUTS
 from .params import PIDSMCGains, PlantParams, SMCGains
 
@@ -34,6 +36,9 @@ CONTROLLER_INPUTS = PLANT_OUTPUTS + REFERENCE_OUTPUTS
 #: Below this |g| [m/(s^3 m^2)] the valve branch has no authority (e.g. filling at tank
 #: pressure); the law then asks for full opening in the needed direction.
 G_MIN = 1e-12
+#: Where its branch has no authority the law asks for this many times the valve's full
+#: aperture in the needed direction (saturated to +/-1 afterwards; the firmware's guard).
+FULL_DEMAND = 1e6
 
 
 def smc_terms(x, v, a, p, model: PlantParams):
@@ -55,7 +60,6 @@ def smc_terms(x, v, a, p, model: PlantParams):
     g_fill, g_vent : ndarray
         Input gains [m/(s^3 m^2)] on the fill and vent branches (Eq 25 with Eq 16).
     """
-    x, v, a, p = (_num(z) for z in (x, v, a, p))
     area = physics.force_area(x, model)
     vol = physics.volume(x, model)
     f = (-physics.force_area_per_length(x, model) * (p - model.p_atm) * v
@@ -111,16 +115,16 @@ def smc_law(x, v, a, p, xd, xd1, xd2, xd3, int_e, model: PlantParams, gains: SMC
         Sliding surface [m/s^2].
     """
     lam = gains.lam
-    x, v, a, p, xd, xd1, xd2, xd3, int_e = (_num(z) for z in (x, v, a, p, xd, xd1, xd2,
-                                                                 xd3, int_e))
     e, e1, e2 = x - xd, v - xd1, a - xd2
     s = sliding_surface(e, e1, e2, int_e, lam)
     f, g_fill, g_vent = smc_terms(x, v, a, p, model)
     numerator = (xd3 - f - 3.0 * lam * e2 - 3.0 * lam ** 2 * e1 - lam ** 3 * e
-                 - gains.eta * _clip(s / gains.phi, -1.0, 1.0))
-    g = _where(numerator >= 0.0, g_fill, g_vent)
-    area = _where_div(g > G_MIN, numerator, g, _sign(numerator) * model.valve_area_max * 1e6)
-    return _clip(gains.kp * area / model.valve_area_max, -1.0, 1.0), s
+                 - gains.eta * clip(s / gains.phi, -1.0, 1.0))
+    g = where(numerator >= 0.0, g_fill, g_vent)   # fill to push x up, vent to pull it down
+    authority = g > G_MIN
+    area = where(authority, numerator / where(authority, g, 1.0),   # A_v = N / g
+                 sign(numerator) * FULL_DEMAND * model.valve_area_max)
+    return clip(gains.kp * area / model.valve_area_max, -1.0, 1.0), s
 
 
 def smc(model: PlantParams | None = None, gains: SMCGains | None = None,
@@ -161,7 +165,7 @@ def smc(model: PlantParams | None = None, gains: SMCGains | None = None,
 
 def pid_action(gains: PIDSMCGains | None = None, name: str = "pid_action",
                input: str = "u_f", output: str = "u") -> ct.NonlinearIOSystem:
-    """Integral and derivative action after the command filter (Eq 30, notes item 9):
+    """Integral and derivative action after the command filter (Eq 30, paper-vs-package row 17):
 
         u = u_f + K_i int(u_f) dt + K_d du_f/dt.
 
@@ -180,3 +184,35 @@ def pid_action(gains: PIDSMCGains | None = None, name: str = "pid_action",
 
     return ct.nlsys(update, output_fn, name=name, params={"action_gains": gains},
                     inputs=[input, input + "_dot"], states=["int_u_f"], outputs=[output])
+
+
+@dataclass(frozen=True)
+class SMCLaw:
+    """Step 4 of the sampled-data loop (``docs/sampled-data.md``) for SMC and the PIDSMC
+    core: the integral of the error is updated first, ``I_k = I_{k-1} + Ts e_k``, except
+    at the first tick (``state is None``) where ``I_0`` is set so that ``s_0 = 0``; then
+    :func:`smc_law`. State: ``(I,)`` [m s].
+
+    Parameters
+    ----------
+    model : PlantParams
+        The controller's plant model.
+    gains : SMCGains
+        The SMC (or PIDSMC) gains.
+    """
+
+    model: PlantParams
+    gains: SMCGains
+
+    def step(self, state, k: int, m, r, Ts: float):
+        """``(u_law, (I,), s)`` for one tick from the measurement ``m`` (``x, v, a, p``)
+        and the reference ``r`` (``xd, xd1, xd2, xd3``), with period ``Ts`` [s]."""
+        lam = self.gains.lam
+        e = m.x - r.xd
+        if state is None:
+            integral = float(integral_for_zero_surface(e, m.v - r.xd1, m.a - r.xd2, lam))
+        else:
+            integral = state[0] + Ts * e
+        u, s = smc_law(m.x, m.v, m.a, m.p, r.xd, r.xd1, r.xd2, r.xd3,
+                       integral, self.model, self.gains)
+        return float(u), (integral,), float(s)

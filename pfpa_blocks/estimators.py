@@ -38,7 +38,7 @@ import control as ct
 import numpy as np
 
 from . import controllers, physics, sensors
-from .params import PlantParams, _check
+from .params import PlantParams, check_range
 
 #: The control period the estimators are designed for by default [s].
 TS_DEFAULT = 1e-3
@@ -91,7 +91,7 @@ def kalman_design(A, G, jerk_std: float, x_noise_std: float) -> KalmanDesign:
 
 def _check_noise(name: str, value):
     if value is not None:
-        _check(name, float(value), 0.0, None)
+        check_range(name, float(value), 0.0, None)
 
 
 @dataclass(frozen=True)
@@ -318,7 +318,7 @@ def estimator_system(est, Ts: float = TS_DEFAULT, name: str = "estimator"):
         ``ct.ss`` (matrices read off ``step`` by superposition, exact for a linear step);
         the model-aided one is a ``ct.nlsys`` calling ``step``.
     """
-    _check("Ts", Ts, 0.0, 0.1, high_open=False)
+    check_range("Ts", Ts, 0.0, 0.1, high_open=False)
     if isinstance(est, str):
         est = make_estimator(est)
     gains = est.gains(Ts)

@@ -1,88 +1,53 @@
 """The closed loop: blocks wired by signal name with ``ct.interconnect``.
 
-A controller is registered by name with a *chain factory*: a function that returns the
-blocks between the measurements and the valve command ``u``. The package registers
-
-* ``"smc"``:    smc (``u_c``) -> command filter (``u``)
-* ``"pidsmc"``: smc (``u_c``) -> command filter (``u_f``) -> pid_action (``u``)
-
-and the classical PID joins through :func:`register_controller`. Every chain sees the
-same inputs (:data:`pfpa_blocks.controllers.CONTROLLER_INPUTS`) and ends in ``u``.
+A controller is found by name in :mod:`pfpa_blocks.registry`, whose *chain* returns
+the blocks between the measurements and the valve command ``u``; :func:`closed_loop`
+puts the reference before the chain and the valve and plant after it. Every chain sees
+the same inputs (:data:`pfpa_blocks.controllers.CONTROLLER_INPUTS`) and ends in ``u``;
+the chains and their signal names are in ``docs/architecture.md``.
 """
 from __future__ import annotations
 
 from dataclasses import dataclass, field
-from typing import Callable
 
 import control as ct
 import numpy as np
 
 from . import blocks, controllers
-from .params import FilterParams, PIDSMCGains, PlantParams, SMCGains, Trajectory
+from .blocks import reference_signals
+from .params import FilterParams, PlantParams, Trajectory
+from .physics import equilibrium_pressure
+from .registry import CONTROLLERS, ControllerSpec, register_controller  # noqa: F401
 
 #: Signals every package-built loop exposes as outputs (when its blocks provide them).
 LOOP_OUTPUTS = ("x", "v", "a", "p", "xd", "xd_dot", "xd_ddot", "xd_dddot",
                 "u_c", "u", "mdot", "s")
-
-
-@dataclass(frozen=True)
-class ControllerSpec:
-    """A registered controller: how to build its chain and its default gains."""
-
-    name: str
-    chain: Callable  # chain(model, gains, filter_params) -> list of ct systems ending in "u"
-    default_gains: Callable
-    description: str = ""
-
-
-CONTROLLERS: dict[str, ControllerSpec] = {}
-
-
-def register_controller(name: str, chain: Callable, default_gains: Callable,
-                        description: str = "") -> None:
-    """Register a controller so :func:`closed_loop` and ``pfpa compare`` know it.
-
-    Parameters
-    ----------
-    name : str
-        Key, e.g. ``"pid"``.
-    chain : callable
-        ``chain(model, gains, filter_params)`` -> list of python-control systems whose
-        inputs are among the measurements and reference signals and whose last output is
-        the valve command ``u``. ``filter_params`` may be None (no command filter).
-    default_gains : callable
-        ``default_gains(model)`` -> the gains object used when none is given.
-    description : str
-        One line for tables and help text.
-    """
-    CONTROLLERS[name] = ControllerSpec(name, chain, default_gains, description)
-
-
-def _smc_chain(model, gains, filter_params):
-    if filter_params is None:
-        return [controllers.smc(model, gains, output="u")]
-    return [controllers.smc(model, gains, output="u_c"),
-            blocks.command_filter(filter_params, input="u_c", output="u")]
-
-
-def _pidsmc_chain(model, gains, filter_params):
-    if filter_params is None:
-        raise ValueError("filter_params=None is not allowed for 'pidsmc': its integral and "
-                         "derivative act on the filtered command (Eq 30); give a FilterParams")
-    return [controllers.smc(model, gains, output="u_c"),
-            blocks.command_filter(filter_params, input="u_c", output="u_f"),
-            controllers.pid_action(gains, input="u_f", output="u")]
-
-
-register_controller("smc", _smc_chain, lambda model: SMCGains(),
-                    "sliding mode control (Eq 29, corrected), Table 3 gains")
-register_controller("pidsmc", _pidsmc_chain, lambda model: PIDSMCGains(),
-                    "SMC + integral/derivative after the 20 Hz filter (Eq 30), Table 4 gains")
+#: External inputs of every package-built loop.
+LOOP_INPUTS = ("f_load",)
 
 
 @dataclass
 class LoopInfo:
-    """What :func:`closed_loop` built, kept on the loop as ``loop.pfpa``."""
+    """What :func:`closed_loop` built, kept on the loop as ``loop.pfpa``.
+
+    Attributes
+    ----------
+    controller : str
+        The registered controller's name.
+    plant, model : PlantParams
+        The physical plant and the controller's model of it.
+    gains : object
+        The controller's gains.
+    trajectory : Trajectory
+        The reference.
+    filter : FilterParams or None
+        The package-built command filter's parameters; None when the loop has no
+        filter or its ``"command_filter"`` was replaced (see ``replaced``).
+    blocks : dict
+        ``{block name: system}`` as wired, replacements included.
+    replaced : tuple of str
+        The block names given in ``replace=``.
+    """
 
     controller: str
     plant: PlantParams
@@ -91,6 +56,64 @@ class LoopInfo:
     trajectory: Trajectory
     filter: FilterParams | None
     blocks: dict = field(default_factory=dict)
+    replaced: tuple = ()
+
+
+def _labels(sys) -> list[str]:
+    return list(sys.input_labels), list(sys.output_labels)
+
+
+def check_wiring(by_name: dict, defaults: dict, replaced) -> None:
+    """Raise ValueError unless the blocks connect by name, completely and unambiguously.
+
+    Every block input must be some block's output or a loop input (:data:`LOOP_INPUTS`);
+    no signal may be the output of two blocks; a replaced block must keep every output
+    of the block it replaces that another block reads. The messages name the block, the
+    signals at fault and, for a replaced block, the names the package's block uses.
+
+    Parameters
+    ----------
+    by_name : dict
+        ``{block name: system}`` as it will be wired.
+    defaults : dict
+        ``{block name: system}`` as the package builds it (before ``replace``).
+    replaced : iterable of str
+        The names of the replaced blocks.
+    """
+    replaced = set(replaced)
+
+    def expected(key):
+        ins, outs = _labels(defaults[key])
+        return f"the package's {key!r} has inputs {ins} and outputs {outs}"
+
+    readers = {}
+    for key, sys in by_name.items():
+        for sig in sys.input_labels:
+            readers.setdefault(sig, []).append(key)
+    for key in sorted(replaced):
+        lost = [sig for sig in defaults[key].output_labels
+                if sig not in by_name[key].output_labels
+                and any(r != key for r in readers.get(sig, ()))]
+        if lost:
+            who = sorted({r for sig in lost for r in readers[sig] if r != key})
+            raise ValueError(f"replace[{key!r}] has outputs {_labels(by_name[key])[1]}: it lacks "
+                             f"{lost}, which {who} read; {expected(key)}")
+    source = {sig: None for sig in LOOP_INPUTS}
+    for key, sys in by_name.items():
+        for sig in sys.output_labels:
+            if sig in source:
+                other = "a loop input" if source[sig] is None else repr(source[sig])
+                hint = "; " + expected(key) if key in replaced else ""
+                raise ValueError(f"signal {sig!r} is an output of both {key!r} and {other}: "
+                                 f"each signal needs one source{hint}")
+            source[sig] = key
+    for key, sys in by_name.items():
+        loose = [sig for sig in sys.input_labels if sig not in source]
+        if loose:
+            hint = "; " + expected(key) if key in replaced else ""
+            raise ValueError(f"block {key!r} has inputs {loose} that no block provides "
+                             f"(outputs here: {sorted(s for s in source if s not in LOOP_INPUTS)}, "
+                             f"loop inputs: {list(LOOP_INPUTS)}){hint}")
 
 
 def closed_loop(controller: str = "pidsmc", plant: PlantParams | None = None,
@@ -118,7 +141,10 @@ def closed_loop(controller: str = "pidsmc", plant: PlantParams | None = None,
     replace : dict, optional
         ``{block_name: system}`` replaces a block (``"reference"``, ``"valve"``,
         ``"plant"``, or a chain block such as ``"smc"``, ``"command_filter"``) with any
-        python-control system carrying the same signal names.
+        python-control system carrying the same signal names (each controller's chain
+        and its signal names: ``docs/architecture.md``). A replacement that leaves an
+        input unconnected, drops an output another block reads, or duplicates an output
+        is refused (:func:`check_wiring`).
     name : str, optional
         Name of the interconnected system (default ``"<controller>_loop"``).
 
@@ -144,19 +170,25 @@ def closed_loop(controller: str = "pidsmc", plant: PlantParams | None = None,
 
     syslist = ([blocks.reference(trajectory)] + spec.chain(model, gains, filter_params)
                + [blocks.valve(plant), blocks.plant(plant)])
-    by_name = {sys.name: sys for sys in syslist}
-    for key, sys in (replace or {}).items():
+    defaults = {sys.name: sys for sys in syslist}
+    by_name = dict(defaults)
+    replace = replace or {}
+    for key, sys in replace.items():
         if key not in by_name:
             raise ValueError(f"replace key {key!r} is not a block of this loop; "
                              f"allowed: {sorted(by_name)}")
         by_name[key] = sys
+    check_wiring(by_name, defaults, replace)
     syslist = list(by_name.values())
 
     provided = {lbl for sys in syslist for lbl in sys.output_labels}
     outputs = [sig for sig in LOOP_OUTPUTS if sig in provided]
-    loop = ct.interconnect(syslist, inputs=["f_load"], outputs=outputs,
+    loop = ct.interconnect(syslist, inputs=list(LOOP_INPUTS), outputs=outputs,
                            name=name or f"{controller}_loop", check_unused=False)
-    loop.pfpa = LoopInfo(controller, plant, model, gains, trajectory, filter_params, by_name)
+    if "command_filter" in replace:
+        filter_params = None
+    loop.pfpa = LoopInfo(controller, plant, model, gains, trajectory, filter_params, by_name,
+                         tuple(replace))
     return loop
 
 
@@ -165,9 +197,6 @@ def initial_state(loop: ct.InterconnectedSystem, x0: float | None = None) -> np.
     reference's start), chamber at the equilibrium pressure, filters at zero, and the
     SMC integral set so the sliding surface starts at zero.
     """
-    from .physics import equilibrium_pressure
-    from .blocks import reference_signals
-
     info: LoopInfo = loop.pfpa
     xd, xd1, xd2, _ = (float(z) for z in reference_signals(0.0, info.trajectory))
     x0 = xd if x0 is None else float(x0)

@@ -15,17 +15,30 @@ from __future__ import annotations
 
 import dataclasses
 import math
-from dataclasses import dataclass, field
+from dataclasses import dataclass
 
-INCH = 0.0254  #: one inch in metres; the paper's lambda polynomial is in inches (notes item 1)
+from .physics import INCH, calibrate_stiffness_scale, reachable_stroke
 
 #: Table 1's stiffness polynomial coefficients lambda_0..lambda_4, for x in inches.
 PAPER_LAMBDA = (18.2, -4.72, 0.430, -0.0184, 0.000339)
 
 
-def _check(name: str, value: float, low: float | None = None, high: float | None = None,
-           low_open: bool = True, high_open: bool = True) -> None:
-    """Raise ValueError unless ``low < value < high`` (or <= for closed ends)."""
+def check_range(name: str, value: float, low: float | None = None, high: float | None = None,
+                low_open: bool = True, high_open: bool = True) -> None:
+    """Raise ValueError naming the parameter, its value and the allowed range unless
+    ``low < value < high`` (``<=`` at a closed end; ``None`` is an open infinite end).
+
+    Parameters
+    ----------
+    name : str
+        The parameter's name, as the caller spells it.
+    value : float
+        Its value (NaN and infinities are refused).
+    low, high : float or None
+        The bounds, in the parameter's unit.
+    low_open, high_open : bool
+        Whether each end is excluded (default True).
+    """
     ok = math.isfinite(value)
     if ok and low is not None:
         ok = value > low if low_open else value >= low
@@ -37,6 +50,26 @@ def _check(name: str, value: float, low: float | None = None, high: float | None
         lb = "(" if low_open or low is None else "["
         hb = ")" if high_open or high is None else "]"
         raise ValueError(f"{name}={value!r} is outside the allowed range {lb}{lo}, {hi}{hb}")
+
+
+class _StiffnessScale:
+    """The ``stiffness_scale`` field of :class:`PlantParams`: reads as k_s [N/m], either
+    the value given or, when None was given, the calibrated one; stores only what was
+    given, so a copy with another ``stiffness_calibration_x`` recalibrates."""
+
+    def __set_name__(self, owner, name):
+        self.given, self.value = f"_{name}_given", f"_{name}_value"
+
+    def __get__(self, obj, owner=None):
+        if obj is None:
+            return None  # the field's default: calibrate
+        return obj.__dict__[self.value]
+
+    def __set__(self, obj, value):
+        # the frozen dataclass's __init__ assigns through object.__setattr__, so this runs
+        # once, at construction; __post_init__ fills in the calibrated value
+        obj.__dict__[self.given] = value
+        obj.__dict__[self.value] = value
 
 
 @dataclass(frozen=True)
@@ -56,20 +89,27 @@ class PlantParams:
     turns : float
         n, number of turns of one fibre around the tube [-] (paper: 1).
     radius : float
-        r, mean tube radius [m] (paper: 7.62 mm). Kept for Eq 6; unused by the model.
+        r, mean tube radius [m] (paper: 7.62 mm).
     thickness : float
-        t, tube wall thickness [m] (paper: 3.175 mm). Kept for Eq 6; unused by the model.
+        t, tube wall thickness [m] (paper: 3.175 mm).
     youngs_modulus : float
-        E [Pa] (paper: 3447 kPa). Kept for Eq 6; unused by the model.
+        E [Pa] (paper: 3447 kPa).
     poisson_ratio : float
-        nu [-], in (0, 0.5) (paper: 0.49).
+        nu [-], in (0, 0.5) (paper: 0.49). ``radius``, ``thickness``, ``youngs_modulus``
+        and ``poisson_ratio`` are Eq 6's material prefactor ``tE/(r L0) (2 - 1/nu)``,
+        which is negative for nu < 0.5 and so cannot be a stiffness; the model uses the
+        calibrated ``stiffness_scale`` instead (``docs/paper-vs-package.md``, row 1).
+        They stay so that the parameter set is Table 1 complete and
+        :func:`pfpa_blocks.physics.eq6_prefactor` can show that sign.
     stiffness_poly : tuple of 5 floats
-        lambda_0..lambda_4 of Eq 7, applied to x in **inches** (paper-notes item 1).
+        lambda_0..lambda_4 of Eq 7, applied to x in **inches**.
     stiffness_scale : float or None
-        k_s [N/m], replaces Eq 6's prefactor ``tE/(r L0) (2 - 1/nu)``, which is negative
-        and not a stiffness. ``None`` (default) calibrates it so that the static
-        equilibrium at full supply gauge pressure is ``stiffness_calibration_x`` (see
-        :func:`pfpa_blocks.physics.calibrate_stiffness_scale`).
+        k_s [N/m], replaces Eq 6's prefactor. Give a value to use your rig's; ``None``
+        (default) calibrates it so that the static equilibrium at full supply gauge
+        pressure is ``stiffness_calibration_x``
+        (:func:`pfpa_blocks.physics.calibrate_stiffness_scale`). Reading the attribute
+        always gives k_s in N/m (the calibrated value when None was given); copies made
+        with :meth:`replace` recalibrate unless k_s was given.
     stiffness_calibration_x : float
         x [m] reached at rest with the chamber at full supply pressure, used when
         ``stiffness_scale`` is None (default 1 in = 25.4 mm, 4.4 mm beyond the top of
@@ -100,7 +140,7 @@ class PlantParams:
     youngs_modulus: float = 3447e3
     poisson_ratio: float = 0.49
     stiffness_poly: tuple = PAPER_LAMBDA
-    stiffness_scale: float | None = None
+    stiffness_scale: float | None = _StiffnessScale()
     stiffness_calibration_x: float = INCH
     p_tank: float = 441.3e3
     p_atm: float = 101.3e3
@@ -114,23 +154,22 @@ class PlantParams:
         for name in ("mass", "damping", "length0", "fiber_length", "turns", "radius",
                      "thickness", "youngs_modulus", "p_atm", "gas_constant",
                      "temperature", "valve_area_max"):
-            _check(name, float(getattr(self, name)), 0.0, None)
-        _check("poisson_ratio", self.poisson_ratio, 0.0, 0.5)
-        _check("gamma", self.gamma, 1.0, None)
-        _check("discharge_coefficient", self.discharge_coefficient, 0.0, 1.0,
-               high_open=False)
+            check_range(name, float(getattr(self, name)), 0.0, None)
+        check_range("poisson_ratio", self.poisson_ratio, 0.0, 0.5)
+        check_range("gamma", self.gamma, 1.0, None)
+        check_range("discharge_coefficient", self.discharge_coefficient, 0.0, 1.0,
+                    high_open=False)
         b = self.fiber_length
-        _check("length0", self.length0, b / math.sqrt(3.0), b)
-        _check("p_tank", self.p_tank, self.p_atm, None)
+        check_range("length0", self.length0, b / math.sqrt(3.0), b)
+        check_range("p_tank", self.p_tank, self.p_atm, None)
         if len(self.stiffness_poly) != 5 or not all(map(math.isfinite, self.stiffness_poly)):
             raise ValueError(f"stiffness_poly={self.stiffness_poly!r} must be 5 finite "
                              "coefficients lambda_0..lambda_4")
-        _check("stiffness_calibration_x", self.stiffness_calibration_x,
-               0.0, self.x_max)
-        if self.stiffness_scale is None:
-            from .physics import calibrate_stiffness_scale  # physics imports params
-            object.__setattr__(self, "stiffness_scale", calibrate_stiffness_scale(self))
-        _check("stiffness_scale", float(self.stiffness_scale), 0.0, None)
+        check_range("stiffness_calibration_x", self.stiffness_calibration_x,
+                    0.0, self.x_max)
+        if self._stiffness_scale_given is None:
+            self.__dict__["_stiffness_scale_value"] = calibrate_stiffness_scale(self)
+        check_range("stiffness_scale", float(self.stiffness_scale), 0.0, None)
 
     @property
     def x_max(self) -> float:
@@ -145,9 +184,13 @@ class PlantParams:
     def replace(self, **changes) -> "PlantParams":
         """Return a copy with some fields changed (validated again).
 
-        A calibrated ``stiffness_scale`` is kept unless changed explicitly, so that
-        ``replace(damping=...)`` perturbs one parameter only.
+        ``stiffness_scale`` is carried as it was given: a given k_s is kept, a
+        calibrated one is calibrated again for the copy (so
+        ``PlantParams().replace(stiffness_calibration_x=0.03)`` equals
+        ``PlantParams(stiffness_calibration_x=0.03)``). Use this rather than
+        ``dataclasses.replace``, which would copy the calibrated value as if given.
         """
+        changes.setdefault("stiffness_scale", self._stiffness_scale_given)
         return dataclasses.replace(self, **changes)
 
 
@@ -159,7 +202,7 @@ class SMCGains:
     ----------
     lam : float
         lambda, bandwidth of the sliding surface [rad/s] (paper: "125 Hz"; we read
-        125 rad/s, notes item 8; pass ``2*pi*125`` for the other reading).
+        125 rad/s, paper-vs-package row 16; pass ``2*pi*125`` for the other reading).
     eta : float
         Reaching gain [m/s^3] (paper: 1270 mm/s^3).
     phi : float
@@ -167,7 +210,7 @@ class SMCGains:
     kp : float
         Gain on the command [-]. With the command normalised to the valve aperture,
         ``kp = 1`` is the consistent value; the paper's 1e-9 belongs to its own mixed
-        units (notes item 8).
+        units (paper-vs-package row 16).
     """
 
     lam: float = 125.0
@@ -176,16 +219,16 @@ class SMCGains:
     kp: float = 1.0
 
     def __post_init__(self):
-        _check("lam", self.lam, 0.0, None)
-        _check("eta", self.eta, 0.0, None, low_open=False)
-        _check("phi", self.phi, 0.0, None)
-        _check("kp", self.kp, 0.0, None)
+        check_range("lam", self.lam, 0.0, None)
+        check_range("eta", self.eta, 0.0, None, low_open=False)
+        check_range("phi", self.phi, 0.0, None)
+        check_range("kp", self.kp, 0.0, None)
 
 
 @dataclass(frozen=True)
 class PIDSMCGains(SMCGains):
     """PIDSMC gains (Table 4): the SMC gains plus integral and derivative action
-    applied after the command filter (Eq 30, notes item 9).
+    applied after the command filter (Eq 30, paper-vs-package row 17).
 
     Parameters
     ----------
@@ -200,8 +243,8 @@ class PIDSMCGains(SMCGains):
 
     def __post_init__(self):
         super().__post_init__()
-        _check("ki", self.ki, 0.0, None, low_open=False)
-        _check("kd", self.kd, 0.0, None, low_open=False)
+        check_range("ki", self.ki, 0.0, None, low_open=False)
+        check_range("kd", self.kd, 0.0, None, low_open=False)
 
 
 @dataclass(frozen=True)
@@ -220,7 +263,7 @@ class FilterParams:
     order: int = 1
 
     def __post_init__(self):
-        _check("cutoff_hz", self.cutoff_hz, 0.0, None)
+        check_range("cutoff_hz", self.cutoff_hz, 0.0, None)
         if self.order not in (1, 2, 3, 4):
             raise ValueError(f"order={self.order!r} is outside the allowed range 1..4")
 
@@ -247,10 +290,10 @@ class Trajectory:
     phase: float = 0.0
 
     def __post_init__(self):
-        _check("freq_hz", self.freq_hz, 0.0, 20.0, high_open=False)
-        _check("amplitude", self.amplitude, 0.0, None, low_open=False)
-        _check("offset", self.offset, None, None)
-        _check("phase", self.phase, None, None)
+        check_range("freq_hz", self.freq_hz, 0.0, 20.0, high_open=False)
+        check_range("amplitude", self.amplitude, 0.0, None, low_open=False)
+        check_range("offset", self.offset, None, None)
+        check_range("phase", self.phase, None, None)
 
     @property
     def x_low(self) -> float:
@@ -263,12 +306,21 @@ class Trajectory:
         return self.offset + self.amplitude
 
     def check_stroke(self, plant: PlantParams) -> None:
-        """Raise ValueError if the trajectory leaves the plant's valid stroke."""
-        if self.x_low < plant.x_min or self.x_high >= plant.x_max:
+        """Raise ValueError if the trajectory leaves the stroke the supply can reach.
+
+        The reachable stroke (:func:`pfpa_blocks.physics.reachable_stroke`) runs from the
+        rest position at atmospheric pressure to the rest position at full supply
+        pressure (25.4 mm for the paper's plant), inside the geometric stroke
+        ``[x_min, x_max)`` (39.3 mm): above it no valve command can hold the actuator.
+        """
+        lo, hi = reachable_stroke(plant)
+        if self.x_low < lo or self.x_high > hi:
             raise ValueError(
                 f"trajectory from {self.x_low * 1e3:.3f} mm to {self.x_high * 1e3:.3f} mm "
-                f"leaves the valid stroke [{plant.x_min * 1e3:.3f}, {plant.x_max * 1e3:.3f}) mm "
-                "(offset +/- amplitude)")
+                f"(offset +/- amplitude) leaves the reachable stroke [{lo * 1e3:.3f}, "
+                f"{hi * 1e3:.3f}] mm: the rest positions between atmospheric pressure and "
+                f"the full supply p_tank={plant.p_tank:g} Pa (geometric stroke "
+                f"[{plant.x_min * 1e3:.3f}, {plant.x_max * 1e3:.3f}) mm)")
 
 
 #: The paper's two test frequencies [Hz].

@@ -26,8 +26,8 @@ design branch and on both valve branches, and the closed loop's poles are checke
 Defaults: crossover 5 Hz, phase margin 60 deg, integral_ratio 5, derivative_ratio 10.
 They are a conventional, moderately aggressive single-loop design (crossover well below
 the filter's 20 Hz and the plant's 6 Hz lag, so the loop is robust to the 2.2x fill/vent
-gain difference); they were fixed before any tracking comparison was run and not tuned
-against SMC/PIDSMC.
+gain difference). They follow from those loop-shaping criteria alone and are not tuned
+against the SMC/PIDSMC tracking results.
 """
 from __future__ import annotations
 
@@ -39,8 +39,7 @@ import control as ct
 import numpy as np
 
 from . import blocks, linear
-from .loops import register_controller
-from .params import FilterParams, PlantParams, _check
+from .params import FilterParams, PlantParams, check_range
 
 #: Default design targets.
 DEFAULT_CROSSOVER_HZ = 5.0
@@ -64,28 +63,29 @@ class PIDGains:
         Integral gain [1/(m s)], >= 0.
     kd : float
         Derivative gain [s/m], >= 0.
-    tf : float
-        Time constant of the derivative filter [s], > 0.
+    t_f : float
+        Time constant T_f of the derivative filter [s], > 0.
     """
 
     kp: float
     ki: float
     kd: float
-    tf: float
+    t_f: float
 
     def __post_init__(self):
-        _check("kp", float(self.kp), 0.0, None)
-        _check("ki", float(self.ki), 0.0, None, low_open=False)
-        _check("kd", float(self.kd), 0.0, None, low_open=False)
-        _check("tf", float(self.tf), 0.0, None)
+        check_range("kp", float(self.kp), 0.0, None)
+        check_range("ki", float(self.ki), 0.0, None, low_open=False)
+        check_range("kd", float(self.kd), 0.0, None, low_open=False)
+        check_range("t_f", float(self.t_f), 0.0, None)
 
     def transfer_function(self) -> ct.TransferFunction:
         """``C(s) = Kp + Ki / s + Kd s / (Tf s + 1)`` (error in, command out, unsaturated)."""
         s = ct.tf("s")
-        return ct.tf(self.kp + self.ki / s + self.kd * s / (self.tf * s + 1.0),
+        return ct.tf(self.kp + self.ki / s + self.kd * s / (self.t_f * s + 1.0),
                      inputs="e_p", outputs="u_c", name="pid_linear")
 
     def to_dict(self) -> dict:
+        """``{"kp", "ki", "kd", "t_f"}`` in the units above."""
         return asdict(self)
 
 
@@ -202,10 +202,10 @@ def design_pid(x: float = linear.MID_STROKE, params: PlantParams | None = None,
         unstable.
     """
     params = PlantParams() if params is None else params
-    _check("crossover_hz", float(crossover_hz), 0.0, None)
-    _check("phase_margin_deg", float(phase_margin_deg), 0.0, 180.0)
-    _check("integral_ratio", float(integral_ratio), 0.0, None)
-    _check("derivative_ratio", float(derivative_ratio), 0.0, None)
+    check_range("crossover_hz", float(crossover_hz), 0.0, None)
+    check_range("phase_margin_deg", float(phase_margin_deg), 0.0, 180.0)
+    check_range("integral_ratio", float(integral_ratio), 0.0, None)
+    check_range("derivative_ratio", float(derivative_ratio), 0.0, None)
     linear.check_branch(branch)
     filter_params = FilterParams() if filter_params == "default" else filter_params
     x = linear.check_position(x, params)
@@ -213,22 +213,8 @@ def design_pid(x: float = linear.MID_STROKE, params: PlantParams | None = None,
     wc = 2.0 * math.pi * crossover_hz
     g = ct.tf(linear.siso(linear.analytic_jacobian(x, params, branch)))
     fg = complex(np.squeeze((_filter_tf(filter_params) * g)(1j * wc)))
-    wanted = np.exp(1j * math.radians(-180.0 + phase_margin_deg)) / fg  # C(j wc)
-    tf_ = 1.0 / (derivative_ratio * wc)
-    a = 1.0 - 1j / integral_ratio                 # Kp (1 + wc/(integral_ratio j wc))
-    b = 1j * wc / (1.0 + 1j * wc * tf_)           # Kd j wc / (1 + j wc Tf)
-    kp, kd = np.linalg.solve([[a.real, b.real], [a.imag, b.imag]], [wanted.real, wanted.imag])
-    need = math.degrees(np.angle(wanted))
-    if kp <= 0 or kd < 0:
-        lo, hi = math.degrees(np.angle(a)), math.degrees(np.angle(b))
-        raise ValueError(
-            f"phase_margin_deg={phase_margin_deg!r} cannot be met at crossover_hz="
-            f"{crossover_hz!r}: the PID would need {need:.1f} deg of phase there, but with "
-            f"Kp > 0, Kd >= 0 it gives only {lo:.1f} to {hi:.1f} deg "
-            f"(reachable phase margins about {phase_margin_deg - need + lo:.1f} to "
-            f"{phase_margin_deg - need + hi:.1f} deg)")
-    gains = PIDGains(kp=float(kp), ki=float(kp * wc / integral_ratio), kd=float(kd), tf=tf_)
-
+    gains = _gains_for_crossover(fg, crossover_hz, phase_margin_deg, integral_ratio,
+                                 derivative_ratio)
     L = loop_transfer(gains, x, params, branch, filter_params)
     gm, pm, wgc, wpc = margins(L)
     cl_poles = np.asarray(ct.poles(ct.feedback(L, 1)))
@@ -247,6 +233,30 @@ def design_pid(x: float = linear.MID_STROKE, params: PlantParams | None = None,
                      phase_margin_deg=float(phase_margin_deg), gain_margin=gm,
                      phase_margin=pm, gain_crossover_hz=wgc, phase_crossover_hz=wpc,
                      branch_margins=by_branch, closed_loop_poles=cl_poles)
+
+
+def _gains_for_crossover(fg: complex, crossover_hz: float, phase_margin_deg: float,
+                         integral_ratio: float, derivative_ratio: float) -> PIDGains:
+    """The PID whose loop ``C F G`` has gain 1 and phase ``-180 deg + PM`` at the
+    crossover, given ``fg = F(j w_c) G(j w_c)``: ``C(j w_c)`` is linear in (Kp, Kd) once
+    ``Ki = Kp w_c / integral_ratio`` and ``Tf = 1 / (derivative_ratio w_c)``, so one
+    2x2 real solve gives them. Raises ValueError if that needs Kp <= 0 or Kd < 0."""
+    wc = 2.0 * math.pi * crossover_hz
+    wanted = np.exp(1j * math.radians(-180.0 + phase_margin_deg)) / fg  # C(j wc)
+    t_f = 1.0 / (derivative_ratio * wc)
+    a = 1.0 - 1j / integral_ratio                 # Kp (1 + wc/(integral_ratio j wc))
+    b = 1j * wc / (1.0 + 1j * wc * t_f)           # Kd j wc / (1 + j wc Tf)
+    kp, kd = np.linalg.solve([[a.real, b.real], [a.imag, b.imag]], [wanted.real, wanted.imag])
+    if kp <= 0 or kd < 0:
+        need = math.degrees(np.angle(wanted))
+        lo, hi = math.degrees(np.angle(a)), math.degrees(np.angle(b))
+        raise ValueError(
+            f"phase_margin_deg={phase_margin_deg!r} cannot be met at crossover_hz="
+            f"{crossover_hz!r}: the PID would need {need:.1f} deg of phase there, but with "
+            f"Kp > 0, Kd >= 0 it gives only {lo:.1f} to {hi:.1f} deg "
+            f"(reachable phase margins about {phase_margin_deg - need + lo:.1f} to "
+            f"{phase_margin_deg - need + hi:.1f} deg)")
+    return PIDGains(kp=float(kp), ki=float(kp * wc / integral_ratio), kd=float(kd), t_f=t_f)
 
 
 @functools.lru_cache(maxsize=16)
@@ -299,7 +309,7 @@ def pid(gains: PIDGains | None = None, name: str = "pid", output: str = "u_c",
         x, xd = inputs
         integral, z = state
         e = xd - x
-        d = (e - z) / g.tf
+        d = (e - z) / g.t_f
         _, _, integrating = saturated_command(e, integral, d, g)
         return np.array([e if integrating else 0.0, d])
 
@@ -307,22 +317,10 @@ def pid(gains: PIDGains | None = None, name: str = "pid", output: str = "u_c",
         g = prm["pid_gains"]
         x, xd = inputs
         e = xd - x
-        return np.array([saturated_command(e, state[0], (e - state[1]) / g.tf, g)[1]])
+        return np.array([saturated_command(e, state[0], (e - state[1]) / g.t_f, g)[1]])
 
     return ct.nlsys(update, out, name=name, params={"pid_gains": gains},
                     inputs=["x", "xd"], states=["I", "z"], outputs=[output])
-
-
-def _pid_chain(model, gains, filter_params):
-    if filter_params is None:
-        return [pid(gains, output="u")]
-    return [pid(gains, output="u_c"),
-            blocks.command_filter(filter_params, input="u_c", output="u")]
-
-
-register_controller("pid", _pid_chain, default_gains,
-                    "classical PID, loop-shaped at mid-stroke (5 Hz, 60 deg), "
-                    "clamping anti-windup, 20 Hz command filter")
 
 
 def pid_tick(gains: PIDGains, ts: float, state, x: float, xd: float):
@@ -349,7 +347,7 @@ def pid_tick(gains: PIDGains, ts: float, state, x: float, xd: float):
     """
     e = float(xd) - float(x)
     integral, deriv, e_prev = (0.0, 0.0, e) if state is None else state
-    deriv = (gains.tf * deriv + (e - e_prev)) / (gains.tf + ts)
+    deriv = (gains.t_f * deriv + (e - e_prev)) / (gains.t_f + ts)
     candidate = integral + ts * e
     _, u, integrating = saturated_command(e, candidate, deriv, gains)
     if integrating:
@@ -373,7 +371,7 @@ class DiscretePID:
     """
 
     def __init__(self, gains: PIDGains, ts: float = 1e-3):
-        _check("ts", float(ts), 0.0, None)
+        check_range("ts", float(ts), 0.0, None)
         self.gains, self.ts = gains, float(ts)
         self.reset()
 
@@ -423,73 +421,3 @@ class SampledPIDLaw:
         """``(u_law, new_state, nan)`` for one tick (the sampled loop's law interface)."""
         u, new = pid_tick(self.gains, Ts, state, meas.x, ref.xd)
         return u, new, float("nan")
-
-
-def _register_sampled():
-    try:
-        from . import sampled
-    except ImportError:  # pragma: no cover - the sampled-data path is optional here
-        return
-    if hasattr(sampled, "register_sampled_controller") and hasattr(sampled, "SampledChain"):
-        sampled.register_sampled_controller(
-            "pid", lambda model, gains, filter_params: sampled.SampledChain(
-                SampledPIDLaw(gains), filter_params, None))
-
-
-_register_sampled()
-
-
-def tracking_comparison(controllers=("pid", "smc", "pidsmc"), frequencies=(0.5, 1.0),
-                        duration: float = 10.0, t_start: float = 2.0) -> list[dict]:
-    """PID vs SMC vs PIDSMC on the paper's trajectories, in the same nonlinear loop.
-
-    Runs :func:`pfpa_blocks.experiments.compare` (continuous time, 20 Hz command filter
-    for every controller) and keeps the results for :func:`plot_tracking_comparison`.
-
-    Parameters
-    ----------
-    controllers : sequence of str
-        Registered controller names.
-    frequencies : sequence of float
-        Trajectory frequencies [Hz].
-    duration : float
-        Length of each run [s].
-    t_start : float
-        Metrics start [s] (end of the reaching phase).
-
-    Returns
-    -------
-    list of dict
-        The rows of ``compare`` (``rms_mm``, ``mean_mm``, ``max_mm``, ...) with
-        ``"result"`` holding each simulation.
-    """
-    from .experiments import Scenario, compare
-
-    return compare([Scenario(c, f, duration, t_start) for f in frequencies for c in controllers],
-                   keep_results=True)
-
-
-def plot_tracking_comparison(rows: list[dict], path, t_start: float = 2.0):
-    """Tracking errors of several controllers, one panel per frequency, saved to path
-    (``t_start`` [s] marks where the metrics in the legend start)."""
-    import matplotlib
-    matplotlib.use("Agg", force=False)
-    import matplotlib.pyplot as plt
-
-    freqs = sorted({r["freq_hz"] for r in rows})
-    fig, axes = plt.subplots(len(freqs), 1, figsize=(9, 3.2 * len(freqs)), squeeze=False)
-    for ax, f in zip(axes[:, 0], freqs):
-        for r in (r for r in rows if r["freq_hz"] == f):
-            res = r["result"]
-            ax.plot(res.time, (res["x"] - res["xd"]) * 1e3, lw=1,
-                    label=f"{r['controller'].upper()} (RMS {r['rms_mm']:.3f} mm)")
-        ax.axvline(t_start, color="0.5", ls=":", lw=1)
-        ax.set_title(f"tracking error x - x_d at {f:g} Hz (8.255 mm about 12.7 mm)", fontsize=10)
-        ax.set_ylabel("error [mm]")
-        ax.grid(True, alpha=0.3)
-        ax.legend(loc="upper right", fontsize=8)
-    axes[-1, 0].set_xlabel("time [s]")
-    fig.tight_layout()
-    fig.savefig(path, dpi=100)
-    plt.close(fig)
-    return path

@@ -1,6 +1,6 @@
 """Simulating a loop: solver defaults for this stiff plant, and errors that say where.
 
-The plant is stiff (M/c ~ 0.1 ms against ~1 s of motion, notes item 12): explicit RK45
+The plant is stiff (M/c ~ 0.1 ms against ~1 s of motion, paper-vs-package row 22): explicit RK45
 takes ~100x more steps than LSODA, so LSODA is the default. Absolute tolerances are set
 per state from its physical scale (pascals and metres differ by 10^7).
 """
@@ -11,45 +11,9 @@ import control as ct
 
 from . import fast as _fast_path  # composes the blocks without ct's per-call overhead
 from .loops import initial_state
+from .results import SimulationError, SimulationResult, state_scales
 
-
-class SimulationError(RuntimeError):
-    """The ODE solver failed or produced a non-finite state; says when and where."""
-
-
-#: Typical magnitude of a state, by the end of its label (for per-state atol).
-_STATE_SCALES = (("_p", 1e5), ("_x", 1e-2), ("_v", 1e-1), ("int_e", 1e-4),
-                 ("int_u_f", 1.0))
-
-
-def state_scales(labels) -> np.ndarray:
-    """Typical magnitude of each state from its label (1.0 when unknown)."""
-    out = []
-    for lbl in labels:
-        out.append(next((s for suffix, s in _STATE_SCALES if lbl.endswith(suffix)), 1.0))
-    return np.asarray(out)
-
-
-class SimulationResult(ct.TimeResponseData):
-    """``ct.TimeResponseData`` plus access to signals by name: ``res["x"]``."""
-
-    def __getitem__(self, name: str) -> np.ndarray:
-        labels = list(self.output_labels)
-        if name in labels:
-            return np.asarray(self.outputs)[labels.index(name)]
-        if self.state_labels is not None and name in self.state_labels:
-            return np.asarray(self.states)[list(self.state_labels).index(name)]
-        raise KeyError(f"signal {name!r} not in outputs {labels}")
-
-    @classmethod
-    def from_response(cls, resp: ct.TimeResponseData, **extra) -> "SimulationResult":
-        res = cls(resp.time, resp.outputs, resp.states, resp.inputs,
-                  output_labels=resp.output_labels, input_labels=resp.input_labels,
-                  state_labels=resp.state_labels, sysname=resp.sysname,
-                  title=resp.title, params=resp.params, return_x=True, squeeze=False)
-        for key, value in extra.items():
-            setattr(res, key, value)
-        return res
+__all__ = ["SimulationError", "SimulationResult", "simulate", "state_scales"]
 
 
 def simulate(loop: ct.InputOutputSystem, duration: float = 10.0, dt: float = 1e-3,
@@ -77,7 +41,11 @@ def simulate(loop: ct.InputOutputSystem, duration: float = 10.0, dt: float = 1e-
     rtol : float
         Relative tolerance.
     atol_scale : float
-        Absolute tolerance as a fraction of each state's typical magnitude.
+        Absolute tolerance as a fraction of each state's typical magnitude: the solver's
+        ``atol`` is ``atol_scale * state_scales(loop.state_labels)``
+        (:func:`pfpa_blocks.results.state_scales`: 1e5 Pa for a pressure, 1e-2 m for a
+        position, ...), so with the default 1e-6 a pressure is resolved to 0.1 Pa and a
+        position to 10 nm.
     fast : bool
         Use the package's fast path (blocks composed directly, without
         python-control's per-call overhead) when one is available for this loop;
@@ -94,27 +62,37 @@ def simulate(loop: ct.InputOutputSystem, duration: float = 10.0, dt: float = 1e-
         If the solver fails or a state becomes non-finite: the message gives the time
         and the state at the last good point.
     """
+    T = _time_points(duration, dt)
+    X0 = initial_state(loop) if initial is None else np.asarray(initial, dtype=float)
+    atol = atol_scale * state_scales(loop.state_labels)
+    U = np.broadcast_to(np.asarray(f_load, dtype=float), T.shape).copy()
+    if fast and _fast_path.supports(loop):
+        res = _fast_path.simulate_fast(loop, T, U, X0, params=params, method=method,
+                                       rtol=rtol, atol=atol)
+    else:
+        res = _reference_path(loop, T, U, X0, params, method, rtol, atol)
+    _check_result(res, loop, duration=T[-1], message=getattr(res, "message", None))
+    return res
+
+
+def _time_points(duration: float, dt: float) -> np.ndarray:
+    """Output times 0, dt, ..., ~duration [s], after checking both."""
     if not np.isfinite(duration) or duration <= 0:
         raise ValueError(f"duration={duration!r} s is outside the allowed range (0, inf)")
     if not np.isfinite(dt) or not 0 < dt <= duration:
         raise ValueError(f"dt={dt!r} s is outside the allowed range (0, duration={duration}]")
     n = int(round(duration / dt)) + 1
-    T = np.linspace(0.0, (n - 1) * dt, n)
-    X0 = initial_state(loop) if initial is None else np.asarray(initial, dtype=float)
-    atol = atol_scale * state_scales(loop.state_labels)
-    U = np.broadcast_to(np.asarray(f_load, dtype=float), (n,)).copy()
+    return np.linspace(0.0, (n - 1) * dt, n)
 
-    if fast and _fast_path.supports(loop):
-        res = _fast_path.simulate_fast(loop, T, U, X0, params=params, method=method,
-                                       rtol=rtol, atol=atol)
-        _check_result(res, loop, duration=T[-1], message=getattr(res, "message", None))
-        return res
 
+def _reference_path(loop, T, U, X0, params, method, rtol, atol) -> SimulationResult:
+    """``ct.input_output_response`` with the same solver settings; a solver exception
+    becomes a :class:`SimulationError` giving the last time and state with a finite
+    derivative (recorded by shadowing ``loop._rhs`` for the duration of the call)."""
     last_good = {"t": 0.0, "x": X0}
     rhs = loop._rhs
 
     def watched_rhs(t, x, u):
-        # remember the last finite point, so a failure can say when and where
         dx = rhs(t, x, u)
         if np.all(np.isfinite(dx)):
             last_good["t"], last_good["x"] = t, np.array(x)
@@ -131,9 +109,7 @@ def simulate(loop: ct.InputOutputSystem, duration: float = 10.0, dt: float = 1e-
             + _describe(loop.state_labels, last_good["x"])) from exc
     finally:
         del loop._rhs
-    res = SimulationResult.from_response(resp)
-    _check_result(res, loop, duration=T[-1], message=getattr(resp, "message", None))
-    return res
+    return SimulationResult.from_response(resp, message=getattr(resp, "message", None))
 
 
 def _check_result(res, loop, duration=None, message=None) -> None:

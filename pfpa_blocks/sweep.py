@@ -30,11 +30,15 @@ from dataclasses import dataclass, field
 
 import numpy as np
 
-from .params import PlantParams, Trajectory, _check
+from .experiments import SETTINGS
+from .loops import closed_loop
+from .metrics import response_metrics
+from .params import PlantParams, Trajectory, check_range
+from .sampled import simulate_sampled
+from .simulate import simulate
 
 #: Plant parameters a mismatch case can scale, and how each multiplier is applied.
 FACTORS = ("stiffness_scale", "damping", "discharge_coefficient", "p_supply_gauge")
-SETTINGS = ("ideal", "sampled", "realistic")
 
 
 @dataclass(frozen=True)
@@ -55,7 +59,7 @@ def perturbed_plant(nominal: PlantParams, factors: dict) -> PlantParams:
     (capped at 1) and ``p_supply_gauge`` (on ``p_tank - p_atm``)."""
     changes = {}
     for name, f in factors.items():
-        _check(f"factors[{name!r}]", float(f), 0.0, None)
+        check_range(f"factors[{name!r}]", float(f), 0.0, None)
         if name == "stiffness_scale":
             changes[name] = nominal.stiffness_scale * f
         elif name == "damping":
@@ -96,7 +100,7 @@ def mismatch_cases(n: int = 64, spread: float | dict = 0.2, seed: int = 0,
             raise ValueError(f"factor {name!r} is not known; allowed: {list(FACTORS)}")
     spreads = {f: (spread[f] if isinstance(spread, dict) else spread) for f in factors}
     for f, s in spreads.items():
-        _check(f"spread[{f!r}]", float(s), 0.0, 1.0, low_open=False)
+        check_range(f"spread[{f!r}]", float(s), 0.0, 1.0, low_open=False)
     rng = np.random.default_rng(seed)
     d = len(factors)
     if design == "random":
@@ -134,17 +138,12 @@ class SweepConfig:
     def __post_init__(self):
         if self.setting not in SETTINGS:
             raise ValueError(f"setting={self.setting!r} is not known; allowed: {list(SETTINGS)}")
-        _check("duration", self.duration, 0.0, None)
-        _check("t_start", self.t_start, 0.0, self.duration, low_open=False)
+        check_range("duration", self.duration, 0.0, None)
+        check_range("t_start", self.t_start, 0.0, self.duration, low_open=False)
 
 
 def run_case(case: Case, config: SweepConfig) -> dict:
     """Simulate one case and return its row (metrics in mm; NaN and ``error`` on failure)."""
-    from .loops import closed_loop
-    from .metrics import response_metrics
-    from .sampled import simulate_sampled
-    from .simulate import simulate
-
     row = {"case": case.index, "seed": case.seed, "controller": config.controller,
            "setting": config.setting, "freq_hz": config.freq_hz, "duration_s": config.duration}
     row.update({f"{k}_factor": v for k, v in case.factors.items()})

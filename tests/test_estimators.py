@@ -200,15 +200,17 @@ def test_pfpa_compare_realistic_names_its_estimator_in_the_json_rows(capsys):
     assert ideal[None] == ideal["kalman"]
 
 
-def test_the_default_is_one_estimator_everywhere_and_the_rig_keeps_the_firmwares():
+def test_the_default_is_one_estimator_everywhere_and_the_rig_runs_it_too():
     default = E.make_estimator("default")
     assert default == sensors.SensorSuite().estimator == sampled.setting("realistic")[0].estimator
     assert E.estimator_name(default) == E.DEFAULT_ESTIMATOR
-    # the discrete controller (what the firmware, the emulated rig and FIL run) keeps the
-    # contract's filtered differences until the firmware's tick changes
-    assert E.FIRMWARE_ESTIMATOR == "differences"
-    assert sampled.sampled_controller("pidsmc").estimator == sensors.Estimator()
+    # the discrete controller (what the firmware, the emulated rig and FIL run) runs the
+    # firmware's estimator, which is the chosen default since the tick runs it
+    assert E.FIRMWARE_ESTIMATOR == E.DEFAULT_ESTIMATOR
+    assert sampled.sampled_controller("pidsmc").estimator == default
     from pfpa_blocks.rig import _sampled_adapter as adapter
     from pfpa_blocks.rig import protocol as P
-    assert isinstance(adapter.sampled_controller_from(P.set_params_defaults()).estimator,
-                      sensors.Estimator)
+    rig_est = adapter.sampled_controller_from(P.set_params_defaults()).estimator
+    # the rig's estimator carries the gains SET_PARAMS sent, which the host designed
+    # with the default's own gains(Ts)
+    assert rig_est.gains(1e-3) == pytest.approx(default.gains(1e-3), rel=1e-6)

@@ -3,6 +3,7 @@ import math
 
 import pytest
 
+from pfpa_blocks import physics
 from pfpa_blocks.params import (FilterParams, PIDSMCGains, PlantParams, SMCGains, Trajectory)
 
 POSITIVE_PLANT_FIELDS = ["mass", "damping", "length0", "fiber_length", "turns", "radius",
@@ -87,11 +88,27 @@ def test_trajectory_fields(field, bad):
 
 def test_trajectory_leaving_stroke_is_rejected_with_the_range():
     plant = PlantParams()
-    with pytest.raises(ValueError, match=r"leaves the valid stroke \[0\.000, 39\.3"):
+    reach = physics.equilibrium_position(plant.p_tank, plant)  # rest at full supply
+    assert reach < plant.x_max
+    with pytest.raises(ValueError, match=rf"leaves the reachable stroke \[0\.000, "
+                                         rf"{reach * 1e3:.3f}\] mm"):
         Trajectory(offset=0.035, amplitude=0.01).check_stroke(plant)
     with pytest.raises(ValueError, match=r"from -2\.000 mm"):
         Trajectory(offset=0.003, amplitude=0.005).check_stroke(plant)
     Trajectory().check_stroke(plant)  # the paper's trajectory fits: must not raise
+
+
+def test_a_trajectory_inside_the_geometry_but_beyond_the_supply_is_refused():
+    plant = PlantParams()
+    lo, hi = physics.reachable_stroke(plant)
+    ten_to_34 = Trajectory(offset=0.022, amplitude=0.012)
+    assert ten_to_34.x_high < plant.x_max  # inside the geometric stroke ...
+    with pytest.raises(ValueError, match=r"from 10\.000 mm to 34\.000 mm .*reachable stroke "
+                                         rf"\[0\.000, {hi * 1e3:.3f}\]"):
+        ten_to_34.check_stroke(plant)  # ... but above what the tank can hold
+    # a softer spring (calibrated to rest at 36 mm at full supply) reaches it
+    Trajectory(offset=0.022, amplitude=0.012).check_stroke(
+        plant.replace(stiffness_calibration_x=0.036))
 
 
 def test_defaults_are_the_papers_tables_in_si():
@@ -114,7 +131,39 @@ def test_replace_keeps_calibrated_scale_and_revalidates():
         p.replace(mass=-1.0)
 
 
+def test_replace_recalibrates_the_stiffness_like_the_constructor():
+    via_replace = PlantParams().replace(stiffness_calibration_x=0.030)
+    direct = PlantParams(stiffness_calibration_x=0.030)
+    assert via_replace.stiffness_scale == direct.stiffness_scale
+    assert via_replace.stiffness_scale != PlantParams().stiffness_scale
+    assert via_replace == direct
+    # the muscle then rests at the calibration position at full supply
+    assert physics.equilibrium_position(via_replace.p_tank, via_replace) == pytest.approx(
+        0.030, abs=1e-9)
+
+
+def test_a_given_stiffness_scale_is_kept_by_replace_and_not_recalibrated():
+    given = PlantParams(stiffness_scale=500.0)
+    assert given.stiffness_scale == 500.0
+    assert given.replace(stiffness_calibration_x=0.030).stiffness_scale == 500.0
+    assert given.replace(damping=1.0).stiffness_scale == 500.0
+    # the calibrated value is derived, not an input: the default field is still None
+    assert PlantParams.__dataclass_fields__["stiffness_scale"].default is None
+
+
 def test_discharge_coefficient_is_table2_and_kp_is_one_for_a_normalised_command():
     # paper-vs-package: C_f from Table 2 (0.2800), not the text's 0.2939; K_p = 1, not 1e-9
     assert PlantParams().discharge_coefficient == pytest.approx(0.28)
     assert SMCGains().kp == 1.0 and SMCGains().lam == 125.0
+
+
+def test_a_calibrated_plant_survives_pickling_and_copying():
+    import copy
+    import pickle
+    soft = PlantParams(stiffness_calibration_x=0.030)
+    for clone in (pickle.loads(pickle.dumps(soft)), copy.deepcopy(soft)):
+        assert clone == soft and clone.stiffness_scale == soft.stiffness_scale
+        # still recalibrates on replace, like the original
+        assert clone.replace(stiffness_calibration_x=physics.INCH).stiffness_scale == \
+            PlantParams().stiffness_scale
+

@@ -51,10 +51,10 @@ def sampled_controller_from(values: dict) -> sampled.SampledController:
     """The package's discrete controller for a SET_PARAMS parameter set."""
     name = controller_name(values)
     if name == "pid":
-        from .. import pid as _pid  # registers its sampled-data law on import
+        from .. import pid as _pid
 
         gains = _pid.PIDGains(kp=values["pid_kp"], ki=values["pid_ki"], kd=values["pid_kd"],
-                              tf=values["pid_tf"])
+                              t_f=values["pid_tf"])
         order = int(values["filter_order"])
         filt = FilterParams(cutoff_hz=values["filter_fc"], order=order) \
             if order and int(values["pid_use_filter"]) else None

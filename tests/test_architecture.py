@@ -1,0 +1,186 @@
+"""The package's module import graph: no cycles, and the layering of docs/architecture.md.
+
+The graph is read from the source with ``ast``: every ``import``/``from ... import`` of a
+``pfpa_blocks`` module, at module level *and* inside functions (a function-level import
+that breaks a cycle is still a cycle), except those under ``if TYPE_CHECKING:``
+(annotations only, never executed).
+"""
+from __future__ import annotations
+
+import ast
+from pathlib import Path
+
+import pytest
+
+PACKAGE = Path(__file__).resolve().parents[1] / "pfpa_blocks"
+
+
+def _modules() -> dict[str, tuple[Path, bool]]:
+    """``{dotted name: (file, is_package)}`` for every module of pfpa_blocks."""
+    out = {}
+    for path in PACKAGE.rglob("*.py"):
+        parts = list(path.relative_to(PACKAGE.parent).with_suffix("").parts)
+        is_pkg = parts[-1] == "__init__"
+        out[".".join(parts[:-1] if is_pkg else parts)] = (path, is_pkg)
+    return out
+
+
+def _is_type_checking(node: ast.If) -> bool:
+    test = node.test
+    return (isinstance(test, ast.Name) and test.id == "TYPE_CHECKING") or (
+        isinstance(test, ast.Attribute) and test.attr == "TYPE_CHECKING")
+
+
+def _imports(tree: ast.AST):
+    """Import nodes of a module, skipping ``if TYPE_CHECKING:`` bodies."""
+    stack = [tree]
+    while stack:
+        node = stack.pop()
+        if isinstance(node, (ast.Import, ast.ImportFrom)):
+            yield node
+        for child in ast.iter_child_nodes(node):
+            if isinstance(child, ast.If) and _is_type_checking(child):
+                stack.extend(child.orelse)
+            else:
+                stack.append(child)
+
+
+def _targets(module: str, is_pkg: bool, node, modules) -> set[str]:
+    """The pfpa_blocks modules an import node loads (a submodule if the imported name
+    is one, else the package or module named)."""
+    if isinstance(node, ast.Import):
+        return {a.name for a in node.names if a.name.split(".")[0] == "pfpa_blocks"}
+    if node.level:
+        base = module.split(".") if is_pkg else module.split(".")[:-1]
+        base = base[:len(base) - (node.level - 1)]
+        full = ".".join(base + ([node.module] if node.module else []))
+    else:
+        full = node.module or ""
+    if full.split(".")[0] != "pfpa_blocks":
+        return set()
+    return {f"{full}.{a.name}" if f"{full}.{a.name}" in modules else full for a in node.names}
+
+
+def import_graph() -> dict[str, set[str]]:
+    """``{module: modules it imports}`` within pfpa_blocks."""
+    modules = _modules()
+    graph = {}
+    for name, (path, is_pkg) in modules.items():
+        tree = ast.parse(path.read_text(), filename=str(path))
+        graph[name] = {t for node in _imports(tree)
+                       for t in _targets(name, is_pkg, node, modules) if t != name}
+    return graph
+
+
+def find_cycle(graph: dict[str, set[str]]) -> list[str] | None:
+    """One import cycle ``[a, b, ..., a]``, or None."""
+    state: dict[str, int] = {}
+
+    def visit(node, path):
+        state[node] = 1
+        for nxt in sorted(graph.get(node, ())):
+            if state.get(nxt) == 1:
+                return path[path.index(nxt):] + [nxt]
+            if nxt not in state:
+                found = visit(nxt, path + [nxt])
+                if found:
+                    return found
+        state[node] = 2
+        return None
+
+    for start in sorted(graph):
+        if start not in state:
+            found = visit(start, [start])
+            if found:
+                return found
+    return None
+
+
+def test_the_graph_reader_sees_function_level_imports_and_skips_type_checking(tmp_path):
+    src = ("from typing import TYPE_CHECKING\nif TYPE_CHECKING:\n    from .b import X\n"
+           "def f():\n    from . import c\n")
+    nodes = list(_imports(ast.parse(src)))
+    mods = {"pfpa_blocks.a": None, "pfpa_blocks.b": None, "pfpa_blocks.c": None}
+    found = set().union(*(_targets("pfpa_blocks.a", False, n, mods) for n in nodes))
+    assert found == {"pfpa_blocks.c"}
+
+
+def test_find_cycle_reports_a_cycle_and_accepts_a_dag():
+    assert find_cycle({"a": {"b"}, "b": {"c"}, "c": {"a"}}) == ["a", "b", "c", "a"]
+    assert find_cycle({"a": {"b", "c"}, "b": {"c"}, "c": set()}) is None
+
+
+def test_the_package_has_no_import_cycle():
+    graph = import_graph()
+    assert "pfpa_blocks.physics" in graph and "pfpa_blocks.rig.protocol" in graph
+    cycle = find_cycle(graph)
+    assert cycle is None, "import cycle: " + " -> ".join(cycle)
+
+
+DOC = PACKAGE.parent / "docs" / "architecture.md"
+
+
+def documented_layers() -> list[set[str]]:
+    """The ```layers block of docs/architecture.md, bottom layer first."""
+    text = DOC.read_text()
+    block = text.split("```layers\n", 1)[1].split("```", 1)[0]
+    return [{name.strip() for name in line.split(",")} for line in block.splitlines()
+            if line.strip()]
+
+
+def _layer_of(module: str, layers) -> int:
+    """Index of a module's layer; ``pfpa_blocks.rig.*`` belong to ``rig``."""
+    short = module[len("pfpa_blocks."):] if module != "pfpa_blocks" else module
+    top = short.split(".")[0]
+    for i, layer in enumerate(layers):
+        if short in layer or top in layer:
+            return i
+    raise AssertionError(f"{module} is in no layer of docs/architecture.md")
+
+
+def test_every_module_imports_only_lower_layers_of_the_documented_layering():
+    layers = documented_layers()
+    graph = import_graph()
+    wrong = []
+    for module, targets in graph.items():
+        here = _layer_of(module, layers)
+        for target in targets:
+            inside_rig = module.startswith("pfpa_blocks.rig") and target.startswith(
+                "pfpa_blocks.rig")
+            if not inside_rig and _layer_of(target, layers) >= here:
+                wrong.append(f"{module} (layer {here}) imports {target} "
+                             f"(layer {_layer_of(target, layers)})")
+    assert not wrong, "\n".join(wrong)
+
+
+def test_the_layering_check_would_catch_an_upward_import():
+    layers = [{"physics"}, {"params"}]
+    assert _layer_of("pfpa_blocks.params", layers) > _layer_of("pfpa_blocks.physics", layers)
+    with pytest.raises(AssertionError, match="in no layer"):
+        _layer_of("pfpa_blocks.nowhere", layers)
+
+
+def _documented_chains() -> dict[str, list[tuple]]:
+    """Rows of the chains table: ``{controller: [(block, inputs, outputs, states)]}``."""
+    rows: dict[str, list[tuple]] = {}
+    for line in DOC.read_text().splitlines():
+        cells = [c.strip().strip("`") for c in line.strip().strip("|").split("|")]
+        if len(cells) == 5 and cells[0] in ("smc", "pidsmc", "pid"):
+            split = [[s.strip() for s in c.replace("`", "").split(",")] for c in cells[2:]]
+            rows.setdefault(cells[0], []).append((cells[1], *split))
+    return rows
+
+
+@pytest.mark.parametrize("controller", ["smc", "pidsmc", "pid"])
+def test_the_documented_chain_is_the_registered_one(controller):
+    import pfpa_blocks as pb
+
+    loop = pb.closed_loop(controller)
+    chain = [k for k in loop.pfpa.blocks if k not in ("reference", "valve", "plant")]
+    documented = _documented_chains()[controller]
+    assert [row[0] for row in documented] == chain
+    for name, inputs, outputs, states in documented:
+        sys = loop.pfpa.blocks[name]
+        assert list(sys.input_labels) == inputs
+        assert list(sys.output_labels) == outputs
+        assert list(sys.state_labels) == states
