@@ -844,7 +844,7 @@ def test_pid_tick_sees_each_estimator_as_the_contract_does(lib, estimator, codes
     g = pid.default_gains()
     worst = _tick_compare(lib, "pid", None, FilterParams(order=1), codes=codes,
                           estimator=estimator,
-                          overrides=dict(pid_kp=g.kp, pid_ki=g.ki, pid_kd=g.kd, pid_tf=g.tf))
+                          overrides=dict(pid_kp=g.kp, pid_ki=g.ki, pid_kd=g.kd, pid_tf=g.t_f))
     tol = PARITY[estimator, False]
     assert worst["v"] < tol["v"] and worst["a"] < tol["a"], worst
     assert worst["u_law"] < tol["u"] and worst["u_f"] < tol["u"] and worst["u"] < tol["u"], worst
