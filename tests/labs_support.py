@@ -1,5 +1,5 @@
 """Execute the lab notebooks once per test session, for tests/test_labs.py and
-tests/test_docs.py.
+tests/test_docs.py, and build the site from the executed copies once.
 
 Each notebook runs top to bottom in a fresh ``python3`` kernel (nbclient), two at a time
 (one per core of the build machine). The executed copies are kept in memory so that
@@ -8,7 +8,12 @@ the docs test can render them without running them again (``PFPA_DOCS_EXECUTE=fa
 from __future__ import annotations
 
 import asyncio
+import atexit
 import os
+import shutil
+import subprocess
+import sys
+import tempfile
 import time
 from dataclasses import dataclass
 from functools import lru_cache
@@ -78,3 +83,33 @@ def executed() -> dict[str, LabRun]:
     parallel = max(1, min(2, os.cpu_count() or 1))
     runs = asyncio.run(_run_all(notebooks(), parallel))
     return {r.path.name: r for r in runs}
+
+
+@dataclass
+class SiteBuild:
+    """The site built from the executed labs."""
+
+    root: Path                # the built site
+    returncode: int
+    log: str                  # mkdocs' stdout and stderr
+
+
+@lru_cache(maxsize=1)
+def built_site() -> SiteBuild:
+    """Build the site once per session with ``mkdocs build --strict``, from a temporary
+    copy of docs/ holding the executed notebooks (``PFPA_DOCS_EXECUTE=false``)."""
+    import nbformat
+
+    tmp = Path(tempfile.mkdtemp(prefix="pfpa-site-"))
+    atexit.register(shutil.rmtree, tmp, ignore_errors=True)
+    docs = tmp / "docs"
+    shutil.copytree(ROOT / "docs", docs, symlinks=False)   # resolves docs/labs -> labs/
+    for name, run in executed().items():
+        nbformat.write(run.notebook, docs / "labs" / name)
+    site = tmp / "site"
+    env = dict(os.environ, PFPA_DOCS_DIR=str(docs), PFPA_DOCS_EXECUTE="false",
+               NO_MKDOCS_2_WARNING="1")
+    proc = subprocess.run([sys.executable, "-m", "mkdocs", "build", "--strict",
+                           "-f", str(ROOT / "mkdocs.yml"), "-d", str(site)],
+                          cwd=ROOT, env=env, capture_output=True, text=True, timeout=600)
+    return SiteBuild(site, proc.returncode, proc.stdout + proc.stderr)

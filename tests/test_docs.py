@@ -9,16 +9,13 @@ The labs are rendered from the copies that tests/test_labs.py executed
 from __future__ import annotations
 
 import base64
-import os
 import re
 import shutil
 import subprocess
-import sys
 import tempfile
 from html.parser import HTMLParser
 from pathlib import Path
 
-import nbformat
 import pytest
 
 import labs_support
@@ -30,31 +27,15 @@ ALLOWED_EXTERNAL: tuple[str, ...] = ()
 LAB_PAGE = "labs/01_modeling.html"
 
 
-def _build(tmp: Path) -> tuple[Path, subprocess.CompletedProcess]:
-    docs = tmp / "docs"
-    shutil.copytree(ROOT / "docs", docs, symlinks=False)   # resolves docs/labs -> labs/
-    for name, run in labs_support.executed().items():
-        nbformat.write(run.notebook, docs / "labs" / name)
-    site = tmp / "site"
-    env = dict(os.environ, PFPA_DOCS_DIR=str(docs), PFPA_DOCS_EXECUTE="false",
-               NO_MKDOCS_2_WARNING="1")
-    proc = subprocess.run([sys.executable, "-m", "mkdocs", "build", "--strict",
-                           "-f", str(ROOT / "mkdocs.yml"), "-d", str(site)],
-                          cwd=ROOT, env=env, capture_output=True, text=True, timeout=600)
-    return site, proc
-
-
 @pytest.fixture(scope="module")
 def site():
-    tmp = Path(tempfile.mkdtemp(prefix="pfpa-site-"))
-    site, proc = _build(tmp)
-    yield site, proc
-    shutil.rmtree(tmp, ignore_errors=True)
+    build = labs_support.built_site()
+    return build.root, build
 
 
 def test_mkdocs_build_strict(site):
     _, proc = site
-    log = proc.stdout + proc.stderr
+    log = proc.log
     assert proc.returncode == 0, f"mkdocs build --strict failed:\n{log[-5000:]}"
     warnings = [ln for ln in log.splitlines() if "WARNING" in ln and "IPKernelApp" not in ln]
     assert not warnings, "\n".join(warnings)

@@ -11,6 +11,9 @@ function pfpaRenderMath() {
       {left: "$", right: "$", display: false}
     ],
     ignoredClasses: ["highlight", "jp-OutputArea"],
+    // KaTeX 0.16.4 lacks \dddot (MathJax, which Jupyter uses, has it): three dots over
+    // the argument, as the paper and the labs write the third derivative.
+    macros: {"\\dddot": "\\overset{\\cdot\\cdot\\cdot}{#1}"},
     throwOnError: false
   });
 }

@@ -1,0 +1,191 @@
+"""Every page of the built site, loaded in headless Chromium from ``file://``: no KaTeX
+error (a parse error, or a command KaTeX does not know, which it shows as red source),
+every image loaded, no table or equation wider than the content area unless it sits in a
+scroll container, and a lab's figures as wide as the content area allows.
+
+The same checks run on a small site with deliberately broken pages, built here with the
+project's hooks, styles and KaTeX setup, to show that each check catches its defect; and
+the build-time checks of mkdocs_hooks.py (links to ``.ipynb`` sources, build-machine
+paths) are shown failing a build.
+"""
+from __future__ import annotations
+
+import shutil
+import subprocess
+import sys
+import textwrap
+from pathlib import Path
+
+import pytest
+
+import labs_support
+from chromium_pages import Chromium
+from conftest import require_tools
+
+ROOT = labs_support.ROOT
+
+#: Runs in each page after its load event; returns what is wrong with it.
+PAGE_CHECKS_JS = r"""
+(() => {
+  const problems = [];
+  const content = document.querySelector(".md-content__inner") || document.body;
+  const box = content.getBoundingClientRect();
+  // a scroll container may reach into the column's padding (Material's table wrapper does)
+  const column = (document.querySelector(".md-content") || content).getBoundingClientRect();
+  for (const el of document.querySelectorAll(".katex-error"))
+    problems.push("KaTeX error: " + (el.getAttribute("title") || el.textContent).slice(0, 160));
+  for (const el of document.querySelectorAll(".katex [style*='color']"))
+    if (el.children.length === 0 && el.textContent.startsWith("\\"))
+      problems.push("KaTeX does not know " + el.textContent);
+  if (document.querySelector(".arithmatex") && !document.querySelector(".katex"))
+    problems.push("math was not typeset");
+  for (const img of document.images)
+    if (!img.complete || img.naturalWidth === 0)
+      problems.push("image did not load: " + (img.getAttribute("src") || "").slice(0, 160));
+  const inScroller = (el) => {
+    for (let a = el.parentElement; a && a !== document.body; a = a.parentElement) {
+      if (/auto|scroll/.test(getComputedStyle(a).overflowX)) {
+        const r = a.getBoundingClientRect();
+        if (r.left >= column.left - 1 && r.right <= column.right + 1) return true;
+      }
+      if (a === content) break;
+    }
+    return false;
+  };
+  for (const el of content.querySelectorAll("table, .katex-display > .katex")) {
+    const r = el.getBoundingClientRect();
+    if (r.width === 0 && r.height === 0) continue;      // not shown (a closed tab)
+    if ((r.right > box.right + 1 || r.left < box.left - 1) && !inScroller(el))
+      problems.push(`${el.closest(".katex-display") ? "equation" : "table"} ` +
+                    `${Math.round(r.width)} px wide in a ${Math.round(box.width)} px content ` +
+                    `area, not in a scroll container: ` + el.textContent.trim().slice(0, 60));
+  }
+  for (const img of content.querySelectorAll(".jp-OutputArea-output img")) {
+    const want = Math.min(img.naturalWidth, box.width);
+    const got = img.getBoundingClientRect().width;
+    if (img.naturalWidth > 0 && got < 0.9 * want)
+      problems.push(`figure shown ${Math.round(got)} px wide of ${Math.round(want)} px available`);
+  }
+  return {problems, title: document.title, katex: document.querySelectorAll(".katex").length};
+})()
+"""
+
+
+def check_pages(site: Path, pages: list[str], width: int = 1280) -> dict[str, dict]:
+    """Load each page (relative to ``site``) and run :data:`PAGE_CHECKS_JS` in it."""
+    results = {}
+    with Chromium("chromium", width=width, height=900) as browser:
+        for page in pages:
+            browser.open((site / page).as_uri())
+            results[page] = browser.evaluate(PAGE_CHECKS_JS)
+    return results
+
+
+def _pages(site: Path) -> list[str]:
+    return sorted(str(p.relative_to(site)) for p in site.rglob("*.html") if p.name != "404.html")
+
+
+@pytest.fixture(scope="module")
+def site() -> Path:
+    build = labs_support.built_site()
+    assert build.returncode == 0, f"mkdocs build --strict failed:\n{build.log[-5000:]}"
+    return build.root
+
+
+def test_every_page_renders_cleanly_in_chromium(site):
+    require_tools("chromium")
+    pages = _pages(site)
+    labs = [p for p in pages if p.startswith("labs/")]
+    assert len(labs) == len(labs_support.notebooks()) and len(pages) > len(labs) + 10
+    results = check_pages(site, pages)
+    bad = {page: r["problems"] for page, r in results.items() if r["problems"]}
+    report = "\n".join(f"{page}:\n    " + "\n    ".join(p[:8]) for page, p in bad.items())
+    assert not bad, f"{len(bad)} of {len(pages)} pages have rendering defects:\n{report}"
+    assert all(results[p]["katex"] > 0 for p in labs), "a lab page shows no typeset math"
+
+
+# -- the checks catch the defects: a small site with broken pages --------------------------
+_BROKEN = """\
+    # Broken
+
+    Unknown command: $\\dddotnotamacro x$, and a parse error: $\\frac{1}{$.
+
+    <img src="missing.png" alt="an image that is not there">
+
+    <table class="wide" style="min-width: 2400px"><tr><td>a table wider than the page</td></tr></table>
+
+    <div class="no-scroll" markdown>
+    $$x = a_1 + a_2 + a_3 + a_4 + a_5 + a_6 + a_7 + a_8 + a_9 + a_{10} + a_{11} + a_{12} + a_{13} + a_{14} + a_{15} + a_{16} + a_{17} + a_{18} + a_{19} + a_{20} + a_{21} + a_{22} + a_{23} + a_{24} + a_{25}$$
+    </div>
+"""
+_GOOD = """\
+    # Good
+
+    The third derivative $\\dddot x = f + g A_v$, a picture:
+
+    ![diagram](assets/block-diagram.svg)
+
+    | a | b |
+    |---|---|
+    | """ + " ".join(["wide"] * 300) + """ | b |
+
+    $$x = a_1 + a_2 + a_3 + a_4 + a_5 + a_6 + a_7 + a_8 + a_9 + a_{10} + a_{11} + a_{12} + a_{13} + a_{14} + a_{15} + a_{16} + a_{17} + a_{18} + a_{19} + a_{20} + a_{21} + a_{22} + a_{23} + a_{24} + a_{25}$$
+"""
+#: What the broken page stands for: the scroll rule of extra.css taken away.
+_NO_SCROLL_CSS = ".no-scroll .katex-display { overflow: visible !important; }\n"
+
+
+def _mini_site(tmp: Path, pages: dict[str, str]) -> tuple[subprocess.CompletedProcess, Path]:
+    """Build ``pages`` with the project's theme settings, hooks, styles and KaTeX."""
+    docs = tmp / "docs"
+    shutil.copytree(ROOT / "docs" / "assets", docs / "assets")
+    (docs / "assets" / "broken.css").write_text(_NO_SCROLL_CSS)
+    for name, text in pages.items():
+        (docs / name).write_text(textwrap.dedent(text), encoding="utf-8")
+    (tmp / "mkdocs.yml").write_text(textwrap.dedent(f"""\
+        site_name: broken
+        site_url: ""
+        use_directory_urls: false
+        theme: {{name: material, font: false}}
+        hooks: ["{ROOT / 'mkdocs_hooks.py'}"]
+        extra_css: [assets/katex/katex.min.css, assets/extra.css, assets/broken.css]
+        extra_javascript: [assets/katex/katex.min.js, assets/katex/contrib/auto-render.js,
+                           assets/katex-init.js]
+        markdown_extensions: [tables, attr_list, md_in_html, {{pymdownx.arithmatex: {{generic: true}}}}]
+        plugins: [search]
+        """))
+    site = tmp / "site"
+    proc = subprocess.run([sys.executable, "-m", "mkdocs", "build", "-f", str(tmp / "mkdocs.yml"),
+                           "-d", str(site)], cwd=tmp, capture_output=True, text=True, timeout=300)
+    return proc, site
+
+
+def test_page_checks_catch_each_defect(tmp_path):
+    require_tools("chromium")
+    proc, site = _mini_site(tmp_path, {"index.md": _GOOD, "broken.md": _BROKEN})
+    assert proc.returncode == 0, proc.stdout + proc.stderr
+    results = check_pages(site, ["index.html", "broken.html"])
+    assert results["index.html"]["problems"] == [], results["index.html"]
+    found = "\n".join(results["broken.html"]["problems"])
+    for defect in ("KaTeX does not know \\dddotnotamacro", "KaTeX error", "image did not load",
+                   "table 2400 px wide", "equation"):
+        assert defect in found, f"the page checks missed {defect!r}; they found:\n{found}"
+
+
+@pytest.mark.parametrize("text, message", [
+    ("See [lab 01](labs/01_modeling.ipynb).", "link to a notebook source"),
+    ("Written to /tmp/pfpa-run-abc123/run.csv.", "build-machine path"),
+    (f"Built in {ROOT}.", "build-machine path"),
+    ("Roles: :class:`~pfpa_blocks.nosuch.Thing`.", None),   # rendered as code, not an error
+])
+def test_build_fails_on_notebook_links_and_machine_paths(tmp_path, text, message):
+    (tmp_path / "docs" / "labs").mkdir(parents=True)
+    (tmp_path / "docs" / "labs" / "01_modeling.ipynb").write_text("{}")
+    proc, site = _mini_site(tmp_path, {"index.md": "# Page\n\n" + text + "\n"})
+    log = proc.stdout + proc.stderr
+    if message is None:
+        assert proc.returncode == 0, log
+        html = (site / "index.html").read_text(encoding="utf-8")
+        assert "<code>Thing</code>" in html and ":class:" not in html
+    else:
+        assert proc.returncode != 0 and message in log, log
