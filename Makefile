@@ -1,14 +1,15 @@
-# pfpa_blocks: the two commands a new user needs are `make demo` and `make test`.
-# Both create their own virtual environment in .venv.
+# pfpa_blocks: the commands a new user needs are `make demo`, `make test` and `make labs`.
+# Each creates its own virtual environment in .venv.
 PYTHON ?= python3
 VENV   := .venv
 BIN    := $(VENV)/bin
 STAMP  := $(VENV)/.installed-stamp
+LABS_STAMP := $(VENV)/.labs-stamp
 
 export MPLBACKEND := Agg
 export NO_MKDOCS_2_WARNING := 1
 
-.PHONY: demo test venv system-deps firmware docs clean
+.PHONY: demo test labs venv system-deps firmware docs docs-serve clean
 
 venv: $(STAMP)
 
@@ -29,11 +30,23 @@ system-deps:
 test: venv system-deps
 	$(BIN)/python -m pytest
 
+## labs: install the labs extra (JupyterLab) and start it on labs/
+labs: $(LABS_STAMP)
+	$(BIN)/jupyter lab --notebook-dir=labs
+
+$(LABS_STAMP): $(STAMP)
+	$(BIN)/pip install -q -e '.[labs]'
+	touch $(LABS_STAMP)
+
 firmware:
 	$(MAKE) -C firmware
 
 docs: venv
 	$(BIN)/mkdocs build --strict
+
+## docs-serve: the site on http://127.0.0.1:8000 (search needs http; pages work from file://)
+docs-serve: venv
+	$(BIN)/mkdocs serve --dev-addr 127.0.0.1:8000
 
 clean:
 	rm -rf $(VENV) out site firmware/build

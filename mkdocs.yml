@@ -18,6 +18,9 @@ site_url: ""
 use_directory_urls: false
 docs_dir: !ENV [PFPA_DOCS_DIR, docs]
 strict: true
+# the instructor's solutions live beside the labs (docs/labs -> labs/) but stay off the site
+exclude_docs: |
+  labs/solutions/
 hooks:
   - mkdocs_hooks.py
 
@@ -99,6 +102,7 @@ nav:
   - Linearization and PID: linearization.md
   - Paper vs package: paper-vs-package.md
   - Labs:
+      - Course plan: course-plan.md
       - "01 Modeling": labs/01_modeling.ipynb
       - "02 Linearization and PID": labs/02_linearization_pid.ipynb
       - "03 Sliding mode control": labs/03_sliding_mode.ipynb

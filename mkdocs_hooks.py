@@ -14,6 +14,9 @@ What a reader sees:
 * Sphinx roles in docstrings (``:class:`~pfpa_blocks.rig.Rig```), which mkdocstrings
   shows literally, become code, cross-referenced to the API page of the object through
   mkdocs-autorefs when the object is documented.
+* The course plan's table of labs (``<!-- pfpa:lab-table -->`` on a page) is built from
+  each lab's first cell (title, student time, prerequisites, whether it needs the rig),
+  so it lists every lab and cannot disagree with them.
 * The search index holds prose only: notebook code and outputs, TeX, heading anchors
   ("¶") and long tables are left out of the text the search plugin indexes (the page
   itself is unchanged).
@@ -27,6 +30,7 @@ from __future__ import annotations
 
 import html as html_lib
 import importlib
+import json
 import os
 import re
 import tempfile
@@ -235,9 +239,44 @@ def _content_for_reader(context, page, config, nav):
 on_page_context = CombinedEvent(_content_for_search, _content_for_reader)
 
 
+# -- the course plan's table of labs -------------------------------------------------------
+LAB_TABLE_MARK = "<!-- pfpa:lab-table -->"
+#: The fields of a lab's first cell that the course plan shows (bold label -> column).
+LAB_FIELDS = ("Student time", "Needs the rig", "Prerequisites")
+
+
+def lab_facts(notebook: Path) -> dict[str, str]:
+    """Title and :data:`LAB_FIELDS` of a lab, from its first (Markdown) cell."""
+    cell = json.loads(notebook.read_text(encoding="utf-8"))["cells"][0]
+    text = "".join(cell["source"])
+    title = re.match(r"# Lab \d+: (.+)", text)
+    facts = {"title": title.group(1).strip() if title else notebook.stem}
+    for field in LAB_FIELDS:
+        m = re.search(rf"\*\*{field}:\*\*\s*(.+?)\.?\s*(?:  \n|\n\n|\n\*\*|\Z)", text, re.S)
+        facts[field] = " ".join(m.group(1).split()) if m else "(not stated)"
+    return facts
+
+
+def lab_table(labs_dir: Path) -> str:
+    """A Markdown table with one row per lab notebook in ``labs_dir``, in file order."""
+    rows = ["| Week | Lab | " + " | ".join(LAB_FIELDS) + " |",
+            "|---|---|" + "---|" * len(LAB_FIELDS)]
+    for week, nb in enumerate(sorted(labs_dir.glob("*.ipynb")), start=1):
+        f = lab_facts(nb)
+        cells = " | ".join(f[k].replace("|", "/") for k in LAB_FIELDS)
+        rows.append(f"| {week} | [{nb.stem[:2]} {f['title']}](labs/{nb.name}) | {cells} |")
+    return "\n".join(rows)
+
+
 # -- events -------------------------------------------------------------------------------
 def _is_notebook(page) -> bool:
     return page.file.src_uri.endswith(".ipynb")
+
+
+def on_page_markdown(markdown: str, page, config, files) -> str:  # mkdocs event hook
+    if LAB_TABLE_MARK in markdown:
+        markdown = markdown.replace(LAB_TABLE_MARK, lab_table(Path(config.docs_dir) / "labs"))
+    return markdown
 
 
 def on_page_content(html: str, page, config, files) -> str:  # mkdocs event hook

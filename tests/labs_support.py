@@ -38,9 +38,22 @@ class LabRun:
     error: str | None         # None, or the failing cell's source and traceback
 
 
+SOLUTIONS = LABS / "solutions"
+
+
 def notebooks() -> list[Path]:
     """The lab notebooks, in order."""
     return sorted(LABS.glob("*.ipynb"))
+
+
+def solutions() -> list[Path]:
+    """The instructor's solution notebooks (labs/solutions/, kept off the site)."""
+    return sorted(SOLUTIONS.glob("*.ipynb"))
+
+
+def solution_of(lab: Path) -> Path:
+    """Where the solution notebook of a lab lives."""
+    return SOLUTIONS / f"{lab.stem}_solutions.ipynb"
 
 
 async def _run_one(path: Path, sem: asyncio.Semaphore) -> LabRun:
@@ -51,7 +64,7 @@ async def _run_one(path: Path, sem: asyncio.Semaphore) -> LabRun:
     async with sem:
         nb = nbformat.read(path, as_version=4)
         client = NotebookClient(nb, timeout=CELL_TIMEOUT_S, kernel_name="python3",
-                                allow_errors=False, resources={"metadata": {"path": str(LABS)}})
+                                allow_errors=False, resources={"metadata": {"path": str(path.parent)}})
         t0 = time.perf_counter()
         error = None
         try:
@@ -79,9 +92,10 @@ def _kernel_env() -> dict:
 
 @lru_cache(maxsize=1)
 def executed() -> dict[str, LabRun]:
-    """Execute every notebook once (cached for the session); keyed by file name."""
+    """Execute every lab and solution notebook once (cached for the session); keyed by
+    file name."""
     parallel = max(1, min(2, os.cpu_count() or 1))
-    runs = asyncio.run(_run_all(notebooks(), parallel))
+    runs = asyncio.run(_run_all(notebooks() + solutions(), parallel))
     return {r.path.name: r for r in runs}
 
 
@@ -104,8 +118,9 @@ def built_site() -> SiteBuild:
     atexit.register(shutil.rmtree, tmp, ignore_errors=True)
     docs = tmp / "docs"
     shutil.copytree(ROOT / "docs", docs, symlinks=False)   # resolves docs/labs -> labs/
-    for name, run in executed().items():
-        nbformat.write(run.notebook, docs / "labs" / name)
+    runs = executed()
+    for lab in notebooks():
+        nbformat.write(runs[lab.name].notebook, docs / "labs" / lab.name)
     site = tmp / "site"
     env = dict(os.environ, PFPA_DOCS_DIR=str(docs), PFPA_DOCS_EXECUTE="false",
                NO_MKDOCS_2_WARNING="1")
