@@ -170,7 +170,7 @@ _NOT_INDEXED = {("div", "jp-CodeCell"), ("a", "anchor-link"), ("span", "arithmat
                 ("div", "highlight"), ("pre", "")}
 #: A table with more rows than this is data, not prose: left out of the index.
 SEARCH_MAX_TABLE_ROWS = 12
-_TEX = re.compile(r"\$\$.+?\$\$|\$[^$\n<>]+?\$|\\\(.+?\\\)|\\\[.+?\\\]", re.S)
+_TEX = re.compile(r"\$\$.+?\$\$|\$[^$<>]+?\$|\\\(.+?\\\)|\\\[.+?\\\]", re.S)
 
 
 class _Spans(HTMLParser):

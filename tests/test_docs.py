@@ -182,3 +182,58 @@ def test_chromium_renders_page(site, tmp_path, page, title, figure):
                     size="1280,900" if page == "index.html" else "1280,2600")
     assert res.returncode == 0, res.stderr[-2000:]
     _check_png(shot)
+
+
+@pytest.mark.parametrize("lab", labs_support.notebooks(), ids=lambda p: p.name)
+def test_each_lab_page_offers_its_notebook_for_download(site, lab):
+    root, proc = site
+    assert proc.returncode == 0
+    html = (root / "labs" / f"{lab.stem}.html").read_text(encoding="utf-8")
+    assert re.search(rf'<a [^>]*href="{re.escape(lab.name)}" download', html), \
+        f"labs/{lab.stem}.html has no download link for {lab.name}"
+    assert (root / "labs" / lab.name).is_file(), "the notebook is not beside its page"
+
+
+def test_solutions_stay_off_the_site(site):
+    root, proc = site
+    assert proc.returncode == 0
+    assert labs_support.solutions(), "no solution notebooks to keep off the site"
+    leaked = [str(p.relative_to(root)) for p in root.rglob("*") if "solution" in p.name.lower()]
+    assert not leaked, f"solutions published: {leaked}"
+    index = (root / "search" / "search_index.json").read_text(encoding="utf-8")
+    assert "Instructor's pack; not for students" not in index
+
+
+def test_course_plan_lists_every_lab(site):
+    root, proc = site
+    assert proc.returncode == 0
+    html = (root / "course-plan.html").read_text(encoding="utf-8")
+    missing = [p.name for p in labs_support.notebooks() if f'href="labs/{p.stem}.html"' not in html]
+    assert not missing, f"the course plan misses {missing}"
+    assert "(not stated)" not in html, "a lab's first cell lacks a field the course plan shows"
+
+
+def test_search_index_holds_prose_only(site):
+    import json
+
+    root, proc = site
+    assert proc.returncode == 0
+    docs = json.loads((root / "search" / "search_index.json").read_text(encoding="utf-8"))["docs"]
+    text = "\n".join(d["title"] + "\n" + d["text"] for d in docs)
+    for junk, why in (("¶", "heading anchors"), ("Copied!", "copy buttons"),
+                      ("\\frac", "TeX"), ("\\dot", "TeX"), ("import numpy", "notebook code"),
+                      ("plt.subplots", "notebook code"), (":class:", "Sphinx roles")):
+        assert junk not in text, f"the search index holds {why} ({junk!r})"
+    longest = max(len(d["text"]) for d in docs)
+    assert longest < 20000, f"a search entry of {longest} characters (a long table?)"
+    labs = [d for d in docs if d["location"].startswith("labs/") and d["text"].strip()]
+    assert labs, "the lab pages' prose is not in the search index"
+
+
+def test_readme_names_make_labs_beside_demo_and_test():
+    readme = (ROOT / "README.md").read_text(encoding="utf-8")
+    block = re.search(r"```bash\n(.*?)```", readme, re.S).group(1)
+    assert all(f"make {t}" in block for t in ("demo", "test", "labs")), block
+    dry = subprocess.run(["make", "-n", "-B", "labs"], cwd=ROOT, capture_output=True, text=True)
+    assert dry.returncode == 0, dry.stderr
+    assert ".[labs]" in dry.stdout and "jupyter lab" in dry.stdout, dry.stdout
