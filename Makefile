@@ -32,7 +32,7 @@ test: venv system-deps
 
 ## labs: install the labs extra (JupyterLab) and start it on labs/
 labs: $(LABS_STAMP)
-	$(BIN)/jupyter lab --notebook-dir=labs
+	$(BIN)/jupyter lab --notebook-dir=labs $(if $(filter 0,$(shell id -u)),--allow-root)
 
 $(LABS_STAMP): $(STAMP)
 	$(BIN)/pip install -q -e '.[labs]'

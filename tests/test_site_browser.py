@@ -37,13 +37,14 @@ PAGE_CHECKS_JS = r"""
   for (const el of document.querySelectorAll(".katex [style*='color']"))
     if (el.children.length === 0 && el.textContent.startsWith("\\"))
       problems.push("KaTeX does not know " + el.textContent);
-  if (document.querySelector(".arithmatex") && !document.querySelector(".katex"))
-    problems.push("math was not typeset");
+  for (const el of document.querySelectorAll(".arithmatex"))
+    if (!el.querySelector(".katex, .katex-error"))
+      problems.push("math left as TeX source: " + el.textContent.trim().slice(0, 80));
   for (const img of document.images)
     if (!img.complete || img.naturalWidth === 0)
       problems.push("image did not load: " + (img.getAttribute("src") || "").slice(0, 160));
   const inScroller = (el) => {
-    for (let a = el.parentElement; a && a !== document.body; a = a.parentElement) {
+    for (let a = el; a && a !== document.body; a = a.parentElement) {
       if (/auto|scroll/.test(getComputedStyle(a).overflowX)) {
         const r = a.getBoundingClientRect();
         if (r.left >= column.left - 1 && r.right <= column.right + 1) return true;
@@ -52,11 +53,22 @@ PAGE_CHECKS_JS = r"""
     }
     return false;
   };
-  for (const el of content.querySelectorAll("table, .katex-display > .katex")) {
-    const r = el.getBoundingClientRect();
+  // an equation's box is as wide as the column; its typeset pieces (.base) may run past it
+  const extent = (el) => {
+    if (el.tagName === "TABLE") return el.getBoundingClientRect();
+    const r = {left: Infinity, right: -Infinity, width: 0, height: 0};
+    for (const b of el.querySelectorAll(".base, .tag")) {
+      const q = b.getBoundingClientRect();
+      r.left = Math.min(r.left, q.left); r.right = Math.max(r.right, q.right);
+    }
+    if (r.right > r.left) { r.width = r.right - r.left; r.height = 1; }
+    return r;
+  };
+  for (const el of content.querySelectorAll("table, .katex-display")) {
+    const r = extent(el);
     if (r.width === 0 && r.height === 0) continue;      // not shown (a closed tab)
     if ((r.right > box.right + 1 || r.left < box.left - 1) && !inScroller(el))
-      problems.push(`${el.closest(".katex-display") ? "equation" : "table"} ` +
+      problems.push(`${el.tagName === "TABLE" ? "table" : "equation"} ` +
                     `${Math.round(r.width)} px wide in a ${Math.round(box.width)} px content ` +
                     `area, not in a scroll container: ` + el.textContent.trim().slice(0, 60));
   }
@@ -108,7 +120,8 @@ def test_every_page_renders_cleanly_in_chromium(site):
 _BROKEN = """\
     # Broken
 
-    Unknown command: $\\dddotnotamacro x$, and a parse error: $\\frac{1}{$.
+    Unknown command: $\\dddotnotamacro x$, a parse error: $x^1^2$, and TeX the
+    renderer cannot delimit: $\\frac{1}{$.
 
     <img src="missing.png" alt="an image that is not there">
 
@@ -131,8 +144,8 @@ _GOOD = """\
 
     $$x = a_1 + a_2 + a_3 + a_4 + a_5 + a_6 + a_7 + a_8 + a_9 + a_{10} + a_{11} + a_{12} + a_{13} + a_{14} + a_{15} + a_{16} + a_{17} + a_{18} + a_{19} + a_{20} + a_{21} + a_{22} + a_{23} + a_{24} + a_{25}$$
 """
-#: What the broken page stands for: the scroll rule of extra.css taken away.
-_NO_SCROLL_CSS = ".no-scroll .katex-display { overflow: visible !important; }\n"
+#: What the broken page stands for: the scroll rules (extra.css, Material's) taken away.
+_NO_SCROLL_CSS = ".no-scroll .katex-display, .no-scroll .arithmatex { overflow: visible !important; }\n"
 
 
 def _mini_site(tmp: Path, pages: dict[str, str]) -> tuple[subprocess.CompletedProcess, Path]:
@@ -167,8 +180,8 @@ def test_page_checks_catch_each_defect(tmp_path):
     results = check_pages(site, ["index.html", "broken.html"])
     assert results["index.html"]["problems"] == [], results["index.html"]
     found = "\n".join(results["broken.html"]["problems"])
-    for defect in ("KaTeX does not know \\dddotnotamacro", "KaTeX error", "image did not load",
-                   "table 2400 px wide", "equation"):
+    for defect in ("KaTeX does not know \\dddotnotamacro", "KaTeX error", "math left as TeX",
+                   "image did not load", "table 2400 px wide", "equation"):
         assert defect in found, f"the page checks missed {defect!r}; they found:\n{found}"
 
 
