@@ -75,8 +75,9 @@ def download_button(notebook_name: str) -> str:
 
 
 # -- Sphinx roles -------------------------------------------------------------------------
-_ROLE = re.compile(r":(class|func|meth|mod|attr|data|exc|obj|const|ref):<code>([^<]+)</code>")
-_ROLE_LEFT = re.compile(r":(?:py:)?(class|func|meth|mod|attr|data|exc|obj|const):(?:<code>|`)")
+_ROLES = "class|func|meth|mod|attr|data|exc|obj|const"
+_ROLE = re.compile(rf":(?:py:)?({_ROLES}):<code>([^<]+)</code>")
+_ROLE_LEFT = re.compile(rf":(?:py:)?({_ROLES}):(?:<code>|`)")
 
 
 def _object_path(name: str, context: list[str]) -> str | None:
@@ -241,7 +242,10 @@ on_page_context = CombinedEvent(_content_for_search, _content_for_reader)
 
 # -- the course plan's table of labs -------------------------------------------------------
 LAB_TABLE_MARK = "<!-- pfpa:lab-table -->"
-#: The fields of a lab's first cell that the course plan shows (bold label -> column).
+#: What the first cell of every lab states, each as ``**Label:** text`` (tests/test_labs.py
+#: requires them all).
+LAB_FIRST_CELL_FIELDS = ("Student time", "Prerequisites", "Needs the rig", "Compute time")
+#: The ones the course plan shows, as its columns.
 LAB_FIELDS = ("Student time", "Needs the rig", "Prerequisites")
 
 

@@ -99,6 +99,17 @@ def executed() -> dict[str, LabRun]:
     return {r.path.name: r for r in runs}
 
 
+@lru_cache(maxsize=1)
+def site_hooks():
+    """The site's mkdocs_hooks.py as a module (its rules for pages and labs)."""
+    import importlib.util
+
+    spec = importlib.util.spec_from_file_location("mkdocs_hooks", ROOT / "mkdocs_hooks.py")
+    module = importlib.util.module_from_spec(spec)
+    spec.loader.exec_module(module)
+    return module
+
+
 @dataclass
 class SiteBuild:
     """The site built from the executed labs."""

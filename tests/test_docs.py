@@ -1,6 +1,9 @@
 """The documentation site: ``mkdocs build --strict`` passes, no page links or loads
-anything outside the site (except cited references), and headless Chromium renders the
-home page and a lab page (title, figure, math) offline.
+anything outside the site (except cited references), headless Chromium renders the
+home page and a lab page (title, figure, math) offline, each lab page offers its
+notebook for download, the solutions stay off the site, the course plan lists every lab
+and the search index holds prose only. tests/test_site_browser.py checks every page in
+Chromium.
 
 The labs are rendered from the copies that tests/test_labs.py executed
 (:mod:`labs_support`), written into a temporary copy of docs/ and built with

@@ -21,8 +21,7 @@ IDS = [p.name for p in NOTEBOOKS]
 SOLUTIONS = labs_support.solutions()
 EVERY = NOTEBOOKS + SOLUTIONS
 EVERY_IDS = [str(p.relative_to(labs_support.LABS)) for p in EVERY]
-#: What the first cell of every lab states (bold labels), for students and the course plan.
-FIRST_CELL_FIELDS = ("Student time", "Prerequisites", "Needs the rig", "Compute time")
+FIRST_CELL_FIELDS = labs_support.site_hooks().LAB_FIRST_CELL_FIELDS
 _EXERCISE = re.compile(r"^(\d+)\. \*\*(.+?)\*\*(?: \*\((\d+) points\)\*)?", re.M)
 _SOLVED = re.compile(r"^### Exercise (\d+): (.+?) \((\d+) points\)", re.M)
 
