@@ -21,7 +21,8 @@ from pathlib import Path
 
 ROOT = Path(__file__).resolve().parents[1]
 LABS = ROOT / "labs"
-#: Per-notebook wall-time budget [s] and total budget for all of them [s].
+#: Wall-time guidelines [s], one notebook and all of them (reported by tests/test_labs.py,
+#: not asserted: the build machine is shared).
 NOTEBOOK_BUDGET_S = 150.0
 TOTAL_BUDGET_S = 600.0
 #: Timeout of one cell [s].

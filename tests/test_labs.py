@@ -1,5 +1,6 @@
-"""The lab notebooks: each runs top to bottom without error, within its time budget, is
-stored clean, and follows the lab template (objectives, theory with equation numbers,
+"""The lab notebooks: each runs top to bottom without error (its wall time is reported,
+not asserted: the build machine is shared, and timing belongs in benchmarks/), is stored
+clean, and follows the lab template (objectives, theory with equation numbers,
 student time, prerequisites and rig need in the first cell, exercises with points,
 self-checks, public API only). The instructor's solution notebooks (labs/solutions/) run
 too, and cover every exercise of their lab with the lab's points.
@@ -65,8 +66,6 @@ def test_notebook_runs(path):
     run = labs_support.executed()[path.name]
     if run.error is not None:
         pytest.fail(f"{path.name} failed after {run.seconds:.1f} s:\n{run.error}", pytrace=False)
-    assert run.seconds < labs_support.NOTEBOOK_BUDGET_S, (
-        f"{path.name} took {run.seconds:.0f} s, over its {labs_support.NOTEBOOK_BUDGET_S:.0f} s budget")
     if path.parent == labs_support.LABS:
         figures = sum(1 for c in run.notebook.cells if c.cell_type == "code"
                       for o in c.get("outputs", []) if "image/png" in o.get("data", {}))
@@ -120,5 +119,7 @@ def test_total_run_time():
     runs = labs_support.executed()
     total = sum(r.seconds for r in runs.values())
     report = ", ".join(f"{name} {r.seconds:.1f} s" for name, r in sorted(runs.items()))
-    print(f"\nlab run times: {report}; total {total:.1f} s")
-    assert total < labs_support.TOTAL_BUDGET_S, f"labs took {total:.0f} s in all: {report}"
+    print(f"\nnotebook run times: {report}; total {total:.1f} s "
+          f"(guideline: {labs_support.TOTAL_BUDGET_S:.0f} s for all, "
+          f"{labs_support.NOTEBOOK_BUDGET_S:.0f} s for one)")
+    assert sorted(runs) == sorted(p.name for p in EVERY), "every lab and solution was executed"
