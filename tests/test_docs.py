@@ -13,15 +13,14 @@ from __future__ import annotations
 
 import base64
 import re
-import shutil
 import subprocess
-import tempfile
 from html.parser import HTMLParser
 from pathlib import Path
 
 import pytest
 
 import labs_support
+from chromium_pages import Chromium
 from conftest import require_tools
 
 ROOT = labs_support.ROOT
@@ -130,18 +129,6 @@ def test_api_reference_covers_every_public_function_and_class(site):
     assert not missing, f"public names missing from the API reference: {missing}"
 
 
-def _chromium(*args, size="1280,900", timeout=120) -> subprocess.CompletedProcess:
-    profile = tempfile.mkdtemp(prefix="pfpa-chromium-")
-    cmd = ["chromium", "--headless", "--no-sandbox", "--disable-gpu", "--disable-quic",
-           "--no-first-run", "--disable-background-networking", "--disable-component-update",
-           "--disable-sync", "--disable-dev-shm-usage", f"--user-data-dir={profile}",
-           f"--window-size={size}", "--virtual-time-budget=5000", *args]
-    try:
-        return subprocess.run(cmd, capture_output=True, text=True, timeout=timeout)
-    finally:
-        shutil.rmtree(profile, ignore_errors=True)
-
-
 def _check_png(path: Path) -> None:
     import matplotlib.image as mpimg
     import numpy as np
@@ -162,10 +149,13 @@ def test_chromium_renders_page(site, tmp_path, page, title, figure):
     require_tools("chromium")
     root, proc = site
     assert proc.returncode == 0
-    url = (root / page).as_uri()
-    dom = _chromium("--dump-dom", url)
-    assert dom.returncode == 0, dom.stderr[-2000:]
-    html = dom.stdout
+    # tall enough for the lab page's first figures to be in the picture
+    height = 900 if page == "index.html" else 2600
+    shot = tmp_path / (Path(page).stem + ".png")
+    with Chromium("chromium", width=1280, height=height) as browser:
+        browser.open((root / page).as_uri())
+        html = browser.evaluate("document.documentElement.outerHTML")
+        browser.screenshot(shot)
     m = re.search(r"<title>(.*?)</title>", html, re.S)
     assert m and title in m.group(1), f"title of {page}: {m and m.group(1)!r}"
     assert re.search(r"<h1[^>]*>", html), f"{page} has no heading"
@@ -179,11 +169,6 @@ def test_chromium_renders_page(site, tmp_path, page, title, figure):
     # The math was typeset by the KaTeX copy shipped with the site (scripts ran offline).
     if page == LAB_PAGE:
         assert 'class="katex"' in html, "KaTeX did not typeset the lab page's math"
-    shot = tmp_path / (Path(page).stem + ".png")
-    # tall enough for the lab page's first figures to be in the picture
-    res = _chromium(f"--screenshot={shot}", url,
-                    size="1280,900" if page == "index.html" else "1280,2600")
-    assert res.returncode == 0, res.stderr[-2000:]
     _check_png(shot)
 
 
