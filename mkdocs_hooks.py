@@ -169,8 +169,10 @@ _VOID = {"area", "base", "br", "col", "embed", "hr", "img", "input", "link", "me
 _NOT_INDEXED = {("div", "jp-CodeCell"), ("a", "anchor-link"), ("span", "arithmatex"),
                 ("div", "arithmatex"), ("div", "zeroclipboard-container"),
                 ("div", "highlight"), ("pre", "")}
-#: A table with more rows than this is data, not prose: left out of the index.
+#: A table with more rows than this, or inline code longer than this (an attribute's
+#: value in an API heading), is data, not prose: left out of the index.
 SEARCH_MAX_TABLE_ROWS = 12
+SEARCH_MAX_CODE_CHARS = 200
 _TEX = re.compile(r"\$\$.+?\$\$|\$[^$<>]+?\$|\\\(.+?\\\)|\\\[.+?\\\]", re.S)
 
 
@@ -194,7 +196,7 @@ class _Spans(HTMLParser):
             return
         classes = (dict(attrs).get("class") or "").split()
         drop = any(t == tag and (not c or c in classes) for t, c in _NOT_INDEXED)
-        self._stack.append((tag, self._offset(), drop or tag == "table"))
+        self._stack.append((tag, self._offset(), drop or tag in ("table", "code")))
 
     def handle_endtag(self, tag):
         if not any(t == tag for t, _, _ in self._stack):
@@ -202,11 +204,19 @@ class _Spans(HTMLParser):
         end = self._text.find(">", self._offset()) + 1
         while self._stack:
             t, start, drop = self._stack.pop()
-            if drop and (t != "table" or
-                         self._text.count("<tr", start, end) > SEARCH_MAX_TABLE_ROWS):
+            if drop and self._left_out(t, start, end):
                 self.spans.append((start, end))
             if t == tag:
                 break
+
+    def _left_out(self, tag: str, start: int, end: int) -> bool:
+        """Whether a candidate element is left out: always, except tables and code,
+        which are left out only when long."""
+        if tag == "table":
+            return self._text.count("<tr", start, end) > SEARCH_MAX_TABLE_ROWS
+        if tag == "code":
+            return len(re.sub(r"<[^>]+>", "", self._text[start:end])) > SEARCH_MAX_CODE_CHARS
+        return True
 
 
 def search_text(html: str) -> str:

@@ -210,7 +210,8 @@ def test_search_index_holds_prose_only(site):
     text = "\n".join(d["title"] + "\n" + d["text"] for d in docs)
     for junk, why in (("¶", "heading anchors"), ("Copied!", "copy buttons"),
                       ("\\frac", "TeX"), ("\\dot", "TeX"), ("import numpy", "notebook code"),
-                      ("plt.subplots", "notebook code"), (":class:", "Sphinx roles")):
+                      ("plt.subplots", "notebook code"), (":class:", "Sphinx roles"),
+                      ("Field('controller'", "an attribute's long value")):
         assert junk not in text, f"the search index holds {why} ({junk!r})"
     longest = max(len(d["text"]) for d in docs)
     assert longest < 20000, f"a search entry of {longest} characters (a long table?)"
