@@ -1,5 +1,5 @@
 """Execute the lab notebooks once per test session, for tests/test_labs.py and
-tests/test_docs.py.
+tests/test_docs.py, and build the site from the executed copies once.
 
 Each notebook runs top to bottom in a fresh ``python3`` kernel (nbclient), two at a time
 (one per core of the build machine). The executed copies are kept in memory so that
@@ -8,7 +8,12 @@ the docs test can render them without running them again (``PFPA_DOCS_EXECUTE=fa
 from __future__ import annotations
 
 import asyncio
+import atexit
 import os
+import shutil
+import subprocess
+import sys
+import tempfile
 import time
 from dataclasses import dataclass
 from functools import lru_cache
@@ -16,7 +21,8 @@ from pathlib import Path
 
 ROOT = Path(__file__).resolve().parents[1]
 LABS = ROOT / "labs"
-#: Per-notebook wall-time budget [s] and total budget for all of them [s].
+#: Wall-time guidelines [s], one notebook and all of them (reported by tests/test_labs.py,
+#: not asserted: the build machine is shared).
 NOTEBOOK_BUDGET_S = 150.0
 TOTAL_BUDGET_S = 600.0
 #: Timeout of one cell [s].
@@ -33,9 +39,22 @@ class LabRun:
     error: str | None         # None, or the failing cell's source and traceback
 
 
+SOLUTIONS = LABS / "solutions"
+
+
 def notebooks() -> list[Path]:
     """The lab notebooks, in order."""
     return sorted(LABS.glob("*.ipynb"))
+
+
+def solutions() -> list[Path]:
+    """The instructor's solution notebooks (labs/solutions/, kept off the site)."""
+    return sorted(SOLUTIONS.glob("*.ipynb"))
+
+
+def solution_of(lab: Path) -> Path:
+    """Where the solution notebook of a lab lives."""
+    return SOLUTIONS / f"{lab.stem}_solutions.ipynb"
 
 
 async def _run_one(path: Path, sem: asyncio.Semaphore) -> LabRun:
@@ -46,7 +65,7 @@ async def _run_one(path: Path, sem: asyncio.Semaphore) -> LabRun:
     async with sem:
         nb = nbformat.read(path, as_version=4)
         client = NotebookClient(nb, timeout=CELL_TIMEOUT_S, kernel_name="python3",
-                                allow_errors=False, resources={"metadata": {"path": str(LABS)}})
+                                allow_errors=False, resources={"metadata": {"path": str(path.parent)}})
         t0 = time.perf_counter()
         error = None
         try:
@@ -74,7 +93,50 @@ def _kernel_env() -> dict:
 
 @lru_cache(maxsize=1)
 def executed() -> dict[str, LabRun]:
-    """Execute every notebook once (cached for the session); keyed by file name."""
+    """Execute every lab and solution notebook once (cached for the session); keyed by
+    file name."""
     parallel = max(1, min(2, os.cpu_count() or 1))
-    runs = asyncio.run(_run_all(notebooks(), parallel))
+    runs = asyncio.run(_run_all(notebooks() + solutions(), parallel))
     return {r.path.name: r for r in runs}
+
+
+@lru_cache(maxsize=1)
+def site_hooks():
+    """The site's mkdocs_hooks.py as a module (its rules for pages and labs)."""
+    import importlib.util
+
+    spec = importlib.util.spec_from_file_location("mkdocs_hooks", ROOT / "mkdocs_hooks.py")
+    module = importlib.util.module_from_spec(spec)
+    spec.loader.exec_module(module)
+    return module
+
+
+@dataclass
+class SiteBuild:
+    """The site built from the executed labs."""
+
+    root: Path                # the built site
+    returncode: int
+    log: str                  # mkdocs' stdout and stderr
+
+
+@lru_cache(maxsize=1)
+def built_site() -> SiteBuild:
+    """Build the site once per session with ``mkdocs build --strict``, from a temporary
+    copy of docs/ holding the executed notebooks (``PFPA_DOCS_EXECUTE=false``)."""
+    import nbformat
+
+    tmp = Path(tempfile.mkdtemp(prefix="pfpa-site-"))
+    atexit.register(shutil.rmtree, tmp, ignore_errors=True)
+    docs = tmp / "docs"
+    shutil.copytree(ROOT / "docs", docs, symlinks=False)   # resolves docs/labs -> labs/
+    runs = executed()
+    for lab in notebooks():
+        nbformat.write(runs[lab.name].notebook, docs / "labs" / lab.name)
+    site = tmp / "site"
+    env = dict(os.environ, PFPA_DOCS_DIR=str(docs), PFPA_DOCS_EXECUTE="false",
+               NO_MKDOCS_2_WARNING="1")
+    proc = subprocess.run([sys.executable, "-m", "mkdocs", "build", "--strict",
+                           "-f", str(ROOT / "mkdocs.yml"), "-d", str(site)],
+                          cwd=ROOT, env=env, capture_output=True, text=True, timeout=600)
+    return SiteBuild(site, proc.returncode, proc.stdout + proc.stderr)

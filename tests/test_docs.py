@@ -1,6 +1,9 @@
 """The documentation site: ``mkdocs build --strict`` passes, no page links or loads
-anything outside the site (except cited references), and headless Chromium renders the
-home page and a lab page (title, figure, math) offline.
+anything outside the site (except cited references), headless Chromium renders the
+home page and a lab page (title, figure, math) offline, each lab page offers its
+notebook for download, the solutions stay off the site, the course plan lists every lab
+and the search index holds prose only. tests/test_site_browser.py checks every page in
+Chromium.
 
 The labs are rendered from the copies that tests/test_labs.py executed
 (:mod:`labs_support`), written into a temporary copy of docs/ and built with
@@ -9,19 +12,15 @@ The labs are rendered from the copies that tests/test_labs.py executed
 from __future__ import annotations
 
 import base64
-import os
 import re
-import shutil
 import subprocess
-import sys
-import tempfile
 from html.parser import HTMLParser
 from pathlib import Path
 
-import nbformat
 import pytest
 
 import labs_support
+from chromium_pages import Chromium
 from conftest import require_tools
 
 ROOT = labs_support.ROOT
@@ -30,31 +29,15 @@ ALLOWED_EXTERNAL: tuple[str, ...] = ()
 LAB_PAGE = "labs/01_modeling.html"
 
 
-def _build(tmp: Path) -> tuple[Path, subprocess.CompletedProcess]:
-    docs = tmp / "docs"
-    shutil.copytree(ROOT / "docs", docs, symlinks=False)   # resolves docs/labs -> labs/
-    for name, run in labs_support.executed().items():
-        nbformat.write(run.notebook, docs / "labs" / name)
-    site = tmp / "site"
-    env = dict(os.environ, PFPA_DOCS_DIR=str(docs), PFPA_DOCS_EXECUTE="false",
-               NO_MKDOCS_2_WARNING="1")
-    proc = subprocess.run([sys.executable, "-m", "mkdocs", "build", "--strict",
-                           "-f", str(ROOT / "mkdocs.yml"), "-d", str(site)],
-                          cwd=ROOT, env=env, capture_output=True, text=True, timeout=600)
-    return site, proc
-
-
 @pytest.fixture(scope="module")
 def site():
-    tmp = Path(tempfile.mkdtemp(prefix="pfpa-site-"))
-    site, proc = _build(tmp)
-    yield site, proc
-    shutil.rmtree(tmp, ignore_errors=True)
+    build = labs_support.built_site()
+    return build.root, build
 
 
 def test_mkdocs_build_strict(site):
     _, proc = site
-    log = proc.stdout + proc.stderr
+    log = proc.log
     assert proc.returncode == 0, f"mkdocs build --strict failed:\n{log[-5000:]}"
     warnings = [ln for ln in log.splitlines() if "WARNING" in ln and "IPKernelApp" not in ln]
     assert not warnings, "\n".join(warnings)
@@ -146,18 +129,6 @@ def test_api_reference_covers_every_public_function_and_class(site):
     assert not missing, f"public names missing from the API reference: {missing}"
 
 
-def _chromium(*args, size="1280,900", timeout=120) -> subprocess.CompletedProcess:
-    profile = tempfile.mkdtemp(prefix="pfpa-chromium-")
-    cmd = ["chromium", "--headless", "--no-sandbox", "--disable-gpu", "--disable-quic",
-           "--no-first-run", "--disable-background-networking", "--disable-component-update",
-           "--disable-sync", "--disable-dev-shm-usage", f"--user-data-dir={profile}",
-           f"--window-size={size}", "--virtual-time-budget=5000", *args]
-    try:
-        return subprocess.run(cmd, capture_output=True, text=True, timeout=timeout)
-    finally:
-        shutil.rmtree(profile, ignore_errors=True)
-
-
 def _check_png(path: Path) -> None:
     import matplotlib.image as mpimg
     import numpy as np
@@ -178,10 +149,13 @@ def test_chromium_renders_page(site, tmp_path, page, title, figure):
     require_tools("chromium")
     root, proc = site
     assert proc.returncode == 0
-    url = (root / page).as_uri()
-    dom = _chromium("--dump-dom", url)
-    assert dom.returncode == 0, dom.stderr[-2000:]
-    html = dom.stdout
+    # tall enough for the lab page's first figures to be in the picture
+    height = 900 if page == "index.html" else 2600
+    shot = tmp_path / (Path(page).stem + ".png")
+    with Chromium("chromium", width=1280, height=height) as browser:
+        browser.open((root / page).as_uri())
+        html = browser.evaluate("document.documentElement.outerHTML")
+        browser.screenshot(shot)
     m = re.search(r"<title>(.*?)</title>", html, re.S)
     assert m and title in m.group(1), f"title of {page}: {m and m.group(1)!r}"
     assert re.search(r"<h1[^>]*>", html), f"{page} has no heading"
@@ -195,9 +169,60 @@ def test_chromium_renders_page(site, tmp_path, page, title, figure):
     # The math was typeset by the KaTeX copy shipped with the site (scripts ran offline).
     if page == LAB_PAGE:
         assert 'class="katex"' in html, "KaTeX did not typeset the lab page's math"
-    shot = tmp_path / (Path(page).stem + ".png")
-    # tall enough for the lab page's first figures to be in the picture
-    res = _chromium(f"--screenshot={shot}", url,
-                    size="1280,900" if page == "index.html" else "1280,2600")
-    assert res.returncode == 0, res.stderr[-2000:]
     _check_png(shot)
+
+
+@pytest.mark.parametrize("lab", labs_support.notebooks(), ids=lambda p: p.name)
+def test_each_lab_page_offers_its_notebook_for_download(site, lab):
+    root, proc = site
+    assert proc.returncode == 0
+    html = (root / "labs" / f"{lab.stem}.html").read_text(encoding="utf-8")
+    assert re.search(rf'<a [^>]*href="{re.escape(lab.name)}" download', html), \
+        f"labs/{lab.stem}.html has no download link for {lab.name}"
+    assert (root / "labs" / lab.name).is_file(), "the notebook is not beside its page"
+
+
+def test_solutions_stay_off_the_site(site):
+    root, proc = site
+    assert proc.returncode == 0
+    assert labs_support.solutions(), "no solution notebooks to keep off the site"
+    leaked = [str(p.relative_to(root)) for p in root.rglob("*") if "solution" in p.name.lower()]
+    assert not leaked, f"solutions published: {leaked}"
+    index = (root / "search" / "search_index.json").read_text(encoding="utf-8")
+    assert "Instructor's pack; not for students" not in index
+
+
+def test_course_plan_lists_every_lab(site):
+    root, proc = site
+    assert proc.returncode == 0
+    html = (root / "course-plan.html").read_text(encoding="utf-8")
+    missing = [p.name for p in labs_support.notebooks() if f'href="labs/{p.stem}.html"' not in html]
+    assert not missing, f"the course plan misses {missing}"
+    assert "(not stated)" not in html, "a lab's first cell lacks a field the course plan shows"
+
+
+def test_search_index_holds_prose_only(site):
+    import json
+
+    root, proc = site
+    assert proc.returncode == 0
+    docs = json.loads((root / "search" / "search_index.json").read_text(encoding="utf-8"))["docs"]
+    text = "\n".join(d["title"] + "\n" + d["text"] for d in docs)
+    for junk, why in (("¶", "heading anchors"), ("Copied!", "copy buttons"),
+                      ("\\frac", "TeX"), ("\\dot", "TeX"), ("import numpy", "notebook code"),
+                      ("plt.subplots", "notebook code"), (":class:", "Sphinx roles"),
+                      ("Field('controller'", "an attribute's long value")):
+        assert junk not in text, f"the search index holds {why} ({junk!r})"
+    longest = max(len(d["text"]) for d in docs)
+    assert longest < 20000, f"a search entry of {longest} characters (a long table?)"
+    labs = [d for d in docs if d["location"].startswith("labs/") and d["text"].strip()]
+    assert labs, "the lab pages' prose is not in the search index"
+
+
+def test_readme_names_make_labs_beside_demo_and_test():
+    readme = (ROOT / "README.md").read_text(encoding="utf-8")
+    block = re.search(r"```bash\n(.*?)```", readme, re.S).group(1)
+    assert all(f"make {t}" in block for t in ("demo", "test", "labs")), block
+    dry = subprocess.run(["make", "-n", "-B", "labs"], cwd=ROOT, capture_output=True, text=True)
+    assert dry.returncode == 0, dry.stderr
+    assert ".[labs]" in dry.stdout and "jupyter lab" in dry.stdout, dry.stdout
