@@ -6,10 +6,12 @@ every sample that arrived, readable afterwards. The emulated rig is used: its by
 real protocol frames, damaged by :class:`~pfpa_blocks.rig.transport.FaultyTransport` on
 their way to the host.
 """
+import time
+
 import numpy as np
 import pytest
 
-from pfpa_blocks.rig import (FirmwareVersionError, LinkLost, RigNotFound, RigTimeout,
+from pfpa_blocks.rig import (FirmwareVersionError, LinkLost, RigError, RigNotFound, RigTimeout,
                              RunIncomplete, find_mega, list_ports, read_log)
 from pfpa_blocks.rig import protocol as P
 from pfpa_blocks.rig.emulator import SimulatedRig
@@ -282,3 +284,37 @@ def test_losing_the_first_running_frames_does_not_shift_the_time_axis():
     assert rec.cols["t"][-1] == pytest.approx(0.059)
     assert rec.missing_ticks == 40
     assert rec.samples == 20 and rec.ended == "done"
+
+
+def test_start_while_running_is_busy_and_the_run_goes_on():
+    """START while running: BUSY (firmware and emulator alike); the run is not restarted."""
+    with SimulatedRig() as rig:
+        rig.set_params({})
+        rig.start()
+        k0 = rig.read_telemetry()["run_tick"]
+        with pytest.raises(RigError, match="BUSY"):
+            rig.start()
+        t = rig.read_telemetry()
+        assert t["flags"] & (1 << P.FLAGS["RUNNING"]) and t["run_tick"] > k0
+
+
+def test_frames_that_are_no_heartbeat_do_not_keep_a_run_alive():
+    """Echoed firmware frames, unknown types and wrong lengths keep coming every 10 ms,
+    real heartbeats do not: the run trips HB_TIMEOUT."""
+    hb_error = "HB_TIMEOUT"
+    with SimulatedRig() as rig:
+        rig.set_params({})
+        rig.heartbeat_enabled = False
+        rig.start()
+        fakes = (P.encode_frame(P.BY_NAME["TELEMETRY"].type_id, 1,
+                                P.pack_payload("TELEMETRY", {"tick": 1, "run_tick": 0, "x": 0.0,
+                                                             "p": 1e5, "xd": 0.0, "u": 0.0,
+                                                             "flags": 0, "isr_cycles": 0}))
+                 + P.encode_frame(0x10, 2, b"\0\0\0\0")
+                 + P.encode_frame(P.BY_NAME["HEARTBEAT"].type_id, 3, b"\0\0\0"))
+        deadline = time.monotonic() + 5.0
+        while time.monotonic() < deadline and not any(e["code"] == hb_error for e in rig.errors):
+            rig._transport.write(fakes)
+            time.sleep(0.01)
+        assert any(e["code"] == hb_error for e in rig.errors), rig.errors
+        assert not rig.read_telemetry()["flags"] & (1 << P.FLAGS["RUNNING"])

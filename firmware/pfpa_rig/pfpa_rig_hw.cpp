@@ -223,14 +223,12 @@ static void tick_body(void) {
     ADCSRA |= _BV(ADSC);
 
     if (cmd_stop) { cmd_stop = 0; running = 0; }
-    if (cmd_start) {
+    if (cmd_start) {                    /* only set while stopped (START is BUSY running) */
         cmd_start = 0;
-        if (!running) {
-            pfpa_ctl_start(&st, c);
-            flags &= (uint16_t)~LATCHED;
-            hb_ms = 0;
-            running = 1;
-        }
+        pfpa_ctl_start(&st, c);
+        flags &= (uint16_t)~LATCHED;
+        hb_ms = 0;
+        running = 1;
     }
     if (hb_seen) { hb_seen = 0; hb_ms = 0; }
     else if (hb_ms != 0xFFFFu) hb_ms++;
@@ -346,7 +344,9 @@ static void handle_frame(void) {
     uint8_t type = pfpa_frame_type(&dec), len = pfpa_frame_len(&dec);
     uint16_t seq = pfpa_frame_seq(&dec);
     const uint8_t *pl = pfpa_frame_payload(&dec);
-    hb_seen = 1;                        /* any valid host frame is a heartbeat */
+    /* a heartbeat: a host->fw type of the protocol with its length (the firmware's own
+     * frames echoed back, unknown types or wrong lengths keep no run alive) */
+    if (pfpa_is_host_frame(type, len)) hb_seen = 1;
     switch (type) {
     case PFPA_MSG_HELLO_REQ:
         if (len != PFPA_HELLO_REQ_LEN) ack(type, seq, PFPA_ACK_BAD_LENGTH, PFPA_NO_FIELD);
@@ -369,6 +369,7 @@ static void handle_frame(void) {
     case PFPA_MSG_START: {
         uint8_t res = PFPA_ACK_OK;
         if (len != PFPA_START_LEN) res = PFPA_ACK_BAD_LENGTH;
+        else if (running || cmd_start) res = PFPA_ACK_BUSY;   /* the run goes on */
         else if (!params_ok) res = PFPA_ACK_NO_PARAMS;
         else {
             const pfpa_cfg_t *c = &cfgs[cfg_active];
@@ -378,9 +379,9 @@ static void handle_frame(void) {
             if (pfpa_limit_trip(c, cx, cp) != PFPA_TRIP_NONE) res = PFPA_ACK_UNSAFE;
             else if (c->tk.controller != PFPA_CTRL_PID && !c->tk.fast) res = PFPA_ACK_MODEL_NOT_COMPILED;
             else {
-                /* the tick's constants to their fixed address (pfpa_fw_tick); never while
-                 * running: then the set cannot have changed (SET_PARAMS is BUSY) */
-                if (!running) memcpy(&pfpa_fw_tick, &c->tk, sizeof pfpa_fw_tick);
+                /* the tick's constants to their fixed address (pfpa_fw_tick): stopped
+                 * here, so the tick does not read them */
+                memcpy(&pfpa_fw_tick, &c->tk, sizeof pfpa_fw_tick);
                 cmd_start = 1;
             }
         }
@@ -407,11 +408,14 @@ static void handle_frame(void) {
         wdt_hang = 1;                   /* loop() stops feeding the watchdog */
         break;
     }
-    default: {
-        uint8_t e[6] = {PFPA_ERR_UNKNOWN_TYPE, type, 0, 0, 0, 0};
-        post(PFPA_MSG_ERROR, e, sizeof e);
+    default:
+        /* an unknown host->fw type is reported; a fw->host type (the firmware's own
+         * output looped back) is not, or each echo would breed another frame */
+        if (type < 0x80) {
+            uint8_t e[6] = {PFPA_ERR_UNKNOWN_TYPE, type, 0, 0, 0, 0};
+            post(PFPA_MSG_ERROR, e, sizeof e);
+        }
         break;
-    }
     }
 }
 

@@ -132,7 +132,7 @@ typedef struct __attribute__((packed)) {
 } pfpa_set_params_t;
 typedef char pfpa_set_params_size_check[(sizeof(pfpa_set_params_t) == 160) ? 1 : -1];
 
-/* START (host->fw): Start the controller at t = 0. Reply: ACK. Clears latched faults. */
+/* START (host->fw): Start the controller at t = 0. Reply: ACK. Clears latched faults. While running: BUSY (the run goes on; STOP first). */
 #define PFPA_MSG_START 0x03
 #define PFPA_START_LEN 0
 
@@ -140,7 +140,7 @@ typedef char pfpa_set_params_size_check[(sizeof(pfpa_set_params_t) == 160) ? 1 :
 #define PFPA_MSG_STOP 0x04
 #define PFPA_STOP_LEN 0
 
-/* HEARTBEAT (host->fw): Keep-alive; any valid host frame resets the heartbeat timer. No reply. */
+/* HEARTBEAT (host->fw): Keep-alive. No reply. Every frame of a host->fw type of this table with its payload length resets the heartbeat timer; other frames (fw->host types, unknown types, wrong lengths) do not. */
 #define PFPA_MSG_HEARTBEAT 0x05
 #define PFPA_HEARTBEAT_LEN 4
 typedef struct __attribute__((packed)) {
@@ -208,6 +208,19 @@ typedef struct __attribute__((packed)) {
     uint32_t tick; /* [ms]  */
 } pfpa_error_t;
 typedef char pfpa_error_size_check[(sizeof(pfpa_error_t) == 6) ? 1 : -1];
+
+/* 1 for a frame that counts as a heartbeat: a host->fw type with its length. */
+static inline uint8_t pfpa_is_host_frame(uint8_t type, uint8_t len) {
+    switch (type) {
+    case PFPA_MSG_HELLO_REQ: return len == PFPA_HELLO_REQ_LEN;
+    case PFPA_MSG_SET_PARAMS: return len == PFPA_SET_PARAMS_LEN;
+    case PFPA_MSG_START: return len == PFPA_START_LEN;
+    case PFPA_MSG_STOP: return len == PFPA_STOP_LEN;
+    case PFPA_MSG_HEARTBEAT: return len == PFPA_HEARTBEAT_LEN;
+    case PFPA_MSG_WDT_TEST: return len == PFPA_WDT_TEST_LEN;
+    default: return 0;
+    }
+}
 
 /* SET_PARAMS field indices (ACK.field) and validation ranges [lo, hi]. */
 #define PFPA_SP_CONTROLLER 0

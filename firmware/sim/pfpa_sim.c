@@ -221,6 +221,7 @@ static pfpa_ack_t last_ack;
 static pfpa_error_t last_error;
 static int got_ack, got_error;
 static uint64_t error_cycle;             /* when the last ERROR frame arrived */
+static unsigned n_unknown_type_errors;   /* ERROR UNKNOWN_TYPE frames (not trips) */
 static unsigned n_rx_err_tel;
 
 /* tracking statistics during the main run */
@@ -275,7 +276,10 @@ static void on_frame(uint8_t type, uint16_t seq, const uint8_t *pl, uint8_t len)
         if (verbose) fprintf(stderr, "  ACK type 0x%02x result %d field %d\n", last_ack.cmd_type, last_ack.result, last_ack.field);
         break;
     case PFPA_MSG_ERROR:
-        if (len == PFPA_ERROR_LEN) { memcpy(&last_error, pl, len); n_error++; got_error = 1; error_cycle = avr->cycle; }
+        if (len == PFPA_ERROR_LEN && pl[0] == PFPA_ERR_UNKNOWN_TYPE) n_unknown_type_errors++;
+        else if (len == PFPA_ERROR_LEN) {       /* a trip */
+            memcpy(&last_error, pl, len); n_error++; error_cycle = avr->cycle; got_error = 1;
+        }
         if (verbose) fprintf(stderr, "  ERROR code %d detail %d tick %u (rx-error telemetry so far %u)\n", last_error.code, last_error.detail, last_error.tick, n_rx_err_tel);
         break;
     }
@@ -408,6 +412,7 @@ static void send_start(void) {
 /* run the simulation until cond() or timeout (seconds of simulated time) */
 static int running_flag(void) { return (last_tel.flags & PFPA_FLAG_RUNNING) != 0; }
 
+static int fake_hb;                     /* send frames that are no heartbeat instead */
 static avr_cycle_count_t host_timer(avr_t *a, avr_cycle_count_t when, void *param) {
     (void)a; (void)param;
     if (hb_on && avr->cycle - hb_last_cycle >= 50 * HOST_PERIOD_CYCLES) {
@@ -415,6 +420,17 @@ static avr_cycle_count_t host_timer(avr_t *a, avr_cycle_count_t when, void *para
         host_send(PFPA_MSG_HEARTBEAT, &ms, 4);
         hb_last_cycle = avr->cycle;
         last_host_frame_cycle = avr->cycle;
+    }
+    if (fake_hb && avr->cycle - hb_last_cycle >= 10 * HOST_PERIOD_CYCLES) {
+        /* every 10 ms, CRC-valid frames that must not count as heartbeats: the firmware's
+         * own telemetry echoed back (a looped-back adapter), an unknown type, a fw->host
+         * type, and a HEARTBEAT of the wrong length */
+        uint32_t ms = (uint32_t)(avr->cycle / HOST_PERIOD_CYCLES);
+        host_send(PFPA_MSG_TELEMETRY, &last_tel, sizeof last_tel);
+        host_send(0x10, &ms, 4);
+        host_send(PFPA_MSG_ACK, &last_ack, sizeof last_ack);
+        host_send(PFPA_MSG_HEARTBEAT, &ms, 3);
+        hb_last_cycle = avr->cycle;
     }
     return when + HOST_PERIOD_CYCLES;
 }
@@ -574,6 +590,8 @@ int main(int argc, char **argv) {
     settle_ticks(0.003);
     send_params(&P);
     expect_ack(PFPA_MSG_SET_PARAMS, PFPA_ACK_BUSY, -1, "params_while_running_busy");
+    send_empty(PFPA_MSG_START);     /* the run goes on (run_tick_counts: no restart) */
+    expect_ack(PFPA_MSG_START, PFPA_ACK_BUSY, -1, "start_while_running_busy");
     cont.monitor = 1;
     cont.seq_gaps = cont.tick_gaps = cont.telemetry = 0;
     uint32_t crc0 = rx.crc_errors;
@@ -600,12 +618,15 @@ int main(int argc, char **argv) {
     check("no_overrun", !(last_tel.flags & PFPA_FLAG_OVERRUN), "flags 0x%04x", last_tel.flags);
     uint64_t tel_main = cont.telemetry, seq_gaps_main = cont.seq_gaps + cont.tick_gaps;
 
-    /* 5. heartbeat timeout: stop the heartbeats; expect a stop with vent after 250 ms */
+    /* 5. heartbeat timeout: the heartbeats stop, only frames that are no heartbeat keep
+     * coming (fake_hb); expect a stop with vent 250 ms after the last real one */
     hb_on = 0;
+    fake_hb = 1;
     uint64_t last_frame = last_host_frame_cycle;
     got_error = 0;
     r = sim_until(1.0, c_error);
     double hb_ms = (double)(avr->cycle - last_frame) / 16000.0;
+    fake_hb = 0;
     settle_ticks(0.003);
     check("heartbeat_timeout", r == 1 && last_error.code == PFPA_ERR_HB_TIMEOUT && hb_ms > 240 && hb_ms < 265 &&
           (last_tel.flags & PFPA_FLAG_HB_TIMEOUT) && !(last_tel.flags & PFPA_FLAG_RUNNING) &&

@@ -115,11 +115,13 @@ class EmulatedFirmware:
                                      "result": result, "field": field}))
 
     def _handle(self, fr) -> None:
-        self.last_host_frame = time.monotonic()
+        if P.is_host_frame(fr.type_id, len(fr.payload)):   # a heartbeat, as the firmware's
+            self.last_host_frame = time.monotonic()
         msg = P.BY_TYPE.get(fr.type_id)
         if msg is None or msg.direction != "host->fw":
-            self.replies.append(("ERROR", {"code": P.ERROR_CODES["UNKNOWN_TYPE"],
-                                           "detail": fr.type_id, "tick": self.tick}))
+            if fr.type_id < 0x80:   # not for fw->host types: each echo would breed a frame
+                self.replies.append(("ERROR", {"code": P.ERROR_CODES["UNKNOWN_TYPE"],
+                                               "detail": fr.type_id, "tick": self.tick}))
             return
         if len(fr.payload) != msg.size:
             self._ack(fr, P.ACK_RESULTS["BAD_LENGTH"])
@@ -138,7 +140,9 @@ class EmulatedFirmware:
             self._ack(fr, result, field)
         elif name == "START":
             v = self.values
-            if not self.params_ok:
+            if self.running or self._start_pending:
+                self._ack(fr, P.ACK_RESULTS["BUSY"])    # the run goes on
+            elif not self.params_ok:
                 self._ack(fr, P.ACK_RESULTS["NO_PARAMS"])
             elif self.last_p > v["p_max"] or not v["x_min"] <= self.last_x <= v["x_max"]:
                 self._ack(fr, P.ACK_RESULTS["UNSAFE"])
@@ -163,14 +167,13 @@ class EmulatedFirmware:
         if self._stop_pending:
             self._stop_pending = False
             self.running = False
-        if self._start_pending:
+        if self._start_pending:             # only set while stopped (START is BUSY running)
             self._start_pending = False
-            if not self.running:
-                self.model.start(v)
-                self.flags &= ~_LATCHED
-                self.last_host_frame = time.monotonic()
-                self.running = True
-                self.run_tick = 0
+            self.model.start(v)
+            self.flags &= ~_LATCHED
+            self.last_host_frame = time.monotonic()
+            self.running = True
+            self.run_tick = 0
         u, xd, extra = _SAFE_U, v["traj_offset"], 0
         trip, ran = None, False
         if self.running:

@@ -127,7 +127,7 @@ ACK_RESULTS = {
     "NOT_FINITE": 1,     # a float field is NaN or infinite (ACK.field says which)
     "OUT_OF_RANGE": 2,   # a field is outside [lo, hi] (ACK.field says which)
     "INCONSISTENT": 3,   # fields in range but inconsistent (ACK.field: first one involved)
-    "BUSY": 4,           # SET_PARAMS while running: stop first
+    "BUSY": 4,           # SET_PARAMS or START while running: stop first
     "NO_PARAMS": 5,      # START before any accepted SET_PARAMS
     "UNSAFE": 6,         # START while x is out of range or P > p_max
     "BAD_LENGTH": 7,     # payload length does not match the message type
@@ -147,7 +147,8 @@ ERROR_CODES = {
                          # 1023 (the pot at a rail: a broken wire or beyond its travel;
                          # trips whatever the calibration)
     "OVERRUN": 4,        # detail: 0
-    "UNKNOWN_TYPE": 5,   # detail: the unknown type id
+    "UNKNOWN_TYPE": 5,   # detail: the unknown type id (< 0x80 only: fw->host types, e.g.
+                         # the firmware's own output looped back, are counted, not answered)
 }
 
 #: ACK.field value when no particular field is meant.
@@ -456,10 +457,12 @@ MESSAGES = (
             "Load a complete parameter set (only while stopped). Reply: ACK; on "
             "rejection the previous set stays active.", SET_PARAMS_FIELDS),
     Message("START", 0x03, "host->fw", "Start the controller at t = 0. Reply: ACK. "
-            "Clears latched faults."),
+            "Clears latched faults. While running: BUSY (the run goes on; STOP first)."),
     Message("STOP", 0x04, "host->fw", "Stop: valve to safe state (vent). Reply: ACK."),
     Message("HEARTBEAT", 0x05, "host->fw",
-            "Keep-alive; any valid host frame resets the heartbeat timer. No reply.",
+            "Keep-alive. No reply. Every frame of a host->fw type of this table with its "
+            "payload length resets the heartbeat timer; other frames (fw->host types, "
+            "unknown types, wrong lengths) do not.",
             (Field("host_ms", "u32", "ms", "host clock, informational"),)),
     Message("WDT_TEST", 0x7E, "host->fw",
             "Test hook: stop feeding the watchdog (only while stopped, with the key) so "
@@ -554,6 +557,12 @@ def unpack_payload(type_id: int, payload: bytes) -> dict:
         raise ProtocolError("bad_length", f"{msg.name} payload is {len(payload)} B, "
                             f"expected {msg.size}")
     return dict(zip((f.name for f in msg.fields), msg.struct.unpack(payload)))
+
+
+def is_host_frame(type_id: int, length: int) -> bool:
+    """True for a frame that counts as a heartbeat: a host->fw type with its length."""
+    msg = BY_TYPE.get(type_id)
+    return msg is not None and msg.direction == "host->fw" and length == msg.size
 
 
 class ProtocolError(ValueError):
@@ -795,6 +804,16 @@ def generate_c_header() -> str:
             w(f"typedef char pfpa_{m.name.lower()}_size_check"
               f"[(sizeof(pfpa_{m.name.lower()}_t) == {m.size}) ? 1 : -1];")
         w("")
+    w("/* 1 for a frame that counts as a heartbeat: a host->fw type with its length. */")
+    w("static inline uint8_t pfpa_is_host_frame(uint8_t type, uint8_t len) {")
+    w("    switch (type) {")
+    for m in MESSAGES:
+        if m.direction == "host->fw":
+            w(f"    case PFPA_MSG_{m.name}: return len == PFPA_{m.name}_LEN;")
+    w("    default: return 0;")
+    w("    }")
+    w("}")
+    w("")
     sp = BY_NAME["SET_PARAMS"]
     w("/* SET_PARAMS field indices (ACK.field) and validation ranges [lo, hi]. */")
     for i, f in enumerate(sp.fields):

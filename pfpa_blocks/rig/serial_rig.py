@@ -460,17 +460,18 @@ class Rig:
                 self._cond.wait(left)
 
     def _command(self, name: str, values: dict | None = None, timeout: float | None = None,
-                 attempts: int = 3) -> dict:
+                 attempts: int = 3, ok_on_retry: tuple = ()) -> dict:
         """Send a command and return its ACK fields (any result).
 
-        A lost frame or ACK (a damaged link) is retried: every command is idempotent on
-        the firmware (SET_PARAMS replaces the whole set, START while running and STOP
-        while stopped change nothing).
+        A lost frame or ACK (a damaged link) is retried: SET_PARAMS replaces the whole set
+        and STOP while stopped changes nothing; START while running answers BUSY and the
+        run goes on, so a START whose ACK was lost is retried with ``ok_on_retry=
+        ("BUSY",)``: on a retry those results count as OK.
         """
         type_id = P.BY_NAME[name].type_id
         ack_id = P.BY_NAME["ACK"].type_id
         wait = (self.timeout if timeout is None else timeout) / attempts
-        for _ in range(attempts):
+        for attempt in range(attempts):
             seq = self._send(name, values)
 
             def is_ack(f, seq=seq):
@@ -483,7 +484,10 @@ class Rig:
                 return a["cmd_type"] == type_id and a["cmd_seq"] == seq
             fr = self._wait_reply(is_ack, wait)
             if fr is not None:
-                return fr.fields()
+                ack = fr.fields()
+                if attempt and _ACK_NAMES.get(ack["result"]) in ok_on_retry:
+                    ack["result"] = P.ACK_RESULTS["OK"]
+                return ack
         raise RigTimeout(f"no ACK to {name} from {self.describe()} after {attempts} attempts "
                          f"within {wait * attempts:g} s")
 
@@ -606,7 +610,7 @@ class Rig:
 
     def start(self) -> None:
         """Start the loaded controller (raises :class:`RigError` with the reason if refused)."""
-        ack = self._command("START")
+        ack = self._command("START", ok_on_retry=("BUSY",))
         if ack["result"] != P.ACK_RESULTS["OK"]:
             reason = _ACK_NAMES.get(ack["result"], f"code {ack['result']}")
             t = self.last_telemetry or {}
