@@ -5,6 +5,7 @@
 #   make host       build/host/libpfpa_fw.so: control + protocol sources for the host tests
 #   make sim        build/pfpa_sim: the simavr harness (C, libsimavr)
 #   make check      all of the above, run the harness, write build/report.json
+#   make link-check the link under overload in simavr, write build/link_report.json
 #   make header     regenerate pfpa_rig/protocol_gen.h from pfpa_blocks/rig/protocol.py
 #   make profile    where the PIDSMC tick's cycles go, per function (tools/profile_tick.py)
 #   make upload     flash build/pfpa_rig.hex to a MEGA 2560 on PORT (default /dev/ttyACM0;
@@ -50,7 +51,7 @@ HOST_SRCS := $(SRC_DIR)/pfpa_control.cpp $(SRC_DIR)/pfpa_protocol.cpp
 HOST_LIB  := $(BUILD)/host/libpfpa_fw.so
 SIM_BIN   := $(BUILD)/pfpa_sim
 
-.PHONY: all host sim check header size profile upload clean
+.PHONY: all host sim check link-check header size profile upload clean
 
 all: $(BUILD)/$(SKETCH).hex size
 
@@ -107,13 +108,17 @@ $(HOST_LIB): $(HOST_SRCS) $(SKETCH_HDRS)
 
 sim: $(SIM_BIN)
 
-$(SIM_BIN): sim/pfpa_sim.c
+$(SIM_BIN): sim/pfpa_sim.c $(SRC_DIR)/protocol_gen.h
 	@mkdir -p $(dir $@)
 	gcc -std=gnu11 -O2 -Wall -o $@ $< $$(pkg-config --cflags --libs simavr) -lelf -lm
 
 check: all host sim
 	./$(SIM_BIN) --elf $(BUILD)/$(SKETCH).elf --seconds $(SIM_SECONDS) \
 	    --size-json $(BUILD)/size.json --report $(BUILD)/report.json
+
+# the link under overload (issue 12): bursts, noise, loopback, the clean-rate sweep
+link-check: all sim
+	./$(SIM_BIN) --elf $(BUILD)/$(SKETCH).elf --link-stress $(BUILD)/link_report.json
 
 header:
 	cd .. && $(PYTHON) -m pfpa_blocks.rig.protocol --header firmware/$(SRC_DIR)/protocol_gen.h

@@ -94,6 +94,7 @@ def load_lib(path):
     so.pfpa_crc16.argtypes = [ctypes.c_char_p, ctypes.c_uint16]
     so.pfpa_decoder_size.restype = ctypes.c_uint16
     so.pfpa_decoder_init.argtypes = [ctypes.c_void_p]
+    so.pfpa_decoder_counters.argtypes = [ctypes.c_void_p, ctypes.POINTER(ctypes.c_uint32)]
     so.pfpa_decoder_feed_buf.restype = ctypes.c_uint32
     so.pfpa_decoder_feed_buf.argtypes = [ctypes.c_void_p, ctypes.c_char_p, ctypes.c_uint32,
                                          ctypes.c_void_p, ctypes.c_uint32,
@@ -256,12 +257,10 @@ def _c_flush(lib, dec):
 
 
 def _counters(lib, dec):
-    # pfpa_decoder_t: buf[FRAME_MAX], n u16, ready u8, frame_len u16, 3 x u32 (host ABI)
-    import re
-    hdr = (FW / "pfpa_rig" / "pfpa_protocol.h").read_text()
-    assert re.search(r"uint32_t discarded, length_errors, crc_errors;", hdr)
-    raw = dec.raw
-    return struct.unpack_from("<III", raw, len(raw) - 12)
+    """(discarded, length_errors, crc_errors) of a C decoder."""
+    out = (ctypes.c_uint32 * 3)()
+    lib.pfpa_decoder_counters(dec, out)
+    return tuple(out)
 
 
 def _random_stream(rng, n_frames):

@@ -219,3 +219,9 @@ def test_protocol_doc_names_every_message_and_field():
         assert name in doc, name
     assert "CCITT-FALSE" in doc and "0x29B1" in doc
     assert math.isclose(P.BAUD, 1e6)
+
+
+def test_committed_protocol_doc_has_the_generated_message_tables():
+    doc = (ROOT / "docs" / "protocol.md").read_text()
+    assert P.generate_message_docs() in doc, \
+        "run: python -m pfpa_blocks.rig.protocol --doc docs/protocol.md"

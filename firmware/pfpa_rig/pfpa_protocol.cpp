@@ -2,15 +2,6 @@
 #include <string.h>
 #include "pfpa_protocol.h"
 
-#ifndef __AVR__
-uint16_t pfpa_crc16_update(uint16_t crc, uint8_t byte) {
-    crc ^= (uint16_t)byte << 8;
-    for (uint8_t i = 0; i < 8; i++)
-        crc = (crc & 0x8000u) ? (uint16_t)((crc << 1) ^ 0x1021u) : (uint16_t)(crc << 1);
-    return crc;
-}
-#endif
-
 uint16_t pfpa_crc16(const uint8_t *data, uint16_t n) {
     uint16_t crc = 0xFFFFu;
     while (n--) crc = pfpa_crc16_update(crc, *data++);
@@ -35,26 +26,33 @@ uint16_t pfpa_frame_encode(uint8_t type, uint16_t seq, const uint8_t *payload, u
 
 void pfpa_decoder_init(pfpa_decoder_t *d) { memset(d, 0, sizeof *d); }
 uint16_t pfpa_decoder_size(void) { return (uint16_t)sizeof(pfpa_decoder_t); }
-
-static void drop(pfpa_decoder_t *d, uint16_t k) {
-    memmove(d->buf, d->buf + k, d->n - k);
-    d->n = (uint16_t)(d->n - k);
+void pfpa_decoder_counters(const pfpa_decoder_t *d, uint32_t out[3]) {
+    out[0] = d->discarded;
+    out[1] = d->length_errors;
+    out[2] = d->crc_errors;
 }
 
-/* Process the buffer as far as it goes; returns 1 if a frame is complete at buf[0]. */
+static void drop(pfpa_decoder_t *d, uint16_t k) {
+    d->need = 0;
+    d->n = (uint16_t)(d->n - k);
+    d->start = d->n ? (uint16_t)(d->start + k) : 0;
+}
+
+/* Process the candidate as far as it goes; returns 1 if a frame is complete at its start. */
 static uint8_t process(pfpa_decoder_t *d) {
     for (;;) {
+        const uint8_t *b = d->buf + d->start;
         uint16_t k = 0;
-        while (k < d->n && d->buf[k] != PFPA_SYNC0) k++;
-        if (k) { d->discarded += k; drop(d, k); }
-        if (d->n >= 2 && d->buf[1] != PFPA_SYNC1) { d->discarded++; drop(d, 1); continue; }
+        while (k < d->n && b[k] != PFPA_SYNC0) k++;
+        if (k) { d->discarded += k; drop(d, k); b = d->buf + d->start; }
+        if (d->n >= 2 && b[1] != PFPA_SYNC1) { d->discarded++; drop(d, 1); continue; }
         if (d->n < PFPA_HEADER_LEN) return 0;
-        uint8_t len = d->buf[3];
+        uint8_t len = b[3];
         if (len > PFPA_MAX_PAYLOAD) { d->length_errors++; d->discarded++; drop(d, 1); continue; }
         uint16_t end = (uint16_t)(PFPA_HEADER_LEN + len + PFPA_CRC_LEN);
-        if (d->n < end) return 0;
-        uint16_t crc = pfpa_crc16(d->buf + 2, (uint16_t)(PFPA_HEADER_LEN - 2 + len));
-        if (crc == (uint16_t)(d->buf[end - 2] | ((uint16_t)d->buf[end - 1] << 8))) {
+        if (d->n < end) { d->need = end; return 0; }
+        uint16_t crc = pfpa_crc16(b + 2, (uint16_t)(PFPA_HEADER_LEN - 2 + len));
+        if (crc == (uint16_t)(b[end - 2] | ((uint16_t)b[end - 1] << 8))) {
             d->frame_len = end;
             d->ready = 1;
             return 1;
@@ -66,8 +64,7 @@ static uint8_t process(pfpa_decoder_t *d) {
 }
 
 uint8_t pfpa_decoder_feed(pfpa_decoder_t *d, uint8_t byte) {
-    if (d->ready) {                 /* the caller has consumed the previous frame; with
-                                     * byte-wise feeding it ended the buffer */
+    if (d->ready) {                 /* the caller has consumed the previous frame */
         d->ready = 0;
         drop(d, d->frame_len);
     }
@@ -75,7 +72,12 @@ uint8_t pfpa_decoder_feed(pfpa_decoder_t *d, uint8_t byte) {
         d->discarded++;
         drop(d, 1);
     }
-    d->buf[d->n++] = byte;
+    if (d->start + d->n == PFPA_DECODER_CAP) {   /* at the end of buf: back to its front */
+        memmove(d->buf, d->buf + d->start, d->n);
+        d->start = 0;
+    }
+    d->buf[d->start + d->n++] = byte;
+    if (d->n < d->need) return 0;   /* the candidate's header is in: wait for the rest */
     return process(d);
 }
 
@@ -85,6 +87,17 @@ uint8_t pfpa_decoder_next(pfpa_decoder_t *d) {
         drop(d, d->frame_len);
     }
     return process(d);
+}
+
+void pfpa_decoder_abandon(pfpa_decoder_t *d) {
+    if (d->ready) {
+        d->ready = 0;
+        drop(d, d->frame_len);
+    }
+    d->discarded += d->n;
+    d->n = 0;
+    d->need = 0;
+    d->start = 0;
 }
 
 uint8_t pfpa_decoder_flush(pfpa_decoder_t *d) {
@@ -107,8 +120,8 @@ static uint8_t emit_frame(const pfpa_decoder_t *d, uint8_t *out, uint32_t *w, ui
     if (*w + 4u + len > out_cap) return 0;
     out[(*w)++] = pfpa_frame_type(d);
     out[(*w)++] = len;
-    out[(*w)++] = d->buf[4];
-    out[(*w)++] = d->buf[5];
+    out[(*w)++] = pfpa_frame(d)[4];
+    out[(*w)++] = pfpa_frame(d)[5];
     memcpy(out + *w, pfpa_frame_payload(d), len);
     *w += len;
     return 1;
@@ -132,7 +145,8 @@ uint32_t pfpa_decoder_feed_buf(pfpa_decoder_t *d, const uint8_t *data, uint32_t 
     uint32_t w = 0;
     *n_frames = 0;
     for (uint32_t i = 0; i < n; i++) {
-        if (pfpa_decoder_feed(d, data[i])) {
+        /* every frame the byte completes, as the firmware's loop takes them */
+        for (uint8_t got = pfpa_decoder_feed(d, data[i]); got; got = pfpa_decoder_next(d)) {
             if (!emit_frame(d, out, &w, out_cap)) return w;
             (*n_frames)++;
         }

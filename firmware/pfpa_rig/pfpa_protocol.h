@@ -13,14 +13,8 @@
 extern "C" {
 #endif
 
-#ifdef __AVR__
-#include <util/crc16.h>
-/* avr-libc's poly 0x1021 MSB-first update (branch-free asm); with init 0xFFFF this is
- * CRC-16/CCITT-FALSE. The simavr harness checks it with its own bitwise CRC. */
-static inline uint16_t pfpa_crc16_update(uint16_t crc, uint8_t byte) { return _crc_xmodem_update(crc, byte); }
-#else
-uint16_t pfpa_crc16_update(uint16_t crc, uint8_t byte);
-#endif
+/* CRC-16/CCITT-FALSE: pfpa_crc16_update (protocol_gen.h, a byte-table lookup), seeded
+ * with 0xFFFF. The simavr harness checks it with its own bitwise CRC. */
 uint16_t pfpa_crc16(const uint8_t *data, uint16_t n);
 
 /* Write a complete frame into out (PFPA_FRAME_MAX bytes); returns its length, 0 if the
@@ -28,24 +22,33 @@ uint16_t pfpa_crc16(const uint8_t *data, uint16_t n);
 uint16_t pfpa_frame_encode(uint8_t type, uint16_t seq, const uint8_t *payload, uint8_t len,
                            uint8_t *out);
 
+/* The candidate is buf[start .. start + n): dropping bytes from its front moves start
+ * (no copy); the bytes are moved back to buf[0] only when an append reaches the end of
+ * buf, at most once per PFPA_FRAME_MAX bytes appended. */
+#define PFPA_DECODER_CAP (2 * PFPA_FRAME_MAX)
 typedef struct {
-    uint8_t buf[PFPA_FRAME_MAX];
-    uint16_t n;                 /* bytes buffered; buf[0..n) starts at a candidate sync */
-    uint8_t ready;              /* 1: buf holds a complete, CRC-checked frame */
+    /* the counters first: the AVR reaches offsets 0..63 from a pointer directly */
+    uint16_t start;             /* the candidate's first byte */
+    uint16_t n;                 /* bytes buffered; buf[start] is a candidate sync */
+    uint8_t ready;              /* 1: the candidate is a complete, CRC-checked frame */
     uint16_t frame_len;
+    uint16_t need;              /* the candidate's whole length once its header is in
+                                 * (0: not known): until then a new byte only waits */
     uint32_t discarded, length_errors, crc_errors;
+    uint8_t buf[PFPA_DECODER_CAP];
 } pfpa_decoder_t;
 
 void pfpa_decoder_init(pfpa_decoder_t *d);
 /* Feed one byte. Returns 1 when a frame is complete: read it with the accessors below
  * before the next call. */
 uint8_t pfpa_decoder_feed(pfpa_decoder_t *d, uint8_t byte);
-static inline uint8_t pfpa_frame_type(const pfpa_decoder_t *d) { return d->buf[2]; }
-static inline uint8_t pfpa_frame_len(const pfpa_decoder_t *d) { return d->buf[3]; }
+static inline const uint8_t *pfpa_frame(const pfpa_decoder_t *d) { return d->buf + d->start; }
+static inline uint8_t pfpa_frame_type(const pfpa_decoder_t *d) { return pfpa_frame(d)[2]; }
+static inline uint8_t pfpa_frame_len(const pfpa_decoder_t *d) { return pfpa_frame(d)[3]; }
 static inline uint16_t pfpa_frame_seq(const pfpa_decoder_t *d) {
-    return (uint16_t)(d->buf[4] | ((uint16_t)d->buf[5] << 8));
+    return (uint16_t)(pfpa_frame(d)[4] | ((uint16_t)pfpa_frame(d)[5] << 8));
 }
-static inline const uint8_t *pfpa_frame_payload(const pfpa_decoder_t *d) { return d->buf + PFPA_HEADER_LEN; }
+static inline const uint8_t *pfpa_frame_payload(const pfpa_decoder_t *d) { return pfpa_frame(d) + PFPA_HEADER_LEN; }
 
 /* After handling a frame: drop it and look for another complete one already buffered. */
 uint8_t pfpa_decoder_next(pfpa_decoder_t *d);
@@ -53,6 +56,8 @@ uint8_t pfpa_decoder_next(pfpa_decoder_t *d);
  * and it claims more bytes than will come): abandon that candidate and rescan the rest.
  * Returns 1 if that exposes a complete frame (then call pfpa_decoder_next for more). */
 uint8_t pfpa_decoder_flush(pfpa_decoder_t *d);
+/* Bytes were lost before the decoder: drop the candidate (counted as discarded). */
+void pfpa_decoder_abandon(pfpa_decoder_t *d);
 /* Host-test helper: flush and write every frame recovered, as pfpa_decoder_feed_buf. */
 uint32_t pfpa_decoder_flush_buf(pfpa_decoder_t *d, uint8_t *out, uint32_t out_cap, uint32_t *n_frames);
 
@@ -61,6 +66,8 @@ uint32_t pfpa_decoder_flush_buf(pfpa_decoder_t *d, uint8_t *out, uint32_t out_ca
 uint32_t pfpa_decoder_feed_buf(pfpa_decoder_t *d, const uint8_t *data, uint32_t n,
                                uint8_t *out, uint32_t out_cap, uint32_t *n_frames);
 uint16_t pfpa_decoder_size(void);
+/* Host-test helper: out = {discarded, length_errors, crc_errors}. */
+void pfpa_decoder_counters(const pfpa_decoder_t *d, uint32_t out[3]);
 
 #ifdef __cplusplus
 }

@@ -31,6 +31,7 @@
 #define PWM_TOP 1599u               /* 16 MHz / 1600 = 10 kHz */
 #define TICK_OCR 1999u              /* 16 MHz / 8 / 2000 = 1 kHz */
 #define SAFE_U (-1.0f)              /* safe state: full vent */
+#define RX_PER_PASS 64u            /* bytes decoded per loop() pass at most */
 #define LATCHED (PFPA_FLAG_HB_TIMEOUT | PFPA_FLAG_OVERPRESSURE | PFPA_FLAG_POS_RANGE | PFPA_FLAG_OVERRUN)
 
 /* ---- reset cause, kept before anything clears it --------------------------------------- */
@@ -47,7 +48,9 @@ static uint8_t tx_buf[256];
 static volatile uint8_t tx_head, tx_tail;
 static uint8_t rx_buf[256];
 static volatile uint8_t rx_head, rx_tail;
-static volatile uint8_t rx_overflow;
+static volatile uint8_t rx_overflow;       /* bytes dropped since the last telemetry */
+static volatile uint16_t rx_dropped16;      /* ... since loop() last looked */
+static uint32_t rx_overflow_bytes;          /* ... since boot (LINK_STATUS) */
 
 /* At 1 Mbaud each direction interrupts every 160 cycles, and both nest inside the control
  * tick: their cost stretches the tick. Written by hand, they save only the five registers
@@ -55,7 +58,9 @@ static volatile uint8_t rx_overflow;
  * byte instead of ~73. C equivalent of each is in the comment above it. */
 
 /* b = UDR0; n = rx_head + 1; if (n != rx_tail) { rx_buf[rx_head] = b; rx_head = n; }
- * else rx_overflow = 1; */
+ * else { rx_dropped16++; rx_overflow = 1; }   (the loop folds rx_dropped16 into
+ * rx_overflow_bytes every pass: 16 bits cover 0.65 s of line, the loop's longest pause
+ * is the 0.18 s of a flow-table rebuild) */
 ISR(USART0_RX_vect, ISR_NAKED) {
     asm volatile(
         "push r24"                  "\n\t"
@@ -77,7 +82,12 @@ ISR(USART0_RX_vect, ISR_NAKED) {
         "st Z, r25"                 "\n\t"
         "sts %[head], r24"          "\n\t"
         "rjmp 2f"                   "\n\t"
-        "1: ldi r24, 1"             "\n\t"
+        "1: lds r24, %[cnt]"        "\n\t"
+        "lds r25, %[cnt]+1"         "\n\t"
+        "adiw r24, 1"               "\n\t"
+        "sts %[cnt], r24"           "\n\t"
+        "sts %[cnt]+1, r25"         "\n\t"
+        "ldi r24, 1"                "\n\t"
         "sts %[ovf], r24"           "\n\t"
         "2: pop r31"                "\n\t"
         "pop r30"                   "\n\t"
@@ -87,7 +97,7 @@ ISR(USART0_RX_vect, ISR_NAKED) {
         "pop r24"                   "\n\t"
         "reti"
         :: [udr] "n" (_SFR_MEM_ADDR(UDR0)), [head] "i" (&rx_head), [tail] "i" (&rx_tail),
-           [buf] "i" (rx_buf), [ovf] "i" (&rx_overflow));
+           [buf] "i" (rx_buf), [ovf] "i" (&rx_overflow), [cnt] "i" (&rx_dropped16));
 }
 
 /* t = tx_tail; if (t != tx_head) { UDR0 = tx_buf[t]; tx_tail = t + 1; }
@@ -153,7 +163,13 @@ static volatile uint8_t cmd_start, cmd_stop, hb_seen, rx_error_seen, wdt_hang;
 static volatile uint16_t flags;
 static volatile uint32_t tick;
 static uint16_t hb_ms, last_isr_cycles, tx_seq;
-static uint8_t tx_dropped;
+static uint8_t tx_dropped;                  /* a frame dropped since the last telemetry */
+static volatile uint32_t tx_dropped_frames; /* ... since boot (the tick and loop() count) */
+static volatile uint8_t rx_unknown_seen;    /* an unknown type or length since the last telemetry */
+/* loop()'s link counters since boot (LINK_STATUS; the decoder keeps its own three) */
+static uint32_t rx_bytes, rx_frame_bytes, rx_frames, unknown_type_frames, bad_length_frames;
+static uint32_t rx_flushed_bytes;           /* the RX backlog thrown away after an overflow */
+static uint32_t loop_max_ms;                /* the longest time between two loop() passes */
 static volatile uint16_t last_cx, last_cp;  /* the last tick's ADC codes (START's check) */
 static float last_xd, last_u = SAFE_U;
 
@@ -167,19 +183,19 @@ static volatile uint8_t oq_head, oq_tail;
 
 static void out_push(uint8_t type, const void *payload, uint8_t len) {
     uint8_t h = oq_head, n = (uint8_t)((h + 1) & (OUTQ - 1));
-    if (n == oq_tail) { tx_dropped = 1; return; }
+    if (n == oq_tail) { tx_dropped = 1; tx_dropped_frames++; return; }
     outq[h].type = type;
     outq[h].len = len;
     memcpy(outq[h].payload, payload, len);
     oq_head = n;
 }
 
-/* Frame a message into the TX ring (loop() only). Waits while the ring is full: the
- * UDRE interrupt drains it at line rate. */
-static void tx_frame(uint8_t type, const uint8_t *payload, uint8_t len) {
-    uint16_t seq = tx_seq++;
+/* Frame a message into the TX ring (loop() only) if it fits; 0 if not (never waits: the
+ * caller keeps the message queued and tries again on a later pass). */
+static uint8_t tx_try_frame(uint8_t type, const uint8_t *payload, uint8_t len) {
     uint8_t need = (uint8_t)(len + PFPA_HEADER_LEN + PFPA_CRC_LEN);
-    while ((uint8_t)(tx_tail - tx_head - 1) < need) {}
+    if ((uint8_t)(tx_tail - tx_head - 1) < need) return 0;
+    uint16_t seq = tx_seq++;
     uint8_t h = tx_head;
     uint16_t crc = 0xFFFFu;
     tx_buf[h++] = PFPA_SYNC0;
@@ -193,10 +209,42 @@ static void tx_frame(uint8_t type, const uint8_t *payload, uint8_t len) {
     tx_head = h;
     UCSR0B |= _BV(UDRIE0);
     sei();
+    return 1;
 }
 
+/* loop()'s replies (HELLO, ACK, ERROR, LINK_STATUS), framed after the tick's messages as
+ * the TX ring makes room. loop() decodes no further frame while this queue is full, so
+ * a flood of requests backs up into the RX ring (whose overflow is counted). */
+typedef struct { uint8_t type, len; uint8_t payload[PFPA_LINK_STATUS_LEN]; } reply_t;
+typedef char reply_fits_hello[(PFPA_HELLO_LEN <= PFPA_LINK_STATUS_LEN) ? 1 : -1];
+#define REPLYQ 4
+static reply_t replyq[REPLYQ];
+static uint8_t rq_head, rq_tail;
+static uint8_t reply_room(void) { return (uint8_t)((rq_head + 1) % REPLYQ) != rq_tail; }
+
 static void post(uint8_t type, const void *payload, uint8_t len) {
-    tx_frame(type, (const uint8_t *)payload, len);
+    reply_t *r = &replyq[rq_head];      /* room: loop() checks reply_room() first */
+    r->type = type;
+    r->len = len;
+    memcpy(r->payload, payload, len);
+    rq_head = (uint8_t)((rq_head + 1) % REPLYQ);
+}
+
+/* The replies first (an ACK must not wait behind a telemetry backlog; there are at most
+ * REPLYQ - 1 of them, and a flood of requests backs up into the RX buffer), then the
+ * tick's telemetry and errors in their order, as far as the TX ring has room now; at most
+ * what was queued on entry (the tick queues one frame a millisecond, and framing one can
+ * take the loop's whole share of a millisecond: an open-ended loop here would not end). */
+static void pump_tx(void) {
+    while (rq_tail != rq_head) {
+        if (!tx_try_frame(replyq[rq_tail].type, replyq[rq_tail].payload, replyq[rq_tail].len)) return;
+        rq_tail = (uint8_t)((rq_tail + 1) % REPLYQ);
+    }
+    for (uint8_t head = oq_head; oq_tail != head;) {
+        uint8_t q = oq_tail;
+        if (!tx_try_frame(outq[q].type, outq[q].payload, outq[q].len)) return;
+        oq_tail = (uint8_t)((q + 1) & (OUTQ - 1));
+    }
 }
 
 static void send_error(uint8_t code, uint8_t detail) {
@@ -270,14 +318,16 @@ static void tick_body(void) {
     if (!running) f |= PFPA_FLAG_SAFE_VALVE;     /* stopped: u is SAFE_U (no float compare) */ else f &= (uint16_t)~PFPA_FLAG_SAFE_VALVE;
     if (params_ok) f |= PFPA_FLAG_PARAMS_OK;
     if (tx_dropped) { f |= PFPA_FLAG_TX_DROPPED; tx_dropped = 0; } else f &= (uint16_t)~PFPA_FLAG_TX_DROPPED;
-    if (rx_error_seen || rx_overflow) { f |= PFPA_FLAG_RX_ERROR; rx_error_seen = 0; rx_overflow = 0; }
-    else f &= (uint16_t)~PFPA_FLAG_RX_ERROR;
+    f &= (uint16_t)~(PFPA_FLAG_RX_ERROR | PFPA_FLAG_RX_OVERFLOW | PFPA_FLAG_RX_UNKNOWN);
+    if (rx_error_seen) { f |= PFPA_FLAG_RX_ERROR; rx_error_seen = 0; }
+    if (rx_overflow) { f |= PFPA_FLAG_RX_OVERFLOW; rx_overflow = 0; }
+    if (rx_unknown_seen) { f |= PFPA_FLAG_RX_UNKNOWN; rx_unknown_seen = 0; }
     flags = f;
 
     /* the tick's record, written in place into the queue (loop() frames it) */
     {
         uint8_t h = oq_head, n = (uint8_t)((h + 1) & (OUTQ - 1));
-        if (n == oq_tail) tx_dropped = 1;
+        if (n == oq_tail) { tx_dropped = 1; tx_dropped_frames++; }
         else {
             out_msg_t *m = &outq[h];
             pfpa_telemetry_t *t = (pfpa_telemetry_t *)m->payload;
@@ -340,13 +390,42 @@ static void send_hello(void) {
     post(PFPA_MSG_HELLO, &h, sizeof h);
 }
 
+static void send_link_status(void) {
+    pfpa_link_status_t s;
+    cli();
+    s.tick = tick;
+    s.rx_overflow_bytes = rx_overflow_bytes + rx_dropped16;
+    s.tx_dropped_frames = tx_dropped_frames;
+    sei();
+    s.loop_max_ms = loop_max_ms;
+    loop_max_ms = 0;
+    s.rx_bytes = rx_bytes;
+    s.rx_flushed_bytes = rx_flushed_bytes;
+    s.rx_frame_bytes = rx_frame_bytes;
+    s.rx_discarded_bytes = dec.discarded;
+    s.rx_pending_bytes = (uint32_t)dec.n - (dec.ready ? dec.frame_len : 0u);  /* not the frame in hand */
+    s.crc_errors = dec.crc_errors;
+    s.length_errors = dec.length_errors;
+    s.rx_frames = rx_frames;
+    s.unknown_type_frames = unknown_type_frames;
+    s.bad_length_frames = bad_length_frames;
+    post(PFPA_MSG_LINK_STATUS, &s, sizeof s);
+}
+
 static void handle_frame(void) {
     uint8_t type = pfpa_frame_type(&dec), len = pfpa_frame_len(&dec);
     uint16_t seq = pfpa_frame_seq(&dec);
     const uint8_t *pl = pfpa_frame_payload(&dec);
     /* a heartbeat: a host->fw type of the protocol with its length (the firmware's own
      * frames echoed back, unknown types or wrong lengths keep no run alive) */
+    rx_frames++;
+    rx_frame_bytes += (uint32_t)len + PFPA_HEADER_LEN + PFPA_CRC_LEN;
     if (pfpa_is_host_frame(type, len)) hb_seen = 1;
+    else {
+        rx_unknown_seen = 1;
+        if (pfpa_host_frame_len(type) != PFPA_NO_LEN) bad_length_frames++;
+        else unknown_type_frames++;
+    }
     switch (type) {
     case PFPA_MSG_HELLO_REQ:
         if (len != PFPA_HELLO_REQ_LEN) ack(type, seq, PFPA_ACK_BAD_LENGTH, PFPA_NO_FIELD);
@@ -396,6 +475,10 @@ static void handle_frame(void) {
     case PFPA_MSG_HEARTBEAT:
         if (len != PFPA_HEARTBEAT_LEN) ack(type, seq, PFPA_ACK_BAD_LENGTH, PFPA_NO_FIELD);
         break;
+    case PFPA_MSG_LINK_STATUS_REQ:
+        if (len != PFPA_LINK_STATUS_REQ_LEN) ack(type, seq, PFPA_ACK_BAD_LENGTH, PFPA_NO_FIELD);
+        else send_link_status();
+        break;
     case PFPA_MSG_WDT_TEST: {
         uint32_t magic = 0;
         if (len != PFPA_WDT_TEST_LEN) { ack(type, seq, PFPA_ACK_BAD_LENGTH, PFPA_NO_FIELD); break; }
@@ -419,15 +502,6 @@ static void handle_frame(void) {
     }
 }
 
-/* Telemetry and errors queued by the tick -> TX ring (loop context only). */
-static void drain_outq(uint8_t max) {
-    for (uint8_t n = 0; n < max && oq_tail != oq_head; n++) {
-        uint8_t q = oq_tail;
-        tx_frame(outq[q].type, outq[q].payload, outq[q].len);
-        oq_tail = (uint8_t)((q + 1) & (OUTQ - 1));
-    }
-}
-
 /* A flow-table rebuild (a new gamma) takes ~0.13 s of loop() time: between table entries,
  * keep the watchdog fed while the tick advances and keep the telemetry flowing. */
 static uint32_t fed_tick;
@@ -436,7 +510,7 @@ extern "C" void pfpa_load_progress(void) {
     uint32_t t = tick;
     sei();
     if (t != fed_tick) { wdt_reset(); fed_tick = t; }
-    drain_outq(OUTQ);
+    pump_tx();
 }
 
 /* ---- setup and loop --------------------------------------------------------------------- */
@@ -503,28 +577,54 @@ void pfpa_loop(void) {
     cli();
     uint32_t t = tick;
     sei();
+    static uint32_t last_pass;
+    if (t - last_pass > loop_max_ms) loop_max_ms = t - last_pass;
+    last_pass = t;
     if (t != fed_tick && !wdt_hang) {   /* feed only while the tick advances */
         wdt_reset();
         fed_tick = t;
     }
-    if (wdt_hang) return;               /* WDT_TEST: keep the tick, starve the watchdog */
+    if (wdt_hang) { pump_tx(); return; }    /* WDT_TEST: keep the tick, starve the watchdog */
+    /* Bounded: at most RX_PER_PASS bytes per pass and none while a reply could not be
+     * queued, so the pass ends and the watchdog is fed whatever arrives; bytes the loop
+     * cannot take in time are dropped by the RX interrupt and counted. */
     static uint32_t last_rx_tick;
-    while (rx_tail != rx_head) {
+    cli();
+    uint16_t lost = rx_dropped16;
+    rx_dropped16 = 0;
+    uint8_t h = rx_head;
+    sei();
+    if (lost) {
+        /* bytes were dropped: what is buffered is cut to pieces (every free slot is refilled
+         * by the next byte on the line, so the backlog would be a sample of the stream).
+         * Throw the backlog and the decoder's candidate away, counted, so that the frames
+         * that follow arrive whole. */
+        rx_overflow_bytes += lost;
+        rx_flushed_bytes += (uint8_t)(h - rx_tail);
+        rx_tail = h;
+        pfpa_decoder_abandon(&dec);
+    }
+    uint8_t room = reply_room(), taken = 0;
+    for (uint8_t n = 0; n < RX_PER_PASS && room; n++) {
+        /* complete frames already buffered behind the one handled (a rescan after a
+         * damaged frame can expose several) come before new bytes */
+        if (dec.ready && pfpa_decoder_next(&dec)) { handle_frame(); room = reply_room(); continue; }
         uint8_t tl = rx_tail;
+        if (tl == rx_head) break;
         uint8_t b = rx_buf[tl];
         rx_tail = (uint8_t)(tl + 1);
-        last_rx_tick = t;
-        if (pfpa_decoder_feed(&dec, b)) handle_frame();
+        taken = 1;
+        rx_bytes++;
+        if (pfpa_decoder_feed(&dec, b)) { handle_frame(); room = reply_room(); }
     }
-    if (dec.n && !dec.ready && t - last_rx_tick > 5) {  /* quiet line, stale partial frame */
+    if (taken) last_rx_tick = t;
+    if (dec.n && !dec.ready && t - last_rx_tick > 5 && reply_room()) {  /* quiet line, stale partial frame */
         if (pfpa_decoder_flush(&dec)) {
-            do { handle_frame(); } while (pfpa_decoder_next(&dec));
+            do { handle_frame(); } while (reply_room() && pfpa_decoder_next(&dec));
         }
         last_rx_tick = t;
     }
-    /* telemetry and errors from the tick, after the host's frames (a heartbeat must not
-     * wait behind a telemetry backlog); at most 4 per pass so RX is polled again soon */
-    drain_outq(4);
+    pump_tx();
     uint32_t errs = dec.crc_errors + dec.length_errors;
     if (errs != errs_seen) { errs_seen = errs; rx_error_seen = 1; }
 }

@@ -20,8 +20,8 @@
 #define PFPA_READ_BYTE(p) (*(p))
 #endif
 
-#define PFPA_PROTOCOL_VERSION 2
-#define PFPA_FW_MAJOR 2
+#define PFPA_PROTOCOL_VERSION 3
+#define PFPA_FW_MAJOR 3
 #define PFPA_FW_MINOR 0
 #define PFPA_FW_PATCH 0
 #define PFPA_SYNC0 0xA5
@@ -54,6 +54,8 @@
 #define PFPA_FLAG_U_SATURATED (1u << 9)
 #define PFPA_FLAG_WDT_RESET (1u << 10)
 #define PFPA_FLAG_G_GUARD (1u << 11)
+#define PFPA_FLAG_RX_OVERFLOW (1u << 12)
+#define PFPA_FLAG_RX_UNKNOWN (1u << 13)
 
 #define PFPA_ACK_OK 0
 #define PFPA_ACK_NOT_FINITE 1
@@ -148,6 +150,10 @@ typedef struct __attribute__((packed)) {
 } pfpa_heartbeat_t;
 typedef char pfpa_heartbeat_size_check[(sizeof(pfpa_heartbeat_t) == 4) ? 1 : -1];
 
+/* LINK_STATUS_REQ (host->fw): Ask for LINK_STATUS. Reply: LINK_STATUS. */
+#define PFPA_MSG_LINK_STATUS_REQ 0x06
+#define PFPA_LINK_STATUS_REQ_LEN 0
+
 /* WDT_TEST (host->fw): Test hook: stop feeding the watchdog (only while stopped, with the key) so that it resets the MCU. Reply: ACK, then a reset. */
 #define PFPA_MSG_WDT_TEST 0x7E
 #define PFPA_WDT_TEST_LEN 4
@@ -199,6 +205,27 @@ typedef struct __attribute__((packed)) {
 } pfpa_telemetry_t;
 typedef char pfpa_telemetry_size_check[(sizeof(pfpa_telemetry_t) == 28) ? 1 : -1];
 
+/* LINK_STATUS (fw->host): The firmware's link counters since boot (answer to LINK_STATUS_REQ; loop_max_ms: since the previous one). Every byte received is in exactly one of rx_overflow_bytes, rx_flushed_bytes, rx_frame_bytes, rx_discarded_bytes and rx_pending_bytes. */
+#define PFPA_MSG_LINK_STATUS 0x85
+#define PFPA_LINK_STATUS_LEN 56
+typedef struct __attribute__((packed)) {
+    uint32_t tick; /* [ms] tick counter when the counters were read */
+    uint32_t rx_bytes; /* [B] bytes the decoder took from the RX buffer */
+    uint32_t rx_overflow_bytes; /* [B] bytes dropped: RX buffer full */
+    uint32_t rx_flushed_bytes; /* [B] bytes of the RX buffer thrown away unread after an overflow (the backlog is cut to pieces by then) */
+    uint32_t rx_frame_bytes; /* [B] bytes in CRC-valid frames */
+    uint32_t rx_discarded_bytes; /* [B] bytes dropped by the decoder: noise, CRC and length errors */
+    uint32_t rx_pending_bytes; /* [B] bytes in the decoder waiting for the rest of a frame */
+    uint32_t crc_errors; /* [-] candidate frames whose CRC did not match */
+    uint32_t length_errors; /* [-] headers with a length above MAX_PAYLOAD */
+    uint32_t rx_frames; /* [-] CRC-valid frames */
+    uint32_t unknown_type_frames; /* [-] CRC-valid frames of no host->fw type (fw->host types included: the firmware's own output looped back) */
+    uint32_t bad_length_frames; /* [-] CRC-valid host->fw frames of a wrong payload length */
+    uint32_t tx_dropped_frames; /* [-] frames the firmware dropped: its TX queue full */
+    uint32_t loop_max_ms; /* [ms] the longest time between two passes of the main loop since the previous LINK_STATUS (tick resolution) */
+} pfpa_link_status_t;
+typedef char pfpa_link_status_size_check[(sizeof(pfpa_link_status_t) == 56) ? 1 : -1];
+
 /* ERROR (fw->host): Unsolicited fault report. */
 #define PFPA_MSG_ERROR 0x84
 #define PFPA_ERROR_LEN 6
@@ -209,17 +236,62 @@ typedef struct __attribute__((packed)) {
 } pfpa_error_t;
 typedef char pfpa_error_size_check[(sizeof(pfpa_error_t) == 6) ? 1 : -1];
 
+/* CRC-16/CCITT-FALSE byte table: crc = (crc << 8) ^ table[(crc >> 8) ^ byte]. */
+static const uint16_t pfpa_crc_table[256] PFPA_PROGMEM = {
+    0x0000, 0x1021, 0x2042, 0x3063, 0x4084, 0x50A5, 0x60C6, 0x70E7,
+    0x8108, 0x9129, 0xA14A, 0xB16B, 0xC18C, 0xD1AD, 0xE1CE, 0xF1EF,
+    0x1231, 0x0210, 0x3273, 0x2252, 0x52B5, 0x4294, 0x72F7, 0x62D6,
+    0x9339, 0x8318, 0xB37B, 0xA35A, 0xD3BD, 0xC39C, 0xF3FF, 0xE3DE,
+    0x2462, 0x3443, 0x0420, 0x1401, 0x64E6, 0x74C7, 0x44A4, 0x5485,
+    0xA56A, 0xB54B, 0x8528, 0x9509, 0xE5EE, 0xF5CF, 0xC5AC, 0xD58D,
+    0x3653, 0x2672, 0x1611, 0x0630, 0x76D7, 0x66F6, 0x5695, 0x46B4,
+    0xB75B, 0xA77A, 0x9719, 0x8738, 0xF7DF, 0xE7FE, 0xD79D, 0xC7BC,
+    0x48C4, 0x58E5, 0x6886, 0x78A7, 0x0840, 0x1861, 0x2802, 0x3823,
+    0xC9CC, 0xD9ED, 0xE98E, 0xF9AF, 0x8948, 0x9969, 0xA90A, 0xB92B,
+    0x5AF5, 0x4AD4, 0x7AB7, 0x6A96, 0x1A71, 0x0A50, 0x3A33, 0x2A12,
+    0xDBFD, 0xCBDC, 0xFBBF, 0xEB9E, 0x9B79, 0x8B58, 0xBB3B, 0xAB1A,
+    0x6CA6, 0x7C87, 0x4CE4, 0x5CC5, 0x2C22, 0x3C03, 0x0C60, 0x1C41,
+    0xEDAE, 0xFD8F, 0xCDEC, 0xDDCD, 0xAD2A, 0xBD0B, 0x8D68, 0x9D49,
+    0x7E97, 0x6EB6, 0x5ED5, 0x4EF4, 0x3E13, 0x2E32, 0x1E51, 0x0E70,
+    0xFF9F, 0xEFBE, 0xDFDD, 0xCFFC, 0xBF1B, 0xAF3A, 0x9F59, 0x8F78,
+    0x9188, 0x81A9, 0xB1CA, 0xA1EB, 0xD10C, 0xC12D, 0xF14E, 0xE16F,
+    0x1080, 0x00A1, 0x30C2, 0x20E3, 0x5004, 0x4025, 0x7046, 0x6067,
+    0x83B9, 0x9398, 0xA3FB, 0xB3DA, 0xC33D, 0xD31C, 0xE37F, 0xF35E,
+    0x02B1, 0x1290, 0x22F3, 0x32D2, 0x4235, 0x5214, 0x6277, 0x7256,
+    0xB5EA, 0xA5CB, 0x95A8, 0x8589, 0xF56E, 0xE54F, 0xD52C, 0xC50D,
+    0x34E2, 0x24C3, 0x14A0, 0x0481, 0x7466, 0x6447, 0x5424, 0x4405,
+    0xA7DB, 0xB7FA, 0x8799, 0x97B8, 0xE75F, 0xF77E, 0xC71D, 0xD73C,
+    0x26D3, 0x36F2, 0x0691, 0x16B0, 0x6657, 0x7676, 0x4615, 0x5634,
+    0xD94C, 0xC96D, 0xF90E, 0xE92F, 0x99C8, 0x89E9, 0xB98A, 0xA9AB,
+    0x5844, 0x4865, 0x7806, 0x6827, 0x18C0, 0x08E1, 0x3882, 0x28A3,
+    0xCB7D, 0xDB5C, 0xEB3F, 0xFB1E, 0x8BF9, 0x9BD8, 0xABBB, 0xBB9A,
+    0x4A75, 0x5A54, 0x6A37, 0x7A16, 0x0AF1, 0x1AD0, 0x2AB3, 0x3A92,
+    0xFD2E, 0xED0F, 0xDD6C, 0xCD4D, 0xBDAA, 0xAD8B, 0x9DE8, 0x8DC9,
+    0x7C26, 0x6C07, 0x5C64, 0x4C45, 0x3CA2, 0x2C83, 0x1CE0, 0x0CC1,
+    0xEF1F, 0xFF3E, 0xCF5D, 0xDF7C, 0xAF9B, 0xBFBA, 0x8FD9, 0x9FF8,
+    0x6E17, 0x7E36, 0x4E55, 0x5E74, 0x2E93, 0x3EB2, 0x0ED1, 0x1EF0,
+};
+static inline uint16_t pfpa_crc16_update(uint16_t crc, uint8_t byte) {
+    return (uint16_t)((crc << 8) ^ PFPA_READ_WORD(&pfpa_crc_table[(uint8_t)(crc >> 8) ^ byte]));
+}
+
+/* The payload length of a host->fw type, PFPA_NO_LEN for any other type. */
+#define PFPA_NO_LEN 0xFFFFu
+static inline uint16_t pfpa_host_frame_len(uint8_t type) {
+    switch (type) {
+    case PFPA_MSG_HELLO_REQ: return PFPA_HELLO_REQ_LEN;
+    case PFPA_MSG_SET_PARAMS: return PFPA_SET_PARAMS_LEN;
+    case PFPA_MSG_START: return PFPA_START_LEN;
+    case PFPA_MSG_STOP: return PFPA_STOP_LEN;
+    case PFPA_MSG_HEARTBEAT: return PFPA_HEARTBEAT_LEN;
+    case PFPA_MSG_LINK_STATUS_REQ: return PFPA_LINK_STATUS_REQ_LEN;
+    case PFPA_MSG_WDT_TEST: return PFPA_WDT_TEST_LEN;
+    default: return PFPA_NO_LEN;
+    }
+}
 /* 1 for a frame that counts as a heartbeat: a host->fw type with its length. */
 static inline uint8_t pfpa_is_host_frame(uint8_t type, uint8_t len) {
-    switch (type) {
-    case PFPA_MSG_HELLO_REQ: return len == PFPA_HELLO_REQ_LEN;
-    case PFPA_MSG_SET_PARAMS: return len == PFPA_SET_PARAMS_LEN;
-    case PFPA_MSG_START: return len == PFPA_START_LEN;
-    case PFPA_MSG_STOP: return len == PFPA_STOP_LEN;
-    case PFPA_MSG_HEARTBEAT: return len == PFPA_HEARTBEAT_LEN;
-    case PFPA_MSG_WDT_TEST: return len == PFPA_WDT_TEST_LEN;
-    default: return 0;
-    }
+    return pfpa_host_frame_len(type) == len;
 }
 
 /* SET_PARAMS field indices (ACK.field) and validation ranges [lo, hi]. */

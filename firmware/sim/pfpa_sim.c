@@ -4,6 +4,7 @@
  *
  *   pfpa_sim --elf build/pfpa_rig.elf [--seconds 12] [--size-json build/size.json]
  *            [--report build/report.json] [--traj-freq HZ] [--verbose]
+ *            [--link-stress build/link_report.json]   (the overload scenarios instead)
  *
  * Exit status 0 only if every check passed. The checks are listed in the report under
  * "checks" (name -> true/false) with the numbers behind them.
@@ -188,11 +189,91 @@ static void host_send(uint8_t type, const void *payload, uint8_t len) {
     for (int i = 0; i < 8 + len; i++) { txq[txq_head] = f[i]; txq_head = (txq_head + 1) & 0xFFFF; }
 }
 
+/* The firmware's RX line carries, one byte per 160 cycles, the host's frames (txq, whole
+ * frames: a frame once started is sent to its end) and otherwise a link-stress source
+ * (--link-stress): generated HEARTBEAT frames, seeded noise, or the firmware's own output
+ * looped back. Every byte put on the line is counted (bytes_fed). */
+enum { SRC_NONE, SRC_HEARTBEATS, SRC_NOISE, SRC_LOOPBACK };
+#define HB_FRAME_LEN (PFPA_HEADER_LEN + PFPA_HEARTBEAT_LEN + PFPA_CRC_LEN)
+static struct {
+    int kind;
+    uint64_t left;                  /* frames (HEARTBEATS) or bytes (NOISE) still to send */
+    uint64_t gap;                   /* cycles from one frame's (byte's) start to the next's */
+    uint64_t next;                  /* the cycle from which the next one may start */
+    uint32_t rng;                   /* xorshift32 state (NOISE) */
+    uint8_t frame[HB_FRAME_LEN];
+    int pos;                        /* next byte of frame; HB_FRAME_LEN: none in progress */
+    uint64_t frames;                /* HEARTBEAT frames generated */
+} burst = {.pos = HB_FRAME_LEN};
+static uint64_t bytes_fed;
+static int txq_frame_left;          /* bytes of the txq frame in progress */
+static uint8_t lb[65536];           /* the firmware's output, for SRC_LOOPBACK */
+static uint32_t lb_head, lb_tail;
+static int lb_on, lb_stop;          /* looping back; stop at the next frame boundary */
+
+static void make_heartbeat(uint8_t *f) {
+    uint32_t ms = (uint32_t)(avr->cycle / HOST_PERIOD_CYCLES);
+    f[0] = PFPA_SYNC0; f[1] = PFPA_SYNC1; f[2] = PFPA_MSG_HEARTBEAT; f[3] = PFPA_HEARTBEAT_LEN;
+    f[4] = (uint8_t)host_seq; f[5] = (uint8_t)(host_seq >> 8);
+    host_seq++;
+    memcpy(f + 6, &ms, 4);
+    uint16_t c = crc16(f + 2, 4 + PFPA_HEARTBEAT_LEN);
+    f[10] = (uint8_t)c; f[11] = (uint8_t)(c >> 8);
+}
+
+static int next_line_byte(uint8_t *b) {
+    if (txq_frame_left == 0 && txq_tail != txq_head && burst.pos == HB_FRAME_LEN)
+        txq_frame_left = PFPA_HEADER_LEN + txq[(txq_tail + 3) & 0xFFFF] + PFPA_CRC_LEN;
+    if (txq_frame_left > 0) {
+        *b = txq[txq_tail];
+        txq_tail = (txq_tail + 1) & 0xFFFF;
+        txq_frame_left--;
+        return 1;
+    }
+    if (burst.kind == SRC_HEARTBEATS && (burst.left || burst.pos < HB_FRAME_LEN)) {
+        if (burst.pos == HB_FRAME_LEN) {
+            if (avr->cycle < burst.next) return 0;
+            make_heartbeat(burst.frame);
+            burst.pos = 0;
+            burst.left--;
+            burst.frames++;
+            burst.next = avr->cycle + burst.gap;
+        }
+        *b = burst.frame[burst.pos++];
+        return 1;
+    }
+    if (burst.kind == SRC_NOISE && burst.left) {
+        if (avr->cycle < burst.next) return 0;
+        uint32_t x = burst.rng;
+        x ^= x << 13; x ^= x >> 17; x ^= x << 5;
+        burst.rng = x;
+        *b = (uint8_t)x;
+        burst.left--;
+        burst.next = avr->cycle + burst.gap;
+        return 1;
+    }
+    if (burst.kind == SRC_LOOPBACK && lb_tail != lb_head) {
+        *b = lb[lb_tail];
+        lb_tail = (lb_tail + 1) & 0xFFFF;
+        return 1;
+    }
+    return 0;
+}
+
+/* simavr's UART takes a byte from its 64-byte input FIFO every byte time of its own
+ * (somewhat slower than 160 cycles) and drops what arrives while the FIFO is full: it
+ * says so with XOFF, and the feed waits for XON (a line at simavr's rate, no byte lost
+ * before the firmware sees it). */
+static int uart_xoff;
+static void uart_xoff_irq(avr_irq_t *irq, uint32_t value, void *param) { (void)irq; (void)value; (void)param; uart_xoff = 1; }
+static void uart_xon_irq(avr_irq_t *irq, uint32_t value, void *param) { (void)irq; (void)value; (void)param; uart_xoff = 0; }
+
 static avr_cycle_count_t uart_feed_timer(avr_t *a, avr_cycle_count_t when, void *param) {
     (void)a; (void)param;
-    if (txq_tail != txq_head) {
-        avr_raise_irq(uart_in, txq[txq_tail]);
-        txq_tail = (txq_tail + 1) & 0xFFFF;
+    uint8_t b;
+    if (!uart_xoff && next_line_byte(&b)) {
+        avr_raise_irq(uart_in, b);
+        bytes_fed++;
     }
     return when + UART_BYTE_CYCLES;
 }
@@ -219,8 +300,17 @@ static int n_hello, n_ack, n_error;
 static pfpa_hello_t last_hello;
 static pfpa_ack_t last_ack;
 static pfpa_error_t last_error;
-static int got_ack, got_error;
+static int got_ack, got_error, got_ls;
+static pfpa_link_status_t last_ls;
+static int hello_expected;               /* an answer awaited */
+static int hello_spare;                  /* requests whose answer may still come */
+/* a HELLO after the awaited one: the answer to a repeated request, not a boot */
+static int answered_extra(void) { if (hello_spare > 0) { hello_spare--; return 1; } return 0; }
+static unsigned hello_unsolicited;       /* HELLOs nobody asked for: a boot */
+static unsigned tick_resets;             /* telemetry whose tick went back: a boot */
+static uint64_t hello_cycle;             /* when the last answered HELLO arrived */
 static uint64_t error_cycle;             /* when the last ERROR frame arrived */
+static double sim_s(void);
 static unsigned n_unknown_type_errors;   /* ERROR UNKNOWN_TYPE frames (not trips) */
 static unsigned n_rx_err_tel;
 
@@ -239,6 +329,7 @@ static void on_frame(uint8_t type, uint16_t seq, const uint8_t *pl, uint8_t len)
     switch (type) {
     case PFPA_MSG_TELEMETRY:
         if (len != PFPA_TELEMETRY_LEN) { rx.crc_errors++; return; }
+        if (cont.have_tick && ((pfpa_telemetry_t *)pl)->tick < cont.last_tick) tick_resets++;
         memcpy(&last_tel, pl, sizeof last_tel);
         if (last_tel.flags & PFPA_FLAG_RX_ERROR) n_rx_err_tel++;
         if (cont.have_tick && last_tel.tick != cont.last_tick + 1 && cont.monitor)
@@ -270,6 +361,14 @@ static void on_frame(uint8_t type, uint16_t seq, const uint8_t *pl, uint8_t len)
         break;
     case PFPA_MSG_HELLO:
         if (len == PFPA_HELLO_LEN) { memcpy(&last_hello, pl, len); n_hello++; }
+        if (hello_expected) { hello_expected--; hello_cycle = avr->cycle; }
+        else if (!answered_extra()) {
+            hello_unsolicited++;
+            if (verbose) fprintf(stderr, "  unsolicited HELLO at %.4f s, reset cause 0x%02x\n", sim_s(), last_hello.reset_cause);
+        }
+        break;
+    case PFPA_MSG_LINK_STATUS:
+        if (len == PFPA_LINK_STATUS_LEN) { memcpy(&last_ls, pl, len); got_ls = 1; }
         break;
     case PFPA_MSG_ACK:
         if (len == PFPA_ACK_LEN) { memcpy(&last_ack, pl, len); n_ack++; got_ack = 1; }
@@ -287,12 +386,14 @@ static void on_frame(uint8_t type, uint16_t seq, const uint8_t *pl, uint8_t len)
 
 static void uart_out(avr_irq_t *irq, uint32_t value, void *param) {
     (void)irq; (void)param;
+    if (lb_on) { lb[lb_head] = (uint8_t)value; lb_head = (lb_head + 1) & 0xFFFF; }
     if (rx.n < (int)sizeof rx.buf) rx.buf[rx.n++] = (uint8_t)value;
     for (;;) {
         int k = 0;
         while (k < rx.n && rx.buf[k] != PFPA_SYNC0) k++;
         if (k) { memmove(rx.buf, rx.buf + k, rx.n - k); rx.n -= k; }
         if (rx.n >= 2 && rx.buf[1] != PFPA_SYNC1) { memmove(rx.buf, rx.buf + 1, --rx.n); continue; }
+        if (rx.n == 0 && lb_stop) { lb_on = 0; lb_stop = 0; }   /* whole frames looped back */
         if (rx.n < 6) return;
         int len = rx.buf[3];
         if (rx.n < 8 + len) return;
@@ -321,9 +422,10 @@ static struct {
     stat_t net[4], gross[4], pin[4];
 } isr;
 
+static uint64_t t1_entries;             /* control interrupts entered */
 static void vec_t1(avr_irq_t *irq, uint32_t value, void *param) {
     (void)irq; (void)param;
-    if (value) { isr.t1_start = avr->cycle; isr.in_t1 = 1; isr.nested_acc = 0; }
+    if (value) { isr.t1_start = avr->cycle; isr.in_t1 = 1; isr.nested_acc = 0; t1_entries++; }
     else if (isr.in_t1) {
         uint64_t gross = avr->cycle - isr.t1_start;
         isr.in_t1 = 0;
@@ -382,6 +484,15 @@ static void check(const char *name, int ok, const char *fmt, ...) {
     fprintf(stderr, "[%s] %s: %s\n", ok ? "PASS" : "FAIL", name, checks[n_checks].detail);
     if (!ok) n_failed++;
     n_checks++;
+}
+
+/* The checks as the report's last members, and the closing brace. */
+static void write_checks(FILE *o) {
+    fprintf(o, "  \"checks\": {\n");
+    for (int i = 0; i < n_checks; i++)
+        fprintf(o, "    \"%s\": {\"ok\": %s, \"detail\": \"%s\"}%s\n", checks[i].name,
+                checks[i].ok ? "true" : "false", checks[i].detail, i + 1 < n_checks ? "," : "");
+    fprintf(o, "  },\n  \"all_passed\": %s\n}\n", n_failed ? "false" : "true");
 }
 
 /* ---------------------------------------------------------------- host script -------- */
@@ -477,9 +588,266 @@ static uint16_t vent_counts(void) {
 
 static void settle_ticks(double s) { sim_until(s, NULL); }
 
+/* ---------------------------------------------------------------- link stress -------- */
+/* --link-stress: the firmware under overload (issue 12). Each scenario puts a source on
+ * the RX line, then asks for HELLO and LINK_STATUS, and checks: no reset (no unsolicited
+ * HELLO, the telemetry tick never goes back), 1000 +/- 1 control interrupts in every
+ * simulated second, the valve vented wherever the heartbeat tripped, every byte put on
+ * the line counted by the firmware (received, or dropped on RX overflow), the HELLO_REQ
+ * answered within 10 ms of the end of the source, and then 50 ms of telemetry without a
+ * gap. */
+static int c_ls(void) { return got_ls; }
+static int c_hello_answered(void) { return hello_expected == 0; }
+static int c_burst_done(void) {
+    return (burst.kind == SRC_HEARTBEATS || burst.kind == SRC_NOISE)
+               ? burst.left == 0 && burst.pos == HB_FRAME_LEN : !lb_on;
+}
+
+static int link_status(void) {
+    got_ls = 0;
+    send_empty(PFPA_MSG_LINK_STATUS_REQ);
+    return sim_until(0.05, c_ls) == 1;
+}
+
+typedef struct {
+    const char *name;
+    int running;                    /* PIDSMC running at the start */
+    int ok_counted, ok_ticks, ok_reset, ok_hello, ok_resume, ok_valve;
+    double seconds, hello_ms;
+    uint64_t fed, t1_min, t1_max;
+    uint32_t overflow, flushed, discarded, crc, unknown, tx_dropped, rx_frames;
+    int hb_trip, still_running, overrun;
+    int finite;                     /* the source ends by itself (NOISE of a set length) */
+    int src;                        /* SRC_*: armed once the counters are read */
+    uint64_t src_left;              /* frames (HEARTBEATS) or bytes (NOISE) */
+    uint32_t src_seed;
+} stress_t;
+
+static FILE *stress_json;
+static int stress_first = 1;
+
+static void stress_report(const stress_t *r) {
+    fprintf(stress_json, "%s    \"%s\": {\"running\": %d, \"seconds\": %.3f, \"bytes_fed\": %llu, "
+            "\"ticks_per_s_min\": %llu, \"ticks_per_s_max\": %llu, \"rx_overflow_bytes\": %u, \"rx_flushed_bytes\": %u, "
+            "\"rx_discarded_bytes\": %u, \"crc_errors\": %u, \"unknown_type_frames\": %u, "
+            "\"tx_dropped_frames\": %u, \"rx_frames\": %u, \"hb_trip\": %d, \"still_running\": %d, "
+            "\"overrun\": %d, \"hello_ms\": %.2f, \"all_counted\": %d, \"no_reset\": %d, "
+            "\"valve_safe\": %d, \"resumed\": %d}",
+            stress_first ? "" : ",\n", r->name, r->running, r->seconds, (unsigned long long)r->fed,
+            (unsigned long long)r->t1_min, (unsigned long long)r->t1_max, r->overflow, r->flushed,
+            r->discarded, r->crc, r->unknown, r->tx_dropped, r->rx_frames, r->hb_trip,
+            r->still_running, r->overrun, r->hello_ms, r->ok_counted, r->ok_reset, r->ok_valve,
+            r->ok_resume);
+    stress_first = 0;
+}
+
+/* Run one source for `seconds` (or until it has sent everything) and check it. */
+static void stress_scenario(stress_t *r, double seconds) {
+    pfpa_link_status_t s0;
+    int have0 = link_status();
+    if (verbose) fprintf(stderr, "  [%s] start at %.4f s: link status %d\n", r->name, sim_s(), have0);
+    s0 = last_ls;
+    uint64_t fed0 = bytes_fed;
+    burst.kind = r->src;                    /* the source, from now on */
+    burst.left = r->src_left;
+    burst.gap = 0;
+    burst.next = 0;
+    burst.rng = r->src_seed;
+    if (r->src == SRC_LOOPBACK) { lb_head = lb_tail = 0; lb_on = 1; }
+    unsigned boots0 = hello_unsolicited + tick_resets;
+    int n_err0 = n_error;
+    got_error = 0;
+    r->t1_min = UINT64_MAX;
+    r->t1_max = 0;
+    double t0 = sim_s();
+    int whole = (int)(seconds + 1e-9);
+    for (int k = 0; k < whole; k++) {        /* whole simulated seconds of interrupts */
+        uint64_t e0 = t1_entries;
+        sim_until(1.0, NULL);
+        uint64_t n = t1_entries - e0;
+        if (n < r->t1_min) r->t1_min = n;
+        if (n > r->t1_max) r->t1_max = n;
+    }
+    if (seconds > whole) sim_until(seconds - whole, NULL);
+    if (burst.kind == SRC_LOOPBACK) lb_stop = 1;
+    else if (!r->finite) burst.left = 0;
+    sim_until(0.05, c_burst_done);
+    r->seconds = sim_s() - t0;
+    burst.kind = SRC_NONE;
+    /* a host asks again every 2 ms (a request can be lost while the RX buffer is full) */
+    uint64_t c_end = avr->cycle;
+    int answered = 0;
+    int asked = 0;
+    for (int k = 0; k < 25 && !answered; k++) {
+        hello_expected = 1;
+        send_empty(PFPA_MSG_HELLO_REQ);
+        asked++;
+        answered = sim_until(0.002, c_hello_answered) == 1;
+    }
+    hello_spare = asked - answered;     /* repeated requests may be answered later */
+    r->hello_ms = (double)(hello_cycle - c_end) / 16000.0;
+    r->ok_hello = answered && r->hello_ms <= 10.0;
+    hello_expected = 0;
+    cont.have_seq = cont.have_tick = 0;
+    cont.monitor = 1;
+    cont.seq_gaps = cont.tick_gaps = cont.telemetry = 0;
+    settle_ticks(0.05);
+    r->ok_resume = cont.seq_gaps == 0 && cont.tick_gaps == 0 && cont.telemetry >= 48;
+    cont.monitor = 0;
+    int have = link_status();
+    if (verbose) fprintf(stderr, "  [%s] at %.4f s: link status %d: fed %llu rx %u ovf %u frame %u disc %u pend %u\n", r->name, sim_s(), have,
+                         (unsigned long long)bytes_fed, last_ls.rx_bytes, last_ls.rx_overflow_bytes, last_ls.rx_frame_bytes, last_ls.rx_discarded_bytes, last_ls.rx_pending_bytes);
+    const pfpa_link_status_t *s = &last_ls;
+    r->fed = bytes_fed - fed0;
+    r->overflow = s->rx_overflow_bytes - s0.rx_overflow_bytes;
+    r->flushed = s->rx_flushed_bytes - s0.rx_flushed_bytes;
+    r->discarded = s->rx_discarded_bytes - s0.rx_discarded_bytes;
+    r->crc = s->crc_errors - s0.crc_errors;
+    r->unknown = s->unknown_type_frames - s0.unknown_type_frames;
+    r->tx_dropped = s->tx_dropped_frames - s0.tx_dropped_frames;
+    r->rx_frames = s->rx_frames - s0.rx_frames;
+    /* every byte on the line since boot: received by the decoder or dropped on overflow,
+     * and every received byte: in a frame, discarded, or pending */
+    r->ok_counted = have && bytes_fed == (uint64_t)s->rx_bytes + s->rx_overflow_bytes + s->rx_flushed_bytes &&
+                    s->rx_bytes == s->rx_frame_bytes + s->rx_discarded_bytes + s->rx_pending_bytes;
+    r->ok_ticks = r->t1_min >= 999 && r->t1_max <= 1001;
+    r->ok_reset = hello_unsolicited + tick_resets == boots0;
+    r->hb_trip = 0;
+    for (int i = n_err0; i < n_error; i++) {}
+    r->hb_trip = got_error && last_error.code == PFPA_ERR_HB_TIMEOUT;
+    r->still_running = running_flag();
+    r->overrun = (last_tel.flags & PFPA_FLAG_OVERRUN) != 0;
+    r->ok_valve = r->still_running || ocr4a() == vent_counts();
+    char name[64];
+    snprintf(name, sizeof name, "stress_%s", r->name);
+    check(name, r->ok_counted && r->ok_ticks && r->ok_reset && r->ok_hello && r->ok_resume &&
+          r->ok_valve && !r->overrun,
+          "%.2f s, %llu B fed, %u dropped on overflow, %u flushed, %u discarded, %u CRC err, %u foreign, "
+          "ticks/s %llu..%llu, HELLO %.1f ms, hb trip %d, running %d, counted %d, resumed %d",
+          r->seconds, (unsigned long long)r->fed, r->overflow, r->flushed, r->discarded, r->crc, r->unknown,
+          (unsigned long long)r->t1_min, (unsigned long long)r->t1_max, r->hello_ms, r->hb_trip,
+          r->still_running, r->ok_counted, r->ok_resume);
+    stress_report(r);
+}
+
+static void stress_start_run(void) {
+    if (!running_flag()) {
+        hb_on = 1;
+        hb_last_cycle = avr->cycle;
+        send_start();
+        expect_ack(PFPA_MSG_START, PFPA_ACK_OK, -1, "stress_start");
+        settle_ticks(0.2);
+    }
+}
+
+static void stress_stop(void) {
+    send_empty(PFPA_MSG_STOP);
+    settle_ticks(0.02);
+    hb_on = 0;
+}
+
+/* The highest rate of `kind` (B/s) handled while PIDSMC runs with nothing dropped: no
+ * RX overflow, no TX drop, no decoder loss (noise: every byte only discarded). */
+static double stress_rate_sweep(int kind, FILE *js, const char *name) {
+    double best = 0.0;
+    fprintf(js, ",\n    \"%s\": [", name);
+    for (int i = 1; i <= 10; i++) {
+        double rate = 10000.0 * i;                        /* 10 .. 100 kB/s (line: 100) */
+        stress_start_run();
+        link_status();
+        pfpa_link_status_t s0 = last_ls;
+        uint64_t frames0 = burst.frames;
+        burst.kind = kind;
+        burst.rng = 0x12345u + (uint32_t)i;
+        burst.left = UINT64_MAX / 2;
+        double unit = kind == SRC_HEARTBEATS ? HB_FRAME_LEN : 1.0;
+        burst.gap = (uint64_t)(unit * 16e6 / rate + 0.5);
+        if (burst.gap < (uint64_t)(unit * UART_BYTE_CYCLES)) burst.gap = (uint64_t)(unit * UART_BYTE_CYCLES);
+        burst.next = avr->cycle;
+        settle_ticks(0.5);
+        burst.left = 0;
+        sim_until(0.01, c_burst_done);
+        burst.kind = SRC_NONE;
+        settle_ticks(0.02);
+        link_status();
+        uint32_t ovf = last_ls.rx_overflow_bytes - s0.rx_overflow_bytes;
+        uint32_t txd = last_ls.tx_dropped_frames - s0.tx_dropped_frames;
+        uint64_t sent = burst.frames - frames0;
+        uint32_t got = last_ls.rx_frames - s0.rx_frames;
+        /* HEARTBEATS: each generated frame decoded (plus the host's own and the status
+         * request); NOISE: no overflow */
+        int clean = ovf == 0 && txd == 0 && (kind != SRC_HEARTBEATS || got >= sent) && running_flag();
+        fprintf(js, "%s{\"rate_Bps\": %.0f, \"loop_max_ms\": %u, \"rx_overflow_bytes\": %u, \"tx_dropped_frames\": %u, "
+                "\"frames_sent\": %llu, \"frames_decoded\": %u, \"running\": %d}", i > 1 ? ", " : "",
+                rate, last_ls.loop_max_ms, ovf, txd, (unsigned long long)sent, got, running_flag());
+        if (clean && rate > best) best = rate;
+        if (!running_flag()) stress_start_run();
+    }
+    fprintf(js, "]");
+    return best;
+}
+
+static int link_stress(const char *path) {
+    stress_json = fopen(path, "w");
+    if (!stress_json) { perror(path); return 2; }
+    fprintf(stress_json, "{\n  \"scenarios\": {\n");
+    hello_unsolicited = 0;          /* the boot HELLO */
+    stress_t r;
+
+    /* 1. stopped: 2 s of back-to-back HEARTBEAT frames at line rate */
+    memset(&r, 0, sizeof r); r.name = "heartbeats_stopped";
+    r.src = SRC_HEARTBEATS; r.src_left = UINT64_MAX / 2;
+    stress_scenario(&r, 2.0);
+
+    /* 2. running (a fresh run each: latched flags cleared): the same */
+    stress_start_run();
+    memset(&r, 0, sizeof r); r.name = "heartbeats_running"; r.running = 1;
+    r.src = SRC_HEARTBEATS; r.src_left = UINT64_MAX / 2;
+    stress_scenario(&r, 2.0);
+    stress_stop();
+
+    /* 3. running: 10,000 seeded random bytes at line rate (0.11 s; the host's heartbeats
+     * go on), in a 1 s window */
+    stress_start_run();
+    memset(&r, 0, sizeof r); r.name = "noise_running"; r.running = 1;
+    r.src = SRC_NOISE; r.src_left = 10000; r.src_seed = 12; r.finite = 1;
+    stress_scenario(&r, 1.0);
+    stress_stop();
+
+    /* 4. running: the firmware's own output looped back for 2 s, no host heartbeat: the
+     * echoed frames keep no run alive (HB_TIMEOUT after hb_timeout) */
+    stress_start_run();
+    hb_on = 0;
+    memset(&r, 0, sizeof r); r.name = "loopback_running"; r.running = 1;
+    r.src = SRC_LOOPBACK;
+    uint64_t c_lb = avr->cycle;
+    uint64_t hb_cycle = last_host_frame_cycle;
+    stress_scenario(&r, 2.0);
+    double lb_hb_ms = (double)(error_cycle - (hb_cycle > c_lb ? hb_cycle : c_lb)) / 16000.0;
+    check("loopback_trips_heartbeat", r.hb_trip && !r.still_running && r.ok_valve &&
+          r.unknown > 1000, "HB_TIMEOUT %d, %.1f ms after the last host frame, %u echoed "
+          "frames counted as foreign", r.hb_trip, lb_hb_ms, r.unknown);
+    stress_stop();
+    fprintf(stress_json, "\n  }");
+
+    /* 5. the highest sustained rate handled without drops while PIDSMC runs */
+    double hb_rate = stress_rate_sweep(SRC_HEARTBEATS, stress_json, "sweep_heartbeats");
+    double noise_rate = stress_rate_sweep(SRC_NOISE, stress_json, "sweep_noise");
+    stress_stop();
+    fprintf(stress_json, ",\n  \"max_clean_heartbeat_rate_Bps\": %.0f,\n  \"max_clean_noise_rate_Bps\": %.0f",
+            hb_rate, noise_rate);
+    fprintf(stress_json, ",\n  \"loopback_hb_trip_ms\": %.2f", lb_hb_ms);
+    fprintf(stress_json, ",\n");
+    write_checks(stress_json);
+    fclose(stress_json);
+    fprintf(stderr, "%d checks, %d failed; link-stress report in %s\n", n_checks, n_failed, path);
+    return n_failed ? 1 : 0;
+}
+
 /* ---------------------------------------------------------------- main --------------- */
 int main(int argc, char **argv) {
     const char *elf = "build/pfpa_rig.elf", *report = "build/report.json", *size_json = NULL;
+    const char *stress_path = NULL;     /* --link-stress F: the overload scenarios only */
     for (int i = 1; i < argc; i++) {
         if (!strcmp(argv[i], "--elf") && i + 1 < argc) elf = argv[++i];
         else if (!strcmp(argv[i], "--seconds") && i + 1 < argc) run_seconds = atof(argv[++i]);
@@ -487,6 +855,7 @@ int main(int argc, char **argv) {
         else if (!strcmp(argv[i], "--size-json") && i + 1 < argc) size_json = argv[++i];
         else if (!strcmp(argv[i], "--traj-freq") && i + 1 < argc) traj_freq = atof(argv[++i]);
         else if (!strcmp(argv[i], "--verbose")) verbose = 1;
+        else if (!strcmp(argv[i], "--link-stress") && i + 1 < argc) stress_path = argv[++i];
         else { fprintf(stderr, "usage: %s --elf F [--seconds S] [--report F] [--size-json F] [--traj-freq HZ]\n", argv[0]); return 2; }
     }
     elf_firmware_t fw;
@@ -506,6 +875,8 @@ int main(int argc, char **argv) {
     avr_ioctl(avr, AVR_IOCTL_UART_SET_FLAGS('0'), &f);
     uart_in = avr_io_getirq(avr, AVR_IOCTL_UART_GETIRQ('0'), UART_IRQ_INPUT);
     avr_irq_register_notify(avr_io_getirq(avr, AVR_IOCTL_UART_GETIRQ('0'), UART_IRQ_OUTPUT), uart_out, NULL);
+    avr_irq_register_notify(avr_io_getirq(avr, AVR_IOCTL_UART_GETIRQ('0'), UART_IRQ_OUT_XOFF), uart_xoff_irq, NULL);
+    avr_irq_register_notify(avr_io_getirq(avr, AVR_IOCTL_UART_GETIRQ('0'), UART_IRQ_OUT_XON), uart_xon_irq, NULL);
     adc_irq[0] = avr_io_getirq(avr, AVR_IOCTL_ADC_GETIRQ, ADC_IRQ_ADC0);
     adc_irq[1] = avr_io_getirq(avr, AVR_IOCTL_ADC_GETIRQ, ADC_IRQ_ADC1);
     avr_irq_register_notify(avr_io_getirq(avr, AVR_IOCTL_ADC_GETIRQ, ADC_IRQ_OUT_TRIGGER), adc_trigger, NULL);
@@ -581,6 +952,8 @@ int main(int argc, char **argv) {
     settle_ticks(0.03);
     check("reject_keeps_previous", fabs(last_tel.xd - P.traj_offset) < 1e-7,
           "xd(stopped)=%.6f, accepted offset %.6f, rejected offset 0.015", last_tel.xd, P.traj_offset);
+
+    if (stress_path) return link_stress(stress_path);
 
     /* 4. the main run: PIDSMC for run_seconds, heartbeats every 50 ms */
     hb_on = 1;
@@ -853,11 +1226,7 @@ int main(int argc, char **argv) {
     fprintf(o, "  \"flash_bytes\": %ld,\n  \"ram_bytes\": %ld,\n", flash, ram);
     fprintf(o, "  \"elf_text_data_bytes\": %u,\n", fw.flashsize + fw.datasize);
     fprintf(o, "  \"simulated_seconds\": %.3f,\n", sim_s());
-    fprintf(o, "  \"checks\": {\n");
-    for (int i = 0; i < n_checks; i++)
-        fprintf(o, "    \"%s\": {\"ok\": %s, \"detail\": \"%s\"}%s\n", checks[i].name,
-                checks[i].ok ? "true" : "false", checks[i].detail, i + 1 < n_checks ? "," : "");
-    fprintf(o, "  },\n  \"all_passed\": %s\n}\n", n_failed ? "false" : "true");
+    write_checks(o);
     fclose(o);
     fprintf(stderr, "%d checks, %d failed; report in %s\n", n_checks, n_failed, report);
     if (prof_file) {

@@ -41,7 +41,7 @@ import numpy as np
 
 from ..sensors import MPX5700_OFFSET, MPX5700_SLOPE_PER_KPA
 
-PROTOCOL_VERSION = 2
+PROTOCOL_VERSION = 3
 SYNC = b"\xa5\x5a"
 HEADER_LEN = 6          # sync(2) type(1) len(1) seq(2)
 CRC_LEN = 2
@@ -51,7 +51,7 @@ TICK_HZ = 1000
 F_CPU = 16_000_000
 
 #: Firmware version reported in HELLO (major, minor, patch).
-FIRMWARE_VERSION = (2, 0, 0)
+FIRMWARE_VERSION = (3, 0, 0)
 
 _CTYPES = {"u8": ("B", "uint8_t"), "u16": ("H", "uint16_t"), "u32": ("I", "uint32_t"),
            "i16": ("h", "int16_t"), "f32": ("f", "float")}
@@ -114,16 +114,19 @@ FLAGS = {
     "OVERPRESSURE": 4,   # stopped and vented because P > p_max (latched)
     "POS_RANGE": 5,      # stopped because x left [x_min, x_max] (latched)
     "OVERRUN": 6,        # a control tick took longer than 1 ms (latched)
-    "TX_DROPPED": 7,     # at least one frame was dropped (TX buffer full) since the last telemetry
+    "TX_DROPPED": 7,     # at least one frame was dropped (TX queue full) since the last telemetry
     "RX_ERROR": 8,       # the decoder saw a CRC/length error since the last telemetry
     "U_SATURATED": 9,    # the command was clipped to [-1, 1] this tick
     "WDT_RESET": 10,     # the last reset was caused by the watchdog
     "G_GUARD": 11,       # |g| <= G_MIN this tick: the SMC asked for full opening
+    "RX_OVERFLOW": 12,   # received bytes were dropped (RX buffer full) since the last telemetry
+    "RX_UNKNOWN": 13,    # a CRC-valid frame of no host->fw type, or of a wrong length, since
+                         # the last telemetry (LINK_STATUS counts them)
 }
 
 #: ACK.result codes: 0 accepts, anything else is the reason for a rejection.
 ACK_RESULTS = {
-    "OK": 0,
+    "OK": 0,             # accepted
     "NOT_FINITE": 1,     # a float field is NaN or infinite (ACK.field says which)
     "OUT_OF_RANGE": 2,   # a field is outside [lo, hi] (ACK.field says which)
     "INCONSISTENT": 3,   # fields in range but inconsistent (ACK.field: first one involved)
@@ -298,7 +301,7 @@ class _Abs(Expr):
     def eval(self, vals): return np.abs(self.a.eval(vals))
     def c(self): return f"fabsf({self.a.c()})"
     def fields(self): return self.a.fields()
-    def __str__(self): return f"|{self.a}|"
+    def __str__(self): return f"abs({self.a})"
 
 
 class Cond:
@@ -464,6 +467,7 @@ MESSAGES = (
             "payload length resets the heartbeat timer; other frames (fw->host types, "
             "unknown types, wrong lengths) do not.",
             (Field("host_ms", "u32", "ms", "host clock, informational"),)),
+    Message("LINK_STATUS_REQ", 0x06, "host->fw", "Ask for LINK_STATUS. Reply: LINK_STATUS."),
     Message("WDT_TEST", 0x7E, "host->fw",
             "Test hook: stop feeding the watchdog (only while stopped, with the key) so "
             "that it resets the MCU. Reply: ACK, then a reset.",
@@ -498,6 +502,33 @@ MESSAGES = (
         Field("isr_cycles", "u16", "cycles", "duration of the previous control tick "
               "(Timer1, 8-cycle resolution)"),
     )),
+    Message("LINK_STATUS", 0x85, "fw->host",
+            "The firmware's link counters since boot (answer to LINK_STATUS_REQ; "
+            "loop_max_ms: since the previous one). Every "
+            "byte received is in exactly one of rx_overflow_bytes, rx_flushed_bytes, "
+            "rx_frame_bytes, rx_discarded_bytes and rx_pending_bytes.", (
+                Field("tick", "u32", "ms", "tick counter when the counters were read"),
+                Field("rx_bytes", "u32", "B", "bytes the decoder took from the RX buffer"),
+                Field("rx_overflow_bytes", "u32", "B", "bytes dropped: RX buffer full"),
+                Field("rx_flushed_bytes", "u32", "B", "bytes of the RX buffer thrown away "
+                      "unread after an overflow (the backlog is cut to pieces by then)"),
+                Field("rx_frame_bytes", "u32", "B", "bytes in CRC-valid frames"),
+                Field("rx_discarded_bytes", "u32", "B", "bytes dropped by the decoder: noise, "
+                      "CRC and length errors"),
+                Field("rx_pending_bytes", "u32", "B", "bytes in the decoder waiting for the "
+                      "rest of a frame"),
+                Field("crc_errors", "u32", "-", "candidate frames whose CRC did not match"),
+                Field("length_errors", "u32", "-", "headers with a length above MAX_PAYLOAD"),
+                Field("rx_frames", "u32", "-", "CRC-valid frames"),
+                Field("unknown_type_frames", "u32", "-", "CRC-valid frames of no host->fw type "
+                      "(fw->host types included: the firmware's own output looped back)"),
+                Field("bad_length_frames", "u32", "-", "CRC-valid host->fw frames of a wrong "
+                      "payload length"),
+                Field("tx_dropped_frames", "u32", "-", "frames the firmware dropped: its TX "
+                      "queue full"),
+                Field("loop_max_ms", "u32", "ms", "the longest time between two passes of "
+                      "the main loop since the previous LINK_STATUS (tick resolution)"),
+            )),
     Message("ERROR", 0x84, "fw->host", "Unsolicited fault report.", (
         Field("code", "u8", "-", "ERROR_CODES"),
         Field("detail", "u8"),
@@ -519,6 +550,12 @@ def crc16_ccitt_false(data: bytes, crc: int = 0xFFFF) -> int:
     seeded with 0xFFFF, in C: ~30x faster than a bitwise Python loop.
     """
     return binascii.crc_hqx(bytes(data), crc)
+
+
+def crc16_table() -> list[int]:
+    """The CRC's byte table: ``crc = (crc << 8) ^ table[(crc >> 8) ^ byte]`` (16 bit); the
+    firmware's CRC (generated into protocol_gen.h) is this lookup, one per byte."""
+    return [crc16_ccitt_false(bytes([b]), 0) for b in range(256)]
 
 
 def encode_frame(type_id: int, seq: int, payload: bytes = b"") -> bytes:
@@ -804,14 +841,29 @@ def generate_c_header() -> str:
             w(f"typedef char pfpa_{m.name.lower()}_size_check"
               f"[(sizeof(pfpa_{m.name.lower()}_t) == {m.size}) ? 1 : -1];")
         w("")
-    w("/* 1 for a frame that counts as a heartbeat: a host->fw type with its length. */")
-    w("static inline uint8_t pfpa_is_host_frame(uint8_t type, uint8_t len) {")
+    w("/* CRC-16/CCITT-FALSE byte table: crc = (crc << 8) ^ table[(crc >> 8) ^ byte]. */")
+    tab = crc16_table()
+    w("static const uint16_t pfpa_crc_table[256] PFPA_PROGMEM = {")
+    for i in range(0, 256, 8):
+        w("    " + ", ".join(f"0x{v:04X}" for v in tab[i:i + 8]) + ",")
+    w("};")
+    w("static inline uint16_t pfpa_crc16_update(uint16_t crc, uint8_t byte) {")
+    w("    return (uint16_t)((crc << 8) ^ PFPA_READ_WORD(&pfpa_crc_table[(uint8_t)(crc >> 8) ^ byte]));")
+    w("}")
+    w("")
+    w("/* The payload length of a host->fw type, PFPA_NO_LEN for any other type. */")
+    w("#define PFPA_NO_LEN 0xFFFFu")
+    w("static inline uint16_t pfpa_host_frame_len(uint8_t type) {")
     w("    switch (type) {")
     for m in MESSAGES:
         if m.direction == "host->fw":
-            w(f"    case PFPA_MSG_{m.name}: return len == PFPA_{m.name}_LEN;")
-    w("    default: return 0;")
+            w(f"    case PFPA_MSG_{m.name}: return PFPA_{m.name}_LEN;")
+    w("    default: return PFPA_NO_LEN;")
     w("    }")
+    w("}")
+    w("/* 1 for a frame that counts as a heartbeat: a host->fw type with its length. */")
+    w("static inline uint8_t pfpa_is_host_frame(uint8_t type, uint8_t len) {")
+    w("    return pfpa_host_frame_len(type) == len;")
     w("}")
     w("")
     sp = BY_NAME["SET_PARAMS"]
@@ -853,6 +905,82 @@ def generate_c_header() -> str:
     return "\n".join(L) + "\n"
 
 
+DOC_BEGIN = "<!-- generated by `python -m pfpa_blocks.rig.protocol --doc docs/protocol.md`: begin -->"
+DOC_END = "<!-- generated: end -->"
+
+
+def _comment_of(table_name: str) -> dict:
+    """The comments after each entry of a dict literal in this file (the meanings)."""
+    src = Path(__file__).read_text().split(f"{table_name} = {{", 1)[1].split("\n}", 1)[0]
+    out, last = {}, None
+    for line in src.splitlines():
+        key = line.split(":", 1)[0].strip().strip('"')
+        text = line.split("#", 1)[1].strip() if "#" in line else ""
+        if line.lstrip().startswith('"'):
+            out[key], last = text, key
+        elif last is not None and text:
+            out[last] += " " + text
+    return out
+
+
+def _cell(text: str) -> str:
+    return str(text).replace("|", "\\|")
+
+
+def generate_message_docs() -> str:
+    """The Messages section of docs/protocol.md (tables from MESSAGES, FLAGS, ACK_RESULTS,
+    ERROR_CODES, SET_PARAMS_RULES)."""
+    L = [DOC_BEGIN, ""]
+    w = L.append
+    for m in MESSAGES:
+        w(f"### {m.name} (0x{m.type_id:02X}, {m.direction}, {m.size} B)")
+        w("")
+        w(m.doc)
+        w("")
+        if not m.fields:
+            w("Empty payload.")
+        elif m.name == "SET_PARAMS":
+            w("| # | field | type | unit | range [lo, hi] | default | meaning |")
+            w("|---|---|---|---|---|---|---|")
+            for i, f in enumerate(m.fields):
+                w(f"| {i} | `{f.name}` | {f.ctype} | {f.unit} | [{f.lo:g}, {f.hi:g}] | "
+                  f"{f.default:g} | {_cell(f.doc)} |")
+            w("")
+            w("Rules between fields (`SET_PARAMS_RULES`, checked in this order after every "
+              "range; the first that fails is answered `INCONSISTENT` naming its field):")
+            w("")
+            w("| ACK.field | must hold | why |")
+            w("|---|---|---|")
+            for r in SET_PARAMS_RULES:
+                w(f"| `{r.field}` | `{r.cond}` | {_cell(r.doc)} |")
+        else:
+            w("| field | type | unit | meaning |")
+            w("|---|---|---|---|")
+            for f in m.fields:
+                w(f"| `{f.name}` | {f.ctype} | {f.unit} | {_cell(f.doc)} |")
+        w("")
+    for title, table, name, head in (
+            ("Flags (TELEMETRY.flags)", FLAGS, "FLAGS", "| bit | name | meaning |"),
+            ("ACK.result", ACK_RESULTS, "ACK_RESULTS", "| code | name | meaning |"),
+            ("ERROR.code", ERROR_CODES, "ERROR_CODES", "| code | name | detail |")):
+        notes = _comment_of(name)
+        w(f"### {title}")
+        w("")
+        w(head)
+        w("|---|---|---|")
+        for key, value in table.items():
+            w(f"| {value} | {key} | {_cell(notes.get(key, ''))} |")
+        w("")
+    w(DOC_END)
+    return "\n".join(L) + "\n"
+
+
+def doc_with_messages(text: str) -> str:
+    """``text`` (docs/protocol.md) with its generated section replaced by the current one."""
+    head, rest = text.split(DOC_BEGIN, 1)
+    return head + generate_message_docs() + rest.split(DOC_END + "\n", 1)[1]
+
+
 HEADER_PATH = Path("firmware/pfpa_rig/protocol_gen.h")
 
 
@@ -860,7 +988,10 @@ def main(argv=None) -> int:
     ap = argparse.ArgumentParser(description=__doc__.splitlines()[0])
     ap.add_argument("--header", type=Path, help="write the C header to this path")
     ap.add_argument("--check", type=Path, help="exit 1 if this header differs from the spec")
+    ap.add_argument("--doc", type=Path, help="rewrite the generated section of this doc")
     args = ap.parse_args(argv)
+    if args.doc:
+        args.doc.write_text(doc_with_messages(args.doc.read_text()))
     text = generate_c_header()
     if args.header:
         args.header.write_text(text)
@@ -869,7 +1000,7 @@ def main(argv=None) -> int:
             print(f"{args.check} is out of date; regenerate it with "
                   "`python -m pfpa_blocks.rig.protocol --header ...`", file=sys.stderr)
             return 1
-    if not args.header and not args.check:
+    if not args.header and not args.check and not args.doc:
         sys.stdout.write(text)
     return 0
 
