@@ -78,10 +78,12 @@ def test_telemetry_run_tick_counts_from_start(report):
     "reject_nan", "reject_inf", "reject_out_of_range", "reject_bad_controller",
     "reject_inconsistent", "accept_params", "params_ok_flag",
     "reject_keeps_previous_ack", "reject_keeps_previous",
-    "start_ok", "params_while_running_busy",
+    "start_ok", "params_while_running_busy", "start_while_running_busy",
     "heartbeat_timeout", "restart_ok", "restart_clears_latched",
     "overpressure_vent",
     "position_range_stop", "start_refused_out_of_range",
+    "start_before_rail_lo", "rail_lo_trip", "start_refused_rail_lo",
+    "start_before_rail_hi", "rail_hi_trip", "start_refused_rail_hi",
     "accept_gamma_change",
     "accept_other_model", "start_refused_model_not_compiled", "accept_params_again",
     "start_again", "stop_ack", "stop_valve_safe",
@@ -154,3 +156,75 @@ def test_tick_profile_names_where_the_cycles_go(report):
     assert share.get("pfpa_fw_tick_codes", 0) > 0.05 and share.get("__vector_17", 0) > 0.01
     # nothing outside a known function: the map from addresses to symbols is complete
     assert sum(v for k, v in share.items() if k.startswith("?")) < 0.01
+
+
+
+def test_a_pot_rail_trips_within_a_tick_of_the_sample_that_sees_it(report):
+    # raw code 0 / 1023 whatever the calibration: the conversions run between ticks, so
+    # the first sample of the rail is used (and trips) by the next tick: < 2 ms + a frame
+    lo, hi = report["rail_trip_ms"]
+    assert 0.0 < lo <= 2.5 and 0.0 < hi <= 2.5
+
+
+# --- the link under overload (make -C firmware link-check) ------------------------------
+
+LINK_REPORT = FW / "build" / "link_report.json"
+LINE_BPS = 1_000_000 / 10      # 8N1 at 1 Mbaud
+
+
+@pytest.fixture(scope="module")
+def link_report():
+    require_tools("make", "gcc", "avr-gcc", "avr-g++", "avr-objcopy", "avr-size",
+                  pkg_config=("simavr", "libelf"))
+    t0 = time.time()
+    proc = subprocess.run(["make", "-C", str(FW), "link-check"], capture_output=True, text=True)
+    assert LINK_REPORT.exists() and LINK_REPORT.stat().st_mtime >= t0 - 1, \
+        f"make link-check did not write a report:\n{proc.stdout[-3000:]}\n{proc.stderr[-3000:]}"
+    return json.loads(LINK_REPORT.read_text())
+
+
+@pytest.mark.parametrize("name", ["heartbeats_stopped", "heartbeats_running", "noise_running",
+                                  "loopback_running"])
+def test_overload_degrades_to_counted_drops_never_to_a_reset(link_report, name):
+    sc = link_report["scenarios"][name]
+    assert sc["no_reset"] == 1                                 # no boot HELLO, no tick reset
+    assert 999 <= sc["ticks_per_s_min"] <= sc["ticks_per_s_max"] <= 1001
+    assert sc["overrun"] == 0
+    assert sc["all_counted"] == 1      # every byte on the line: received, dropped or flushed
+    assert sc["valve_safe"] == 1       # vented wherever the run stopped
+    assert 0.0 < sc["hello_ms"] <= 10.0 and sc["resumed"] == 1
+    assert link_report["checks"][f"stress_{name}"]["ok"]
+
+
+def test_the_line_rate_scenarios_run_at_line_rate_and_do_overload(link_report):
+    for name in ("heartbeats_stopped", "heartbeats_running"):
+        sc = link_report["scenarios"][name]
+        assert sc["bytes_fed"] >= 0.85 * LINE_BPS * sc["seconds"]
+        assert sc["rx_overflow_bytes"] > 0        # an overload, handled by counted drops
+    noise = link_report["scenarios"]["noise_running"]
+    assert noise["bytes_fed"] >= 10_000
+
+
+def test_heartbeats_in_a_line_rate_stream_keep_the_run_alive(link_report):
+    sc = link_report["scenarios"]["heartbeats_running"]
+    assert sc["still_running"] == 1 and sc["hb_trip"] == 0 and sc["rx_frames"] > 0
+
+
+def test_the_firmware_s_own_output_looped_back_keeps_no_run_alive(link_report):
+    sc = link_report["scenarios"]["loopback_running"]
+    assert sc["hb_trip"] == 1 and sc["still_running"] == 0
+    assert sc["unknown_type_frames"] > 1000            # the echoes, counted as foreign
+    assert 245.0 <= link_report["loopback_hb_trip_ms"] <= 265.0
+    assert link_report["checks"]["loopback_trips_heartbeat"]["ok"]
+
+
+def test_the_clean_input_rate_while_pidsmc_runs_is_measured(link_report):
+    # the highest swept rate with nothing dropped (documented in docs/firmware.md); above
+    # it the drops are counted: the sweep's overflow grows with the rate
+    for key, sweep in (("max_clean_heartbeat_rate_Bps", "sweep_heartbeats"),
+                       ("max_clean_noise_rate_Bps", "sweep_noise")):
+        rows = link_report[sweep]
+        best = link_report[key]
+        assert best > 0
+        assert all(r["rx_overflow_bytes"] == 0 for r in rows if r["rate_Bps"] <= best)
+        assert rows[-1]["rx_overflow_bytes"] > 0

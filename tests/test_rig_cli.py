@@ -72,3 +72,11 @@ def test_firmware_upload_target_exists_and_uses_the_port():
     line = [ln for ln in r.stdout.splitlines() if ln.startswith("avrdude")]
     assert line and "-P /dev/ttyFAKE0" in line[0] and "-p atmega2560" in line[0]
     assert "flash:w:build/pfpa_rig.hex:i" in line[0]
+
+
+
+def test_rig_diagnose_prints_both_ends_of_the_link(capsys):
+    assert main(["rig", "diagnose", "--port", "sim"]) == 0
+    text = capsys.readouterr().out
+    assert "link, host end:" in text and "CRC errors" in text
+    assert "link, firmware end (since boot):" in text and "dropped (RX buffer full)" in text

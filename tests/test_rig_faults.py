@@ -122,14 +122,15 @@ def test_ctrl_c_during_a_run_keeps_every_sample_and_marks_the_log(tmp_path):
         assert t["u"] == -1.0 and not t["flags"] & (1 << P.FLAGS["RUNNING"])
 
 
-def test_wrong_protocol_version_is_refused_naming_both_versions():
-    theirs = P.PROTOCOL_VERSION + 1
+@pytest.mark.parametrize("theirs", [P.PROTOCOL_VERSION - 1, P.PROTOCOL_VERSION + 1])
+def test_wrong_protocol_version_is_refused_naming_both_versions(theirs):
     with pytest.raises(FirmwareVersionError) as exc:
         SimulatedRig(protocol_version=theirs, firmware_version=(9, 8, 7))
     msg = str(exc.value)
     assert f"protocol version {theirs}" in msg
     assert f"protocol version {P.PROTOCOL_VERSION}" in msg
     assert "9.8.7" in msg
+    assert "make -C firmware upload PORT=" in msg
 
 
 def test_silent_device_times_out_with_advice():
@@ -318,3 +319,33 @@ def test_frames_that_are_no_heartbeat_do_not_keep_a_run_alive():
             time.sleep(0.01)
         assert any(e["code"] == hb_error for e in rig.errors), rig.errors
         assert not rig.read_telemetry()["flags"] & (1 << P.FLAGS["RUNNING"])
+
+
+
+def test_the_firmware_counts_what_it_could_not_use():
+    """LINK_STATUS (emulated firmware): foreign types, wrong lengths and damaged frames
+    are counted, and every byte received is in a frame, discarded or pending."""
+    with SimulatedRig() as rig:
+        before = rig.link_status()
+        hb = P.encode("HEARTBEAT", 7, {"host_ms": 1})
+        damaged = bytearray(hb)
+        damaged[7] ^= 0xFF
+        rig._transport.write(P.encode_frame(0x83, 1, bytes(28)) + P.encode_frame(0x10, 2, b"")
+                             + P.encode_frame(P.BY_NAME["HEARTBEAT"].type_id, 3, b"\0")
+                             + bytes(damaged) + b"\x00\x11")
+        after = rig.link_status()
+        assert after["unknown_type_frames"] - before["unknown_type_frames"] == 2
+        assert after["bad_length_frames"] - before["bad_length_frames"] == 1
+        assert after["crc_errors"] - before["crc_errors"] == 1
+        assert after["rx_bytes"] == (after["rx_frame_bytes"] + after["rx_discarded_bytes"]
+                                     + after["rx_pending_bytes"])
+
+
+def test_a_run_reports_both_ends_of_the_link():
+    with SimulatedRig() as rig:
+        res = rig.run("pidsmc", duration=0.3)
+    fw = res.stats.firmware
+    assert fw is not None and fw["rx_frames"] > 0        # at least START, STOP, heartbeats
+    assert all(fw[k] == 0 for k in ("rx_overflow_bytes", "crc_errors", "unknown_type_frames"))
+    assert res.stats.lossless
+    assert "firmware:" in res.stats.summary() and "B dropped" in res.stats.summary()

@@ -235,11 +235,16 @@ static void post(uint8_t type, const void *payload, uint8_t len) {
  * tick's telemetry and errors in their order, as far as the TX ring has room now; at most
  * what was queued on entry (the tick queues one frame a millisecond, and framing one can
  * take the loop's whole share of a millisecond: an open-ended loop here would not end). */
-static void pump_tx(void) {
+static uint8_t pump_replies(void) {
     while (rq_tail != rq_head) {
-        if (!tx_try_frame(replyq[rq_tail].type, replyq[rq_tail].payload, replyq[rq_tail].len)) return;
+        if (!tx_try_frame(replyq[rq_tail].type, replyq[rq_tail].payload, replyq[rq_tail].len)) return 0;
         rq_tail = (uint8_t)((rq_tail + 1) % REPLYQ);
     }
+    return 1;
+}
+
+static void pump_tx(void) {
+    if (!pump_replies()) return;
     for (uint8_t head = oq_head; oq_tail != head;) {
         uint8_t q = oq_tail;
         if (!tx_try_frame(outq[q].type, outq[q].payload, outq[q].len)) return;
@@ -584,7 +589,10 @@ void pfpa_loop(void) {
         wdt_reset();
         fed_tick = t;
     }
-    if (wdt_hang) { pump_tx(); return; }    /* WDT_TEST: keep the tick, starve the watchdog */
+    if (wdt_hang) {                     /* WDT_TEST: keep the tick, starve the watchdog; */
+        pump_replies();                 /* its ACK goes out, then the line is quiet until */
+        return;                         /* the reset (no frame cut by it) */
+    }
     /* Bounded: at most RX_PER_PASS bytes per pass and none while a reply could not be
      * queued, so the pass ends and the watchdog is fed whatever arrives; bytes the loop
      * cannot take in time are dropped by the RX interrupt and counted. */

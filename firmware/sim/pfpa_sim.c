@@ -694,7 +694,12 @@ static void stress_scenario(stress_t *r, double seconds) {
     settle_ticks(0.05);
     r->ok_resume = cont.seq_gaps == 0 && cont.tick_gaps == 0 && cont.telemetry >= 48;
     cont.monitor = 0;
+    /* no heartbeat in flight while the counters are compared with the bytes fed */
+    int hb_was = hb_on;
+    hb_on = 0;
+    settle_ticks(0.002);
     int have = link_status();
+    hb_on = hb_was;
     if (verbose) fprintf(stderr, "  [%s] at %.4f s: link status %d: fed %llu rx %u ovf %u frame %u disc %u pend %u\n", r->name, sim_s(), have,
                          (unsigned long long)bytes_fed, last_ls.rx_bytes, last_ls.rx_overflow_bytes, last_ls.rx_frame_bytes, last_ls.rx_discarded_bytes, last_ls.rx_pending_bytes);
     const pfpa_link_status_t *s = &last_ls;
@@ -751,8 +756,10 @@ static void stress_stop(void) {
 static double stress_rate_sweep(int kind, FILE *js, const char *name) {
     double best = 0.0;
     fprintf(js, ",\n    \"%s\": [", name);
-    for (int i = 1; i <= 10; i++) {
-        double rate = 10000.0 * i;                        /* 10 .. 100 kB/s (line: 100) */
+    static const double rates[] = {5e3, 7.5e3, 10e3, 12.5e3, 15e3, 17.5e3, 20e3, 25e3, 30e3,
+                                   50e3, 75e3, 100e3};   /* B/s (the line: 100 kB/s) */
+    for (int i = 1; i <= (int)(sizeof rates / sizeof rates[0]); i++) {
+        double rate = rates[i - 1];
         stress_start_run();
         link_status();
         pfpa_link_status_t s0 = last_ls;

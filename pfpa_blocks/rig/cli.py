@@ -55,6 +55,7 @@ def _connect(port: str, speed=None):
 
 def cmd_diagnose(args) -> int:
     from . import protocol as P
+    from .log import firmware_summary
     from .serial_rig import ParamsRejected, RigError, RigNotFound, list_ports
 
     print("serial ports:")
@@ -95,6 +96,12 @@ def cmd_diagnose(args) -> int:
         gaps = rig.stats.seq_gaps - s0
         print(f"telemetry: {rate:.0f} frames/s, {gaps} sequence gaps, "
               f"{rig.stats.crc_errors} CRC errors so far")
+        print(f"link, host end: {rig.stats.host_summary()}")
+        try:
+            print(f"link, firmware end (since boot): {firmware_summary(rig.link_status())}")
+        except RigError as exc:
+            ok = False
+            print(f"link, firmware end: no LINK_STATUS ({exc})")
         t = rig.read_telemetry()
         safe = bool(t["flags"] & (1 << P.FLAGS["SAFE_VALVE"])) and t["u"] == -1.0
         print(f"stopped: x = {t['x'] * 1e3:.3f} mm, P = {t['p'] * 1e-3:.1f} kPa abs, "

@@ -90,6 +90,9 @@ class EmulatedFirmware:
         self.last_x, self.last_p = model.measure()
         self.valve_u = _SAFE_U
         self._rx_error_seen = False
+        self._rx_unknown_seen = False
+        # LINK_STATUS: the counters the firmware keeps (its RX buffer cannot overflow here)
+        self.link = {f.name: 0 for f in P.BY_NAME["LINK_STATUS"].fields}
         self.failure: Exception | None = None   # why the emulated firmware stopped, if it failed
         self._stop = threading.Event()
         self._thread = threading.Thread(target=self._run, daemon=True, name="emulated-firmware")
@@ -114,10 +117,23 @@ class EmulatedFirmware:
         self.replies.append(("ACK", {"cmd_type": frame.type_id, "cmd_seq": frame.seq,
                                      "result": result, "field": field}))
 
+    def _link_status(self) -> dict:
+        d = self.decoder
+        return {**self.link, "tick": self.tick, "rx_discarded_bytes": d.discarded,
+                "rx_pending_bytes": d.pending, "crc_errors": d.crc_errors,
+                "length_errors": d.length_errors}
+
     def _handle(self, fr) -> None:
+        link = self.link
+        link["rx_frames"] += 1
+        link["rx_frame_bytes"] += P.HEADER_LEN + len(fr.payload) + P.CRC_LEN
+        msg = P.BY_TYPE.get(fr.type_id)
         if P.is_host_frame(fr.type_id, len(fr.payload)):   # a heartbeat, as the firmware's
             self.last_host_frame = time.monotonic()
-        msg = P.BY_TYPE.get(fr.type_id)
+        else:
+            self._rx_unknown_seen = True
+            known = msg is not None and msg.direction == "host->fw"
+            link["bad_length_frames" if known else "unknown_type_frames"] += 1
         if msg is None or msg.direction != "host->fw":
             if fr.type_id < 0x80:   # not for fw->host types: each echo would breed a frame
                 self.replies.append(("ERROR", {"code": P.ERROR_CODES["UNKNOWN_TYPE"],
@@ -129,6 +145,8 @@ class EmulatedFirmware:
         name = msg.name
         if name == "HELLO_REQ":
             self._queue_hello()
+        elif name == "LINK_STATUS_REQ":
+            self.replies.append(("LINK_STATUS", self._link_status()))
         elif name == "SET_PARAMS":
             if self.running:
                 self._ack(fr, P.ACK_RESULTS["BUSY"])
@@ -206,6 +224,9 @@ class EmulatedFirmware:
         if self._rx_error_seen:
             f |= _FLAG["RX_ERROR"]
             self._rx_error_seen = False
+        if self._rx_unknown_seen:
+            f |= _FLAG["RX_UNKNOWN"]
+            self._rx_unknown_seen = False
         out += self._frame("TELEMETRY", {"tick": self.tick,
                                          "run_tick": self.run_tick if ran else P.RUN_TICK_STOPPED,
                                          "x": x, "p": p, "xd": xd, "u": u, "flags": f,
@@ -228,6 +249,7 @@ class EmulatedFirmware:
                     data = self.transport.read(0.0)
                 except TransportClosed:
                     return
+                self.link["rx_bytes"] += len(data)
                 for fr in self.decoder.feed(data):
                     self._handle(fr)
                 e = self.decoder.crc_errors + self.decoder.length_errors

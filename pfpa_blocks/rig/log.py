@@ -43,6 +43,24 @@ def sidecar_path(csv_path) -> Path:
     return Path(csv_path).with_suffix(".json")
 
 
+#: The firmware's LINK_STATUS counters that count a loss (bytes or frames that did not
+#: get through): zero on a lossless link.
+FIRMWARE_LOSSES = ("rx_overflow_bytes", "rx_flushed_bytes", "crc_errors", "length_errors",
+                   "unknown_type_frames", "bad_length_frames", "tx_dropped_frames")
+
+
+def firmware_summary(fw: dict) -> str:
+    """One line of the firmware's link counters (a LINK_STATUS dict, or a difference)."""
+    return (f"{fw.get('rx_bytes', 0)} B received, {fw.get('rx_overflow_bytes', 0)} B dropped "
+            f"(RX buffer full), {fw.get('rx_flushed_bytes', 0)} B flushed after an overflow, "
+            f"{fw.get('rx_discarded_bytes', 0)} B discarded by the decoder, "
+            f"{fw.get('crc_errors', 0)} CRC errors, {fw.get('length_errors', 0)} length errors, "
+            f"{fw.get('unknown_type_frames', 0)} frames of unknown type, "
+            f"{fw.get('bad_length_frames', 0)} of wrong length, "
+            f"{fw.get('tx_dropped_frames', 0)} frames dropped on TX, "
+            f"longest loop pause {fw.get('loop_max_ms', 0)} ms")
+
+
 @dataclass
 class LinkStats:
     """What the link delivered and what it lost, counted (never silently dropped).
@@ -52,7 +70,9 @@ class LinkStats:
     ``crc_errors``/``length_errors``/``discarded_bytes``: the decoder's counters;
     ``protocol_errors``: frames with a valid CRC but an unknown type or wrong length;
     ``tx_dropped_flags``: telemetry rows in which the firmware reported having dropped a
-    frame itself (TX buffer full); ``fw_errors``: ERROR frames received.
+    frame itself (TX buffer full); ``fw_errors``: ERROR frames received;
+    ``firmware``: the other end, the firmware's LINK_STATUS counters over the same span
+    (:data:`FIRMWARE_LOSSES` and the rest; None when they could not be read).
     """
 
     samples: int = 0
@@ -64,20 +84,29 @@ class LinkStats:
     protocol_errors: int = 0
     tx_dropped_flags: int = 0
     fw_errors: list = field(default_factory=list)
+    firmware: dict | None = None
 
     @property
     def lossless(self) -> bool:
-        """No gap, no missing tick, no damaged frame."""
+        """No gap, no missing tick, no damaged frame, at either end."""
+        fw_ok = self.firmware is None or not any(self.firmware.get(k) for k in FIRMWARE_LOSSES)
         return (self.seq_gaps == 0 and self.missing_ticks == 0 and self.crc_errors == 0
                 and self.length_errors == 0 and self.protocol_errors == 0
-                and self.tx_dropped_flags == 0)
+                and self.tx_dropped_flags == 0 and fw_ok)
 
-    def summary(self) -> str:
+    def host_summary(self) -> str:
+        """The host end's counters, one line."""
         return (f"{self.samples} samples, {self.seq_gaps} sequence gaps, "
                 f"{self.missing_ticks} missing ticks, {self.crc_errors} CRC errors, "
                 f"{self.length_errors} length errors, {self.discarded_bytes} bytes discarded, "
                 f"{self.protocol_errors} protocol errors, "
                 f"{self.tx_dropped_flags} firmware TX drops")
+
+    def summary(self) -> str:
+        """Both ends' counters, one line."""
+        if self.firmware is None:
+            return self.host_summary() + "; firmware counters not read"
+        return self.host_summary() + "; firmware: " + firmware_summary(self.firmware)
 
     def to_dict(self) -> dict:
         d = asdict(self)

@@ -368,13 +368,20 @@ class Rig:
                 f"(pfpa_blocks {_package_version()}) speaks protocol version "
                 f"{P.PROTOCOL_VERSION}: flash the firmware of this package "
                 f"(firmware {'.'.join(map(str, P.FIRMWARE_VERSION))}, protocol "
-                f"{P.PROTOCOL_VERSION}) with `make -C firmware upload` or the Arduino IDE")
+                f"{P.PROTOCOL_VERSION}) with `make -C firmware upload PORT={self._upload_port()}` "
+                "or the Arduino IDE")
         if h["set_params_len"] != P.BY_NAME["SET_PARAMS"].size:
             raise FirmwareVersionError(
                 f"firmware SET_PARAMS is {h['set_params_len']} B, host's is "
                 f"{P.BY_NAME['SET_PARAMS'].size} B although both claim protocol version "
                 f"{P.PROTOCOL_VERSION}: rebuild and flash the firmware from this package")
         return h
+
+    def _upload_port(self) -> str:
+        """The port to name in the upload command (a serial port, else a placeholder)."""
+        port = getattr(self._transport, "name", None) or self.port
+        return port if isinstance(port, str) and port.startswith(("/dev/", "COM")) \
+            else "/dev/ttyACM0"
 
     @property
     def firmware_version(self) -> str | None:
@@ -608,6 +615,29 @@ class Rig:
                                  "parameter set stays active", reason)
         return vals
 
+    def link_status(self, timeout: float | None = None) -> dict:
+        """The firmware's link counters (LINK_STATUS fields; see docs/protocol.md).
+
+        Raises :class:`RigTimeout` when no answer comes within ``timeout`` (default the
+        rig's) over three requests.
+        """
+        timeout = self.timeout if timeout is None else timeout
+        status_id = P.BY_NAME["LINK_STATUS"].type_id
+        with self._cond:    # an answer to an earlier, repeated request is stale now
+            self._replies[:] = [f for f in self._replies if f.type_id != status_id]
+        for _ in range(3):
+            self._send("LINK_STATUS_REQ")
+            fr = self._wait_reply(lambda f: f.type_id == status_id, timeout / 3)
+            if fr is not None:
+                return fr.fields()
+        raise RigTimeout(f"no LINK_STATUS from {self.describe()} within {timeout:g} s")
+
+    def _link_status_or_none(self) -> dict | None:
+        try:
+            return self.link_status(timeout=min(self.timeout, 0.5))
+        except RigError:
+            return None     # a diagnostic: a run never fails for want of it
+
     def start(self) -> None:
         """Start the loaded controller (raises :class:`RigError` with the reason if refused)."""
         ack = self._command("START", ok_on_retry=("BUSY",))
@@ -697,6 +727,7 @@ class Rig:
                               ("seq_gaps", "crc_errors", "length_errors", "discarded_bytes",
                                "protocol_errors")})
         n_err0 = len(self.errors)
+        fw0 = self._link_status_or_none()
         self._recorder = rec
         reason = None
         cause: BaseException | None = None
@@ -735,6 +766,8 @@ class Rig:
             else:
                 self._emergency_stop()
             stats = self._run_stats(rec, stats0, n_err0)
+            stats.firmware = _counter_difference(
+                fw0, self._link_status_or_none() if self._link_error is None else None)
             complete = rec.ended == "done" and reason is None
             if log is not None:
                 log.finish(complete, stats, reason if not complete else None,
@@ -769,6 +802,15 @@ class Rig:
                           flags=c["flags"][:n], seq=c["seq"][:n], tick=c["tick"][:n],
                           meta=header, stats=stats, complete=complete, log_path=log_path,
                           sysname=self.kind)
+
+
+def _counter_difference(before: dict | None, after: dict | None) -> dict | None:
+    """The firmware's counters over a span (wrapping u32); loop_max_ms is already per span."""
+    if before is None or after is None:
+        return None
+    out = {k: (after[k] - before[k]) & 0xFFFFFFFF for k in after if k not in ("tick", "loop_max_ms")}
+    out["loop_max_ms"] = after["loop_max_ms"]
+    return out
 
 
 def _package_version() -> str:
