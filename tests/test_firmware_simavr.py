@@ -23,18 +23,23 @@ REPORT = FW / "build" / "report.json"
 BUDGET = 16000          # cycles per 1 ms tick at 16 MHz
 
 
-@pytest.fixture(scope="module")
-def report():
+def _make_report(target: str, path: Path) -> dict:
+    """Run ``make -C firmware <target>`` (the harness) and read the report it writes."""
     require_tools("make", "gcc", "avr-gcc", "avr-g++", "avr-objcopy", "avr-size",
                   pkg_config=("simavr", "libelf"))
     t0 = time.time()
-    proc = subprocess.run(["make", "-C", str(FW), "check"], capture_output=True, text=True)
-    assert REPORT.exists() and REPORT.stat().st_mtime >= t0 - 1, \
-        f"make check did not write a report:\n{proc.stdout[-3000:]}\n{proc.stderr[-3000:]}"
-    data = json.loads(REPORT.read_text())
+    proc = subprocess.run(["make", "-C", str(FW), target], capture_output=True, text=True)
+    assert path.exists() and path.stat().st_mtime >= t0 - 1, \
+        f"make {target} did not write a report:\n{proc.stdout[-3000:]}\n{proc.stderr[-3000:]}"
+    data = json.loads(path.read_text())
     data["_make_rc"] = proc.returncode
     data["_log"] = proc.stderr[-4000:]
     return data
+
+
+@pytest.fixture(scope="module")
+def report():
+    return _make_report("check", REPORT)
 
 
 def _check(report, name):
@@ -174,13 +179,7 @@ LINE_BPS = 1_000_000 / 10      # 8N1 at 1 Mbaud
 
 @pytest.fixture(scope="module")
 def link_report():
-    require_tools("make", "gcc", "avr-gcc", "avr-g++", "avr-objcopy", "avr-size",
-                  pkg_config=("simavr", "libelf"))
-    t0 = time.time()
-    proc = subprocess.run(["make", "-C", str(FW), "link-check"], capture_output=True, text=True)
-    assert LINK_REPORT.exists() and LINK_REPORT.stat().st_mtime >= t0 - 1, \
-        f"make link-check did not write a report:\n{proc.stdout[-3000:]}\n{proc.stderr[-3000:]}"
-    return json.loads(LINK_REPORT.read_text())
+    return _make_report("link-check", LINK_REPORT)
 
 
 @pytest.mark.parametrize("name", ["heartbeats_stopped", "heartbeats_running", "noise_running",

@@ -24,8 +24,9 @@ uint16_t pfpa_frame_encode(uint8_t type, uint16_t seq, const uint8_t *payload, u
 
 /* The candidate is buf[start .. start + n): dropping bytes from its front moves start
  * (no copy); the bytes are moved back to buf[0] only when an append reaches the end of
- * buf, at most once per PFPA_FRAME_MAX bytes appended. */
-#define PFPA_DECODER_CAP (2 * PFPA_FRAME_MAX)
+ * buf, at most once per 64 bytes appended (and what moves is only the unfinished
+ * candidate, usually a few bytes). */
+#define PFPA_DECODER_CAP (PFPA_FRAME_MAX + 64)
 typedef struct {
     /* the counters first: the AVR reaches offsets 0..63 from a pointer directly */
     uint16_t start;             /* the candidate's first byte */
@@ -42,6 +43,17 @@ void pfpa_decoder_init(pfpa_decoder_t *d);
 /* Feed one byte. Returns 1 when a frame is complete: read it with the accessors below
  * before the next call. */
 uint8_t pfpa_decoder_feed(pfpa_decoder_t *d, uint8_t byte);
+/* pfpa_decoder_feed with its common case inline: a byte inside a candidate whose header
+ * is in (the loop's per-byte cost at line rate). */
+static inline uint8_t pfpa_decoder_push(pfpa_decoder_t *d, uint8_t byte) {
+    uint16_t at = (uint16_t)(d->start + d->n);
+    if (!d->ready && (uint16_t)(d->n + 1) < d->need && at < PFPA_DECODER_CAP) {
+        d->buf[at] = byte;
+        d->n++;
+        return 0;
+    }
+    return pfpa_decoder_feed(d, byte);
+}
 static inline const uint8_t *pfpa_frame(const pfpa_decoder_t *d) { return d->buf + d->start; }
 static inline uint8_t pfpa_frame_type(const pfpa_decoder_t *d) { return pfpa_frame(d)[2]; }
 static inline uint8_t pfpa_frame_len(const pfpa_decoder_t *d) { return pfpa_frame(d)[3]; }

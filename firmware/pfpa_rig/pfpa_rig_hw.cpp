@@ -32,6 +32,7 @@
 #define TICK_OCR 1999u              /* 16 MHz / 8 / 2000 = 1 kHz */
 #define SAFE_U (-1.0f)              /* safe state: full vent */
 #define RX_PER_PASS 64u            /* bytes decoded per loop() pass at most */
+#define TX_TELEMETRY_FILL 72u      /* TX ring bytes (two telemetry frames) before more telemetry */
 #define LATCHED (PFPA_FLAG_HB_TIMEOUT | PFPA_FLAG_OVERPRESSURE | PFPA_FLAG_POS_RANGE | PFPA_FLAG_OVERRUN)
 
 /* ---- reset cause, kept before anything clears it --------------------------------------- */
@@ -247,6 +248,9 @@ static void pump_tx(void) {
     if (!pump_replies()) return;
     for (uint8_t head = oq_head; oq_tail != head;) {
         uint8_t q = oq_tail;
+        /* telemetry fills the TX ring to TX_TELEMETRY_FILL at most, so that a reply
+         * queued next waits for ~1 ms of line at most, not for a 2.5 ms backlog */
+        if ((uint8_t)(tx_head - tx_tail) > TX_TELEMETRY_FILL) return;
         if (!tx_try_frame(outq[q].type, outq[q].payload, outq[q].len)) return;
         oq_tail = (uint8_t)((q + 1) & (OUTQ - 1));
     }
@@ -623,7 +627,7 @@ void pfpa_loop(void) {
         rx_tail = (uint8_t)(tl + 1);
         taken = 1;
         rx_bytes++;
-        if (pfpa_decoder_feed(&dec, b)) { handle_frame(); room = reply_room(); }
+        if (pfpa_decoder_push(&dec, b)) { handle_frame(); room = reply_room(); }
     }
     if (taken) last_rx_tick = t;
     if (dec.n && !dec.ready && t - last_rx_tick > 5 && reply_room()) {  /* quiet line, stale partial frame */

@@ -593,9 +593,9 @@ static void settle_ticks(double s) { sim_until(s, NULL); }
  * the RX line, then asks for HELLO and LINK_STATUS, and checks: no reset (no unsolicited
  * HELLO, the telemetry tick never goes back), 1000 +/- 1 control interrupts in every
  * simulated second, the valve vented wherever the heartbeat tripped, every byte put on
- * the line counted by the firmware (received, or dropped on RX overflow), the HELLO_REQ
- * answered within 10 ms of the end of the source, and then 50 ms of telemetry without a
- * gap. */
+ * the line counted by the firmware (received, or dropped on RX overflow), a HELLO_REQ
+ * (sent every 2 ms from the end of the source, as a host asks again) answered within 10 ms
+ * of the end, and telemetry without a gap from 10 ms after the end on (for 50 ms). */
 static int c_ls(void) { return got_ls; }
 static int c_hello_answered(void) { return hello_expected == 0; }
 static int c_burst_done(void) {
@@ -688,6 +688,9 @@ static void stress_scenario(stress_t *r, double seconds) {
     r->hello_ms = (double)(hello_cycle - c_end) / 16000.0;
     r->ok_hello = answered && r->hello_ms <= 10.0;
     hello_expected = 0;
+    /* telemetry resumes within 10 ms of the end: no gap from then on, for 50 ms */
+    double left = 0.010 - (double)(avr->cycle - c_end) / 16e6;
+    if (left > 0) settle_ticks(left);
     cont.have_seq = cont.have_tick = 0;
     cont.monitor = 1;
     cont.seq_gaps = cont.tick_gaps = cont.telemetry = 0;
