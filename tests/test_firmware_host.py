@@ -464,6 +464,8 @@ def set_params_cases():
                     found = True
                     break
         assert found, f"no boundary found for rule {rule.cond}"
+    # the calibrations of issue 12 that used to pass: a 1 um full scale, a denormal gain
+    cases += [("issue", _field("pos_gain"), dict(base, pos_gain=g)) for g in (1e-9, 1e-40)]
     return cases
 
 
@@ -492,6 +494,8 @@ def test_the_three_set_params_checkers_agree_on_every_boundary(lib):
             label = (kind, getattr(what, "name", None) or str(what.cond),
                      {k: v for k, v in vals.items() if f32(v) != f32(P.set_params_defaults()[k])})
             assert fw == emu == host == P.validate_set_params(vals).ack, label
+            if kind == "issue":
+                assert fw == (P.ACK_RESULTS["INCONSISTENT"], P.Rule.index_of("pos_gain")), label
             if kind == "range":
                 inside = f32(what.lo) <= vals[what.name] <= f32(what.hi)   # as sent
                 rejected_here = fw == (P.ACK_RESULTS["OUT_OF_RANGE"], P.Rule.index_of(what.name))
