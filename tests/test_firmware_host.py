@@ -94,6 +94,7 @@ def load_lib(path):
     so.pfpa_crc16.argtypes = [ctypes.c_char_p, ctypes.c_uint16]
     so.pfpa_decoder_size.restype = ctypes.c_uint16
     so.pfpa_decoder_init.argtypes = [ctypes.c_void_p]
+    so.pfpa_decoder_counters.argtypes = [ctypes.c_void_p, ctypes.POINTER(ctypes.c_uint32)]
     so.pfpa_decoder_feed_buf.restype = ctypes.c_uint32
     so.pfpa_decoder_feed_buf.argtypes = [ctypes.c_void_p, ctypes.c_char_p, ctypes.c_uint32,
                                          ctypes.c_void_p, ctypes.c_uint32,
@@ -256,12 +257,10 @@ def _c_flush(lib, dec):
 
 
 def _counters(lib, dec):
-    # pfpa_decoder_t: buf[FRAME_MAX], n u16, ready u8, frame_len u16, 3 x u32 (host ABI)
-    import re
-    hdr = (FW / "pfpa_rig" / "pfpa_protocol.h").read_text()
-    assert re.search(r"uint32_t discarded, length_errors, crc_errors;", hdr)
-    raw = dec.raw
-    return struct.unpack_from("<III", raw, len(raw) - 12)
+    """(discarded, length_errors, crc_errors) of a C decoder."""
+    out = (ctypes.c_uint32 * 3)()
+    lib.pfpa_decoder_counters(dec, out)
+    return tuple(out)
 
 
 def _random_stream(rng, n_frames):
@@ -469,6 +468,8 @@ def set_params_cases():
                     found = True
                     break
         assert found, f"no boundary found for rule {rule.cond}"
+    # the calibrations of issue 12 that used to pass: a 1 um full scale, a denormal gain
+    cases += [("issue", _field("pos_gain"), dict(base, pos_gain=g)) for g in (1e-9, 1e-40)]
     return cases
 
 
@@ -497,6 +498,8 @@ def test_the_three_set_params_checkers_agree_on_every_boundary(lib):
             label = (kind, getattr(what, "name", None) or str(what.cond),
                      {k: v for k, v in vals.items() if f32(v) != f32(P.set_params_defaults()[k])})
             assert fw == emu == host == P.validate_set_params(vals).ack, label
+            if kind == "issue":
+                assert fw == (P.ACK_RESULTS["INCONSISTENT"], P.Rule.index_of("pos_gain")), label
             if kind == "range":
                 inside = f32(what.lo) <= vals[what.name] <= f32(what.hi)   # as sent
                 rejected_here = fw == (P.ACK_RESULTS["OUT_OF_RANGE"], P.Rule.index_of(what.name))

@@ -6,10 +6,12 @@ every sample that arrived, readable afterwards. The emulated rig is used: its by
 real protocol frames, damaged by :class:`~pfpa_blocks.rig.transport.FaultyTransport` on
 their way to the host.
 """
+import time
+
 import numpy as np
 import pytest
 
-from pfpa_blocks.rig import (FirmwareVersionError, LinkLost, RigNotFound, RigTimeout,
+from pfpa_blocks.rig import (FirmwareVersionError, LinkLost, RigError, RigNotFound, RigTimeout,
                              RunIncomplete, find_mega, list_ports, read_log)
 from pfpa_blocks.rig import protocol as P
 from pfpa_blocks.rig.emulator import SimulatedRig
@@ -120,14 +122,15 @@ def test_ctrl_c_during_a_run_keeps_every_sample_and_marks_the_log(tmp_path):
         assert t["u"] == -1.0 and not t["flags"] & (1 << P.FLAGS["RUNNING"])
 
 
-def test_wrong_protocol_version_is_refused_naming_both_versions():
-    theirs = P.PROTOCOL_VERSION + 1
+@pytest.mark.parametrize("theirs", [P.PROTOCOL_VERSION - 1, P.PROTOCOL_VERSION + 1])
+def test_wrong_protocol_version_is_refused_naming_both_versions(theirs):
     with pytest.raises(FirmwareVersionError) as exc:
         SimulatedRig(protocol_version=theirs, firmware_version=(9, 8, 7))
     msg = str(exc.value)
     assert f"protocol version {theirs}" in msg
     assert f"protocol version {P.PROTOCOL_VERSION}" in msg
     assert "9.8.7" in msg
+    assert "make -C firmware upload PORT=" in msg
 
 
 def test_silent_device_times_out_with_advice():
@@ -282,3 +285,67 @@ def test_losing_the_first_running_frames_does_not_shift_the_time_axis():
     assert rec.cols["t"][-1] == pytest.approx(0.059)
     assert rec.missing_ticks == 40
     assert rec.samples == 20 and rec.ended == "done"
+
+
+def test_start_while_running_is_busy_and_the_run_goes_on():
+    """START while running: BUSY (firmware and emulator alike); the run is not restarted."""
+    with SimulatedRig() as rig:
+        rig.set_params({})
+        rig.start()
+        k0 = rig.read_telemetry()["run_tick"]
+        with pytest.raises(RigError, match="BUSY"):
+            rig.start()
+        t = rig.read_telemetry()
+        assert t["flags"] & (1 << P.FLAGS["RUNNING"]) and t["run_tick"] > k0
+
+
+def test_frames_that_are_no_heartbeat_do_not_keep_a_run_alive():
+    """Echoed firmware frames, unknown types and wrong lengths keep coming every 10 ms,
+    real heartbeats do not: the run trips HB_TIMEOUT."""
+    hb_error = "HB_TIMEOUT"
+    with SimulatedRig() as rig:
+        rig.set_params({})
+        rig.heartbeat_enabled = False
+        rig.start()
+        fakes = (P.encode_frame(P.BY_NAME["TELEMETRY"].type_id, 1,
+                                P.pack_payload("TELEMETRY", {"tick": 1, "run_tick": 0, "x": 0.0,
+                                                             "p": 1e5, "xd": 0.0, "u": 0.0,
+                                                             "flags": 0, "isr_cycles": 0}))
+                 + P.encode_frame(0x10, 2, b"\0\0\0\0")
+                 + P.encode_frame(P.BY_NAME["HEARTBEAT"].type_id, 3, b"\0\0\0"))
+        deadline = time.monotonic() + 5.0
+        while time.monotonic() < deadline and not any(e["code"] == hb_error for e in rig.errors):
+            rig._transport.write(fakes)
+            time.sleep(0.01)
+        assert any(e["code"] == hb_error for e in rig.errors), rig.errors
+        assert not rig.read_telemetry()["flags"] & (1 << P.FLAGS["RUNNING"])
+
+
+
+def test_the_firmware_counts_what_it_could_not_use():
+    """LINK_STATUS (emulated firmware): foreign types, wrong lengths and damaged frames
+    are counted, and every byte received is in a frame, discarded or pending."""
+    with SimulatedRig() as rig:
+        before = rig.link_status()
+        hb = P.encode("HEARTBEAT", 7, {"host_ms": 1})
+        damaged = bytearray(hb)
+        damaged[7] ^= 0xFF
+        rig._transport.write(P.encode_frame(0x83, 1, bytes(28)) + P.encode_frame(0x10, 2, b"")
+                             + P.encode_frame(P.BY_NAME["HEARTBEAT"].type_id, 3, b"\0")
+                             + bytes(damaged) + b"\x00\x11")
+        after = rig.link_status()
+        assert after["unknown_type_frames"] - before["unknown_type_frames"] == 2
+        assert after["bad_length_frames"] - before["bad_length_frames"] == 1
+        assert after["crc_errors"] - before["crc_errors"] == 1
+        assert after["rx_bytes"] == (after["rx_frame_bytes"] + after["rx_discarded_bytes"]
+                                     + after["rx_pending_bytes"])
+
+
+def test_a_run_reports_both_ends_of_the_link():
+    with SimulatedRig() as rig:
+        res = rig.run("pidsmc", duration=0.3)
+    fw = res.stats.firmware
+    assert fw is not None and fw["rx_frames"] > 0        # at least START, STOP, heartbeats
+    assert all(fw[k] == 0 for k in ("rx_overflow_bytes", "crc_errors", "unknown_type_frames"))
+    assert res.stats.lossless
+    assert "firmware:" in res.stats.summary() and "B dropped" in res.stats.summary()

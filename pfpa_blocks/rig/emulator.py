@@ -90,6 +90,9 @@ class EmulatedFirmware:
         self.last_x, self.last_p = model.measure()
         self.valve_u = _SAFE_U
         self._rx_error_seen = False
+        self._rx_unknown_seen = False
+        # LINK_STATUS: the counters the firmware keeps (its RX buffer cannot overflow here)
+        self.link = {f.name: 0 for f in P.BY_NAME["LINK_STATUS"].fields}
         self.failure: Exception | None = None   # why the emulated firmware stopped, if it failed
         self._stop = threading.Event()
         self._thread = threading.Thread(target=self._run, daemon=True, name="emulated-firmware")
@@ -114,12 +117,27 @@ class EmulatedFirmware:
         self.replies.append(("ACK", {"cmd_type": frame.type_id, "cmd_seq": frame.seq,
                                      "result": result, "field": field}))
 
+    def _link_status(self) -> dict:
+        d = self.decoder
+        return {**self.link, "tick": self.tick, "rx_discarded_bytes": d.discarded,
+                "rx_pending_bytes": d.pending, "crc_errors": d.crc_errors,
+                "length_errors": d.length_errors}
+
     def _handle(self, fr) -> None:
-        self.last_host_frame = time.monotonic()
+        link = self.link
+        link["rx_frames"] += 1
+        link["rx_frame_bytes"] += P.HEADER_LEN + len(fr.payload) + P.CRC_LEN
         msg = P.BY_TYPE.get(fr.type_id)
+        if P.is_host_frame(fr.type_id, len(fr.payload)):   # a heartbeat, as the firmware's
+            self.last_host_frame = time.monotonic()
+        else:
+            self._rx_unknown_seen = True
+            known = msg is not None and msg.direction == "host->fw"
+            link["bad_length_frames" if known else "unknown_type_frames"] += 1
         if msg is None or msg.direction != "host->fw":
-            self.replies.append(("ERROR", {"code": P.ERROR_CODES["UNKNOWN_TYPE"],
-                                           "detail": fr.type_id, "tick": self.tick}))
+            if fr.type_id < 0x80:   # not for fw->host types: each echo would breed a frame
+                self.replies.append(("ERROR", {"code": P.ERROR_CODES["UNKNOWN_TYPE"],
+                                               "detail": fr.type_id, "tick": self.tick}))
             return
         if len(fr.payload) != msg.size:
             self._ack(fr, P.ACK_RESULTS["BAD_LENGTH"])
@@ -127,6 +145,8 @@ class EmulatedFirmware:
         name = msg.name
         if name == "HELLO_REQ":
             self._queue_hello()
+        elif name == "LINK_STATUS_REQ":
+            self.replies.append(("LINK_STATUS", self._link_status()))
         elif name == "SET_PARAMS":
             if self.running:
                 self._ack(fr, P.ACK_RESULTS["BUSY"])
@@ -138,7 +158,9 @@ class EmulatedFirmware:
             self._ack(fr, result, field)
         elif name == "START":
             v = self.values
-            if not self.params_ok:
+            if self.running or self._start_pending:
+                self._ack(fr, P.ACK_RESULTS["BUSY"])    # the run goes on
+            elif not self.params_ok:
                 self._ack(fr, P.ACK_RESULTS["NO_PARAMS"])
             elif self.last_p > v["p_max"] or not v["x_min"] <= self.last_x <= v["x_max"]:
                 self._ack(fr, P.ACK_RESULTS["UNSAFE"])
@@ -163,14 +185,13 @@ class EmulatedFirmware:
         if self._stop_pending:
             self._stop_pending = False
             self.running = False
-        if self._start_pending:
+        if self._start_pending:             # only set while stopped (START is BUSY running)
             self._start_pending = False
-            if not self.running:
-                self.model.start(v)
-                self.flags &= ~_LATCHED
-                self.last_host_frame = time.monotonic()
-                self.running = True
-                self.run_tick = 0
+            self.model.start(v)
+            self.flags &= ~_LATCHED
+            self.last_host_frame = time.monotonic()
+            self.running = True
+            self.run_tick = 0
         u, xd, extra = _SAFE_U, v["traj_offset"], 0
         trip, ran = None, False
         if self.running:
@@ -203,6 +224,9 @@ class EmulatedFirmware:
         if self._rx_error_seen:
             f |= _FLAG["RX_ERROR"]
             self._rx_error_seen = False
+        if self._rx_unknown_seen:
+            f |= _FLAG["RX_UNKNOWN"]
+            self._rx_unknown_seen = False
         out += self._frame("TELEMETRY", {"tick": self.tick,
                                          "run_tick": self.run_tick if ran else P.RUN_TICK_STOPPED,
                                          "x": x, "p": p, "xd": xd, "u": u, "flags": f,
@@ -225,6 +249,7 @@ class EmulatedFirmware:
                     data = self.transport.read(0.0)
                 except TransportClosed:
                     return
+                self.link["rx_bytes"] += len(data)
                 for fr in self.decoder.feed(data):
                     self._handle(fr)
                 e = self.decoder.crc_errors + self.decoder.length_errors

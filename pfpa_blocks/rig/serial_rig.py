@@ -380,13 +380,20 @@ class Rig:
                 f"(pfpa_blocks {_package_version()}) speaks protocol version "
                 f"{P.PROTOCOL_VERSION}: flash the firmware of this package "
                 f"(firmware {'.'.join(map(str, P.FIRMWARE_VERSION))}, protocol "
-                f"{P.PROTOCOL_VERSION}) with `make -C firmware upload` or the Arduino IDE")
+                f"{P.PROTOCOL_VERSION}) with `make -C firmware upload PORT={self._upload_port()}` "
+                "or the Arduino IDE")
         if h["set_params_len"] != P.BY_NAME["SET_PARAMS"].size:
             raise FirmwareVersionError(
                 f"firmware SET_PARAMS is {h['set_params_len']} B, host's is "
                 f"{P.BY_NAME['SET_PARAMS'].size} B although both claim protocol version "
                 f"{P.PROTOCOL_VERSION}: rebuild and flash the firmware from this package")
         return h
+
+    def _upload_port(self) -> str:
+        """The port to name in the upload command (a serial port, else a placeholder)."""
+        port = getattr(self._transport, "name", None) or self.port
+        return port if isinstance(port, str) and port.startswith(("/dev/", "COM")) \
+            else "/dev/ttyACM0"
 
     @property
     def firmware_version(self) -> str | None:
@@ -472,17 +479,18 @@ class Rig:
                 self._cond.wait(left)
 
     def _command(self, name: str, values: dict | None = None, timeout: float | None = None,
-                 attempts: int = 3) -> dict:
+                 attempts: int = 3, ok_on_retry: tuple = ()) -> dict:
         """Send a command and return its ACK fields (any result).
 
-        A lost frame or ACK (a damaged link) is retried: every command is idempotent on
-        the firmware (SET_PARAMS replaces the whole set, START while running and STOP
-        while stopped change nothing).
+        A lost frame or ACK (a damaged link) is retried: SET_PARAMS replaces the whole set
+        and STOP while stopped changes nothing; START while running answers BUSY and the
+        run goes on, so a START whose ACK was lost is retried with ``ok_on_retry=
+        ("BUSY",)``: on a retry those results count as OK.
         """
         type_id = P.BY_NAME[name].type_id
         ack_id = P.BY_NAME["ACK"].type_id
         wait = (self.timeout if timeout is None else timeout) / attempts
-        for _ in range(attempts):
+        for attempt in range(attempts):
             seq = self._send(name, values)
 
             def is_ack(f, seq=seq):
@@ -495,7 +503,10 @@ class Rig:
                 return a["cmd_type"] == type_id and a["cmd_seq"] == seq
             fr = self._wait_reply(is_ack, wait)
             if fr is not None:
-                return fr.fields()
+                ack = fr.fields()
+                if attempt and _ACK_NAMES.get(ack["result"]) in ok_on_retry:
+                    ack["result"] = P.ACK_RESULTS["OK"]
+                return ack
         raise RigTimeout(f"no ACK to {name} from {self.describe()} after {attempts} attempts "
                          f"within {wait * attempts:g} s")
 
@@ -616,9 +627,32 @@ class Rig:
                                  "parameter set stays active", reason)
         return vals
 
+    def link_status(self, timeout: float | None = None) -> dict:
+        """The firmware's link counters (LINK_STATUS fields; see docs/protocol.md).
+
+        Raises :class:`RigTimeout` when no answer comes within ``timeout`` (default the
+        rig's) over three requests.
+        """
+        timeout = self.timeout if timeout is None else timeout
+        status_id = P.BY_NAME["LINK_STATUS"].type_id
+        with self._cond:    # an answer to an earlier, repeated request is stale now
+            self._replies[:] = [f for f in self._replies if f.type_id != status_id]
+        for _ in range(3):
+            self._send("LINK_STATUS_REQ")
+            fr = self._wait_reply(lambda f: f.type_id == status_id, timeout / 3)
+            if fr is not None:
+                return fr.fields()
+        raise RigTimeout(f"no LINK_STATUS from {self.describe()} within {timeout:g} s")
+
+    def _link_status_or_none(self) -> dict | None:
+        try:
+            return self.link_status(timeout=min(self.timeout, 0.5))
+        except RigError:
+            return None     # a diagnostic: a run never fails for want of it
+
     def start(self) -> None:
         """Start the loaded controller (raises :class:`RigError` with the reason if refused)."""
-        ack = self._command("START")
+        ack = self._command("START", ok_on_retry=("BUSY",))
         if ack["result"] != P.ACK_RESULTS["OK"]:
             reason = _ACK_NAMES.get(ack["result"], f"code {ack['result']}")
             t = self.last_telemetry or {}
@@ -703,6 +737,7 @@ class Rig:
                               ("seq_gaps", "crc_errors", "length_errors", "discarded_bytes",
                                "protocol_errors")})
         n_err0 = len(self.errors)
+        fw0 = self._link_status_or_none()
         self._recorder = rec
         reason = None
         cause: BaseException | None = None
@@ -741,6 +776,8 @@ class Rig:
             else:
                 self._emergency_stop()
             stats = self._run_stats(rec, stats0, n_err0)
+            stats.firmware = _counter_difference(
+                fw0, self._link_status_or_none() if self._link_error is None else None)
             complete = rec.ended == "done" and reason is None
             if log is not None:
                 log.finish(complete, stats, reason if not complete else None,
@@ -775,6 +812,15 @@ class Rig:
                           flags=c["flags"][:n], seq=c["seq"][:n], tick=c["tick"][:n],
                           meta=header, stats=stats, complete=complete, log_path=log_path,
                           sysname=self.kind)
+
+
+def _counter_difference(before: dict | None, after: dict | None) -> dict | None:
+    """The firmware's counters over a span (wrapping u32); loop_max_ms is already per span."""
+    if before is None or after is None:
+        return None
+    out = {k: (after[k] - before[k]) & 0xFFFFFFFF for k in after if k not in ("tick", "loop_max_ms")}
+    out["loop_max_ms"] = after["loop_max_ms"]
+    return out
 
 
 def _package_version() -> str:
