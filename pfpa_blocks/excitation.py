@@ -284,7 +284,7 @@ def _driving_fields(program) -> str:
 
 def check_excitation(program, plant: PlantParams, duration_s: float, x0: float = 0.0,
                      x_limit: float | None = None, p_limit: float | None = None,
-                     Ts: float = TS_DEFAULT) -> dict:
+                     Ts: float = TS_DEFAULT, integrator: str = "LSODA") -> dict:
     """Refuse a program that would leave the stroke or exceed a pressure limit.
 
     The program is simulated open loop on ``plant`` from rest at ``x0`` (the package's
@@ -303,6 +303,8 @@ def check_excitation(program, plant: PlantParams, duration_s: float, x0: float =
         Largest allowed position [m] (default: ``plant.x_max``, the valid stroke).
     p_limit : float, optional
         Largest allowed absolute pressure [Pa] (default: no limit beyond the supply).
+    integrator : {"LSODA", "rk4"}
+        As :func:`pfpa_blocks.openloop.simulate_open_loop` (default the faster one).
 
     Returns
     -------
@@ -320,7 +322,7 @@ def check_excitation(program, plant: PlantParams, duration_s: float, x0: float =
     _check("x_limit", x_limit, plant.x_min, plant.x_max, high_open=False)
     n = ticks(duration_s, Ts, "duration_s") + 1
     u = program.commands(n, Ts)
-    run = simulate_open_loop(u, plant, x0=x0, Ts=Ts)
+    run = simulate_open_loop(u, plant, x0=x0, Ts=Ts, integrator=integrator)
     x_peak, p_peak = float(np.max(run.x)), float(np.max(run.p))
     if x_peak >= x_limit:
         k = int(np.argmax(run.x >= x_limit))

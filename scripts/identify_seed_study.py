@@ -1,0 +1,71 @@
+"""Identification on simulated rigs over many seeds: errors, interval coverage, fits.
+
+    .venv/bin/python scripts/identify_seed_study.py --seeds 20 [--integrator rk4] [--json]
+
+Each seed draws a perturbed plant (pfpa_blocks.simulated_logs.perturbed_plant, +/-25 %
+on stiffness scale, discharge coefficient, damping and supply pressure), simulates the
+standard open-loop experiments with realistic sensors and identifies it from the logs.
+Printed per parameter: the largest relative error, and the share of seeds whose true
+value lies in the reported 95 % interval; and the smallest held-out position fit.
+"""
+from __future__ import annotations
+
+import argparse
+import json
+import tempfile
+
+from pfpa_blocks.identify import identify_logs
+from pfpa_blocks.simulated_logs import PERTURBED_FIELDS, perturbed_plant, simulate_identification_logs
+
+
+def one_seed(seed: int, integrator: str) -> dict:
+    truth, mult = perturbed_plant(seed)
+    with tempfile.TemporaryDirectory() as d:
+        res = identify_logs(simulate_identification_logs(d, truth, seed=seed,
+                                                         integrator=integrator))
+    row = {"seed": seed, "multipliers": mult, "branches_differ": res.branches_differ,
+           "dead_time_ticks": res.delay_ticks, "residual_rms": res.residual_rms,
+           "fit": min(v["fit_identified"] for v in res.validation.values()),
+           "fit_paper": min(v["fit_paper"] for v in res.validation.values()),
+           "warnings": res.warnings}
+    for name in PERTURBED_FIELDS:
+        est = res.estimates.get(name)
+        if est is None:                       # the branches were split
+            est = res.estimates["discharge_fill"]
+        true = getattr(truth, name)
+        lo, hi = est.interval
+        row[name] = {"true": true, "value": est.value, "rel_err": est.value / true - 1.0,
+                     "covered": bool(lo <= true <= hi)}
+    return row
+
+
+def main(argv=None) -> int:
+    ap = argparse.ArgumentParser(description=__doc__.splitlines()[0])
+    ap.add_argument("--seeds", type=int, default=20)
+    ap.add_argument("--first", type=int, default=0)
+    ap.add_argument("--integrator", default="rk4", choices=["rk4", "LSODA"],
+                    help="the simulated rig's integrator (the fit always uses LSODA)")
+    ap.add_argument("--json", action="store_true")
+    args = ap.parse_args(argv)
+    rows = []
+    for seed in range(args.first, args.first + args.seeds):
+        rows.append(one_seed(seed, args.integrator))
+        if args.json:
+            print(json.dumps(rows[-1]), flush=True)
+    n = len(rows)
+    print(f"{n} seeds, simulated rig integrator {args.integrator}")
+    for name in PERTURBED_FIELDS:
+        worst = max(abs(r[name]["rel_err"]) for r in rows)
+        cov = sum(r[name]["covered"] for r in rows) / n
+        print(f"  {name:22s} max |rel err| {100 * worst:.3f} %   95 % interval covers "
+              f"{100 * cov:.0f} % of seeds")
+    print(f"  held-out position fit: min {min(r['fit'] for r in rows):.2f} % "
+          f"(paper's model: min {min(r['fit_paper'] for r in rows):.1f} %)")
+    print(f"  branches split in {sum(r['branches_differ'] for r in rows)} of {n} seeds; "
+          f"dead time {sorted({r['dead_time_ticks'] for r in rows})} ticks; residual rms "
+          f"{min(r['residual_rms'] for r in rows):.3f}..{max(r['residual_rms'] for r in rows):.3f}")
+    return 0
+
+
+if __name__ == "__main__":
+    raise SystemExit(main())

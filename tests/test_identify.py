@@ -1,0 +1,183 @@
+"""Identification from simulated open-loop rig logs (pfpa_blocks.identify)."""
+import json
+import math
+
+import numpy as np
+import pytest
+
+from pfpa_blocks import physics
+from pfpa_blocks.excitation import PRBS, SquareWave, Staircase
+from pfpa_blocks.identify import (IdentificationError, RestSegment, fit_dynamics,
+                                  fit_stiffness_scale, identify_logs, normalised_fit,
+                                  read_experiment, sensor_checks)
+from pfpa_blocks.params import PlantParams
+from pfpa_blocks.rig.log import read_log
+from pfpa_blocks.rig.model_file import load_rig_model
+from pfpa_blocks.simulated_logs import (PERTURBED_FIELDS, STANDARD_EXPERIMENTS, ExperimentSpec,
+                                        perturbed_plant, realistic_sensors,
+                                        simulate_experiment_log,
+                                        simulate_identification_logs)
+
+#: Seeds of the fast acceptance test (scripts/identify_seed_study.py runs many more).
+SEEDS = (0, 1)
+
+
+@pytest.fixture(scope="module")
+def identified(tmp_path_factory):
+    """(truth, logs, result) per seed: the simulated rig steps like the sampled loop
+    (RK4); the fit uses LSODA."""
+    out = {}
+    for seed in SEEDS:
+        truth, _ = perturbed_plant(seed)
+        d = tmp_path_factory.mktemp(f"seed{seed}")
+        paths = simulate_identification_logs(d, truth, seed=seed, integrator="rk4")
+        out[seed] = (truth, paths, identify_logs(paths))
+    return out
+
+
+def _estimate(res, name):
+    return res.estimates.get(name) or res.estimates["discharge_fill"]
+
+
+@pytest.mark.parametrize("seed", SEEDS)
+def test_accuracy_and_held_out_fit(identified, seed):
+    truth, _, res = identified[seed]
+    for name, tol in (("stiffness_scale", 0.03), ("discharge_coefficient", 0.03),
+                      ("damping", 0.10)):
+        est = _estimate(res, name)
+        assert abs(est.value / getattr(truth, name) - 1.0) < tol, (name, est, truth)
+    for v in res.validation.values():
+        assert v["fit_identified"] >= 90.0
+    assert res.validation, "the standard experiments hold one out"
+
+
+def test_true_values_inside_their_intervals_in_90_percent(identified):
+    hits = []
+    for truth, _, res in identified.values():
+        for name in PERTURBED_FIELDS:
+            lo, hi = _estimate(res, name).interval
+            hits.append(lo <= getattr(truth, name) <= hi)
+    assert np.mean(hits) >= 0.9, hits
+
+
+def test_identified_model_beats_the_papers_on_a_perturbed_rig(identified):
+    for _, _, res in identified.values():
+        for v in res.validation.values():
+            assert v["fit_identified"] > v["fit_paper"]
+
+
+def test_residual_is_at_the_sensor_noise_and_dead_time_found(identified):
+    for truth, _, res in identified.values():
+        assert 0.8 < res.residual_rms < 1.25
+        assert res.delay_ticks == realistic_sensors().delay_ticks
+
+
+def test_sensor_noise_estimate_matches_the_sensor_model(identified):
+    _, paths, res = next(iter(identified.values()))
+    expected = math.sqrt(realistic_sensors().position_noise_variance())
+    assert res.sensors.sigma_x == pytest.approx(expected, rel=0.25)
+
+
+def test_model_file_is_accepted_by_the_rig(identified, tmp_path):
+    truth, _, res = identified[SEEDS[0]]
+    path = res.write_model(tmp_path / "my_rig.json")
+    model = load_rig_model(path)
+    for name in ("stiffness_scale", "damping", "discharge_coefficient", "p_tank"):
+        assert getattr(model.plant, name) == pytest.approx(getattr(res.plant, name))
+    report = json.loads((tmp_path / "my_rig.report.json").read_text())
+    assert {r["name"] for r in report["estimates"]} >= {"damping", "stiffness_scale"}
+
+
+def test_table_and_plot(identified):
+    _, _, res = identified[SEEDS[0]]
+    table = res.table()
+    for name in ("stiffness_scale", "damping", "p_tank", "95 % interval", "paper"):
+        assert name in table
+    matplotlib = pytest.importorskip("matplotlib")
+    matplotlib.use("Agg")
+    fig = res.plot()
+    assert len(fig.axes) == 3 and len(fig.axes[1].lines) == 3
+
+
+def test_stiffness_scale_from_exact_rest_points():
+    plant = PlantParams(stiffness_scale=700.0)
+    rest = []
+    for p in np.linspace(150e3, 430e3, 6):
+        x = physics.equilibrium_position(p, plant)
+        rest.append(RestSegment(0.0, x, p, 0.0, 0.0, 1))
+    ks, se = fit_stiffness_scale(rest, PlantParams())
+    assert ks == pytest.approx(700.0, rel=1e-9) and se < 1e-6
+
+
+def test_normalised_fit_definition():
+    y = np.array([0.0, 1.0, 2.0, 3.0])
+    assert normalised_fit(y, y) == 100.0
+    assert normalised_fit(y, np.full(4, y.mean())) == pytest.approx(0.0)
+
+
+@pytest.fixture(scope="module")
+def static_log(tmp_path_factory):
+    d = tmp_path_factory.mktemp("static")
+    return simulate_experiment_log(d / "static.csv", STANDARD_EXPERIMENTS["static"],
+                                   PlantParams(), integrator="LSODA")
+
+
+def test_no_vent_branch_data_is_named(static_log, tmp_path):
+    fill_only = ExperimentSpec("dynamic", SquareWave(amplitude=0.3, period_s=1.0, offset=0.5),
+                               1.0)
+    dyn = simulate_experiment_log(tmp_path / "dyn.csv", fill_only, PlantParams(),
+                                  integrator="LSODA")
+    with pytest.raises(ValueError, match="no vent-branch data"):
+        identify_logs([static_log, dyn])
+
+
+def test_missing_experiments_are_named(static_log, tmp_path):
+    with pytest.raises(ValueError, match="no dynamic experiment"):
+        identify_logs([static_log])
+    no_fill = ExperimentSpec("static", Staircase(levels=(-1.0, 0.3, 0.0), dwell_s=(0.3, 0.05, 0.3)),
+                             0.65)
+    path = simulate_experiment_log(tmp_path / "s.csv", no_fill, PlantParams(), integrator="LSODA")
+    with pytest.raises(ValueError, match="no supply-pressure data"):
+        sensor_checks([read_experiment(path)])
+
+
+def test_a_fit_that_does_not_converge_says_so(static_log, tmp_path):
+    spec = ExperimentSpec("dynamic", PRBS(amplitude=0.6, bit_period_s=0.04), 0.6)
+    dyn = read_experiment(simulate_experiment_log(tmp_path / "d.csv", spec, PlantParams(),
+                                                  integrator="LSODA"))
+    sc = sensor_checks([read_experiment(static_log)])
+    start = PlantParams(damping=300.0, discharge_coefficient=0.2)
+    with pytest.raises(IdentificationError, match=r"did not converge.*residual rms"):
+        fit_dynamics([dyn], start, sc.sigma_x, sc.sigma_p, 1e-4, delay=1, max_nfev=2)
+
+
+def test_logs_with_missing_ticks_or_no_role_are_refused(static_log, tmp_path):
+    cols, meta = read_log(static_log)
+    lines = static_log.read_text().splitlines()
+    gap = tmp_path / "gap.csv"
+    gap.write_text("\n".join(lines[:100] + lines[101:]) + "\n")
+    (tmp_path / "gap.json").write_text(json.dumps(meta))
+    with pytest.raises(ValueError, match="not consecutive"):
+        read_experiment(gap)
+    meta.pop("identify_role")
+    (tmp_path / "gap.json").write_text(json.dumps(meta))
+    with pytest.raises(ValueError, match="identify_role"):
+        read_experiment(gap)
+
+
+def test_simulated_log_refuses_an_excitation_leaving_the_stroke(tmp_path):
+    spec = ExperimentSpec("dynamic", SquareWave(amplitude=1.0, period_s=2.0), 1.0)
+    with pytest.raises(ValueError, match="square.amplitude"):
+        simulate_experiment_log(tmp_path / "x.csv", spec, PlantParams(), x_limit=20e-3)
+    assert not (tmp_path / "x.csv").exists()
+
+
+def test_perturbed_plant_stays_within_its_spread():
+    base = PlantParams()
+    for seed in range(5):
+        plant, mult = perturbed_plant(seed)
+        for name in PERTURBED_FIELDS:
+            assert 0.75 <= mult[name] <= 1.25
+            assert getattr(plant, name) == pytest.approx(getattr(base, name) * mult[name])
+    with pytest.raises(ValueError, match="spread"):
+        perturbed_plant(0, spread=0.9)
