@@ -110,6 +110,7 @@ nav:
       - Simulation paths: simulation.md
       - Sampled-data controller: sampled-data.md
       - State estimation: estimation.md
+  - Identifying your rig: identify.md
   - Benchmark results: benchmarks.md
   - Hardware: hardware.md
   - Rig:
@@ -130,6 +131,7 @@ nav:
       - sampled: api/sampled.md
       - sensors: api/sensors.md
       - estimators: api/estimators.md
+      - identify: api/identify.md
       - sweep: api/sweep.md
       - metrics: api/metrics.md
       - experiments: api/experiments.md

@@ -3,6 +3,7 @@
 ``pfpa compare``    run the paper's tracking tests for every registered controller.
 ``pfpa linearize``  operating point, poles, zeros and PID margins at a position.
 ``pfpa rig``        the rig: ``diagnose``, ``run`` (board, emulator or firmware in the loop).
+``pfpa identify``   the plant from open-loop rig logs: table, rig model file, plot.
 """
 from __future__ import annotations
 
@@ -92,6 +93,8 @@ def build_parser() -> argparse.ArgumentParser:
     p.set_defaults(func=_cmd_linearize)
     from .rig.cli import add_rig_parser
     add_rig_parser(sub)
+    from .identify_cli import add_identify_parser
+    add_identify_parser(sub)
     return parser
 
 

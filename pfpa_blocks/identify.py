@@ -488,7 +488,7 @@ class IdentificationResult:
             lo, hi = e.interval
             out.append({"name": e.name, "unit": e.unit, "value": e.value, "se": e.se,
                         "ci_low": lo, "ci_high": hi, "paper": e.paper,
-                        "identified": e.identified})
+                        "identified": bool(e.identified)})
         return out
 
     def table(self) -> str:
@@ -570,7 +570,7 @@ def _flag(name: str, value: float, se: float, worst_corr: float, out: list) -> b
                f"{se:.3g}, largest correlation {worst_corr:.3f})")
         out.append(msg)
         warnings.warn(msg, IdentifiabilityWarning, stacklevel=3)
-    return ok
+    return bool(ok)
 
 
 def identify_logs(paths, initial: PlantParams | None = None, split: str = "auto",
@@ -616,8 +616,8 @@ def identify_logs(paths, initial: PlantParams | None = None, split: str = "auto"
         notes.append(f"pressure reads {sc.p_atm_read * 1e-3:.2f} kPa when vented, "
                      f"{initial.p_atm * 1e-3:.2f} kPa expected: check the sensor offset")
     for e in exps:
-        if e.x[0] > 3 * sc.lsb_x + sc.position_zero or e.p[0] > initial.p_atm + 5 * sc.sigma_p \
-                + 3 * sc.lsb_p:
+        if (e.x[0] > sc.position_zero + 3 * sc.lsb_x + 5 * sc.sigma_x
+                or e.p[0] > sc.p_atm_read + 3 * sc.lsb_p + 5 * sc.sigma_p):
             raise ValueError(f"{e.name}: does not start at rest vented (x = "
                              f"{e.x[0] * 1e3:.3f} mm, p = {e.p[0] * 1e-3:.2f} kPa)")
     base = initial.replace(p_tank=sc.p_supply)

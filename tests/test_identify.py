@@ -18,8 +18,9 @@ from pfpa_blocks.simulated_logs import (PERTURBED_FIELDS, STANDARD_EXPERIMENTS, 
                                         simulate_experiment_log,
                                         simulate_identification_logs)
 
-#: Seeds of the fast acceptance test (scripts/identify_seed_study.py runs many more).
-SEEDS = (0, 1)
+#: Seeds of the fast acceptance test: the first three (scripts/identify_seed_study.py runs
+#: 20 and reports per-parameter coverage).
+SEEDS = (0, 1, 2)
 
 
 @pytest.fixture(scope="module")
@@ -52,12 +53,15 @@ def test_accuracy_and_held_out_fit(identified, seed):
 
 
 def test_true_values_inside_their_intervals_in_90_percent(identified):
-    hits = []
+    hits = {name: [] for name in PERTURBED_FIELDS}
     for truth, _, res in identified.values():
         for name in PERTURBED_FIELDS:
             lo, hi = _estimate(res, name).interval
-            hits.append(lo <= getattr(truth, name) <= hi)
-    assert np.mean(hits) >= 0.9, hits
+            hits[name].append(lo <= getattr(truth, name) <= hi)
+    every = [h for v in hits.values() for h in v]
+    assert np.mean(every) >= 0.9, hits
+    # with three seeds a parameter may miss once (a 95 % interval misses 1 in 20)
+    assert all(sum(v) >= len(SEEDS) - 1 for v in hits.values()), hits
 
 
 def test_identified_model_beats_the_papers_on_a_perturbed_rig(identified):
@@ -181,3 +185,31 @@ def test_perturbed_plant_stays_within_its_spread():
             assert getattr(plant, name) == pytest.approx(getattr(base, name) * mult[name])
     with pytest.raises(ValueError, match="spread"):
         perturbed_plant(0, spread=0.9)
+
+
+def test_cli_identify_writes_a_model_file_the_firmware_generator_accepts(identified, tmp_path,
+                                                                        capsys):
+    import subprocess
+    import sys
+    from pathlib import Path
+
+    from pfpa_blocks.cli import main
+
+    _, paths, _ = identified[SEEDS[0]]
+    out = tmp_path / "my_rig.json"
+    assert main(["identify", *map(str, paths), "--out", str(out)]) == 0
+    assert "95 % interval" in capsys.readouterr().out
+    assert load_rig_model(out).plant.damping > 0
+    gen = Path(__file__).resolve().parents[1] / "firmware" / "tools" / "gen_model_tables.py"
+    header = tmp_path / "model_tables.h"
+    done = subprocess.run([sys.executable, str(gen), "--model", str(out), "--out", str(header)],
+                          capture_output=True, text=True)
+    assert done.returncode == 0, done.stderr
+    assert "my_rig.json" in header.read_text()
+
+
+def test_cli_identify_without_logs_is_bad_input(capsys):
+    from pfpa_blocks.cli import main
+
+    assert main(["identify"]) == 2
+    assert "logs" in capsys.readouterr().err
