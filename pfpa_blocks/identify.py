@@ -25,8 +25,9 @@ c. **Dynamic fit** (:func:`fit_dynamics`): the discharge coefficients of the fil
 d. **Uncertainty**: covariance ``s^2 (J^T J)^-1`` from the Jacobian at the solution
    (``s^2``: the reduced chi-square), standard errors, 95 % intervals
    (``value +/- 1.96 se``), correlations. A parameter is reported *not identified*
-   (with a warning) when its 95 % half-interval exceeds half its value or its
-   correlation with another parameter exceeds 0.99 (rule fixed before any fit).
+   (with a warning) when its 95 % half-interval exceeds half its value, its
+   correlation with another parameter exceeds 0.99 (rule fixed before any fit), or the
+   fit stopped at one of its bounds.
 e. **Validation** on held-out logs: the normalised fit
    ``100 (1 - ||y - y_hat|| / ||y - mean(y)||)`` of the position, for the identified
    model and for the paper's model (:class:`PlantParams` defaults), both with the
@@ -319,6 +320,7 @@ class DynamicFit:
     residual_rms: float
     nfev: int
     delay_costs: dict
+    at_bound: list = field(default_factory=list)
 
 
 def fit_dynamics(dynamic: list, base: PlantParams, sigma_x: float, sigma_p: float,
@@ -404,7 +406,8 @@ def fit_dynamics(dynamic: list, base: PlantParams, sigma_x: float, sigma_p: floa
     except np.linalg.LinAlgError:
         cov_theta = np.full((n, n), np.inf)
     return DynamicFit(names, sol.x * nominal, cov_theta * np.outer(nominal, nominal), d, rms,
-                      int(sol.nfev), costs)
+                      int(sol.nfev), costs,
+                      [k for k, a in zip(names, sol.active_mask) if a != 0])
 
 
 # --- d./e. the result ------------------------------------------------------------------
@@ -562,12 +565,15 @@ class IdentificationResult:
         return fig
 
 
-def _flag(name: str, value: float, se: float, worst_corr: float, out: list) -> bool:
+def _flag(name: str, value: float, se: float, worst_corr: float, out: list,
+          at_bound: bool = False) -> bool:
     """The identification rule of the module docstring (d)."""
-    ok = math.isfinite(se) and Z95 * se <= 0.5 * abs(value) and worst_corr <= 0.99
+    ok = (math.isfinite(se) and Z95 * se <= 0.5 * abs(value) and worst_corr <= 0.99
+          and not at_bound)
     if not ok:
         msg = (f"{name} is not identified by these data (value {value:.4g}, standard error "
-               f"{se:.3g}, largest correlation {worst_corr:.3f})")
+               f"{se:.3g}, largest correlation {worst_corr:.3f}"
+               f"{', at a bound of the fit' if at_bound else ''})")
         out.append(msg)
         warnings.warn(msg, IdentifiabilityWarning, stacklevel=3)
     return bool(ok)
@@ -669,7 +675,8 @@ def identify_logs(paths, initial: PlantParams | None = None, split: str = "auto"
         estimates[name] = Estimate(name, float(fit.values[i]), float(se[i]),
                                    _nominal(paper, name),
                                    _flag(name, float(fit.values[i]), float(se[i]),
-                                         max(others, default=0.0), notes))
+                                         max(others, default=0.0), notes,
+                                         name in fit.at_bound))
     estimates["dead_time"] = Estimate("dead_time", fit.delay * TS_DEFAULT, 0.0, 0.0)
     correlations = {(a, b): float(corr[i, j]) for i, a in enumerate(fit.names)
                     for j, b in enumerate(fit.names) if j > i}

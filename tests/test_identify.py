@@ -5,9 +5,9 @@ import math
 import numpy as np
 import pytest
 
-from pfpa_blocks import physics
+from pfpa_blocks import physics, sensors
 from pfpa_blocks.excitation import PRBS, SquareWave, Staircase
-from pfpa_blocks.identify import (IdentificationError, RestSegment, fit_dynamics,
+from pfpa_blocks.identify import (IdentificationError, IdentifiabilityWarning, RestSegment, fit_dynamics,
                                   fit_stiffness_scale, identify_logs, normalised_fit,
                                   read_experiment, sensor_checks)
 from pfpa_blocks.params import PlantParams
@@ -153,6 +153,21 @@ def test_a_fit_that_does_not_converge_says_so(static_log, tmp_path):
     start = PlantParams(damping=300.0, discharge_coefficient=0.2)
     with pytest.raises(IdentificationError, match=r"did not converge.*residual rms"):
         fit_dynamics([dyn], start, sc.sigma_x, sc.sigma_p, 1e-4, delay=1, max_nfev=2)
+
+
+def test_a_parameter_the_data_do_not_determine_is_flagged(tmp_path):
+    # sensors 200 times noisier than the rig's and 0.4 s of excitation: the damping's
+    # effect (the position lagging the pressure by ~c/k) drowns
+    noisy = sensors.SensorSuite(noise_volts=0.5, estimator=None)
+    st = simulate_experiment_log(tmp_path / "static.csv", STANDARD_EXPERIMENTS["static"],
+                                 PlantParams(), noisy, integrator="LSODA")
+    dyn = simulate_experiment_log(tmp_path / "dyn.csv",
+                                  ExperimentSpec("dynamic", SquareWave(0.3, 0.4), 0.4),
+                                  PlantParams(), noisy, integrator="LSODA")
+    with pytest.warns(IdentifiabilityWarning, match="damping is not identified"):
+        res = identify_logs([st, dyn], split="never")
+    assert not res.estimates["damping"].identified
+    assert "| damping | N s/m |" in res.table() and "NO |" in res.table()
 
 
 def test_logs_with_missing_ticks_or_no_role_are_refused(static_log, tmp_path):
