@@ -105,6 +105,7 @@ nav:
       - "05 Running the rig": labs/05_running_the_rig.ipynb
       - "06 Robustness": labs/06_robustness.ipynb
       - "07 State estimation": labs/07_state_estimation.ipynb
+      - "08 Identifying your rig": labs/08_identifying_your_rig.ipynb
   - Architecture: architecture.md
   - Simulation:
       - Simulation paths: simulation.md

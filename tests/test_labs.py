@@ -20,7 +20,7 @@ IDS = [p.name for p in NOTEBOOKS]
 #: The labs that must exist (the others are added as their APIs land).
 REQUIRED = {"01_modeling.ipynb", "02_linearization_pid.ipynb", "03_sliding_mode.ipynb",
             "04_pidsmc_tuning.ipynb", "05_running_the_rig.ipynb", "06_robustness.ipynb",
-            "07_state_estimation.ipynb"}
+            "07_state_estimation.ipynb", "08_identifying_your_rig.ipynb"}
 
 
 def test_required_notebooks_exist():
