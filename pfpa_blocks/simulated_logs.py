@@ -75,7 +75,8 @@ def realistic_sensors(seed: int = 0) -> sensors.SensorSuite:
 def simulate_experiment_log(path, spec: ExperimentSpec, plant: PlantParams,
                             suite: sensors.SensorSuite | None = None, name: str = "",
                             integrator: str = "rk4", x_limit: float | None = None,
-                            p_limit: float | None = None, Ts: float = TS_DEFAULT) -> Path:
+                            p_limit: float | None = None, vent_plant: PlantParams | None = None,
+                            Ts: float = TS_DEFAULT) -> Path:
     """Simulate one open-loop experiment and write its rig log (CSV + sidecar).
 
     Parameters
@@ -94,6 +95,9 @@ def simulate_experiment_log(path, spec: ExperimentSpec, plant: PlantParams,
     x_limit, p_limit : float, optional
         The rig's position [m] and pressure [Pa abs] trips, as
         :func:`pfpa_blocks.excitation.check_excitation`.
+    vent_plant : PlantParams, optional
+        A vent branch that differs from the fill branch (its discharge coefficient), as
+        :func:`pfpa_blocks.openloop.simulate_open_loop`.
 
     Returns
     -------
@@ -112,13 +116,15 @@ def simulate_experiment_log(path, spec: ExperimentSpec, plant: PlantParams,
     u = spec.program.commands(n, Ts)
     check_excitation(spec.program, plant, spec.duration_s, x_limit=x_limit, p_limit=p_limit,
                      Ts=Ts)  # refused before anything runs
-    run = simulate_open_loop(u, plant, x0=0.0, Ts=Ts, integrator=integrator)
+    run = simulate_open_loop(u, plant, x0=0.0, vent_plant=vent_plant, Ts=Ts,
+                             integrator=integrator)
     d = suite.delay_ticks
     seen = np.r_[np.zeros(d, dtype=int), np.arange(n - d)]      # state sampled d ticks ago
     x_m, p_m = suite.measure(run.x[seen], run.p[seen], suite.rng(), plant.p_atm)
     meta = {"controller": "open", "identify_role": spec.role, "experiment": name,
             "excitation": spec.program.to_dict(), "Ts": Ts,
             "simulation": {"plant": dataclasses.asdict(plant), "seed": suite.seed,
+                           "vent_discharge_coefficient": (vent_plant or plant).discharge_coefficient,
                            "noise_volts": suite.noise_volts, "delay_ticks": d}}
     log = RunLog(path, meta)
     for k in range(n):
@@ -129,16 +135,18 @@ def simulate_experiment_log(path, spec: ExperimentSpec, plant: PlantParams,
 
 
 def simulate_identification_logs(directory, plant: PlantParams, seed: int = 0,
-                                 experiments: dict | None = None,
-                                 integrator: str = "rk4") -> list[Path]:
+                                 experiments: dict | None = None, integrator: str = "rk4",
+                                 vent_plant: PlantParams | None = None) -> list[Path]:
     """Write one log per experiment (default :data:`STANDARD_EXPERIMENTS`) into
-    ``directory``, each with its own noise seed derived from ``seed``."""
+    ``directory``, each with its own noise seed derived from ``seed`` (``vent_plant``: as
+    :func:`simulate_experiment_log`)."""
     experiments = STANDARD_EXPERIMENTS if experiments is None else experiments
     paths = []
     for i, (name, spec) in enumerate(experiments.items()):
         suite = realistic_sensors(seed=int(seed) * 1000 + i)
         paths.append(simulate_experiment_log(Path(directory) / f"{name}.csv", spec, plant,
-                                             suite, name=name, integrator=integrator))
+                                             suite, name=name, integrator=integrator,
+                                             vent_plant=vent_plant))
     return paths
 
 

@@ -103,6 +103,22 @@ def test_table_and_plot(identified):
     assert len(fig.axes) == 3 and len(fig.axes[1].lines) == 3
 
 
+def test_a_vent_branch_that_differs_is_reported(tmp_path):
+    truth, _ = perturbed_plant(5)
+    vent = truth.replace(discharge_coefficient=0.8 * truth.discharge_coefficient)
+    paths = simulate_identification_logs(tmp_path, truth, seed=5, integrator="LSODA",
+                                         vent_plant=vent)
+    res = identify_logs(paths)
+    assert res.branches_differ and abs(res.branch_z) > 3
+    for name, plant in (("discharge_fill", truth), ("discharge_vent", vent)):
+        assert res.estimates[name].value == pytest.approx(plant.discharge_coefficient, rel=0.03)
+    assert any("differ" in w for w in res.warnings)
+    lo, hi = sorted((vent.discharge_coefficient, truth.discharge_coefficient))
+    assert lo < res.plant.discharge_coefficient < hi       # the file's one coefficient
+    for v in res.validation.values():
+        assert v["fit_identified"] >= 90.0
+
+
 def test_stiffness_scale_from_exact_rest_points():
     plant = PlantParams(stiffness_scale=700.0)
     rest = []
