@@ -499,9 +499,10 @@ class IdentificationResult:
         lines = ["| parameter | unit | value | 95 % interval | paper | identified |",
                  "|---|---|---|---|---|---|"]
         for r in self.rows():
-            lines.append(f"| {r['name']} | {r['unit']} | {r['value']:.5g} | "
-                         f"[{r['ci_low']:.5g}, {r['ci_high']:.5g}] | {r['paper']:.5g} | "
-                         f"{'yes' if r['identified'] else 'NO'} |")
+            interval = "whole ticks, profiled" if r["name"] == "dead_time" \
+                else f"[{r['ci_low']:.5g}, {r['ci_high']:.5g}]"
+            lines.append(f"| {r['name']} | {r['unit']} | {r['value']:.5g} | {interval} | "
+                         f"{r['paper']:.5g} | {'yes' if r['identified'] else 'NO'} |")
         for name, v in self.validation.items():
             lines.append(f"\nvalidation `{name}`: position fit {v['fit_identified']:.1f} % "
                          f"(paper's model {v['fit_paper']:.1f} %), pressure fit "
