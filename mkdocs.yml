@@ -110,11 +110,13 @@ nav:
       - "05 Running the rig": labs/05_running_the_rig.ipynb
       - "06 Robustness": labs/06_robustness.ipynb
       - "07 State estimation": labs/07_state_estimation.ipynb
+      - "08 Identifying your rig": labs/08_identifying_your_rig.ipynb
   - Architecture: architecture.md
   - Simulation:
       - Simulation paths: simulation.md
       - Sampled-data controller: sampled-data.md
       - State estimation: estimation.md
+  - Identifying your rig: identify.md
   - Benchmark results: benchmarks.md
   - Hardware: hardware.md
   - Rig:
@@ -139,6 +141,7 @@ nav:
       - sampled: api/sampled.md
       - sensors: api/sensors.md
       - estimators: api/estimators.md
+      - identify: api/identify.md
       - sweep: api/sweep.md
       - metrics: api/metrics.md
       - experiments: api/experiments.md
