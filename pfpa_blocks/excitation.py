@@ -29,7 +29,7 @@ from dataclasses import dataclass
 import numpy as np
 
 from .openloop import simulate_open_loop
-from .params import PlantParams, _check
+from .params import PlantParams, check_range
 from .sampled import TS_DEFAULT
 
 #: Feedback taps (1-based bit positions) of maximal-length LFSRs, by register length.
@@ -51,8 +51,8 @@ def ticks(seconds: float, Ts: float, name: str) -> int:
 
 def _check_extent(kind: str, offset: float, amplitude: float) -> None:
     """``offset +/- amplitude`` must stay inside the command range [-1, 1]."""
-    _check(f"{kind}.offset", offset, -1.0, 1.0, low_open=False, high_open=False)
-    _check(f"{kind}.amplitude", amplitude, 0.0, 1.0 - abs(offset), high_open=False)
+    check_range(f"{kind}.offset", offset, -1.0, 1.0, low_open=False, high_open=False)
+    check_range(f"{kind}.amplitude", amplitude, 0.0, 1.0 - abs(offset), high_open=False)
 
 
 class _Program:
@@ -96,7 +96,7 @@ class SquareWave(_Program):
 
     def __post_init__(self):
         _check_extent(self.kind, self.offset, self.amplitude)
-        _check("square.period_s", self.period_s, 0.0, None)
+        check_range("square.period_s", self.period_s, 0.0, None)
 
     def command(self, k: int, Ts: float = TS_DEFAULT) -> float:
         half = ticks(self.period_s / 2.0, Ts, "square.period_s/2")
@@ -126,14 +126,14 @@ class Staircase(_Program):
         if not self.levels:
             raise ValueError("staircase.levels=() is empty; give at least one level")
         for i, v in enumerate(self.levels):
-            _check(f"staircase.levels[{i}]", v, -1.0, 1.0, low_open=False, high_open=False)
+            check_range(f"staircase.levels[{i}]", v, -1.0, 1.0, low_open=False, high_open=False)
         dwell = self.dwell_s if isinstance(self.dwell_s, (tuple, list)) \
             else (self.dwell_s,) * len(self.levels)
         if len(dwell) != len(self.levels):
             raise ValueError(f"staircase.dwell_s has {len(dwell)} values for "
                              f"{len(self.levels)} levels; give one value or one per level")
         for i, d in enumerate(dwell):
-            _check(f"staircase.dwell_s[{i}]", float(d), 0.0, None)
+            check_range(f"staircase.dwell_s[{i}]", float(d), 0.0, None)
         if isinstance(self.dwell_s, list):
             object.__setattr__(self, "dwell_s", tuple(float(d) for d in self.dwell_s))
 
@@ -206,7 +206,7 @@ class PRBS(_Program):
 
     def __post_init__(self):
         _check_extent(self.kind, self.offset, self.amplitude)
-        _check("prbs.bit_period_s", self.bit_period_s, 0.0, None)
+        check_range("prbs.bit_period_s", self.bit_period_s, 0.0, None)
         if self.order not in LFSR_TAPS:
             raise ValueError(f"prbs.order={self.order!r} is not one of {sorted(LFSR_TAPS)}")
         if not isinstance(self.seed, (int, np.integer)) or not 1 <= self.seed < 2 ** self.order:
@@ -247,9 +247,9 @@ class Chirp(_Program):
     def __post_init__(self):
         _check_extent(self.kind, self.offset, self.amplitude)
         nyq = 0.5 / TS_DEFAULT
-        _check("chirp.f0_hz", self.f0_hz, 0.0, nyq)
-        _check("chirp.f1_hz", self.f1_hz, 0.0, nyq)
-        _check("chirp.duration_s", self.duration_s, 0.0, None)
+        check_range("chirp.f0_hz", self.f0_hz, 0.0, nyq)
+        check_range("chirp.f1_hz", self.f1_hz, 0.0, nyq)
+        check_range("chirp.duration_s", self.duration_s, 0.0, None)
 
     def command(self, k: int, Ts: float = TS_DEFAULT) -> float:
         t = int(k) * Ts
@@ -317,9 +317,9 @@ def check_excitation(program, plant: PlantParams, duration_s: float, x0: float =
         Naming the program's fields that drive the chamber (or ``plant.p_tank`` when the
         supply alone exceeds the limit), the peak reached and the limit.
     """
-    _check("duration_s", duration_s, 0.0, None)
+    check_range("duration_s", duration_s, 0.0, None)
     x_limit = plant.x_max if x_limit is None else float(x_limit)
-    _check("x_limit", x_limit, plant.x_min, plant.x_max, high_open=False)
+    check_range("x_limit", x_limit, plant.x_min, plant.x_max, high_open=False)
     n = ticks(duration_s, Ts, "duration_s") + 1
     u = program.commands(n, Ts)
     run = simulate_open_loop(u, plant, x0=x0, Ts=Ts, integrator=integrator)
