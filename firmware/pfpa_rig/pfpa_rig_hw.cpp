@@ -45,56 +45,61 @@ extern "C" void pfpa_save_mcusr(void) {
 }
 
 /* ---- UART0 ring buffers ---------------------------------------------------------------- */
-static uint8_t tx_buf[256];
+/* Each ring is 256 bytes on a 256-byte boundary, so a slot's address is (page, index):
+ * the interrupts step an index with the pointer's post-increment and compare it with
+ * CPSE, neither of which touches SREG. Placed in .data, whose start (0x200) is such a
+ * boundary, and first there, so that the alignment costs no padding (the RAM check in
+ * tests/test_firmware_simavr.py would see any). */
+static struct {
+    uint8_t rx[256];
+    uint8_t tx[256];
+} rings __attribute__((section(".data"), aligned(256), used));
+#define rx_buf rings.rx
+#define tx_buf rings.tx
 static volatile uint8_t tx_head, tx_tail;
-static uint8_t rx_buf[256];
 static volatile uint8_t rx_head, rx_tail;
 static volatile uint8_t rx_overflow;       /* bytes dropped since the last telemetry */
 static volatile uint16_t rx_dropped16;      /* ... since loop() last looked */
 static uint32_t rx_overflow_bytes;          /* ... since boot (LINK_STATUS) */
 
 /* At 1 Mbaud each direction interrupts every 160 cycles, and both nest inside the control
- * tick: their cost stretches the tick. Written by hand, they save only the five registers
- * they use (the compiler's prologue also saved r0, r1, r18 and RAMPZ): ~45 cycles per
- * byte instead of ~73. C equivalent of each is in the comment above it. */
+ * tick: their cost stretches the tick (at line rate in, telemetry out, about a third of
+ * the CPU). Written by hand: three registers saved, and on the byte path no instruction
+ * that changes SREG, so SREG is not saved either: 39 cycles per byte, interrupt entry and
+ * RETI included (the compiler's version: ~73, a first hand-written one: 54). C equivalent
+ * of each is in the comment above it. */
 
-/* b = UDR0; n = rx_head + 1; if (n != rx_tail) { rx_buf[rx_head] = b; rx_head = n; }
+/* b = UDR0; rx_buf[rx_head] = b (the free slot: the reader never reads index rx_head);
+ * n = rx_head + 1; if (n != rx_tail) rx_head = n;
  * else { rx_dropped16++; rx_overflow = 1; }   (the loop folds rx_dropped16 into
  * rx_overflow_bytes every pass: 16 bits cover 0.65 s of line, the loop's longest pause
  * is the 0.18 s of a flow-table rebuild) */
 ISR(USART0_RX_vect, ISR_NAKED) {
     asm volatile(
         "push r24"                  "\n\t"
-        "in r24, __SREG__"          "\n\t"
-        "push r24"                  "\n\t"
-        "push r25"                  "\n\t"
         "push r30"                  "\n\t"
         "push r31"                  "\n\t"
-        "lds r25, %[udr]"           "\n\t"
         "lds r30, %[head]"          "\n\t"
-        "mov r24, r30"              "\n\t"
-        "inc r24"                   "\n\t"
-        "lds r31, %[tail]"          "\n\t"
-        "cp r24, r31"               "\n\t"
-        "breq 1f"                   "\n\t"
-        "ldi r31, 0"                "\n\t"
-        "subi r30, lo8(-(%[buf]))"  "\n\t"
-        "sbci r31, hi8(-(%[buf]))"  "\n\t"
-        "st Z, r25"                 "\n\t"
-        "sts %[head], r24"          "\n\t"
-        "rjmp 2f"                   "\n\t"
-        "1: lds r24, %[cnt]"        "\n\t"
-        "lds r25, %[cnt]+1"         "\n\t"
-        "adiw r24, 1"               "\n\t"
-        "sts %[cnt], r24"           "\n\t"
-        "sts %[cnt]+1, r25"         "\n\t"
+        "ldi r31, hi8(%[buf])"      "\n\t"
+        "lds r24, %[udr]"           "\n\t"
+        "st Z+, r24"                "\n\t"      /* r30 = rx_head + 1 (mod 256) */
+        "lds r24, %[tail]"          "\n\t"
+        "cpse r30, r24"             "\n\t"
+        "rjmp 1f"                   "\n\t"
+        /* full: the byte is dropped and counted (this path changes SREG: saved) */
+        "in r24, __SREG__"          "\n\t"
+        "lds r30, %[cnt]"           "\n\t"
+        "lds r31, %[cnt]+1"         "\n\t"
+        "adiw r30, 1"               "\n\t"
+        "sts %[cnt]+1, r31"         "\n\t"
+        "sts %[cnt], r30"           "\n\t"
+        "out __SREG__, r24"         "\n\t"
         "ldi r24, 1"                "\n\t"
         "sts %[ovf], r24"           "\n\t"
+        "rjmp 2f"                   "\n\t"
+        "1: sts %[head], r30"       "\n\t"
         "2: pop r31"                "\n\t"
         "pop r30"                   "\n\t"
-        "pop r25"                   "\n\t"
-        "pop r24"                   "\n\t"
-        "out __SREG__, r24"         "\n\t"
         "pop r24"                   "\n\t"
         "reti"
         :: [udr] "n" (_SFR_MEM_ADDR(UDR0)), [head] "i" (&rx_head), [tail] "i" (&rx_tail),
@@ -106,32 +111,25 @@ ISR(USART0_RX_vect, ISR_NAKED) {
 ISR(USART0_UDRE_vect, ISR_NAKED) {
     asm volatile(
         "push r24"                  "\n\t"
-        "in r24, __SREG__"          "\n\t"
-        "push r24"                  "\n\t"
-        "push r25"                  "\n\t"
         "push r30"                  "\n\t"
         "push r31"                  "\n\t"
         "lds r30, %[tail]"          "\n\t"
         "lds r24, %[head]"          "\n\t"
-        "cp r30, r24"               "\n\t"
-        "breq 1f"                   "\n\t"
-        "mov r24, r30"              "\n\t"
-        "inc r24"                   "\n\t"
-        "ldi r31, 0"                "\n\t"
-        "subi r30, lo8(-(%[buf]))"  "\n\t"
-        "sbci r31, hi8(-(%[buf]))"  "\n\t"
-        "ld r25, Z"                 "\n\t"
-        "sts %[udr], r25"           "\n\t"
-        "sts %[tail], r24"          "\n\t"
-        "rjmp 2f"                   "\n\t"
-        "1: lds r24, %[ucsrb]"      "\n\t"
+        "cpse r30, r24"             "\n\t"
+        "rjmp 1f"                   "\n\t"
+        /* empty: stop the interrupt (this path changes SREG: saved) */
+        "in r31, __SREG__"          "\n\t"
+        "lds r24, %[ucsrb]"         "\n\t"
         "andi r24, %[mask]"         "\n\t"
         "sts %[ucsrb], r24"         "\n\t"
+        "out __SREG__, r31"         "\n\t"
+        "rjmp 2f"                   "\n\t"
+        "1: ldi r31, hi8(%[buf])"   "\n\t"
+        "ld r24, Z+"                "\n\t"      /* r30 = tx_tail + 1 (mod 256) */
+        "sts %[udr], r24"           "\n\t"
+        "sts %[tail], r30"          "\n\t"
         "2: pop r31"                "\n\t"
         "pop r30"                   "\n\t"
-        "pop r25"                   "\n\t"
-        "pop r24"                   "\n\t"
-        "out __SREG__, r24"         "\n\t"
         "pop r24"                   "\n\t"
         "reti"
         :: [udr] "n" (_SFR_MEM_ADDR(UDR0)), [ucsrb] "n" (_SFR_MEM_ADDR(UCSR0B)),

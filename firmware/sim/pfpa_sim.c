@@ -412,25 +412,33 @@ static void uart_out(avr_irq_t *irq, uint32_t value, void *param) {
 /* ---------------------------------------------------------------- ISR timing --------- */
 static double sim_s(void) { return (double)avr->cycle / F_CPU_HZ; }
 typedef struct { uint64_t n, sum, max; } stat_t;
+/* the run a control interrupt is timed in: idle/other, the main PIDSMC run, the SMC,
+ * PID and PIDSMC-differences runs, a link-stress scenario's timed window */
+enum { ISR_IDLE, ISR_PIDSMC, ISR_SMC, ISR_PID, ISR_PIDSMC_DIFF, ISR_STRESS, ISR_BUCKETS };
 static void stat_add(stat_t *s, uint64_t v) { s->n++; s->sum += v; if (v > s->max) s->max = v; }
 static double stat_avg(const stat_t *s) { return s->n ? (double)s->sum / s->n : 0.0; }
 
 static struct {
     uint64_t t1_start, pin_start, nested_start, nested_acc;
     int in_t1, nested_depth;
-    int bucket;                        /* 0 idle/other, 1 PIDSMC run, 2 SMC run, 3 PID run */
-    stat_t net[5], gross[5], pin[5];
+    int bucket;                        /* ISR_* below */
+    stat_t net[ISR_BUCKETS], gross[ISR_BUCKETS], pin[ISR_BUCKETS];
+    stat_t nested[ISR_BUCKETS];        /* nested interrupt cycles per control interrupt */
+    stat_t period[ISR_BUCKETS];        /* cycles from one control interrupt's entry to the next */
 } isr;
 
 static uint64_t t1_entries;             /* control interrupts entered */
 static void vec_t1(avr_irq_t *irq, uint32_t value, void *param) {
     (void)irq; (void)param;
-    if (value) { isr.t1_start = avr->cycle; isr.in_t1 = 1; isr.nested_acc = 0; t1_entries++; }
-    else if (isr.in_t1) {
+    if (value) {
+        if (isr.t1_start) stat_add(&isr.period[isr.bucket], avr->cycle - isr.t1_start);
+        isr.t1_start = avr->cycle; isr.in_t1 = 1; isr.nested_acc = 0; t1_entries++;
+    } else if (isr.in_t1) {
         uint64_t gross = avr->cycle - isr.t1_start;
         isr.in_t1 = 0;
         stat_add(&isr.gross[isr.bucket], gross);
         stat_add(&isr.net[isr.bucket], gross - isr.nested_acc);
+        stat_add(&isr.nested[isr.bucket], isr.nested_acc);
     }
 }
 
@@ -442,7 +450,7 @@ static void vec_nested(avr_irq_t *irq, uint32_t value, void *param) {
 }
 
 static uint64_t pa1_start;
-static stat_t pa1[4];
+static stat_t pa1[ISR_BUCKETS];
 static void pin_a1(avr_irq_t *irq, uint32_t value, void *param) {
     (void)irq; (void)param;
     if (value) pa1_start = avr->cycle;
@@ -462,7 +470,7 @@ static void pin_a0(avr_irq_t *irq, uint32_t value, void *param) {
 static uint32_t *prof_hist;
 static avr_cycle_count_t prof_timer(avr_t *a, avr_cycle_count_t when, void *param) {
     (void)param;
-    if (isr.in_t1 && isr.nested_depth == 0 && isr.bucket == 1) prof_hist[a->pc >> 1]++;
+    if (isr.in_t1 && isr.nested_depth == 0 && (isr.bucket == ISR_PIDSMC || isr.bucket == ISR_STRESS)) prof_hist[a->pc >> 1]++;
     return when + PROF_PERIOD;
 }
 
@@ -619,6 +627,7 @@ typedef struct {
     int hb_trip, still_running, overrun;
     int finite;                     /* the source ends by itself (NOISE of a set length) */
     int src;                        /* SRC_*: armed once the counters are read */
+    stat_t gross, net, nested, period;  /* the control interrupt in the timed window */
     uint64_t src_left;              /* frames (HEARTBEATS) or bytes (NOISE) */
     uint32_t src_seed;
 } stress_t;
@@ -632,12 +641,16 @@ static void stress_report(const stress_t *r) {
             "\"rx_discarded_bytes\": %u, \"crc_errors\": %u, \"unknown_type_frames\": %u, "
             "\"tx_dropped_frames\": %u, \"rx_frames\": %u, \"hb_trip\": %d, \"still_running\": %d, "
             "\"overrun\": %d, \"hello_ms\": %.2f, \"all_counted\": %d, \"no_reset\": %d, "
-            "\"valve_safe\": %d, \"resumed\": %d}",
+            "\"valve_safe\": %d, \"resumed\": %d, \"isr_net_avg_cycles\": %.1f, \"isr_net_max_cycles\": %llu, "
+            "\"isr_gross_avg_cycles\": %.1f, \"isr_gross_max_cycles\": %llu, \"isr_nested_avg_cycles\": %.1f, "
+            "\"isr_nested_max_cycles\": %llu, \"isr_period_max_cycles\": %llu}",
             stress_first ? "" : ",\n", r->name, r->running, r->seconds, (unsigned long long)r->fed,
             (unsigned long long)r->t1_min, (unsigned long long)r->t1_max, r->overflow, r->flushed,
             r->discarded, r->crc, r->unknown, r->tx_dropped, r->rx_frames, r->hb_trip,
             r->still_running, r->overrun, r->hello_ms, r->ok_counted, r->ok_reset, r->ok_valve,
-            r->ok_resume);
+            r->ok_resume, stat_avg(&r->net), (unsigned long long)r->net.max, stat_avg(&r->gross),
+            (unsigned long long)r->gross.max, stat_avg(&r->nested), (unsigned long long)r->nested.max,
+            (unsigned long long)r->period.max);
     stress_first = 0;
 }
 
@@ -660,6 +673,11 @@ static void stress_scenario(stress_t *r, double seconds) {
     r->t1_min = UINT64_MAX;
     r->t1_max = 0;
     double t0 = sim_s();
+    memset(&isr.gross[ISR_STRESS], 0, sizeof isr.gross[ISR_STRESS]);
+    memset(&isr.net[ISR_STRESS], 0, sizeof isr.net[ISR_STRESS]);
+    memset(&isr.nested[ISR_STRESS], 0, sizeof isr.nested[ISR_STRESS]);
+    memset(&isr.period[ISR_STRESS], 0, sizeof isr.period[ISR_STRESS]);
+    isr.bucket = ISR_STRESS;
     int whole = (int)(seconds + 1e-9);
     for (int k = 0; k < whole; k++) {        /* whole simulated seconds of interrupts */
         uint64_t e0 = t1_entries;
@@ -669,6 +687,11 @@ static void stress_scenario(stress_t *r, double seconds) {
         if (n > r->t1_max) r->t1_max = n;
     }
     if (seconds > whole) sim_until(seconds - whole, NULL);
+    isr.bucket = ISR_IDLE;
+    r->gross = isr.gross[ISR_STRESS];
+    r->net = isr.net[ISR_STRESS];
+    r->nested = isr.nested[ISR_STRESS];
+    r->period = isr.period[ISR_STRESS];
     if (burst.kind == SRC_LOOPBACK) lb_stop = 1;
     else if (!r->finite) burst.left = 0;
     sim_until(0.05, c_burst_done);
@@ -905,6 +928,8 @@ int main(int argc, char **argv) {
     if (traj_freq > 0.0) P.traj_freq = (float)traj_freq;   /* else the protocol default */
     P.controller = PFPA_CTRL_PIDSMC;
     if (getenv("PFPA_SIM_CONTROLLER")) P.controller = (uint8_t)atoi(getenv("PFPA_SIM_CONTROLLER"));
+    /* another estimator than the protocol default (0: the differences), for comparisons */
+    if (getenv("PFPA_SIM_ESTIMATOR")) P.estimator = (uint8_t)atoi(getenv("PFPA_SIM_ESTIMATOR"));
     plant.x = 0.0; plant.v = 0.0; plant.p = P.p_atm;
     sensors_to_adc();
     avr_cycle_timer_register(avr, PLANT_DT_CYCLES, plant_timer, NULL);
@@ -980,11 +1005,11 @@ int main(int argc, char **argv) {
     cont.monitor = 1;
     cont.seq_gaps = cont.tick_gaps = cont.telemetry = 0;
     uint32_t crc0 = rx.crc_errors;
-    isr.bucket = 1;
+    isr.bucket = ISR_PIDSMC;
     trk.on = 1;
     uint32_t tick0 = last_tel.tick;
     r = sim_until(run_seconds, c_not_running);
-    isr.bucket = 0;
+    isr.bucket = ISR_IDLE;
     trk.on = 0;
     uint32_t ticks_run = last_tel.tick - tick0;
     check("run_no_trip", r == 0 && running_flag(), "running for %.3f s (flags 0x%04x, last error %d)",
@@ -994,12 +1019,12 @@ int main(int argc, char **argv) {
           "%llu telemetry frames, %llu tick gaps, %llu seq gaps, %u CRC errors",
           (unsigned long long)cont.telemetry, (unsigned long long)cont.tick_gaps,
           (unsigned long long)cont.seq_gaps, rx.crc_errors - crc0);
-    double avg = stat_avg(&isr.net[1]);
-    check("isr_avg_budget", isr.net[1].n > 1000 && avg <= 0.55 * 16000,
+    double avg = stat_avg(&isr.net[ISR_PIDSMC]);
+    check("isr_avg_budget", isr.net[ISR_PIDSMC].n > 1000 && avg <= 0.55 * 16000,
           "PIDSMC tick avg %.0f cycles (%.1f%% of 16000) over %llu ticks", avg, avg / 160.0,
-          (unsigned long long)isr.net[1].n);
-    check("isr_max_budget", isr.net[1].max <= 0.7 * 16000, "PIDSMC tick max %llu cycles (%.1f%%)",
-          (unsigned long long)isr.net[1].max, isr.net[1].max / 160.0);
+          (unsigned long long)isr.net[ISR_PIDSMC].n);
+    check("isr_max_budget", isr.net[ISR_PIDSMC].max <= 0.7 * 16000, "PIDSMC tick max %llu cycles (%.1f%%)",
+          (unsigned long long)isr.net[ISR_PIDSMC].max, isr.net[ISR_PIDSMC].max / 160.0);
     check("no_overrun", !(last_tel.flags & PFPA_FLAG_OVERRUN), "flags 0x%04x", last_tel.flags);
     uint64_t tel_main = cont.telemetry, seq_gaps_main = cont.seq_gaps + cont.tick_gaps;
 
@@ -1172,13 +1197,13 @@ int main(int argc, char **argv) {
         expect_ack(PFPA_MSG_SET_PARAMS, PFPA_ACK_OK, -1, acc[k]);
         send_start();
         expect_ack(PFPA_MSG_START, PFPA_ACK_OK, -1, sta[k]);
-        isr.bucket = 2 + k;
+        isr.bucket = ISR_SMC + k;
         settle_ticks(1.0);
-        isr.bucket = 0;
+        isr.bucket = ISR_IDLE;
         send_empty(PFPA_MSG_STOP);
         settle_ticks(0.01);
-        extra[k][0] = stat_avg(&isr.net[2 + k]);
-        extra[k][1] = (double)isr.net[2 + k].max;
+        extra[k][0] = stat_avg(&isr.net[ISR_SMC + k]);
+        extra[k][1] = (double)isr.net[ISR_SMC + k].max;
     }
 
     /* report */
@@ -1209,22 +1234,22 @@ int main(int argc, char **argv) {
     if (!o) { perror(report); return 2; }
     fprintf(o, "{\n");
     fprintf(o, "  \"controller\": \"PIDSMC\",\n");
-    fprintf(o, "  \"isr_avg_cycles\": %.1f,\n  \"isr_max_cycles\": %llu,\n", stat_avg(&isr.net[1]),
-            (unsigned long long)isr.net[1].max);
+    fprintf(o, "  \"isr_avg_cycles\": %.1f,\n  \"isr_max_cycles\": %llu,\n", stat_avg(&isr.net[ISR_PIDSMC]),
+            (unsigned long long)isr.net[ISR_PIDSMC].max);
     fprintf(o, "  \"isr_budget_cycles\": 16000,\n");
     fprintf(o, "  \"isr_gross_avg_cycles\": %.1f,\n  \"isr_gross_max_cycles\": %llu,\n",
-            stat_avg(&isr.gross[1]), (unsigned long long)isr.gross[1].max);
+            stat_avg(&isr.gross[ISR_PIDSMC]), (unsigned long long)isr.gross[ISR_PIDSMC].max);
     fprintf(o, "  \"isr_pin_avg_cycles\": %.1f,\n  \"isr_pin_max_cycles\": %llu,\n",
-            stat_avg(&isr.pin[1]), (unsigned long long)isr.pin[1].max);
-    fprintf(o, "  \"isr_idle_avg_cycles\": %.1f,\n", stat_avg(&isr.net[0]));
+            stat_avg(&isr.pin[ISR_PIDSMC]), (unsigned long long)isr.pin[ISR_PIDSMC].max);
+    fprintf(o, "  \"isr_idle_avg_cycles\": %.1f,\n", stat_avg(&isr.net[ISR_IDLE]));
     fprintf(o, "  \"control_law_pin_avg_cycles\": %.1f,\n  \"control_law_pin_max_cycles\": %llu,\n",
-            stat_avg(&pa1[1]), (unsigned long long)pa1[1].max);
+            stat_avg(&pa1[ISR_PIDSMC]), (unsigned long long)pa1[ISR_PIDSMC].max);
     fprintf(o, "  \"smc_isr_avg_cycles\": %.1f,\n  \"smc_isr_max_cycles\": %.0f,\n", extra[0][0], extra[0][1]);
     fprintf(o, "  \"pid_isr_avg_cycles\": %.1f,\n  \"pid_isr_max_cycles\": %.0f,\n", extra[1][0], extra[1][1]);
     fprintf(o, "  \"estimator\": %u,\n", (unsigned)P.estimator);
     fprintf(o, "  \"pidsmc_differences_isr_avg_cycles\": %.1f,\n  \"pidsmc_differences_isr_max_cycles\": %.0f,\n",
             extra[2][0], extra[2][1]);
-    fprintf(o, "  \"ticks\": %llu,\n", (unsigned long long)isr.net[1].n);
+    fprintf(o, "  \"ticks\": %llu,\n", (unsigned long long)isr.net[ISR_PIDSMC].n);
     fprintf(o, "  \"telemetry_frames\": %llu,\n", (unsigned long long)tel_main);
     fprintf(o, "  \"lost_frames\": %llu,\n", (unsigned long long)seq_gaps_main);
     fprintf(o, "  \"lost_frames_all_phases\": %llu,\n", (unsigned long long)(cont.seq_gaps + cont.tick_gaps));
