@@ -279,8 +279,7 @@ static void tick_body(void) {
 
     if (cmd_stop) { cmd_stop = 0; running = 0; }
     if (cmd_start) {                    /* only set while stopped (START is BUSY running) */
-        cmd_start = 0;
-        pfpa_ctl_start(&st, c);
+        cmd_start = 0;                  /* (loop() reset the state: see START) */
         flags &= (uint16_t)~LATCHED;
         hb_ms = 0;
         running = 1;
@@ -465,9 +464,12 @@ static void handle_frame(void) {
             if (pfpa_limit_trip(c, cx, cp) != PFPA_TRIP_NONE) res = PFPA_ACK_UNSAFE;
             else if (c->tk.controller != PFPA_CTRL_PID && !c->tk.fast) res = PFPA_ACK_MODEL_NOT_COMPILED;
             else {
-                /* the tick's constants to their fixed address (pfpa_fw_tick): stopped
-                 * here, so the tick does not read them */
+                /* the tick's constants to their fixed address (pfpa_fw_tick) and the
+                 * controller state reset: stopped here, so the tick reads neither. Not in
+                 * the tick: the reset's two float divisions and memset (~1,500 cycles)
+                 * would stretch the first running tick. */
                 memcpy(&pfpa_fw_tick, &c->tk, sizeof pfpa_fw_tick);
+                pfpa_ctl_start(&st, c);
                 cmd_start = 1;
             }
         }
