@@ -56,8 +56,12 @@ static struct {
 } rings __attribute__((section(".data"), aligned(256), used));
 #define rx_buf rings.rx
 #define tx_buf rings.tx
-static volatile uint8_t tx_head, tx_tail;
-static volatile uint8_t rx_head, rx_tail;
+/* The three indices an interrupt reads or writes on every byte live in the general
+ * purpose I/O registers (IN/OUT: one cycle, LDS/STS: two); nothing else uses them. */
+#define rx_head GPIOR0                      /* RX interrupt: read and written */
+#define rx_tail GPIOR1                      /* RX interrupt: read */
+#define tx_tail GPIOR2                      /* UDRE interrupt: read and written */
+static volatile uint8_t tx_head;
 static volatile uint8_t rx_overflow;       /* bytes dropped since the last telemetry */
 static volatile uint16_t rx_dropped16;      /* ... since loop() last looked */
 static uint32_t rx_overflow_bytes;          /* ... since boot (LINK_STATUS) */
@@ -65,8 +69,8 @@ static uint32_t rx_overflow_bytes;          /* ... since boot (LINK_STATUS) */
 /* At 1 Mbaud each direction interrupts every 160 cycles, and both nest inside the control
  * tick: their cost stretches the tick (at line rate in, telemetry out, about a third of
  * the CPU). Written by hand: three registers saved, and on the byte path no instruction
- * that changes SREG, so SREG is not saved either: 39 cycles per byte, interrupt entry and
- * RETI included (the compiler's version: ~73, a first hand-written one: 54). C equivalent
+ * that changes SREG, so SREG is not saved either: 36 cycles a byte received, 37 sent, interrupt entry
+ * and RETI included (the compiler's version: ~73, a first hand-written one: 54). C equivalent
  * of each is in the comment above it. */
 
 /* b = UDR0; rx_buf[rx_head] = b (the free slot: the reader never reads index rx_head);
@@ -79,11 +83,11 @@ ISR(USART0_RX_vect, ISR_NAKED) {
         "push r24"                  "\n\t"
         "push r30"                  "\n\t"
         "push r31"                  "\n\t"
-        "lds r30, %[head]"          "\n\t"
+        "in r30, %[head]"           "\n\t"
         "ldi r31, hi8(%[buf])"      "\n\t"
         "lds r24, %[udr]"           "\n\t"
         "st Z+, r24"                "\n\t"      /* r30 = rx_head + 1 (mod 256) */
-        "lds r24, %[tail]"          "\n\t"
+        "in r24, %[tail]"           "\n\t"
         "cpse r30, r24"             "\n\t"
         "rjmp 1f"                   "\n\t"
         /* full: the byte is dropped and counted (this path changes SREG: saved) */
@@ -97,13 +101,13 @@ ISR(USART0_RX_vect, ISR_NAKED) {
         "ldi r24, 1"                "\n\t"
         "sts %[ovf], r24"           "\n\t"
         "rjmp 2f"                   "\n\t"
-        "1: sts %[head], r30"       "\n\t"
+        "1: out %[head], r30"       "\n\t"
         "2: pop r31"                "\n\t"
         "pop r30"                   "\n\t"
         "pop r24"                   "\n\t"
         "reti"
-        :: [udr] "n" (_SFR_MEM_ADDR(UDR0)), [head] "i" (&rx_head), [tail] "i" (&rx_tail),
-           [buf] "i" (rx_buf), [ovf] "i" (&rx_overflow), [cnt] "i" (&rx_dropped16));
+        :: [udr] "n" (_SFR_MEM_ADDR(UDR0)), [head] "I" (_SFR_IO_ADDR(rx_head)),
+           [tail] "I" (_SFR_IO_ADDR(rx_tail)), [buf] "i" (rx_buf), [ovf] "i" (&rx_overflow), [cnt] "i" (&rx_dropped16));
 }
 
 /* t = tx_tail; if (t != tx_head) { UDR0 = tx_buf[t]; tx_tail = t + 1; }
@@ -113,7 +117,7 @@ ISR(USART0_UDRE_vect, ISR_NAKED) {
         "push r24"                  "\n\t"
         "push r30"                  "\n\t"
         "push r31"                  "\n\t"
-        "lds r30, %[tail]"          "\n\t"
+        "in r30, %[tail]"           "\n\t"
         "lds r24, %[head]"          "\n\t"
         "cpse r30, r24"             "\n\t"
         "rjmp 1f"                   "\n\t"
@@ -127,14 +131,14 @@ ISR(USART0_UDRE_vect, ISR_NAKED) {
         "1: ldi r31, hi8(%[buf])"   "\n\t"
         "ld r24, Z+"                "\n\t"      /* r30 = tx_tail + 1 (mod 256) */
         "sts %[udr], r24"           "\n\t"
-        "sts %[tail], r30"          "\n\t"
+        "out %[tail], r30"          "\n\t"
         "2: pop r31"                "\n\t"
         "pop r30"                   "\n\t"
         "pop r24"                   "\n\t"
         "reti"
         :: [udr] "n" (_SFR_MEM_ADDR(UDR0)), [ucsrb] "n" (_SFR_MEM_ADDR(UCSR0B)),
-           [mask] "n" (0xFF & ~_BV(UDRIE0)), [head] "i" (&tx_head), [tail] "i" (&tx_tail),
-           [buf] "i" (tx_buf));
+           [mask] "n" (0xFF & ~_BV(UDRIE0)), [head] "i" (&tx_head),
+           [tail] "I" (_SFR_IO_ADDR(tx_tail)), [buf] "i" (tx_buf));
 }
 
 /* ---- ADC: two conversions per tick, interrupt driven ------------------------------------ */
