@@ -203,6 +203,9 @@ def test_overload_degrades_to_counted_drops_never_to_a_reset(link_report, name):
     assert sc["no_reset"] == 1                                 # no boot HELLO, no tick reset
     assert 999 <= sc["ticks_per_s_min"] <= sc["ticks_per_s_max"] <= 1001
     assert sc["overrun"] == 0
+    # simavr's own timing of the control interrupt agrees: nested UART interrupts included,
+    # every tick of the window ends within the 1 ms period
+    assert 0 < sc["isr_net_max_cycles"] <= sc["isr_gross_max_cycles"] < 16_000
     assert sc["all_counted"] == 1      # every byte on the line: received, dropped or flushed
     assert sc["valve_safe"] == 1       # vented wherever the run stopped
     assert 0.0 < sc["hello_ms"] <= 10.0 and sc["resumed"] == 1
