@@ -292,7 +292,8 @@ def check_excitation(program, plant: PlantParams, duration_s: float, x0: float =
 
     Parameters
     ----------
-    program : an :data:`EXCITATIONS` program
+    program : SquareWave, Staircase, PRBS or Chirp
+        The excitation (a program of :data:`EXCITATIONS`).
     plant : PlantParams
         The plant it will drive (the paper's, or your rig's best guess).
     duration_s : float

@@ -342,7 +342,7 @@ def fit_dynamics(dynamic: list, base: PlantParams, sigma_x: float, sigma_p: floa
     split : bool
         Fit the fill and vent coefficients separately.
     delay : int, optional
-        Dead time [ticks]; None profiles 0..:data:`MAX_DELAY_TICKS`.
+        Dead time [ticks]; None profiles 0 to :data:`MAX_DELAY_TICKS`.
     priors : dict, optional
         ``name -> standard error`` of PlantParams fields measured by the earlier steps
         (their values are ``base``'s): fitted too, each with the residual
