@@ -10,7 +10,9 @@ and its allowed range):
 * :class:`Potentiometer` -- the spring-return string potentiometer, linear over a stated
   stroke (the paper does not give it; default 2 in = 50.8 mm, which covers the valid
   stroke of 39.3 mm with margin): ``V = Vs (x - x_zero) / stroke``. One code is
-  50.8 mm / 1024 = 0.0496 mm.
+  50.8 mm / 1024 = 0.0496 mm. Mounted 0.1 in below rest (``x_zero = -2.54 mm``) so that
+  the whole stroke reads off the ADC's rails (rest: code 51), which the firmware takes
+  for a broken wire.
 * :class:`PressureSensor` -- NXP MPX5700GP, 0-700 kPa gauge,
   ``Vout = Vs (0.0012858 p_gauge[kPa] + 0.04)`` (datasheet, quoted in the paper's notes);
   one code is 0.76 kPa.
@@ -94,13 +96,20 @@ class Potentiometer:
         Position span [m] mapped onto 0..supply volts (default 2 in = 50.8 mm; the
         paper does not state it), > 0.
     x_zero : float
-        Position [m] at 0 V (default 0: the unpressurised length).
+        Position [m] at 0 V (default -2.54 mm: mounted 0.1 in below the unpressurised
+        length). The firmware trips on the raw codes 0 and 1023 (a broken wire) whatever
+        the calibration, so the default mount must put every position the actuator
+        reaches strictly inside codes 1..1022 with margin: rest (x = 0, where a run is
+        started), the lower limit x_min = -2 mm above code 0, the geometric limit
+        (L = b / sqrt(3), x = 39.3 mm) below code 1023. 0.1 in gives rest code 51
+        (2.5 mm, 50 codes, of margin), x_min code 10, x_max = 35 mm code 756, the
+        geometric limit code 843; code 1022 reads 48.2 mm.
     supply : float
         Supply voltage [V] (default 5.0, the ADC reference: ratiometric).
     """
 
     stroke: float = 0.0508
-    x_zero: float = 0.0
+    x_zero: float = -2.54e-3
     supply: float = 5.0
 
     def __post_init__(self):
@@ -115,6 +124,12 @@ class Potentiometer:
     def position(self, volts):
         """Position [m] the controller computes from a voltage (the inverse map)."""
         return self.x_zero + self.stroke * np.asarray(volts, dtype=float) / self.supply
+
+    def code_calibration(self, adc: ADC) -> tuple[float, float]:
+        """The position read at ADC code n as ``offset + gain (n + 0.5)``: (offset [m],
+        gain [m per code]), i.e. ``position(adc.volts(n))`` written per code (the
+        firmware's ``pos_offset``, ``pos_gain``)."""
+        return self.x_zero, self.stroke * adc.lsb / self.supply
 
 
 @dataclass(frozen=True)
@@ -349,19 +364,35 @@ class SensorSuite:
     def rng(self) -> np.random.Generator:
         return np.random.default_rng(self.seed)
 
-    def measure(self, x, p, rng: np.random.Generator | None, p_atm_true: float):
-        """Measured (x, P) [m, Pa abs] from the true values, through the sensors."""
+    def codes(self, x, p, rng: np.random.Generator | None, p_atm_true: float):
+        """ADC codes (position, pressure) of the true x [m] and P [Pa abs], the noise
+        included; None for a sensor read exactly (no converter, no code)."""
+        cx = cp = None
         if self.potentiometer is not None:
             vx = self.potentiometer.voltage(x)
             if self.noise_volts > 0 and rng is not None:
                 vx = vx + self.noise_volts * rng.standard_normal(np.shape(vx))
-            x = self.potentiometer.position(self.adc.volts(self.adc.code(vx)))
+            cx = self.adc.code(vx)
         if self.pressure is not None:
             vp = self.pressure.voltage(p, p_atm_true)
             if self.noise_volts > 0 and rng is not None:
                 vp = vp + self.noise_volts * rng.standard_normal(np.shape(vp))
-            p = self.pressure.pressure(self.adc.volts(self.adc.code(vp)))
+            cp = self.adc.code(vp)
+        return cx, cp
+
+    def read(self, codes, x, p):
+        """(x [m], P [Pa abs]) the controller computes from ``codes`` (:meth:`codes`);
+        the true x, p where a code is None."""
+        cx, cp = codes
+        if cx is not None:
+            x = self.potentiometer.position(self.adc.volts(cx))
+        if cp is not None:
+            p = self.pressure.pressure(self.adc.volts(cp))
         return (float(x), float(p)) if np.ndim(x) == 0 and np.ndim(p) == 0 else (x, p)
+
+    def measure(self, x, p, rng: np.random.Generator | None, p_atm_true: float):
+        """Measured (x, P) [m, Pa abs] from the true values, through the sensors."""
+        return self.read(self.codes(x, p, rng, p_atm_true), x, p)
 
 
 # --- valve spool dynamics and dead band ------------------------------------------------

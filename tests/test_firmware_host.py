@@ -31,7 +31,7 @@ import numpy as np
 import pytest
 
 from conftest import require_tools
-from pfpa_blocks import controllers, physics, sampled
+from pfpa_blocks import controllers, physics, sampled, sensors
 from pfpa_blocks.params import FilterParams, PIDSMCGains, PlantParams, SMCGains, Trajectory
 from pfpa_blocks.rig import protocol as P
 from pfpa_blocks.rig.emulator import SimulatedRig
@@ -634,7 +634,6 @@ def test_table_path_equals_direct_path_for_quantised_states(lib):
 
 
 def test_sensor_conversions_match_the_sensor_models(lib):
-    from pfpa_blocks import sensors
     cfg = Cfg(lib, dict(P.set_params_defaults(), mass=0.06))     # formula path
     fast = Cfg(lib, P.set_params_defaults())                      # table path
     adc, pot, mpx = sensors.ADC(), sensors.Potentiometer(), sensors.PressureSensor()
@@ -692,6 +691,24 @@ def test_the_pot_rails_trip_whatever_the_calibration(lib, change):
         assert lib.pfpa_limit_trip(cfg.ptr, code, cp_ok) not in (4, 5)
 
 
+@pytest.mark.parametrize("controller", sorted(P.CONTROLLERS))
+def test_start_from_rest_passes_the_start_checks_with_the_default_calibration(lib, controller):
+    """The firmware's START checks (pfpa_limit_trip on the last codes, then the compiled
+    tables for SMC/PIDSMC) on the codes the package's default sensors give for the
+    actuator at rest (x = 0, atmospheric) and at rest anywhere on its reachable stroke:
+    no limit trips and the tables are used, so START is accepted."""
+    plant = PlantParams()
+    cfg = Cfg(lib, dict(P.set_params_defaults(), controller=P.CONTROLLERS[controller]))
+    assert cfg.result == 0 and lib.pfpa_cfg_fast(cfg.ptr) == 1
+    adc, pot, mpx = sensors.ADC(), sensors.Potentiometer(), sensors.PressureSensor()
+    lo, hi = physics.reachable_stroke(plant)
+    for x in np.linspace(lo, hi, 41):
+        cx = int(adc.code(float(pot.voltage(x))))
+        cp = int(adc.code(float(mpx.voltage(physics.equilibrium_pressure(x, plant)))))
+        assert lib.pfpa_limit_trip(cfg.ptr, cx, cp) == 0, (x, cx, cp)
+    assert lo == 0.0 and int(adc.code(float(pot.voltage(0.0)))) not in (0, 1023)
+
+
 def test_valve_mapping_null_span_and_safe_state(lib):
     cfg = Cfg(lib, dict(P.set_params_defaults(), valve_null=0.6, valve_span=0.3))
     assert lib.pfpa_valve_counts(cfg.ptr, 0.0) == round(0.6 * PWM_TOP)
@@ -740,13 +757,15 @@ def _tick_compare(lib, controller, gains, filt, n_ticks=3000, seed=20, codes=Fal
     t = np.arange(n_ticks) * 1e-3
     x_true = traj.offset + traj.amplitude * np.sin(2 * np.pi * traj.freq_hz * t + 0.3) * 0.9
     p_true = 2.0e5 + 6e4 * np.sin(2 * np.pi * 0.7 * t)
-    lsb = 0.0508 / 1024
+    adc, pot = sensors.ADC(), sensors.Potentiometer()
+    lsb = pot.code_calibration(adc)[1]
     xs = [f32((np.floor(xv / lsb) + 0.5) * lsb + rng.normal(0, 0.0)) for xv in x_true]
     ps = [f32(pv) for pv in p_true]
     if codes:
         # the firmware's own path (pfpa_ctl_tick_codes, model terms from the per-code
-        # tables): ADC codes in, and Python gets the values those codes stand for
-        cxs = [int(np.clip(np.floor(xv / lsb), 0, 1023)) for xv in x_true]
+        # tables): ADC codes in (the default pot's), and Python gets the values those
+        # codes stand for
+        cxs = [int(c) for c in adc.code(pot.voltage(x_true))]
         p_tab = np.array([lib.pfpa_table_value(1, c) for c in range(1024)])
         cps = [int(np.argmin(np.abs(p_tab - pv))) for pv in p_true]
         xs = [lib.pfpa_table_value(0, c) for c in cxs]

@@ -11,10 +11,11 @@ import time
 import numpy as np
 import pytest
 
+from pfpa_blocks import sensors
 from pfpa_blocks.rig import (FirmwareVersionError, LinkLost, RigError, RigNotFound, RigTimeout,
                              RunIncomplete, find_mega, list_ports, read_log)
 from pfpa_blocks.rig import protocol as P
-from pfpa_blocks.rig.emulator import SimulatedRig
+from pfpa_blocks.rig.emulator import SampledTickModel, SimulatedRig
 from pfpa_blocks.rig.serial_rig import Rig, check_set_params
 from pfpa_blocks.rig.transport import FaultyTransport, memory_pair
 
@@ -211,6 +212,9 @@ class _BrokenModel:
     def measure(self):
         return 0.0127, 2e5
 
+    def position_code(self):
+        return 300
+
     def start(self, values):
         self.n = 0
 
@@ -349,3 +353,80 @@ def test_a_run_reports_both_ends_of_the_link():
     assert all(fw[k] == 0 for k in ("rx_overflow_bytes", "crc_errors", "unknown_type_frames"))
     assert res.stats.lossless
     assert "firmware:" in res.stats.summary() and "B dropped" in res.stats.summary()
+
+
+# --- the potentiometer rails: the firmware's trip on the raw codes 0 and 1023 ---------------
+
+_RUNNING = 1 << P.FLAGS["RUNNING"]
+_SAFE = 1 << P.FLAGS["SAFE_VALVE"]
+
+
+def test_start_from_rest_is_accepted_with_the_default_calibration():
+    """An actuator at rest (x = 0, unpressurised) with the package's default sensors and
+    SET_PARAMS reads a position code off the rails, inside [x_min, x_max]: START is OK."""
+    with SimulatedRig(x0=0.0) as rig:
+        rig.set_params({})
+        t = rig.read_telemetry()
+        assert t["x"] == pytest.approx(0.0, abs=P.set_params_defaults()["pos_gain"])
+        rig.start()
+        t = rig.read_telemetry()
+        assert t["flags"] & _RUNNING and not rig.errors, rig.errors
+        rig.stop()
+
+
+def _pot_reading(code_at_x: int, x: float):
+    """A suite whose pot reads ADC code ``code_at_x`` at position x [m] (no noise)."""
+    stroke = sensors.Potentiometer().stroke
+    pot = sensors.Potentiometer(x_zero=x - stroke * (code_at_x + 0.5) / 1024)
+    return sensors.SensorSuite(potentiometer=pot, noise_volts=0.0, estimator=None)
+
+
+@pytest.mark.parametrize("code", [0, 1023])
+def test_start_at_a_pot_rail_is_refused_even_with_x_inside_the_limits(code):
+    """A pot mounted so that the start position reads the raw code 0 (or 1023): the
+    converted x is inside [x_min, x_max], START is refused all the same (UNSAFE)."""
+    x0 = 12.7e-3
+    with SimulatedRig(x0=x0, sensors=_pot_reading(code, x0)) as rig:
+        rig.set_params({})
+        v = P.set_params_defaults()
+        assert v["x_min"] < rig.read_telemetry()["x"] < v["x_max"]
+        with pytest.raises(RigError, match="UNSAFE"):
+            rig.start()
+        assert not rig.read_telemetry()["flags"] & _RUNNING
+
+
+class _PotWireBreaks(SampledTickModel):
+    """The emulator's plant whose pot reads ``code`` from the ``after``-th tick of a run
+    on (a broken wire: 0; the wiper shorted to the supply: 1023); x stays plausible."""
+
+    def __init__(self, code, after):
+        super().__init__()
+        self.code, self.after, self.n = code, after, None
+
+    def start(self, values):
+        super().start(values)
+        self.n = 0
+
+    def advance(self, u):
+        super().advance(u)
+        if self.n is not None:
+            self.n += 1
+
+    def position_code(self):
+        broken = self.n is not None and self.n >= self.after
+        return self.code if broken else super().position_code()
+
+
+@pytest.mark.parametrize("code, rail", [(0, "RAIL_LO"), (1023, "RAIL_HI")])
+def test_a_pot_rail_during_a_run_trips_pos_range_in_that_tick(code, rail):
+    after, detail = 200, P.POS_RANGE_DETAILS[rail]
+    with SimulatedRig(model=_PotWireBreaks(code, after)) as rig:
+        with pytest.raises(RunIncomplete) as exc:
+            rig.run("pidsmc", duration=2.0)
+        errs = [e for e in rig.errors if e["code"] == "POS_RANGE"]
+        assert [e["detail"] for e in errs] == [detail], rig.errors
+        assert len(exc.value.result.t) == after      # the ticks before the rail, no more
+        t = rig.read_telemetry()
+        assert t["flags"] & _SAFE and t["flags"] & (1 << P.FLAGS["POS_RANGE"])
+        with pytest.raises(RigError, match="UNSAFE"):   # still at the rail: no restart
+            rig.start()

@@ -32,11 +32,46 @@ def test_adc_codes_follow_the_datasheet_formula():
 
 
 @settings(max_examples=200, deadline=None)
-@given(st.floats(0.0, 0.0508 * 0.999))
-def test_potentiometer_quantization_within_half_a_code(x):
+@given(st.floats(0.0, 0.999))
+def test_potentiometer_quantization_within_half_a_code(frac):
     suite = sensors.SensorSuite(pressure=None, noise_volts=0.0)
+    pot = suite.potentiometer
+    x = pot.x_zero + frac * pot.stroke            # anywhere on the pot's full scale
     xm, _ = suite.measure(x, 2e5, None, P.p_atm)
-    assert abs(xm - x) <= 0.0508 / 1024 / 2 * (1 + 1e-9)
+    assert abs(xm - x) <= pot.stroke / 1024 / 2 * (1 + 1e-9)
+
+
+def test_the_default_pot_reads_the_whole_stroke_off_the_adc_rails():
+    """The firmware trips on the raw codes 0 and 1023 whatever the calibration, so with
+    the default mount every position the actuator reaches must read inside codes
+    1..1022: rest (x = 0, where a run starts), the geometric limit (L = b / sqrt(3)), and
+    the SET_PARAMS position limits, x_min reading above code 0 (the limit trips before
+    the rail)."""
+    from pfpa_blocks.rig import protocol
+
+    adc, pot = sensors.ADC(), sensors.Potentiometer()
+    lims = protocol.set_params_defaults()
+    lo, hi = physics.reachable_stroke(P)
+    xs = np.linspace(min(lo, lims["x_min"]), max(P.x_max, lims["x_max"]), 2001)
+    codes = adc.code(pot.voltage(xs))
+    assert codes.min() >= 1 and codes.max() <= adc.levels - 2, (codes.min(), codes.max())
+    assert adc.code(pot.voltage(0.0)) > 1            # rest: not one code off the rail
+    # code 0 (what a broken wire reads) converts below the x_min limit
+    assert float(pot.position(adc.volts(0))) < lims["x_min"]
+    # the firmware's default calibration is this pot, read by this ADC
+    assert (lims["pos_offset"], lims["pos_gain"]) == pytest.approx(pot.code_calibration(adc))
+
+
+def test_codes_then_read_is_measure():
+    suite = sensors.SensorSuite(noise_volts=2.5e-3, seed=3)
+    x, p = np.linspace(0.0, 0.03, 7), np.linspace(1.2e5, 4e5, 7)
+    m = suite.measure(x, p, suite.rng(), P.p_atm)
+    cx, cp = suite.codes(x, p, suite.rng(), P.p_atm)
+    r = suite.read((cx, cp), x, p)
+    assert np.array_equal(m[0], r[0]) and np.array_equal(m[1], r[1])
+    assert cx.dtype.kind == "i" and cx.min() >= 1      # x = 0 reads off the rail
+    exact = sensors.SensorSuite.exact()
+    assert exact.codes(x, p, None, P.p_atm) == (None, None)
 
 
 @settings(max_examples=200, deadline=None)

@@ -296,10 +296,10 @@ static void tick_body(void) {
     if (running) {
         uint8_t lim = pfpa_limit_trip(c, cx, cp);   /* P > p_max, x < x_min, x > x_max */
         if (lim == PFPA_TRIP_OVERPRESSURE) trip(PFPA_ERR_OVERPRESSURE, PFPA_FLAG_OVERPRESSURE, 0);
-        else if (lim == PFPA_TRIP_X_BELOW) trip(PFPA_ERR_POS_RANGE, PFPA_FLAG_POS_RANGE, 0);
-        else if (lim == PFPA_TRIP_X_ABOVE) trip(PFPA_ERR_POS_RANGE, PFPA_FLAG_POS_RANGE, 1);
-        else if (lim == PFPA_TRIP_X_RAIL_LO) trip(PFPA_ERR_POS_RANGE, PFPA_FLAG_POS_RANGE, 2);
-        else if (lim == PFPA_TRIP_X_RAIL_HI) trip(PFPA_ERR_POS_RANGE, PFPA_FLAG_POS_RANGE, 3);
+        else if (lim == PFPA_TRIP_X_BELOW) trip(PFPA_ERR_POS_RANGE, PFPA_FLAG_POS_RANGE, PFPA_POS_RANGE_BELOW_X_MIN);
+        else if (lim == PFPA_TRIP_X_ABOVE) trip(PFPA_ERR_POS_RANGE, PFPA_FLAG_POS_RANGE, PFPA_POS_RANGE_ABOVE_X_MAX);
+        else if (lim == PFPA_TRIP_X_RAIL_LO) trip(PFPA_ERR_POS_RANGE, PFPA_FLAG_POS_RANGE, PFPA_POS_RANGE_RAIL_LO);
+        else if (lim == PFPA_TRIP_X_RAIL_HI) trip(PFPA_ERR_POS_RANGE, PFPA_FLAG_POS_RANGE, PFPA_POS_RANGE_RAIL_HI);
         else if (hb_ms >= c->hb_ticks) trip(PFPA_ERR_HB_TIMEOUT, PFPA_FLAG_HB_TIMEOUT, 0);
         else {
             PORTA |= _BV(PA1);

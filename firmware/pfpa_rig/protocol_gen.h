@@ -73,6 +73,10 @@
 #define PFPA_ERR_POS_RANGE 3
 #define PFPA_ERR_OVERRUN 4
 #define PFPA_ERR_UNKNOWN_TYPE 5
+#define PFPA_POS_RANGE_BELOW_X_MIN 0
+#define PFPA_POS_RANGE_ABOVE_X_MAX 1
+#define PFPA_POS_RANGE_RAIL_LO 2
+#define PFPA_POS_RANGE_RAIL_HI 3
 
 #define PFPA_STIFFNESS_POLY0 18.2f
 #define PFPA_STIFFNESS_POLY1 -4.72f
@@ -126,7 +130,7 @@ typedef struct __attribute__((packed)) {
     float gamma; /* [-] ratio of specific heats */
     float discharge_coefficient; /* [-] C_f */
     float valve_area_max; /* [m^2] A_max */
-    float pos_offset; /* [m] position at 0 V */
+    float pos_offset; /* [m] position at 0 V (default: sensors.Potentiometer's x_zero, the pot mounted below rest) */
     float pos_gain; /* [m/count] x = pos_offset + pos_gain (code + 0.5): string pot, 50.8 mm over 1024 codes by default (nonzero) */
     float pres_offset; /* [Pa] added to the MPX5700GP reading P = p_atm + ((code + 0.5)/1024 - 0.04)/0.0012858 kPa + pres_offset */
     float valve_null; /* [duty] PWM duty at u = 0 (valve null/centre) */
@@ -396,6 +400,6 @@ static inline uint8_t pfpa_sp_rules(const pfpa_set_params_t *r, uint8_t *field) 
 }
 /* default parameter set (loaded at boot, reported as not yet validated by the host) */
 static const uint8_t pfpa_sp_u8_default[PFPA_SP_N_U8] PFPA_PROGMEM = {1, 1, 1, 1};
-static const float pfpa_sp_default[PFPA_SP_N_FLOAT] PFPA_PROGMEM = {125.0f, 1.27f, 0.000254f, 1.0f, 0.01f, 0.01f, 493.42f, 3100.27f, 10.357f, 0.0031831f, 20.0f, 100.0f, 50.0f, 0.0127f, 0.008255f, 0.5f, 0.0f, -0.002f, 0.035f, 500000.0f, 0.25f, 0.05f, 440.0f, 0.127f, 0.1519f, 1.0f, 605.303858f, 441300.0f, 101300.0f, 287.1f, 273.0f, 1.4f, 0.28f, 5.161e-06f, 0.0f, 4.9609375e-05f, 0.0f, 0.5f, 0.5f, 0.314077834f, 39.3646627f, 1646.73669f};
+static const float pfpa_sp_default[PFPA_SP_N_FLOAT] PFPA_PROGMEM = {125.0f, 1.27f, 0.000254f, 1.0f, 0.01f, 0.01f, 493.42f, 3100.27f, 10.357f, 0.0031831f, 20.0f, 100.0f, 50.0f, 0.0127f, 0.008255f, 0.5f, 0.0f, -0.002f, 0.035f, 500000.0f, 0.25f, 0.05f, 440.0f, 0.127f, 0.1519f, 1.0f, 605.303858f, 441300.0f, 101300.0f, 287.1f, 273.0f, 1.4f, 0.28f, 5.161e-06f, -0.00254f, 4.9609375e-05f, 0.0f, 0.5f, 0.5f, 0.314077834f, 39.3646627f, 1646.73669f};
 
 #endif /* PFPA_PROTOCOL_GEN_H */

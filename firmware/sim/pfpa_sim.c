@@ -1049,7 +1049,7 @@ int main(int argc, char **argv) {
     plant.forced_x = P.x_max + 2e-3;
     r = sim_until(0.05, c_error);
     settle_ticks(0.003);
-    check("position_range_stop", r == 1 && last_error.code == PFPA_ERR_POS_RANGE && last_error.detail == 1 &&
+    check("position_range_stop", r == 1 && last_error.code == PFPA_ERR_POS_RANGE && last_error.detail == PFPA_POS_RANGE_ABOVE_X_MAX &&
           (last_tel.flags & PFPA_FLAG_POS_RANGE) && !(last_tel.flags & PFPA_FLAG_RUNNING) &&
           ocr4a() == vent_counts(), "error %d detail %d, flags 0x%04x, OCR4A %u (vent %u)",
           last_error.code, last_error.detail, last_tel.flags, ocr4a(), vent_counts());
@@ -1075,7 +1075,7 @@ int main(int argc, char **argv) {
         /* the conversions run between ticks: the first sample of the rail is used (and
          * trips) by the next tick, so at most 2 ms after the wire breaks, plus the frame */
         check(k ? "rail_hi_trip" : "rail_lo_trip", r == 1 && last_error.code == PFPA_ERR_POS_RANGE &&
-              last_error.detail == 2 + k && lag_ms <= 2.5 && ocr4a() == vent_counts() && !running_flag(),
+              last_error.detail == (k ? PFPA_POS_RANGE_RAIL_HI : PFPA_POS_RANGE_RAIL_LO) && lag_ms <= 2.5 && ocr4a() == vent_counts() && !running_flag(),
               "error %d detail %d %.2f ms after the code changed, flags 0x%04x, OCR4A %u",
               last_error.code, last_error.detail, lag_ms, last_tel.flags, ocr4a());
         if (k) rail_trip_ms[1] = lag_ms; else rail_trip_ms[0] = lag_ms;

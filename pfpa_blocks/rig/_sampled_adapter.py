@@ -140,6 +140,7 @@ class TickAdapter:
         self.history: deque = deque(maxlen=16)
         self.ctrl = None
         self.state = None
+        self._codes = (None, None)
         x_start = 12.7e-3 if x0 is None else float(x0)
         self.ticker.reset(x_start)
         self._push()
@@ -150,7 +151,13 @@ class TickAdapter:
     def measure(self):
         d = min(self.suite.delay_ticks, len(self.history) - 1)
         x, p = self.history[-1 - d]
-        return self.suite.measure(x, p, self.rng, self.ticker.plant.p_atm)
+        self._codes = self.suite.codes(x, p, self.rng, self.ticker.plant.p_atm)
+        return self.suite.read(self._codes, x, p)
+
+    def position_code(self):
+        """The raw position ADC code behind the last :meth:`measure` (None: exact)."""
+        cx = self._codes[0]
+        return None if cx is None else int(cx)
 
     def start(self, values: dict) -> None:
         self.ctrl = sampled_controller_from(values)

@@ -34,6 +34,8 @@ class TickModel:
     """What the emulated firmware needs from a plant and controller, per 1 ms tick.
 
     ``measure()`` -> (x [m], P [Pa]) as the sensors read them now;
+    ``position_code()`` -> the raw potentiometer ADC code behind the last ``measure()``,
+    or None when the position is read exactly (no converter: no rail to trip on);
     ``start(values)`` resets the controller for a run with SET_PARAMS ``values``;
     ``control(x, p)`` -> (u saturated, xd, flags) one controller tick (flags: FLAGS bits
     such as U_SATURATED, G_GUARD);
@@ -41,6 +43,9 @@ class TickModel:
     """
 
     def measure(self):  # pragma: no cover - interface
+        raise NotImplementedError
+
+    def position_code(self):  # pragma: no cover - interface
         raise NotImplementedError
 
     def start(self, values: dict) -> None:  # pragma: no cover - interface
@@ -88,6 +93,7 @@ class EmulatedFirmware:
         self.replies: deque = deque()
         self.last_host_frame = time.monotonic()
         self.last_x, self.last_p = model.measure()
+        self.last_cx = model.position_code()
         self.valve_u = _SAFE_U
         self._rx_error_seen = False
         self._rx_unknown_seen = False
@@ -162,7 +168,7 @@ class EmulatedFirmware:
                 self._ack(fr, P.ACK_RESULTS["BUSY"])    # the run goes on
             elif not self.params_ok:
                 self._ack(fr, P.ACK_RESULTS["NO_PARAMS"])
-            elif self.last_p > v["p_max"] or not v["x_min"] <= self.last_x <= v["x_max"]:
+            elif self._limit_trip() is not None:
                 self._ack(fr, P.ACK_RESULTS["UNSAFE"])
             else:
                 self._start_pending = True
@@ -177,11 +183,28 @@ class EmulatedFirmware:
     # -- the tick ---------------------------------------------------------------------
     _start_pending = False
     _stop_pending = False
+    _DETAIL = P.POS_RANGE_DETAILS
+    _RAIL_CODES = {0: _DETAIL["RAIL_LO"], P.ADC_CODES - 1: _DETAIL["RAIL_HI"]}
+
+    def _limit_trip(self):
+        """The limit the last sample breaks, as (ERROR code, FLAG, detail), or None; in
+        the firmware's order (pfpa_limit_trip): P > p_max, the pot at a rail (raw code 0
+        or 1023, whatever the calibration), x < x_min, x > x_max."""
+        v, x, p = self.values, self.last_x, self.last_p
+        if p > v["p_max"]:
+            return ("OVERPRESSURE", "OVERPRESSURE", 0)
+        if self.last_cx in self._RAIL_CODES:
+            return ("POS_RANGE", "POS_RANGE", self._RAIL_CODES[self.last_cx])
+        if x < v["x_min"]:
+            return ("POS_RANGE", "POS_RANGE", self._DETAIL["BELOW_X_MIN"])
+        if x > v["x_max"]:
+            return ("POS_RANGE", "POS_RANGE", self._DETAIL["ABOVE_X_MAX"])
+        return None
 
     def _tick(self) -> bytes:
         v = self.values
         x, p = self.model.measure()
-        self.last_x, self.last_p = x, p
+        self.last_x, self.last_p, self.last_cx = x, p, self.model.position_code()
         if self._stop_pending:
             self._stop_pending = False
             self.running = False
@@ -195,15 +218,10 @@ class EmulatedFirmware:
         u, xd, extra = _SAFE_U, v["traj_offset"], 0
         trip, ran = None, False
         if self.running:
-            if p > v["p_max"]:
-                trip = ("OVERPRESSURE", "OVERPRESSURE", 0)
-            elif x < v["x_min"]:
-                trip = ("POS_RANGE", "POS_RANGE", 0)
-            elif x > v["x_max"]:
-                trip = ("POS_RANGE", "POS_RANGE", 1)
-            elif time.monotonic() - self.last_host_frame >= v["hb_timeout"]:
+            trip = self._limit_trip()
+            if trip is None and time.monotonic() - self.last_host_frame >= v["hb_timeout"]:
                 trip = ("HB_TIMEOUT", "HB_TIMEOUT", 0)
-            else:
+            if trip is None:
                 u, xd, extra = self.model.control(x, p)
                 ran = True
         out = b""
@@ -316,6 +334,9 @@ class SampledTickModel(TickModel):
 
     def measure(self):
         return self._adapter.measure()
+
+    def position_code(self):
+        return self._adapter.position_code()
 
     def start(self, values):
         self._adapter.start(values)

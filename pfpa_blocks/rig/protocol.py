@@ -40,7 +40,7 @@ from typing import NamedTuple
 import numpy as np
 
 from .. import estimators
-from ..sensors import MPX5700_OFFSET, MPX5700_SLOPE_PER_KPA
+from ..sensors import ADC, MPX5700_OFFSET, MPX5700_SLOPE_PER_KPA, Potentiometer
 
 from .. import registry as _registry
 
@@ -150,12 +150,21 @@ ACK_NAMES = {v: k for k, v in ACK_RESULTS.items()}
 ERROR_CODES = {
     "HB_TIMEOUT": 1,     # detail: 0
     "OVERPRESSURE": 2,   # detail: 0
-    "POS_RANGE": 3,      # detail: 0 below x_min, 1 above x_max, 2 raw code 0, 3 raw code
-                         # 1023 (the pot at a rail: a broken wire or beyond its travel;
-                         # trips whatever the calibration)
+    "POS_RANGE": 3,      # detail: POS_RANGE_DETAILS (0 below x_min, 1 above x_max, 2 raw
+                         # code 0, 3 raw code 1023)
     "OVERRUN": 4,        # detail: 0
     "UNKNOWN_TYPE": 5,   # detail: the unknown type id (< 0x80 only: fw->host types, e.g.
                          # the firmware's own output looped back, are counted, not answered)
+}
+
+#: ERROR POS_RANGE detail values: which position check tripped.
+POS_RANGE_DETAILS = {
+    "BELOW_X_MIN": 0,    # x < x_min
+    "ABOVE_X_MAX": 1,    # x > x_max
+    "RAIL_LO": 2,        # raw potentiometer code 0 (a broken wire or the pot below its
+                         # travel; trips whatever the calibration)
+    "RAIL_HI": 3,        # raw potentiometer code 1023 (the wiper at the supply or the pot
+                         # beyond its travel; trips whatever the calibration)
 }
 
 #: ACK.field value when no particular field is meant.
@@ -194,6 +203,9 @@ def _predict_correct_defaults() -> tuple:
 
 
 _K_DEFAULT = _predict_correct_defaults()
+#: The default position calibration: the package's potentiometer read by the rig's ADC
+#: (pos_offset [m], pos_gain [m/code]), so that the firmware reads what the sensor model says.
+_POS_DEFAULT = Potentiometer().code_calibration(ADC())
 
 
 SET_PARAMS_FIELDS = (
@@ -241,8 +253,9 @@ SET_PARAMS_FIELDS = (
     _f("gamma", "-", 1.05, 1.8, 1.4, "ratio of specific heats"),
     _f("discharge_coefficient", "-", 0.01, 1.0, 0.28, "C_f"),
     _f("valve_area_max", "m^2", 1e-9, 1e-3, 5.161e-6, "A_max"),
-    _f("pos_offset", "m", -1.0, 1.0, 0.0, "position at 0 V"),
-    _f("pos_gain", "m/count", -1e-3, 1e-3, 0.0508 / 1024.0, "x = pos_offset + pos_gain "
+    _f("pos_offset", "m", -1.0, 1.0, _POS_DEFAULT[0], "position at 0 V (default: "
+       "sensors.Potentiometer's x_zero, the pot mounted below rest)"),
+    _f("pos_gain", "m/count", -1e-3, 1e-3, _POS_DEFAULT[1], "x = pos_offset + pos_gain "
        "(code + 0.5): string pot, 50.8 mm over 1024 codes by default (nonzero)"),
     _f("pres_offset", "Pa", -5e4, 5e4, 0.0, "added to the MPX5700GP reading "
        "P = p_atm + ((code + 0.5)/1024 - 0.04)/0.0012858 kPa + pres_offset"),
@@ -905,6 +918,8 @@ def generate_c_header() -> str:
     w("")
     for name, value in ERROR_CODES.items():
         w(f"#define PFPA_ERR_{name} {value}")
+    for name, value in POS_RANGE_DETAILS.items():
+        w(f"#define PFPA_POS_RANGE_{name} {value}")
     w("")
     for i, c in enumerate(STIFFNESS_POLY):
         w(f"#define PFPA_STIFFNESS_POLY{i} {_c_float(c)}")
@@ -1042,7 +1057,9 @@ def generate_message_docs() -> str:
     for title, table, name, head in (
             ("Flags (TELEMETRY.flags)", FLAGS, "FLAGS", "| bit | name | meaning |"),
             ("ACK.result", ACK_RESULTS, "ACK_RESULTS", "| code | name | meaning |"),
-            ("ERROR.code", ERROR_CODES, "ERROR_CODES", "| code | name | detail |")):
+            ("ERROR.code", ERROR_CODES, "ERROR_CODES", "| code | name | detail |"),
+            ("ERROR POS_RANGE detail", POS_RANGE_DETAILS, "POS_RANGE_DETAILS",
+             "| detail | name | meaning |")):
         notes = _comment_of(name)
         w(f"### {title}")
         w("")

@@ -189,8 +189,10 @@ def check_run_duration(duration) -> None:
 
 _ACK_NAMES = P.ACK_NAMES
 _START_HINTS = {
-    "UNSAFE": ": the position is outside [x_min, x_max] or the pressure above p_max; "
-              "check the sensors and the limits sent",
+    "UNSAFE": ": the position is outside [x_min, x_max], the potentiometer reads its raw "
+              "code 0 or 1023 (a broken wire, or a pot out of its travel: check its mounting "
+              "and pos_offset) or the pressure is above p_max; check the sensors and the "
+              "limits sent",
     "NO_PARAMS": ": upload a parameter set first (Rig.set_params or Rig.run)",
     "MODEL_NOT_COMPILED": ": the firmware's SMC/PIDSMC tables are compiled for one plant "
                           "model and sensor calibration; send those, or compile yours: "
