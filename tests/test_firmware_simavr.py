@@ -92,6 +92,7 @@ def test_telemetry_run_tick_counts_from_start(report):
     "position_range_stop", "start_refused_out_of_range",
     "start_before_rail_lo", "rail_lo_trip", "start_refused_rail_lo",
     "start_before_rail_hi", "rail_hi_trip", "start_refused_rail_hi",
+    "start_from_rest", "stop_after_start_from_rest",
     "accept_gamma_change",
     "accept_other_model", "start_refused_model_not_compiled", "accept_params_again",
     "start_again", "stop_ack", "stop_valve_safe",

@@ -90,18 +90,19 @@ static double plant_geometry(double x, double *af, double *kx) {
     return L * (b * b - L * L) / n2;
 }
 
-/* A bench rig rests vented at x = 0, where the default calibration's potentiometer reads
- * code 0, its rail (START is refused there: issue 12). As the FIL rig does, each START of
- * the script finds the plant at rest on the reference offset at its equilibrium pressure,
- * held there until the valve leaves its safe state. */
-static void plant_hold_at_reference(void) {
+/* The plant at rest at x [m] at its equilibrium pressure, held there until the valve
+ * leaves its safe state. A bench rig rests vented at x = 0 (where the default mounting's
+ * potentiometer reads code 51, off its rails: check start_from_rest); as the FIL rig
+ * does, each other START of the script finds the plant at rest on the reference offset. */
+static void plant_hold_at(double x) {
     double af, kx;
-    plant.x = P.traj_offset;
+    plant.x = x;
     plant.v = 0.0;
     plant_geometry(plant.x, &af, &kx);
     plant.p = P.p_atm + kx / af;
     plant.held = 1;
 }
+static void plant_hold_at_reference(void) { plant_hold_at(P.traj_offset); }
 
 static void plant_step(double dt) {
     const double pi = 3.14159265358979323846;
@@ -1084,6 +1085,17 @@ int main(int argc, char **argv) {
         plant.force_x = 0;
         settle_ticks(0.01);
     }
+
+    /* 7c. START from rest, vented at x = 0, with the default calibration: accepted (the
+     * default mounting keeps the pot off its rails there) */
+    plant_hold_at(0.0);
+    settle_ticks(0.003);                /* the firmware samples the resting plant first */
+    send_empty(PFPA_MSG_START);
+    expect_ack(PFPA_MSG_START, PFPA_ACK_OK, -1, "start_from_rest");
+    settle_ticks(0.05);
+    send_empty(PFPA_MSG_STOP);
+    expect_ack(PFPA_MSG_STOP, PFPA_ACK_OK, -1, "stop_after_start_from_rest");
+    settle_ticks(0.01);
 
     /* a set with another gamma rebuilds the flow table (~0.1 s of loop() time): measure
      * the ACK latency and the telemetry lost meanwhile (stopped, so nothing else runs) */
