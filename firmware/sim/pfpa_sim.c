@@ -90,18 +90,19 @@ static double plant_geometry(double x, double *af, double *kx) {
     return L * (b * b - L * L) / n2;
 }
 
-/* A bench rig rests vented at x = 0, where the default calibration's potentiometer reads
- * code 0, its rail (START is refused there: issue 12). As the FIL rig does, each START of
- * the script finds the plant at rest on the reference offset at its equilibrium pressure,
- * held there until the valve leaves its safe state. */
-static void plant_hold_at_reference(void) {
+/* The plant at rest at x [m] at its equilibrium pressure, held there until the valve
+ * leaves its safe state. A bench rig rests vented at x = 0 (where the default mounting's
+ * potentiometer reads code 51, off its rails: check start_from_rest); as the FIL rig
+ * does, each other START of the script finds the plant at rest on the reference offset. */
+static void plant_hold_at(double x) {
     double af, kx;
-    plant.x = P.traj_offset;
+    plant.x = x;
     plant.v = 0.0;
     plant_geometry(plant.x, &af, &kx);
     plant.p = P.p_atm + kx / af;
     plant.held = 1;
 }
+static void plant_hold_at_reference(void) { plant_hold_at(P.traj_offset); }
 
 static void plant_step(double dt) {
     const double pi = 3.14159265358979323846;
@@ -1074,7 +1075,7 @@ int main(int argc, char **argv) {
     plant.forced_x = P.x_max + 2e-3;
     r = sim_until(0.05, c_error);
     settle_ticks(0.003);
-    check("position_range_stop", r == 1 && last_error.code == PFPA_ERR_POS_RANGE && last_error.detail == 1 &&
+    check("position_range_stop", r == 1 && last_error.code == PFPA_ERR_POS_RANGE && last_error.detail == PFPA_POS_RANGE_ABOVE_X_MAX &&
           (last_tel.flags & PFPA_FLAG_POS_RANGE) && !(last_tel.flags & PFPA_FLAG_RUNNING) &&
           ocr4a() == vent_counts(), "error %d detail %d, flags 0x%04x, OCR4A %u (vent %u)",
           last_error.code, last_error.detail, last_tel.flags, ocr4a(), vent_counts());
@@ -1100,7 +1101,7 @@ int main(int argc, char **argv) {
         /* the conversions run between ticks: the first sample of the rail is used (and
          * trips) by the next tick, so at most 2 ms after the wire breaks, plus the frame */
         check(k ? "rail_hi_trip" : "rail_lo_trip", r == 1 && last_error.code == PFPA_ERR_POS_RANGE &&
-              last_error.detail == 2 + k && lag_ms <= 2.5 && ocr4a() == vent_counts() && !running_flag(),
+              last_error.detail == (k ? PFPA_POS_RANGE_RAIL_HI : PFPA_POS_RANGE_RAIL_LO) && lag_ms <= 2.5 && ocr4a() == vent_counts() && !running_flag(),
               "error %d detail %d %.2f ms after the code changed, flags 0x%04x, OCR4A %u",
               last_error.code, last_error.detail, lag_ms, last_tel.flags, ocr4a());
         if (k) rail_trip_ms[1] = lag_ms; else rail_trip_ms[0] = lag_ms;
@@ -1109,6 +1110,17 @@ int main(int argc, char **argv) {
         plant.force_x = 0;
         settle_ticks(0.01);
     }
+
+    /* 7c. START from rest, vented at x = 0, with the default calibration: accepted (the
+     * default mounting keeps the pot off its rails there) */
+    plant_hold_at(0.0);
+    settle_ticks(0.003);                /* the firmware samples the resting plant first */
+    send_empty(PFPA_MSG_START);
+    expect_ack(PFPA_MSG_START, PFPA_ACK_OK, -1, "start_from_rest");
+    settle_ticks(0.05);
+    send_empty(PFPA_MSG_STOP);
+    expect_ack(PFPA_MSG_STOP, PFPA_ACK_OK, -1, "stop_after_start_from_rest");
+    settle_ticks(0.01);
 
     /* a set with another gamma rebuilds the flow table (~0.1 s of loop() time): measure
      * the ACK latency and the telemetry lost meanwhile (stopped, so nothing else runs) */
