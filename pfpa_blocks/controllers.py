@@ -207,12 +207,22 @@ class SMCLaw:
     def step(self, state, k: int, m, r, Ts: float):
         """``(u_law, (I,), s)`` for one tick from the measurement ``m`` (``x, v, a, p``)
         and the reference ``r`` (``xd, xd1, xd2, xd3``), with period ``Ts`` [s]."""
-        lam = self.gains.lam
-        e = m.x - r.xd
-        if state is None:
-            integral = float(integral_for_zero_surface(e, m.v - r.xd1, m.a - r.xd2, lam))
-        else:
-            integral = state[0] + Ts * e
-        u, s = smc_law(m.x, m.v, m.a, m.p, r.xd, r.xd1, r.xd2, r.xd3,
-                       integral, self.model, self.gains)
-        return float(u), (integral,), float(s)
+        first = state is None
+        u, integral, s = smc_tick(first, 0.0 if first else state[0], m.x, m.v, m.a, m.p,
+                                  r.xd, r.xd1, r.xd2, r.xd3, Ts, self.model, self.gains)
+        return float(u), (float(integral),), float(s)
+
+
+def smc_tick(first, integral, x, v, a, p, xd, xd1, xd2, xd3, Ts, model, gains):
+    """One tick of :class:`SMCLaw` on numbers (the compiled kernel calls it too). Pure.
+
+    ``first``: the first tick (the integral [m s] is then set so that ``s_0 = 0``),
+    else ``integral`` is the previous tick's. Returns ``(u_law, integral, s)``.
+    """
+    e = x - xd
+    if first:
+        integral = integral_for_zero_surface(e, v - xd1, a - xd2, gains.lam)
+    else:
+        integral = integral + Ts * e
+    u, s = smc_law(x, v, a, p, xd, xd1, xd2, xd3, integral, model, gains)
+    return u, integral, s

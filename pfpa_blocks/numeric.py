@@ -14,7 +14,7 @@ import math
 
 import numpy as np
 
-__all__ = ["as_float", "where", "clip", "maximum", "sqrt", "sign"]
+__all__ = ["as_float", "where", "clip", "maximum", "sqrt", "sign", "SCALAR_CORES"]
 
 
 def as_float(x):
@@ -27,36 +27,74 @@ def as_float(x):
     return float(a) if a.ndim == 0 else a
 
 
+# The scalar branch of each function is its own pure function, so that a compiled kernel
+# (pfpa_blocks.kernels) can substitute it for the array-aware wrapper: SCALAR_CORES.
+
+def as_float_scalar(x):
+    """:func:`as_float` for one number."""
+    return float(x)
+
+
+def where_scalar(cond, a, b):
+    """:func:`where` for scalars: a plain conditional."""
+    return a if cond else b
+
+
+def clip_scalar(x, low, high):
+    """:func:`clip` for one number."""
+    return low if x < low else (high if x > high else x)
+
+
+def maximum_scalar(x, low):
+    """:func:`maximum` for one number."""
+    return low if x < low else x
+
+
+def sqrt_scalar(x):
+    """:func:`sqrt` for one number: NaN for a negative one."""
+    return math.sqrt(x) if x >= 0.0 else math.nan
+
+
+def sign_scalar(x):
+    """:func:`sign` for one number."""
+    return 1.0 if x > 0.0 else (-1.0 if x < 0.0 else (0.0 if x == 0.0 else math.nan))
+
+
 def where(cond, a, b):
     """``np.where(cond, a, b)``; a plain conditional when all three are scalars."""
     if isinstance(cond, np.ndarray) or isinstance(a, np.ndarray) or isinstance(b, np.ndarray):
         return np.where(cond, a, b)
-    return a if cond else b
+    return where_scalar(cond, a, b)
 
 
 def clip(x, low, high):
     """``np.clip(x, low, high)`` for scalar bounds."""
     if isinstance(x, np.ndarray):
         return np.clip(x, low, high)
-    return low if x < low else (high if x > high else x)
+    return clip_scalar(x, low, high)
 
 
 def maximum(x, low):
     """``np.maximum(x, low)`` for a scalar ``low``."""
     if isinstance(x, np.ndarray):
         return np.maximum(x, low)
-    return low if x < low else x
+    return maximum_scalar(x, low)
 
 
 def sqrt(x):
     """``np.sqrt(x)``; NaN (not an exception) for a negative scalar."""
     if isinstance(x, np.ndarray):
         return np.sqrt(x)
-    return math.sqrt(x) if x >= 0.0 else math.nan
+    return sqrt_scalar(x)
 
 
 def sign(x):
     """``np.sign(x)``: -1, 0 or +1 (NaN for NaN)."""
     if isinstance(x, np.ndarray):
         return np.sign(x)
-    return 1.0 if x > 0.0 else (-1.0 if x < 0.0 else (0.0 if x == 0.0 else math.nan))
+    return sign_scalar(x)
+
+
+#: Each array-aware function and its scalar core (what a compiled kernel calls instead).
+SCALAR_CORES = {as_float: as_float_scalar, where: where_scalar, clip: clip_scalar,
+                maximum: maximum_scalar, sqrt: sqrt_scalar, sign: sign_scalar}

@@ -345,8 +345,22 @@ def pid_tick(gains: PIDGains, ts: float, state, x: float, xd: float):
     state : tuple
         ``(I_k, D_k, e_k)``.
     """
-    e = float(xd) - float(x)
-    integral, deriv, e_prev = (0.0, 0.0, e) if state is None else state
+    first = state is None
+    integral, deriv, e_prev = (0.0, 0.0, 0.0) if first else state
+    u, integral, deriv, e = pid_update(gains, ts, first, integral, deriv, e_prev,
+                                       float(x), float(xd))
+    return u, (integral, deriv, e)
+
+
+def pid_update(gains, ts, first, integral, deriv, e_prev, x, xd):
+    """:func:`pid_tick` on numbers (the compiled kernel calls it too). Pure.
+
+    ``first``: the start-up tick (``I = D = 0``, ``e_prev = e_0``; the other memory
+    arguments are then ignored). Returns ``(u, I_k, D_k, e_k)``.
+    """
+    e = xd - x
+    if first:
+        integral, deriv, e_prev = 0.0, 0.0, e
     deriv = (gains.t_f * deriv + (e - e_prev)) / (gains.t_f + ts)
     candidate = integral + ts * e
     _, u, integrating = saturated_command(e, candidate, deriv, gains)
@@ -354,7 +368,7 @@ def pid_tick(gains: PIDGains, ts: float, state, x: float, xd: float):
         integral = candidate
     else:
         u = saturated_command(e, integral, deriv, gains)[1]
-    return u, (integral, deriv, e)
+    return u, integral, deriv, e
 
 
 class DiscretePID:

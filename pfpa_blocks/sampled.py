@@ -29,9 +29,11 @@ import numpy as np
 from scipy import signal
 from scipy.integrate import solve_ivp
 
-from . import blocks, controllers, estimators, fast, sensors
+from . import blocks, controllers, estimators, fast, kernels, sensors
+from .discrete import df2t_step, post_filter_action, rk4_tick, saturate  # noqa: F401 - re-exported
 from .controllers import SMCLaw  # noqa: F401 - step 4 for SMC/PIDSMC, re-exported
 from .params import FilterParams, PlantParams, Trajectory, check_range
+from .results import SimulationError
 from .registry import (CONTROLLERS, SAMPLED_CONTROLLERS, SampledChain,  # noqa: F401
                        register_sampled_controller)  # the registry's entries for this loop
 
@@ -70,21 +72,6 @@ def filter_coefficients(filter_params: FilterParams, Ts: float):
     check_range("cutoff_hz", fc, 0.0, 0.5 / Ts)
     b, a = signal.butter(filter_params.order, fc, btype="low", fs=1.0 / Ts)
     return tuple(float(v) for v in b / a[0]), tuple(float(v) for v in a / a[0])
-
-
-def df2t_step(b, a, z, u):
-    """One step of a digital filter in direct form II transposed. Pure.
-
-    ``y = b0 u + z0``; ``z_i <- b_{i+1} u - a_{i+1} y + z_{i+1}``; the last
-    ``z_{n-1} <- b_n u - a_n y`` (``a[0] = 1``). Returns ``(y, new_z)``.
-    """
-    y = b[0] * u + z[0]
-    n = len(z)
-    new = [0.0] * n
-    for i in range(n - 1):
-        new[i] = b[i + 1] * u - a[i + 1] * y + z[i + 1]
-    new[n - 1] = b[n] * u - a[n] * y
-    return y, tuple(new)
 
 
 @dataclass(frozen=True)
@@ -255,14 +242,11 @@ def controller_step(ctrl: SampledController, state: TickState, x_meas: float,
     # step 6: PIDSMC integral and derivative after the filter
     J = state.J
     if ctrl.chain.post is not None:
-        ki, kd = ctrl.chain.post
-        J = J + Ts * uf
-        du = (uf - state.uf_prev) / Ts
-        u = uf + ki * J + kd * du
+        u, J = post_filter_action(uf, state.uf_prev, J, *ctrl.chain.post, Ts)
     else:
         u = uf
     # step 7: saturate
-    u = -1.0 if u < -1.0 else (1.0 if u > 1.0 else u)
+    u = saturate(u)
     new = TickState(k + 1, *mem, law_state, zf, uf, J, u)
     return u, new, TickInfo(t, x, v, a, float(p_meas), ref, u_law, uf, s, u)
 
@@ -278,21 +262,9 @@ def plant_side(valve_sys, plant_sys):
     return side
 
 
-def rk4_tick(rhs, t, s, u_ext, Ts, substeps):
-    """Advance the plant side over one control period ``Ts`` [s] with the command held
-    (zero-order hold): ``substeps`` classical RK4 steps of ``rhs(t, s, u_ext)``."""
-    h = Ts / substeps
-    for i in range(substeps):
-        ti = t + i * h
-        k1 = rhs(ti, s, u_ext)
-        k2 = rhs(ti + 0.5 * h, s + (0.5 * h) * k1, u_ext)
-        k3 = rhs(ti + 0.5 * h, s + (0.5 * h) * k2, u_ext)
-        k4 = rhs(ti + h, s + h * k3, u_ext)
-        s = s + (h / 6.0) * (k1 + 2.0 * k2 + 2.0 * k3 + k4)
-    return s
-
-
 SETTINGS = ("sampled", "realistic")
+#: Values of ``simulate_sampled(kernel=...)``.
+KERNELS = ("auto", "compiled", "python")
 
 
 def setting(name: str):
@@ -315,7 +287,7 @@ def simulate_sampled(controller="pidsmc", plant: PlantParams | None = None,
                      valve: sensors.ValveDynamics | None = None,
                      duration: float = 10.0, Ts: float = TS_DEFAULT, x0: float | None = None,
                      f_load=0.0, integrator: str = "rk4", substeps: int = 8,
-                     seed: int | None = None, estimator=None):
+                     seed: int | None = None, estimator=None, kernel: str = "auto"):
     """Simulate the sampled-data loop: discrete controller at ``Ts``, zero-order hold,
     continuous valve and plant.
 
@@ -354,6 +326,12 @@ def simulate_sampled(controller="pidsmc", plant: PlantParams | None = None,
         Overrides the sensor suite's estimator: an instance or a registered name of
         :data:`pfpa_blocks.estimators.ESTIMATORS` (``"default"``: the realistic
         setting's).
+    kernel : {"auto", "compiled", "python"}
+        Which implementation runs the loop. ``"auto"`` (default): the compiled kernel
+        (:mod:`pfpa_blocks.kernels`, the same functions compiled with numba) when it
+        supports the loop, else the Python tick; ``"compiled"`` refuses (ValueError
+        with the reason) a loop the kernel does not support; ``"python"``: always the
+        Python tick (:func:`controller_step`).
 
     Returns
     -------
@@ -361,7 +339,9 @@ def simulate_sampled(controller="pidsmc", plant: PlantParams | None = None,
         At the ticks ``t_k``: outputs ``x, v, a, p`` (true plant), ``xd..xd_dddot``,
         ``u_c`` (law output), ``u_f`` (filtered), ``u`` (held command), ``s``, ``mdot``,
         ``x_meas``, ``p_meas``, ``x_est``, ``v_est``, ``a_est`` (what the law used); the
-        plant-side states; attribute ``setting``.
+        plant-side states; attributes ``setting``, ``kernel`` (``"compiled"`` or
+        ``"python"``) and ``kernel_reason`` (why the Python tick ran under ``"auto"``,
+        or None).
     """
     from .loops import LoopInfo
     from .physics import equilibrium_pressure
@@ -375,6 +355,8 @@ def simulate_sampled(controller="pidsmc", plant: PlantParams | None = None,
         raise ValueError(f"integrator={integrator!r} is not known; allowed: {list(integrators)}")
     if not isinstance(substeps, (int, np.integer)) or not 1 <= substeps <= 1000:
         raise ValueError(f"substeps={substeps!r} is outside the allowed range 1..1000")
+    if kernel not in KERNELS:
+        raise ValueError(f"kernel={kernel!r} is not known; allowed: {list(KERNELS)}")
     setting_name = "custom"
     if isinstance(sensor_suite, str):
         setting_name = sensor_suite
@@ -428,6 +410,8 @@ def simulate_sampled(controller="pidsmc", plant: PlantParams | None = None,
                               info.filter, Ts, suite.estimator, reference_fn)
     valve_sys = (sensors.valve_block(valve, info.plant) if valve is not None
                  else info.blocks["valve"])
+    user_blocks = [b for b in ("valve", "plant") if b in info.replaced
+                   and not (b == "valve" and valve is not None)]
     side = plant_side(valve_sys, info.blocks["plant"])
     side._update_params(None)
     labels = list(side.output_labels)
@@ -450,46 +434,27 @@ def simulate_sampled(controller="pidsmc", plant: PlantParams | None = None,
     # z indices of the plant side's v and a outputs (for exact measurements)
     zi = {q: int(np.flatnonzero(p.output_map[idx[q]])[0]) for q in ("v", "a")}
 
-    rng = suite.rng()
-    tick = initial_tick_state(ctrl, xs0)
+    noise = suite.noise(suite.rng(), n)
     S = np.empty((len(s), n))
     log = np.empty((13, n))
-    delay = suite.delay_ticks
-    p_atm_true = info.plant.p_atm
-    need_exact = ctrl.estimator is None
-    u_prev = 0.0
-    z = ev.z
+    kern, reason = (kernels.sampled_support(ctrl, suite, valve_sys, info.blocks["plant"],
+                                            side.state_labels, integrator, user_blocks)
+                    if kernel != "python" else (None, "kernel='python' was asked for"))
+    if kernel == "compiled" and kern is None:
+        raise ValueError(f"kernel='compiled' cannot run this loop: {reason}")
     with np.errstate(all="ignore"):
-        for k in range(n):
-            S[:, k] = s
-            j = max(k - delay, 0)
-            xm, pm = suite.measure(S[ix, j], S[ip, j], rng, p_atm_true)
-            if need_exact:
-                rhs(T[j], S[:, j], np.array([u_prev, fl[j]]))  # fills the plant outputs
-                u, tick, ti = controller_step(ctrl, tick, xm, pm, z[zi["v"]], z[zi["a"]])
+        if kern is not None:
+            if "reference" in info.replaced:  # a user's block: evaluate it tick by tick
+                R = np.array([reference_fn(t) for t in T], dtype=float).reshape(n, 4).T
             else:
-                u, tick, ti = controller_step(ctrl, tick, xm, pm)
-            log[:, k] = (ti.ref.xd, ti.ref.xd1, ti.ref.xd2, ti.ref.xd3, ti.u_law, ti.u_f,
-                         u, ti.s, xm, pm, ti.x, ti.v, ti.a)
-            u_prev = u
-            if k == n - 1:
-                break
-            u_ext = np.array([u, fl[k]])
-            if integrator == "rk4":
-                s = rk4_tick(rhs, T[k], s, u_ext, Ts, substeps)
-            else:
-                sol = solve_ivp(lambda t, y: rhs(t, y, u_ext), (T[k], T[k] + Ts), s,
-                                method=integrator, rtol=1e-10,
-                                atol=1e-10 * np.maximum(np.abs(s), 1e-3))
-                if not sol.success:
-                    from .simulate import SimulationError
-                    raise SimulationError(f"solve_ivp failed at t={T[k]:.6g} s: {sol.message}")
-                s = sol.y[:, -1]
-            if not np.all(np.isfinite(s)):
-                from .simulate import SimulationError
-                where = ", ".join(f"{lbl}={v:.6g}" for lbl, v in zip(side.state_labels, S[:, k]))
-                raise SimulationError(f"sampled-data simulation failed after t={T[k]:.6g} s "
-                                      f"(non-finite state); last good state: {where}")
+                R = np.vstack(blocks.reference_signals(T, ref_params["trajectory"]))
+            failed = kern.run(S, log, s, xs0, T, fl, np.ascontiguousarray(R), noise, Ts,
+                              substeps, suite.delay_ticks)
+            if failed >= 0:
+                _raise_non_finite(side, T[failed], S[:, failed])
+        else:
+            _python_loop(ctrl, suite, side, p, ev, S, log, s, xs0, T, fl, noise, Ts,
+                         integrator, substeps, (ix, ip, zi), info.plant.p_atm)
         Y, ulist = fast._vector_outputs(p, ev, T, S, np.vstack([log[6], fl]))
         plant_out = p.output_map @ np.vstack([Y, ulist])
     names = ["x", "v", "a", "p", "xd", "xd_dot", "xd_ddot", "xd_dddot", "u_c", "u_f", "u",
@@ -503,4 +468,53 @@ def simulate_sampled(controller="pidsmc", plant: PlantParams | None = None,
         title=f"Sampled-data response ({ctrl.name}, Ts={Ts:g} s, {setting_name})",
         return_x=True, squeeze=False)
     return SimulationResult.from_response(resp, setting=setting_name, Ts=Ts,
-                                          controller=ctrl.name, path="sampled")
+                                          controller=ctrl.name, path="sampled",
+                                          kernel="python" if kern is None else "compiled",
+                                          kernel_reason=reason)
+
+
+def _raise_non_finite(side, t, state):
+    where = ", ".join(f"{lbl}={v:.6g}" for lbl, v in zip(side.state_labels, state))
+    raise SimulationError(f"sampled-data simulation failed after t={t:.6g} s "
+                          f"(non-finite state); last good state: {where}")
+
+
+def _python_loop(ctrl, suite, side, p, ev, S, log, s, x0, T, fl, noise, Ts, integrator,
+                 substeps, indices, p_atm_true):
+    """The sampled-data loop in Python: :func:`controller_step` every tick, the plant
+    side between ticks (RK4 or ``solve_ivp``). Fills ``S`` and ``log`` in place."""
+    ix, ip, zi = indices
+    rhs, z = ev.rhs, ev.z
+    n = len(T)
+    tick = initial_tick_state(ctrl, x0)
+    delay = suite.delay_ticks
+    need_exact = ctrl.estimator is None
+    u_prev = 0.0
+    for k in range(n):
+        S[:, k] = s
+        j = max(k - delay, 0)
+        xm, pm = suite.measure_with_noise(S[ix, j], S[ip, j], noise[k, 0], noise[k, 1],
+                                          p_atm_true)
+        xm, pm = float(xm), float(pm)
+        if need_exact:
+            rhs(T[j], S[:, j], np.array([u_prev, fl[j]]))  # fills the plant outputs
+            u, tick, ti = controller_step(ctrl, tick, xm, pm, z[zi["v"]], z[zi["a"]])
+        else:
+            u, tick, ti = controller_step(ctrl, tick, xm, pm)
+        log[:, k] = (ti.ref.xd, ti.ref.xd1, ti.ref.xd2, ti.ref.xd3, ti.u_law, ti.u_f,
+                     u, ti.s, xm, pm, ti.x, ti.v, ti.a)
+        u_prev = u
+        if k == n - 1:
+            break
+        u_ext = np.array([u, fl[k]])
+        if integrator == "rk4":
+            s = rk4_tick(rhs, T[k], s, u_ext, Ts, substeps)
+        else:
+            sol = solve_ivp(lambda t, y: rhs(t, y, u_ext), (T[k], T[k] + Ts), s,
+                            method=integrator, rtol=1e-10,
+                            atol=1e-10 * np.maximum(np.abs(s), 1e-3))
+            if not sol.success:
+                raise SimulationError(f"solve_ivp failed at t={T[k]:.6g} s: {sol.message}")
+            s = sol.y[:, -1]
+        if not np.all(np.isfinite(s)):
+            _raise_non_finite(side, T[k], S[:, k])

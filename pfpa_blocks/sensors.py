@@ -70,13 +70,12 @@ class ADC:
 
     def code(self, volts):
         """ADC code(s) of a voltage: ``clip(floor(levels V / vref), 0, levels - 1)``."""
-        v = np.asarray(volts, dtype=float)
-        n = np.clip(np.floor(v * (self.levels / self.vref)), 0, self.levels - 1)
+        n = np.asarray(adc_code(np.asarray(volts, dtype=float), self.levels, self.vref))
         return n.astype(np.int64) if n.ndim else int(n)
 
     def volts(self, code):
         """Voltage read back from a code, at mid-code: ``(n + 0.5) vref / levels``."""
-        return (np.asarray(code, dtype=float) + 0.5) * (self.vref / self.levels)
+        return adc_volts(np.asarray(code, dtype=float), self.levels, self.vref)
 
     @property
     def lsb(self) -> float:
@@ -110,11 +109,13 @@ class Potentiometer:
 
     def voltage(self, x):
         """Output voltage [V] for position(s) x [m] (before the ADC)."""
-        return self.supply * (np.asarray(x, dtype=float) - self.x_zero) / self.stroke
+        return potentiometer_voltage(np.asarray(x, dtype=float), self.supply, self.x_zero,
+                                     self.stroke)
 
     def position(self, volts):
         """Position [m] the controller computes from a voltage (the inverse map)."""
-        return self.x_zero + self.stroke * np.asarray(volts, dtype=float) / self.supply
+        return potentiometer_position(np.asarray(volts, dtype=float), self.supply,
+                                      self.x_zero, self.stroke)
 
 
 @dataclass(frozen=True)
@@ -141,14 +142,60 @@ class PressureSensor:
         """Output voltage [V] for absolute pressure(s) [Pa] (gauge against the true
         atmosphere, default the sensor's ``p_atm``)."""
         atm = self.p_atm if p_atm_true is None else p_atm_true
-        gauge_kpa = (np.asarray(p_abs, dtype=float) - atm) * 1e-3
-        return self.supply * (MPX5700_SLOPE_PER_KPA * gauge_kpa + MPX5700_OFFSET)
+        return pressure_sensor_voltage(np.asarray(p_abs, dtype=float), atm, self.supply)
 
     def pressure(self, volts):
         """Absolute pressure [Pa] the controller computes from a voltage."""
-        gauge_kpa = (np.asarray(volts, dtype=float) / self.supply - MPX5700_OFFSET) \
-            / MPX5700_SLOPE_PER_KPA
-        return self.p_atm + gauge_kpa * 1e3
+        return pressure_sensor_pressure(np.asarray(volts, dtype=float), self.supply,
+                                        self.p_atm)
+
+
+# The sensors' maps as pure functions of numbers (scalars or arrays): the dataclasses'
+# methods and the compiled kernel (pfpa_blocks.kernels) both call these.
+
+def adc_code(volts, levels, vref):
+    """ADC code as a float: ``clip(floor(levels V / vref), 0, levels - 1)``."""
+    return _clip(np.floor(volts * (levels / vref)), 0.0, levels - 1.0)
+
+
+def adc_volts(code, levels, vref):
+    """Voltage read back at mid-code: ``(n + 0.5) vref / levels`` [V]."""
+    return (code + 0.5) * (vref / levels)
+
+
+def potentiometer_voltage(x, supply, x_zero, stroke):
+    """String potentiometer output ``Vs (x - x_zero) / stroke`` [V] at position x [m]."""
+    return supply * (x - x_zero) / stroke
+
+
+def potentiometer_position(volts, supply, x_zero, stroke):
+    """Position [m] read from a potentiometer voltage (the inverse map)."""
+    return x_zero + stroke * volts / supply
+
+
+def pressure_sensor_voltage(p_abs, p_atm, supply):
+    """MPX5700GP output ``Vs (A p_gauge[kPa] + B)`` [V] at absolute pressure p_abs [Pa]."""
+    return supply * (MPX5700_SLOPE_PER_KPA * ((p_abs - p_atm) * 1e-3) + MPX5700_OFFSET)
+
+
+def pressure_sensor_pressure(volts, supply, p_atm):
+    """Absolute pressure [Pa] read from an MPX5700GP voltage (the inverse map)."""
+    return p_atm + (volts / supply - MPX5700_OFFSET) / MPX5700_SLOPE_PER_KPA * 1e3
+
+
+def read_position(x, noise_volts, supply, x_zero, stroke, levels, vref):
+    """Measured position [m]: potentiometer voltage plus noise [V], ADC, inverse map."""
+    v = potentiometer_voltage(x, supply, x_zero, stroke) + noise_volts
+    return potentiometer_position(adc_volts(adc_code(v, levels, vref), levels, vref),
+                                  supply, x_zero, stroke)
+
+
+def read_pressure(p, noise_volts, p_atm_true, supply, p_atm_sensor, levels, vref):
+    """Measured absolute pressure [Pa]: sensor voltage (gauge against the true
+    atmosphere) plus noise [V], ADC, inverse map (with the sensor's own p_atm)."""
+    v = pressure_sensor_voltage(p, p_atm_true, supply) + noise_volts
+    return pressure_sensor_pressure(adc_volts(adc_code(v, levels, vref), levels, vref),
+                                    supply, p_atm_sensor)
 
 
 @dataclass(frozen=True)
@@ -349,19 +396,39 @@ class SensorSuite:
     def rng(self) -> np.random.Generator:
         return np.random.default_rng(self.seed)
 
+    def noise(self, rng: np.random.Generator | None, n: int) -> np.ndarray:
+        """Noise voltages [V] of ``n`` ticks, shape ``(n, 2)`` (position, pressure),
+        drawn up front in the order :meth:`measure` draws them tick by tick (position
+        then pressure, each only for a sensor that is present); zeros without noise."""
+        out = np.zeros((n, 2))
+        cols = [i for i, s in enumerate((self.potentiometer, self.pressure)) if s is not None]
+        if self.noise_volts > 0 and rng is not None and cols:
+            out[:, cols] = self.noise_volts * rng.standard_normal((n, len(cols)))
+        return out
+
     def measure(self, x, p, rng: np.random.Generator | None, p_atm_true: float):
         """Measured (x, P) [m, Pa abs] from the true values, through the sensors."""
-        if self.potentiometer is not None:
-            vx = self.potentiometer.voltage(x)
-            if self.noise_volts > 0 and rng is not None:
-                vx = vx + self.noise_volts * rng.standard_normal(np.shape(vx))
-            x = self.potentiometer.position(self.adc.volts(self.adc.code(vx)))
-        if self.pressure is not None:
-            vp = self.pressure.voltage(p, p_atm_true)
-            if self.noise_volts > 0 and rng is not None:
-                vp = vp + self.noise_volts * rng.standard_normal(np.shape(vp))
-            p = self.pressure.pressure(self.adc.volts(self.adc.code(vp)))
-        return (float(x), float(p)) if np.ndim(x) == 0 and np.ndim(p) == 0 else (x, p)
+        shape = np.broadcast_shapes(np.shape(x), np.shape(p))
+        wx = wp = 0.0
+        if self.noise_volts > 0 and rng is not None:
+            if self.potentiometer is not None:
+                wx = self.noise_volts * rng.standard_normal(np.shape(x))
+            if self.pressure is not None:
+                wp = self.noise_volts * rng.standard_normal(np.shape(p))
+        x, p = self.measure_with_noise(x, p, wx, wp, p_atm_true)
+        return (float(x), float(p)) if shape == () else (x, p)
+
+    def measure_with_noise(self, x, p, noise_x, noise_p, p_atm_true: float):
+        """Measured (x, P) [m, Pa abs] with given noise voltages [V] (see :meth:`noise`)."""
+        levels, vref = float(self.adc.levels), float(self.adc.vref)
+        pot, sensor = self.potentiometer, self.pressure
+        if pot is not None:
+            x = read_position(np.asarray(x, dtype=float), noise_x, pot.supply, pot.x_zero,
+                              pot.stroke, levels, vref)
+        if sensor is not None:
+            p = read_pressure(np.asarray(p, dtype=float), noise_p, p_atm_true,
+                              sensor.supply, sensor.p_atm, levels, vref)
+        return x, p
 
 
 # --- valve spool dynamics and dead band ------------------------------------------------
@@ -392,6 +459,11 @@ class ValveDynamics:
         _check("deadband", self.deadband, 0.0, 1.0, low_open=False)
 
 
+def spool_rate(u, y, tau: float):
+    """Spool velocity dy/dt = (sat(u) - y) / tau [1/s] (first-order lag, tau [s] > 0)."""
+    return (min(max(u, -1.0), 1.0) - y) / tau
+
+
 def deadband_opening(y, deadband: float):
     """Normalised opening for spool position(s) y: ``sign(y) max(|y|-d, 0)/(1-d)``."""
     y = _clip(_num(y), -1.0, 1.0)
@@ -413,9 +485,8 @@ def valve_block(dyn: ValveDynamics | None = None, params: PlantParams | None = N
 
     if dyn.tau > 0:
         def update(t, state, inputs, prm):
-            d = prm["valve_dynamics"]
-            u = min(max(float(inputs[0]), -1.0), 1.0)
-            return np.array([(u - state[0]) / d.tau])
+            return np.array([spool_rate(float(inputs[0]), state[0],
+                                        prm["valve_dynamics"].tau)])
 
         def output(t, state, inputs, prm):
             d = prm["valve_dynamics"]
