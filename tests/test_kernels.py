@@ -1,0 +1,147 @@
+"""The compiled sampled-data kernel (pfpa_blocks.kernels) against the Python tick.
+
+The kernel compiles the package's own functions, so for the same seed the two paths
+must give the same run (to rounding): every controller x estimator x setting here, with
+short runs. Also: which loops fall back to Python and why, and that importing the
+package compiles (and imports) nothing.
+"""
+import os
+import subprocess
+import sys
+
+import numpy as np
+import pytest
+
+import pfpa_blocks as pb
+from pfpa_blocks import controllers, discrete, kernels, physics, sampled, sensors
+from conftest import toolchain_required
+
+TR1 = pb.Trajectory(freq_hz=1.0)
+DURATION = 0.2
+
+
+@pytest.fixture
+def numba_present():
+    if not kernels.available():
+        msg = "numba is not installed (pip install -e '.[fast]')"
+        if toolchain_required():
+            pytest.fail(msg + " (CI: the compiled kernel must be tested)")
+        pytest.skip(msg)
+
+
+def _both(controller, **kw):
+    kw = {"trajectory": TR1, "duration": DURATION, **kw}
+    fast = sampled.simulate_sampled(controller, kernel="compiled", **kw)
+    slow = sampled.simulate_sampled(controller, kernel="python", **kw)
+    return fast, slow
+
+
+@pytest.mark.parametrize("controller", ["pidsmc", "smc", "pid"])
+@pytest.mark.parametrize("setting", ["sampled", "realistic"])
+@pytest.mark.parametrize("estimator", [None, "differences", "tracking", "kalman"])
+def test_compiled_equals_python_for_the_same_seed(numba_present, controller, setting,
+                                                   estimator):
+    fast, slow = _both(controller, sensor_suite=setting, estimator=estimator, seed=7)
+    assert (fast.kernel, slow.kernel) == ("compiled", "python")
+    assert fast.kernel_reason is None
+    assert np.max(np.abs(fast["x"] - slow["x"])) <= 1e-9
+    # every logged signal (NaN where the law has no sliding surface, in both)
+    a, b = np.asarray(fast.outputs), np.asarray(slow.outputs)
+    np.testing.assert_allclose(a, b, rtol=1e-9, atol=1e-12, equal_nan=True)
+    assert list(fast.output_labels) == list(slow.output_labels)
+    assert np.ptp(fast["x"]) > 1e-4  # the run moved: the comparison is not of two rests
+
+
+def test_compiled_noise_follows_the_seed(numba_present):
+    a = sampled.simulate_sampled("pidsmc", sensor_suite="realistic", duration=DURATION,
+                                 seed=1, kernel="compiled")
+    b = sampled.simulate_sampled("pidsmc", sensor_suite="realistic", duration=DURATION,
+                                 seed=2, kernel="compiled")
+    assert np.any(a["x_meas"] != b["x_meas"])
+
+
+def test_compiled_runs_the_realistic_valve_a_load_and_a_delay(numba_present):
+    suite = sensors.SensorSuite(delay_ticks=3, estimator=sensors.Estimator())
+    load = np.linspace(0.0, 5.0, int(DURATION / 1e-3) + 1)
+    fast, slow = _both("smc", sensor_suite=suite, valve=sensors.ValveDynamics(0.0, 0.1),
+                       f_load=load)
+    assert fast.kernel == "compiled"
+    assert np.max(np.abs(fast["x"] - slow["x"])) <= 1e-9
+
+
+def test_compiled_twin_runs_the_same_code_object(numba_present):
+    for func in (physics.mass_flux, controllers.smc_law, sensors.tracker_step,
+                 discrete.df2t_update):
+        assert kernels.compiled(func).py_func.__code__ is func.__code__
+    p = pb.PlantParams()
+    rec = kernels.as_record(p, kernels.PlantRecord)
+    for up, down in [(441.3e3, 2e5), (2e5, 101.3e3), (2e5, 1.9e5), (1e5, 2e5)]:
+        assert kernels.compiled(physics.mass_flux)(up, down, rec) == pytest.approx(
+            physics.mass_flux(up, down, p), rel=1e-14, abs=0.0)
+
+
+def _plugged_law_controller():
+    class ClosedValveLaw:
+        def step(self, state, k, m, r, Ts):
+            return 0.0, (state or 0) + 1, float("nan")
+
+    return pb.register_controller(
+        "closed_kernel_test", lambda m, g, f: [], lambda m: None,
+        sampled_chain=lambda model, gains, fp: sampled.SampledChain(ClosedValveLaw(), fp))
+
+
+@pytest.mark.parametrize("case, expect", [
+    ("model", "ModelAidedEstimator"),
+    ("lsoda", "integrator='LSODA'"),
+    ("valve", "valve"),
+    ("law", "ClosedValveLaw"),
+    ("python", "kernel='python'"),
+])
+def test_fallback_to_python_states_the_reason(numba_present, case, expect):
+    kw = {"duration": 0.02}
+    controller = "smc"
+    if case == "model":
+        kw.update(sensor_suite="realistic", estimator="model")
+    elif case == "lsoda":
+        kw.update(integrator="LSODA")
+    elif case == "valve":
+        my_valve = pb.blocks.valve(pb.PlantParams())
+        controller = pb.closed_loop("smc", trajectory=TR1, replace={"valve": my_valve})
+    elif case == "law":
+        _plugged_law_controller()
+        controller, kw["gains"] = "closed_kernel_test", object()
+    elif case == "python":
+        kw.update(kernel="python")
+    try:
+        res = sampled.simulate_sampled(controller, **kw)
+        assert res.kernel == "python"
+        assert expect in res.kernel_reason
+        if case != "python":
+            with pytest.raises(ValueError, match="kernel='compiled'.*" + expect.split("=")[0]):
+                sampled.simulate_sampled(controller, kernel="compiled", **kw)
+    finally:
+        pb.CONTROLLERS.pop("closed_kernel_test", None)
+
+
+def test_without_numba_the_python_path_runs_and_says_why(monkeypatch):
+    monkeypatch.setattr(kernels, "available", lambda: False)
+    res = sampled.simulate_sampled("smc", duration=0.02)
+    assert res.kernel == "python" and "numba is not installed" in res.kernel_reason
+    with pytest.raises(ValueError, match="numba is not installed"):
+        sampled.simulate_sampled("smc", duration=0.02, kernel="compiled")
+
+
+def test_bad_kernel_names_the_parameter():
+    with pytest.raises(ValueError, match="kernel='jit'.*auto"):
+        sampled.simulate_sampled("smc", duration=0.02, kernel="jit")
+
+
+def test_import_compiles_nothing_and_the_kernels_are_cached_on_disk(numba_present):
+    code = ("import sys, pfpa_blocks; from pfpa_blocks import kernels, sampled; "
+            "print('numba' in sys.modules, len(kernels._COMPILED))")
+    out = subprocess.run([sys.executable, "-c", code], capture_output=True, text=True,
+                         env={**os.environ}, timeout=300)
+    assert out.returncode == 0, out.stderr[-2000:]
+    assert out.stdout.split() == ["False", "0"]
+    twin = kernels.compiled(kernels.sampled_loop)
+    assert type(twin._cache).__name__ == "FunctionCache"
