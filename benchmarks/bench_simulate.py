@@ -15,7 +15,13 @@ all four timed in one run on the same machine (ratios are what matter)::
 (d) ``pfpa_blocks.sampled.simulate_sampled``: the 1 kHz controller with zero-order hold,
     in the ``"realistic"`` setting (10-bit sensors with noise, estimator, valve spool and
     dead band; RK4, 8 steps per tick); the ``"sampled"`` setting (exact measurements) is
-    timed too (``t_sampled_exact_s``).
+    timed too (``t_sampled_exact_s``). Both with the Python tick (``kernel="python"``);
+(e) the same realistic run compiled (``kernel="compiled"``, :mod:`pfpa_blocks.kernels`):
+    ``t_sampled_compiled_s``, ``ratio_sampled_python_over_compiled`` (against (d) in the
+    same run) and ``max_abs_dx_sampled_compiled_m`` (same noise seed); and
+    ``t_first_call_s``: the first compiled call in a fresh process with an empty numba
+    cache (compile included), ``t_first_call_cached_s`` the same with the disk cache
+    filled (what every later process pays).
 
 All continuous runs use the package defaults: LSODA, rtol 1e-6, per-state atol.
 """
@@ -23,7 +29,10 @@ from __future__ import annotations
 
 import argparse
 import json
+import os
+import subprocess
 import sys
+import tempfile
 import time
 
 import numpy as np
@@ -94,16 +103,23 @@ def run(duration: float = 10.0, freq_hz: float = 1.0, repeat: int = 3) -> dict:
 
     def run_sampled():
         return sampled.simulate_sampled("pidsmc", trajectory=traj, duration=duration,
-                                        sensor_suite="realistic")
+                                        sensor_suite="realistic", kernel="python")
 
     def run_sampled_exact():
         return sampled.simulate_sampled("pidsmc", trajectory=traj, duration=duration,
-                                        sensor_suite="sampled")
+                                        sensor_suite="sampled", kernel="python")
+
+    def run_sampled_compiled():
+        return sampled.simulate_sampled("pidsmc", trajectory=traj, duration=duration,
+                                        sensor_suite="realistic", kernel="compiled")
+
+    run_sampled_compiled()  # compile (or load from the disk cache) outside the timing
 
     # rounds: each round runs all five side by side; the best time of each is kept, so a
     # burst of load from other processes does not bias one path
     runs = {"fast": run_fast, "flat": run_flat, "sampled": run_sampled,
-            "sampled_exact": run_sampled_exact, "ct": run_ct}
+            "sampled_exact": run_sampled_exact, "sampled_compiled": run_sampled_compiled,
+            "ct": run_ct}
     times = {k: [] for k in runs}
     out = {}
     for _ in range(repeat):
@@ -114,7 +130,11 @@ def run(duration: float = 10.0, freq_hz: float = 1.0, repeat: int = 3) -> dict:
     t_fast, t_flat, t_sampled, t_sampled_exact, t_ct = (
         min(times[k]) for k in ("fast", "flat", "sampled", "sampled_exact", "ct"))
     r_fast, r_flat, r_ct = out["fast"], out["flat"], out["ct"]
+    t_compiled = min(times["sampled_compiled"])
     x_ct = np.asarray(r_ct.outputs)[list(r_ct.output_labels).index("x")]
+    with tempfile.TemporaryDirectory() as cache:
+        t_first = first_call_time(duration, cache)
+        t_first_cached = first_call_time(duration, cache)
     return {
         "t_ct_s": t_ct, "t_fast_s": t_fast, "t_flat_s": t_flat, "t_sampled_s": t_sampled,
         "ratio_ct_over_fast": t_ct / t_fast, "ratio_fast_over_flat": t_fast / t_flat,
@@ -122,10 +142,34 @@ def run(duration: float = 10.0, freq_hz: float = 1.0, repeat: int = 3) -> dict:
         "max_abs_dx_m": float(np.max(np.abs(x_ct - r_fast["x"]))),
         "max_abs_dx_flat_m": float(np.max(np.abs(r_flat.y[3] - r_fast["x"]))),
         "t_sampled_exact_s": t_sampled_exact,
+        "t_sampled_compiled_s": t_compiled,
+        "ratio_sampled_python_over_compiled": t_sampled / t_compiled,
+        "max_abs_dx_sampled_compiled_m": float(np.max(np.abs(
+            out["sampled_compiled"]["x"] - out["sampled"]["x"]))),
+        "t_first_call_s": t_first, "t_first_call_cached_s": t_first_cached,
         "nfev_fast": int(getattr(r_fast, "nfev", -1)), "nfev_flat": int(r_flat.nfev),
         "duration_s": duration, "freq_hz": freq_hz, "output_points": n, "rounds": repeat,
         "all_times_s": times,
     }
+
+
+FIRST_CALL = """
+import time
+from pfpa_blocks import sampled
+t0 = time.perf_counter()
+sampled.simulate_sampled("pidsmc", duration={duration!r}, sensor_suite="realistic",
+                         kernel="compiled")
+print(time.perf_counter() - t0)
+"""
+
+
+def first_call_time(duration: float, cache_dir: str) -> float:
+    """Seconds of the first compiled realistic PIDSMC run in a fresh process whose numba
+    cache is ``cache_dir`` (empty: compile included; filled: loaded from disk)."""
+    env = {**os.environ, "NUMBA_CACHE_DIR": cache_dir}
+    proc = subprocess.run([sys.executable, "-c", FIRST_CALL.format(duration=duration)],
+                          capture_output=True, text=True, env=env, check=True)
+    return float(proc.stdout.split()[-1])
 
 
 def main(argv=None) -> int:
@@ -145,6 +189,10 @@ def main(argv=None) -> int:
     print(f"(c) flat solve_ivp (floor)   : {r['t_flat_s']:8.3f} s  ({r['nfev_flat']} RHS evaluations)")
     print(f"(d) sampled-data, 1 kHz      : {r['t_sampled_s']:8.3f} s  (realistic; "
           f"exact measurements: {r['t_sampled_exact_s']:.3f} s)")
+    print(f"(e) sampled-data, compiled   : {r['t_sampled_compiled_s']:8.3f} s  "
+          f"(python/compiled = {r['ratio_sampled_python_over_compiled']:.0f}, max |dx| = "
+          f"{r['max_abs_dx_sampled_compiled_m']:.1e} m; first call in a fresh process "
+          f"{r['t_first_call_s']:.1f} s, {r['t_first_call_cached_s']:.1f} s cached)")
     print(f"a/b = {r['ratio_ct_over_fast']:.2f}   b/c = {r['ratio_fast_over_flat']:.2f}   "
           f"d/b = {r['ratio_sampled_over_fast']:.2f}")
     print(f"max |x_ct - x_fast| = {r['max_abs_dx_m']:.3e} m   "

@@ -144,6 +144,18 @@ def as_record(obj, record):
 
 # --- the composition: plant side and tick ----------------------------------------------
 
+def valve_flow(s, u, valve_plant, valve_kind, deadband, i_spool, ip):
+    """Mass flow [kg/s] of the valve block at the plant-side state ``s`` with the held
+    command ``u`` (the spool's dead-banded opening for a spool valve)."""
+    if valve_kind == SPOOL_VALVE:
+        opening = sensors.deadband_opening(s[i_spool], deadband)
+    elif valve_kind == DEADBAND_VALVE:
+        opening = sensors.deadband_opening(u, deadband)
+    else:
+        opening = u
+    return valve_mass_flow(opening, s[ip], valve_plant)
+
+
 def side_rhs(t, s, ext):
     """Right-hand side of the valve and the plant with the command held (the wiring of
     :func:`pfpa_blocks.sampled.plant_side`).
@@ -156,14 +168,8 @@ def side_rhs(t, s, ext):
     u, f_load, valve_plant, plant, valve_kind, tau, deadband, i_spool, ix, iv, ip = ext
     out = np.empty_like(s)
     if valve_kind == SPOOL_VALVE:
-        y = s[i_spool]
-        out[i_spool] = sensors.spool_rate(u, y, tau)
-        opening = sensors.deadband_opening(y, deadband)
-    elif valve_kind == DEADBAND_VALVE:
-        opening = sensors.deadband_opening(u, deadband)
-    else:
-        opening = u
-    mdot = valve_mass_flow(opening, s[ip], valve_plant)
+        out[i_spool] = sensors.spool_rate(u, s[i_spool], tau)
+    mdot = valve_flow(s, u, valve_plant, valve_kind, deadband, i_spool, ip)
     dx, dv, dp = plant_derivatives(s[ix], s[iv], s[ip], mdot, plant, f_load)
     out[ix] = dx
     out[iv] = dv
@@ -180,7 +186,8 @@ def sampled_loop(S, log, s, x0, T, fl, R, W, Ts, substeps, delay, sensing, estim
     """The sampled-data loop of :func:`pfpa_blocks.sampled.simulate_sampled`, on numbers.
 
     Fills the states ``S[:, k]`` and the log rows ``(xd, xd1, xd2, xd3, u_law, u_f, u, s,
-    x_meas, p_meas, x_hat, v_hat, a_hat)`` of every tick; returns the tick after which
+    x_meas, p_meas, x_hat, v_hat, a_hat, a, mdot)`` of every tick (the last two: the
+    plant's acceleration and the valve's flow at the tick, under the new command); returns the tick after which
     the state became non-finite, or -1. ``R`` is the reference (4 rows), ``W`` the noise
     voltages (:meth:`pfpa_blocks.sensors.SensorSuite.noise`), ``sensing`` the sensors'
     constants, ``post = (on, ki, kd)``, ``side`` the constants of :func:`side_rhs`
@@ -240,8 +247,10 @@ def sampled_loop(S, log, s, x0, T, fl, R, W, Ts, substeps, delay, sensing, estim
             u = uf
         u = saturate(u)
         uf_prev = uf
-        row = (xd, xd1, xd2, xd3, u_law, uf, u, s_val, xm, pm, x, v, a_hat)
-        for i in range(13):
+        a_true = acceleration(s[ix], s[iv], s[ip], plant, fl[k])
+        mdot = valve_flow(s, u, valve_plant, valve_kind, deadband, i_spool, ip)
+        row = (xd, xd1, xd2, xd3, u_law, uf, u, s_val, xm, pm, x, v, a_hat, a_true, mdot)
+        for i in range(15):
             log[i, k] = row[i]
         if k == n - 1:
             break

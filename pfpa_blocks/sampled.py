@@ -426,17 +426,10 @@ def simulate_sampled(controller="pidsmc", plant: PlantParams | None = None,
               "plant_p": float(equilibrium_pressure(xs0, info.plant))}
     s = np.array([state0.get(lbl.replace(".", "_"), 0.0) for lbl in side.state_labels])
     ix, iv, ip = (list(side.state_labels).index(f"plant_{q}") for q in ("x", "v", "p"))
-    p = fast.plan(side, x0=s)
-    side._update_params(None)
-    ev = fast.Evaluator(p)
-    rhs = ev.rhs
-
-    # z indices of the plant side's v and a outputs (for exact measurements)
-    zi = {q: int(np.flatnonzero(p.output_map[idx[q]])[0]) for q in ("v", "a")}
 
     noise = suite.noise(suite.rng(), n)
     S = np.empty((len(s), n))
-    log = np.empty((13, n))
+    log = np.empty((15, n))  # the compiled kernel also logs the plant's a and mdot
     kern, reason = (kernels.sampled_support(ctrl, suite, valve_sys, info.blocks["plant"],
                                             side.state_labels, integrator, user_blocks)
                     if kernel != "python" else (None, "kernel='python' was asked for"))
@@ -452,15 +445,22 @@ def simulate_sampled(controller="pidsmc", plant: PlantParams | None = None,
                               substeps, suite.delay_ticks)
             if failed >= 0:
                 _raise_non_finite(side, T[failed], S[:, failed])
+            plant_out = {"x": S[ix], "v": S[iv], "a": log[13], "p": S[ip], "mdot": log[14]}
         else:
-            _python_loop(ctrl, suite, side, p, ev, S, log, s, xs0, T, fl, noise, Ts,
+            p = fast.plan(side, x0=s)
+            side._update_params(None)
+            ev = fast.Evaluator(p)
+            # z indices of the plant side's v and a outputs (for exact measurements)
+            zi = {q: int(np.flatnonzero(p.output_map[idx[q]])[0]) for q in ("v", "a")}
+            _python_loop(ctrl, suite, side, ev, S, log, s, xs0, T, fl, noise, Ts,
                          integrator, substeps, (ix, ip, zi), info.plant.p_atm)
-        Y, ulist = fast._vector_outputs(p, ev, T, S, np.vstack([log[6], fl]))
-        plant_out = p.output_map @ np.vstack([Y, ulist])
+            Y, ulist = fast._vector_outputs(p, ev, T, S, np.vstack([log[6], fl]))
+            out = p.output_map @ np.vstack([Y, ulist])
+            plant_out = {q: out[i] for q, i in idx.items()}
     names = ["x", "v", "a", "p", "xd", "xd_dot", "xd_ddot", "xd_dddot", "u_c", "u_f", "u",
              "s", "mdot", "x_meas", "p_meas", "x_est", "v_est", "a_est"]
-    rows = ([plant_out[idx[q]] for q in ("x", "v", "a", "p")] + [log[i] for i in range(8)]
-            + [plant_out[idx["mdot"]]] + [log[i] for i in range(8, 13)])
+    rows = ([plant_out[q] for q in ("x", "v", "a", "p")] + [log[i] for i in range(8)]
+            + [plant_out["mdot"]] + [log[i] for i in range(8, 13)])
     outputs = np.vstack(rows)
     resp = ct.TimeResponseData(
         T, outputs, S, fl, output_labels=names, input_labels=["f_load"],
@@ -479,7 +479,7 @@ def _raise_non_finite(side, t, state):
                           f"(non-finite state); last good state: {where}")
 
 
-def _python_loop(ctrl, suite, side, p, ev, S, log, s, x0, T, fl, noise, Ts, integrator,
+def _python_loop(ctrl, suite, side, ev, S, log, s, x0, T, fl, noise, Ts, integrator,
                  substeps, indices, p_atm_true):
     """The sampled-data loop in Python: :func:`controller_step` every tick, the plant
     side between ticks (RK4 or ``solve_ivp``). Fills ``S`` and ``log`` in place."""
@@ -501,7 +501,7 @@ def _python_loop(ctrl, suite, side, p, ev, S, log, s, x0, T, fl, noise, Ts, inte
             u, tick, ti = controller_step(ctrl, tick, xm, pm, z[zi["v"]], z[zi["a"]])
         else:
             u, tick, ti = controller_step(ctrl, tick, xm, pm)
-        log[:, k] = (ti.ref.xd, ti.ref.xd1, ti.ref.xd2, ti.ref.xd3, ti.u_law, ti.u_f,
+        log[:13, k] = (ti.ref.xd, ti.ref.xd1, ti.ref.xd2, ti.ref.xd3, ti.u_law, ti.u_f,
                      u, ti.s, xm, pm, ti.x, ti.v, ti.a)
         u_prev = u
         if k == n - 1:
