@@ -132,6 +132,8 @@ nav:
       - pid: api/pid.md
       - analysis: api/analysis.md
       - sampled: api/sampled.md
+      - discrete: api/discrete.md
+      - kernels: api/kernels.md
       - sensors: api/sensors.md
       - estimators: api/estimators.md
       - sweep: api/sweep.md

@@ -131,6 +131,9 @@ def _record_type(cls, name):
 PlantRecord = _record_type(PlantParams, "PlantRecord")
 SMCGainsRecord = _record_type(SMCGains, "SMCGainsRecord")
 PIDGainsRecord = _record_type(PIDGains, "PIDGainsRecord")
+PlantRecord.__doc__ = "A :class:`PlantParams` as numbers (SI), for the compiled functions."
+SMCGainsRecord.__doc__ = "The :class:`SMCGains` fields of a law's gains, as numbers."
+PIDGainsRecord.__doc__ = "A :class:`PIDGains` as numbers, for the compiled PID."
 
 
 def as_record(obj, record):
