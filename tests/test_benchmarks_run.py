@@ -30,6 +30,11 @@ def test_bench_simulate_runs_and_reports_the_ratios():
     # the fast path and the flat solve_ivp are the same computation as ct's
     assert out["max_abs_dx_m"] < 1e-9 and out["max_abs_dx_flat_m"] < 1e-9
     assert out["nfev_fast"] == out["nfev_flat"] > 0
+    # the compiled sampled loop is the Python one compiled: same run for the same seed
+    assert out["max_abs_dx_sampled_compiled_m"] <= 1e-9
+    for key in ("t_sampled_compiled_s", "ratio_sampled_python_over_compiled",
+                "t_first_call_s", "t_first_call_cached_s"):
+        assert out[key] > 0, key
 
 
 def test_bench_estimators_runs_and_reports_every_key():
