@@ -8,7 +8,8 @@ from __future__ import annotations
 
 from .numeric import clip
 
-__all__ = ["df2t_update", "df2t_step", "post_filter_action", "saturate", "rk4_integrator", "rk4_tick"]
+__all__ = ["df2t_update", "df2t_step", "post_filter_action", "saturate", "rk4_integrator",
+           "rk4_tick"]
 
 
 def df2t_update(b, a, z, u, out):

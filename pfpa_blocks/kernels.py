@@ -190,10 +190,10 @@ def sampled_loop(S, log, s, x0, T, fl, R, W, Ts, substeps, delay, sensing, estim
 
     Fills the states ``S[:, k]`` and the log rows ``(xd, xd1, xd2, xd3, u_law, u_f, u, s,
     x_meas, p_meas, x_hat, v_hat, a_hat, a, mdot)`` of every tick (the last two: the
-    plant's acceleration and the valve's flow at the tick, under the new command); returns the tick after which
-    the state became non-finite, or -1. ``R`` is the reference (4 rows), ``W`` the noise
-    voltages (:meth:`pfpa_blocks.sensors.SensorSuite.noise`), ``sensing`` the sensors'
-    constants, ``post = (on, ki, kd)``, ``side`` the constants of :func:`side_rhs`
+    plant's acceleration and the valve's flow at the tick, under the new command);
+    returns the tick after which the state became non-finite, or -1. ``R`` is the
+    reference (4 rows), ``W`` the noise voltages
+    (:meth:`pfpa_blocks.sensors.SensorSuite.noise`), ``sensing`` the sensors' constants, ``post = (on, ki, kd)``, ``side`` the constants of :func:`side_rhs`
     after the command and the load.
     """
     n = T.shape[0]

@@ -145,3 +145,13 @@ def test_import_compiles_nothing_and_the_kernels_are_cached_on_disk(numba_presen
     assert out.stdout.split() == ["False", "0"]
     twin = kernels.compiled(kernels.sampled_loop)
     assert type(twin._cache).__name__ == "FunctionCache"
+
+
+def test_a_users_reference_block_is_evaluated_tick_by_tick_by_the_kernel(numba_present):
+    slower = pb.Trajectory(freq_hz=0.5, amplitude=5e-3)
+    loop = pb.closed_loop("smc", trajectory=TR1, replace={"reference": pb.blocks.reference(slower)})
+    fast = sampled.simulate_sampled(loop, duration=DURATION, kernel="compiled")
+    slow = sampled.simulate_sampled(loop, duration=DURATION, kernel="python")
+    assert np.max(np.abs(fast["x"] - slow["x"])) <= 1e-9
+    np.testing.assert_allclose(fast["xd"], pb.blocks.reference_signals(fast.time, slower)[0],
+                               rtol=0, atol=1e-15)
