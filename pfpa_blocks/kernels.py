@@ -193,8 +193,9 @@ def sampled_loop(S, log, s, x0, T, fl, R, W, Ts, substeps, delay, sensing, estim
     plant's acceleration and the valve's flow at the tick, under the new command);
     returns the tick after which the state became non-finite, or -1. ``R`` is the
     reference (4 rows), ``W`` the noise voltages
-    (:meth:`pfpa_blocks.sensors.SensorSuite.noise`), ``sensing`` the sensors' constants, ``post = (on, ki, kd)``, ``side`` the constants of :func:`side_rhs`
-    after the command and the load.
+    (:meth:`pfpa_blocks.sensors.SensorSuite.noise`), ``sensing`` the sensors' constants,
+    ``post = (on, ki, kd)``, ``side`` the constants of :func:`side_rhs` after the
+    command and the load.
     """
     n = T.shape[0]
     has_pot, pot_supply, pot_x0, pot_stroke, has_press, pr_supply, pr_atm, p_atm_true, \
