@@ -144,6 +144,10 @@ nav:
       - sensors: api/sensors.md
       - estimators: api/estimators.md
       - identify: api/identify.md
+      - excitation: api/excitation.md
+      - openloop: api/openloop.md
+      - simulated_logs: api/simulated_logs.md
+      - identify_cli: api/identify_cli.md
       - sweep: api/sweep.md
       - metrics: api/metrics.md
       - experiments: api/experiments.md
