@@ -33,7 +33,9 @@ from . import blocks, controllers, estimators, fast, kernels, sensors
 from .discrete import df2t_step, post_filter_action, rk4_tick, saturate  # noqa: F401 - re-exported
 from .controllers import SMCLaw  # noqa: F401 - step 4 for SMC/PIDSMC, re-exported
 from .params import FilterParams, PlantParams, Trajectory, check_range
-from .results import SimulationError
+from .loops import LoopInfo
+from .physics import equilibrium_pressure
+from .results import SimulationError, SimulationResult
 from .registry import (CONTROLLERS, SAMPLED_CONTROLLERS, SampledChain,  # noqa: F401
                        register_sampled_controller)  # the registry's entries for this loop
 
@@ -343,10 +345,6 @@ def simulate_sampled(controller="pidsmc", plant: PlantParams | None = None,
         ``"python"``) and ``kernel_reason`` (why the Python tick ran under ``"auto"``,
         or None).
     """
-    from .loops import LoopInfo
-    from .physics import equilibrium_pressure
-    from .simulate import SimulationResult
-
     if not np.isfinite(duration) or duration <= 0:
         raise ValueError(f"duration={duration!r} s is outside the allowed range (0, inf)")
     check_range("Ts", Ts, 0.0, min(0.1, duration), high_open=False)

@@ -13,7 +13,7 @@ from collections import deque
 
 import numpy as np
 
-from .. import blocks, estimators, fast, sampled, sensors
+from .. import blocks, estimators, fast, pid, sampled, sensors
 from ..params import FilterParams, PIDSMCGains, PlantParams, SMCGains, Trajectory
 from ..physics import equilibrium_pressure
 from . import protocol as P
@@ -51,9 +51,7 @@ def sampled_controller_from(values: dict) -> sampled.SampledController:
     """The package's discrete controller for a SET_PARAMS parameter set."""
     name = controller_name(values)
     if name == "pid":
-        from .. import pid as _pid
-
-        gains = _pid.PIDGains(kp=values["pid_kp"], ki=values["pid_ki"], kd=values["pid_kd"],
+        gains = pid.PIDGains(kp=values["pid_kp"], ki=values["pid_ki"], kd=values["pid_kd"],
                               t_f=values["pid_tf"])
         order = int(values["filter_order"])
         filt = FilterParams(cutoff_hz=values["filter_fc"], order=order) \
