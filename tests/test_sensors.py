@@ -74,6 +74,20 @@ def test_codes_then_read_is_measure():
     assert exact.codes(x, p, None, P.p_atm) == (None, None)
 
 
+
+@pytest.mark.parametrize("suite", [sensors.SensorSuite(noise_volts=2.5e-3, seed=5),
+                                   sensors.SensorSuite(noise_volts=2.5e-3, seed=5,
+                                                       pressure=None)])
+def test_noise_drawn_up_front_is_the_tick_by_tick_stream(suite):
+    """The compiled loop draws the noise up front (noise, measure_with_noise); the Python
+    loop and the emulator draw it tick by tick (measure, codes): the same readings."""
+    x, p = 0.0127, 2.5e5
+    ahead = suite.noise(suite.rng(), 5)
+    rng = suite.rng()
+    for wx, wp in ahead:
+        assert suite.measure(x, p, rng, P.p_atm) == \
+            tuple(float(v) for v in suite.measure_with_noise(x, p, wx, wp, P.p_atm))
+
 @settings(max_examples=200, deadline=None)
 @given(st.floats(P.p_atm, P.p_atm + 690e3))
 def test_pressure_quantization_within_half_a_code(p):
