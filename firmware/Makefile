@@ -47,7 +47,7 @@ CORE_OBJS := $(patsubst $(CORE_DIR)/%,$(BUILD)/core/%.o,$(CORE_C) $(CORE_CPP) $(
 SKETCH_OBJS := $(patsubst $(SRC_DIR)/%.cpp,$(BUILD)/sketch/%.o,$(SKETCH_SRCS)) \
                $(BUILD)/sketch/$(SKETCH).ino.o
 
-HOST_SRCS := $(SRC_DIR)/pfpa_control.cpp $(SRC_DIR)/pfpa_protocol.cpp
+HOST_SRCS := $(SRC_DIR)/pfpa_control.cpp $(SRC_DIR)/pfpa_protocol.cpp $(SRC_DIR)/pfpa_excitation.cpp
 HOST_LIB  := $(BUILD)/host/libpfpa_fw.so
 SIM_BIN   := $(BUILD)/pfpa_sim
 

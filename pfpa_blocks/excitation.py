@@ -74,8 +74,17 @@ class _Program:
                                       for k, v in d.items()}}
 
 
+class _TwoLevel(_Program):
+    """A program that switches between ``offset + amplitude`` and ``offset - amplitude``."""
+
+    def high_low(self) -> tuple:
+        """The two commands ``(offset + amplitude, offset - amplitude)`` [-]: the first half
+        period of a square wave and a PRBS's 1 bit, then the other half and the 0 bit."""
+        return self.offset + self.amplitude, self.offset - self.amplitude
+
+
 @dataclass(frozen=True)
-class SquareWave(_Program):
+class SquareWave(_TwoLevel):
     """Square wave ``offset + amplitude`` for the first half period, ``offset -
     amplitude`` for the second.
 
@@ -100,8 +109,7 @@ class SquareWave(_Program):
 
     def command(self, k: int, Ts: float = TS_DEFAULT) -> float:
         half = ticks(self.period_s / 2.0, Ts, "square.period_s/2")
-        high = (int(k) // half) % 2 == 0
-        return self.offset + (self.amplitude if high else -self.amplitude)
+        return self.high_low()[(int(k) // half) % 2]
 
 
 @dataclass(frozen=True)
@@ -180,7 +188,7 @@ def lfsr_bits(order: int, seed: int, n: int) -> np.ndarray:
 
 
 @dataclass(frozen=True)
-class PRBS(_Program):
+class PRBS(_TwoLevel):
     """Pseudo-random binary sequence ``offset +/- amplitude``.
 
     Parameters
@@ -218,7 +226,7 @@ class PRBS(_Program):
     def command(self, k: int, Ts: float = TS_DEFAULT) -> float:
         j = int(k) // ticks(self.bit_period_s, Ts, "prbs.bit_period_s")
         bit = self._bits[j % len(self._bits)]
-        return self.offset + (self.amplitude if bit else -self.amplitude)
+        return self.high_low()[0 if bit else 1]
 
 
 @dataclass(frozen=True)

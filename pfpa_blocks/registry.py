@@ -30,7 +30,17 @@ from . import blocks, controllers, pid
 from .params import FilterParams, PIDSMCGains, SMCGains
 
 __all__ = ["ControllerSpec", "SampledChain", "CONTROLLERS", "SAMPLED_CONTROLLERS",
-           "register_controller", "register_sampled_controller"]
+           "OPEN_LOOP", "OPEN_LOOP_FIRMWARE_ID", "register_controller",
+           "register_sampled_controller"]
+
+#: The firmware's open-loop excitation mode (``Rig.run(controller="open", excitation=...)``).
+#: Its valve command is a program of the tick index (:mod:`pfpa_blocks.excitation`), not a
+#: law of the measurements: it has no continuous chain, no discrete chain and no gains,
+#: so it is not a :class:`ControllerSpec` in :data:`CONTROLLERS` (closed_loop, compare and
+#: the sweeps iterate over the closed-loop controllers only). Its firmware id is declared
+#: here beside theirs, and no controller may take it.
+OPEN_LOOP = "open"
+OPEN_LOOP_FIRMWARE_ID = 3
 
 
 @dataclass(frozen=True)
@@ -100,6 +110,7 @@ def register_controller(name: str, chain: Callable, default_gains: Callable,
     """
     if firmware_id is not None:
         taken = {s.firmware_id: s.name for s in CONTROLLERS.values() if s.name != name}
+        taken[OPEN_LOOP_FIRMWARE_ID] = OPEN_LOOP
         if firmware_id in taken:
             raise ValueError(f"firmware_id={firmware_id!r} is already used by "
                              f"{taken[firmware_id]!r}; used ids: {sorted(taken)}")

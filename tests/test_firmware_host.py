@@ -35,7 +35,9 @@ from pfpa_blocks import controllers, physics, sampled, sensors
 from pfpa_blocks.params import FilterParams, PIDSMCGains, PlantParams, SMCGains, Trajectory
 from pfpa_blocks.rig import protocol as P
 from pfpa_blocks.rig.emulator import SimulatedRig
-from pfpa_blocks.rig.serial_rig import ParamsRejected, check_set_params
+from pfpa_blocks.excitation import Chirp
+from pfpa_blocks.rig.serial_rig import ParamsRejected, check_set_excitation, check_set_params
+from pfpa_blocks.simulated_logs import STANDARD_EXPERIMENTS
 
 ROOT = Path(__file__).resolve().parents[1]
 FW = ROOT / "firmware"
@@ -102,6 +104,13 @@ def load_lib(path):
     so.pfpa_decoder_flush_buf.restype = ctypes.c_uint32
     so.pfpa_decoder_flush_buf.argtypes = [ctypes.c_void_p, ctypes.c_void_p, ctypes.c_uint32,
                                           ctypes.POINTER(ctypes.c_uint32)]
+    so.pfpa_exc_size.restype = ctypes.c_uint16
+    so.pfpa_exc_load.restype = ctypes.c_uint8
+    so.pfpa_exc_load.argtypes = [ctypes.c_void_p, ctypes.c_char_p, ctypes.c_uint8,
+                                 ctypes.POINTER(ctypes.c_uint8)]
+    so.pfpa_exc_start.argtypes = [ctypes.c_void_p]
+    so.pfpa_exc_tick.restype = ctypes.c_float
+    so.pfpa_exc_tick.argtypes = [ctypes.c_void_p]
     so.pfpa_frame_encode.restype = ctypes.c_uint16
     so.pfpa_frame_encode.argtypes = [ctypes.c_uint8, ctypes.c_uint16, ctypes.c_char_p,
                                      ctypes.c_uint8, ctypes.c_void_p]
@@ -473,28 +482,29 @@ def set_params_cases():
     return cases
 
 
+def _emulator_and_host_verdicts(upload, check, vals) -> tuple:
+    """(result, field) of the emulator's ACK (``upload`` unchecked, over its wire) and of
+    the host's ``check`` on ``vals``."""
+    out = []
+    for call in (lambda: upload(vals, check=False), lambda: check(vals)):
+        try:
+            call()
+            out.append((P.ACK_RESULTS["OK"], P.NO_FIELD))
+        except ParamsRejected as exc:
+            out.append((P.ACK_RESULTS[exc.reason], P.Rule.index_of(exc.field)))
+    return tuple(out)
+
+
 def test_the_three_set_params_checkers_agree_on_every_boundary(lib):
     """The host-built firmware (pfpa_cfg_load with the generated pfpa_sp_rules), the
     emulator (over its wire, ACK frames) and the host check (check_set_params) give the
     same result and field on every case; the sides of a range bound fall on either side."""
-    def by_name(exc):
-        return P.ACK_RESULTS[exc.reason], P.Rule.index_of(exc.field)
-
     cases = set_params_cases()
     with SimulatedRig() as rig:
         for kind, what, vals in cases:
             cfg = Cfg(lib, vals)
             fw = (cfg.result, cfg.field)
-            try:
-                rig.set_params(vals, check=False)
-                emu = (P.ACK_RESULTS["OK"], P.NO_FIELD)
-            except ParamsRejected as exc:
-                emu = by_name(exc)
-            try:
-                check_set_params(vals)
-                host = (P.ACK_RESULTS["OK"], P.NO_FIELD)
-            except ParamsRejected as exc:
-                host = by_name(exc)
+            emu, host = _emulator_and_host_verdicts(rig.set_params, check_set_params, vals)
             label = (kind, getattr(what, "name", None) or str(what.cond),
                      {k: v for k, v in vals.items() if f32(v) != f32(P.set_params_defaults()[k])})
             assert fw == emu == host == P.validate_set_params(vals).ack, label
@@ -509,6 +519,124 @@ def test_the_three_set_params_checkers_agree_on_every_boundary(lib):
                  and Cfg(lib, vals).result == P.ACK_RESULTS["INCONSISTENT"]
                  and Cfg(lib, vals).field == rule.index]
         assert flips, f"rule {rule.cond} never decided a case"
+
+
+class Exc:
+    """A loaded firmware excitation program (pfpa_exc_t as an opaque buffer)."""
+
+    def __init__(self, lib, values: dict):
+        self.lib = lib
+        self.buf = ctypes.create_string_buffer(lib.pfpa_exc_size())
+        payload = P.pack_payload("SET_EXCITATION", values)
+        field = ctypes.c_uint8(0)
+        self.result = lib.pfpa_exc_load(self.buf, payload, len(payload), ctypes.byref(field))
+        self.field = field.value
+
+    def commands(self, n: int) -> np.ndarray:
+        self.lib.pfpa_exc_start(self.buf)
+        return np.array([self.lib.pfpa_exc_tick(self.buf) for _ in range(n)], dtype=np.float32)
+
+
+def _exc_field(name):
+    return P.SET_EXCITATION_FIELDS[P.Rule.index_of(name)]
+
+
+def _int_range(ctype):
+    bits = {"u8": 8, "u16": 16, "u32": 32, "u64": 64, "i64": 64}[ctype]
+    low = -2 ** (bits - 1) if ctype.startswith("i") else 0
+    return low, low + 2 ** bits - 1
+
+
+def set_excitation_cases():
+    """(kind, field or rule, values): both sides of every range bound (an array's first
+    and last element), and for every rule of RULES on SET_EXCITATION a pair of programs
+    on either side of it, built from the rule's own fields."""
+    chirp = P.excitation_fields(Chirp(amplitude=0.4, f0_hz=1.0, f1_hz=5.0, duration_s=2.0))
+    base = P.set_excitation_defaults()
+    cases = []
+    for f in P.SET_EXCITATION_FIELDS:
+        if f.ctype == "f32":
+            lo, hi = f32(f.lo), f32(f.hi)
+            sides = [float(np.nextafter(F32(lo), F32(-np.inf))), lo, hi,
+                     float(np.nextafter(F32(hi), F32(np.inf)))]
+        else:
+            low, high = _int_range(f.ctype)
+            sides = [int(v) for v in (f.lo - 1, f.lo, f.hi, f.hi + 1) if low <= v <= high]
+        for v in sides:
+            for at in ((0, f.count - 1) if f.count > 1 else (None,)):
+                if at is None:
+                    vals = dict(base, **{f.name: v})
+                else:
+                    arr = list(base[f.name])
+                    arr[at] = v
+                    vals = dict(base, **{f.name: tuple(arr)})
+                cases.append(("range", f, vals))
+    square = dict(base, exc_kind=P.EXCITATION_KINDS["square"])
+    lv = lambda hi, lo: (hi, lo) + (0.0,) * (P.EXC_MAX_LEVELS - 2)     # noqa: E731
+    # 0.25 + the float32 after 0.75 rounds back to 1 (a tie to even): two steps above
+    above = float(np.nextafter(np.nextafter(F32(0.75), F32(1)), F32(1)))
+    pairs = {   # rule (by field and doc prefix) -> (values that hold, values that break it)
+        ("exc_prbs_order", "a maximal"): (dict(base, exc_prbs_order=9), dict(base, exc_prbs_order=8)),
+        ("exc_prbs_seed", "the seed"): (dict(base, exc_prbs_order=5, exc_prbs_seed=31),
+                                        dict(base, exc_prbs_order=5, exc_prbs_seed=32)),
+        ("exc_level", "square"): (dict(square, exc_level=lv(0.5, float(np.nextafter(F32(0.5), F32(0))))),
+                                  dict(square, exc_level=lv(0.5, 0.5))),
+        ("exc_amplitude", "the chirp"): (dict(chirp, exc_offset=0.25, exc_amplitude=0.75),
+                                         dict(chirp, exc_offset=0.25, exc_amplitude=above)),
+        ("exc_amplitude", "chirp: amp"): (dict(chirp, exc_amplitude=1e-30),
+                                          dict(chirp, exc_amplitude=0.0)),
+        ("exc_chirp_a", "chirp: f0 >"): (dict(chirp, exc_chirp_a=1), dict(chirp, exc_chirp_a=0)),
+        ("exc_chirp_a", "chirp: f0 below"): (dict(chirp, exc_chirp_a=2 ** 63 - 2 ** 40, exc_chirp_b=0),
+                                             dict(chirp, exc_chirp_a=2 ** 63, exc_chirp_b=0)),
+        ("exc_chirp_b", "chirp: f1 >"): (
+            dict(chirp, exc_chirp_a=2 ** 40, exc_hold_ticks=1024, exc_chirp_b=-2 ** 29 + 2 ** 10),
+            dict(chirp, exc_chirp_a=2 ** 40, exc_hold_ticks=1024, exc_chirp_b=-2 ** 29)),
+        ("exc_chirp_b", "chirp: f1 below"): (
+            dict(chirp, exc_chirp_a=2 ** 62, exc_hold_ticks=1024, exc_chirp_b=2 ** 51 - 2 ** 30),
+            dict(chirp, exc_chirp_a=2 ** 62, exc_hold_ticks=1024, exc_chirp_b=2 ** 51)),
+    }
+    for rule in P.SET_EXCITATION_RULES:
+        key = next(k for k in pairs if k[0] == rule.field and rule.doc.startswith(k[1]))
+        good, bad = pairs.pop(key)
+        assert rule.cond.holds(good) and not rule.cond.holds(bad), rule.doc
+        cases += [("rule", rule, good), ("rule", rule, bad)]
+    assert not pairs, f"cases for rules that are not in the table: {list(pairs)}"
+    cases += [("nan", _exc_field(n), dict(base, **{n: float("nan")})) for n in ("exc_amplitude",)]
+    cases.append(("nan", _exc_field("exc_level"), dict(base, exc_level=(float("inf"),) + base["exc_level"][1:])))
+    for prog in [spec.program for spec in STANDARD_EXPERIMENTS.values()] + [Chirp()]:
+        cases.append(("program", prog, P.excitation_fields(prog)))
+    return cases
+
+
+def test_the_three_set_excitation_checkers_agree_on_every_boundary(lib):
+    """The same agreement for SET_EXCITATION: pfpa_exc_load (the generated
+    pfpa_exc_check), the emulator over its wire and check_set_excitation, on both sides of
+    every range and every rule; each rule is seen deciding its failing case, and the
+    standard programs are accepted."""
+    ok = (P.ACK_RESULTS["OK"], P.NO_FIELD)
+    cases = set_excitation_cases()
+    with SimulatedRig() as rig:
+        for kind, what, vals in cases:
+            c = Exc(lib, vals)
+            fw = (c.result, c.field)
+            emu, host = _emulator_and_host_verdicts(rig.set_excitation, check_set_excitation,
+                                                    vals)
+            label = (kind, getattr(what, "name", None) or getattr(what, "doc", what))
+            assert fw == emu == host == P.validate_message("SET_EXCITATION", vals).ack, label
+            if kind == "range":
+                items = vals[what.name] if what.count > 1 else (vals[what.name],)
+                inside = all(f32(what.lo) <= v <= f32(what.hi) if what.ctype == "f32"
+                             else what.lo <= v <= what.hi for v in items)
+                rejected_here = fw == (P.ACK_RESULTS["OUT_OF_RANGE"], P.Rule.index_of(what.name))
+                assert rejected_here != inside, label
+            if kind == "nan":
+                assert fw == (P.ACK_RESULTS["NOT_FINITE"], P.Rule.index_of(what.name)), label
+            if kind == "program":
+                assert fw == ok, label
+    for rule in P.SET_EXCITATION_RULES:
+        fails = [v for k, w, v in cases if k == "rule" and w is rule and not rule.cond.holds(v)]
+        assert [(Exc(lib, v).result, Exc(lib, v).field) for v in fails] == \
+            [(P.ACK_RESULTS["INCONSISTENT"], rule.index)], rule.doc
 
 
 # --- the flow function and the model terms ----------------------------------------------

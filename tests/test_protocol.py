@@ -112,10 +112,13 @@ def test_every_message_roundtrips(data):
     values = {}
     for f in msg.fields:
         if f.ctype == "f32":
-            values[f.name] = data.draw(st.floats(width=32, allow_nan=False))
+            draw = st.floats(width=32, allow_nan=False)
         else:
-            bits = {"u8": 8, "u16": 16, "u32": 32}.get(f.ctype)
-            values[f.name] = data.draw(st.integers(0, 2 ** bits - 1))
+            bits = {"u8": 8, "u16": 16, "u32": 32, "u64": 64, "i64": 64}[f.ctype]
+            low = -2 ** (bits - 1) if f.ctype.startswith("i") else 0
+            draw = st.integers(low, low + 2 ** bits - 1)
+        values[f.name] = (tuple(data.draw(st.lists(draw, min_size=f.count, max_size=f.count)))
+                          if f.count > 1 else data.draw(draw))
     seq = data.draw(st.integers(0, 0xFFFF))
     frame = P.encode(msg.name, seq, values)
     out = P.StreamDecoder().feed(frame)
@@ -201,7 +204,7 @@ def test_header_carries_every_field_and_range():
         assert f"#define PFPA_MSG_{m.name} 0x{m.type_id:02X}" in text
         assert f"#define PFPA_{m.name}_LEN {m.size}" in text
         for f in m.fields:
-            assert f" {f.name}; " in text
+            assert f" {f.name}{f'[{f.count}]' if f.count > 1 else ''}; " in text
     sp = P.BY_NAME["SET_PARAMS"]
     floats = [f for f in sp.fields if f.ctype == "f32"]
     lo_line = next(line for line in text.splitlines() if line.startswith("static const float pfpa_sp_lo"))

@@ -28,7 +28,9 @@ def test_the_sampled_and_firmware_tables_are_views_of_the_registry():
     assert set(sampled.SAMPLED_CONTROLLERS) == with_sampled
     assert sampled.SAMPLED_CONTROLLERS is registry.SAMPLED_CONTROLLERS
     ids = [s.firmware_id for s in registry.CONTROLLERS.values() if s.firmware_id is not None]
+    ids.append(registry.OPEN_LOOP_FIRMWARE_ID)    # the open-loop mode: no ControllerSpec
     assert len(ids) == len(set(ids)) == len(protocol.CONTROLLERS)
+    assert protocol.CONTROLLERS[registry.OPEN_LOOP.upper()] == registry.OPEN_LOOP_FIRMWARE_ID
 
 
 def test_a_firmware_id_cannot_be_taken_twice():
@@ -36,6 +38,9 @@ def test_a_firmware_id_cannot_be_taken_twice():
         registry.register_controller("clash_test_only", lambda m, g, f: [], lambda m: None,
                                      firmware_id=0)
     assert "clash_test_only" not in registry.CONTROLLERS
+    with pytest.raises(ValueError, match=r"firmware_id=3 is already used by 'open'"):
+        registry.register_controller("clash_test_only", lambda m, g, f: [], lambda m: None,
+                                     firmware_id=registry.OPEN_LOOP_FIRMWARE_ID)
 
 
 def test_a_sampled_chain_needs_a_registered_controller():

@@ -20,8 +20,8 @@
 #define PFPA_READ_BYTE(p) (*(p))
 #endif
 
-#define PFPA_PROTOCOL_VERSION 3
-#define PFPA_FW_MAJOR 3
+#define PFPA_PROTOCOL_VERSION 4
+#define PFPA_FW_MAJOR 4
 #define PFPA_FW_MINOR 0
 #define PFPA_FW_PATCH 0
 #define PFPA_SYNC0 0xA5
@@ -41,6 +41,7 @@
 #define PFPA_CTRL_SMC 0
 #define PFPA_CTRL_PIDSMC 1
 #define PFPA_CTRL_PID 2
+#define PFPA_CTRL_OPEN 3
 
 #define PFPA_FLAG_RUNNING (1u << 0)
 #define PFPA_FLAG_SAFE_VALVE (1u << 1)
@@ -67,6 +68,7 @@
 #define PFPA_ACK_BAD_LENGTH 7
 #define PFPA_ACK_BAD_MAGIC 8
 #define PFPA_ACK_MODEL_NOT_COMPILED 9
+#define PFPA_ACK_NO_EXCITATION 10
 
 #define PFPA_ERR_HB_TIMEOUT 1
 #define PFPA_ERR_OVERPRESSURE 2
@@ -92,7 +94,7 @@
 #define PFPA_MSG_SET_PARAMS 0x02
 #define PFPA_SET_PARAMS_LEN 172
 typedef struct __attribute__((packed)) {
-    uint8_t controller; /* [-] 0 SMC, 1 PIDSMC, 2 PID */
+    uint8_t controller; /* [-] 0 SMC, 1 PIDSMC, 2 PID, 3 OPEN (OPEN: the SET_EXCITATION program drives the valve) */
     uint8_t filter_order; /* [-] command filter: 0 none, 1 or 2 (Butterworth, Tustin, pre-warped) */
     uint8_t pid_use_filter; /* [-] PID only: 1 passes the PID output through the filter */
     uint8_t estimator; /* [-] 0 filtered differences (est_fv, est_fa), 1 tracking, 2 kalman (predict-correct with est_k1..3; FIRMWARE_ESTIMATORS) */
@@ -160,6 +162,24 @@ typedef char pfpa_heartbeat_size_check[(sizeof(pfpa_heartbeat_t) == 4) ? 1 : -1]
 /* LINK_STATUS_REQ (host->fw): Ask for LINK_STATUS. Reply: LINK_STATUS. */
 #define PFPA_MSG_LINK_STATUS_REQ 0x06
 #define PFPA_LINK_STATUS_REQ_LEN 0
+
+/* SET_EXCITATION (host->fw): Load the OPEN mode's excitation program (only while stopped; see excitation_fields). Reply: ACK; on rejection the previous program stays. */
+#define PFPA_MSG_SET_EXCITATION 0x07
+#define PFPA_SET_EXCITATION_LEN 189
+typedef struct __attribute__((packed)) {
+    uint8_t exc_kind; /* [-] 0 square, 1 staircase, 2 prbs, 3 chirp */
+    uint8_t exc_n_levels; /* [-] staircase: levels used, exc_level[0 .. n-1] (square, PRBS: 2, high and low) */
+    uint8_t exc_prbs_order; /* [-] PRBS register length (excitation.LFSR_TAPS) */
+    uint16_t exc_prbs_seed; /* [-] PRBS initial register (nonzero, < 2^order) */
+    uint32_t exc_hold_ticks; /* [ticks] square: half period; PRBS: bit period; chirp: the first tick at exc_offset (sweep end) */
+    float exc_amplitude; /* [-] chirp amplitude */
+    float exc_offset; /* [-] chirp mean command */
+    uint64_t exc_chirp_a; /* [2^-64 cycles/tick] chirp: f0 Ts */
+    int64_t exc_chirp_b; /* [2^-64 cycles/tick^2] chirp: (f1 - f0) Ts^2 / (2 T) (negative: a falling sweep) */
+    float exc_level[26]; /* [-] commands: staircase levels; square, PRBS: [0] high, [1] low */
+    uint16_t exc_dwell[26]; /* [ticks] staircase: how long each level is held */
+} pfpa_set_excitation_t;
+typedef char pfpa_set_excitation_size_check[(sizeof(pfpa_set_excitation_t) == 189) ? 1 : -1];
 
 /* WDT_TEST (host->fw): Test hook: stop feeding the watchdog (only while stopped, with the key) so that it resets the MCU. Reply: ACK, then a reset. */
 #define PFPA_MSG_WDT_TEST 0x7E
@@ -292,6 +312,7 @@ static inline uint16_t pfpa_host_frame_len(uint8_t type) {
     case PFPA_MSG_STOP: return PFPA_STOP_LEN;
     case PFPA_MSG_HEARTBEAT: return PFPA_HEARTBEAT_LEN;
     case PFPA_MSG_LINK_STATUS_REQ: return PFPA_LINK_STATUS_REQ_LEN;
+    case PFPA_MSG_SET_EXCITATION: return PFPA_SET_EXCITATION_LEN;
     case PFPA_MSG_WDT_TEST: return PFPA_WDT_TEST_LEN;
     default: return PFPA_NO_LEN;
     }
@@ -352,7 +373,7 @@ static inline uint8_t pfpa_is_host_frame(uint8_t type, uint8_t len) {
 #define PFPA_SP_FIRST_FLOAT 4
 #define PFPA_SP_N_FLOAT 42
 static const uint8_t pfpa_sp_u8_lo[PFPA_SP_N_U8] PFPA_PROGMEM = {0, 0, 0, 0};
-static const uint8_t pfpa_sp_u8_hi[PFPA_SP_N_U8] PFPA_PROGMEM = {2, 2, 1, 2};
+static const uint8_t pfpa_sp_u8_hi[PFPA_SP_N_U8] PFPA_PROGMEM = {3, 2, 1, 2};
 static const float pfpa_sp_lo[PFPA_SP_N_FLOAT] PFPA_PROGMEM = {1.0f, 0.0f, 1e-09f, 0.0f, 0.0f, 0.0f, 0.0f, 0.0f, 0.0f, 0.0f, 0.1f, 0.1f, 0.1f, -0.05f, 0.0f, 0.0f, -7.0f, -0.05f, -0.05f, 110000.0f, 0.02f, 0.001f, 0.0f, 0.01f, 0.01f, 0.1f, 0.0f, 110000.0f, 50000.0f, 100.0f, 100.0f, 1.05f, 0.01f, 1e-09f, -1.0f, -0.001f, -50000.0f, 0.05f, 0.01f, 0.0f, 0.0f, 0.0f};
 static const float pfpa_sp_hi[PFPA_SP_N_FLOAT] PFPA_PROGMEM = {5000.0f, 10000.0f, 10.0f, 100.0f, 1000.0f, 1.0f, 1000000.0f, 100000000.0f, 10000.0f, 1.0f, 450.0f, 450.0f, 450.0f, 0.1f, 0.05f, 20.0f, 7.0f, 0.1f, 0.1f, 800000.0f, 5.0f, 10.0f, 100000.0f, 1.0f, 2.0f, 100.0f, 100000.0f, 1000000.0f, 120000.0f, 1000.0f, 500.0f, 1.8f, 1.0f, 0.001f, 1.0f, 0.001f, 50000.0f, 0.95f, 0.5f, 2.0f, 4000.0f, 10000000.0f};
 /* SET_PARAMS_RULES: the rules between fields, after the ranges; the first that fails
@@ -398,6 +419,81 @@ static inline uint8_t pfpa_sp_rules(const pfpa_set_params_t *r, uint8_t *field) 
     if (!((r->est_k1 * (r->est_k2 * 0.001f)) > ((2.0f - r->est_k1) * (r->est_k3 * 5e-07f)))) { *field = PFPA_SP_EST_K3; return PFPA_ACK_INCONSISTENT; }
     return PFPA_ACK_OK;
 }
+static inline uint8_t pfpa_finite_f32(float v) {
+    union { float f; uint32_t u; } b;
+    b.f = v;
+    return (uint8_t)((b.u & 0x7F800000UL) != 0x7F800000UL);
+}
+/* SET_EXCITATION: each field's range in payload order (every array element), then
+ * its rules of RULES; the first failure is the ACK (result, field). */
+static inline uint8_t pfpa_exc_check(const pfpa_set_excitation_t *r, uint8_t *field) {
+    /* exc_kind */
+    if (r->exc_kind > 3u) { *field = 0; return PFPA_ACK_OUT_OF_RANGE; }
+    /* exc_n_levels */
+    if (r->exc_n_levels < 1 || r->exc_n_levels > 26u) { *field = 1; return PFPA_ACK_OUT_OF_RANGE; }
+    /* exc_prbs_order */
+    if (r->exc_prbs_order < 5 || r->exc_prbs_order > 15u) { *field = 2; return PFPA_ACK_OUT_OF_RANGE; }
+    /* exc_prbs_seed */
+    if (r->exc_prbs_seed < 1 || r->exc_prbs_seed > 32767u) { *field = 3; return PFPA_ACK_OUT_OF_RANGE; }
+    /* exc_hold_ticks */
+    if (r->exc_hold_ticks < 1) { *field = 4; return PFPA_ACK_OUT_OF_RANGE; }
+    /* exc_amplitude */
+    if (!pfpa_finite_f32(r->exc_amplitude)) { *field = 5; return PFPA_ACK_NOT_FINITE; }
+    if (r->exc_amplitude < 0.0f || r->exc_amplitude > 1.0f) { *field = 5; return PFPA_ACK_OUT_OF_RANGE; }
+    /* exc_offset */
+    if (!pfpa_finite_f32(r->exc_offset)) { *field = 6; return PFPA_ACK_NOT_FINITE; }
+    if (r->exc_offset < -1.0f || r->exc_offset > 1.0f) { *field = 6; return PFPA_ACK_OUT_OF_RANGE; }
+    /* exc_chirp_a */
+    /* (every value allowed) */
+    /* exc_chirp_b */
+    /* (every value allowed) */
+    /* exc_level */
+    for (uint8_t i = 0; i < 26; i++) {
+        if (!pfpa_finite_f32(r->exc_level[i])) { *field = 9; return PFPA_ACK_NOT_FINITE; }
+        if (r->exc_level[i] < -1.0f || r->exc_level[i] > 1.0f) { *field = 9; return PFPA_ACK_OUT_OF_RANGE; }
+    }
+    /* exc_dwell */
+    for (uint8_t i = 0; i < 26; i++) {
+        if (r->exc_dwell[i] < 1) { *field = 10; return PFPA_ACK_OUT_OF_RANGE; }
+    }
+    /* a maximal-length register of excitation.LFSR_TAPS */
+    if (!(r->exc_prbs_order == 5 || r->exc_prbs_order == 7 || r->exc_prbs_order == 9 || r->exc_prbs_order == 11 || r->exc_prbs_order == 15)) { *field = 2; return PFPA_ACK_INCONSISTENT; }
+    /* the seed fits the register */
+    if (!((float)r->exc_prbs_seed < (float)(1UL << r->exc_prbs_order))) { *field = 3; return PFPA_ACK_INCONSISTENT; }
+    /* square, PRBS: the high level is above the low one (amplitude > 0) */
+    if (!((r->exc_kind == 1 || r->exc_kind == 3) || (r->exc_level[0] > r->exc_level[1]))) { *field = 9; return PFPA_ACK_INCONSISTENT; }
+    /* the chirp stays inside [-1, 1] */
+    if (!((fabsf(r->exc_offset) + r->exc_amplitude) <= 1.0f)) { *field = 5; return PFPA_ACK_INCONSISTENT; }
+    /* chirp: amplitude > 0 */
+    if (!(((float)r->exc_kind != 3.0f) || (r->exc_amplitude > 0.0f))) { *field = 5; return PFPA_ACK_INCONSISTENT; }
+    /* chirp: f0 > 0 */
+    if (!(((float)r->exc_kind != 3.0f) || ((float)r->exc_chirp_a > 0.0f))) { *field = 7; return PFPA_ACK_INCONSISTENT; }
+    /* chirp: f0 below Nyquist (half a cycle per tick) */
+    if (!(((float)r->exc_kind != 3.0f) || ((float)r->exc_chirp_a < 9.22337204e+18f))) { *field = 7; return PFPA_ACK_INCONSISTENT; }
+    /* chirp: f1 > 0 */
+    if (!(((float)r->exc_kind != 3.0f) || (((float)r->exc_chirp_a + ((2.0f * (float)r->exc_chirp_b) * (float)r->exc_hold_ticks)) > 0.0f))) { *field = 8; return PFPA_ACK_INCONSISTENT; }
+    /* chirp: f1 below Nyquist */
+    if (!(((float)r->exc_kind != 3.0f) || (((float)r->exc_chirp_a + ((2.0f * (float)r->exc_chirp_b) * (float)r->exc_hold_ticks)) < 9.22337204e+18f))) { *field = 8; return PFPA_ACK_INCONSISTENT; }
+    *field = PFPA_NO_FIELD;
+    return PFPA_ACK_OK;
+}
+#define PFPA_EXC_SQUARE 0
+#define PFPA_EXC_STAIRCASE 1
+#define PFPA_EXC_PRBS 2
+#define PFPA_EXC_CHIRP 3
+#define PFPA_EXC_MAX_LEVELS 26
+/* The PRBS register's feedback mask (excitation.LFSR_TAPS: bit order - t for tap t). */
+static inline uint16_t pfpa_lfsr_mask(uint8_t order) {
+    switch (order) {
+    case 5: return 0x0005u;
+    case 7: return 0x0003u;
+    case 9: return 0x0011u;
+    case 11: return 0x0005u;
+    case 15: return 0x0003u;
+    default: return 0u;
+    }
+}
+
 /* default parameter set (loaded at boot, reported as not yet validated by the host) */
 static const uint8_t pfpa_sp_u8_default[PFPA_SP_N_U8] PFPA_PROGMEM = {1, 1, 1, 1};
 static const float pfpa_sp_default[PFPA_SP_N_FLOAT] PFPA_PROGMEM = {125.0f, 1.27f, 0.000254f, 1.0f, 0.01f, 0.01f, 493.42f, 3100.27f, 10.357f, 0.0031831f, 20.0f, 100.0f, 50.0f, 0.0127f, 0.008255f, 0.5f, 0.0f, -0.002f, 0.035f, 500000.0f, 0.25f, 0.05f, 440.0f, 0.127f, 0.1519f, 1.0f, 605.303858f, 441300.0f, 101300.0f, 287.1f, 273.0f, 1.4f, 0.28f, 5.161e-06f, -0.00254f, 4.9609375e-05f, 0.0f, 0.5f, 0.5f, 0.314077834f, 39.3646627f, 1646.73669f};

@@ -20,7 +20,8 @@ One API for three rigs, chosen by one argument (:func:`connect`)::
 * :mod:`~pfpa_blocks.rig.model_file` -- your own actuator: the firmware's tables and the host
 """
 from .serial_rig import (MEGA_USB_IDS, FirmwareVersionError, LinkLost, ParamsRejected, Rig,
-                         RigError, RigNotFound, RigTimeout, RunIncomplete, check_set_params,
+                         RigError, RigNotFound, RigTimeout, RunIncomplete, check_set_excitation,
+                         check_set_params,
                          find_mega, list_ports, run_params)
 from .log import LinkStats, RunLog, read_log
 from .results import RigResult, load_result
@@ -28,7 +29,8 @@ from .model_file import RigModel, load_rig_model
 
 __all__ = ["connect", "Rig", "SimulatedRig", "FilRig", "RigError", "RigNotFound",
            "FirmwareVersionError", "LinkLost", "RigTimeout", "ParamsRejected", "RunIncomplete",
-           "MEGA_USB_IDS", "find_mega", "list_ports", "check_set_params", "run_params",
+           "MEGA_USB_IDS", "find_mega", "list_ports", "check_set_excitation", "check_set_params",
+           "run_params",
            "LinkStats", "RunLog", "read_log", "RigResult", "load_result", "RigModel",
            "load_rig_model"]
 

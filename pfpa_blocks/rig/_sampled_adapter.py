@@ -170,6 +170,16 @@ class TickAdapter:
         x, _ = self.measure()
         self.state = sampled.initial_tick_state(self.ctrl, x)
 
+    def start_open_loop(self) -> None:
+        """An open-loop run: no controller. Held before the first run, the plant is
+        released at rest at ``x0`` (default 0: vented, as a rig rests after STOP)."""
+        self.ctrl = self.state = None
+        if self.held:
+            self.ticker.reset(0.0 if self.x0 is None else float(self.x0))
+            self.history.clear()
+            self._push()
+            self.held = False
+
     def control(self, x: float, p: float):
         u, self.state, info = sampled.controller_step(self.ctrl, self.state, x, p)
         flags = (1 << P.FLAGS["U_SATURATED"]) if abs(u) >= 1.0 else 0

@@ -37,6 +37,8 @@ class TickModel:
     ``position_code()`` -> the raw potentiometer ADC code behind the last ``measure()``,
     or None when the position is read exactly (no converter: no rail to trip on);
     ``start(values)`` resets the controller for a run with SET_PARAMS ``values``;
+    ``start_open_loop()`` readies an open-loop run (OPEN: no controller; the plant is
+    released from where it rests);
     ``control(x, p)`` -> (u saturated, xd, flags) one controller tick (flags: FLAGS bits
     such as U_SATURATED, G_GUARD);
     ``advance(u)`` integrates the plant over one tick with the valve at ``u``.
@@ -49,6 +51,9 @@ class TickModel:
         raise NotImplementedError
 
     def start(self, values: dict) -> None:  # pragma: no cover - interface
+        raise NotImplementedError
+
+    def start_open_loop(self) -> None:  # pragma: no cover - interface
         raise NotImplementedError
 
     def control(self, x: float, p: float):  # pragma: no cover - interface
@@ -85,6 +90,7 @@ class EmulatedFirmware:
         self.decoder = P.StreamDecoder()
         self.values = P.set_params_defaults()
         self.params_ok = False
+        self.program = None             # the OPEN mode's program (SET_EXCITATION)
         self.running = False
         self.flags = 0
         self.tick = 0
@@ -153,14 +159,17 @@ class EmulatedFirmware:
             self._queue_hello()
         elif name == "LINK_STATUS_REQ":
             self.replies.append(("LINK_STATUS", self._link_status()))
-        elif name == "SET_PARAMS":
+        elif name in ("SET_PARAMS", "SET_EXCITATION"):
             if self.running:
                 self._ack(fr, P.ACK_RESULTS["BUSY"])
                 return
             values = fr.fields()
-            result, field = P.validate_set_params(values).ack
-            if result == P.ACK_RESULTS["OK"]:
+            result, field = P.validate_message(name, values).ack
+            if result == P.ACK_RESULTS["OK"] and name == "SET_PARAMS":
                 self.values, self.params_ok = values, True
+            elif result == P.ACK_RESULTS["OK"]:
+                # the firmware's program, as the package's program class generates it
+                self.program = P.excitation_from_fields(values, 1.0 / P.TICK_HZ)
             self._ack(fr, result, field)
         elif name == "START":
             v = self.values
@@ -168,6 +177,8 @@ class EmulatedFirmware:
                 self._ack(fr, P.ACK_RESULTS["BUSY"])    # the run goes on
             elif not self.params_ok:
                 self._ack(fr, P.ACK_RESULTS["NO_PARAMS"])
+            elif self._open_loop and self.program is None:
+                self._ack(fr, P.ACK_RESULTS["NO_EXCITATION"])
             elif self._limit_trip() is not None:
                 self._ack(fr, P.ACK_RESULTS["UNSAFE"])
             else:
@@ -185,6 +196,10 @@ class EmulatedFirmware:
     _stop_pending = False
     _DETAIL = P.POS_RANGE_DETAILS
     _RAIL_CODES = {0: _DETAIL["RAIL_LO"], P.ADC_CODES - 1: _DETAIL["RAIL_HI"]}
+
+    @property
+    def _open_loop(self) -> bool:
+        return int(self.values["controller"]) == P.CONTROLLERS["OPEN"]
 
     def _limit_trip(self):
         """The limit the last sample breaks, as (ERROR code, FLAG, detail), or None; in
@@ -210,7 +225,10 @@ class EmulatedFirmware:
             self.running = False
         if self._start_pending:             # only set while stopped (START is BUSY running)
             self._start_pending = False
-            self.model.start(v)
+            if self._open_loop:
+                self.model.start_open_loop()
+            else:
+                self.model.start(v)
             self.flags &= ~_LATCHED
             self.last_host_frame = time.monotonic()
             self.running = True
@@ -221,7 +239,9 @@ class EmulatedFirmware:
             trip = self._limit_trip()
             if trip is None and time.monotonic() - self.last_host_frame >= v["hb_timeout"]:
                 trip = ("HB_TIMEOUT", "HB_TIMEOUT", 0)
-            if trip is None:
+            if trip is None and self._open_loop:
+                u, ran = self.program.command(self.run_tick, 1.0 / P.TICK_HZ), True
+            elif trip is None:
                 u, xd, extra = self.model.control(x, p)
                 ran = True
         out = b""
@@ -340,6 +360,9 @@ class SampledTickModel(TickModel):
 
     def start(self, values):
         self._adapter.start(values)
+
+    def start_open_loop(self):
+        self._adapter.start_open_loop()
 
     def control(self, x, p):
         return self._adapter.control(x, p)

@@ -33,18 +33,19 @@ import binascii
 import math
 import struct
 import sys
+import dataclasses
 from dataclasses import dataclass, field
 from pathlib import Path
 from typing import NamedTuple
 
 import numpy as np
 
-from .. import estimators
+from .. import estimators, excitation
 from ..sensors import ADC, MPX5700_OFFSET, MPX5700_SLOPE_PER_KPA, Potentiometer
 
 from .. import registry as _registry
 
-PROTOCOL_VERSION = 3
+PROTOCOL_VERSION = 4
 SYNC = b"\xa5\x5a"
 HEADER_LEN = 6          # sync(2) type(1) len(1) seq(2)
 CRC_LEN = 2
@@ -54,19 +55,20 @@ TICK_HZ = 1000
 F_CPU = 16_000_000
 
 #: Firmware version reported in HELLO (major, minor, patch).
-FIRMWARE_VERSION = (3, 0, 0)
+FIRMWARE_VERSION = (4, 0, 0)
 
 _CTYPES = {"u8": ("B", "uint8_t"), "u16": ("H", "uint16_t"), "u32": ("I", "uint32_t"),
-           "i16": ("h", "int16_t"), "f32": ("f", "float")}
+           "u64": ("Q", "uint64_t"), "i64": ("q", "int64_t"), "i16": ("h", "int16_t"), "f32": ("f", "float")}
 
 
 @dataclass(frozen=True)
 class Field:
-    """One payload field: name, type (u8/u16/u32/i16/f32), unit and meaning.
+    """One payload field: name, type (u8/u16/u32/u64/i16/f32), unit and meaning.
 
-    ``lo``/``hi`` (closed interval) and ``default`` are used for SET_PARAMS fields: the
-    firmware rejects a value outside ``[lo, hi]`` (and any NaN/inf) and keeps its previous
-    parameter set.
+    ``lo``/``hi`` (closed interval) and ``default`` are used for the fields of a message
+    the firmware validates (SET_PARAMS, SET_EXCITATION): it rejects a value outside
+    ``[lo, hi]`` (and any NaN/inf) and keeps its previous set. ``count`` > 1 makes the
+    field an array of that many values (each checked against ``[lo, hi]``).
     """
 
     name: str
@@ -76,6 +78,11 @@ class Field:
     lo: float | None = None
     hi: float | None = None
     default: float | None = None
+    count: int = 1
+
+    @property
+    def fmt(self) -> str:
+        return (str(self.count) if self.count > 1 else "") + _CTYPES[self.ctype][0]
 
 
 @dataclass(frozen=True)
@@ -90,7 +97,7 @@ class Message:
 
     @property
     def struct(self) -> struct.Struct:
-        return struct.Struct("<" + "".join(_CTYPES[f.ctype][0] for f in self.fields))
+        return struct.Struct("<" + "".join(f.fmt for f in self.fields))
 
     @property
     def size(self) -> int:
@@ -105,9 +112,12 @@ class Message:
 
 # --- enumerations ------------------------------------------------------------------------
 
-#: Controller selected at run time (SET_PARAMS.controller): the registry's firmware ids.
-CONTROLLERS = {name.upper(): spec.firmware_id for name, spec in _registry.CONTROLLERS.items()
-               if spec.firmware_id is not None}
+#: Controller selected at run time (SET_PARAMS.controller): the registry's firmware ids,
+#: and OPEN, the open-loop excitation mode (:data:`pfpa_blocks.registry.OPEN_LOOP`: the
+#: valve command is the SET_EXCITATION program, no controller runs).
+CONTROLLERS = {**{name.upper(): spec.firmware_id for name, spec in _registry.CONTROLLERS.items()
+                  if spec.firmware_id is not None},
+               _registry.OPEN_LOOP.upper(): _registry.OPEN_LOOP_FIRMWARE_ID}
 
 #: Telemetry flag bits. Latched faults (HB_TIMEOUT .. OVERRUN) stay set until START.
 FLAGS = {
@@ -141,6 +151,7 @@ ACK_RESULTS = {
     "BAD_MAGIC": 8,      # WDT_TEST with a wrong key, or while running
     "MODEL_NOT_COMPILED": 9,  # START of SMC/PIDSMC with a model or calibration other than
                               # the compiled tables (the formula path would overrun 1 ms)
+    "NO_EXCITATION": 10,  # START of OPEN before any accepted SET_EXCITATION
 }
 
 #: ACK.result names by code.
@@ -209,7 +220,9 @@ _POS_DEFAULT = Potentiometer().code_calibration(ADC())
 
 
 SET_PARAMS_FIELDS = (
-    Field("controller", "u8", "-", "0 SMC, 1 PIDSMC, 2 PID", 0, 2, 1),
+    Field("controller", "u8", "-", ", ".join(f"{v} {k}" for k, v in CONTROLLERS.items())
+          + " (OPEN: the SET_EXCITATION program drives the valve)", 0,
+          max(CONTROLLERS.values()), 1),
     Field("filter_order", "u8", "-", "command filter: 0 none, 1 or 2 (Butterworth, Tustin, "
           "pre-warped)", 0, 2, 1),
     Field("pid_use_filter", "u8", "-", "PID only: 1 passes the PID output through the filter",
@@ -269,6 +282,56 @@ SET_PARAMS_FIELDS = (
        "acceleration gain (a += k3 r)"),
 )
 
+# --- SET_EXCITATION: the OPEN mode's program ---------------------------------------------
+#
+# The wire carries the program compiled to what the firmware counts and adds, so that its
+# commands equal float32(program.commands(n)) (see excitation_fields):
+#   square     exc_level[0] (high) for exc_hold_ticks, exc_level[1] (low) as long, repeated;
+#   staircase  exc_level[i] for exc_dwell[i] ticks, i < exc_n_levels; the last one held;
+#   prbs       exc_level[0] when the LFSR's output bit is 1, else exc_level[1], one bit per
+#              exc_hold_ticks (register exc_prbs_order bits long, from exc_prbs_seed);
+#   chirp      exc_offset + exc_amplitude sin(2 pi phi_k) while k < exc_hold_ticks, then
+#              exc_offset; phi_k = (exc_chirp_a k + exc_chirp_b k^2) mod 2^64, in 2^-64
+#              cycles (integer arithmetic: no phase error accumulates).
+# Every field is checked whatever the kind (the host sends valid values for unused ones).
+
+#: SET_EXCITATION ``exc_kind``: the excitation programs by code (their registry's order).
+EXCITATION_KINDS = {kind: i for i, kind in enumerate(excitation.EXCITATIONS)}
+
+_EXC_HEAD = (
+    Field("exc_kind", "u8", "-", ", ".join(f"{v} {k}" for k, v in EXCITATION_KINDS.items()),
+          0, len(EXCITATION_KINDS) - 1, EXCITATION_KINDS["staircase"]),
+    Field("exc_n_levels", "u8", "-", "staircase: levels used, exc_level[0 .. n-1] (square, "
+          "PRBS: 2, high and low)", 1, None, 1),
+    Field("exc_prbs_order", "u8", "-", "PRBS register length (excitation.LFSR_TAPS)", 5, 15, 9),
+    Field("exc_prbs_seed", "u16", "-", "PRBS initial register (nonzero, < 2^order)", 1,
+          2 ** 15 - 1, 1),
+    Field("exc_hold_ticks", "u32", "ticks", "square: half period; PRBS: bit period; chirp: "
+          "the first tick at exc_offset (sweep end)", 1, 2 ** 32 - 1, 500),
+    _f("exc_amplitude", "-", 0.0, 1.0, 0.0, "chirp amplitude"),
+    _f("exc_offset", "-", -1.0, 1.0, 0.0, "chirp mean command"),
+    Field("exc_chirp_a", "u64", "2^-64 cycles/tick", "chirp: f0 Ts", 0, 2 ** 64 - 1, 0),
+    Field("exc_chirp_b", "i64", "2^-64 cycles/tick^2", "chirp: (f1 - f0) Ts^2 / (2 T) "
+          "(negative: a falling sweep)", -2 ** 63, 2 ** 63 - 1, 0),
+)
+#: The staircase levels a SET_EXCITATION carries: as many (f32 level, u16 dwell) pairs as
+#: fit in MAX_PAYLOAD after the head.
+EXC_MAX_LEVELS = (MAX_PAYLOAD - struct.calcsize("<" + "".join(f.fmt for f in _EXC_HEAD))) // 6
+
+SET_EXCITATION_FIELDS = (
+    _EXC_HEAD[0], dataclasses.replace(_EXC_HEAD[1], hi=EXC_MAX_LEVELS), *_EXC_HEAD[2:],
+    Field("exc_level", "f32", "-", "commands: staircase levels; square, PRBS: [0] high, "
+          "[1] low", -1.0, 1.0, 0.0, EXC_MAX_LEVELS),
+    Field("exc_dwell", "u16", "ticks", "staircase: how long each level is held", 1,
+          2 ** 16 - 1, 1, EXC_MAX_LEVELS),
+)
+
+#: Every validated field by name: (message, index in its payload, Field).
+VALIDATED_FIELDS = {f.name: (msg, i, f)
+                    for msg, fields in (("SET_PARAMS", SET_PARAMS_FIELDS),
+                                        ("SET_EXCITATION", SET_EXCITATION_FIELDS))
+                    for i, f in enumerate(fields)}
+
 # --- SET_PARAMS consistency rules --------------------------------------------------------
 #
 # Each rule is a comparison of two float32 expressions over SET_PARAMS fields, written once
@@ -302,17 +365,22 @@ def _lift(v) -> Expr:
 
 
 class F(Expr):
-    """The value of SET_PARAMS field ``name`` (as received: float32, or u8 as a float)."""
+    """The value of a validated field ``name`` (as received: float32, or an integer as a
+    float), element ``index`` of an array field."""
 
-    def __init__(self, name: str):
-        self.name = name
+    def __init__(self, name: str, index: int | None = None):
+        self.name, self.index = name, index
 
-    def eval(self, vals): return np.float32(vals[self.name])
+    def eval(self, vals):
+        v = vals[self.name]
+        return np.float32(v if self.index is None else v[self.index])
+
     def c(self):
-        cast = "" if SET_PARAMS_FIELDS[Rule.index_of(self.name)].ctype == "f32" else "(float)"
-        return f"{cast}r->{self.name}"
+        cast = "" if VALIDATED_FIELDS[self.name][2].ctype == "f32" else "(float)"
+        return f"{cast}r->{self}"
+
     def fields(self): return {self.name}
-    def __str__(self): return self.name
+    def __str__(self): return self.name + ("" if self.index is None else f"[{self.index}]")
 
 
 class Const(Expr):
@@ -349,10 +417,49 @@ class _Abs(Expr):
     def __str__(self): return f"abs({self.a})"
 
 
+class Pow2(Expr):
+    """``2^n`` for an integer field ``n`` (a register length)."""
+
+    def __init__(self, a):
+        self.a = a
+
+    def eval(self, vals): return np.float32(2.0 ** int(self.a.eval(vals)))
+    def c(self): return f"(float)(1UL << r->{self.a.name})"
+    def fields(self): return self.a.fields()
+    def __str__(self): return f"2^{self.a}"
+
+
+class OneOf:
+    """``a`` is one of the integers ``values``."""
+
+    def __init__(self, a, values):
+        self.a, self.values = a, tuple(int(v) for v in values)
+
+    def holds(self, vals) -> bool:
+        return int(self.a.eval(vals)) in self.values
+
+    def c(self): return " || ".join(f"r->{self.a.name} == {v}" for v in self.values)
+    def fields(self): return self.a.fields()
+    def __str__(self): return f"{self.a} in {set(self.values)}"
+
+
+class Either:
+    """``a or b`` (two conditions): a rule that applies to some kinds only."""
+
+    def __init__(self, a, b):
+        self.a, self.b = a, b
+
+    def holds(self, vals) -> bool: return self.a.holds(vals) or self.b.holds(vals)
+    def c(self): return f"({self.a.c()}) || ({self.b.c()})"
+    def fields(self): return self.a.fields() | self.b.fields()
+    def __str__(self): return f"({self.a}) or ({self.b})"
+
+
 class Cond:
     """``a op b``; it holds or fails (the operands are finite: the ranges come first)."""
 
-    _OPS = {"<": np.less, "<=": np.less_equal, ">": np.greater, ">=": np.greater_equal}
+    _OPS = {"<": np.less, "<=": np.less_equal, ">": np.greater, ">=": np.greater_equal,
+            "!=": np.not_equal}
 
     def __init__(self, op, a, b):
         self.op, self.a, self.b = op, a, b
@@ -377,13 +484,17 @@ class Rule:
     def index(self) -> int:
         return self.index_of(self.field)
 
+    @property
+    def message(self) -> str:
+        """The message whose field this rule reads (SET_PARAMS or SET_EXCITATION)."""
+        return VALIDATED_FIELDS[self.field][0]
+
     @staticmethod
     def index_of(name: str) -> int:
-        """The SET_PARAMS index of field ``name`` (KeyError if there is none)."""
-        for i, f in enumerate(SET_PARAMS_FIELDS):
-            if f.name == name:
-                return i
-        raise KeyError(f"SET_PARAMS has no field {name!r}")
+        """The payload index of field ``name`` in its message (KeyError if there is none)."""
+        if name not in VALIDATED_FIELDS:
+            raise KeyError(f"no validated message has a field {name!r}")
+        return VALIDATED_FIELDS[name][1]
 
 
 #: 10-bit ADC: codes 0 .. ADC_CODES - 1; a reading is taken at mid-code (code + 0.5).
@@ -426,8 +537,23 @@ _duty_lo, _duty_hi = F("valve_null") - F("valve_span"), F("valve_null") + F("val
 _TS = 1.0 / TICK_HZ
 _g1, _g2, _g3 = F("est_k1"), F("est_k2") * _TS, F("est_k3") * (0.5 * _TS * _TS)
 
-#: The SET_PARAMS rules between fields, checked in this order after every field's range.
-SET_PARAMS_RULES = (
+
+
+def _kinds(*names) -> tuple:
+    return tuple(EXCITATION_KINDS[n] for n in names)
+
+
+def _not_kind(name: str) -> Cond:
+    return Cond("!=", F("exc_kind"), Const(EXCITATION_KINDS[name]))
+
+
+# the chirp's last frequency times Ts, 2^-64 cycles/tick: a + 2 b T / Ts at T = hold ticks
+_chirp_f1 = F("exc_chirp_a") + 2.0 * F("exc_chirp_b") * F("exc_hold_ticks")
+
+#: The rule table: every rule between the fields of a validated message (SET_PARAMS,
+#: SET_EXCITATION), each checked after every field's range, in this order within its
+#: message (:attr:`Rule.message`).
+RULES = (
     Rule("x_max", _x_min < _x_max, "the position limits are ordered"),
     Rule("traj_amp", _traj_lo >= _x_min, "the reference stays above x_min"),
     Rule("traj_amp", _traj_hi <= _x_max, "the reference stays below x_max"),
@@ -452,7 +578,36 @@ SET_PARAMS_RULES = (
          "2 k1 + k2 Ts < 4"),
     Rule("est_k3", _g1 * _g2 > (2.0 - _g1) * _g3, "the estimator's error decays: Jury, "
          "k1 k2 Ts > (2 - k1) k3 Ts^2/2"),
+    Rule("exc_prbs_order", OneOf(F("exc_prbs_order"), sorted(excitation.LFSR_TAPS)),
+         "a maximal-length register of excitation.LFSR_TAPS"),
+    Rule("exc_prbs_seed", F("exc_prbs_seed") < Pow2(F("exc_prbs_order")),
+         "the seed fits the register"),
+    Rule("exc_level", Either(OneOf(F("exc_kind"), _kinds("staircase", "chirp")),
+                             F("exc_level", 0) > F("exc_level", 1)),
+         "square, PRBS: the high level is above the low one (amplitude > 0)"),
+    Rule("exc_amplitude", abs(F("exc_offset")) + F("exc_amplitude") <= 1.0,
+         "the chirp stays inside [-1, 1]"),
+    Rule("exc_amplitude", Either(_not_kind("chirp"), F("exc_amplitude") > 0.0),
+         "chirp: amplitude > 0"),
+    Rule("exc_chirp_a", Either(_not_kind("chirp"), F("exc_chirp_a") > 0.0),
+         "chirp: f0 > 0"),
+    Rule("exc_chirp_a", Either(_not_kind("chirp"), F("exc_chirp_a") < 2.0 ** 63),
+         "chirp: f0 below Nyquist (half a cycle per tick)"),
+    Rule("exc_chirp_b", Either(_not_kind("chirp"), _chirp_f1 > 0.0), "chirp: f1 > 0"),
+    Rule("exc_chirp_b", Either(_not_kind("chirp"), _chirp_f1 < 2.0 ** 63),
+         "chirp: f1 below Nyquist"),
 )
+
+
+def rules_of(message: str) -> tuple:
+    """The rules of :data:`RULES` on ``message``'s fields, in order."""
+    return tuple(r for r in RULES if r.message == message)
+
+
+#: The SET_PARAMS rules (a view of :data:`RULES`).
+SET_PARAMS_RULES = rules_of("SET_PARAMS")
+#: The SET_EXCITATION rules (a view of :data:`RULES`).
+SET_EXCITATION_RULES = rules_of("SET_EXCITATION")
 
 
 class Verdict(NamedTuple):
@@ -473,37 +628,50 @@ def _f32(v: float) -> np.float32:
         return np.float32(v)
 
 
-def validate_set_params(values: dict) -> Verdict:
-    """The firmware's verdict on a complete SET_PARAMS dict, with its float32 arithmetic.
+def validate_message(name: str, values: dict) -> Verdict:
+    """The firmware's verdict on a complete SET_PARAMS or SET_EXCITATION dict, with its
+    float32 arithmetic.
 
-    Order (as ``pfpa_cfg_load``): each field in payload order, non-finite then range
-    ``[lo, hi]``; then :data:`SET_PARAMS_RULES` in order. The first failure decides.
+    Order (as ``pfpa_cfg_load`` and ``pfpa_exc_check``): each field in payload order
+    (each element of an array in turn), non-finite then range ``[lo, hi]``; then the
+    message's rules of :data:`RULES` in order. The first failure decides.
     """
     sent = {}
-    for i, f in enumerate(SET_PARAMS_FIELDS):
-        v = values[f.name]
-        if f.ctype == "f32":
-            if not math.isfinite(v):
-                return Verdict(ACK_RESULTS["NOT_FINITE"], i)
-            v = _f32(v)
-            if not _f32(f.lo) <= v <= _f32(f.hi):
+    for i, f in enumerate(BY_NAME[name].fields):
+        items = tuple(values[f.name]) if f.count > 1 else (values[f.name],)
+        if len(items) != f.count:
+            raise ValueError(f"{name}.{f.name} has {len(items)} values; it takes {f.count}")
+        checked = []
+        for v in items:
+            if f.ctype == "f32":
+                if not math.isfinite(v):
+                    return Verdict(ACK_RESULTS["NOT_FINITE"], i)
+                v = _f32(v)
+                if not _f32(f.lo) <= v <= _f32(f.hi):
+                    return Verdict(ACK_RESULTS["OUT_OF_RANGE"], i)
+            elif not f.lo <= v <= f.hi:
                 return Verdict(ACK_RESULTS["OUT_OF_RANGE"], i)
-        elif not f.lo <= v <= f.hi:
-            return Verdict(ACK_RESULTS["OUT_OF_RANGE"], i)
-        sent[f.name] = v
-    for rule in SET_PARAMS_RULES:
+            checked.append(v)
+        sent[f.name] = tuple(checked) if f.count > 1 else checked[0]
+    for rule in rules_of(name):
         if not rule.cond.holds(sent):
             return Verdict(ACK_RESULTS["INCONSISTENT"], rule.index, rule)
     return Verdict(ACK_RESULTS["OK"], NO_FIELD)
 
 
-def describe_rejection(values: dict, verdict: Verdict) -> str:
-    """A sentence naming the rejected field, its value and what is allowed."""
+def validate_set_params(values: dict) -> Verdict:
+    """:func:`validate_message` of a SET_PARAMS dict."""
+    return validate_message("SET_PARAMS", values)
+
+
+def describe_rejection(values: dict, verdict: Verdict, message: str = "SET_PARAMS") -> str:
+    """A sentence naming the rejected field of ``message``, its value and what is allowed."""
     name = ACK_NAMES.get(verdict.result, str(verdict.result))
-    if verdict.field == NO_FIELD or verdict.field >= len(SET_PARAMS_FIELDS):
+    fields = BY_NAME[message].fields
+    if verdict.field == NO_FIELD or verdict.field >= len(fields):
         return name
-    f = SET_PARAMS_FIELDS[verdict.field]
-    rules = [verdict.rule] if verdict.rule else [r for r in SET_PARAMS_RULES if r.field == f.name]
+    f = fields[verdict.field]
+    rules = [verdict.rule] if verdict.rule else [r for r in rules_of(message) if r.field == f.name]
     if verdict.result == ACK_RESULTS["INCONSISTENT"] and rules:
         involved = sorted(set().union(*(r.cond.fields() for r in rules)))
         return (f"{name}: {f.name}={values.get(f.name)!r} breaks "
@@ -527,6 +695,10 @@ MESSAGES = (
             "unknown types, wrong lengths) do not.",
             (Field("host_ms", "u32", "ms", "host clock, informational"),)),
     Message("LINK_STATUS_REQ", 0x06, "host->fw", "Ask for LINK_STATUS. Reply: LINK_STATUS."),
+    Message("SET_EXCITATION", 0x07, "host->fw",
+            "Load the OPEN mode's excitation program (only while stopped; see "
+            "excitation_fields). Reply: ACK; on rejection the previous program stays.",
+            SET_EXCITATION_FIELDS),
     Message("WDT_TEST", 0x7E, "host->fw",
             "Test hook: stop feeding the watchdog (only while stopped, with the key) so "
             "that it resets the MCU. Reply: ACK, then a reset.",
@@ -635,7 +807,11 @@ def pack_payload(name: str, values: dict) -> bytes:
         v = values.get(f.name, f.default)
         if v is None:
             raise KeyError(f"{name}.{f.name} has no value and no default")
-        vals.append(float(v) if f.ctype == "f32" else int(v))
+        items = (v,) * f.count if f.count > 1 and not hasattr(v, "__len__") else \
+            (tuple(v) if f.count > 1 else (v,))
+        if len(items) != f.count:
+            raise ValueError(f"{name}.{f.name} has {len(items)} values; it takes {f.count}")
+        vals += [float(x) if f.ctype == "f32" else int(x) for x in items]
     return msg.struct.pack(*vals)
 
 
@@ -652,7 +828,11 @@ def unpack_payload(type_id: int, payload: bytes) -> dict:
     if len(payload) != msg.size:
         raise ProtocolError("bad_length", f"{msg.name} payload is {len(payload)} B, "
                             f"expected {msg.size}")
-    return dict(zip((f.name for f in msg.fields), msg.struct.unpack(payload)))
+    flat, out = msg.struct.unpack(payload), {}
+    for f in msg.fields:
+        out[f.name] = tuple(flat[:f.count]) if f.count > 1 else flat[0]
+        flat = flat[f.count:]
+    return out
 
 
 def is_host_frame(type_id: int, length: int) -> bool:
@@ -850,6 +1030,110 @@ def set_params_from(plant=None, gains=None, filt=None, trajectory=None, estimato
     return vals
 
 
+# --- SET_EXCITATION helpers --------------------------------------------------------------
+
+_Q64 = 2.0 ** 64
+
+
+def set_excitation_defaults() -> dict:
+    """The default SET_EXCITATION values (arrays as tuples)."""
+    return {f.name: (f.default,) * f.count if f.count > 1 else f.default
+            for f in SET_EXCITATION_FIELDS}
+
+
+def _padded(values, count: int, fill) -> tuple:
+    return tuple(values) + (fill,) * (count - len(values))
+
+
+def _chirp_end_tick(program, Ts: float) -> int:
+    """The first tick k at which ``program`` (a Chirp) holds its offset: k Ts >= T, as
+    :meth:`~pfpa_blocks.excitation.Chirp.command` decides it."""
+    k = max(1, math.ceil(program.duration_s / Ts))
+    while k > 1 and (k - 1) * Ts >= program.duration_s:
+        k -= 1
+    while k * Ts < program.duration_s:
+        k += 1
+    return k
+
+
+def excitation_fields(program, Ts: float = 1.0 / TICK_HZ) -> dict:
+    """The SET_EXCITATION values that make the firmware's OPEN mode generate ``program``.
+
+    The firmware's commands are then ``float32(program.commands(n))`` exactly for the
+    square wave, the staircase and the PRBS (tick counts and the LFSR are integers, the
+    levels are the program's own commands rounded once to float32), and within the sine
+    table's error for the chirp (its phase is exact integer arithmetic, see the
+    SET_EXCITATION notes above).
+
+    Raises
+    ------
+    ValueError
+        If the program does not fit the message: a staircase of more than
+        :data:`EXC_MAX_LEVELS` levels, or a dwell above 65535 ticks (naming the field).
+    """
+    kind = program.kind
+    if kind not in EXCITATION_KINDS:
+        raise ValueError(f"program.kind={kind!r} is not one the firmware runs; allowed: "
+                         f"{sorted(EXCITATION_KINDS)}")
+    v = set_excitation_defaults()
+    v["exc_kind"] = EXCITATION_KINDS[kind]
+    n = EXC_MAX_LEVELS
+    if kind in ("square", "prbs"):
+        v["exc_level"] = _padded(program.high_low(), n, 0.0)
+        v["exc_hold_ticks"] = (excitation.ticks(program.period_s / 2.0, Ts, "square.period_s/2")
+                               if kind == "square" else
+                               excitation.ticks(program.bit_period_s, Ts, "prbs.bit_period_s"))
+        if kind == "prbs":
+            v["exc_prbs_order"], v["exc_prbs_seed"] = int(program.order), int(program.seed)
+    elif kind == "staircase":
+        if len(program.levels) > n:
+            raise ValueError(f"staircase.levels has {len(program.levels)} levels; the "
+                             f"firmware takes at most {n} (one SET_EXCITATION frame)")
+        dwell = program.dwell_ticks(Ts)
+        for i, d in enumerate(dwell):
+            if d > 2 ** 16 - 1:
+                raise ValueError(f"staircase.dwell_s[{i}]={d * Ts!r} s is {d} ticks; the "
+                                 f"allowed range is [1, {2 ** 16 - 1}] ticks")
+        v["exc_n_levels"] = len(program.levels)
+        v["exc_level"] = _padded(program.levels, n, 0.0)
+        v["exc_dwell"] = _padded(dwell, n, 1)
+    else:
+        rate = (program.f1_hz - program.f0_hz) / program.duration_s
+        v["exc_amplitude"], v["exc_offset"] = float(program.amplitude), float(program.offset)
+        v["exc_chirp_a"] = int(round(program.f0_hz * Ts * _Q64))
+        v["exc_chirp_b"] = int(round(0.5 * rate * Ts * Ts * _Q64))
+        v["exc_hold_ticks"] = _chirp_end_tick(program, Ts)
+    return v
+
+
+def excitation_from_fields(values: dict, Ts: float = 1.0 / TICK_HZ):
+    """The program (:data:`pfpa_blocks.excitation.EXCITATIONS`) that SET_EXCITATION
+    ``values`` describe: :func:`excitation_fields` backwards.
+
+    A chirp comes back with ``duration_s`` = its end tick times ``Ts`` and ``f1_hz`` such
+    that its sweep rate is the wire's (its commands are the original's to ~1e-15).
+    """
+    kinds = {c: k for k, c in EXCITATION_KINDS.items()}
+    kind = kinds[int(values["exc_kind"])]
+    hold = int(values["exc_hold_ticks"])
+    if kind in ("square", "prbs"):
+        hi, lo = (float(x) for x in values["exc_level"][:2])
+        shape = dict(amplitude=(hi - lo) / 2.0, offset=(hi + lo) / 2.0)
+        if kind == "square":
+            return excitation.SquareWave(period_s=2 * hold * Ts, **shape)
+        return excitation.PRBS(bit_period_s=hold * Ts, seed=int(values["exc_prbs_seed"]),
+                               order=int(values["exc_prbs_order"]), **shape)
+    if kind == "staircase":
+        n = int(values["exc_n_levels"])
+        return excitation.Staircase(levels=tuple(float(x) for x in values["exc_level"][:n]),
+                                    dwell_s=tuple(int(d) * Ts for d in values["exc_dwell"][:n]))
+    f0 = int(values["exc_chirp_a"]) / _Q64 / Ts
+    duration = hold * Ts
+    f1 = f0 + 2.0 * int(values["exc_chirp_b"]) / _Q64 / (Ts * Ts) * duration
+    return excitation.Chirp(amplitude=float(values["exc_amplitude"]), f0_hz=f0, f1_hz=f1,
+                            duration_s=duration, offset=float(values["exc_offset"]))
+
+
 #: Table 1's stiffness polynomial (x in inches), compiled into the firmware.
 STIFFNESS_POLY = (18.2, -4.72, 0.430, -0.0184, 0.000339)
 
@@ -861,6 +1145,67 @@ def _c_float(v: float) -> str:
     if "e" not in s and "." not in s:
         s += ".0"
     return s + "f"
+
+
+def _c_range_check(w, f: Field, index: int, elem: str) -> None:
+    """C lines rejecting field ``f`` (element expression ``elem``) outside [lo, hi]."""
+    out = f"{{ *field = {index}; return PFPA_ACK_OUT_OF_RANGE; }}"
+    if f.ctype == "f32":
+        w(f"        if (!pfpa_finite_f32({elem})) {{ *field = {index}; return PFPA_ACK_NOT_FINITE; }}")
+        w(f"        if ({elem} < {_c_float(f.lo)} || {elem} > {_c_float(f.hi)}) {out}")
+        return
+    bits = struct.calcsize(_CTYPES[f.ctype][0]) * 8
+    signed = f.ctype.startswith("i")
+    low, high = (-2 ** (bits - 1), 2 ** (bits - 1) - 1) if signed else (0, 2 ** bits - 1)
+    tests = ([f"{elem} < {int(f.lo)}"] if f.lo > low else []) + \
+        ([f"{elem} > {int(f.hi)}u"] if f.hi < high else [])
+    if tests:
+        w(f"        if ({' || '.join(tests)}) {out}")
+
+
+def _c_excitation_check(w) -> None:
+    """``pfpa_exc_check`` (SET_EXCITATION's ranges and rules) and the LFSR tap masks."""
+    w("static inline uint8_t pfpa_finite_f32(float v) {")
+    w("    union { float f; uint32_t u; } b;")
+    w("    b.f = v;")
+    w("    return (uint8_t)((b.u & 0x7F800000UL) != 0x7F800000UL);")
+    w("}")
+    w("/* SET_EXCITATION: each field's range in payload order (every array element), then")
+    w(" * its rules of RULES; the first failure is the ACK (result, field). */")
+    w("static inline uint8_t pfpa_exc_check(const pfpa_set_excitation_t *r, uint8_t *field) {")
+    for i, f in enumerate(SET_EXCITATION_FIELDS):
+        w(f"    /* {f.name} */")
+        lines = []
+        _c_range_check(lines.append, f, i, f"r->{f.name}[i]" if f.count > 1 else f"r->{f.name}")
+        if not lines:
+            w("    /* (every value allowed) */")
+        elif f.count > 1:
+            w(f"    for (uint8_t i = 0; i < {f.count}; i++) {{")
+            for line in lines:
+                w(line)
+            w("    }")
+        else:
+            for line in lines:
+                w(line[4:])
+    for rule in SET_EXCITATION_RULES:
+        w(f"    /* {rule.doc} */")
+        w(f"    if (!({rule.cond.c()})) {{ *field = {rule.index}; return PFPA_ACK_INCONSISTENT; }}")
+    w("    *field = PFPA_NO_FIELD;")
+    w("    return PFPA_ACK_OK;")
+    w("}")
+    for name, code in EXCITATION_KINDS.items():
+        w(f"#define PFPA_EXC_{name.upper()} {code}")
+    w(f"#define PFPA_EXC_MAX_LEVELS {EXC_MAX_LEVELS}")
+    w("/* The PRBS register's feedback mask (excitation.LFSR_TAPS: bit order - t for tap t). */")
+    w("static inline uint16_t pfpa_lfsr_mask(uint8_t order) {")
+    w("    switch (order) {")
+    for order, taps in excitation.LFSR_TAPS.items():
+        mask = sum(1 << (order - t) for t in taps)
+        w(f"    case {order}: return 0x{mask:04X}u;")
+    w("    default: return 0u;")
+    w("    }")
+    w("}")
+    w("")
 
 
 def generate_c_header() -> str:
@@ -931,7 +1276,8 @@ def generate_c_header() -> str:
         if m.fields:
             w("typedef struct __attribute__((packed)) {")
             for f in m.fields:
-                w(f"    {_CTYPES[f.ctype][1]} {f.name}; /* [{f.unit}] {f.doc} */")
+                dim = f"[{f.count}]" if f.count > 1 else ""
+                w(f"    {_CTYPES[f.ctype][1]} {f.name}{dim}; /* [{f.unit}] {f.doc} */")
             w(f"}} pfpa_{m.name.lower()}_t;")
             w(f"typedef char pfpa_{m.name.lower()}_size_check"
               f"[(sizeof(pfpa_{m.name.lower()}_t) == {m.size}) ? 1 : -1];")
@@ -990,6 +1336,7 @@ def generate_c_header() -> str:
           "return PFPA_ACK_INCONSISTENT; }")
     w("    return PFPA_ACK_OK;")
     w("}")
+    _c_excitation_check(w)
     w("/* default parameter set (loaded at boot, reported as not yet validated by the host) */")
     w("static const uint8_t pfpa_sp_u8_default[PFPA_SP_N_U8] PFPA_PROGMEM = {"
       + ", ".join(str(int(f.default)) for f in ints) + "};")
@@ -1024,7 +1371,7 @@ def _cell(text: str) -> str:
 
 def generate_message_docs() -> str:
     """The Messages section of docs/protocol.md (tables from MESSAGES, FLAGS, ACK_RESULTS,
-    ERROR_CODES, SET_PARAMS_RULES)."""
+    ERROR_CODES, RULES)."""
     L = [DOC_BEGIN, ""]
     w = L.append
     for m in MESSAGES:
@@ -1034,19 +1381,21 @@ def generate_message_docs() -> str:
         w("")
         if not m.fields:
             w("Empty payload.")
-        elif m.name == "SET_PARAMS":
+        elif m.name in ("SET_PARAMS", "SET_EXCITATION"):
             w("| # | field | type | unit | range [lo, hi] | default | meaning |")
             w("|---|---|---|---|---|---|---|")
             for i, f in enumerate(m.fields):
-                w(f"| {i} | `{f.name}` | {f.ctype} | {f.unit} | [{f.lo:g}, {f.hi:g}] | "
+                ctype = f.ctype + (f"[{f.count}]" if f.count > 1 else "")
+                w(f"| {i} | `{f.name}` | {ctype} | {f.unit} | [{f.lo:g}, {f.hi:g}] | "
                   f"{f.default:g} | {_cell(f.doc)} |")
             w("")
-            w("Rules between fields (`SET_PARAMS_RULES`, checked in this order after every "
-              "range; the first that fails is answered `INCONSISTENT` naming its field):")
+            w(f"Rules between fields (`RULES` on {m.name}, checked in this order after "
+              "every range; the first that fails is answered `INCONSISTENT` naming its "
+              "field):")
             w("")
             w("| ACK.field | must hold | why |")
             w("|---|---|---|")
-            for r in SET_PARAMS_RULES:
+            for r in rules_of(m.name):
                 w(f"| `{r.field}` | `{r.cond}` | {_cell(r.doc)} |")
         else:
             w("| field | type | unit | meaning |")

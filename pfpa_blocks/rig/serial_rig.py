@@ -25,6 +25,7 @@ delays a sample reaching the disk); a *heartbeat* thread sends HEARTBEAT every
 from __future__ import annotations
 
 import math
+import numbers
 import threading
 import time
 
@@ -116,6 +117,41 @@ def find_mega(comports=None) -> str:
 
 # --- parameters ----------------------------------------------------------------------------
 
+def _check_message(message: str, values: dict, defaults: dict) -> dict:
+    """``defaults`` updated with ``values``, as the firmware reads them, validated with its
+    own ranges and rules (:func:`~pfpa_blocks.rig.protocol.validate_message`)."""
+    fields = P.BY_NAME[message].fields
+    known = {f.name for f in fields}
+    unknown = set(values) - known
+    if unknown:
+        raise ValueError(f"unknown {message} fields {sorted(unknown)}; allowed: {sorted(known)}")
+    out = {**defaults, **values}
+    for f in fields:
+        items = out[f.name] if f.count > 1 else (out[f.name],)
+        if f.count > 1 and len(items) != f.count:
+            raise ValueError(f"{f.name} has {len(items)} values; it takes {f.count}")
+        clean = []
+        for v in items:
+            try:
+                fv = float(v)
+            except (TypeError, ValueError):
+                raise ValueError(f"{f.name}={v!r} is not a number (allowed range "
+                                 f"[{f.lo:g}, {f.hi:g}] {f.unit})") from None
+            if f.ctype != "f32" and math.isfinite(fv) and fv != int(fv):
+                raise ValueError(f"{f.name}={v!r} must be an integer in [{f.lo:g}, {f.hi:g}]")
+            if f.ctype == "f32" or not math.isfinite(fv):
+                clean.append(fv)
+            else:   # exact beyond 2^53 (the chirp's 64-bit phase coefficients)
+                clean.append(int(v) if isinstance(v, numbers.Integral) else int(fv))
+        out[f.name] = tuple(clean) if f.count > 1 else clean[0]
+    verdict = P.validate_message(message, out)
+    if verdict.result != P.ACK_RESULTS["OK"]:
+        name = fields[verdict.field].name
+        raise ParamsRejected(P.describe_rejection(out, verdict, message),
+                             _ACK_NAMES[verdict.result], name, out[name])
+    return out
+
+
 def check_set_params(values: dict) -> dict:
     """Validate a SET_PARAMS dict on the host, with the firmware's own rules.
 
@@ -124,28 +160,13 @@ def check_set_params(values: dict) -> dict:
     fields it breaks (:func:`~pfpa_blocks.rig.protocol.validate_set_params`: the firmware
     would reject the same set, with the same reason and field).
     """
-    known = {f.name for f in P.SET_PARAMS_FIELDS}
-    unknown = set(values) - known
-    if unknown:
-        raise ValueError(f"unknown SET_PARAMS fields {sorted(unknown)}; allowed: {sorted(known)}")
-    out = P.set_params_defaults()
-    out.update(values)
-    for f in P.SET_PARAMS_FIELDS:
-        v = out[f.name]
-        try:
-            fv = float(v)
-        except (TypeError, ValueError):
-            raise ValueError(f"{f.name}={v!r} is not a number (allowed range [{f.lo:g}, {f.hi:g}] "
-                             f"{f.unit})") from None
-        if f.ctype != "f32" and math.isfinite(fv) and fv != int(fv):
-            raise ValueError(f"{f.name}={v!r} must be an integer in [{f.lo:g}, {f.hi:g}]")
-        out[f.name] = fv if f.ctype == "f32" or not math.isfinite(fv) else int(fv)
-    verdict = P.validate_set_params(out)
-    if verdict.result != P.ACK_RESULTS["OK"]:
-        name = P.SET_PARAMS_FIELDS[verdict.field].name
-        raise ParamsRejected(P.describe_rejection(out, verdict), _ACK_NAMES[verdict.result],
-                             name, out[name])
-    return out
+    return _check_message("SET_PARAMS", values, P.set_params_defaults())
+
+
+def check_set_excitation(values: dict) -> dict:
+    """Validate a SET_EXCITATION dict on the host, as :func:`check_set_params` does a
+    SET_PARAMS one (the same rule table, :data:`~pfpa_blocks.rig.protocol.RULES`)."""
+    return _check_message("SET_EXCITATION", values, P.set_excitation_defaults())
 
 
 def _controller_id(controller) -> int:
@@ -616,17 +637,31 @@ class Rig:
         :class:`ParamsRejected` with the reason and the field. Returns the values sent.
         """
         vals = check_set_params(values or {}) if check else {**P.set_params_defaults(), **(values or {})}
-        ack = self._command("SET_PARAMS", vals)
+        return self._upload("SET_PARAMS", vals, "parameters", "parameter set")
+
+    def set_excitation(self, program, check: bool = True) -> dict:
+        """Upload the OPEN mode's excitation program (only while stopped).
+
+        ``program`` is a program of :data:`pfpa_blocks.excitation.EXCITATIONS` (sent as
+        :func:`~pfpa_blocks.rig.protocol.excitation_fields`) or a dict of SET_EXCITATION
+        values. Validation and rejection as :meth:`set_params`. Returns the values sent.
+        """
+        vals = dict(program) if isinstance(program, dict) else P.excitation_fields(program)
+        vals = check_set_excitation(vals) if check else {**P.set_excitation_defaults(), **vals}
+        return self._upload("SET_EXCITATION", vals, "excitation program", "program")
+
+    def _upload(self, message: str, vals: dict, what: str, kept: str) -> dict:
+        ack = self._command(message, vals)
         if ack["result"] != P.ACK_RESULTS["OK"]:
             reason = _ACK_NAMES.get(ack["result"], f"code {ack['result']}")
-            fld = ack["field"]
-            if fld != P.NO_FIELD and fld < len(P.SET_PARAMS_FIELDS):
-                f = P.SET_PARAMS_FIELDS[fld]
-                why = P.describe_rejection(vals, P.Verdict(ack["result"], fld))
-                raise ParamsRejected(f"firmware rejected the parameters: {why}; the previous "
-                                     "parameter set stays active", reason, f.name, vals.get(f.name))
-            raise ParamsRejected(f"firmware rejected the parameters: {reason}; the previous "
-                                 "parameter set stays active", reason)
+            fld, fields = ack["field"], P.BY_NAME[message].fields
+            if fld != P.NO_FIELD and fld < len(fields):
+                f = fields[fld]
+                why = P.describe_rejection(vals, P.Verdict(ack["result"], fld), message)
+                raise ParamsRejected(f"firmware rejected the {what}: {why}; the previous "
+                                     f"{kept} stays active", reason, f.name, vals.get(f.name))
+            raise ParamsRejected(f"firmware rejected the {what}: {reason}; the previous "
+                                 f"{kept} stays active", reason)
         return vals
 
     def link_status(self, timeout: float | None = None) -> dict:
