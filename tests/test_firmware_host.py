@@ -35,7 +35,7 @@ from pfpa_blocks import controllers, physics, sampled, sensors
 from pfpa_blocks.params import FilterParams, PIDSMCGains, PlantParams, SMCGains, Trajectory
 from pfpa_blocks.rig import protocol as P
 from pfpa_blocks.rig.emulator import SimulatedRig
-from pfpa_blocks.excitation import Chirp
+from pfpa_blocks.excitation import PRBS, Chirp, SquareWave, Staircase
 from pfpa_blocks.rig.serial_rig import ParamsRejected, check_set_excitation, check_set_params
 from pfpa_blocks.simulated_logs import STANDARD_EXPERIMENTS
 
@@ -637,6 +637,42 @@ def test_the_three_set_excitation_checkers_agree_on_every_boundary(lib):
         fails = [v for k, w, v in cases if k == "rule" and w is rule and not rule.cond.holds(v)]
         assert [(Exc(lib, v).result, Exc(lib, v).field) for v in fails] == \
             [(P.ACK_RESULTS["INCONSISTENT"], rule.index)], rule.doc
+
+
+#: Programs of every kind: the standard identification experiments, PRBS of every register
+#: length, a staircase with a dwell per level, rising and falling chirps (one to Nyquist).
+OPEN_PROGRAMS = ([spec.program for spec in STANDARD_EXPERIMENTS.values()]
+                 + [PRBS(0.3, 0.003, seed=s, order=o, offset=0.1)
+                    for o, s in ((5, 7), (7, 100), (9, 511), (11, 2000), (15, 32767))]
+                 + [Staircase((0.1, -0.3, 0.7), (0.005, 0.001, 0.002)),
+                    SquareWave(0.25, 0.002, -0.7)])
+CHIRPS = (Chirp(), Chirp(0.4, 20.0, 0.5, 5.0, 0.1), Chirp(1.0, 0.1, 499.0, 10.0),
+          Chirp(0.5, 1.0, 3.0, 2.0005))
+
+
+@pytest.mark.parametrize("program", OPEN_PROGRAMS, ids=lambda p: p.kind)
+def test_open_mode_commands_equal_the_program_exactly(lib, program):
+    """Square wave, staircase, PRBS: the firmware's OPEN commands are float32 of
+    program.commands(n), bit for bit (integer tick counts and LFSR, levels sent as the
+    program's own commands), over more than a PRBS period where it is short."""
+    n = 40_000 if program.kind == "prbs" else 6_000
+    fw = Exc(lib, P.excitation_fields(program)).commands(n)
+    assert np.array_equal(fw, program.commands(n).astype(np.float32))
+
+
+@pytest.mark.parametrize("chirp", CHIRPS, ids=str)
+def test_open_mode_chirp_is_the_program_to_the_sine_tables_error(lib, chirp):
+    """The chirp: its phase is exact (integers mod 2^64), its sine the firmware's
+    4096-point table with linear interpolation, whose error is at most (2 pi/4096)^2/8,
+    plus the Q24 rounding of the table (2^-24) times the amplitude, plus the float32
+    rounding of the sum (2^-23). The sweep ends on the program's own tick."""
+    n = int(round(chirp.duration_s * 1000)) + 100
+    fw = Exc(lib, P.excitation_fields(chirp)).commands(n).astype(float)
+    py = chirp.commands(n)
+    bound = chirp.amplitude * ((2 * np.pi / 4096) ** 2 / 8 + 2.0 ** -24) + 2.0 ** -23
+    assert np.max(np.abs(fw - py)) <= bound
+    end = P.excitation_fields(chirp)["exc_hold_ticks"]
+    assert np.all(fw[end:] == f32(chirp.offset)) and fw[end - 1] != f32(chirp.offset)
 
 
 # --- the flow function and the model terms ----------------------------------------------

@@ -188,7 +188,6 @@ uint8_t pfpa_cfg_load(pfpa_cfg_t *cfg, const uint8_t *payload, uint8_t len, uint
 
     /* accepted: derive the constants */
     pfpa_cfg_t *c = cfg;
-    c->raw = r;
     c->tk.controller = r.controller;
     c->tk.pid_use_filter = r.pid_use_filter;
     float lam = r.lam;

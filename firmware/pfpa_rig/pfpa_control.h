@@ -99,7 +99,6 @@ typedef struct {
     float psi_w[PFPA_PSI_N + 1];    /* w(d) = (1-d)^(1/gamma) sqrt((1-(1-d)^((gamma-1)/gamma))/d) */
     /* sensors */
     float pos_offset, pos_gain, pres_gain, pres_offset;
-    pfpa_set_params_t raw;          /* as received (little-endian, packed) */
 } pfpa_cfg_t;
 
 /* Controller state (reset by pfpa_ctl_start); hot fields first, as above. */

@@ -25,6 +25,7 @@
 #include <avr/wdt.h>
 #include <string.h>
 #include "pfpa_control.h"
+#include "pfpa_excitation.h"
 #include "pfpa_protocol.h"
 #include "pfpa_rig_hw.h"
 
@@ -162,6 +163,10 @@ static pfpa_cfg_t cfgs[2];
 static volatile uint8_t cfg_active;
 #define st pfpa_fw_state      /* the controller state (pfpa_control.cpp) */
 static volatile uint8_t running, params_ok;
+/* the OPEN mode's program: written by loop() only while stopped (SET_EXCITATION is BUSY
+ * while running), read by the tick only while running */
+static pfpa_exc_t exc;
+static uint8_t exc_ok;
 static volatile uint8_t cmd_start, cmd_stop, hb_seen, rx_error_seen, wdt_hang;
 static volatile uint16_t flags;
 static volatile uint32_t tick;
@@ -292,7 +297,7 @@ static void tick_body(void) {
     else if (hb_ms != 0xFFFFu) hb_ms++;
 
     float u = SAFE_U;
-    uint8_t ran = 0;
+    uint8_t ran = 0, open_loop = c->tk.controller == PFPA_CTRL_OPEN;
     uint16_t f = flags & (uint16_t)~(PFPA_FLAG_U_SATURATED | PFPA_FLAG_G_GUARD);
     if (running) {
         uint8_t lim = pfpa_limit_trip(c, cx, cp);   /* P > p_max, x < x_min, x > x_max */
@@ -302,7 +307,13 @@ static void tick_body(void) {
         else if (lim == PFPA_TRIP_X_RAIL_LO) trip(PFPA_ERR_POS_RANGE, PFPA_FLAG_POS_RANGE, PFPA_POS_RANGE_RAIL_LO);
         else if (lim == PFPA_TRIP_X_RAIL_HI) trip(PFPA_ERR_POS_RANGE, PFPA_FLAG_POS_RANGE, PFPA_POS_RANGE_RAIL_HI);
         else if (hb_ms >= c->hb_ticks) trip(PFPA_ERR_HB_TIMEOUT, PFPA_FLAG_HB_TIMEOUT, 0);
-        else {
+        else if (open_loop) {
+            /* OPEN: the program's command for run tick k (no controller) */
+            u = pfpa_exc_tick(&exc);
+            st.k = exc.k;
+            ran = 1;
+            last_xd = c->tk.xoff;
+        } else {
             PORTA |= _BV(PA1);
             u = pfpa_fw_tick_codes(c, cx, cp);
             PORTA &= (uint8_t)~_BV(PA1);
@@ -319,7 +330,7 @@ static void tick_body(void) {
     /* the sampled values: those the tick used, or converted the same way (saves two calls
      * and table reads per tick when the controller ran) */
     float x, p;
-    if (ran) { x = st.x_prev; p = st.p; }
+    if (ran && !open_loop) { x = st.x_prev; p = st.p; }
     else { x = pfpa_position_from_adc(c, cx); p = pfpa_pressure_from_adc(c, cp); }
     last_cx = cx;
     last_cp = cp;
@@ -455,6 +466,16 @@ static void handle_frame(void) {
         ack(type, seq, res, field);
         break;
     }
+    case PFPA_MSG_SET_EXCITATION: {
+        uint8_t field = PFPA_NO_FIELD, res;
+        if (running || cmd_start) res = PFPA_ACK_BUSY;
+        else {
+            res = pfpa_exc_load(&exc, pl, len, &field);
+            if (res == PFPA_ACK_OK) exc_ok = 1;
+        }
+        ack(type, seq, res, field);
+        break;
+    }
     case PFPA_MSG_START: {
         uint8_t res = PFPA_ACK_OK;
         if (len != PFPA_START_LEN) res = PFPA_ACK_BAD_LENGTH;
@@ -465,8 +486,11 @@ static void handle_frame(void) {
             cli();
             uint16_t cx = last_cx, cp = last_cp;
             sei();
+            uint8_t open_loop = c->tk.controller == PFPA_CTRL_OPEN;
             if (pfpa_limit_trip(c, cx, cp) != PFPA_TRIP_NONE) res = PFPA_ACK_UNSAFE;
-            else if (c->tk.controller != PFPA_CTRL_PID && !c->tk.fast) res = PFPA_ACK_MODEL_NOT_COMPILED;
+            else if (open_loop && !exc_ok) res = PFPA_ACK_NO_EXCITATION;
+            else if (!open_loop && c->tk.controller != PFPA_CTRL_PID && !c->tk.fast)
+                res = PFPA_ACK_MODEL_NOT_COMPILED;
             else {
                 /* the tick's constants to their fixed address (pfpa_fw_tick) and the
                  * controller state reset: stopped here, so the tick reads neither. Not in
@@ -474,6 +498,7 @@ static void handle_frame(void) {
                  * would stretch the first running tick. */
                 memcpy(&pfpa_fw_tick, &c->tk, sizeof pfpa_fw_tick);
                 pfpa_ctl_start(&st, c);
+                if (open_loop) pfpa_exc_start(&exc);
                 cmd_start = 1;
             }
         }
