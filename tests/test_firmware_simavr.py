@@ -103,6 +103,23 @@ def test_behaviour(report, name):
     _check(report, name)
 
 
+@pytest.mark.parametrize("name", [
+    "accept_open_params", "open_start_without_program_refused", "reject_bad_excitation",
+    "accept_square_wave", "start_open", "open_square_wave", "open_overpressure_vent",
+    "accept_params_after_open",
+])
+def test_open_mode_behaviour(report, name):
+    # OPEN: START refused without a program, a bad program rejected naming its field, a
+    # square wave from the board with the programmed command in every running frame,
+    # and an over-pressure trip that still vents
+    _check(report, name)
+
+
+def test_open_mode_telemetry_every_tick_within_the_budget(report):
+    assert report["open_telemetry_frames"] >= 1000 and report["open_lost_frames"] == 0
+    assert 0 < report["open_isr_max_cycles"] <= 0.7 * BUDGET
+
+
 def test_heartbeat_timeout_is_250_ms(report):
     assert 245.0 <= report["heartbeat_trip_ms"] <= 262.0
 

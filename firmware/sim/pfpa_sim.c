@@ -295,6 +295,8 @@ static struct {
 } cont;
 
 static pfpa_telemetry_t last_tel;
+/* OPEN: each running frame's u against the square wave's level for its run_tick */
+static struct { int on; uint32_t hold; float hi, lo; uint64_t n, wrong; } opn;
 /* run_tick: 0 at the first running frame after START, then +1 per tick; STOPPED otherwise */
 static struct { int in_run; uint32_t base; uint64_t first_bad, bad, bad_stopped, runs; } rtk;
 static int n_hello, n_ack, n_error;
@@ -346,6 +348,11 @@ static void on_frame(uint8_t type, uint16_t seq, const uint8_t *pl, uint8_t len)
             if (last_tel.run_tick != PFPA_RUN_TICK_STOPPED) rtk.bad_stopped++;
         }
         if (cont.monitor) cont.telemetry++;
+        if (opn.on && (last_tel.flags & PFPA_FLAG_RUNNING)) {
+            float want = ((last_tel.run_tick / opn.hold) & 1u) ? opn.lo : opn.hi;
+            opn.n++;
+            if (last_tel.u != want) opn.wrong++;
+        }
         if (trk.on && (last_tel.flags & PFPA_FLAG_RUNNING)) {
             double e = last_tel.x - last_tel.xd;
             trk.se2 += e * e; trk.n++;
@@ -415,7 +422,7 @@ static double sim_s(void) { return (double)avr->cycle / F_CPU_HZ; }
 typedef struct { uint64_t n, sum, max; } stat_t;
 /* the run a control interrupt is timed in: idle/other, the main PIDSMC run, the SMC,
  * PID and PIDSMC-differences runs, a link-stress scenario's timed window */
-enum { ISR_IDLE, ISR_PIDSMC, ISR_SMC, ISR_PID, ISR_PIDSMC_DIFF, ISR_STRESS, ISR_BUCKETS };
+enum { ISR_IDLE, ISR_PIDSMC, ISR_SMC, ISR_PID, ISR_PIDSMC_DIFF, ISR_STRESS, ISR_OPEN, ISR_BUCKETS };
 static void stat_add(stat_t *s, uint64_t v) { s->n++; s->sum += v; if (v > s->max) s->max = v; }
 static double stat_avg(const stat_t *s) { return s->n ? (double)s->sum / s->n : 0.0; }
 
@@ -1173,6 +1180,70 @@ int main(int argc, char **argv) {
     check("stop_valve_safe", !(last_tel.flags & PFPA_FLAG_RUNNING) && ocr4a() == vent_counts() &&
           (last_tel.flags & PFPA_FLAG_SAFE_VALVE), "flags 0x%04x OCR4A %u", last_tel.flags, ocr4a());
 
+    /* 8b. OPEN: the valve command is a square wave generated on the board (no
+     * controller); START refused until a program is accepted, a bad program rejected
+     * naming its field; telemetry every tick with the programmed command; a trip still
+     * vents */
+    double open_avg = 0.0, open_max = 0.0;
+    uint64_t open_lost = 0, open_frames = 0;
+    {
+        pfpa_set_params_t q = P;
+        q.controller = PFPA_CTRL_OPEN;
+        send_params(&q);
+        expect_ack(PFPA_MSG_SET_PARAMS, PFPA_ACK_OK, -1, "accept_open_params");
+        send_start();
+        expect_ack(PFPA_MSG_START, PFPA_ACK_NO_EXCITATION, -1, "open_start_without_program_refused");
+        pfpa_set_excitation_t e;
+        memset(&e, 0, sizeof e);
+        e.exc_kind = PFPA_EXC_SQUARE;
+        e.exc_n_levels = 2;
+        e.exc_prbs_order = 9;
+        e.exc_prbs_seed = 1;
+        e.exc_hold_ticks = 0;           /* out of range */
+        e.exc_level[0] = 0.3f;
+        e.exc_level[1] = -0.3f;
+        for (int i = 0; i < PFPA_EXC_MAX_LEVELS; i++) e.exc_dwell[i] = 1;
+        host_send(PFPA_MSG_SET_EXCITATION, &e, sizeof e);
+        expect_ack(PFPA_MSG_SET_EXCITATION, PFPA_ACK_OUT_OF_RANGE, 4, "reject_bad_excitation");
+        e.exc_hold_ticks = 100;         /* 0.2 s period */
+        host_send(PFPA_MSG_SET_EXCITATION, &e, sizeof e);
+        expect_ack(PFPA_MSG_SET_EXCITATION, PFPA_ACK_OK, PFPA_NO_FIELD, "accept_square_wave");
+        opn.on = 1; opn.hold = e.exc_hold_ticks; opn.hi = e.exc_level[0]; opn.lo = e.exc_level[1];
+        send_start();
+        expect_ack(PFPA_MSG_START, PFPA_ACK_OK, -1, "start_open");
+        settle_ticks(0.003);
+        uint64_t g0 = cont.seq_gaps + cont.tick_gaps, t0 = cont.telemetry;
+        crc0 = rx.crc_errors;
+        uint32_t k0 = last_tel.tick;
+        isr.bucket = ISR_OPEN;
+        r = sim_until(1.5, c_not_running);
+        isr.bucket = ISR_IDLE;
+        uint32_t open_ticks = last_tel.tick - k0;
+        open_lost = cont.seq_gaps + cont.tick_gaps - g0;
+        open_frames = cont.telemetry - t0;
+        open_avg = stat_avg(&isr.net[ISR_OPEN]);
+        open_max = (double)isr.net[ISR_OPEN].max;
+        check("open_square_wave", r == 0 && running_flag() && opn.n + 2 >= open_ticks &&
+              opn.wrong == 0 && open_lost == 0 && rx.crc_errors == crc0 &&
+              open_max <= 0.7 * 16000,
+              "%llu running frames over %u ticks, %llu with a command other than the "
+              "program's, %llu frames lost; OPEN tick avg %.0f max %.0f cycles",
+              (unsigned long long)opn.n, open_ticks, (unsigned long long)opn.wrong,
+              (unsigned long long)open_lost, open_avg, open_max);
+        opn.on = 0;
+        got_error = 0;
+        plant.p = P.p_max + 40e3;       /* fault injection: the supply jumps */
+        r = sim_until(0.05, c_error);
+        settle_ticks(0.003);
+        check("open_overpressure_vent", r == 1 && last_error.code == PFPA_ERR_OVERPRESSURE &&
+              ocr4a() == vent_counts() && !running_flag() && (last_tel.flags & PFPA_FLAG_OVERPRESSURE),
+              "error %d, OCR4A %u (vent %u), flags 0x%04x", last_error.code, ocr4a(),
+              vent_counts(), last_tel.flags);
+        settle_ticks(0.3);
+        send_params(&P);
+        expect_ack(PFPA_MSG_SET_PARAMS, PFPA_ACK_OK, -1, "accept_params_after_open");
+    }
+
     /* 9. watchdog: a wrong key is refused; the right one starves the watchdog -> reset */
     uint32_t magic = 0x12345678;
     host_send(PFPA_MSG_WDT_TEST, &magic, 4);
@@ -1261,6 +1332,9 @@ int main(int argc, char **argv) {
     fprintf(o, "  \"estimator\": %u,\n", (unsigned)P.estimator);
     fprintf(o, "  \"pidsmc_differences_isr_avg_cycles\": %.1f,\n  \"pidsmc_differences_isr_max_cycles\": %.0f,\n",
             extra[2][0], extra[2][1]);
+    fprintf(o, "  \"open_isr_avg_cycles\": %.1f,\n  \"open_isr_max_cycles\": %.0f,\n", open_avg, open_max);
+    fprintf(o, "  \"open_telemetry_frames\": %llu,\n  \"open_lost_frames\": %llu,\n",
+            (unsigned long long)open_frames, (unsigned long long)open_lost);
     fprintf(o, "  \"ticks\": %llu,\n", (unsigned long long)isr.net[ISR_PIDSMC].n);
     fprintf(o, "  \"telemetry_frames\": %llu,\n", (unsigned long long)tel_main);
     fprintf(o, "  \"lost_frames\": %llu,\n", (unsigned long long)seq_gaps_main);
