@@ -170,10 +170,10 @@ class TickAdapter:
         x, _ = self.measure()
         self.state = sampled.initial_tick_state(self.ctrl, x)
 
-    def start_open_loop(self) -> None:
-        """An open-loop run: no controller. Held before the first run, the plant is
-        released at rest at ``x0`` (default 0: vented, as a rig rests after STOP)."""
-        self.ctrl = self.state = None
+    def rest_vented(self) -> None:
+        """Held at its start position until now, the plant is released at rest at ``x0``
+        (default 0: vented, as a rig rests while stopped); otherwise it stays where the
+        vented valve took it."""
         if self.held:
             self.ticker.reset(0.0 if self.x0 is None else float(self.x0))
             self.history.clear()

@@ -37,8 +37,9 @@ class TickModel:
     ``position_code()`` -> the raw potentiometer ADC code behind the last ``measure()``,
     or None when the position is read exactly (no converter: no rail to trip on);
     ``start(values)`` resets the controller for a run with SET_PARAMS ``values``;
-    ``start_open_loop()`` readies an open-loop run (OPEN: no controller; the plant is
-    released from where it rests);
+    ``rest_vented()`` an open-loop program was loaded: a plant still held at its start
+    position is released at rest, vented (as a rig rests, stopped), so that the open-loop
+    run (OPEN: no controller) starts from there;
     ``control(x, p)`` -> (u saturated, xd, flags) one controller tick (flags: FLAGS bits
     such as U_SATURATED, G_GUARD);
     ``advance(u)`` integrates the plant over one tick with the valve at ``u``.
@@ -53,7 +54,7 @@ class TickModel:
     def start(self, values: dict) -> None:  # pragma: no cover - interface
         raise NotImplementedError
 
-    def start_open_loop(self) -> None:  # pragma: no cover - interface
+    def rest_vented(self) -> None:  # pragma: no cover - interface
         raise NotImplementedError
 
     def control(self, x: float, p: float):  # pragma: no cover - interface
@@ -170,6 +171,7 @@ class EmulatedFirmware:
             elif result == P.ACK_RESULTS["OK"]:
                 # the firmware's program, as the package's program class generates it
                 self.program = P.excitation_from_fields(values, 1.0 / P.TICK_HZ)
+                self.model.rest_vented()
             self._ack(fr, result, field)
         elif name == "START":
             v = self.values
@@ -225,9 +227,7 @@ class EmulatedFirmware:
             self.running = False
         if self._start_pending:             # only set while stopped (START is BUSY running)
             self._start_pending = False
-            if self._open_loop:
-                self.model.start_open_loop()
-            else:
+            if not self._open_loop:         # open loop: no controller to reset
                 self.model.start(v)
             self.flags &= ~_LATCHED
             self.last_host_frame = time.monotonic()
@@ -361,8 +361,8 @@ class SampledTickModel(TickModel):
     def start(self, values):
         self._adapter.start(values)
 
-    def start_open_loop(self):
-        self._adapter.start_open_loop()
+    def rest_vented(self):
+        self._adapter.rest_vented()
 
     def control(self, x, p):
         return self._adapter.control(x, p)

@@ -29,6 +29,8 @@ import numbers
 import threading
 import time
 
+from .. import excitation
+from ..params import FilterParams, PlantParams, Trajectory
 from . import protocol as P
 from .log import LinkStats, RunLog
 from .results import RigResult, rig_result
@@ -169,6 +171,33 @@ def check_set_excitation(values: dict) -> dict:
     return _check_message("SET_EXCITATION", values, P.set_excitation_defaults())
 
 
+def check_open_loop_run(program, values: dict, plant, duration: float) -> dict:
+    """Refuse, before START, an open-loop program that would leave the stroke or exceed
+    the pressure limit, or that the firmware cannot run.
+
+    :func:`pfpa_blocks.excitation.check_excitation` simulates ``program`` from rest,
+    vented, on ``plant`` (default the paper's) against the run's limits (SET_PARAMS
+    ``x_max``, ``p_max``); the program must fit SET_EXCITATION
+    (:func:`~pfpa_blocks.rig.protocol.excitation_fields`, :func:`check_set_excitation`).
+    Each refusal is a ValueError naming the program's field.
+
+    Returns
+    -------
+    dict
+        The log's metadata: ``excitation`` (``program.to_dict()``, read back by
+        :func:`pfpa_blocks.identify.read_experiment`) and ``Ts`` [s].
+    """
+    if not isinstance(program, tuple(excitation.EXCITATIONS.values())):
+        raise ValueError(f"excitation={program!r} is not a program of "
+                         f"{sorted(excitation.EXCITATIONS)} (pfpa_blocks.excitation)")
+    check_set_excitation(P.excitation_fields(program))
+    plant = PlantParams() if plant is None else plant
+    excitation.check_excitation(program, plant, duration,
+                                x_limit=min(float(values["x_max"]), plant.x_max),
+                                p_limit=float(values["p_max"]), Ts=1.0 / P.TICK_HZ)
+    return {"excitation": program.to_dict(), "Ts": 1.0 / P.TICK_HZ}
+
+
 def _controller_id(controller) -> int:
     if isinstance(controller, int) and controller in P.CONTROLLERS.values():
         return controller
@@ -182,8 +211,6 @@ def _controller_id(controller) -> int:
 def run_params(controller="pidsmc", trajectory=None, gains=None, plant=None, filt=None,
                **overrides) -> dict:
     """The SET_PARAMS values for a run (package dataclasses -> firmware fields)."""
-    from ..params import FilterParams, Trajectory
-
     trajectory = Trajectory() if trajectory is None else trajectory
     filt = FilterParams() if filt is None else filt
     values = P.set_params_from(plant=plant, gains=gains, filt=filt, trajectory=trajectory)
@@ -215,6 +242,8 @@ _START_HINTS = {
               "and pos_offset) or the pressure is above p_max; check the sensors and the "
               "limits sent",
     "NO_PARAMS": ": upload a parameter set first (Rig.set_params or Rig.run)",
+    "NO_EXCITATION": ": upload an excitation program first (Rig.set_excitation, or "
+                     "Rig.run('open', excitation=program))",
     "MODEL_NOT_COMPILED": ": the firmware's SMC/PIDSMC tables are compiled for one plant "
                           "model and sensor calibration; send those, or compile yours: "
                           "python firmware/tools/gen_model_tables.py --model my_rig.json, "
@@ -719,13 +748,16 @@ class Rig:
     # -- experiments --------------------------------------------------------------------
     def run(self, controller="pidsmc", trajectory=None, duration: float = 10.0, *, gains=None,
             plant=None, filt=None, out=None, live=None, live_period_s: float = 0.2,
-            meta: dict | None = None, **overrides) -> RigResult:
+            meta: dict | None = None, excitation=None, rest_s: float = 1.0,
+            **overrides) -> RigResult:
         """Run one experiment and return it as a simulation-like result.
 
         Parameters
         ----------
         controller : str
-            ``"smc"``, ``"pidsmc"`` or ``"pid"``.
+            ``"smc"``, ``"pidsmc"``, ``"pid"``, or ``"open"``: open loop, the valve driven
+            by ``excitation`` (:func:`check_open_loop_run` refuses a program before
+            START; after ``rest_s`` [s] of ticks at rest, vented, it starts from tick 0).
         trajectory : Trajectory, optional
             The sinusoidal reference (default 0.5 Hz, 8.255 mm about 12.7 mm).
         duration : float
@@ -734,6 +766,7 @@ class Rig:
         gains, plant, filt : optional
             Package dataclasses (:class:`~pfpa_blocks.params.PIDSMCGains`, ...)
             translated into SET_PARAMS fields; any field can be overridden by keyword.
+            For ``"open"``, ``plant`` is the model :func:`check_open_loop_run` simulates.
         out : path-like, optional
             CSV log (with a JSON sidecar); every sample is written as it arrives.
         live : callable, optional
@@ -752,22 +785,10 @@ class Rig:
             received are in ``exc.result`` and in the log, marked incomplete.
         """
         check_run_duration(duration)
-        values = run_params(controller, trajectory, gains, plant, filt, **overrides)
         n_samples = int(round(duration * P.TICK_HZ)) + 1
-        self._check_link()
-        try:
-            self.stop()
-        except RigTimeout:
-            pass
-        self.set_params(values)
-        header = {"rig": self.kind, "port": getattr(self._transport, "name", self.port),
-                  "controller": str(controller).lower(), "duration_s": float(duration),
-                  "samples_expected": n_samples, "params": values,
-                  "firmware_version": self.firmware_version,
-                  "protocol_version": (self.hello or {}).get("protocol_version"),
-                  "host_protocol_version": P.PROTOCOL_VERSION,
-                  "package_version": _package_version(), "hello": self.hello,
-                  **(meta or {})}
+        values, header = self._load_run(controller, trajectory, duration, excitation, rest_s,
+                                        dict(gains=gains, plant=plant, filt=filt, **overrides))
+        header.update(samples_expected=n_samples, **(meta or {}))
         log = RunLog(out, header) if out is not None else None
         rec = _Recorder(n_samples, log)
         stats0 = LinkStats(**{k: getattr(self.stats, k) for k in
@@ -829,6 +850,44 @@ class Rig:
             raise RunIncomplete(f"run incomplete: {reason} ({stats.summary()}){where}",
                                 reason, result, out) from cause
         return result
+
+    def _load_run(self, controller, trajectory, duration: float, excitation, rest_s: float,
+                  params: dict) -> tuple[dict, dict]:
+        """Validate and upload what a run needs, stopped: SET_PARAMS and, open loop, the
+        program (then ``rest_s`` of ticks at rest). Returns the values sent and the log
+        header."""
+        open_loop = _controller_id(controller) == P.CONTROLLERS["OPEN"]
+        if open_loop != (excitation is not None):
+            raise ValueError(f"excitation={excitation!r} with controller={controller!r}: an "
+                             "excitation program runs with controller='open' only, which needs one")
+        values = run_params(controller, trajectory, **params)
+        extra = check_open_loop_run(excitation, values, params["plant"], duration) \
+            if open_loop else {}
+        self._check_link()
+        try:
+            self.stop()
+        except RigTimeout:
+            pass
+        self.set_params(values)
+        if open_loop:
+            self.set_excitation(excitation)
+            self._rest_vented(rest_s)
+        header = {"rig": self.kind, "port": getattr(self._transport, "name", self.port),
+                  "controller": str(controller).lower(), "duration_s": float(duration),
+                  "params": values, "firmware_version": self.firmware_version,
+                  "protocol_version": (self.hello or {}).get("protocol_version"),
+                  "host_protocol_version": P.PROTOCOL_VERSION,
+                  "package_version": _package_version(), "hello": self.hello, **extra}
+        return values, header
+
+    def _rest_vented(self, seconds: float) -> None:
+        """Wait ``seconds`` of firmware ticks, stopped (the valve at its safe vent), so
+        that an open-loop run starts at rest."""
+        if not (isinstance(seconds, (int, float)) and 0 <= seconds <= 60):
+            raise ValueError(f"rest_s={seconds!r} is outside the allowed range [0, 60] s")
+        t0 = self.read_telemetry()["tick"]
+        while (self.read_telemetry()["tick"] - t0) & 0xFFFFFFFF < seconds * P.TICK_HZ:
+            pass
 
     def _run_stats(self, rec: _Recorder, s0: LinkStats, n_err0: int) -> LinkStats:
         s = self.stats
