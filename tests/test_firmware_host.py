@@ -1,7 +1,8 @@
 """The firmware's control and protocol sources, built for the host, against the Python side.
 
 ``make -C firmware host`` builds ``firmware/build/host/libpfpa_fw.so`` from the same
-``pfpa_control.cpp`` and ``pfpa_protocol.cpp`` that run on the ATmega2560; ctypes calls it.
+``pfpa_control.cpp``, ``pfpa_protocol.cpp`` and ``pfpa_excitation.cpp`` that run on the
+ATmega2560; ctypes calls it.
 
 Tolerance (the 1e-4 of the issue, and why it is not tighter or looser):
 the firmware computes in float32 (24-bit mantissa, eps = 6e-8), Python in float64. Inputs
@@ -1130,7 +1131,8 @@ def test_a_rig_model_file_gives_tables_the_tick_uses(tmp_path, lib):
     (src / "model_tables.h").write_text(_tool("gen_model_tables").generate(model))
     so = tmp_path / "libpfpa_fw.so"
     subprocess.run(["g++", "-std=c++11", "-O2", "-fPIC", "-shared", "-o", str(so),
-                    str(src / "pfpa_control.cpp"), str(src / "pfpa_protocol.cpp")], check=True)
+                    *(str(src / f) for f in ("pfpa_control.cpp", "pfpa_protocol.cpp",
+                                             "pfpa_excitation.cpp"))], check=True)
     mine = load_lib(so)
     ours = Cfg(mine, model.set_params())
     assert ours.result == 0 and mine.pfpa_cfg_fast(ours.ptr) == 1
