@@ -159,9 +159,11 @@ uint8_t pfpa_limit_trip(const pfpa_cfg_t *c, uint16_t cx, uint16_t cp) {
     return PFPA_TRIP_NONE;
 }
 
-uint8_t pfpa_cfg_load(pfpa_cfg_t *cfg, const uint8_t *payload, uint8_t len, uint16_t pwm_counts,
-                      uint8_t *field) {
-    *field = PFPA_NO_FIELD;
+/* pfpa_cfg_load's stages, in its order: the checks, then each block's constants. */
+
+/* Ranges (each field in payload order), then the rules between fields; *r gets the set. */
+static uint8_t sp_check(const uint8_t *payload, uint8_t len, uint8_t *field,
+                        pfpa_set_params_t *r) {
     if (len != PFPA_SET_PARAMS_LEN) return PFPA_ACK_BAD_LENGTH;
     for (uint8_t i = 0; i < PFPA_SP_N_U8; i++) {
         if (payload[i] < PFPA_READ_BYTE(&pfpa_sp_u8_lo[i]) || payload[i] > PFPA_READ_BYTE(&pfpa_sp_u8_hi[i])) {
@@ -180,149 +182,156 @@ uint8_t pfpa_cfg_load(pfpa_cfg_t *cfg, const uint8_t *payload, uint8_t len, uint
             return PFPA_ACK_OUT_OF_RANGE;
         }
     }
-    pfpa_set_params_t r;
-    memcpy(&r, payload, sizeof r);
-    /* the rules between fields (generated from protocol.py's SET_PARAMS_RULES) */
-    uint8_t rule = pfpa_sp_rules(&r, field);
-    if (rule != PFPA_ACK_OK) return rule;
+    memcpy(r, payload, sizeof *r);
+    /* the rules between fields (generated from protocol.py's RULES) */
+    return pfpa_sp_rules(r, field);
+}
 
-    /* accepted: derive the constants */
-    pfpa_cfg_t *c = cfg;
-    c->tk.controller = r.controller;
-    c->tk.pid_use_filter = r.pid_use_filter;
-    float lam = r.lam;
-    float lam3 = 3.0f * lam, lam2_3 = 3.0f * lam * lam;
-    c->lam_cubed = lam * lam * lam;
-    c->inv_phi = 1.0f / r.phi;
-    float kp_over_amax = r.kp / r.valve_area_max;
-    float amax_1e6 = r.kp * 1e6f;   /* kp * (A_max * 1e6) / A_max: "full opening" when g <= G_MIN */
-    float damp_over_m = r.damping / r.mass;
-    c->tk.ki_ts = r.ki * PFPA_TS;
-    c->tk.kd_inv_ts = r.kd * PFPA_INV_TS;
-    c->pid_kp = r.pid_kp;
-    c->pid_ki = r.pid_ki;
-    c->pid_kd = r.pid_kd;
-    c->pid_cd = r.pid_tf / (r.pid_tf + PFPA_TS);
-    c->pid_ce = 1.0f / (r.pid_tf + PFPA_TS);
-    c->tk.filter_order = r.filter_order;
-    {
-        float om = tanf(PI_F * r.filter_fc * PFPA_TS);
-        if (r.filter_order == 1) {
-            c->tk.fb0 = c->fb1 = om / (1.0f + om);
-            c->tk.fa1 = (om - 1.0f) / (om + 1.0f);
-            c->fb2 = c->tk.fa2 = 0.0f;
-        } else {
-            float d = 1.0f + 1.41421356f * om + om * om;
-            c->tk.fb0 = om * om / d;
-            c->fb1 = 2.0f * c->tk.fb0;
-            c->fb2 = c->tk.fb0;
-            c->tk.fa1 = 2.0f * (om * om - 1.0f) / d;
-            c->tk.fa2 = (1.0f - 1.41421356f * om + om * om) / d;
+/* The controller's gains: the SMC's, the PIDSMC action after the filter, the PID law. */
+static void load_gains(pfpa_cfg_t *c, const pfpa_set_params_t *r) {
+    c->tk.controller = r->controller;
+    c->tk.pid_use_filter = r->pid_use_filter;
+    c->lam_cubed = r->lam * r->lam * r->lam;
+    c->inv_phi = 1.0f / r->phi;
+    c->tk.ki_ts = r->ki * PFPA_TS;
+    c->tk.kd_inv_ts = r->kd * PFPA_INV_TS;
+    c->pid_kp = r->pid_kp;
+    c->pid_ki = r->pid_ki;
+    c->pid_kd = r->pid_kd;
+    c->pid_cd = r->pid_tf / (r->pid_tf + PFPA_TS);
+    c->pid_ce = 1.0f / (r->pid_tf + PFPA_TS);
+}
+
+/* The command filter: Butterworth, Tustin, pre-warped. */
+static void load_filter(pfpa_cfg_t *c, const pfpa_set_params_t *r) {
+    c->tk.filter_order = r->filter_order;
+    float om = tanf(PI_F * r->filter_fc * PFPA_TS);
+    if (r->filter_order == 1) {
+        c->tk.fb0 = c->fb1 = om / (1.0f + om);
+        c->tk.fa1 = (om - 1.0f) / (om + 1.0f);
+        c->fb2 = c->tk.fa2 = 0.0f;
+    } else {
+        float d = 1.0f + 1.41421356f * om + om * om;
+        c->tk.fb0 = om * om / d;
+        c->fb1 = 2.0f * c->tk.fb0;
+        c->fb2 = c->tk.fb0;
+        c->tk.fa1 = 2.0f * (om * om - 1.0f) / d;
+        c->tk.fa2 = (1.0f - 1.41421356f * om + om * om) / d;
+    }
+}
+
+/* The estimator (differences or predict-correct) and its state scales. */
+static void load_estimator(pfpa_cfg_t *c, const pfpa_set_params_t *r) {
+    float av = one_minus_exp_neg(2.0f * PI_F * r->est_fv * PFPA_TS);
+    float aa = one_minus_exp_neg(2.0f * PI_F * r->est_fa * PFPA_TS);
+    c->tk.ev1 = 1.0f - av;
+    c->tk.ea1 = 1.0f - aa;
+    c->tk.estimator = r->estimator;
+    /* the gains times 2^29 (|g| < 4 by the SET_PARAMS rules), rounded */
+    c->tk.q_c1 = (int32_t)lrintf((r->est_k1 - 1.0f) * Q29);
+    c->tk.q_g2 = (int32_t)lrintf(r->est_k2 * PFPA_TS * Q29);
+    c->tk.q_g3 = (int32_t)lrintf(r->est_k3 * (0.5f * PFPA_TS * PFPA_TS) * Q29);
+    c->tk.code_neg = r->pos_gain < 0.0f;
+    c->tk.q_x = fabsf(r->pos_gain) * Q24_TO_UNIT;
+    c->tk.q_per_m = 1.0f / c->tk.q_x;
+    /* the scaled states (tick_core): differences V = v/ev2, A = a/(ea2 ev2) with
+     * ev2 = av/Ts, ea2 = aa/Ts; predict-correct V = v Ts/q_x, A = a Ts^2/(2 q_x) */
+    if (r->estimator == 0) {
+        c->v_sc = av * PFPA_INV_TS;
+        c->a_sc = aa * PFPA_INV_TS * c->v_sc;
+    } else {
+        c->v_sc = c->tk.q_x * PFPA_INV_TS;
+        c->a_sc = 2.0f * c->tk.q_x * PFPA_INV_TS * PFPA_INV_TS;
+    }
+}
+
+/* The reference, x_d = offset + A sin(w t + phase), by DDS, 64-bit: phase_inc +
+ * phase_inc_lo 2^-32 = f Ts 2^32 (f quantised to 1 uHz), so the reference frequency is
+ * exact to < 1e-15 Hz and the phase never drifts. */
+static void load_reference(pfpa_cfg_t *c, const pfpa_set_params_t *r) {
+    uint32_t f_uhz = (uint32_t)(r->traj_freq * 1e6f + 0.5f);
+    uint64_t num = (uint64_t)f_uhz << 32;                 /* f_uhz 2^32, < 2^57 */
+    c->tk.phase_inc = (uint32_t)(num / 1000000000ULL);
+    uint64_t rem = num % 1000000000ULL;                   /* < 1e9 < 2^30 */
+    c->tk.phase_inc_lo = (uint32_t)((rem << 32) / 1000000000ULL);
+    float turns = r->traj_phase / (2.0f * PI_F);
+    turns -= floorf(turns);
+    float p0 = turns * 65536.0f;               /* two steps keep 32 bits */
+    uint32_t hi = (uint32_t)p0;
+    float lo = (p0 - (float)hi) * 65536.0f;
+    c->phase0 = (hi << 16) + (uint32_t)(lo + 0.5f);
+    /* the tick's sin and cos are integers times 2^24: the amplitudes carry 2^-24 */
+    float w = 2.0f * PI_F * r->traj_freq;     /* reference angular frequency [rad/s] */
+    float amp_w = r->traj_amp * w, amp_w2 = amp_w * w, amp_w3 = amp_w2 * w;
+    c->tk.xoff = r->traj_offset;
+    c->tk.amp_q = r->traj_amp * Q24_TO_UNIT;
+    c->m_amp_w_q = -(amp_w * Q24_TO_UNIT);
+    c->amp_w2_q = amp_w2 * Q24_TO_UNIT;
+    c->m_amp_w3_q = -amp_w3 * Q24_TO_UNIT;
+}
+
+/* The plant model of the formula path: geometry, mass, stiffness derivative. */
+static void load_plant(pfpa_cfg_t *c, const pfpa_set_params_t *r) {
+    float c1 = 1.0f / (4.0f * PI_F * r->turns * r->turns);
+    c->length0 = r->length0;
+    c->c1 = c1;
+    c->cb = r->fiber_length * r->fiber_length * c1;
+    c->c3 = 3.0f * c1;
+    c->k6 = 6.0f * c1;
+    c->inv_mass = 1.0f / r->mass;
+    c->damping = r->damping;
+    c->rt_over_m = r->gas_constant * r->temperature / r->mass;
+    const float lam_poly[5] = {PFPA_STIFFNESS_POLY0, PFPA_STIFFNESS_POLY1, PFPA_STIFFNESS_POLY2,
+                               PFPA_STIFFNESS_POLY3, PFPA_STIFFNESS_POLY4};
+    float inch_pow = 1.0f;
+    for (uint8_t i = 0; i < 5; i++) {
+        c->dkx[i] = r->stiffness_scale * (float)(i + 1) * lam_poly[i] / inch_pow;
+        inch_pow *= INCH_M;
+    }
+}
+
+/* The valve's flow function; its table is rebuilt only when gamma changes. */
+static void load_flow(pfpa_cfg_t *c, const pfpa_set_params_t *r) {
+    float g = r->gamma;
+    c->p_tank = r->p_tank;
+    c->p_atm = r->p_atm;
+    c->inv_p_tank = 1.0f / r->p_tank;
+    c->cr = powf(2.0f / (g + 1.0f), g / (g - 1.0f));
+    float c1 = sqrtf(g / r->gas_constant * powf(2.0f / (g + 1.0f), (g + 1.0f) / (g - 1.0f)));
+    float c2 = sqrtf(2.0f * g / (r->gas_constant * (g - 1.0f)));
+    float rt = sqrtf(r->temperature);
+    c->psi_choked = c1 * r->discharge_coefficient / rt;
+    c->psi_unchoked = c2 * r->discharge_coefficient / rt;
+    float dmax = 1.0f - c->cr;
+    c->psi_inv_step = (float)PFPA_PSI_N / dmax;
+    if (c->psi_gamma != g) {        /* the table depends on gamma only */
+        float coef[FLOW_Q_TERMS];
+        float a = (g - 1.0f) / g;
+        coef[0] = a;
+        for (uint8_t k = 1; k < FLOW_Q_TERMS; k++)
+            coef[k] = coef[k - 1] * ((float)k - a) / (float)(k + 1);
+        for (uint16_t i = 0; i <= PFPA_PSI_N; i++) {
+            float d = dmax * (float)i / (float)PFPA_PSI_N;
+            c->psi_w[i] = powf(1.0f - d, 1.0f / g) * sqrtf(flow_q(d, coef));
+            pfpa_load_progress();
         }
+        c->psi_gamma = g;
     }
-    {
-        float av = one_minus_exp_neg(2.0f * PI_F * r.est_fv * PFPA_TS);
-        float aa = one_minus_exp_neg(2.0f * PI_F * r.est_fa * PFPA_TS);
-        c->tk.ev1 = 1.0f - av;
-        c->tk.ea1 = 1.0f - aa;
-        c->tk.estimator = r.estimator;
-        /* the gains times 2^29 (|g| < 4 by the SET_PARAMS rules), rounded */
-        c->tk.q_c1 = (int32_t)lrintf((r.est_k1 - 1.0f) * Q29);
-        c->tk.q_g2 = (int32_t)lrintf(r.est_k2 * PFPA_TS * Q29);
-        c->tk.q_g3 = (int32_t)lrintf(r.est_k3 * (0.5f * PFPA_TS * PFPA_TS) * Q29);
-        c->tk.code_neg = r.pos_gain < 0.0f;
-        c->tk.q_x = fabsf(r.pos_gain) * Q24_TO_UNIT;
-        c->tk.q_per_m = 1.0f / c->tk.q_x;
-        /* the scaled states (tick_core): differences V = v/ev2, A = a/(ea2 ev2) with
-         * ev2 = av/Ts, ea2 = aa/Ts; predict-correct V = v Ts/q_x, A = a Ts^2/(2 q_x) */
-        if (r.estimator == 0) {
-            c->v_sc = av * PFPA_INV_TS;
-            c->a_sc = aa * PFPA_INV_TS * c->v_sc;
-        } else {
-            c->v_sc = c->tk.q_x * PFPA_INV_TS;
-            c->a_sc = 2.0f * c->tk.q_x * PFPA_INV_TS * PFPA_INV_TS;
-        }
-    }
-    float w_traj = 2.0f * PI_F * r.traj_freq;     /* reference angular frequency [rad/s] */
-    float amp_w_q, amp_w2_q;                       /* A w, A w^2, times 2^-24 */
-    {   /* DDS, 64-bit: phase_inc + phase_inc_lo 2^-32 = f Ts 2^32 (f quantised to 1 uHz),
-         * so the reference frequency is exact to < 1e-15 Hz and the phase never drifts */
-        uint32_t f_uhz = (uint32_t)(r.traj_freq * 1e6f + 0.5f);
-        uint64_t num = (uint64_t)f_uhz << 32;                 /* f_uhz 2^32, < 2^57 */
-        c->tk.phase_inc = (uint32_t)(num / 1000000000ULL);
-        uint64_t rem = num % 1000000000ULL;                   /* < 1e9 < 2^30 */
-        c->tk.phase_inc_lo = (uint32_t)((rem << 32) / 1000000000ULL);
-        float turns = r.traj_phase / (2.0f * PI_F);
-        turns -= floorf(turns);
-        float p0 = turns * 65536.0f;               /* two steps keep 32 bits */
-        uint32_t hi = (uint32_t)p0;
-        float lo = (p0 - (float)hi) * 65536.0f;
-        c->phase0 = (hi << 16) + (uint32_t)(lo + 0.5f);
-        /* the tick's sin and cos are integers times 2^24: the amplitudes carry 2^-24 */
-        float w = w_traj;
-        float amp_w = r.traj_amp * w, amp_w2 = amp_w * w, amp_w3 = amp_w2 * w;
-        c->tk.xoff = r.traj_offset;
-        c->tk.amp_q = r.traj_amp * Q24_TO_UNIT;
-        amp_w_q = amp_w * Q24_TO_UNIT;
-        amp_w2_q = amp_w2 * Q24_TO_UNIT;
-        c->m_amp_w_q = -amp_w_q;
-        c->amp_w2_q = amp_w2_q;
-        c->m_amp_w3_q = -amp_w3 * Q24_TO_UNIT;
-    }
-    c->x_min = r.x_min;
-    c->x_max = r.x_max;
-    c->p_max = r.p_max;
-    c->hb_ticks = (uint16_t)(r.hb_timeout * 1000.0f + 0.5f);
-    {
-        float c1 = 1.0f / (4.0f * PI_F * r.turns * r.turns);
-        c->length0 = r.length0;
-        c->c1 = c1;
-        c->cb = r.fiber_length * r.fiber_length * c1;
-        c->c3 = 3.0f * c1;
-        c->k6 = 6.0f * c1;
-        c->inv_mass = 1.0f / r.mass;
-        c->damping = r.damping;
-        c->rt_over_m = r.gas_constant * r.temperature / r.mass;
-        const float lam_poly[5] = {PFPA_STIFFNESS_POLY0, PFPA_STIFFNESS_POLY1, PFPA_STIFFNESS_POLY2,
-                                   PFPA_STIFFNESS_POLY3, PFPA_STIFFNESS_POLY4};
-        float inch_pow = 1.0f;
-        for (uint8_t i = 0; i < 5; i++) {
-            c->dkx[i] = r.stiffness_scale * (float)(i + 1) * lam_poly[i] / inch_pow;
-            inch_pow *= INCH_M;
-        }
-    }
-    {
-        float g = r.gamma;
-        c->p_tank = r.p_tank;
-        c->p_atm = r.p_atm;
-        c->inv_p_tank = 1.0f / r.p_tank;
-        c->cr = powf(2.0f / (g + 1.0f), g / (g - 1.0f));
-        float c1 = sqrtf(g / r.gas_constant * powf(2.0f / (g + 1.0f), (g + 1.0f) / (g - 1.0f)));
-        float c2 = sqrtf(2.0f * g / (r.gas_constant * (g - 1.0f)));
-        float rt = sqrtf(r.temperature);
-        c->psi_choked = c1 * r.discharge_coefficient / rt;
-        c->psi_unchoked = c2 * r.discharge_coefficient / rt;
-        float dmax = 1.0f - c->cr;
-        c->psi_inv_step = (float)PFPA_PSI_N / dmax;
-        if (c->psi_gamma != g) {        /* the table depends on gamma only */
-            float coef[FLOW_Q_TERMS];
-            float a = (g - 1.0f) / g;
-            coef[0] = a;
-            for (uint8_t k = 1; k < FLOW_Q_TERMS; k++)
-                coef[k] = coef[k - 1] * ((float)k - a) / (float)(k + 1);
-            for (uint16_t i = 0; i <= PFPA_PSI_N; i++) {
-                float d = dmax * (float)i / (float)PFPA_PSI_N;
-                c->psi_w[i] = powf(1.0f - d, 1.0f / g) * sqrtf(flow_q(d, coef));
-                pfpa_load_progress();
-            }
-            c->psi_gamma = g;
-        }
-    }
-    c->pos_offset = r.pos_offset;
-    c->pos_gain = r.pos_gain;
+}
+
+/* Sensors, limits (also as code thresholds), the valve's duty; fast: the model and
+ * calibration are the compiled tables'. */
+static void load_io(pfpa_cfg_t *c, const pfpa_set_params_t *r, const uint8_t *payload,
+                    uint16_t pwm_counts) {
+    c->x_min = r->x_min;
+    c->x_max = r->x_max;
+    c->p_max = r->p_max;
+    c->hb_ticks = (uint16_t)(r->hb_timeout * 1000.0f + 0.5f);
+    c->pos_offset = r->pos_offset;
+    c->pos_gain = r->pos_gain;
     /* MPX5700GP, Vout = Vs (0.0012858 p_kPa + 0.04), ratiometric ADC: code/1024 = Vout/Vs */
     c->pres_gain = PFPA_PRES_GAIN;
-    c->pres_offset = r.p_atm + r.pres_offset - PFPA_PRES_ZERO;
+    c->pres_offset = r->p_atm + r->pres_offset - PFPA_PRES_ZERO;
     c->tk.fast = 1;
     for (uint8_t i = 0; i < PFPA_MODEL_N; i++) {
         float v = sp_float(payload, PFPA_READ_BYTE(&pfpa_model_field[i]));
@@ -331,53 +340,79 @@ uint8_t pfpa_cfg_load(pfpa_cfg_t *cfg, const uint8_t *payload, uint8_t len, uint
     }
     limits_by_code(c);
     /* the valve's duty in PWM counts, fixed point (pfpa_valve_counts) */
-    c->duty_null_q21 = (uint32_t)(r.valve_null * (float)pwm_counts * 2097152.0f + 0.5f);
-    c->duty_span_q6 = (uint16_t)(r.valve_span * (float)pwm_counts * 64.0f + 0.5f);
-    {   /* the tick's law hands the command filter b0 u (law_k_t) */
-        uint8_t filtered = c->tk.filter_order != 0 &&
-                           (c->tk.controller != PFPA_CTRL_PID || c->tk.pid_use_filter);
-        float lim = filtered ? c->tk.fb0 : 1.0f;
-        /* the physical law (host API, formula path) */
-        law_k_t *u = &c->law_unit;
-        u->s1 = lam3;
-        u->s0 = lam2_3;
-        u->n2 = -lam3;
-        u->n1 = -lam2_3;
-        u->n0 = -c->lam_cubed;
-        u->dm = damp_over_m;
-        u->bw = 0.0f;
-        u->eta = r.eta;
-        u->m_eta = -r.eta;
-        u->eta_over_phi = r.eta / r.phi;
-        u->phi_bits = fbits(r.phi);     /* phi > 0: |s| >= phi iff |s|'s bits >= these */
-        u->k = kp_over_amax;
-        u->k_guard = amax_1e6;
-        u->lim = 1.0f;
-        u->lim_bits = fbits(1.0f);
-        /* the tick's: V = v/vsc, A = a/asc, e1/vsc, e2/asc, s/asc, num/vsc with
-         * vsc, asc the estimator's state scales (v_sc, a_sc) */
-        float vsc = c->v_sc, asc = c->a_sc, w2 = w_traj * w_traj;
-        c->inv_a_sc = 1.0f / asc;
-        law_k_t *t = &c->tk.law;
-        t->s1 = lam3 * vsc / asc;
-        t->s0 = lam2_3 / asc;
-        t->n2 = -lam3 * asc / vsc;
-        t->n1 = w2 - lam2_3;         /* x_d''' = -w^2 x_d' = w^2 (e1 - v): w^2 e1 here, */
-        t->bw = -w2;                    /* and -w^2 v with the model term v (b1 P + b0) */
-        t->n0 = -c->lam_cubed / vsc;
-        t->dm = damp_over_m * asc / vsc;
-        t->eta = r.eta / vsc;
-        t->m_eta = -t->eta;
-        t->eta_over_phi = u->eta_over_phi * asc / vsc;
-        t->phi_bits = fbits(r.phi / asc);
-        t->k = kp_over_amax * lim * vsc;
-        t->k_guard = amax_1e6 * lim;
-        t->lim = lim;
-        t->lim_bits = fbits(lim);
-        c->tk.e1c = -amp_w_q / vsc;
-        c->tk.e2c = amp_w2_q / asc;
-        c->tk.li_c = c->lam_cubed * PFPA_TS / asc;
-    }
+    c->duty_null_q21 = (uint32_t)(r->valve_null * (float)pwm_counts * 2097152.0f + 0.5f);
+    c->duty_span_q6 = (uint16_t)(r->valve_span * (float)pwm_counts * 64.0f + 0.5f);
+}
+
+/* The SMC law's coefficients: the physical law and the tick's scaled one, which hands the
+ * command filter b0 u (law_k_t). Reads the gains, filter, estimator and reference stages. */
+static void load_law(pfpa_cfg_t *c, const pfpa_set_params_t *r) {
+    float lam = r->lam;
+    float lam3 = 3.0f * lam, lam2_3 = 3.0f * lam * lam;
+    float kp_over_amax = r->kp / r->valve_area_max;
+    float amax_1e6 = r->kp * 1e6f;   /* kp * (A_max * 1e6) / A_max: "full opening" when g <= G_MIN */
+    float damp_over_m = r->damping / r->mass;
+    float w_traj = 2.0f * PI_F * r->traj_freq;
+    uint8_t filtered = c->tk.filter_order != 0 &&
+                       (c->tk.controller != PFPA_CTRL_PID || c->tk.pid_use_filter);
+    float lim = filtered ? c->tk.fb0 : 1.0f;
+    /* the physical law (host API, formula path) */
+    law_k_t *u = &c->law_unit;
+    u->s1 = lam3;
+    u->s0 = lam2_3;
+    u->n2 = -lam3;
+    u->n1 = -lam2_3;
+    u->n0 = -c->lam_cubed;
+    u->dm = damp_over_m;
+    u->bw = 0.0f;
+    u->eta = r->eta;
+    u->m_eta = -r->eta;
+    u->eta_over_phi = r->eta / r->phi;
+    u->phi_bits = fbits(r->phi);     /* phi > 0: |s| >= phi iff |s|'s bits >= these */
+    u->k = kp_over_amax;
+    u->k_guard = amax_1e6;
+    u->lim = 1.0f;
+    u->lim_bits = fbits(1.0f);
+    /* the tick's: V = v/vsc, A = a/asc, e1/vsc, e2/asc, s/asc, num/vsc with
+     * vsc, asc the estimator's state scales (v_sc, a_sc) */
+    float vsc = c->v_sc, asc = c->a_sc, w2 = w_traj * w_traj;
+    c->inv_a_sc = 1.0f / asc;
+    law_k_t *t = &c->tk.law;
+    t->s1 = lam3 * vsc / asc;
+    t->s0 = lam2_3 / asc;
+    t->n2 = -lam3 * asc / vsc;
+    t->n1 = w2 - lam2_3;         /* x_d''' = -w^2 x_d' = w^2 (e1 - v): w^2 e1 here, */
+    t->bw = -w2;                    /* and -w^2 v with the model term v (b1 P + b0) */
+    t->n0 = -c->lam_cubed / vsc;
+    t->dm = damp_over_m * asc / vsc;
+    t->eta = r->eta / vsc;
+    t->m_eta = -t->eta;
+    t->eta_over_phi = u->eta_over_phi * asc / vsc;
+    t->phi_bits = fbits(r->phi / asc);
+    t->k = kp_over_amax * lim * vsc;
+    t->k_guard = amax_1e6 * lim;
+    t->lim = lim;
+    t->lim_bits = fbits(lim);
+    c->tk.e1c = c->m_amp_w_q / vsc;
+    c->tk.e2c = c->amp_w2_q / asc;
+    c->tk.li_c = c->lam_cubed * PFPA_TS / asc;
+}
+
+uint8_t pfpa_cfg_load(pfpa_cfg_t *cfg, const uint8_t *payload, uint8_t len, uint16_t pwm_counts,
+                      uint8_t *field) {
+    *field = PFPA_NO_FIELD;
+    pfpa_set_params_t r;
+    uint8_t res = sp_check(payload, len, field, &r);
+    if (res != PFPA_ACK_OK) return res;
+    /* accepted: derive the constants (*cfg is not touched before this point) */
+    load_gains(cfg, &r);
+    load_filter(cfg, &r);
+    load_estimator(cfg, &r);
+    load_reference(cfg, &r);
+    load_plant(cfg, &r);
+    load_flow(cfg, &r);
+    load_io(cfg, &r, payload, pwm_counts);
+    load_law(cfg, &r);
     return PFPA_ACK_OK;
 }
 
@@ -561,13 +596,17 @@ uint32_t pfpa_phase_at(const pfpa_cfg_t *c, uint32_t k) {
     return c->phase0 + k * c->tk.phase_inc + (uint32_t)(((uint64_t)k * c->tk.phase_inc_lo) >> 32);
 }
 
-/* Steps 2-7. codes: NULL (model terms from the formulas) or {cx, cp} (from the tables). */
-__attribute__((always_inline)) static inline float tick_core(
-        pfpa_state_t *st, const pfpa_cfg_t *c, const pfpa_tick_k_t *T, float x, float p,
-        const uint16_t *codes) {
-    /* 2. estimator; x_{-1} = x_0 (x_hat_{-1} = x_0 too), v_{-1} = a_{-1} = 0. The states
-     * are kept scaled (V = v/v_sc, A = a/a_sc) so that each update is one fmaf: the law's
-     * coefficients carry the scales (law_k_t). */
+/* tick_core's stages (docs/sampled-data.md steps 2-7), inlined into it (one function on
+ * the AVR, as before the split: the same cycles). */
+#define TICK_STAGE __attribute__((always_inline)) static inline
+
+/* 2. estimator; x_{-1} = x_0 (x_hat_{-1} = x_0 too), v_{-1} = a_{-1} = 0. The states are
+ * kept scaled (V = v/v_sc, A = a/a_sc) so that each update is one fmaf: the law's
+ * coefficients carry the scales (law_k_t). *x becomes the position the law sees, *v
+ * and *a the scaled states, lc the codes its model terms are read at (codes given). */
+TICK_STAGE void tick_estimate(pfpa_state_t *st, const pfpa_tick_k_t *T, float *xp, float p,
+                              const uint16_t *codes, float *vp, float *ap, uint16_t lc[2]) {
+    float x = *xp;
     if (st->k == 0) {         /* (pfpa_ctl_start zeroed the fixed-point states) */
         st->x_prev = x;
         if (codes) st->cx_prev = codes[0];
@@ -575,7 +614,6 @@ __attribute__((always_inline)) static inline float tick_core(
         st->a = 0.0f;
     }
     float v, a;
-    uint16_t lc[2];                 /* the codes the law's model terms are read at */
     if (T->estimator == 0) {
         /* cascaded filtered backward differences (sensors.Estimator):
          * v_k = ev1 v_{k-1} + ev2 (x_k - x_{k-1}), a_k = ea1 a_{k-1} + ea2 (v_k - v_{k-1}),
@@ -626,9 +664,15 @@ __attribute__((always_inline)) static inline float tick_core(
     st->p = p;                      /* x_prev and p: also the tick's samples, for telemetry */
     st->v = v;
     st->a = a;
-    /* 3. reference at t_k: read from the sine table at the DDS phase every tick (constant
-     * time; nothing accumulates, so no re-sync is needed). sn and cs are sin and cos times
-     * 2^24; the amplitudes carry the 2^-24. */
+    *xp = x;
+    *vp = v;
+    *ap = a;
+}
+
+/* 3. reference at t_k: read from the sine table at the DDS phase every tick (constant
+ * time; nothing accumulates, so no re-sync is needed). sn and cs are sin and cos times
+ * 2^24; the amplitudes carry the 2^-24. Returns x_d. */
+TICK_STAGE float tick_reference(pfpa_state_t *st, const pfpa_tick_k_t *T, float *snp, float *csp) {
     int32_t sq, cq;
     sincos_q24(st->phase, &sq, &cq);
     float sn = (float)sq, cs = (float)cq;
@@ -639,55 +683,69 @@ __attribute__((always_inline)) static inline float tick_core(
     }
     float xd = fmaf(T->amp_q, sn, T->xoff);         /* x_d = offset + A sin */
     st->xd = xd;
-    float e = x - xd;
-    /* 4. control law. b0u: the command times the filter's b0 (the filter's input term) */
+    *snp = sn;
+    *csp = cs;
+    return xd;
+}
+
+/* 4. the SMC law (SMC, PIDSMC), times the filter's b0: from the tables at codes lc, or
+ * the formula path (codes NULL). */
+TICK_STAGE float tick_smc(pfpa_state_t *st, const pfpa_cfg_t *c, const pfpa_tick_k_t *T, float x,
+                          float v, float a, float p, float e, float sn, float cs,
+                          const uint16_t *codes, const uint16_t lc[2]) {
     float b0u;
-    uint8_t use_filter = T->filter_order != 0;
-    if (T->controller != PFPA_CTRL_PID) {
-        const law_k_t *L = &T->law;
-        float e1 = fmaf(T->e1c, cs, v);             /* (v - A w cos) / v_sc */
-        float e2 = fmaf(T->e2c, sn, a);             /* (a + A w^2 sin) / a_sc */
-        /* st->li is lam^3 I / a_sc, with I the integral of e (Ts e_k per tick) */
-        if (st->k == 0)     /* I_0 such that s_0 = 0 (controllers.integral_for_zero_surface) */
-            st->li = -(e2 + L->s1 * e1 + L->s0 * e);
-        else
-            st->li = fmaf(T->li_c, e, st->li);
-        if (codes) {
-            b0u = law_tab(L, lc[0], lc[1], v, a, p, e, e1, e2, 0, 0.0f, st->li,
-                          &st->s, &st->g_guard);
-        } else {    /* the formula path: the physical law on the physical values, times b0 */
-            float s_phys;
-            b0u = L->lim * law_formula(c, &c->law_unit, x, c->v_sc * v, c->a_sc * a, p, e,
-                                       c->v_sc * e1, c->a_sc * e2, c->m_amp_w3_q, cs,
-                                       c->a_sc * st->li, &s_phys, &st->g_guard);
-            st->s = s_phys * c->inv_a_sc;
-        }
-        st->u_law = b0u;
-    } else {
-        /* docs/sampled-data.md, PID: filtered derivative, conditional integration */
-        float ep = -e;
-        if (st->k == 0) st->pid_e_prev = ep;
-        st->pid_d = c->pid_cd * st->pid_d + c->pid_ce * (ep - st->pid_e_prev);
-        float i_new = st->pid_i + PFPA_TS * ep;
-        float kpd = c->pid_kp * ep + c->pid_kd * st->pid_d;
-        float vv = kpd + c->pid_ki * i_new;
-        uint32_t vb = fbits(vv), eb = fbits(ep);
-        /* |v| > 1 and e v > 0: e nonzero, not NaN, of the sign of v (|v| > 1: no underflow) */
-        if (abs_gt_one(vb) && (eb & 0x7FFFFFFFUL) != 0 && !is_nan_bits(eb) &&
-                ((eb ^ vb) & 0x80000000UL) == 0)
-            vv = kpd + c->pid_ki * st->pid_i;           /* 4e: hold I */
-        else
-            st->pid_i = i_new;
-        vv = clamp1(vv);
-        st->pid_e_prev = ep;
-        st->s = 0.0f;
-        st->g_guard = 0;
-        use_filter = use_filter && T->pid_use_filter;
-        b0u = use_filter ? T->fb0 * vv : vv;
-        st->u_law = vv;
+    const law_k_t *L = &T->law;
+    float e1 = fmaf(T->e1c, cs, v);             /* (v - A w cos) / v_sc */
+    float e2 = fmaf(T->e2c, sn, a);             /* (a + A w^2 sin) / a_sc */
+    /* st->li is lam^3 I / a_sc, with I the integral of e (Ts e_k per tick) */
+    if (st->k == 0)     /* I_0 such that s_0 = 0 (controllers.integral_for_zero_surface) */
+        st->li = -(e2 + L->s1 * e1 + L->s0 * e);
+    else
+        st->li = fmaf(T->li_c, e, st->li);
+    if (codes) {
+        b0u = law_tab(L, lc[0], lc[1], v, a, p, e, e1, e2, 0, 0.0f, st->li,
+                      &st->s, &st->g_guard);
+    } else {    /* the formula path: the physical law on the physical values, times b0 */
+        float s_phys;
+        b0u = L->lim * law_formula(c, &c->law_unit, x, c->v_sc * v, c->a_sc * a, p, e,
+                                   c->v_sc * e1, c->a_sc * e2, c->m_amp_w3_q, cs,
+                                   c->a_sc * st->li, &s_phys, &st->g_guard);
+        st->s = s_phys * c->inv_a_sc;
     }
-    /* 5. command filter (Tustin, pre-warped; DF2T, zero initial state; b1 = b0 for the
-     * first-order section, b1 = 2 b0 and b2 = b0 for the second-order one) */
+    st->u_law = b0u;
+    return b0u;
+}
+
+/* 4. the PID law (docs/sampled-data.md, PID: filtered derivative, conditional
+ * integration), times b0 when it goes through the filter (*use_filter says). */
+TICK_STAGE float tick_pid(pfpa_state_t *st, const pfpa_cfg_t *c, const pfpa_tick_k_t *T, float e,
+                          uint8_t *use_filter) {
+    float ep = -e;
+    if (st->k == 0) st->pid_e_prev = ep;
+    st->pid_d = c->pid_cd * st->pid_d + c->pid_ce * (ep - st->pid_e_prev);
+    float i_new = st->pid_i + PFPA_TS * ep;
+    float kpd = c->pid_kp * ep + c->pid_kd * st->pid_d;
+    float vv = kpd + c->pid_ki * i_new;
+    uint32_t vb = fbits(vv), eb = fbits(ep);
+    /* |v| > 1 and e v > 0: e nonzero, not NaN, of the sign of v (|v| > 1: no underflow) */
+    if (abs_gt_one(vb) && (eb & 0x7FFFFFFFUL) != 0 && !is_nan_bits(eb) &&
+            ((eb ^ vb) & 0x80000000UL) == 0)
+        vv = kpd + c->pid_ki * st->pid_i;           /* 4e: hold I */
+    else
+        st->pid_i = i_new;
+    vv = clamp1(vv);
+    st->pid_e_prev = ep;
+    st->s = 0.0f;
+    st->g_guard = 0;
+    *use_filter = *use_filter && T->pid_use_filter;
+    float b0u = *use_filter ? T->fb0 * vv : vv;
+    st->u_law = vv;
+    return b0u;
+}
+
+/* 5. command filter (Tustin, pre-warped; DF2T, zero initial state; b1 = b0 for the
+ * first-order section, b1 = 2 b0 and b2 = b0 for the second-order one) */
+TICK_STAGE float tick_filter(pfpa_state_t *st, const pfpa_tick_k_t *T, float b0u, uint8_t use_filter) {
     float u;
     if (use_filter) {
         float y = b0u + st->z1;
@@ -702,14 +760,17 @@ __attribute__((always_inline)) static inline float tick_core(
         u = b0u;
     }
     st->u_filt = u;
-    /* 6. PIDSMC: integral and derivative of the filtered command */
+    return u;
+}
+
+/* 6. PIDSMC: integral and derivative of the filtered command; 7. saturate. */
+TICK_STAGE float tick_output(pfpa_state_t *st, const pfpa_tick_k_t *T, float u) {
     if (T->controller == PFPA_CTRL_PIDSMC) {
         st->j_sum += u;
         float uo = fmaf(T->ki_ts, st->j_sum, fmaf(T->kd_inv_ts, u - st->uf_prev, u));
         st->uf_prev = u;
         u = uo;
     }
-    /* 7. saturate */
     st->saturated = 0;
     {
         uint32_t ub = fbits(u), um = ub & 0x7FFFFFFFUL;
@@ -719,6 +780,25 @@ __attribute__((always_inline)) static inline float tick_core(
         }
     }
     st->u = u;
+    return u;
+}
+
+/* Steps 2-7. codes: NULL (model terms from the formulas) or {cx, cp} (from the tables). */
+TICK_STAGE float tick_core(
+        pfpa_state_t *st, const pfpa_cfg_t *c, const pfpa_tick_k_t *T, float x, float p,
+        const uint16_t *codes) {
+    float v, a, sn, cs;
+    uint16_t lc[2];                 /* the codes the law's model terms are read at */
+    tick_estimate(st, T, &x, p, codes, &v, &a, lc);
+    float xd = tick_reference(st, T, &sn, &cs);
+    float e = x - xd;
+    /* 4. control law. b0u: the command times the filter's b0 (the filter's input term) */
+    uint8_t use_filter = T->filter_order != 0;
+    float b0u = T->controller != PFPA_CTRL_PID
+        ? tick_smc(st, c, T, x, v, a, p, e, sn, cs, codes, lc)
+        : tick_pid(st, c, T, e, &use_filter);
+    float u = tick_filter(st, T, b0u, use_filter);
+    u = tick_output(st, T, u);
     st->k++;
     return u;
 }
