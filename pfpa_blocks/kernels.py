@@ -217,7 +217,10 @@ def sampled_loop(S, log, s, x0, T, fl, R, W, Ts, substeps, delay, sensing, estim
         if has_press:
             pm = sensors.read_pressure(pm, W[k, 1], p_atm_true, pr_supply, pr_atm, levels,
                                        vref)
-        # step 2: estimator
+        # step 2: estimator; its memory starts at the first measurement, as in the
+        # firmware (a controller cannot know the true x_0)
+        if k == 0:
+            x_prev = xm
         if estimator == EXACT:
             x, v = xm, S[iv, j]
             a_hat = acceleration(S[ix, j], S[iv, j], S[ip, j], plant, fl[j])

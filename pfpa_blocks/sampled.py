@@ -190,7 +190,10 @@ def sampled_controller(controller: str = "pidsmc", model: PlantParams | None = N
 
 def initial_tick_state(ctrl: SampledController, x0: float) -> TickState:
     """State before the first tick: ``x_{-1} = x_0``, ``v_{-1} = a_{-1} = 0``, filter and
-    integrals at zero, ``u_f,-1 = 0``."""
+    integrals at zero, ``u_f,-1 = 0``.
+
+    ``x0`` [m] is the first *measured* position (what the firmware starts its estimator
+    on), not the true one."""
     order = max(len(ctrl.a) - 1, 0)
     return TickState(0, float(x0), 0.0, 0.0, None, (0.0,) * order, 0.0, 0.0)
 
@@ -450,7 +453,7 @@ def simulate_sampled(controller="pidsmc", plant: PlantParams | None = None,
             ev = fast.Evaluator(p)
             # z indices of the plant side's v and a outputs (for exact measurements)
             zi = {q: int(np.flatnonzero(p.output_map[idx[q]])[0]) for q in ("v", "a")}
-            _python_loop(ctrl, suite, side, ev, S, log, s, xs0, T, fl, noise, Ts,
+            _python_loop(ctrl, suite, side, ev, S, log, s, T, fl, noise, Ts,
                          integrator, substeps, (ix, ip, zi), info.plant.p_atm)
             Y, ulist = fast._vector_outputs(p, ev, T, S, np.vstack([log[6], fl]))
             out = p.output_map @ np.vstack([Y, ulist])
@@ -477,14 +480,13 @@ def _raise_non_finite(side, t, state):
                           f"(non-finite state); last good state: {where}")
 
 
-def _python_loop(ctrl, suite, side, ev, S, log, s, x0, T, fl, noise, Ts, integrator,
+def _python_loop(ctrl, suite, side, ev, S, log, s, T, fl, noise, Ts, integrator,
                  substeps, indices, p_atm_true):
     """The sampled-data loop in Python: :func:`controller_step` every tick, the plant
     side between ticks (RK4 or ``solve_ivp``). Fills ``S`` and ``log`` in place."""
     ix, ip, zi = indices
     rhs, z = ev.rhs, ev.z
     n = len(T)
-    tick = initial_tick_state(ctrl, x0)
     delay = suite.delay_ticks
     need_exact = ctrl.estimator is None
     u_prev = 0.0
@@ -494,6 +496,8 @@ def _python_loop(ctrl, suite, side, ev, S, log, s, x0, T, fl, noise, Ts, integra
         xm, pm = suite.measure_with_noise(S[ix, j], S[ip, j], noise[k, 0], noise[k, 1],
                                           p_atm_true)
         xm, pm = float(xm), float(pm)
+        if k == 0:  # the estimator starts at the first measurement, as the firmware's
+            tick = initial_tick_state(ctrl, xm)
         if need_exact:
             rhs(T[j], S[:, j], np.array([u_prev, fl[j]]))  # fills the plant outputs
             u, tick, ti = controller_step(ctrl, tick, xm, pm, z[zi["v"]], z[zi["a"]])

@@ -6,7 +6,7 @@ import pytest
 from scipy import signal
 
 import pfpa_blocks as pb
-from pfpa_blocks import sampled, sensors
+from pfpa_blocks import estimators, sampled, sensors
 from pfpa_blocks.metrics import response_metrics
 
 TR1 = pb.Trajectory(freq_hz=1.0)
@@ -230,3 +230,16 @@ def test_tracking_estimator_plugs_into_the_tick_and_reduces_realistic_errors():
         runs[name] = response_metrics(res, 0.5)
     assert runs["tracker"].max < runs["contract"].max
     assert runs["tracker"].rms < runs["contract"].rms
+
+
+@pytest.mark.parametrize("kernel", ["python", "compiled"])
+@pytest.mark.parametrize("estimator", ["tracking", "differences"])
+def test_the_estimator_starts_at_the_first_measurement_not_the_true_position(kernel, estimator):
+    # the firmware can only start its estimator on the code it reads (x_{-1} = x_meas,0):
+    # at rest on the reference the first tick then sees no motion. Starting from the true
+    # x_0 instead read the 0-1 code quantisation step as a velocity kick
+    suite = sensors.SensorSuite(noise_volts=0.0, estimator=estimators.make_estimator(estimator))
+    sim = sampled.simulate_sampled("pidsmc", sensor_suite=suite, duration=0.01, kernel=kernel)
+    assert sim["x_meas"][0] != sim["x"][0]          # the quantisation step is there
+    assert sim["x_est"][0] == sim["x_meas"][0]
+    assert sim["v_est"][0] == 0.0 and sim["a_est"][0] == 0.0
