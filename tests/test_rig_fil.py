@@ -1,65 +1,75 @@
-"""Firmware in the loop, the acceptance run: PIDSMC, 0.5 Hz, 20 s, through the real ELF in
+"""Firmware in the loop, the acceptance runs: PIDSMC, 0.5 Hz, 20 s, through the real ELF in
 simavr, talked to by pyserial on the pseudo-terminal.
 
-It must log one sample per millisecond with no sequence gaps, and its tracking metrics
-must agree with the package's sampled-data simulation of the same case within 2 %.
+Each run must log one sample per millisecond with no sequence gaps. Agreement with the
+package's sampled-data simulation is shown in two steps (docs/rig.md, "FIL vs the
+simulation"):
 
-Why 2 % and not the 1 % the state-estimation issue asks for: with the shipped calibration
-the run agrees to -1.5 % (RMS, mean) and +1.65 % (max), and the simulation alone moves by
-0.7 % (RMS) and 2 % (max) when the potentiometer's zero shifts by a fraction of a code
-(docs/rig.md), so one run cannot resolve 1 %. The differences that remain: both sides quantize x and P with the same 10-bit ADC model and run
-the same estimator, law, filter and PIDSMC action, but the firmware computes in float32
-(tabulated flow function, DDS reference), its PWM resolves the command to 1/800, the
-harness exchanges pins with the plant once per simulated millisecond (so the command
-written mid-tick reaches the plant at the next millisecond: a computation delay the
-sampled-data contract neglects, docs/sampled-data.md step 7), and the FIL plant
-integrates with 4 RK4 steps per tick against the simulation's 8. The tracking error is
-dominated by chattering driven by the 0.05 mm position quantum, so these small
-differences change the error's fine structure, not its statistics.
+1. The FIL is the contract's loop, exactly: its log equals, tick by tick, the host-built
+   firmware tick run against the FIL's plant in the harness's order (tests/fil_replica.py;
+   measured over 20 s: every position code equal, the command within 7e-7). So the
+   harness adds no timing of its own: one tick of measurement delay, the command held
+   from the next millisecond, as in ``simulate_sampled``.
+2. What still differs from ``simulate_sampled`` is the firmware's arithmetic (float32,
+   fixed-point tracker, model terms read at the nearest code) and its 1/800 PWM. Those
+   are tiny per tick, but the closed loop chatters on the 0.05 mm position quantum and
+   any difference reshuffles the chattering: over ten reference offsets spanning one code
+   the per-run FIL - sim difference has a standard deviation of about 0.7 % (RMS, mean
+   and max alike, scripts/fil_vs_sampled.py), so one run cannot resolve 1 %. The issue's
+   1 % is therefore asserted on the mean over four reference offsets, the odd eighths of
+   a code (chosen before any of them had been run), and each run within 2.5 % (over
+   3 standard deviations of that spread).
 
-This is the suite's one long test (~20-30 s of wall time: the harness runs at real time
+This is the suite's one long test (~2 minutes of wall time: the harness runs at real time
 so that the firmware's 250 ms heartbeat timeout means what it means on the bench).
 """
 import numpy as np
 import pytest
 
+import fil_replica
 from conftest import require_tools
+from pfpa_blocks import sensors
 from pfpa_blocks.estimators import FIRMWARE_ESTIMATOR, make_estimator
-from pfpa_blocks.metrics import response_metrics
+from pfpa_blocks.metrics import response_metrics, tracking_metrics
 from pfpa_blocks.params import Trajectory
 from pfpa_blocks.rig import connect, read_log
 from pfpa_blocks.rig import protocol as P
 from pfpa_blocks.sampled import simulate_sampled
-from pfpa_blocks.sensors import SensorSuite
 
 DURATION_S = 20.0
 T_START_S = 2.0
+N_TICKS = int(DURATION_S * 1000) + 1
+LSB_M = sensors.Potentiometer().code_calibration(sensors.ADC())[1]
+#: reference offsets [m]: 12.7 mm plus the odd eighths of one position code
+OFFSETS = tuple(12.7e-3 + (2 * m + 1) * LSB_M / 8 for m in range(4))
 
 
 @pytest.fixture(scope="module")
-def fil_run(tmp_path_factory):
+def fil_runs(tmp_path_factory):
     require_tools("avr-gcc", "gcc", "simavr", "make", pkg_config=("simavr",))
-    out = tmp_path_factory.mktemp("fil") / "pidsmc_0.5hz.csv"
-    with connect("fil") as rig:
-        res = rig.run("pidsmc", Trajectory(freq_hz=0.5), duration=DURATION_S, out=out)
-        fw = rig.firmware_version
-    return res, out, fw
+    runs = []
+    for i, offset in enumerate(OFFSETS):
+        out = tmp_path_factory.mktemp("fil") / f"pidsmc_0.5hz_{i}.csv"
+        with connect("fil", x0=offset) as rig:
+            res = rig.run("pidsmc", Trajectory(freq_hz=0.5, offset=offset),
+                          duration=DURATION_S, out=out)
+            runs.append((offset, res, out, rig.firmware_version))
+    return runs
 
 
-def test_fil_logs_one_sample_per_millisecond_without_gaps(fil_run):
-    res, out, _ = fil_run
-    n = int(DURATION_S * 1000) + 1
-    assert len(res.time) == n
-    assert np.all(np.diff(res.tick) == 1)
-    assert res.stats.seq_gaps == 0 and res.stats.missing_ticks == 0
-    assert res.stats.crc_errors == 0 and res.stats.tx_dropped_flags == 0
-    cols, meta = read_log(out)
-    assert meta["complete"] is True and len(cols["seq"]) == n
-    assert np.all(np.diff(cols["tick"]) == 1)
+def test_fil_logs_one_sample_per_millisecond_without_gaps(fil_runs):
+    for _, res, out, _ in fil_runs:
+        assert len(res.time) == N_TICKS
+        assert np.all(np.diff(res.tick) == 1)
+        assert res.stats.seq_gaps == 0 and res.stats.missing_ticks == 0
+        assert res.stats.crc_errors == 0 and res.stats.tx_dropped_flags == 0
+        cols, meta = read_log(out)
+        assert meta["complete"] is True and len(cols["seq"]) == N_TICKS
+        assert np.all(np.diff(cols["tick"]) == 1)
 
 
-def test_fil_ran_the_real_firmware(fil_run):
-    res, out, fw = fil_run
+def test_fil_ran_the_real_firmware(fil_runs):
+    _, res, out, fw = fil_runs[0]
     cols, meta = read_log(out)
     assert fw == ".".join(map(str, P.FIRMWARE_VERSION))
     # the simulated AVR timed its own control interrupt (Timer1): a real, nonzero
@@ -70,18 +80,38 @@ def test_fil_ran_the_real_firmware(fil_run):
     assert cycles.mean() < 16000
 
 
-def test_fil_tracking_agrees_with_the_sampled_data_simulation(fil_run):
-    res, _, _ = fil_run
-    # the firmware's default estimator (SET_PARAMS defaults), as the simulation runs it
-    sim = simulate_sampled("pidsmc", trajectory=Trajectory(freq_hz=0.5), duration=DURATION_S,
-                           sensor_suite=SensorSuite(noise_volts=0.0,
-                                                    estimator=make_estimator(FIRMWARE_ESTIMATOR)))
-    # within 2 % on RMS, mean and max (docs/rig.md, and the docstring). Compare what each
-    # controller saw: the measured position (the rig logs its sensors)
-    sim_meas = type(sim)(sim.time, np.vstack([sim["x_meas"], sim["xd"]]), None, None,
-                         output_labels=["x", "xd"], issiso=False, squeeze=False)
-    m_rig = response_metrics(res, T_START_S)
-    m_sim = response_metrics(sim_meas, T_START_S)
-    for key in ("rms", "mean", "max"):
-        a, b = getattr(m_rig, key), getattr(m_sim, key)
-        assert abs(a - b) <= 0.02 * b, f"{key}: FIL {a * 1e3:.4f} mm vs sampled {b * 1e3:.4f} mm"
+def test_fil_is_the_host_built_tick_in_the_contracts_loop(fil_runs):
+    require_tools("make", "g++")
+    offset, res, out, _ = fil_runs[0]
+    cols, meta = read_log(out)
+    x_mm, u = fil_replica.replay(fil_replica.load(), meta["params"], offset, N_TICKS)
+    # every tick reads the same position code (one code is 0.0496 mm; the log prints the
+    # float32 value), and the commands differ by float rounding only (AVR vs host libm)
+    assert np.abs(x_mm - cols["x_mm"]).max() < 1e-4
+    assert np.abs(u - cols["u"]).max() < 1e-5
+
+
+def _sim_metrics(offset):
+    """The sampled-data simulation of the same case, the firmware's default estimator,
+    noise-free 10-bit sensors; metrics of the measured position (what the rig logs)."""
+    sim = simulate_sampled("pidsmc", trajectory=Trajectory(freq_hz=0.5, offset=offset),
+                           duration=DURATION_S,
+                           sensor_suite=sensors.SensorSuite(
+                               noise_volts=0.0, estimator=make_estimator(FIRMWARE_ESTIMATOR)))
+    return tracking_metrics(sim.time, sim["x_meas"], sim["xd"], T_START_S)
+
+
+def test_fil_tracking_agrees_with_the_sampled_data_simulation(fil_runs):
+    diffs = []
+    for offset, res, _, _ in fil_runs:
+        m_rig, m_sim = response_metrics(res, T_START_S), _sim_metrics(offset)
+        d = {k: 100.0 * (getattr(m_rig, k) / getattr(m_sim, k) - 1.0)
+             for k in ("rms", "mean", "max")}
+        for k, v in d.items():
+            assert abs(v) <= 2.5, (f"offset {offset * 1e3:.4f} mm, {k}: FIL "
+                                   f"{getattr(m_rig, k) * 1e3:.4f} mm vs sampled "
+                                   f"{getattr(m_sim, k) * 1e3:.4f} mm ({v:+.2f} %)")
+        diffs.append(d)
+    for k in ("rms", "mean", "max"):
+        mean = np.mean([d[k] for d in diffs])
+        assert abs(mean) <= 1.0, f"{k}: FIL - sampled {mean:+.2f} % on average over {OFFSETS}"
