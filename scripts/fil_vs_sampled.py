@@ -1,7 +1,8 @@
 """Firmware in the loop vs the sampled-data simulation over reference offsets spanning one
 position code (docs/rig.md, "FIL vs the simulation").
 
-    .venv/bin/python scripts/fil_vs_sampled.py [--estimator tracking] [--offsets 10] [--json]
+    .venv/bin/python scripts/fil_vs_sampled.py [--estimator tracking] [--offsets 10]
+        [--no-pwm] [--tick firmware|python] [--json]
 
 PIDSMC, 0.5 Hz, 20 s, metrics after 2 s on the measured position, noise-free 10-bit
 sensors, shipped calibration. The reference offset is 12.7 mm + j LSB / N, j = 0..N-1
@@ -40,12 +41,13 @@ METRICS = ("rms", "mean", "max")
 LSB_M = sensors.Potentiometer().code_calibration(sensors.ADC())[1]
 
 
-def one_case(lib, offset: float, estimator: str, pwm: bool = True) -> dict:
+def one_case(lib, offset: float, estimator: str, pwm: bool = True,
+             tick: str = "firmware") -> dict:
     """Metrics [mm] of both sides for one reference offset [m]."""
     traj = Trajectory(freq_hz=0.5, offset=offset)
     values = run_params("pidsmc", traj, **P.estimator_fields(estimator))
     n = int(round(DURATION_S * 1000)) + 1
-    x_mm, _ = fil_replica.replay(lib, values, offset, n, pwm=pwm)
+    x_mm, _ = fil_replica.replay(lib, values, offset, n, pwm=pwm, tick=tick)
     sim = simulate_sampled("pidsmc", trajectory=traj, duration=DURATION_S,
                            sensor_suite=sensors.SensorSuite(
                                noise_volts=0.0, estimator=make_estimator(estimator)))
@@ -77,6 +79,9 @@ def main(argv=None) -> int:
     ap.add_argument("--offsets", type=int, default=10, help="N, offsets across one code")
     ap.add_argument("--no-pwm", action="store_true",
                     help="the firmware side's plant gets the unquantised command")
+    ap.add_argument("--tick", default="firmware", choices=fil_replica.TICKS,
+                    help="the firmware side's controller: the host-built firmware tick "
+                         "(the FIL) or the package's controller_step")
     ap.add_argument("--json", action="store_true")
     args = ap.parse_args(argv)
     if args.offsets < 1:
@@ -85,14 +90,14 @@ def main(argv=None) -> int:
     rows = []
     for j in range(args.offsets):
         rows.append(one_case(lib, 12.7e-3 + j * LSB_M / args.offsets, args.estimator,
-                             pwm=not args.no_pwm))
+                             pwm=not args.no_pwm, tick=args.tick))
         if not args.json:
             r = rows[-1]
             print(f"offset {r['offset_mm']:.5f} mm  FIL " + " ".join(f"{v:.4f}" for v in r["fil"])
                   + "  sim " + " ".join(f"{v:.4f}" for v in r["sim"]), flush=True)
     s = summary(rows)
     if args.json:
-        print(json.dumps({"estimator": args.estimator, "pwm": not args.no_pwm,
+        print(json.dumps({"estimator": args.estimator, "pwm": not args.no_pwm, "tick": args.tick,
                           "rows": rows, "summary": s}, indent=1))
     else:
         for k, v in s.items():

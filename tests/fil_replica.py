@@ -19,8 +19,12 @@ import subprocess
 
 import numpy as np
 
+from pfpa_blocks import sampled, sensors
+from pfpa_blocks.rig._sampled_adapter import sampled_controller_from
 from pfpa_blocks.rig.fil import FilPlant
 from test_firmware_host import LIB, PWM_TOP, Cfg, load_lib
+
+TICKS = ("firmware", "python")
 
 
 def load():
@@ -30,7 +34,8 @@ def load():
     return load_lib(LIB)
 
 
-def replay(lib, values: dict, x0: float, n_ticks: int, pwm: bool = True):
+def replay(lib, values: dict, x0: float, n_ticks: int, pwm: bool = True,
+           tick: str = "firmware"):
     """Run the firmware tick and the FIL plant for ``n_ticks`` from the first START.
 
     Parameters
@@ -46,12 +51,18 @@ def replay(lib, values: dict, x0: float, n_ticks: int, pwm: bool = True):
     pwm : bool
         True: the plant gets the command as the firmware's PWM counts (what the FIL
         does); False: the command itself, unquantised.
+    tick : {"firmware", "python"}
+        Whose controller tick runs: the host-built firmware's, or the package's
+        :func:`pfpa_blocks.sampled.controller_step` on the values those codes stand for
+        (the emulator's controller, ``rig._sampled_adapter``).
 
     Returns
     -------
     x_mm, u : ndarray
         Per tick, the position the firmware logged [mm] and its command [-].
     """
+    if tick not in TICKS:
+        raise ValueError(f"tick={tick!r} is not known; allowed: {list(TICKS)}")
     cfg = Cfg(lib, values)
     if cfg.result != 0:
         raise ValueError(f"values: SET_PARAMS refused them (ACK {cfg.result}, field {cfg.field})")
@@ -60,10 +71,18 @@ def replay(lib, values: dict, x0: float, n_ticks: int, pwm: bool = True):
     plant = FilPlant(x0=x0)
     codes_now = plant.codes()
     converted = codes_now                  # tick 0: the start-up conversion
+    ctrl, suite, state = sampled_controller_from(values), sensors.SensorSuite(), None
     x_mm, u_log = np.empty(n_ticks), np.empty(n_ticks)
     for k in range(n_ticks):
-        u = lib.pfpa_ctl_tick_codes(st, cfg.ptr, *converted)
-        x_mm[k] = lib.pfpa_table_value(0, converted[0]) * 1e3
+        if tick == "firmware":
+            u = lib.pfpa_ctl_tick_codes(st, cfg.ptr, *converted)
+            x_mm[k] = lib.pfpa_table_value(0, converted[0]) * 1e3
+        else:
+            xm, pm = (float(v) for v in suite.read(converted, 0.0, 0.0))
+            if state is None:              # the estimator starts on the first reading
+                state = sampled.initial_tick_state(ctrl, xm)
+            u, state, _ = sampled.controller_step(ctrl, state, xm, pm)
+            x_mm[k] = xm * 1e3
         u_log[k] = u
         converted = codes_now              # this tick's conversion reads the present pins
         if pwm:

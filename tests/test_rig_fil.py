@@ -115,3 +115,8 @@ def test_fil_tracking_agrees_with_the_sampled_data_simulation(fil_runs):
     for k in ("rms", "mean", "max"):
         mean = np.mean([d[k] for d in diffs])
         assert abs(mean) <= 1.0, f"{k}: FIL - sampled {mean:+.2f} % on average over {OFFSETS}"
+
+
+def test_the_replica_refuses_an_unknown_tick():
+    with pytest.raises(ValueError, match=r"tick='avr'.*'firmware', 'python'"):
+        fil_replica.replay(None, {}, 12.7e-3, 1, tick="avr")
