@@ -120,8 +120,15 @@ def reference(trajectory: Trajectory | None = None, name: str = "reference") -> 
 
 def reference_signals(t, trajectory: Trajectory):
     """The reference and its derivatives at time(s) t [s], as a tuple of four arrays."""
+    return reference_at(np.asarray(t, dtype=float), trajectory)
+
+
+def reference_at(t, trajectory):
+    """:func:`reference_signals` for a float or a float array ``t`` [s] (the compiled
+    continuous loop calls it on one float): ``(xd [m], xd_dot [m/s], xd_ddot [m/s^2],
+    xd_dddot [m/s^3])``."""
     w = 2.0 * math.pi * trajectory.freq_hz
-    arg = w * np.asarray(t, dtype=float) + trajectory.phase
+    arg = w * t + trajectory.phase
     s, c = np.sin(arg), np.cos(arg)
     amp = trajectory.amplitude
     return (trajectory.offset + amp * s, amp * w * c, -amp * w ** 2 * s, -amp * w ** 3 * c)

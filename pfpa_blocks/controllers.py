@@ -180,10 +180,16 @@ def pid_action(gains: PIDSMCGains | None = None, name: str = "pid_action",
 
     def output_fn(t, state, inputs, prm):
         g = prm["action_gains"]
-        return np.array([inputs[0] + g.ki * state[0] + g.kd * inputs[1]])
+        return np.array([action_output(inputs[0], state[0], inputs[1], g.ki, g.kd)])
 
     return ct.nlsys(update, output_fn, name=name, params={"action_gains": gains},
                     inputs=[input, input + "_dot"], states=["int_u_f"], outputs=[output])
+
+
+def action_output(u_f, integral, u_f_dot, ki, kd):
+    """Eq 30 in continuous time: ``u = u_f + K_i int(u_f) + K_d du_f/dt`` (``integral``
+    [s], ``u_f_dot`` [1/s]). Pure; the compiled continuous loop calls it too."""
+    return u_f + ki * integral + kd * u_f_dot
 
 
 @dataclass(frozen=True)

@@ -36,12 +36,12 @@ import numpy as np
 from . import controllers, estimators, pid, sensors
 from .discrete import df2t_update, post_filter_action, rk4_integrator, saturate
 from .numeric import SCALAR_CORES
-from .params import PlantParams, SMCGains
+from .params import PlantParams, SMCGains, Trajectory
 from .pid import PIDGains
 from .physics import acceleration, plant_derivatives, valve_mass_flow
 
 __all__ = ["available", "compiled", "as_record", "sampled_support", "SampledKernel",
-           "side_rhs", "sampled_loop"]
+           "side_rhs", "valve_flow", "sampled_loop"]
 
 _PACKAGE = __name__.rpartition(".")[0]
 
@@ -133,7 +133,9 @@ SMCGainsRecord = _record_type(SMCGains, "SMCGainsRecord")
 PIDGainsRecord = _record_type(PIDGains, "PIDGainsRecord")
 PlantRecord.__doc__ = "A :class:`PlantParams` as numbers (SI), for the compiled functions."
 SMCGainsRecord.__doc__ = "The :class:`SMCGains` fields of a law's gains, as numbers."
+TrajectoryRecord = _record_type(Trajectory, "TrajectoryRecord")
 PIDGainsRecord.__doc__ = "A :class:`PIDGains` as numbers, for the compiled PID."
+TrajectoryRecord.__doc__ = "A :class:`Trajectory` as numbers, for the compiled reference."
 
 
 def as_record(obj, record):
@@ -293,8 +295,9 @@ class SampledKernel:
                                       self.order, self.post, self.side)
 
 
-_DEFAULT_SMC = SMCGains()
-_DEFAULT_PID = PIDGains(1.0, 0.0, 0.0, 1.0)  # unused placeholder when the law is SMC
+#: Placeholders for the law a run does not use (the compiled loops take both records).
+UNUSED_SMC_GAINS = as_record(SMCGains(), SMCGainsRecord)
+UNUSED_PID_GAINS = as_record(PIDGains(1.0, 0.0, 0.0, 1.0), PIDGainsRecord)
 
 
 def _sensing(suite, p_atm_true):
@@ -374,8 +377,8 @@ def sampled_support(ctrl, suite, valve_sys, plant_sys, state_labels, integrator:
         estimator=EXACT if est is None else ESTIMATOR_KINDS[type(est)],
         est_gains=est_gains, law=kind,
         model=as_record(law.model if kind == SMC_LAW else plant, PlantRecord),
-        smc_gains=as_record(gains if kind == SMC_LAW else _DEFAULT_SMC, SMCGainsRecord),
-        pid_gains=as_record(gains if kind == PID_LAW else _DEFAULT_PID, PIDGainsRecord),
+        smc_gains=as_record(gains, SMCGainsRecord) if kind == SMC_LAW else UNUSED_SMC_GAINS,
+        pid_gains=as_record(gains, PIDGainsRecord) if kind == PID_LAW else UNUSED_PID_GAINS,
         b=np.asarray(ctrl.b if order else (0.0, 0.0), dtype=float),
         a=np.asarray(ctrl.a if order else (1.0, 0.0), dtype=float),
         order=order,

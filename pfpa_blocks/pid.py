@@ -305,22 +305,30 @@ def pid(gains: PIDGains | None = None, name: str = "pid", output: str = "u_c",
     gains = default_gains(model) if gains is None else gains
 
     def update(t, state, inputs, prm):
-        g = prm["pid_gains"]
-        x, xd = inputs
-        integral, z = state
-        e = xd - x
-        d = (e - z) / g.t_f
-        _, _, integrating = saturated_command(e, integral, d, g)
-        return np.array([e if integrating else 0.0, d])
+        return np.array(pid_rates(prm["pid_gains"], state[0], state[1], inputs[0], inputs[1]))
 
     def out(t, state, inputs, prm):
-        g = prm["pid_gains"]
-        x, xd = inputs
-        e = xd - x
-        return np.array([saturated_command(e, state[0], (e - state[1]) / g.t_f, g)[1]])
+        return np.array([pid_output(prm["pid_gains"], state[0], state[1], inputs[0],
+                                    inputs[1])])
 
     return ct.nlsys(update, out, name=name, params={"pid_gains": gains},
                     inputs=["x", "xd"], states=["I", "z"], outputs=[output])
+
+
+def pid_rates(gains, integral, z, x, xd):
+    """State derivatives ``(dI/dt [m], dz/dt [m/s])`` of the continuous PID (:func:`pid`)
+    at the integral ``I`` [m s], filter state ``z`` [m], position ``x`` and reference
+    ``xd`` [m]: ``dI/dt = e_p`` unless clamped, ``dz/dt = D = (e_p - z)/Tf``. Pure."""
+    e = xd - x
+    d = (e - z) / gains.t_f
+    integrating = saturated_command(e, integral, d, gains)[2]
+    return (e if integrating else 0.0), d
+
+
+def pid_output(gains, integral, z, x, xd):
+    """The continuous PID's saturated command ``u_c`` in [-1, 1] (:func:`pid`). Pure."""
+    e = xd - x
+    return saturated_command(e, integral, (e - z) / gains.t_f, gains)[1]
 
 
 def pid_tick(gains: PIDGains, ts: float, state, x: float, xd: float):

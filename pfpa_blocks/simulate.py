@@ -9,17 +9,21 @@ from __future__ import annotations
 import numpy as np
 import control as ct
 
+from . import continuous
 from . import fast as _fast_path  # composes the blocks without ct's per-call overhead
 from .loops import initial_state
 from .results import SimulationError, SimulationResult, state_scales
 
-__all__ = ["SimulationError", "SimulationResult", "simulate", "state_scales"]
+__all__ = ["SimulationError", "SimulationResult", "simulate", "state_scales", "KERNELS"]
+
+#: Values of ``simulate(kernel=...)``.
+KERNELS = ("auto", "compiled", "python")
 
 
 def simulate(loop: ct.InputOutputSystem, duration: float = 10.0, dt: float = 1e-3,
              initial: np.ndarray | None = None, f_load=0.0, params: dict | None = None,
              method: str = "LSODA", rtol: float = 1e-6, atol_scale: float = 1e-6,
-             fast: bool = True) -> SimulationResult:
+             fast: bool = True, kernel: str = "auto") -> SimulationResult:
     """Simulate a closed loop from ``t = 0`` to ``duration``.
 
     Parameters
@@ -50,11 +54,20 @@ def simulate(loop: ct.InputOutputSystem, duration: float = 10.0, dt: float = 1e-
         Use the package's fast path (blocks composed directly, without
         python-control's per-call overhead) when one is available for this loop;
         ``False`` always uses ``ct.input_output_response`` (the reference path).
+        Only for the Python paths (``kernel="python"``, or a loop the compiled loop
+        does not support).
+    kernel : {"auto", "compiled", "python"}
+        ``"auto"`` (default): the compiled loop (:mod:`pfpa_blocks.continuous`: the same
+        functions compiled with numba, integrated by LSODA) when it supports the loop and
+        ``fast`` is True, else the Python paths; ``"compiled"`` refuses (ValueError with
+        the reason) a loop it does not support; ``"python"``: the Python paths.
 
     Returns
     -------
     SimulationResult
-        A ``ct.TimeResponseData`` with named outputs, states and inputs.
+        A ``ct.TimeResponseData`` with named outputs, states and inputs; attributes
+        ``kernel`` (``"compiled"`` or ``"python"``) and ``kernel_reason`` (why the
+        Python paths ran, or None).
 
     Raises
     ------
@@ -66,12 +79,24 @@ def simulate(loop: ct.InputOutputSystem, duration: float = 10.0, dt: float = 1e-
     X0 = initial_state(loop) if initial is None else np.asarray(initial, dtype=float)
     atol = atol_scale * state_scales(loop.state_labels)
     U = np.broadcast_to(np.asarray(f_load, dtype=float), T.shape).copy()
-    if fast and _fast_path.supports(loop):
+    if kernel not in KERNELS:
+        raise ValueError(f"kernel={kernel!r} is not known; allowed: {list(KERNELS)}")
+    compiled, reason = (continuous.support(loop, params, method) if kernel != "python"
+                        else (None, "kernel='python' was asked for"))
+    if compiled is None and kernel == "compiled":
+        raise ValueError(f"kernel='compiled' cannot run this loop: {reason}")
+    if compiled is not None and not fast:
+        compiled, reason = None, "fast=False asks for the reference path"
+    if compiled is not None:
+        res = continuous.simulate_compiled(compiled, T, U, X0, rtol, atol)
+    elif fast and _fast_path.supports(loop):
         res = _fast_path.simulate_fast(loop, T, U, X0, params=params, method=method,
                                        rtol=rtol, atol=atol)
     else:
         res = _reference_path(loop, T, U, X0, params, method, rtol, atol)
     _check_result(res, loop, duration=T[-1], message=getattr(res, "message", None))
+    res.kernel = "python" if compiled is None else "compiled"
+    res.kernel_reason = reason
     return res
 
 

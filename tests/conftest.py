@@ -11,6 +11,8 @@ import subprocess
 
 import pytest
 
+from pfpa_blocks import kernels
+
 
 def toolchain_required() -> bool:
     """True when a missing system tool must fail the test instead of skipping it."""
@@ -35,3 +37,13 @@ def require_tools(*tools: str, pkg_config: tuple = ()) -> None:
     if toolchain_required():
         pytest.fail(msg + " (CI/PFPA_REQUIRE_TOOLCHAIN set: a missing tool is a failure)")
     pytest.skip(msg)
+
+
+@pytest.fixture
+def numba_present():
+    """Skip (fail under CI=true) when numba, which the compiled kernels need, is missing."""
+    if not kernels.available():
+        msg = "numba is not installed (pip install -e '.[fast]')"
+        if toolchain_required():
+            pytest.fail(msg + " (CI: the compiled kernel must be tested)")
+        pytest.skip(msg)

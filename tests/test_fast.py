@@ -12,7 +12,8 @@ from pfpa_blocks.simulate import state_scales
 
 
 def _both(loop, duration, f_load=0.0, params=None):
-    res_fast = pb.simulate(loop, duration=duration, f_load=f_load, params=params, fast=True)
+    res_fast = pb.simulate(loop, duration=duration, f_load=f_load, params=params, fast=True,
+                           kernel="python")
     res_ct = pb.simulate(loop, duration=duration, f_load=f_load, params=params, fast=False)
     return res_fast, res_ct
 

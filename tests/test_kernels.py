@@ -14,19 +14,9 @@ import pytest
 
 import pfpa_blocks as pb
 from pfpa_blocks import controllers, discrete, kernels, physics, sampled, sensors
-from conftest import toolchain_required
 
 TR1 = pb.Trajectory(freq_hz=1.0)
 DURATION = 0.2
-
-
-@pytest.fixture
-def numba_present():
-    if not kernels.available():
-        msg = "numba is not installed (pip install -e '.[fast]')"
-        if toolchain_required():
-            pytest.fail(msg + " (CI: the compiled kernel must be tested)")
-        pytest.skip(msg)
 
 
 def _both(controller, **kw):
