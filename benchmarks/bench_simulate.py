@@ -8,7 +8,8 @@ all four timed in one run on the same machine (ratios are what matter)::
     python benchmarks/bench_simulate.py --json     # one JSON object
 
 (a) ``ct.input_output_response`` on the ``closed_loop`` system (reference path);
-(b) ``pfpa_blocks.simulate`` with the fast path (blocks composed in signal order);
+(b) ``pfpa_blocks.simulate(kernel="python")``, the Python fast path (blocks composed in
+    signal order);
 (c) ``scipy.integrate.solve_ivp`` on a flat right-hand side: the same physics functions
     (``pfpa_blocks.physics``/``controllers``) called directly, with the command filter and
     the PIDSMC action written inline (first-order filter), no block machinery;
@@ -21,7 +22,14 @@ all four timed in one run on the same machine (ratios are what matter)::
     same run) and ``max_abs_dx_sampled_compiled_m`` (same noise seed); and
     ``t_first_call_s``: the first compiled call in a fresh process with an empty numba
     cache (compile included), ``t_first_call_cached_s`` the same with the disk cache
-    filled (what every later process pays).
+    filled (what every later process pays); ``t_first_call_continuous_s`` (and
+    ``_cached_s``) the same for the first compiled continuous run after it;
+(f) the continuous loop compiled (``pb.simulate(kernel="compiled")``,
+    :mod:`pfpa_blocks.continuous`: the same functions compiled, LSODA):
+    ``t_continuous_compiled_s``, ``ratio_fast_over_compiled`` against (b) (the Python
+    fast path, ``kernel="python"``) and ``ratio_ct_over_compiled`` against (a), with
+    ``max_rel_metric_diff_continuous_compiled`` (the largest relative difference of the
+    RMS / mean / max tracking errors against (b)).
 
 All continuous runs use the package defaults: LSODA, rtol 1e-6, per-state atol.
 """
@@ -40,6 +48,7 @@ from scipy.integrate import solve_ivp
 
 import pfpa_blocks as pb
 from pfpa_blocks import blocks, controllers, physics
+from pfpa_blocks.metrics import response_metrics
 from pfpa_blocks.simulate import state_scales
 
 
@@ -92,7 +101,10 @@ def run(duration: float = 10.0, freq_hz: float = 1.0, repeat: int = 3) -> dict:
                 solve_ivp_kwargs={"rtol": 1e-6, "atol": atol})
 
     def run_fast():
-        return pb.simulate(loop, duration=duration, dt=1e-3)
+        return pb.simulate(loop, duration=duration, dt=1e-3, kernel="python")
+
+    def run_continuous_compiled():
+        return pb.simulate(loop, duration=duration, dt=1e-3, kernel="compiled")
 
     rhs = flat_rhs(loop)
 
@@ -114,12 +126,13 @@ def run(duration: float = 10.0, freq_hz: float = 1.0, repeat: int = 3) -> dict:
                                         sensor_suite="realistic", kernel="compiled")
 
     run_sampled_compiled()  # compile (or load from the disk cache) outside the timing
+    run_continuous_compiled()
 
     # rounds: each round runs all five side by side; the best time of each is kept, so a
     # burst of load from other processes does not bias one path
     runs = {"fast": run_fast, "flat": run_flat, "sampled": run_sampled,
             "sampled_exact": run_sampled_exact, "sampled_compiled": run_sampled_compiled,
-            "ct": run_ct}
+            "continuous_compiled": run_continuous_compiled, "ct": run_ct}
     times = {k: [] for k in runs}
     out = {}
     for _ in range(repeat):
@@ -131,10 +144,14 @@ def run(duration: float = 10.0, freq_hz: float = 1.0, repeat: int = 3) -> dict:
         min(times[k]) for k in ("fast", "flat", "sampled", "sampled_exact", "ct"))
     r_fast, r_flat, r_ct = out["fast"], out["flat"], out["ct"]
     t_compiled = min(times["sampled_compiled"])
+    t_continuous = min(times["continuous_compiled"])
     x_ct = np.asarray(r_ct.outputs)[list(r_ct.output_labels).index("x")]
+    m_fast = response_metrics(r_fast, t_start=min(2.0, duration / 2)).to_dict()
+    m_compiled = response_metrics(out["continuous_compiled"],
+                                  t_start=min(2.0, duration / 2)).to_dict()
     with tempfile.TemporaryDirectory() as cache:
-        t_first = first_call_time(duration, cache)
-        t_first_cached = first_call_time(duration, cache)
+        t_first, t_first_continuous = first_call_time(duration, cache)
+        t_first_cached, t_first_continuous_cached = first_call_time(duration, cache)
     return {
         "t_ct_s": t_ct, "t_fast_s": t_fast, "t_flat_s": t_flat, "t_sampled_s": t_sampled,
         "ratio_ct_over_fast": t_ct / t_fast, "ratio_fast_over_flat": t_fast / t_flat,
@@ -146,7 +163,16 @@ def run(duration: float = 10.0, freq_hz: float = 1.0, repeat: int = 3) -> dict:
         "ratio_sampled_python_over_compiled": t_sampled / t_compiled,
         "max_abs_dx_sampled_compiled_m": float(np.max(np.abs(
             out["sampled_compiled"]["x"] - out["sampled"]["x"]))),
+        "t_continuous_compiled_s": t_continuous,
+        "ratio_fast_over_compiled": t_fast / t_continuous,
+        "ratio_ct_over_compiled": t_ct / t_continuous,
+        "max_abs_dx_continuous_compiled_m": float(np.max(np.abs(
+            out["continuous_compiled"]["x"] - r_fast["x"]))),
+        "max_rel_metric_diff_continuous_compiled": max(
+            abs(m_compiled[k] / m_fast[k] - 1.0) for k in m_fast),
         "t_first_call_s": t_first, "t_first_call_cached_s": t_first_cached,
+        "t_first_call_continuous_s": t_first_continuous,
+        "t_first_call_continuous_cached_s": t_first_continuous_cached,
         "nfev_fast": int(getattr(r_fast, "nfev", -1)), "nfev_flat": int(r_flat.nfev),
         "duration_s": duration, "freq_hz": freq_hz, "output_points": n, "rounds": repeat,
         "all_times_s": times,
@@ -155,21 +181,26 @@ def run(duration: float = 10.0, freq_hz: float = 1.0, repeat: int = 3) -> dict:
 
 FIRST_CALL = """
 import time
+import pfpa_blocks as pb
 from pfpa_blocks import sampled
 t0 = time.perf_counter()
 sampled.simulate_sampled("pidsmc", duration={duration!r}, sensor_suite="realistic",
                          kernel="compiled")
-print(time.perf_counter() - t0)
+t1 = time.perf_counter()
+pb.simulate(pb.closed_loop("pidsmc"), duration={duration!r}, kernel="compiled")
+print(t1 - t0, time.perf_counter() - t1)
 """
 
 
-def first_call_time(duration: float, cache_dir: str) -> float:
-    """Seconds of the first compiled realistic PIDSMC run in a fresh process whose numba
-    cache is ``cache_dir`` (empty: compile included; filled: loaded from disk)."""
+def first_call_time(duration: float, cache_dir: str) -> tuple:
+    """Seconds of the first compiled realistic PIDSMC sampled-data run, then of the first
+    compiled continuous PIDSMC run, in a fresh process whose numba cache is
+    ``cache_dir`` (empty: compile included; filled: loaded from disk)."""
     env = {**os.environ, "NUMBA_CACHE_DIR": cache_dir}
     proc = subprocess.run([sys.executable, "-c", FIRST_CALL.format(duration=duration)],
                           capture_output=True, text=True, env=env, check=True)
-    return float(proc.stdout.split()[-1])
+    sampled_s, continuous_s = proc.stdout.split()[-2:]
+    return float(sampled_s), float(continuous_s)
 
 
 def main(argv=None) -> int:
@@ -193,6 +224,12 @@ def main(argv=None) -> int:
           f"(python/compiled = {r['ratio_sampled_python_over_compiled']:.0f}, max |dx| = "
           f"{r['max_abs_dx_sampled_compiled_m']:.1e} m; first call in a fresh process "
           f"{r['t_first_call_s']:.1f} s, {r['t_first_call_cached_s']:.1f} s cached)")
+    print(f"(f) continuous, compiled     : {r['t_continuous_compiled_s']:8.3f} s  "
+          f"(fast/compiled = {r['ratio_fast_over_compiled']:.1f}, ct/compiled = "
+          f"{r['ratio_ct_over_compiled']:.1f}, metrics within "
+          f"{100 * r['max_rel_metric_diff_continuous_compiled']:.3f} %; first call "
+          f"{r['t_first_call_continuous_s']:.1f} s, "
+          f"{r['t_first_call_continuous_cached_s']:.1f} s cached)")
     print(f"a/b = {r['ratio_ct_over_fast']:.2f}   b/c = {r['ratio_fast_over_flat']:.2f}   "
           f"d/b = {r['ratio_sampled_over_fast']:.2f}")
     print(f"max |x_ct - x_fast| = {r['max_abs_dx_m']:.3e} m   "

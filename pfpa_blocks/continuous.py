@@ -32,11 +32,12 @@ import numpy as np
 from scipy.integrate import odeint
 
 from . import blocks, controllers, kernels, pid
-from .kernels import (IDEAL_VALVE, PID_LAW, SMC_LAW, UNUSED_PID_GAINS, UNUSED_SMC_GAINS,
-                      PIDGainsRecord, PlantRecord, SMCGainsRecord, TrajectoryRecord,
-                      as_record, compiled)
+from .kernels import (IDEAL_VALVE, PID_LAW, PID_SIZE, PLANT_SIZE, SMC_LAW, SMC_SIZE,
+                      TRAJECTORY_SIZE, UNUSED_PID_GAINS, UNUSED_SMC_GAINS, PIDGainsRecord,
+                      PlantRecord, SMCGainsRecord, TrajectoryRecord, as_record, compiled,
+                      flat)
 from .params import PlantParams
-from .physics import acceleration
+from .physics import acceleration, plant_derivatives
 from .results import SimulationResult
 
 __all__ = ["KINDS", "SIGNALS", "ContinuousKernel", "support", "simulate_compiled",
@@ -62,7 +63,8 @@ def loop_evaluate(t, X, dX, T, U, law, smc_gains, pid_gains, model, trajectory, 
     ``fA..fD`` the command filter's state-space matrices (``C``, ``D``: rows ``y`` and
     ``dy/dt``), ``order`` its states (0: no filter); ``index = (i_law, i_filter,
     i_action)`` the first state of the law, the filter and the action integral;
-    ``side`` the valve and plant constants of :func:`pfpa_blocks.kernels.side_rhs`.
+    ``side`` the valve and plant constants of :func:`pfpa_blocks.kernels.side_rhs`
+    (the valve's flow into the plant, with the loop's own ``u`` and load).
     """
     valve_plant, plant, valve_kind, tau, deadband, i_spool, ix, iv, ip = side
     i_law, i_filter, i_action = index
@@ -94,43 +96,46 @@ def loop_evaluate(t, X, dX, T, U, law, smc_gains, pid_gains, model, trajectory, 
     if post[0]:
         u = controllers.action_output(y, X[i_action], y_dot, post[1], post[2])
         dX[i_action] = y
-    ext = (u, f_load, valve_plant, plant, valve_kind, tau, deadband, i_spool, ix, iv, ip)
-    rates = kernels.side_rhs(t, X, ext)
-    dX[ix] = rates[ix]
-    dX[iv] = rates[iv]
-    dX[ip] = rates[ip]
     mdot = kernels.valve_flow(X, u, valve_plant, valve_kind, deadband, i_spool, ip)
+    dX[ix], dX[iv], dX[ip] = plant_derivatives(x, v, p, mdot, plant, f_load)
     return (x, v, a, p, xd, xd1, xd2, xd3, u_c, u, mdot, s)
 
 
-def records(numbers):
-    """The arguments of :func:`loop_evaluate` from :attr:`ContinuousKernel.numbers`, the
-    same values with each record as a plain tuple (a plain tuple passes from Python to
-    compiled code in well under a microsecond, a namedtuple in tens: the right-hand
-    side is called ~85,000 times a run)."""
-    (law, smc_gains, pid_gains, model, trajectory, post, fA, fB, fC, fD, order, index,
-     side) = numbers
-    plant, valve_kind, tau, deadband, i_spool, ix, iv, ip = side
-    plant = PlantRecord(*plant)  # the valve block and the plant block read the same one
-    return (law, SMCGainsRecord(*smc_gains), PIDGainsRecord(*pid_gains), PlantRecord(*model),
-            TrajectoryRecord(*trajectory), post, fA, fB, fC, fD, order, index,
-            (plant, plant, valve_kind, tau, deadband, i_spool, ix, iv, ip))
+def records(P, shape):
+    """The arguments of :func:`loop_evaluate` after ``T, U`` from the numbers ``P`` and
+    the integers ``shape`` of :class:`ContinuousKernel`."""
+    law, post_on, order, i_law, i_filter, i_action, ix, iv, ip = shape
+    o_model = SMC_SIZE + PID_SIZE
+    o_trajectory = o_model + PLANT_SIZE
+    o_plant = o_trajectory + TRAJECTORY_SIZE
+    o_filter = o_plant + PLANT_SIZE + 2
+    n = max(order, 1)
+    fA = P[o_filter:o_filter + n * n].reshape((n, n))
+    fB = P[o_filter + n * n:o_filter + n * n + n]
+    fC = P[o_filter + n * n + n:o_filter + n * n + 3 * n].reshape((2, n))
+    fD = P[o_filter + n * n + 3 * n:o_filter + n * n + 3 * n + 2]
+    plant = kernels.plant_from(P, o_plant)  # the valve block and the plant read the same
+    post = (post_on == 1, P[o_plant + PLANT_SIZE], P[o_plant + PLANT_SIZE + 1])
+    return (law, kernels.smc_gains_from(P, 0), kernels.pid_gains_from(P, SMC_SIZE),
+            kernels.plant_from(P, o_model), kernels.trajectory_from(P, o_trajectory), post,
+            fA, fB, fC, fD, order, (i_law, i_filter, i_action),
+            (plant, plant, IDEAL_VALVE, 0.0, 0.0, 0, ix, iv, ip))
 
 
-def loop_rhs(t, X, T, U, numbers):
-    """dX/dt of the loop; ``numbers`` as :attr:`ContinuousKernel.numbers`."""
+def loop_rhs(t, X, T, U, P, shape):
+    """dX/dt of the loop; ``P, shape`` as :class:`ContinuousKernel`."""
     (law, smc_gains, pid_gains, model, trajectory, post, fA, fB, fC, fD, order, index,
-     side) = records(numbers)
+     side) = records(P, shape)
     dX = np.empty_like(X)
     loop_evaluate(t, X, dX, T, U, law, smc_gains, pid_gains, model, trajectory, post,
                   fA, fB, fC, fD, order, index, side)
     return dX
 
 
-def loop_outputs(times, states, T, U, numbers):
+def loop_outputs(times, states, T, U, P, shape):
     """The signals :data:`SIGNALS` (rows) at each time point (columns) of a run."""
     (law, smc_gains, pid_gains, model, trajectory, post, fA, fB, fC, fD, order, index,
-     side) = records(numbers)
+     side) = records(P, shape)
     n = times.shape[0]
     out = np.empty((12, n))
     dX = np.empty(states.shape[0])
@@ -146,20 +151,21 @@ def loop_outputs(times, states, T, U, numbers):
 class ContinuousKernel:
     """The constants of one compiled continuous run (built by :func:`support`).
 
-    ``numbers``: the arguments of :func:`loop_evaluate` after ``T, U``, each parameter
-    record as a plain tuple of floats (:func:`records` rebuilds them)."""
+    ``P``: every number of the run in one float array (the SMC gains, the PID gains, the
+    model, the trajectory, the plant -- each laid flat by :func:`kernels.flat` -- the
+    PIDSMC action's ``ki, kd``, and the command filter's ``A, B, C, D``); ``shape``: the
+    integers (law kind, action on, filter order, first state of the law, the filter and
+    the action, and of the plant's x, v, p). :func:`records` rebuilds the records in
+    compiled code; a float array and a tuple of ints pass from Python in well under a
+    microsecond, which matters at ~85,000 right-hand sides a run."""
 
-    def __init__(self, loop, numbers: tuple):
-        self.loop, self.numbers = loop, numbers
-
-    def rhs(self):
-        """``f(t, X, T, U)``: the compiled right-hand side with this loop's constants."""
-        fn, numbers = compiled(loop_rhs), self.numbers
-        return lambda t, X, T, U: fn(t, X, T, U, numbers)
+    def __init__(self, loop, P: np.ndarray, shape: tuple):
+        self.loop, self.P, self.shape = loop, P, shape
 
     def outputs(self, times, states, T, U) -> np.ndarray:
         """The loop's outputs (``loop.output_labels``) at ``times``."""
-        sig = compiled(loop_outputs)(times, np.ascontiguousarray(states), T, U, self.numbers)
+        sig = compiled(loop_outputs)(times, np.ascontiguousarray(states), T, U, self.P,
+                                     self.shape)
         return sig[[SIGNALS.index(lbl) for lbl in self.loop.output_labels]]
 
 
@@ -205,24 +211,23 @@ def support(loop, params=None, method: str = "LSODA"):
     if not isinstance(plant, PlantParams) or not isinstance(model, PlantParams):
         return None, "params 'plant' or 'model' is not a PlantParams"
     if filt is not None:
-        fA, fB = np.asarray(filt.A, float), np.asarray(filt.B, float)[:, 0].copy()
-        fC, fD = np.asarray(filt.C, float), np.asarray(filt.D, float)[:, 0].copy()
+        fA, fB = np.asarray(filt.A, float), np.asarray(filt.B, float)[:, 0]
+        fC, fD = np.asarray(filt.C, float), np.asarray(filt.D, float)[:, 0]
     else:
         fA, fB, fC, fD = np.zeros((1, 1)), np.zeros(1), np.zeros((2, 1)), np.zeros(2)
-    if law == SMC_LAW:
-        smc_gains, pid_gains = as_record(prm["gains"], SMCGainsRecord), UNUSED_PID_GAINS
-    else:
-        smc_gains, pid_gains = UNUSED_SMC_GAINS, as_record(prm["pid_gains"], PIDGainsRecord)
-    action = prm.get("action_gains")
-    post = (True, float(action.ki), float(action.kd)) if post_on else (False, 0.0, 0.0)
-    index = (0, len(law_states), len(law_states) + order)
-    plant_numbers = tuple(as_record(plant, PlantRecord))
-    side = (plant_numbers, IDEAL_VALVE, 0.0, 0.0, 0,
-            *(labels.index(f"plant_{q}") for q in ("x", "v", "p")))
-    numbers = (law, tuple(smc_gains), tuple(pid_gains), tuple(as_record(model, PlantRecord)),
-               tuple(as_record(prm["trajectory"], TrajectoryRecord)), post, fA, fB, fC, fD,
-               order, index, side)
-    return ContinuousKernel(loop, numbers), None
+    smc_gains = prm["gains"] if law == SMC_LAW else UNUSED_SMC_GAINS
+    pid_gains = prm["pid_gains"] if law == PID_LAW else UNUSED_PID_GAINS
+    action = prm.get("action_gains") if post_on else None
+    numbers = (flat(as_record(smc_gains, SMCGainsRecord))
+               + flat(as_record(pid_gains, PIDGainsRecord)) + flat(as_record(model, PlantRecord))
+               + flat(as_record(prm["trajectory"], TrajectoryRecord))
+               + flat(as_record(plant, PlantRecord))
+               + ([float(action.ki), float(action.kd)] if post_on else [0.0, 0.0]))
+    P = np.concatenate([np.asarray(numbers), fA.ravel(), fB, fC.ravel(), fD])
+    nl = len(law_states)
+    shape = (law, int(post_on), order, 0, nl, nl + order,
+             *(labels.index(f"plant_{q}") for q in ("x", "v", "p")))
+    return ContinuousKernel(loop, P, shape), None
 
 
 def simulate_compiled(kernel: ContinuousKernel, T, U, X0, rtol: float, atol) -> SimulationResult:
@@ -235,9 +240,9 @@ def simulate_compiled(kernel: ContinuousKernel, T, U, X0, rtol: float, atol) -> 
     loop = kernel.loop
     T = np.ascontiguousarray(T, dtype=float)
     U = np.ascontiguousarray(np.asarray(U, dtype=float).reshape(-1))
-    rhs = kernel.rhs()
     with np.errstate(all="ignore"):
-        Y, info = odeint(rhs, np.asarray(X0, dtype=float), T, args=(T, U), tfirst=True,
+        Y, info = odeint(compiled(loop_rhs), np.asarray(X0, dtype=float), T,
+                         args=(T, U, kernel.P, kernel.shape), tfirst=True,
                          rtol=rtol, atol=atol, full_output=True, mxstep=100_000)
         ok = info["message"].startswith("Integration successful")
         states = np.ascontiguousarray(Y.T)

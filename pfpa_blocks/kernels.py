@@ -92,7 +92,9 @@ def compiled(func):
     _COMPILED[func] = None  # recursion guard
     for name in src.__code__.co_names:
         value = env.get(name)
-        if _is_package_function(value):
+        if value is fixed_tuple:  # numba's intrinsic for what fixed_tuple does in Python
+            env[name] = importlib.import_module("numba.np.unsafe.ndarray").to_fixed_tuple
+        elif _is_package_function(value):
             env[name] = compiled(value)
         elif isinstance(value, types.ModuleType) and value.__name__.startswith(_PACKAGE):
             env[name] = _compiled_module(value, src.__code__.co_names)
@@ -137,6 +139,18 @@ TrajectoryRecord = _record_type(Trajectory, "TrajectoryRecord")
 PIDGainsRecord.__doc__ = "A :class:`PIDGains` as numbers, for the compiled PID."
 TrajectoryRecord.__doc__ = "A :class:`Trajectory` as numbers, for the compiled reference."
 
+# Records laid flat in one float array: a float array passes from Python into compiled
+# code in ~0.3 us, a namedtuple of records in tens of us (a continuous run calls its
+# right-hand side ~85,000 times). The plant's one tuple field (the stiffness polynomial)
+# sits in place: PLANT_HEAD numbers before it, PLANT_POLY in it, PLANT_TAIL after.
+PLANT_HEAD = PlantRecord._fields.index("stiffness_poly")
+PLANT_POLY = len(PlantParams().stiffness_poly)
+PLANT_TAIL = len(PlantRecord._fields) - PLANT_HEAD - 1
+PLANT_SIZE = PLANT_HEAD + PLANT_POLY + PLANT_TAIL
+SMC_SIZE = len(SMCGainsRecord._fields)
+PID_SIZE = len(PIDGainsRecord._fields)
+TRAJECTORY_SIZE = len(TrajectoryRecord._fields)
+
 
 def as_record(obj, record):
     """A parameter dataclass as the namedtuple ``record`` of floats (tuples of floats for
@@ -145,6 +159,43 @@ def as_record(obj, record):
     def number(value):
         return tuple(float(v) for v in value) if isinstance(value, tuple) else float(value)
     return record(*(number(getattr(obj, name)) for name in record._fields))
+
+
+def flat(record) -> list:
+    """A record's numbers in field order, tuple fields expanded (see :data:`PLANT_SIZE`)."""
+    out = []
+    for value in record:
+        out.extend(value if isinstance(value, tuple) else (value,))
+    return out
+
+
+def fixed_tuple(array, n):
+    """The first ``n`` numbers of ``array`` as a tuple (numba's ``to_fixed_tuple`` in
+    compiled code, where ``n`` is a constant)."""
+    return tuple(float(v) for v in array[:n])
+
+
+def plant_from(P, o):
+    """The :class:`PlantRecord` laid flat in ``P`` from index ``o`` (:func:`flat`)."""
+    head = fixed_tuple(P[o:o + PLANT_HEAD], PLANT_HEAD)
+    poly = fixed_tuple(P[o + PLANT_HEAD:o + PLANT_HEAD + PLANT_POLY], PLANT_POLY)
+    tail = fixed_tuple(P[o + PLANT_HEAD + PLANT_POLY:o + PLANT_SIZE], PLANT_TAIL)
+    return PlantRecord(*(head + (poly,) + tail))
+
+
+def smc_gains_from(P, o):
+    """The :class:`SMCGainsRecord` in ``P`` from index ``o``."""
+    return SMCGainsRecord(*fixed_tuple(P[o:o + SMC_SIZE], SMC_SIZE))
+
+
+def pid_gains_from(P, o):
+    """The :class:`PIDGainsRecord` in ``P`` from index ``o``."""
+    return PIDGainsRecord(*fixed_tuple(P[o:o + PID_SIZE], PID_SIZE))
+
+
+def trajectory_from(P, o):
+    """The :class:`TrajectoryRecord` in ``P`` from index ``o``."""
+    return TrajectoryRecord(*fixed_tuple(P[o:o + TRAJECTORY_SIZE], TRAJECTORY_SIZE))
 
 
 # --- the composition: plant side and tick ----------------------------------------------
