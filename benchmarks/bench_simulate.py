@@ -29,7 +29,11 @@ all four timed in one run on the same machine (ratios are what matter)::
     ``t_continuous_compiled_s``, ``ratio_fast_over_compiled`` against (b) (the Python
     fast path, ``kernel="python"``) and ``ratio_ct_over_compiled`` against (a), with
     ``max_rel_metric_diff_continuous_compiled`` (the largest relative difference of the
-    RMS / mean / max tracking errors against (b)).
+    RMS / mean / max tracking errors against (b));
+(g) ``sweep`` over 256 realistic PIDSMC mismatch cases of 5 s (compiled batches,
+    :mod:`pfpa_blocks.batch`): ``t_sweep_256_s``, and
+    ``ratio_sweep_python_over_compiled``: 256 times the Python sampled path's time per
+    case (measured on two of the same cases) over ``t_sweep_256_s``.
 
 All continuous runs use the package defaults: LSODA, rtol 1e-6, per-state atol.
 """
@@ -47,8 +51,9 @@ import numpy as np
 from scipy.integrate import solve_ivp
 
 import pfpa_blocks as pb
-from pfpa_blocks import blocks, controllers, physics
+from pfpa_blocks import blocks, controllers, physics, sampled
 from pfpa_blocks.metrics import response_metrics
+from pfpa_blocks.sweep import SweepConfig, mismatch_cases, sweep
 from pfpa_blocks.simulate import state_scales
 
 
@@ -81,7 +86,6 @@ def flat_rhs(loop):
 
 def run(duration: float = 10.0, freq_hz: float = 1.0, repeat: int = 3) -> dict:
     import control as ct
-    from pfpa_blocks import sampled
 
     traj = pb.Trajectory(freq_hz=freq_hz)
     loop = pb.closed_loop("pidsmc", trajectory=traj)
@@ -145,6 +149,7 @@ def run(duration: float = 10.0, freq_hz: float = 1.0, repeat: int = 3) -> dict:
     r_fast, r_flat, r_ct = out["fast"], out["flat"], out["ct"]
     t_compiled = min(times["sampled_compiled"])
     t_continuous = min(times["continuous_compiled"])
+    sweep_times = sweep_timing(min(5.0, duration))
     x_ct = np.asarray(r_ct.outputs)[list(r_ct.output_labels).index("x")]
     m_fast = response_metrics(r_fast, t_start=min(2.0, duration / 2)).to_dict()
     m_compiled = response_metrics(out["continuous_compiled"],
@@ -170,6 +175,7 @@ def run(duration: float = 10.0, freq_hz: float = 1.0, repeat: int = 3) -> dict:
             out["continuous_compiled"]["x"] - r_fast["x"]))),
         "max_rel_metric_diff_continuous_compiled": max(
             abs(m_compiled[k] / m_fast[k] - 1.0) for k in m_fast),
+        **sweep_times,
         "t_first_call_s": t_first, "t_first_call_cached_s": t_first_cached,
         "t_first_call_continuous_s": t_first_continuous,
         "t_first_call_continuous_cached_s": t_first_continuous_cached,
@@ -177,6 +183,33 @@ def run(duration: float = 10.0, freq_hz: float = 1.0, repeat: int = 3) -> dict:
         "duration_s": duration, "freq_hz": freq_hz, "output_points": n, "rounds": repeat,
         "all_times_s": times,
     }
+
+
+def sweep_timing(duration: float, n_cases: int = 256, n_python: int = 2) -> dict:
+    """Wall time of ``sweep`` over ``n_cases`` realistic PIDSMC mismatch cases of
+    ``duration`` s (compiled batches on all cores), and the Python sampled path's time
+    per case measured on the first ``n_python`` of the same cases, one by one."""
+    cases = mismatch_cases(n_cases, seed=2026)
+    kw = dict(controller="pidsmc", setting="realistic", freq_hz=1.0, duration=duration,
+              t_start=min(1.0, duration / 2), progress=False)
+    sweep(cases[:2], **kw)  # load the compiled batch outside the timing
+    t0 = time.perf_counter()
+    table = sweep(cases, **kw)
+    t_sweep = time.perf_counter() - t0
+    config = SweepConfig("pidsmc", "realistic", 1.0, duration, kw["t_start"])
+    per_case = []
+    for case in cases[:n_python]:
+        t0 = time.perf_counter()
+        sampled.simulate_sampled("pidsmc", plant=case.plant(config.nominal),
+                                 model=config.nominal, trajectory=pb.Trajectory(freq_hz=1.0),
+                                 sensor_suite="realistic", duration=duration,
+                                 seed=case.seed, kernel="python")
+        per_case.append(time.perf_counter() - t0)
+    t_python = float(np.mean(per_case))
+    return {"t_sweep_256_s": t_sweep, "sweep_cases": n_cases, "sweep_duration_s": duration,
+            "sweep_failed_cases": sum(1 for r in table if not r["ok"]),
+            "t_sweep_python_per_case_s": t_python,
+            "ratio_sweep_python_over_compiled": t_python * n_cases / t_sweep}
 
 
 FIRST_CALL = """
@@ -230,6 +263,9 @@ def main(argv=None) -> int:
           f"{100 * r['max_rel_metric_diff_continuous_compiled']:.3f} %; first call "
           f"{r['t_first_call_continuous_s']:.1f} s, "
           f"{r['t_first_call_continuous_cached_s']:.1f} s cached)")
+    print(f"(g) sweep, {r['sweep_cases']} realistic cases of {r['sweep_duration_s']:g} s: "
+          f"{r['t_sweep_256_s']:.2f} s (Python {r['t_sweep_python_per_case_s']:.2f} s per "
+          f"case: python/compiled = {r['ratio_sweep_python_over_compiled']:.0f})")
     print(f"a/b = {r['ratio_ct_over_fast']:.2f}   b/c = {r['ratio_fast_over_flat']:.2f}   "
           f"d/b = {r['ratio_sampled_over_fast']:.2f}")
     print(f"max |x_ct - x_fast| = {r['max_abs_dx_m']:.3e} m   "

@@ -82,7 +82,8 @@ def compiled(func):
     refers to are re-bound to their compiled twins (a module to a namespace of them),
     and numeric's array-aware helpers to their scalar cores. ``cache=True`` keeps the
     machine code on disk; ``error_model="numpy"`` gives IEEE results (inf, NaN) where
-    Python would raise, as ``np.errstate(all="ignore")`` does for the Python path.
+    Python would raise, as ``np.errstate(all="ignore")`` does for the Python path;
+    ``nogil=True`` lets Python threads run twins side by side (:mod:`pfpa_blocks.batch`).
     """
     if func in _COMPILED:
         return _COMPILED[func]
@@ -92,8 +93,9 @@ def compiled(func):
     _COMPILED[func] = None  # recursion guard
     for name in src.__code__.co_names:
         value = env.get(name)
-        if value is fixed_tuple:  # numba's intrinsic for what fixed_tuple does in Python
-            env[name] = importlib.import_module("numba.np.unsafe.ndarray").to_fixed_tuple
+        if isinstance(value, types.FunctionType) and value in _STANDINS:  # numba's own version of what the Python function does
+            module, attr = _STANDINS[value]
+            env[name] = getattr(importlib.import_module(module), attr)
         elif _is_package_function(value):
             env[name] = compiled(value)
         elif isinstance(value, types.ModuleType) and value.__name__.startswith(_PACKAGE):
@@ -108,7 +110,7 @@ def compiled(func):
     twin = types.FunctionType(src.__code__, env, src.__name__, src.__defaults__, cells)
     twin.__qualname__, twin.__module__ = qualname, src.__module__
     try:
-        jitted = numba.njit(cache=True, error_model="numpy")(twin)
+        jitted = numba.njit(cache=True, error_model="numpy", nogil=True)(twin)
     finally:
         _COMPILED.pop(func, None)
     _COMPILED[func] = jitted
@@ -173,6 +175,10 @@ def fixed_tuple(array, n):
     """The first ``n`` numbers of ``array`` as a tuple (numba's ``to_fixed_tuple`` in
     compiled code, where ``n`` is a constant)."""
     return tuple(float(v) for v in array[:n])
+
+
+#: Python functions whose compiled twin is numba's own (module, name).
+_STANDINS = {fixed_tuple: ("numba.np.unsafe.ndarray", "to_fixed_tuple")}
 
 
 def plant_from(P, o):

@@ -6,8 +6,12 @@ pressure (default +/-20 %). Each case is one simulation in any setting (``"ideal
 continuous, ``"sampled"`` 1 kHz, ``"realistic"`` 1 kHz with sensors and valve); the
 result is a tidy table, one row per case.
 
-Runs on any :class:`concurrent.futures.Executor` (default: a local process pool over all
-cores); a Dask cluster's ``client.get_executor()`` works unchanged. The case parameters
+The sampled-data settings run compiled in batches of :data:`BATCH_CASES` cases
+(:mod:`pfpa_blocks.batch`: one compiled call per batch, on all cores of this process by
+default); the continuous setting one case per task. Any
+:class:`concurrent.futures.Executor` can run the tasks (default for the continuous
+setting, or without numba: a local process pool over all cores); a Dask cluster's
+``client.get_executor()`` works unchanged. The case parameters
 and each case's noise seed are drawn up front from one seed, so the table does not
 depend on the executor, the number of workers or the completion order::
 
@@ -30,9 +34,11 @@ from dataclasses import dataclass, field
 
 import numpy as np
 
+from . import kernels
+from .batch import BatchUnsupported, simulate_sampled_batch
 from .experiments import SETTINGS
 from .loops import closed_loop
-from .metrics import response_metrics
+from .metrics import response_metrics, tracking_metrics
 from .params import PlantParams, Trajectory, check_range
 from .sampled import simulate_sampled
 from .simulate import simulate
@@ -142,11 +148,28 @@ class SweepConfig:
         check_range("t_start", self.t_start, 0.0, self.duration, low_open=False)
 
 
-def run_case(case: Case, config: SweepConfig) -> dict:
-    """Simulate one case and return its row (metrics in mm; NaN and ``error`` on failure)."""
+def _row(case: Case, config: SweepConfig) -> dict:
+    """A case's row before its metrics: what was simulated."""
     row = {"case": case.index, "seed": case.seed, "controller": config.controller,
            "setting": config.setting, "freq_hz": config.freq_hz, "duration_s": config.duration}
     row.update({f"{k}_factor": v for k, v in case.factors.items()})
+    return row
+
+
+def _finish(row: dict, metrics=None, error: str = "") -> dict:
+    """The row with its metrics in mm, or NaN metrics and the error."""
+    if metrics is None:
+        row.update(rms_mm=math.nan, mean_mm=math.nan, max_mm=math.nan, bias_mm=math.nan,
+                   ok=False, error=error)
+    else:
+        row.update(metrics.as_mm())
+        row.update(ok=True, error="")
+    return row
+
+
+def run_case(case: Case, config: SweepConfig) -> dict:
+    """Simulate one case and return its row (metrics in mm; NaN and ``error`` on failure)."""
+    row = _row(case, config)
     try:
         plant = case.plant(config.nominal)
         traj = Trajectory(freq_hz=config.freq_hz)
@@ -159,12 +182,44 @@ def run_case(case: Case, config: SweepConfig) -> dict:
                                    gains=config.gains, trajectory=traj,
                                    sensor_suite=config.setting, duration=config.duration,
                                    seed=case.seed)
-        row.update(response_metrics(res, config.t_start).as_mm())
-        row.update(ok=True, error="")
+        return _finish(row, response_metrics(res, config.t_start))
     except Exception as exc:  # noqa: BLE001 - a failed case is a row, not a crash
-        row.update(rms_mm=math.nan, mean_mm=math.nan, max_mm=math.nan, bias_mm=math.nan,
-                   ok=False, error=f"{type(exc).__name__}: {exc}")
-    return row
+        return _finish(row, error=f"{type(exc).__name__}: {exc}")
+
+
+def run_cases(cases, config: SweepConfig, workers: int | None = 1) -> list:
+    """The rows of several cases: a sampled-data setting as one compiled batch
+    (:func:`pfpa_blocks.batch.simulate_sampled_batch`, ``workers`` threads), the same
+    rows :func:`run_case` gives; the continuous setting, or a batch the compiled loop
+    cannot run, case by case."""
+    cases = list(cases)
+    if config.setting == "ideal":
+        return [run_case(c, config) for c in cases]
+    rows, plants, kept = {}, [], []
+    for c in cases:
+        try:
+            plants.append(c.plant(config.nominal))
+            kept.append(c)
+        except Exception as exc:  # noqa: BLE001 - a failed case is a row, not a crash
+            rows[c.index] = _finish(_row(c, config), error=f"{type(exc).__name__}: {exc}")
+    if kept:
+        try:
+            res = simulate_sampled_batch(
+                plants, [c.seed for c in kept], config.controller, model=config.nominal,
+                gains=config.gains, trajectory=Trajectory(freq_hz=config.freq_hz),
+                sensor_suite=config.setting, duration=config.duration, workers=workers)
+        except BatchUnsupported:
+            return [run_case(c, config) for c in cases]
+        for j, c in enumerate(kept):
+            row = _row(c, config)
+            rows[c.index] = (_finish(row, error=res.errors[j]) if res.errors[j] else
+                             _finish(row, tracking_metrics(res.time, res.x[j], res.xd,
+                                                           config.t_start)))
+    return [rows[c.index] for c in cases]
+
+
+#: Cases per compiled batch (one task of an executor, one progress step).
+BATCH_CASES = 32
 
 
 class SweepTable(list):
@@ -227,9 +282,11 @@ def sweep(cases, controller: str = "pidsmc", setting: str = "ideal", freq_hz: fl
     gains : optional
         Controller gains (default: the registered defaults).
     executor : concurrent.futures.Executor, optional
-        Where to run (e.g. ``dask.distributed.Client.get_executor()``). Default: a
-        ``ProcessPoolExecutor`` with ``max_workers`` (default: all cores), shut down at
-        the end.
+        Where to run the tasks (a batch of :data:`BATCH_CASES` sampled-data cases, or one
+        continuous case), e.g. ``dask.distributed.Client.get_executor()``. Default: the
+        sampled-data settings in this process, each batch compiled on ``max_workers``
+        threads (default: all cores); the continuous setting (or without numba) on a
+        ``ProcessPoolExecutor`` with ``max_workers`` processes, shut down at the end.
     progress : bool
         Show a progress bar on stderr (tqdm if installed).
 
@@ -244,18 +301,31 @@ def sweep(cases, controller: str = "pidsmc", setting: str = "ideal", freq_hz: fl
     cases = list(cases)
     config = SweepConfig(controller, setting, freq_hz, duration, t_start,
                          PlantParams() if nominal is None else nominal, gains)
+    size = 1 if setting == "ideal" else BATCH_CASES
+    chunks = [cases[i:i + size] for i in range(0, len(cases), size)]
+    bar = _progress(len(cases), progress, f"sweep {controller}/{setting}")
+    rows = []
+    if executor is None and setting != "ideal" and kernels.available():
+        try:  # in this process: each batch on all cores (compiled code runs without the GIL)
+            for chunk in chunks:
+                rows += run_cases(chunk, config, workers=max_workers)
+                if bar is not None:
+                    bar.update(len(chunk))
+        finally:
+            if bar is not None:
+                bar.close()
+        return SweepTable(sorted(rows, key=lambda r: r["case"]))
     own = executor is None
     if own:
         workers = max_workers or os.cpu_count() or 1
         executor = cf.ProcessPoolExecutor(max_workers=workers)
-    bar = _progress(len(cases), progress, f"sweep {controller}/{setting}")
-    rows = []
     try:
-        futures = [executor.submit(run_case, c, config) for c in cases]
+        futures = [executor.submit(run_cases, chunk, config) for chunk in chunks]
         for fut in cf.as_completed(futures):
-            rows.append(fut.result())
+            done = fut.result()
+            rows += done
             if bar is not None:
-                bar.update(1)
+                bar.update(len(done))
     finally:
         if bar is not None:
             bar.close()
