@@ -135,6 +135,7 @@ nav:
       - results: api/results.md
       - simulate: api/simulate.md
       - fast: api/fast.md
+      - continuous: api/continuous.md
       - linear: api/linear.md
       - pid: api/pid.md
       - analysis: api/analysis.md
@@ -149,6 +150,8 @@ nav:
       - simulated_logs: api/simulated_logs.md
       - identify_cli: api/identify_cli.md
       - sweep: api/sweep.md
+      - batch: api/batch.md
+      - tuning: api/tuning.md
       - metrics: api/metrics.md
       - experiments: api/experiments.md
       - cli: api/cli.md

@@ -33,7 +33,9 @@ all four timed in one run on the same machine (ratios are what matter)::
 (g) ``sweep`` over 256 realistic PIDSMC mismatch cases of 5 s (compiled batches,
     :mod:`pfpa_blocks.batch`): ``t_sweep_256_s``, and
     ``ratio_sweep_python_over_compiled``: 256 times the Python sampled path's time per
-    case (measured on two of the same cases) over ``t_sweep_256_s``.
+    case (measured on two of the same cases) over ``t_sweep_256_s``;
+(h) ``t_widget_update_s``: one update of the tuning panel of labs 03 and 04
+    (:mod:`pfpa_blocks.tuning`: 4 s of realistic PIDSMC, its metrics and the redraw), warm.
 
 All continuous runs use the package defaults: LSODA, rtol 1e-6, per-state atol.
 """
@@ -47,13 +49,17 @@ import sys
 import tempfile
 import time
 
+import matplotlib
 import numpy as np
 from scipy.integrate import solve_ivp
+
+matplotlib.use("Agg")  # the tuning panel's redraw, off screen
 
 import pfpa_blocks as pb
 from pfpa_blocks import blocks, controllers, physics, sampled
 from pfpa_blocks.metrics import response_metrics
 from pfpa_blocks.sweep import SweepConfig, mismatch_cases, sweep
+from pfpa_blocks.tuning import Tuning, TuningPanel
 from pfpa_blocks.simulate import state_scales
 
 
@@ -176,6 +182,7 @@ def run(duration: float = 10.0, freq_hz: float = 1.0, repeat: int = 3) -> dict:
         "max_rel_metric_diff_continuous_compiled": max(
             abs(m_compiled[k] / m_fast[k] - 1.0) for k in m_fast),
         **sweep_times,
+        "t_widget_update_s": widget_update_time(min(4.0, duration), repeat),
         "t_first_call_s": t_first, "t_first_call_cached_s": t_first_cached,
         "t_first_call_continuous_s": t_first_continuous,
         "t_first_call_continuous_cached_s": t_first_continuous_cached,
@@ -210,6 +217,19 @@ def sweep_timing(duration: float, n_cases: int = 256, n_python: int = 2) -> dict
             "sweep_failed_cases": sum(1 for r in table if not r["ok"]),
             "t_sweep_python_per_case_s": t_python,
             "ratio_sweep_python_over_compiled": t_python * n_cases / t_sweep}
+
+
+def widget_update_time(duration: float = 4.0, repeat: int = 3) -> float:
+    """Best time of one tuning-panel update (:meth:`pfpa_blocks.tuning.TuningPanel.update`:
+    ``duration`` s of realistic PIDSMC at 1 Hz, its metrics and the redraw), warm."""
+    panel = TuningPanel(Tuning(controller="pidsmc", setting="realistic", duration=duration,
+                               t_start=min(2.0, duration / 2)))
+    times = []
+    for k in range(repeat):
+        t0 = time.perf_counter()
+        panel.update(lam=120.0 + k)
+        times.append(time.perf_counter() - t0)
+    return min(times)
 
 
 FIRST_CALL = """
@@ -266,6 +286,8 @@ def main(argv=None) -> int:
     print(f"(g) sweep, {r['sweep_cases']} realistic cases of {r['sweep_duration_s']:g} s: "
           f"{r['t_sweep_256_s']:.2f} s (Python {r['t_sweep_python_per_case_s']:.2f} s per "
           f"case: python/compiled = {r['ratio_sweep_python_over_compiled']:.0f})")
+    print(f"(h) tuning panel, one update : {r['t_widget_update_s']:8.3f} s  (4 s realistic "
+          "PIDSMC, metrics, redraw)")
     print(f"a/b = {r['ratio_ct_over_fast']:.2f}   b/c = {r['ratio_fast_over_flat']:.2f}   "
           f"d/b = {r['ratio_sampled_over_fast']:.2f}")
     print(f"max |x_ct - x_fast| = {r['max_abs_dx_m']:.3e} m   "

@@ -36,7 +36,7 @@ def test_bench_simulate_runs_and_reports_the_ratios():
                 "t_first_call_s", "t_first_call_cached_s", "t_continuous_compiled_s",
                 "ratio_fast_over_compiled", "ratio_ct_over_compiled",
                 "t_first_call_continuous_s", "t_first_call_continuous_cached_s",
-                "t_sweep_256_s", "ratio_sweep_python_over_compiled"):
+                "t_sweep_256_s", "ratio_sweep_python_over_compiled", "t_widget_update_s"):
         assert out[key] > 0, key
     # the compiled continuous loop is the same LSODA run on compiled functions
     assert out["max_rel_metric_diff_continuous_compiled"] < 1e-3
