@@ -93,7 +93,7 @@ def compiled(func):
     _COMPILED[func] = None  # recursion guard
     for name in src.__code__.co_names:
         value = env.get(name)
-        if isinstance(value, types.FunctionType) and value in _STANDINS:  # numba's own version of what the Python function does
+        if isinstance(value, types.FunctionType) and value in _STANDINS:  # numba's own
             module, attr = _STANDINS[value]
             env[name] = getattr(importlib.import_module(module), attr)
         elif _is_package_function(value):

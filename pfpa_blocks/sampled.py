@@ -422,11 +422,12 @@ def simulate_sampled(controller="pidsmc", plant: PlantParams | None = None,
                 * math.sin(info.trajectory.phase)) if x0 is None else float(x0)
     state0 = {"plant_x": xs0, "plant_v": 0.0,
               "plant_p": float(equilibrium_pressure(xs0, info.plant))}
-    s = np.array([state0.get(lbl.replace(".", "_"), 0.0) for lbl in side.state_labels])
+    side_state = np.array([state0.get(lbl.replace(".", "_"), 0.0)
+                           for lbl in side.state_labels])
     ix, iv, ip = (list(side.state_labels).index(f"plant_{q}") for q in ("x", "v", "p"))
 
     noise = suite.noise(suite.rng(), n)
-    S = np.empty((len(s), n))
+    S = np.empty((len(side_state), n))
     log = np.empty((15, n))  # the compiled kernel also logs the plant's a and mdot
     kern, reason = (kernels.sampled_support(ctrl, suite, valve_sys, info.blocks["plant"],
                                             side.state_labels, integrator, user_blocks)
@@ -439,21 +440,21 @@ def simulate_sampled(controller="pidsmc", plant: PlantParams | None = None,
                 R = np.array([reference_fn(t) for t in T], dtype=float).reshape(n, 4).T
             else:
                 R = np.vstack(blocks.reference_signals(T, ref_params["trajectory"]))
-            failed = kern.run(S, log, s, xs0, T, fl, np.ascontiguousarray(R), noise, Ts,
+            failed = kern.run(S, log, side_state, xs0, T, fl, np.ascontiguousarray(R), noise, Ts,
                               substeps, suite.delay_ticks)
             if failed >= 0:
                 _raise_non_finite(side, T[failed], S[:, failed])
             plant_out = {"x": S[ix], "v": S[iv], "a": log[13], "p": S[ip], "mdot": log[14]}
         else:
-            p = fast.plan(side, x0=s)
+            plan = fast.plan(side, x0=side_state)
             side._update_params(None)
-            ev = fast.Evaluator(p)
+            ev = fast.Evaluator(plan)
             # z indices of the plant side's v and a outputs (for exact measurements)
-            zi = {q: int(np.flatnonzero(p.output_map[idx[q]])[0]) for q in ("v", "a")}
-            _python_loop(ctrl, suite, side, ev, S, log, s, xs0, T, fl, noise, Ts,
+            zi = {q: int(np.flatnonzero(plan.output_map[idx[q]])[0]) for q in ("v", "a")}
+            _python_loop(ctrl, suite, side, ev, S, log, side_state, xs0, T, fl, noise, Ts,
                          integrator, substeps, (ix, ip, zi), info.plant.p_atm)
-            Y, ulist = fast._vector_outputs(p, ev, T, S, np.vstack([log[6], fl]))
-            out = p.output_map @ np.vstack([Y, ulist])
+            Y, ulist = fast._vector_outputs(plan, ev, T, S, np.vstack([log[6], fl]))
+            out = plan.output_map @ np.vstack([Y, ulist])
             plant_out = {q: out[i] for q, i in idx.items()}
     names = ["x", "v", "a", "p", "xd", "xd_dot", "xd_ddot", "xd_dddot", "u_c", "u_f", "u",
              "s", "mdot", "x_meas", "p_meas", "x_est", "v_est", "a_est"]
@@ -477,7 +478,7 @@ def _raise_non_finite(side, t, state):
                           f"(non-finite state); last good state: {where}")
 
 
-def _python_loop(ctrl, suite, side, ev, S, log, s, x0, T, fl, noise, Ts, integrator,
+def _python_loop(ctrl, suite, side, ev, S, log, side_state, x0, T, fl, noise, Ts, integrator,
                  substeps, indices, p_atm_true):
     """The sampled-data loop in Python: :func:`controller_step` every tick, the plant
     side between ticks (RK4 or ``solve_ivp``). Fills ``S`` and ``log`` in place."""
@@ -489,7 +490,7 @@ def _python_loop(ctrl, suite, side, ev, S, log, s, x0, T, fl, noise, Ts, integra
     need_exact = ctrl.estimator is None
     u_prev = 0.0
     for k in range(n):
-        S[:, k] = s
+        S[:, k] = side_state
         j = max(k - delay, 0)
         xm, pm = suite.measure_with_noise(S[ix, j], S[ip, j], noise[k, 0], noise[k, 1],
                                           p_atm_true)
@@ -506,13 +507,13 @@ def _python_loop(ctrl, suite, side, ev, S, log, s, x0, T, fl, noise, Ts, integra
             break
         u_ext = np.array([u, fl[k]])
         if integrator == "rk4":
-            s = rk4_tick(rhs, T[k], s, u_ext, Ts, substeps)
+            side_state = rk4_tick(rhs, T[k], side_state, u_ext, Ts, substeps)
         else:
-            sol = solve_ivp(lambda t, y: rhs(t, y, u_ext), (T[k], T[k] + Ts), s,
+            sol = solve_ivp(lambda t, y: rhs(t, y, u_ext), (T[k], T[k] + Ts), side_state,
                             method=integrator, rtol=1e-10,
-                            atol=1e-10 * np.maximum(np.abs(s), 1e-3))
+                            atol=1e-10 * np.maximum(np.abs(side_state), 1e-3))
             if not sol.success:
                 raise SimulationError(f"solve_ivp failed at t={T[k]:.6g} s: {sol.message}")
-            s = sol.y[:, -1]
-        if not np.all(np.isfinite(s)):
+            side_state = sol.y[:, -1]
+        if not np.all(np.isfinite(side_state)):
             _raise_non_finite(side, T[k], S[:, k])
