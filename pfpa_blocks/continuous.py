@@ -9,8 +9,9 @@ loop is stiff (its derivative action after the filter), about 85,000 evaluations
 PIDSMC action, valve and plant -- is :func:`loop_evaluate`, which calls the package's
 own functions (:func:`pfpa_blocks.blocks.reference_at`, :func:`controllers.smc_law`,
 :func:`pid.pid_output`/:func:`pid.pid_rates`, :func:`controllers.action_output`,
-:func:`pfpa_blocks.kernels.side_rhs` for the valve into the plant) and is compiled with
-them by :func:`pfpa_blocks.kernels.compiled` (no second copy of any equation). The
+:func:`pfpa_blocks.kernels.valve_flow` into :func:`pfpa_blocks.physics.plant_derivatives`)
+and is compiled with them by :func:`pfpa_blocks.kernels.compiled` (no second copy of any
+equation). The
 command filter is the block's own ``ct.StateSpace`` matrices, ``dx = A x + B u``,
 ``y = C x + D u``.
 
@@ -21,7 +22,7 @@ Why not a numba-native integrator: ``docs/architecture.md``.
 
 :func:`support` says whether a loop runs here and, if not, why (a replaced block, a
 user-registered controller, a method other than LSODA, numba missing); then
-:func:`pfpa_blocks.simulate` uses python-control's interconnection.
+:func:`pfpa_blocks.simulate` uses the fast path or python-control's interconnection.
 """
 from __future__ import annotations
 
@@ -52,6 +53,7 @@ KINDS = {"smc": (SMC_LAW, False, ("smc_int_e",)),
          "pidsmc": (SMC_LAW, True, ("smc_int_e",)),
          "pid": (PID_LAW, False, ("pid_I", "pid_z"))}
 
+
 def loop_evaluate(t, X, dX, T, U, law, smc_gains, pid_gains, model, trajectory, post,
                   fA, fB, fC, fD, order, index, side):
     """The loop at time ``t`` [s] and state ``X``: fills ``dX`` and returns the signals
@@ -63,8 +65,8 @@ def loop_evaluate(t, X, dX, T, U, law, smc_gains, pid_gains, model, trajectory, 
     ``fA..fD`` the command filter's state-space matrices (``C``, ``D``: rows ``y`` and
     ``dy/dt``), ``order`` its states (0: no filter); ``index = (i_law, i_filter,
     i_action)`` the first state of the law, the filter and the action integral;
-    ``side`` the valve and plant constants of :func:`pfpa_blocks.kernels.side_rhs`
-    (the valve's flow into the plant, with the loop's own ``u`` and load).
+    ``side`` the valve and plant constants as :func:`pfpa_blocks.kernels.side_rhs` takes
+    them (here with the loop's own ``u`` and load).
     """
     valve_plant, plant, valve_kind, tau, deadband, i_spool, ix, iv, ip = side
     i_law, i_filter, i_action = index
