@@ -8,7 +8,8 @@ all four timed in one run on the same machine (ratios are what matter)::
     python benchmarks/bench_simulate.py --json     # one JSON object
 
 (a) ``ct.input_output_response`` on the ``closed_loop`` system (reference path);
-(b) ``pfpa_blocks.simulate`` with the fast path (blocks composed in signal order);
+(b) ``pfpa_blocks.simulate(kernel="python")``, the Python fast path (blocks composed in
+    signal order);
 (c) ``scipy.integrate.solve_ivp`` on a flat right-hand side: the same physics functions
     (``pfpa_blocks.physics``/``controllers``) called directly, with the command filter and
     the PIDSMC action written inline (first-order filter), no block machinery;
@@ -21,7 +22,20 @@ all four timed in one run on the same machine (ratios are what matter)::
     same run) and ``max_abs_dx_sampled_compiled_m`` (same noise seed); and
     ``t_first_call_s``: the first compiled call in a fresh process with an empty numba
     cache (compile included), ``t_first_call_cached_s`` the same with the disk cache
-    filled (what every later process pays).
+    filled (what every later process pays); ``t_first_call_continuous_s`` (and
+    ``_cached_s``) the same for the first compiled continuous run after it;
+(f) the continuous loop compiled (``pb.simulate(kernel="compiled")``,
+    :mod:`pfpa_blocks.continuous`: the same functions compiled, LSODA):
+    ``t_continuous_compiled_s``, ``ratio_fast_over_compiled`` against (b) (the Python
+    fast path, ``kernel="python"``) and ``ratio_ct_over_compiled`` against (a), with
+    ``max_rel_metric_diff_continuous_compiled`` (the largest relative difference of the
+    RMS / mean / max tracking errors against (b));
+(g) ``sweep`` over 256 realistic PIDSMC mismatch cases of 5 s (compiled batches,
+    :mod:`pfpa_blocks.batch`): ``t_sweep_256_s``, and
+    ``ratio_sweep_python_over_compiled``: 256 times the Python sampled path's time per
+    case (measured on two of the same cases) over ``t_sweep_256_s``;
+(h) ``t_widget_update_s``: one update of the tuning panel of labs 03 and 04
+    (:mod:`pfpa_blocks.tuning`: 4 s of realistic PIDSMC, its metrics and the redraw), warm.
 
 All continuous runs use the package defaults: LSODA, rtol 1e-6, per-state atol.
 """
@@ -35,11 +49,17 @@ import sys
 import tempfile
 import time
 
+import matplotlib
 import numpy as np
 from scipy.integrate import solve_ivp
 
+matplotlib.use("Agg")  # the tuning panel's redraw, off screen
+
 import pfpa_blocks as pb
-from pfpa_blocks import blocks, controllers, physics
+from pfpa_blocks import blocks, controllers, physics, sampled
+from pfpa_blocks.metrics import response_metrics
+from pfpa_blocks.sweep import SweepConfig, mismatch_cases, sweep
+from pfpa_blocks.tuning import Tuning, TuningPanel
 from pfpa_blocks.simulate import state_scales
 
 
@@ -72,7 +92,6 @@ def flat_rhs(loop):
 
 def run(duration: float = 10.0, freq_hz: float = 1.0, repeat: int = 3) -> dict:
     import control as ct
-    from pfpa_blocks import sampled
 
     traj = pb.Trajectory(freq_hz=freq_hz)
     loop = pb.closed_loop("pidsmc", trajectory=traj)
@@ -92,7 +111,10 @@ def run(duration: float = 10.0, freq_hz: float = 1.0, repeat: int = 3) -> dict:
                 solve_ivp_kwargs={"rtol": 1e-6, "atol": atol})
 
     def run_fast():
-        return pb.simulate(loop, duration=duration, dt=1e-3)
+        return pb.simulate(loop, duration=duration, dt=1e-3, kernel="python")
+
+    def run_continuous_compiled():
+        return pb.simulate(loop, duration=duration, dt=1e-3, kernel="compiled")
 
     rhs = flat_rhs(loop)
 
@@ -114,12 +136,13 @@ def run(duration: float = 10.0, freq_hz: float = 1.0, repeat: int = 3) -> dict:
                                         sensor_suite="realistic", kernel="compiled")
 
     run_sampled_compiled()  # compile (or load from the disk cache) outside the timing
+    run_continuous_compiled()
 
     # rounds: each round runs all five side by side; the best time of each is kept, so a
     # burst of load from other processes does not bias one path
     runs = {"fast": run_fast, "flat": run_flat, "sampled": run_sampled,
             "sampled_exact": run_sampled_exact, "sampled_compiled": run_sampled_compiled,
-            "ct": run_ct}
+            "continuous_compiled": run_continuous_compiled, "ct": run_ct}
     times = {k: [] for k in runs}
     out = {}
     for _ in range(repeat):
@@ -131,10 +154,15 @@ def run(duration: float = 10.0, freq_hz: float = 1.0, repeat: int = 3) -> dict:
         min(times[k]) for k in ("fast", "flat", "sampled", "sampled_exact", "ct"))
     r_fast, r_flat, r_ct = out["fast"], out["flat"], out["ct"]
     t_compiled = min(times["sampled_compiled"])
+    t_continuous = min(times["continuous_compiled"])
+    sweep_times = sweep_timing(min(5.0, duration))
     x_ct = np.asarray(r_ct.outputs)[list(r_ct.output_labels).index("x")]
+    m_fast = response_metrics(r_fast, t_start=min(2.0, duration / 2)).to_dict()
+    m_compiled = response_metrics(out["continuous_compiled"],
+                                  t_start=min(2.0, duration / 2)).to_dict()
     with tempfile.TemporaryDirectory() as cache:
-        t_first = first_call_time(duration, cache)
-        t_first_cached = first_call_time(duration, cache)
+        t_first, t_first_continuous = first_call_time(duration, cache)
+        t_first_cached, t_first_continuous_cached = first_call_time(duration, cache)
     return {
         "t_ct_s": t_ct, "t_fast_s": t_fast, "t_flat_s": t_flat, "t_sampled_s": t_sampled,
         "ratio_ct_over_fast": t_ct / t_fast, "ratio_fast_over_flat": t_fast / t_flat,
@@ -146,30 +174,86 @@ def run(duration: float = 10.0, freq_hz: float = 1.0, repeat: int = 3) -> dict:
         "ratio_sampled_python_over_compiled": t_sampled / t_compiled,
         "max_abs_dx_sampled_compiled_m": float(np.max(np.abs(
             out["sampled_compiled"]["x"] - out["sampled"]["x"]))),
+        "t_continuous_compiled_s": t_continuous,
+        "ratio_fast_over_compiled": t_fast / t_continuous,
+        "ratio_ct_over_compiled": t_ct / t_continuous,
+        "max_abs_dx_continuous_compiled_m": float(np.max(np.abs(
+            out["continuous_compiled"]["x"] - r_fast["x"]))),
+        "max_rel_metric_diff_continuous_compiled": max(
+            abs(m_compiled[k] / m_fast[k] - 1.0) for k in m_fast),
+        **sweep_times,
+        "t_widget_update_s": widget_update_time(min(4.0, duration), repeat),
         "t_first_call_s": t_first, "t_first_call_cached_s": t_first_cached,
+        "t_first_call_continuous_s": t_first_continuous,
+        "t_first_call_continuous_cached_s": t_first_continuous_cached,
         "nfev_fast": int(getattr(r_fast, "nfev", -1)), "nfev_flat": int(r_flat.nfev),
         "duration_s": duration, "freq_hz": freq_hz, "output_points": n, "rounds": repeat,
         "all_times_s": times,
     }
 
 
+def sweep_timing(duration: float, n_cases: int = 256, n_python: int = 2) -> dict:
+    """Wall time of ``sweep`` over ``n_cases`` realistic PIDSMC mismatch cases of
+    ``duration`` s (compiled batches on all cores), and the Python sampled path's time
+    per case measured on the first ``n_python`` of the same cases, one by one."""
+    cases = mismatch_cases(n_cases, seed=2026)
+    kw = dict(controller="pidsmc", setting="realistic", freq_hz=1.0, duration=duration,
+              t_start=min(1.0, duration / 2), progress=False)
+    sweep(cases[:2], **kw)  # load the compiled batch outside the timing
+    t0 = time.perf_counter()
+    table = sweep(cases, **kw)
+    t_sweep = time.perf_counter() - t0
+    config = SweepConfig("pidsmc", "realistic", 1.0, duration, kw["t_start"])
+    per_case = []
+    for case in cases[:n_python]:
+        t0 = time.perf_counter()
+        sampled.simulate_sampled("pidsmc", plant=case.plant(config.nominal),
+                                 model=config.nominal, trajectory=pb.Trajectory(freq_hz=1.0),
+                                 sensor_suite="realistic", duration=duration,
+                                 seed=case.seed, kernel="python")
+        per_case.append(time.perf_counter() - t0)
+    t_python = float(np.mean(per_case))
+    return {"t_sweep_256_s": t_sweep, "sweep_cases": n_cases, "sweep_duration_s": duration,
+            "sweep_failed_cases": sum(1 for r in table if not r["ok"]),
+            "t_sweep_python_per_case_s": t_python,
+            "ratio_sweep_python_over_compiled": t_python * n_cases / t_sweep}
+
+
+def widget_update_time(duration: float = 4.0, repeat: int = 3) -> float:
+    """Best time of one tuning-panel update (:meth:`pfpa_blocks.tuning.TuningPanel.update`:
+    ``duration`` s of realistic PIDSMC at 1 Hz, its metrics and the redraw), warm."""
+    panel = TuningPanel(Tuning(controller="pidsmc", setting="realistic", duration=duration,
+                               t_start=min(2.0, duration / 2)))
+    times = []
+    for k in range(repeat):
+        t0 = time.perf_counter()
+        panel.update(lam=120.0 + k)
+        times.append(time.perf_counter() - t0)
+    return min(times)
+
+
 FIRST_CALL = """
 import time
+import pfpa_blocks as pb
 from pfpa_blocks import sampled
 t0 = time.perf_counter()
 sampled.simulate_sampled("pidsmc", duration={duration!r}, sensor_suite="realistic",
                          kernel="compiled")
-print(time.perf_counter() - t0)
+t1 = time.perf_counter()
+pb.simulate(pb.closed_loop("pidsmc"), duration={duration!r}, kernel="compiled")
+print(t1 - t0, time.perf_counter() - t1)
 """
 
 
-def first_call_time(duration: float, cache_dir: str) -> float:
-    """Seconds of the first compiled realistic PIDSMC run in a fresh process whose numba
-    cache is ``cache_dir`` (empty: compile included; filled: loaded from disk)."""
+def first_call_time(duration: float, cache_dir: str) -> tuple:
+    """Seconds of the first compiled realistic PIDSMC sampled-data run, then of the first
+    compiled continuous PIDSMC run, in a fresh process whose numba cache is
+    ``cache_dir`` (empty: compile included; filled: loaded from disk)."""
     env = {**os.environ, "NUMBA_CACHE_DIR": cache_dir}
     proc = subprocess.run([sys.executable, "-c", FIRST_CALL.format(duration=duration)],
                           capture_output=True, text=True, env=env, check=True)
-    return float(proc.stdout.split()[-1])
+    sampled_s, continuous_s = proc.stdout.split()[-2:]
+    return float(sampled_s), float(continuous_s)
 
 
 def main(argv=None) -> int:
@@ -193,6 +277,17 @@ def main(argv=None) -> int:
           f"(python/compiled = {r['ratio_sampled_python_over_compiled']:.0f}, max |dx| = "
           f"{r['max_abs_dx_sampled_compiled_m']:.1e} m; first call in a fresh process "
           f"{r['t_first_call_s']:.1f} s, {r['t_first_call_cached_s']:.1f} s cached)")
+    print(f"(f) continuous, compiled     : {r['t_continuous_compiled_s']:8.3f} s  "
+          f"(fast/compiled = {r['ratio_fast_over_compiled']:.1f}, ct/compiled = "
+          f"{r['ratio_ct_over_compiled']:.1f}, metrics within "
+          f"{100 * r['max_rel_metric_diff_continuous_compiled']:.3f} %; first call "
+          f"{r['t_first_call_continuous_s']:.1f} s, "
+          f"{r['t_first_call_continuous_cached_s']:.1f} s cached)")
+    print(f"(g) sweep, {r['sweep_cases']} realistic cases of {r['sweep_duration_s']:g} s: "
+          f"{r['t_sweep_256_s']:.2f} s (Python {r['t_sweep_python_per_case_s']:.2f} s per "
+          f"case: python/compiled = {r['ratio_sweep_python_over_compiled']:.0f})")
+    print(f"(h) tuning panel, one update : {r['t_widget_update_s']:8.3f} s  (4 s realistic "
+          "PIDSMC, metrics, redraw)")
     print(f"a/b = {r['ratio_ct_over_fast']:.2f}   b/c = {r['ratio_fast_over_flat']:.2f}   "
           f"d/b = {r['ratio_sampled_over_fast']:.2f}")
     print(f"max |x_ct - x_fast| = {r['max_abs_dx_m']:.3e} m   "

@@ -36,12 +36,12 @@ import numpy as np
 from . import controllers, estimators, pid, sensors
 from .discrete import df2t_update, post_filter_action, rk4_integrator, saturate
 from .numeric import SCALAR_CORES
-from .params import PlantParams, SMCGains
+from .params import PlantParams, SMCGains, Trajectory
 from .pid import PIDGains
 from .physics import acceleration, plant_derivatives, valve_mass_flow
 
 __all__ = ["available", "compiled", "as_record", "sampled_support", "SampledKernel",
-           "side_rhs", "sampled_loop"]
+           "side_rhs", "valve_flow", "sampled_loop"]
 
 _PACKAGE = __name__.rpartition(".")[0]
 
@@ -82,7 +82,8 @@ def compiled(func):
     refers to are re-bound to their compiled twins (a module to a namespace of them),
     and numeric's array-aware helpers to their scalar cores. ``cache=True`` keeps the
     machine code on disk; ``error_model="numpy"`` gives IEEE results (inf, NaN) where
-    Python would raise, as ``np.errstate(all="ignore")`` does for the Python path.
+    Python would raise, as ``np.errstate(all="ignore")`` does for the Python path;
+    ``nogil=True`` lets Python threads run twins side by side (:mod:`pfpa_blocks.batch`).
     """
     if func in _COMPILED:
         return _COMPILED[func]
@@ -92,7 +93,10 @@ def compiled(func):
     _COMPILED[func] = None  # recursion guard
     for name in src.__code__.co_names:
         value = env.get(name)
-        if _is_package_function(value):
+        if isinstance(value, types.FunctionType) and value in _STANDINS:  # numba's own
+            module, attr = _STANDINS[value]
+            env[name] = getattr(importlib.import_module(module), attr)
+        elif _is_package_function(value):
             env[name] = compiled(value)
         elif isinstance(value, types.ModuleType) and value.__name__.startswith(_PACKAGE):
             env[name] = _compiled_module(value, src.__code__.co_names)
@@ -106,7 +110,7 @@ def compiled(func):
     twin = types.FunctionType(src.__code__, env, src.__name__, src.__defaults__, cells)
     twin.__qualname__, twin.__module__ = qualname, src.__module__
     try:
-        jitted = numba.njit(cache=True, error_model="numpy")(twin)
+        jitted = numba.njit(cache=True, error_model="numpy", nogil=True)(twin)
     finally:
         _COMPILED.pop(func, None)
     _COMPILED[func] = jitted
@@ -133,7 +137,21 @@ SMCGainsRecord = _record_type(SMCGains, "SMCGainsRecord")
 PIDGainsRecord = _record_type(PIDGains, "PIDGainsRecord")
 PlantRecord.__doc__ = "A :class:`PlantParams` as numbers (SI), for the compiled functions."
 SMCGainsRecord.__doc__ = "The :class:`SMCGains` fields of a law's gains, as numbers."
+TrajectoryRecord = _record_type(Trajectory, "TrajectoryRecord")
 PIDGainsRecord.__doc__ = "A :class:`PIDGains` as numbers, for the compiled PID."
+TrajectoryRecord.__doc__ = "A :class:`Trajectory` as numbers, for the compiled reference."
+
+# Records laid flat in one float array: a float array passes from Python into compiled
+# code in ~0.3 us, a namedtuple of records in tens of us (a continuous run calls its
+# right-hand side ~85,000 times). The plant's one tuple field (the stiffness polynomial)
+# sits in place: PLANT_HEAD numbers before it, PLANT_POLY in it, PLANT_TAIL after.
+PLANT_HEAD = PlantRecord._fields.index("stiffness_poly")
+PLANT_POLY = len(PlantParams().stiffness_poly)
+PLANT_TAIL = len(PlantRecord._fields) - PLANT_HEAD - 1
+PLANT_SIZE = PLANT_HEAD + PLANT_POLY + PLANT_TAIL
+SMC_SIZE = len(SMCGainsRecord._fields)
+PID_SIZE = len(PIDGainsRecord._fields)
+TRAJECTORY_SIZE = len(TrajectoryRecord._fields)
 
 
 def as_record(obj, record):
@@ -143,6 +161,47 @@ def as_record(obj, record):
     def number(value):
         return tuple(float(v) for v in value) if isinstance(value, tuple) else float(value)
     return record(*(number(getattr(obj, name)) for name in record._fields))
+
+
+def flat(record) -> list:
+    """A record's numbers in field order, tuple fields expanded (see :data:`PLANT_SIZE`)."""
+    out = []
+    for value in record:
+        out.extend(value if isinstance(value, tuple) else (value,))
+    return out
+
+
+def fixed_tuple(array, n):
+    """The first ``n`` numbers of ``array`` as a tuple (numba's ``to_fixed_tuple`` in
+    compiled code, where ``n`` is a constant)."""
+    return tuple(float(v) for v in array[:n])
+
+
+#: Python functions whose compiled twin is numba's own (module, name).
+_STANDINS = {fixed_tuple: ("numba.np.unsafe.ndarray", "to_fixed_tuple")}
+
+
+def plant_from(P, o):
+    """The :class:`PlantRecord` laid flat in ``P`` from index ``o`` (:func:`flat`)."""
+    head = fixed_tuple(P[o:o + PLANT_HEAD], PLANT_HEAD)
+    poly = fixed_tuple(P[o + PLANT_HEAD:o + PLANT_HEAD + PLANT_POLY], PLANT_POLY)
+    tail = fixed_tuple(P[o + PLANT_HEAD + PLANT_POLY:o + PLANT_SIZE], PLANT_TAIL)
+    return PlantRecord(*(head + (poly,) + tail))
+
+
+def smc_gains_from(P, o):
+    """The :class:`SMCGainsRecord` in ``P`` from index ``o``."""
+    return SMCGainsRecord(*fixed_tuple(P[o:o + SMC_SIZE], SMC_SIZE))
+
+
+def pid_gains_from(P, o):
+    """The :class:`PIDGainsRecord` in ``P`` from index ``o``."""
+    return PIDGainsRecord(*fixed_tuple(P[o:o + PID_SIZE], PID_SIZE))
+
+
+def trajectory_from(P, o):
+    """The :class:`TrajectoryRecord` in ``P`` from index ``o``."""
+    return TrajectoryRecord(*fixed_tuple(P[o:o + TRAJECTORY_SIZE], TRAJECTORY_SIZE))
 
 
 # --- the composition: plant side and tick ----------------------------------------------
@@ -296,8 +355,9 @@ class SampledKernel:
                                       self.order, self.post, self.side)
 
 
-_DEFAULT_SMC = SMCGains()
-_DEFAULT_PID = PIDGains(1.0, 0.0, 0.0, 1.0)  # unused placeholder when the law is SMC
+#: Placeholders for the law a run does not use (the compiled loops take both records).
+UNUSED_SMC_GAINS = as_record(SMCGains(), SMCGainsRecord)
+UNUSED_PID_GAINS = as_record(PIDGains(1.0, 0.0, 0.0, 1.0), PIDGainsRecord)
 
 
 def _sensing(suite, p_atm_true):
@@ -377,8 +437,8 @@ def sampled_support(ctrl, suite, valve_sys, plant_sys, state_labels, integrator:
         estimator=EXACT if est is None else ESTIMATOR_KINDS[type(est)],
         est_gains=est_gains, law=kind,
         model=as_record(law.model if kind == SMC_LAW else plant, PlantRecord),
-        smc_gains=as_record(gains if kind == SMC_LAW else _DEFAULT_SMC, SMCGainsRecord),
-        pid_gains=as_record(gains if kind == PID_LAW else _DEFAULT_PID, PIDGainsRecord),
+        smc_gains=as_record(gains, SMCGainsRecord) if kind == SMC_LAW else UNUSED_SMC_GAINS,
+        pid_gains=as_record(gains, PIDGainsRecord) if kind == PID_LAW else UNUSED_PID_GAINS,
         b=np.asarray(ctrl.b if order else (0.0, 0.0), dtype=float),
         a=np.asarray(ctrl.a if order else (1.0, 0.0), dtype=float),
         order=order,
