@@ -194,6 +194,16 @@ class PlantParams:
         return dataclasses.replace(self, **changes)
 
 
+#: The :class:`PlantParams` fields the rig's controller model is made of: the ones the
+#: host sends in SET_PARAMS (as float32) and the emulator rebuilds its model from. The
+#: rest stay on the host: the Eq 6 material constants are not used by the model, the
+#: stiffness polynomial is compiled into the firmware, and the calibration position only
+#: matters when ``stiffness_scale`` is computed, which is then sent.
+RIG_PLANT_FIELDS = ("mass", "damping", "length0", "fiber_length", "turns", "stiffness_scale",
+                    "p_tank", "p_atm", "gas_constant", "temperature", "gamma",
+                    "discharge_coefficient", "valve_area_max")
+
+
 @dataclass(frozen=True)
 class SMCGains:
     """Sliding mode controller gains (Table 3), in SI.

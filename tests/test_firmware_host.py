@@ -32,7 +32,8 @@ import pytest
 
 from conftest import require_tools
 from pfpa_blocks import controllers, physics, sampled, sensors
-from pfpa_blocks.params import FilterParams, PIDSMCGains, PlantParams, SMCGains, Trajectory
+from pfpa_blocks.params import (RIG_PLANT_FIELDS, FilterParams, PIDSMCGains, PlantParams, SMCGains,
+                                Trajectory)
 from pfpa_blocks.rig import protocol as P
 from pfpa_blocks.rig.emulator import SimulatedRig
 from pfpa_blocks.rig.serial_rig import ParamsRejected, check_set_params
@@ -135,10 +136,7 @@ def f32(v):
 
 def plant_f32(plant: PlantParams) -> PlantParams:
     """The plant with every field the firmware receives rounded to float32."""
-    names = ("mass", "damping", "length0", "fiber_length", "turns", "stiffness_scale",
-             "p_tank", "p_atm", "gas_constant", "temperature", "gamma",
-             "discharge_coefficient", "valve_area_max")
-    return plant.replace(**{n: f32(getattr(plant, n)) for n in names})
+    return plant.replace(**{n: f32(getattr(plant, n)) for n in RIG_PLANT_FIELDS})
 
 
 def random_plant(rng) -> PlantParams:

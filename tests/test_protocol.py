@@ -11,7 +11,7 @@ import pytest
 from hypothesis import given, settings
 from hypothesis import strategies as st
 
-from pfpa_blocks.params import FilterParams, PIDSMCGains, PlantParams, Trajectory
+from pfpa_blocks.params import RIG_PLANT_FIELDS, FilterParams, PIDSMCGains, PlantParams, Trajectory
 from pfpa_blocks.rig import protocol as P
 
 ROOT = Path(__file__).resolve().parents[1]
@@ -68,9 +68,7 @@ def test_set_params_ranges_contain_defaults_and_floats_come_last():
 def test_set_params_defaults_equal_the_package_defaults():
     d = P.set_params_defaults()
     plant = PlantParams()
-    for name in ("mass", "damping", "length0", "fiber_length", "turns", "p_tank", "p_atm",
-                 "gas_constant", "temperature", "gamma", "discharge_coefficient",
-                 "valve_area_max"):
+    for name in set(RIG_PLANT_FIELDS) - {"stiffness_scale"}:
         assert d[name] == getattr(plant, name), name
     assert d["stiffness_scale"] == pytest.approx(plant.stiffness_scale, rel=1e-12)
     assert tuple(plant.stiffness_poly) == P.STIFFNESS_POLY

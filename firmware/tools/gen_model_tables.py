@@ -36,20 +36,21 @@ ROOT = Path(__file__).resolve().parents[2]
 sys.path.insert(0, str(ROOT))
 
 from pfpa_blocks import physics  # noqa: E402
-from pfpa_blocks.params import PlantParams  # noqa: E402
+from pfpa_blocks.params import RIG_PLANT_FIELDS, PlantParams  # noqa: E402
+from pfpa_blocks.sensors import ADC, pressure_sensor_pressure  # noqa: E402
 from pfpa_blocks.rig import protocol as P  # noqa: E402
 from pfpa_blocks.rig.model_file import RigModel, load_rig_model  # noqa: E402
 
-#: SET_PARAMS fields the tables depend on (the fast path needs them bit-equal).
-MODEL_FIELDS = ("mass", "damping", "length0", "fiber_length", "turns", "stiffness_scale",
-                "p_tank", "p_atm", "gas_constant", "temperature", "gamma",
-                "discharge_coefficient", "pos_offset", "pos_gain", "pres_offset")
+#: SET_PARAMS fields the tables depend on (the fast path needs them bit-equal): the rig's
+#: plant fields but the valve aperture (the tables hold no valve term), and the sensor
+#: calibration.
+MODEL_FIELDS = tuple(f for f in RIG_PLANT_FIELDS if f != "valve_area_max") \
+    + ("pos_offset", "pos_gain", "pres_offset")
 
-PLANT_FIELDS = ("mass", "damping", "length0", "fiber_length", "turns", "stiffness_scale",
-                "p_tank", "p_atm", "gas_constant", "temperature", "gamma",
-                "discharge_coefficient")
-
-CODES = 1024
+#: The firmware's ADC (10 bit, ratiometric: the sensors share its 5 V reference).
+_ADC = ADC()
+CODES = P.ADC_CODES
+assert CODES == _ADC.levels
 
 
 def f32(v):
@@ -61,7 +62,7 @@ def model_values(model: RigModel | None = None) -> tuple[dict, PlantParams]:
     value rounded to float32 as the host sends it."""
     model = RigModel() if model is None else model
     d = {k: float(f32(v)) for k, v in model.set_params().items()}
-    return d, model.plant.replace(**{k: d[k] for k in PLANT_FIELDS})
+    return d, model.plant.replace(**{k: d[k] for k in RIG_PLANT_FIELDS})
 
 
 def tables(model: RigModel | None = None) -> dict:
@@ -69,8 +70,8 @@ def tables(model: RigModel | None = None) -> dict:
     d, plant = model_values(model)
     n = np.arange(CODES, dtype=np.float64)
     x = f32(d["pos_offset"] + d["pos_gain"] * (n + 0.5)).astype(np.float64)
-    gauge_kpa = ((n + 0.5) / 1024.0 - 0.04) / 0.0012858
-    p = f32(d["p_atm"] + d["pres_offset"] + 1e3 * gauge_kpa).astype(np.float64)
+    p = f32(pressure_sensor_pressure(_ADC.volts(n), _ADC.vref, d["p_atm"] + d["pres_offset"]))
+    p = p.astype(np.float64)
     m = plant.mass
     daf = physics.force_area_per_length(x, plant)
     af = physics.force_area(x, plant)

@@ -14,14 +14,12 @@ from collections import deque
 import numpy as np
 
 from .. import blocks, estimators, fast, pid, sampled, sensors
-from ..params import FilterParams, PIDSMCGains, PlantParams, SMCGains, Trajectory
+from ..params import (RIG_PLANT_FIELDS, FilterParams, PIDSMCGains, PlantParams, SMCGains,
+                      Trajectory)
 from ..physics import equilibrium_pressure
 from . import protocol as P
 
 _NAMES = {v: k.lower() for k, v in P.CONTROLLERS.items()}
-_PLANT_FIELDS = ("mass", "damping", "length0", "fiber_length", "turns", "stiffness_scale",
-                 "p_tank", "p_atm", "gas_constant", "temperature", "gamma",
-                 "discharge_coefficient", "valve_area_max")
 
 
 def controller_name(values: dict) -> str:
@@ -35,7 +33,7 @@ def trajectory_from(values: dict) -> Trajectory:
 
 def model_from(values: dict) -> PlantParams:
     """The controller's plant model carried by SET_PARAMS (Table 1/2 fields)."""
-    return PlantParams(**{k: float(values[k]) for k in _PLANT_FIELDS})
+    return PlantParams(**{k: float(values[k]) for k in RIG_PLANT_FIELDS})
 
 
 def estimator_from(values: dict):

@@ -40,6 +40,7 @@ from typing import NamedTuple
 import numpy as np
 
 from .. import estimators
+from ..params import PAPER_LAMBDA, RIG_PLANT_FIELDS
 from ..sensors import ADC, MPX5700_OFFSET, MPX5700_SLOPE_PER_KPA, Potentiometer
 
 from .. import registry as _registry
@@ -390,7 +391,7 @@ class Rule:
 ADC_CODES = 1024
 #: The MPX5700GP read through the ratiometric ADC, in float32 as the firmware computes it:
 #: P = p_atm + pres_offset - PRES_ZERO + PRES_GAIN (code + 0.5) [Pa].
-PRES_GAIN = float(np.float32(1000.0) / (np.float32(1024.0) * np.float32(MPX5700_SLOPE_PER_KPA)))
+PRES_GAIN = float(np.float32(1000.0) / (np.float32(ADC_CODES) * np.float32(MPX5700_SLOPE_PER_KPA)))
 PRES_ZERO = float(np.float32(1000.0) * np.float32(MPX5700_OFFSET) / np.float32(MPX5700_SLOPE_PER_KPA))
 #: The band every position reading must fall in: the range allowed for x_min and x_max
 #: (a reading outside it is of no use to any limit or trajectory) [m].
@@ -820,9 +821,7 @@ def set_params_from(plant=None, gains=None, filt=None, trajectory=None, estimato
     """
     vals = set_params_defaults()
     if plant is not None:
-        for name in ("mass", "damping", "length0", "fiber_length", "turns", "stiffness_scale",
-                     "p_tank", "p_atm", "gas_constant", "temperature", "gamma",
-                     "discharge_coefficient", "valve_area_max"):
+        for name in RIG_PLANT_FIELDS:
             vals[name] = float(getattr(plant, name))
         if tuple(plant.stiffness_poly) != STIFFNESS_POLY:
             raise ValueError("the firmware's stiffness polynomial is fixed to the paper's "
@@ -851,7 +850,7 @@ def set_params_from(plant=None, gains=None, filt=None, trajectory=None, estimato
 
 
 #: Table 1's stiffness polynomial (x in inches), compiled into the firmware.
-STIFFNESS_POLY = (18.2, -4.72, 0.430, -0.0184, 0.000339)
+STIFFNESS_POLY = PAPER_LAMBDA
 
 # --- C header generation -----------------------------------------------------------------
 
