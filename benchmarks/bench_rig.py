@@ -39,7 +39,7 @@ def _tick_parts(n: int = 1000) -> dict:
     from pfpa_blocks.rig import _sampled_adapter as A
     from pfpa_blocks.rig import protocol as P
 
-    ad = A.TickAdapter()
+    ad = A.SampledTickModel()
     ad.start(P.set_params_defaults())
     t0 = time.perf_counter()
     for _ in range(n):

@@ -125,3 +125,17 @@ def reference_signals(t, trajectory: Trajectory):
     s, c = np.sin(arg), np.cos(arg)
     amp = trajectory.amplitude
     return (trajectory.offset + amp * s, amp * w * c, -amp * w ** 2 * s, -amp * w ** 3 * c)
+
+
+def start_position(trajectory: Trajectory) -> float:
+    """Where a run starts unless told otherwise: the reference at t = 0 [m],
+    ``offset + amplitude sin(phase)``."""
+    return float(reference_signals(0.0, trajectory)[0])
+
+
+def rest_state(x0: float, params: PlantParams) -> dict:
+    """The :func:`plant` block's states at rest at ``x0`` [m], keyed ``plant_<state>`` as
+    in a loop's state labels: ``v = 0`` and the chamber at the pressure that holds ``x0``
+    (:func:`pfpa_blocks.physics.equilibrium_pressure`) [Pa]."""
+    return {"plant_x": float(x0), "plant_v": 0.0,
+            "plant_p": float(physics.equilibrium_pressure(x0, params))}

@@ -14,9 +14,8 @@ import control as ct
 import numpy as np
 
 from . import blocks, controllers
-from .blocks import reference_signals
+from .blocks import reference_signals, rest_state, start_position
 from .params import FilterParams, PlantParams, Trajectory
-from .physics import equilibrium_pressure
 from .registry import CONTROLLERS, ControllerSpec, register_controller  # noqa: F401
 
 #: Signals every package-built loop exposes as outputs (when its blocks provide them).
@@ -199,10 +198,9 @@ def initial_state(loop: ct.InterconnectedSystem, x0: float | None = None) -> np.
     """
     info: LoopInfo = loop.pfpa
     xd, xd1, xd2, _ = (float(z) for z in reference_signals(0.0, info.trajectory))
-    x0 = xd if x0 is None else float(x0)
+    x0 = start_position(info.trajectory) if x0 is None else float(x0)
     state = np.zeros(loop.nstates)
-    values = {"plant_x": x0, "plant_v": 0.0,
-              "plant_p": float(equilibrium_pressure(x0, info.plant))}
+    values = rest_state(x0, info.plant)
     lam = getattr(info.gains, "lam", None)
     if lam is not None:
         values["smc_int_e"] = controllers.integral_for_zero_surface(x0 - xd, -xd1, -xd2, lam)

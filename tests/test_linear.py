@@ -61,7 +61,8 @@ def test_linear_models_keep_signal_names():
 
 
 def test_ct_linearize_default_eps_lands_on_the_fill_branch():
-    """Notes item 10: a forward difference at u = 0 sees only the fill side."""
+    """A forward difference at u = 0 sees only the fill side (the valve's kink:
+    ``pfpa_blocks.linear``, branch ``"fill"``)."""
     x = 0.0127
     default = linear.default_linearize(x, P)
     fill = linear.analytic_jacobian(x, P, "fill")

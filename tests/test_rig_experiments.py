@@ -159,7 +159,7 @@ def test_fil_is_reached_by_pyserial_on_its_pty_like_a_board():
     with FilProcess() as fil:
         assert fil.port.startswith("/dev/")
         with Rig(port=fil.port) as rig:
-            assert isinstance(rig._transport, SerialTransport)
+            assert isinstance(rig.transport, SerialTransport)
             assert rig.hello["set_params_len"] == P.BY_NAME["SET_PARAMS"].size
             t = rig.read_telemetry()
             # at rest at the reference offset (the plant waits for START there)

@@ -319,7 +319,7 @@ def test_frames_that_are_no_heartbeat_do_not_keep_a_run_alive():
                  + P.encode_frame(P.BY_NAME["HEARTBEAT"].type_id, 3, b"\0\0\0"))
         deadline = time.monotonic() + 5.0
         while time.monotonic() < deadline and not any(e["code"] == hb_error for e in rig.errors):
-            rig._transport.write(fakes)
+            rig.transport.write(fakes)
             time.sleep(0.01)
         assert any(e["code"] == hb_error for e in rig.errors), rig.errors
         assert not rig.read_telemetry()["flags"] & (1 << P.FLAGS["RUNNING"])
@@ -334,7 +334,7 @@ def test_the_firmware_counts_what_it_could_not_use():
         hb = P.encode("HEARTBEAT", 7, {"host_ms": 1})
         damaged = bytearray(hb)
         damaged[7] ^= 0xFF
-        rig._transport.write(P.encode_frame(0x83, 1, bytes(28)) + P.encode_frame(0x10, 2, b"")
+        rig.transport.write(P.encode_frame(0x83, 1, bytes(28)) + P.encode_frame(0x10, 2, b"")
                              + P.encode_frame(P.BY_NAME["HEARTBEAT"].type_id, 3, b"\0")
                              + bytes(damaged) + b"\x00\x11")
         after = rig.link_status()

@@ -133,14 +133,13 @@ def generate(model: RigModel | None = None) -> str:
 
 def main(argv=None) -> int:
     ap = argparse.ArgumentParser(description="Generate the firmware's per-ADC-code model tables.")
-    ap.add_argument("out_pos", nargs="?", type=Path, help=argparse.SUPPRESS)  # the old form
     ap.add_argument("--out", type=Path, default=None,
                     help="where to write (default firmware/pfpa_rig/model_tables.h)")
     ap.add_argument("--model", type=Path, default=None,
                     help="a rig model file (JSON: PlantParams fields, pos_offset, pos_gain, "
                          "pres_offset); default: the paper's rig")
     args = ap.parse_args(argv)
-    dest = args.out or args.out_pos or ROOT / "firmware/pfpa_rig/model_tables.h"
+    dest = args.out or ROOT / "firmware/pfpa_rig/model_tables.h"
     try:
         model = None if args.model is None else load_rig_model(args.model)
     except (OSError, ValueError) as exc:

@@ -16,7 +16,7 @@ import numpy as np
 from .. import blocks, estimators, fast, pid, sampled, sensors
 from ..params import (RIG_PLANT_FIELDS, FilterParams, PIDSMCGains, PlantParams, SMCGains,
                       Trajectory)
-from ..physics import equilibrium_pressure
+from ..discrete import rk4_tick
 from . import protocol as P
 
 _NAMES = {v: k.lower() for k, v in P.CONTROLLERS.items()}
@@ -70,6 +70,11 @@ def sampled_controller_from(values: dict) -> sampled.SampledController:
                                       filt, 1.0 / P.TICK_HZ, est)
 
 
+#: Where the emulated plant rests before the first START [m]: the start of the firmware's
+#: default reference (its SET_PARAMS defaults).
+DEFAULT_START = blocks.start_position(trajectory_from(P.set_params_defaults()))
+
+
 class PlantTicker:
     """The continuous valve + plant, advanced one control tick at a time with the valve
     command held (zero-order hold), as in :func:`pfpa_blocks.sampled.simulate_sampled`.
@@ -102,8 +107,9 @@ class PlantTicker:
 
     def reset(self, x0: float, p0: float | None = None) -> None:
         """At rest at x0 [m], chamber at p0 (default: the equilibrium pressure at x0)."""
-        p0 = float(equilibrium_pressure(x0, self.plant)) if p0 is None else float(p0)
-        init = {"plant_x": float(x0), "plant_v": 0.0, "plant_p": p0}
+        init = blocks.rest_state(x0, self.plant)
+        if p0 is not None:
+            init["plant_p"] = float(p0)
         self.s = np.array([init.get(lbl, 0.0) for lbl in self.labels])
 
     @property
@@ -116,19 +122,38 @@ class PlantTicker:
 
     def advance(self, u: float, f_load: float = 0.0) -> None:
         with np.errstate(all="ignore"):
-            self.s = sampled.rk4_tick(self._ev.rhs, self.t, self.s, np.array([u, f_load]),
+            self.s = rk4_tick(self._ev.rhs, self.t, self.s, np.array([u, f_load]),
                                        self.Ts, self.substeps)
         self.t += self.Ts
         if not np.all(np.isfinite(self.s)):
             raise FloatingPointError(f"plant state became non-finite at t={self.t:.4f} s")
 
 
-class TickAdapter:
-    """Plant + sensors + the package's controller tick, for the emulated firmware."""
+class SampledTickModel:
+    """The emulated firmware's plant and controller (its
+    :class:`~pfpa_blocks.rig.emulator.TickModel`): the plant side of the sampled-data loop
+    (:class:`PlantTicker`), read through :mod:`pfpa_blocks.sensors`, and the package's
+    controller tick (:func:`pfpa_blocks.sampled.controller_step`).
 
-    def __init__(self, plant=None, sensors=None, x0=None, valve=None, substeps=4):
-        suite = sensors
-        self.suite = _default_suite() if suite is None else suite
+    Parameters
+    ----------
+    plant : PlantParams, optional
+        The emulated plant (default the paper's).
+    sensor_suite : SensorSuite, optional
+        What the emulated sensors read (default: the rig's 10-bit ADC on both sensors,
+        one tick of conversion delay, no added noise).
+    x0 : float, optional
+        Initial position [m]; default: the reference's start at the first START (the
+        plant is held at rest there, at its equilibrium pressure, until the first
+        START, as :func:`pfpa_blocks.simulate` starts).
+    valve : ValveDynamics, optional
+        Spool lag and dead band (default: the ideal valve).
+    substeps : int
+        RK4 steps per tick (default 4, inside RK4's stability limit for this plant).
+    """
+
+    def __init__(self, plant=None, sensor_suite=None, x0=None, valve=None, substeps=4):
+        self.suite = _default_suite() if sensor_suite is None else sensor_suite
         self.ticker = PlantTicker(plant, valve, substeps)
         self.rng = self.suite.rng()
         self.x0 = x0
@@ -137,8 +162,7 @@ class TickAdapter:
         self.ctrl = None
         self.state = None
         self._codes = (None, None)
-        x_start = 12.7e-3 if x0 is None else float(x0)
-        self.ticker.reset(x_start)
+        self.ticker.reset(DEFAULT_START if x0 is None else float(x0))
         self._push()
 
     def _push(self):
@@ -158,8 +182,7 @@ class TickAdapter:
     def start(self, values: dict) -> None:
         self.ctrl = sampled_controller_from(values)
         if self.held:
-            traj = self.ctrl.trajectory
-            x_start = traj.offset + traj.amplitude * np.sin(traj.phase) if self.x0 is None \
+            x_start = blocks.start_position(self.ctrl.trajectory) if self.x0 is None \
                 else self.x0
             self.ticker.reset(float(x_start))
             self.history.clear()

@@ -22,6 +22,7 @@ import time
 from collections import deque
 
 from . import protocol as P
+from ._sampled_adapter import SampledTickModel
 from .serial_rig import Rig, RunIncomplete
 from .transport import Transport, TransportClosed, memory_pair
 
@@ -307,47 +308,6 @@ class EmulatedFirmware:
             self._thread.join(timeout=2.0)
 
 
-class SampledTickModel(TickModel):
-    """Plant and controller from the package's sampled-data loop (:mod:`pfpa_blocks.sampled`).
-
-    Parameters
-    ----------
-    plant : PlantParams, optional
-        The emulated plant (default the paper's).
-    sensors : SensorSuite, optional
-        What the emulated sensors read (default: the sampled-data loop's default).
-    x0 : float, optional
-        Initial position [m]; default: the reference's start at the first START (the
-        plant is held at rest there, at its equilibrium pressure, until the first
-        START, as :func:`pfpa_blocks.simulate` starts).
-    valve : ValveDynamics, optional
-        Spool lag and dead band (default: the ideal valve).
-    substeps : int
-        RK4 steps per tick (default 4, inside RK4's stability limit for this plant).
-    """
-
-    def __init__(self, plant=None, sensors=None, x0=None, valve=None, substeps: int = 4):
-        from . import _sampled_adapter as adapter
-
-        self._adapter = adapter.TickAdapter(plant=plant, sensors=sensors, x0=x0, valve=valve,
-                                            substeps=substeps)
-
-    def measure(self):
-        return self._adapter.measure()
-
-    def position_code(self):
-        return self._adapter.position_code()
-
-    def start(self, values):
-        self._adapter.start(values)
-
-    def control(self, x, p):
-        return self._adapter.control(x, p)
-
-    def advance(self, u):
-        self._adapter.advance(u)
-
-
 class SimulatedRig(Rig):
     """An emulated rig with the same API as :class:`~pfpa_blocks.rig.Rig`.
 
@@ -380,7 +340,7 @@ class SimulatedRig(Rig):
                  firmware_version: tuple = P.FIRMWARE_VERSION, connect: bool = True,
                  **rig_kwargs):
         host, device = memory_pair("sim")
-        model = (SampledTickModel(plant=plant, sensors=sensors, x0=x0, valve=valve,
+        model = (SampledTickModel(plant=plant, sensor_suite=sensors, x0=x0, valve=valve,
                                   substeps=substeps) if model is None else model)
         self.firmware = EmulatedFirmware(device, model, speed=speed,
                                          protocol_version=protocol_version,

@@ -24,8 +24,9 @@ a bench.
 
 Start-up: a bench rig sits vented at x = 0; to compare with :func:`pfpa_blocks.simulate`
 (which starts at rest on the reference) the plant is held at rest at ``x0`` (default: the
-reference offset, 12.7 mm) with its equilibrium pressure until the firmware first drives
-the valve away from its safe (vent) state, i.e. until the first START.
+start of the firmware's default reference, 12.7 mm) with its equilibrium pressure until
+the firmware first drives the valve away from its safe (vent) state, i.e. until the first
+START.
 """
 from __future__ import annotations
 
@@ -41,6 +42,8 @@ import threading
 import warnings
 from pathlib import Path
 
+from .. import sensors
+from ._sampled_adapter import DEFAULT_START, PlantTicker
 from .serial_rig import Rig, RigError
 
 REPO = Path(__file__).resolve().parents[2]
@@ -105,12 +108,9 @@ def _make(directory: Path) -> None:
 class FilPlant:
     """The plant side of the harness: PWM in, ADC codes out, one simulated ms at a time."""
 
-    def __init__(self, plant=None, valve=None, x0: float = 12.7e-3, valve_null: float = 0.5,
-                 valve_span: float = 0.5, substeps: int = 4, potentiometer=None,
-                 pressure_sensor=None, adc=None):
-        from .. import sensors
-        from ._sampled_adapter import PlantTicker
-
+    def __init__(self, plant=None, valve=None, x0: float = DEFAULT_START,
+                 valve_null: float = 0.5, valve_span: float = 0.5, substeps: int = 4,
+                 potentiometer=None, pressure_sensor=None, adc=None):
         self.ticker = PlantTicker(plant, valve, substeps)
         self.ticker.reset(x0)
         self.pot = potentiometer or sensors.Potentiometer()
@@ -161,7 +161,7 @@ def _read_exact(fd: int, n: int) -> bytes:
     return buf
 
 
-def serve(elf: Path, speed: float = 1.0, x0: float = 12.7e-3, valve_null: float = 0.5,
+def serve(elf: Path, speed: float = 1.0, x0: float = DEFAULT_START, valve_null: float = 0.5,
           valve_span: float = 0.5, substeps: int = 4, link: str | None = None,
           out=sys.stdout) -> int:
     """Run the harness against a :class:`FilPlant` until the harness exits. Prints
@@ -220,7 +220,7 @@ class FilProcess:
         The firmware ELF (default ``firmware/build/pfpa_rig.elf``, built if absent).
     """
 
-    def __init__(self, speed: float = 1.0, x0: float = 12.7e-3, valve_null: float = 0.5,
+    def __init__(self, speed: float = 1.0, x0: float = DEFAULT_START, valve_null: float = 0.5,
                  valve_span: float = 0.5, elf=None, start: bool = True):
         if not (isinstance(speed, (int, float)) and 0 < speed <= 10):
             raise ValueError(f"speed={speed!r} is outside the allowed range (0, 10]")
@@ -281,7 +281,7 @@ class FilRig(Rig):
 
     kind = "fil"
 
-    def __init__(self, speed: float = 1.0, x0: float = 12.7e-3, valve_null: float = 0.5,
+    def __init__(self, speed: float = 1.0, x0: float = DEFAULT_START, valve_null: float = 0.5,
                  valve_span: float = 0.5, elf=None, **rig_kwargs):
         # a loaded machine slows the simulation down (never up): that is not a stalled link
         rig_kwargs.setdefault("stall_s", 3.0)
@@ -313,7 +313,7 @@ def main(argv=None) -> int:
     s = sub.add_parser("serve", help="run the harness with the package's plant; prints PTY <path>")
     s.add_argument("--elf", default=str(ELF))
     s.add_argument("--speed", type=float, default=1.0)
-    s.add_argument("--x0", type=float, default=12.7e-3)
+    s.add_argument("--x0", type=float, default=DEFAULT_START)
     s.add_argument("--valve-null", type=float, default=0.5)
     s.add_argument("--valve-span", type=float, default=0.5)
     s.add_argument("--substeps", type=int, default=4)

@@ -204,10 +204,6 @@ class RunLog:
         os.replace(tmp, self.sidecar)
 
 
-class IncompleteRunWarning(UserWarning):
-    """Reading a log whose run did not finish cleanly."""
-
-
 def read_log(path, allow_incomplete: bool = True) -> tuple[dict, dict]:
     """Read a CSV log and its sidecar.
 

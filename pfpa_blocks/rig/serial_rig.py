@@ -171,10 +171,6 @@ def run_params(controller="pidsmc", trajectory=None, gains=None, plant=None, fil
     return check_set_params(values)
 
 
-def _flag_names(flags: int) -> list[str]:
-    return [name for name, bit in P.FLAGS.items() if flags & (1 << bit)]
-
-
 #: Longest run [s] :meth:`Rig.run` accepts.
 MAX_RUN_S = 3600.0
 
@@ -330,6 +326,14 @@ class Rig:
             self.open()
 
     # -- connection -------------------------------------------------------------------
+    @property
+    def transport(self) -> Transport | None:
+        """The byte transport the rig talks over (:mod:`pfpa_blocks.rig.transport`; None
+        until :meth:`open` when none was given). Bytes written to it bypass the rig's
+        frame numbering and write lock: it is there to inspect the link or inject raw
+        frames (tests, diagnostics), not to send commands."""
+        return self._transport
+
     def _make_transport(self) -> Transport:
         port = self.port
         if port in (None, "auto"):

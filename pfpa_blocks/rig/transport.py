@@ -19,7 +19,6 @@ from __future__ import annotations
 import random
 import threading
 import time
-from collections import deque
 
 from .protocol import BAUD
 
@@ -265,35 +264,3 @@ class FaultyTransport(Transport):
     @property
     def closed(self) -> bool:
         return self.inner.closed
-
-
-class ScriptedDevice:
-    """A tiny device-side helper for tests: replies to host frames with a callback.
-
-    ``handler(frame) -> bytes`` is called for every frame decoded from the host; what it
-    returns is written back. Runs in a daemon thread until the transport closes.
-    """
-
-    def __init__(self, transport: Transport, handler):
-        from .protocol import StreamDecoder
-
-        self.transport, self.handler = transport, handler
-        self.decoder = StreamDecoder()
-        self.received: deque = deque(maxlen=10000)
-        self._thread = threading.Thread(target=self._run, daemon=True, name="scripted-device")
-        self._thread.start()
-
-    def _run(self):
-        while True:
-            try:
-                data = self.transport.read(0.05)
-            except TransportClosed:
-                return
-            for frame in self.decoder.feed(data):
-                self.received.append(frame)
-                reply = self.handler(frame)
-                if reply:
-                    try:
-                        self.transport.write(reply)
-                    except TransportClosed:
-                        return
