@@ -202,10 +202,7 @@ def design_pid(x: float = linear.MID_STROKE, params: PlantParams | None = None,
         unstable.
     """
     params = PlantParams() if params is None else params
-    check_range("crossover_hz", float(crossover_hz), 0.0, None)
-    check_range("phase_margin_deg", float(phase_margin_deg), 0.0, 180.0)
-    check_range("integral_ratio", float(integral_ratio), 0.0, None)
-    check_range("derivative_ratio", float(derivative_ratio), 0.0, None)
+    _check_targets(crossover_hz, phase_margin_deg, integral_ratio, derivative_ratio)
     linear.check_branch(branch)
     filter_params = FilterParams() if filter_params == "default" else filter_params
     x = linear.check_position(x, params)
@@ -218,6 +215,29 @@ def design_pid(x: float = linear.MID_STROKE, params: PlantParams | None = None,
     L = loop_transfer(gains, x, params, branch, filter_params)
     gm, pm, wgc, wpc = margins(L)
     cl_poles = np.asarray(ct.poles(ct.feedback(L, 1)))
+    _check_achieved(pm, wgc, cl_poles, crossover_hz, phase_margin_deg)
+    by_branch = {br: margins(loop_transfer(gains, x, params, br, filter_params))[:3]
+                 for br in linear.BRANCHES}
+    return PIDDesign(gains=gains, x=x, branch=branch, crossover_hz=float(crossover_hz),
+                     phase_margin_deg=float(phase_margin_deg), gain_margin=gm,
+                     phase_margin=pm, gain_crossover_hz=wgc, phase_crossover_hz=wpc,
+                     branch_margins=by_branch, closed_loop_poles=cl_poles)
+
+
+def _check_targets(crossover_hz, phase_margin_deg, integral_ratio, derivative_ratio) -> None:
+    """Raise ValueError naming the first design target outside its range."""
+    check_range("crossover_hz", float(crossover_hz), 0.0, None)
+    check_range("phase_margin_deg", float(phase_margin_deg), 0.0, 180.0)
+    check_range("integral_ratio", float(integral_ratio), 0.0, None)
+    check_range("derivative_ratio", float(derivative_ratio), 0.0, None)
+
+
+def _check_achieved(pm: float, wgc: float, cl_poles: np.ndarray, crossover_hz: float,
+                    phase_margin_deg: float) -> None:
+    """Raise ValueError unless the solved loop has the targeted phase margin [deg] (within
+    :data:`PM_TOLERANCE_DEG`) at the targeted crossover [Hz] (within 0.1 %) and a stable
+    closed loop: the solve fixes the loop's value at w_c only, so another crossover or an
+    unstable loop has to be caught here."""
     if (not np.isfinite(pm) or abs(pm - phase_margin_deg) > PM_TOLERANCE_DEG
             or abs(wgc - crossover_hz) > 1e-3 * crossover_hz or np.any(cl_poles.real >= 0)):
         raise ValueError(
@@ -225,14 +245,6 @@ def design_pid(x: float = linear.MID_STROKE, params: PlantParams | None = None,
             f"be met: the solved PID gives phase margin {pm:.2f} deg at {wgc:.3g} Hz "
             f"(another crossover or an unstable loop; max closed-loop pole real part "
             f"{cl_poles.real.max():.3g})")
-    by_branch = {}
-    for br in linear.BRANCHES:
-        m = margins(loop_transfer(gains, x, params, br, filter_params))
-        by_branch[br] = (m[0], m[1], m[2])
-    return PIDDesign(gains=gains, x=x, branch=branch, crossover_hz=float(crossover_hz),
-                     phase_margin_deg=float(phase_margin_deg), gain_margin=gm,
-                     phase_margin=pm, gain_crossover_hz=wgc, phase_crossover_hz=wpc,
-                     branch_margins=by_branch, closed_loop_poles=cl_poles)
 
 
 def _gains_for_crossover(fg: complex, crossover_hz: float, phase_margin_deg: float,
