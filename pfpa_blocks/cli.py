@@ -12,13 +12,16 @@ import json
 import os
 import sys
 
+from .analysis import linearize_report
+from .experiments import (JSON_KEYS, SETTINGS, claim_lines, compare, markdown_table,
+                          paper_scenarios, write_outputs)
+from .identify_cli import add_identify_parser
 from .params import PAPER_FREQUENCIES_HZ, Trajectory
+from .pid import design_pid
+from .rig.cli import add_rig_parser
 
 
 def _cmd_compare(args) -> int:
-    from .experiments import (JSON_KEYS, SETTINGS, claim_lines, compare, markdown_table,
-                              paper_scenarios, write_outputs)
-
     settings = SETTINGS if args.realistic else ("ideal",)
     scenarios = paper_scenarios(args.controllers, frequencies=args.freq,
                                 duration=args.duration, t_start=args.t_start,
@@ -41,9 +44,6 @@ def _cmd_compare(args) -> int:
 
 
 def _cmd_linearize(args) -> int:
-    from .analysis import linearize_report
-    from .pid import design_pid
-
     design = None
     if args.crossover_hz is not None or args.phase_margin_deg is not None:
         kw = {k: v for k, v in (("crossover_hz", args.crossover_hz),
@@ -102,9 +102,7 @@ def build_parser() -> argparse.ArgumentParser:
                    help="PID design phase margin [deg] (default 60)")
     p.add_argument("--json", action="store_true", help="print the report as JSON")
     p.set_defaults(func=_cmd_linearize)
-    from .rig.cli import add_rig_parser
     add_rig_parser(sub)
-    from .identify_cli import add_identify_parser
     add_identify_parser(sub)
     return parser
 

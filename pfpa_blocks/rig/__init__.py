@@ -25,23 +25,14 @@ from .serial_rig import (MEGA_USB_IDS, FirmwareVersionError, LinkLost, ParamsRej
 from .log import LinkStats, RunLog, read_log
 from .results import RigResult, load_result
 from .model_file import RigModel, load_rig_model
+from .emulator import SimulatedRig
+from .fil import FilRig
 
 __all__ = ["connect", "Rig", "SimulatedRig", "FilRig", "RigError", "RigNotFound",
            "FirmwareVersionError", "LinkLost", "RigTimeout", "ParamsRejected", "RunIncomplete",
            "MEGA_USB_IDS", "find_mega", "list_ports", "check_set_params", "run_params",
            "LinkStats", "RunLog", "read_log", "RigResult", "load_result", "RigModel",
            "load_rig_model"]
-
-
-def __getattr__(name):
-    # the emulator and FIL pull in the sampled-data loop; import them on first use
-    if name == "SimulatedRig":
-        from .emulator import SimulatedRig
-        return SimulatedRig
-    if name == "FilRig":
-        from .fil import FilRig
-        return FilRig
-    raise AttributeError(name)
 
 
 def connect(target: str = "auto", **kwargs) -> Rig:
@@ -56,9 +47,7 @@ def connect(target: str = "auto", **kwargs) -> Rig:
         raise ValueError(f"target={target!r} is outside the allowed values: 'sim', 'fil', "
                          "'auto' or a serial port name")
     if target == "sim":
-        from .emulator import SimulatedRig
         return SimulatedRig(**kwargs)
     if target == "fil":
-        from .fil import FilRig
         return FilRig(**kwargs)
     return Rig(port=target, **kwargs)

@@ -17,6 +17,14 @@ import math
 import sys
 import time
 
+from ..metrics import response_metrics
+from ..params import Trajectory
+from . import connect
+from . import protocol as P
+from .log import firmware_summary
+from .serial_rig import (ParamsRejected, RigError, RigNotFound, RunIncomplete,
+                         check_run_duration, list_ports)
+
 
 def add_rig_parser(sub) -> None:
     """Add the ``rig`` command (with ``diagnose`` and ``run``) to a subparsers object."""
@@ -45,8 +53,6 @@ def add_rig_parser(sub) -> None:
 
 
 def _connect(port: str, speed=None):
-    from . import connect
-
     kw = {}
     if port in ("sim", "fil") and speed is not None:
         kw["speed"] = speed
@@ -54,9 +60,6 @@ def _connect(port: str, speed=None):
 
 
 def cmd_diagnose(args) -> int:
-    from . import protocol as P
-    from .log import firmware_summary
-    from .serial_rig import ParamsRejected, RigError, RigNotFound, list_ports
 
     print("serial ports:")
     try:
@@ -126,10 +129,6 @@ def cmd_diagnose(args) -> int:
 
 
 def cmd_run(args) -> int:
-    from ..metrics import response_metrics
-    from ..params import Trajectory
-    from .serial_rig import RigError, RunIncomplete, check_run_duration
-
     check_run_duration(args.duration)  # before connecting: a bad value costs no board time
     traj = Trajectory(freq_hz=args.freq, amplitude=args.amplitude_mm * 1e-3,
                       offset=args.offset_mm * 1e-3)

@@ -11,7 +11,8 @@ from __future__ import annotations
 
 import numpy as np
 
-from ..simulate import SimulationResult
+from ..results import SimulationResult
+from .log import LinkStats, read_log
 
 #: Output signals of a rig result, in order, in SI.
 RIG_OUTPUTS = ("x", "xd", "u", "p")
@@ -41,8 +42,6 @@ def rig_result(t_s, x_m, xd_m, u, p_pa, flags=None, seq=None, tick=None, meta=No
 
 def load_result(path) -> RigResult:
     """Read a CSV log (and sidecar) written by a rig run back as a :class:`RigResult`."""
-    from .log import LinkStats, read_log
-
     cols, meta = read_log(path)
     link = meta.get("link")
     stats = None

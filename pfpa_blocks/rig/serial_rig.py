@@ -28,6 +28,8 @@ import math
 import threading
 import time
 
+from .. import __version__
+from ..params import FilterParams, Trajectory
 from . import protocol as P
 from .log import LinkStats, RunLog
 from .results import RigResult, rig_result
@@ -161,8 +163,6 @@ def _controller_id(controller) -> int:
 def run_params(controller="pidsmc", trajectory=None, gains=None, plant=None, filt=None,
                **overrides) -> dict:
     """The SET_PARAMS values for a run (package dataclasses -> firmware fields)."""
-    from ..params import FilterParams, Trajectory
-
     trajectory = Trajectory() if trajectory is None else trajectory
     filt = FilterParams() if filt is None else filt
     values = P.set_params_from(plant=plant, gains=gains, filt=filt, trajectory=trajectory)
@@ -830,8 +830,5 @@ def _counter_difference(before: dict | None, after: dict | None) -> dict | None:
 
 
 def _package_version() -> str:
-    try:
-        from .. import __version__
-        return __version__
-    except ImportError:  # pragma: no cover
-        return "unknown"
+    """The host package's version, as the run logs and the version-mismatch message give it."""
+    return __version__
