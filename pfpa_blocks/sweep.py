@@ -21,11 +21,14 @@ depend on the executor, the number of workers or the completion order::
 """
 from __future__ import annotations
 
+import argparse
 import concurrent.futures as cf
 import csv
+import json
 import math
 import os
 import sys
+import time
 from dataclasses import dataclass, field
 
 import numpy as np
@@ -266,10 +269,6 @@ def sweep(cases, controller: str = "pidsmc", setting: str = "ideal", freq_hz: fl
 
 def main(argv=None) -> int:
     """``python -m pfpa_blocks.sweep``: run a mismatch Monte Carlo and print a summary."""
-    import argparse
-    import json
-    import time
-
     ap = argparse.ArgumentParser(description="model-mismatch Monte Carlo")
     ap.add_argument("--cases", type=int, default=64)
     ap.add_argument("--duration", type=float, default=5.0)

@@ -184,3 +184,25 @@ def test_the_documented_chain_is_the_registered_one(controller):
         assert list(sys.input_labels) == inputs
         assert list(sys.output_labels) == outputs
         assert list(sys.state_labels) == states
+
+
+def _documented_sampled_chains() -> dict[str, tuple[str, bool]]:
+    """Rows of the sampled-chain table: ``{controller: (law class, has post gains)}``."""
+    rows = {}
+    for line in DOC.read_text().splitlines():
+        cells = [c.strip().strip("`") for c in line.strip().strip("|").split("|")]
+        if len(cells) == 6 and cells[0] in ("smc", "pidsmc", "pid"):
+            rows[cells[0]] = (cells[1], cells[4] != "none")
+    return rows
+
+
+@pytest.mark.parametrize("controller", ["smc", "pidsmc", "pid"])
+def test_the_documented_sampled_chain_is_the_registered_one(controller):
+    from pfpa_blocks.params import FilterParams
+    from pfpa_blocks.registry import CONTROLLERS
+
+    spec = CONTROLLERS[controller]
+    chain = spec.sampled_chain(None, spec.default_gains(None), FilterParams())
+    law = type(chain.law)
+    assert _documented_sampled_chains()[controller] == (
+        f"{law.__module__.rsplit('.', 1)[1]}.{law.__name__}", chain.post is not None)
