@@ -26,6 +26,8 @@ from ._sampled_adapter import SampledTickModel
 from .serial_rig import Rig, RunIncomplete
 from .transport import Transport, TransportClosed, memory_pair
 
+__all__ = ["TickModel", "EmulatedFirmware", "SampledTickModel", "SimulatedRig"]
+
 _SAFE_U = -1.0
 _FLAG = {name: 1 << bit for name, bit in P.FLAGS.items()}
 _LATCHED = _FLAG["HB_TIMEOUT"] | _FLAG["OVERPRESSURE"] | _FLAG["POS_RANGE"] | _FLAG["OVERRUN"]
