@@ -318,7 +318,8 @@ class SimulatedRig(Rig):
     speed : float or None
         None (default): faster than real time, as fast as possible; 1.0: real time.
     plant, sensors, x0, valve, substeps :
-        Passed to :class:`SampledTickModel` (``valve``: a
+        Passed to :class:`SampledTickModel` (``sensors``, a
+        :class:`~pfpa_blocks.sensors.SensorSuite`, as its ``sensor_suite``; ``valve``: a
         :class:`~pfpa_blocks.sensors.ValveDynamics`, default the ideal valve;
         ``substeps``: RK4 steps per tick, default 4).
     model : TickModel, optional
