@@ -14,9 +14,9 @@ from collections import deque
 import numpy as np
 
 from .. import blocks, estimators, fast, pid, sampled, sensors
+from ..discrete import rk4_tick
 from ..params import (RIG_PLANT_FIELDS, FilterParams, PIDSMCGains, PlantParams, SMCGains,
                       Trajectory)
-from ..discrete import rk4_tick
 from . import protocol as P
 
 _NAMES = {v: k.lower() for k, v in P.CONTROLLERS.items()}
@@ -122,8 +122,8 @@ class PlantTicker:
 
     def advance(self, u: float, f_load: float = 0.0) -> None:
         with np.errstate(all="ignore"):
-            self.s = rk4_tick(self._ev.rhs, self.t, self.s, np.array([u, f_load]),
-                                       self.Ts, self.substeps)
+            self.s = rk4_tick(self._ev.rhs, self.t, self.s, np.array([u, f_load]), self.Ts,
+                              self.substeps)
         self.t += self.Ts
         if not np.all(np.isfinite(self.s)):
             raise FloatingPointError(f"plant state became non-finite at t={self.t:.4f} s")
