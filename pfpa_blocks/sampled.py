@@ -34,7 +34,6 @@ from .discrete import df2t_step, post_filter_action, rk4_tick, saturate  # noqa:
 from .controllers import SMCLaw  # noqa: F401 - step 4 for SMC/PIDSMC, re-exported
 from .params import FilterParams, PlantParams, Trajectory, check_range
 from .loops import LoopInfo
-from .physics import equilibrium_pressure
 from .results import SimulationError, SimulationResult
 from .registry import (CONTROLLERS, SAMPLED_CONTROLLERS, SampledChain,  # noqa: F401
                        register_sampled_controller)  # the registry's entries for this loop
@@ -421,10 +420,8 @@ def simulate_sampled(controller="pidsmc", plant: PlantParams | None = None,
     n = int(math.floor(duration / Ts + 1e-9)) + 1
     T = np.arange(n) * Ts
     fl = np.broadcast_to(np.asarray(f_load, dtype=float), (n,)).copy()
-    xs0 = float(info.trajectory.offset + info.trajectory.amplitude
-                * math.sin(info.trajectory.phase)) if x0 is None else float(x0)
-    state0 = {"plant_x": xs0, "plant_v": 0.0,
-              "plant_p": float(equilibrium_pressure(xs0, info.plant))}
+    xs0 = blocks.start_position(info.trajectory) if x0 is None else float(x0)
+    state0 = blocks.rest_state(xs0, info.plant)
     side_state = np.array([state0.get(lbl.replace(".", "_"), 0.0)
                            for lbl in side.state_labels])
     ix, iv, ip = (list(side.state_labels).index(f"plant_{q}") for q in ("x", "v", "p"))

@@ -29,7 +29,7 @@ import numbers
 import threading
 import time
 
-from .. import excitation
+from .. import __version__, excitation
 from ..params import FilterParams, PlantParams, Trajectory
 from . import protocol as P
 from .log import LinkStats, RunLog
@@ -219,10 +219,6 @@ def run_params(controller="pidsmc", trajectory=None, gains=None, plant=None, fil
     return check_set_params(values)
 
 
-def _flag_names(flags: int) -> list[str]:
-    return [name for name, bit in P.FLAGS.items() if flags & (1 << bit)]
-
-
 #: Longest run [s] :meth:`Rig.run` accepts.
 MAX_RUN_S = 3600.0
 
@@ -380,6 +376,14 @@ class Rig:
             self.open()
 
     # -- connection -------------------------------------------------------------------
+    @property
+    def transport(self) -> Transport | None:
+        """The byte transport the rig talks over (:mod:`pfpa_blocks.rig.transport`; None
+        until :meth:`open` when none was given). Bytes written to it bypass the rig's
+        frame numbering and write lock: it is there to inspect the link or inject raw
+        frames (tests, diagnostics), not to send commands."""
+        return self._transport
+
     def _make_transport(self) -> Transport:
         port = self.port
         if port in (None, "auto"):
@@ -920,8 +924,5 @@ def _counter_difference(before: dict | None, after: dict | None) -> dict | None:
 
 
 def _package_version() -> str:
-    try:
-        from .. import __version__
-        return __version__
-    except ImportError:  # pragma: no cover
-        return "unknown"
+    """The host package's version, as the run logs and the version-mismatch message give it."""
+    return __version__
