@@ -56,9 +56,12 @@ from .excitation import excitation_from_dict
 from .openloop import OpenLoopError, simulate_open_loop
 from .params import PlantParams
 from .rig.log import read_log
+from .rig.model_file import RigModel, write_rig_model
 from .sampled import TS_DEFAULT
 from .simulated_logs import ROLES
 
+#: The PlantParams fields the identification determines (and the rig model file holds).
+MODEL_FILE_FIELDS = ("stiffness_scale", "p_tank", "discharge_coefficient", "damping")
 #: z for a two-sided 95 % interval.
 Z95 = 1.959963984540054
 #: Largest dead time tried [ticks].
@@ -515,15 +518,19 @@ class IdentificationResult:
     def model_dict(self) -> dict:
         """The rig model file's content (:func:`pfpa_blocks.rig.model_file.load_rig_model`):
         the identified PlantParams fields."""
-        p = self.plant
-        return {"stiffness_scale": p.stiffness_scale, "p_tank": p.p_tank,
-                "discharge_coefficient": p.discharge_coefficient, "damping": p.damping}
+        return {n: getattr(self.plant, n) for n in MODEL_FILE_FIELDS}
+
+    @property
+    def model(self) -> RigModel:
+        """The identified rig model (its ``.plant``: :attr:`plant`; the sensor
+        calibration: the defaults)."""
+        return RigModel(plant=self.plant, source="identification")
 
     def write_model(self, path) -> Path:
-        """Write the rig model file (JSON) and, beside it, ``<stem>.report.json`` with the
-        table's numbers, correlations, validation and warnings."""
-        path = Path(path)
-        path.write_text(json.dumps(self.model_dict(), indent=2) + "\n")
+        """Write the rig model file (JSON, :func:`pfpa_blocks.rig.model_file.write_rig_model`)
+        and, beside it, ``<stem>.report.json`` with the table's numbers, correlations,
+        validation and warnings."""
+        path = write_rig_model(path, self.model, fields=MODEL_FILE_FIELDS)
         report = {"estimates": self.rows(), "dead_time_ticks": self.delay_ticks,
                   "branches_differ": self.branches_differ, "branch_z": self.branch_z,
                   "correlations": {f"{a}/{b}": r for (a, b), r in self.correlations.items()},

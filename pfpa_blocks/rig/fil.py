@@ -30,6 +30,7 @@ the valve away from its safe (vent) state, i.e. until the first START.
 from __future__ import annotations
 
 import argparse
+import dataclasses
 import os
 import select
 import shutil
@@ -37,10 +38,12 @@ import signal
 import struct
 import subprocess
 import sys
+import tempfile
 import threading
 import warnings
 from pathlib import Path
 
+from .model_file import RigModel, load_rig_model, write_rig_model
 from .serial_rig import Rig, RigError
 
 REPO = Path(__file__).resolve().parents[2]
@@ -163,10 +166,14 @@ def _read_exact(fd: int, n: int) -> bytes:
 
 def serve(elf: Path, speed: float = 1.0, x0: float = 12.7e-3, valve_null: float = 0.5,
           valve_span: float = 0.5, substeps: int = 4, link: str | None = None,
-          out=sys.stdout) -> int:
+          out=sys.stdout, plant_file: str | None = None) -> int:
     """Run the harness against a :class:`FilPlant` until the harness exits. Prints
-    ``PTY <path>`` on ``out`` once the pty exists."""
-    plant = FilPlant(x0=x0, valve_null=valve_null, valve_span=valve_span, substeps=substeps)
+    ``PTY <path>`` on ``out`` once the pty exists. ``plant_file``: a rig model file
+    (:func:`~pfpa_blocks.rig.model_file.load_rig_model`) holding the simulated plant
+    (default: the paper's)."""
+    true_plant = None if plant_file is None else load_rig_model(plant_file).plant
+    plant = FilPlant(plant=true_plant, x0=x0, valve_null=valve_null, valve_span=valve_span,
+                     substeps=substeps)
     cmd = [str(HARNESS), "--elf", str(elf), "--speed", repr(float(speed))]
     if link:
         cmd += ["--link", link]
@@ -217,16 +224,21 @@ class FilProcess:
         The PWM -> valve command calibration (must match the SET_PARAMS fields of the
         same names; defaults equal the firmware's).
     elf : path-like, optional
-        The firmware ELF (default ``firmware/build/pfpa_rig.elf``, built if absent).
+        The firmware ELF (default ``firmware/build/pfpa_rig.elf``, built if absent; for
+        another rig model's tables see :func:`pfpa_blocks.rig.model_firmware.build_model_firmware`).
+    plant : PlantParams, optional
+        The simulated plant on the firmware's pins (default: the paper's).
     """
 
     def __init__(self, speed: float = 1.0, x0: float = 12.7e-3, valve_null: float = 0.5,
-                 valve_span: float = 0.5, elf=None, start: bool = True):
+                 valve_span: float = 0.5, elf=None, start: bool = True, plant=None):
         if not (isinstance(speed, (int, float)) and 0 < speed <= 10):
             raise ValueError(f"speed={speed!r} is outside the allowed range (0, 10]")
         self.speed, self.x0 = float(speed), float(x0)
         self.valve_null, self.valve_span = float(valve_null), float(valve_span)
         self.elf = elf
+        self.plant = plant
+        self._plant_dir: tempfile.TemporaryDirectory | None = None
         self.port: str | None = None
         self.proc: subprocess.Popen | None = None
         self.stderr_lines: list[str] = []
@@ -238,6 +250,13 @@ class FilProcess:
         cmd = [sys.executable, "-m", "pfpa_blocks.rig.fil", "serve", "--elf", str(elf),
                "--speed", repr(self.speed), "--x0", repr(self.x0),
                "--valve-null", repr(self.valve_null), "--valve-span", repr(self.valve_span)]
+        if self.plant is not None:
+            # the plant server is another process: it reads the plant from a rig model file
+            self._plant_dir = tempfile.TemporaryDirectory(prefix="pfpa-fil-plant-")
+            plant_file = Path(self._plant_dir.name) / "plant.json"
+            write_rig_model(plant_file, RigModel(plant=self.plant),
+                            fields=[f.name for f in dataclasses.fields(self.plant)])
+            cmd += ["--plant-file", str(plant_file)]
         env = {**os.environ, "PYTHONPATH": str(REPO) + os.pathsep + os.environ.get("PYTHONPATH", "")}
         self.proc = subprocess.Popen(
             cmd, stdout=subprocess.PIPE, stderr=subprocess.PIPE, text=True, env=env,
@@ -264,6 +283,9 @@ class FilProcess:
             except subprocess.TimeoutExpired:
                 self.proc.kill()
                 self.proc.wait()
+        if self._plant_dir is not None:
+            self._plant_dir.cleanup()
+            self._plant_dir = None
 
     def __enter__(self):
         return self
@@ -276,17 +298,17 @@ class FilRig(Rig):
     """A :class:`~pfpa_blocks.rig.Rig` on the firmware in the loop (pyserial on the pty).
 
     Parameters are those of :class:`FilProcess` (``speed``, ``x0``, ``valve_null``,
-    ``valve_span``, ``elf``) and of :class:`~pfpa_blocks.rig.Rig`.
+    ``valve_span``, ``elf``, ``plant``) and of :class:`~pfpa_blocks.rig.Rig`.
     """
 
     kind = "fil"
 
     def __init__(self, speed: float = 1.0, x0: float = 12.7e-3, valve_null: float = 0.5,
-                 valve_span: float = 0.5, elf=None, **rig_kwargs):
+                 valve_span: float = 0.5, elf=None, plant=None, **rig_kwargs):
         # a loaded machine slows the simulation down (never up): that is not a stalled link
         rig_kwargs.setdefault("stall_s", 3.0)
         self.fil = FilProcess(speed=speed, x0=x0, valve_null=valve_null,
-                              valve_span=valve_span, elf=elf)
+                              valve_span=valve_span, elf=elf, plant=plant)
         try:
             super().__init__(port=self.fil.port, **rig_kwargs)
         except BaseException:
@@ -318,11 +340,13 @@ def main(argv=None) -> int:
     s.add_argument("--valve-span", type=float, default=0.5)
     s.add_argument("--substeps", type=int, default=4)
     s.add_argument("--link", default=None, help="also make this symlink to the pty")
+    s.add_argument("--plant-file", default=None,
+                   help="rig model file (JSON) of the simulated plant (default: the paper's)")
     args = ap.parse_args(argv)
     if args.cmd == "serve":
         elf, _ = build(Path(args.elf))
         return serve(elf, args.speed, args.x0, args.valve_null, args.valve_span,
-                     args.substeps, args.link)
+                     args.substeps, args.link, plant_file=args.plant_file)
     return 2
 
 

@@ -20,7 +20,9 @@ and, on the host::
 The file is a JSON object whose keys are :class:`~pfpa_blocks.params.PlantParams` fields
 (any subset; the others keep the paper's values) and, optionally, the sensor
 calibration fields of SET_PARAMS (``pos_offset``, ``pos_gain``, ``pres_offset``), e.g.
-``{"mass": 0.9, "turns": 1.6, "pos_gain": 9.92e-5}``.
+``{"mass": 0.9, "turns": 1.6, "pos_gain": 9.92e-5}``. :func:`write_rig_model` writes one
+(the identification's output, :mod:`pfpa_blocks.identify`); :func:`load_rig_model` reads it
+back to the same :class:`RigModel`.
 """
 from __future__ import annotations
 
@@ -100,3 +102,45 @@ def load_rig_model(path) -> RigModel:
     except (KeyError, ValueError) as exc:
         raise ValueError(f"{path}: {exc}") from None
     return model
+
+
+def write_rig_model(path, model: RigModel, fields=None) -> Path:
+    """Write a rig model file that :func:`load_rig_model` reads back to ``model``.
+
+    Parameters
+    ----------
+    path : path-like
+        The JSON file to write.
+    model : RigModel
+        Plant and sensor calibration.
+    fields : sequence of str, optional
+        The PlantParams fields to write (default: those that differ from the paper's
+        :class:`~pfpa_blocks.params.PlantParams` defaults); the calibration is always
+        written.
+
+    Returns
+    -------
+    Path
+        The file written.
+
+    Raises
+    ------
+    ValueError
+        A field is not a PlantParams field, or the model is outside the firmware's
+        ranges (checked as :func:`load_rig_model` checks, before anything is written).
+    """
+    plant_names = [f.name for f in dataclasses.fields(PlantParams)]
+    if fields is None:
+        paper = PlantParams()
+        fields = [n for n in plant_names if getattr(model.plant, n) != getattr(paper, n)]
+    unknown = sorted(set(fields) - set(plant_names))
+    if unknown:
+        raise ValueError(f"fields={unknown} are not PlantParams fields; allowed: {plant_names}")
+    model.set_params()              # refused here rather than when the file is read
+    data = {n: (list(v) if isinstance(v, tuple) else v)
+            for n in plant_names if n in fields for v in [getattr(model.plant, n)]}
+    data.update({k: float(model.calibration[k]) for k in CALIBRATION_FIELDS
+                 if k in model.calibration})
+    path = Path(path)
+    path.write_text(json.dumps(data, indent=2) + "\n")
+    return path
