@@ -9,6 +9,13 @@
     one experiment; every sample goes to ``run.csv`` (with ``run.json``) as it arrives;
     prints the tracking metrics and what the link lost. Exit status 0 when complete, 3
     when the run was cut short (the log keeps every sample received).
+``pfpa rig identify --port sim|fil|auto|PORT --out my_rig.json [--seed N]``
+    the identification experiments in the open-loop mode (:mod:`pfpa_blocks.identify_rig`),
+    their logs in ``my_rig_logs/``; prints the table (value, 95 % interval, the paper's
+    value), writes the rig model file, ``my_rig.report.json``, ``my_rig.report.md`` and the
+    measured-vs-model figure ``my_rig.report.png``. On ``sim`` and ``fil`` the simulated
+    rig is the paper's, or with ``--seed`` a perturbed one (realistic noisy sensors on
+    ``sim``), whose true values are printed after the fit.
 """
 from __future__ import annotations
 
@@ -42,6 +49,16 @@ def add_rig_parser(sub) -> None:
     r.add_argument("--speed", type=float, default=None,
                    help="sim: time factor (default as fast as possible); fil: default 1.0")
     r.set_defaults(func=cmd_run)
+    i = rs.add_parser("identify", help="identify the rig: open-loop experiments, fit, model file")
+    i.add_argument("--port", default="auto", help="auto (default), sim, fil or a port name")
+    i.add_argument("--out", required=True, help="rig model file to write (JSON)")
+    i.add_argument("--seed", type=int, default=None,
+                   help="sim/fil: a perturbed plant drawn from this seed (default: the paper's)")
+    i.add_argument("--speed", type=float, default=None,
+                   help="sim: time factor (default as fast as possible); fil: default 1.0")
+    i.add_argument("--split", default="auto", choices=("auto", "always", "never"),
+                   help="fill and vent discharge coefficients apart (default: when they differ)")
+    i.set_defaults(func=cmd_identify)
 
 
 def _connect(port: str, speed=None):
@@ -153,4 +170,61 @@ def cmd_run(args) -> int:
         m = response_metrics(res, t_start=args.t_start).as_mm()
         print("tracking after t = {:g} s: RMS {rms_mm:.4f} mm, mean |e| {mean_mm:.4f} mm, "
               "max |e| {max_mm:.4f} mm, bias {bias_mm:+.4f} mm".format(args.t_start, **m))
+    return 0
+
+
+def _simulated_plant(port: str, seed):
+    """The simulated rig's options for ``pfpa rig identify`` and its true plant (or None)."""
+    from ..simulated_logs import perturbed_plant, realistic_sensors
+    if port not in ("sim", "fil"):
+        if seed is not None:
+            raise ValueError(f"--seed={seed}: only a simulated rig (--port sim or fil) has one")
+        return {}, None, None
+    truth, mult = perturbed_plant(seed) if seed is not None else (None, None)
+    kw = {"x0": 0.0, "plant": truth}              # a bench rig at rest, vented
+    if port == "sim":
+        kw["sensors"] = realistic_sensors(seed=0 if seed is None else seed)
+    return kw, truth, mult
+
+
+def cmd_identify(args) -> int:
+    from pathlib import Path
+
+    import matplotlib
+    matplotlib.use("Agg")
+
+    from ..identify_rig import identify_rig
+    from ..simulated_logs import PERTURBED_FIELDS
+    from .serial_rig import RigError
+    out = Path(args.out)
+    if out.suffix.lower() != ".json":
+        raise ValueError(f"--out={args.out!r}: the rig model file name must end in .json")
+    kw, truth, mult = _simulated_plant(args.port, args.seed)
+    logs = out.with_name(out.stem + "_logs")
+    t0 = time.monotonic()
+    try:
+        rig = _connect(args.port, args.speed, **kw)
+    except RigError as exc:
+        print(f"pfpa rig identify: cannot connect to {args.port}: {exc}", file=sys.stderr)
+        return 1
+    with rig:
+        print(f"{rig.describe()}: firmware {rig.firmware_version}; experiments -> {logs}/")
+        res = identify_rig(rig, out=logs, split=args.split)
+    table = res.table()
+    print(table)
+    for w in res.warnings:
+        print(f"warning: {w}")
+    res.write_model(out)
+    fig_path = out.with_name(out.stem + ".report.png")
+    res.plot().savefig(fig_path, dpi=120)
+    lines = [f"# Rig identification: {out.name}", "", f"rig: {args.port}; logs: {logs}/", "",
+             table, "", *(f"- warning: {w}" for w in res.warnings), "",
+             f"![measured vs model]({fig_path.name})"]
+    if truth is not None:
+        lines += ["", "simulated rig, true values: " + ", ".join(
+            f"{k} {getattr(truth, k):.5g} (x{mult[k]:.3f})" for k in PERTURBED_FIELDS)]
+        print(lines[-1])
+    out.with_name(out.stem + ".report.md").write_text("\n".join(lines) + "\n")
+    print(f"wrote {out}, {out.stem}.report.json, .report.md, .report.png "
+          f"({time.monotonic() - t0:.0f} s)")
     return 0

@@ -1,0 +1,99 @@
+"""Identify a rig by running the experiments on it: :func:`identify_rig`.
+
+The same standard experiments as the simulated logs
+(:data:`pfpa_blocks.simulated_logs.STANDARD_EXPERIMENTS`: one definition), run on any
+:class:`~pfpa_blocks.rig.Rig` (the emulated rig, the firmware in the loop, a board)
+through the firmware's open-loop excitation mode (controller ``"open"``: the valve command
+generated on the board from the program, every safety trip active, telemetry every
+tick), each logged as a rig log whose sidecar names its role, then
+:func:`pfpa_blocks.identify.identify_logs` on those logs.
+
+Every experiment must start at rest, vented: before each one the valve is held at vent
+(``u = -1``) for :data:`VENT_S`, an open-loop run that is not logged.
+"""
+from __future__ import annotations
+
+import tempfile
+from pathlib import Path
+
+from .excitation import Staircase
+from .identify import IdentificationResult, identify_logs
+from .simulated_logs import STANDARD_EXPERIMENTS
+
+#: How long the valve vents before each experiment [s] (the actuator is back at rest,
+#: vented, well within it: the vent's time constant is tens of milliseconds).
+VENT_S = 1.0
+#: The open-loop mode's controller name.
+OPEN = "open"
+
+
+def vent_program(duration_s: float = VENT_S) -> Staircase:
+    """The program that brings a rig to rest, vented: ``u = -1`` for ``duration_s``."""
+    return Staircase(levels=(-1.0,), dwell_s=(float(duration_s),))
+
+
+def run_experiments(rig, out, experiments: dict | None = None, progress=None) -> list[Path]:
+    """Run the identification experiments on ``rig``, one log each.
+
+    Parameters
+    ----------
+    rig : Rig
+        A connected rig whose firmware has the open-loop mode.
+    out : path-like
+        Directory for the logs (``<name>.csv`` + ``<name>.json``; created).
+    experiments : dict, optional
+        ``name -> ExperimentSpec`` (default :data:`STANDARD_EXPERIMENTS`).
+    progress : callable, optional
+        ``progress(name, spec)`` before each experiment.
+
+    Returns
+    -------
+    list of Path
+        The CSV logs, in the order run.
+
+    Raises
+    ------
+    ValueError
+        A program that would leave the stroke or exceed the pressure limit is refused
+        before START (by the rig's pre-START check), naming the field.
+    """
+    experiments = STANDARD_EXPERIMENTS if experiments is None else experiments
+    out = Path(out)
+    out.mkdir(parents=True, exist_ok=True)
+    paths = []
+    for name, spec in experiments.items():
+        if progress is not None:
+            progress(name, spec)
+        rig.run(OPEN, excitation=vent_program(), duration=VENT_S)
+        path = out / f"{name}.csv"
+        rig.run(OPEN, excitation=spec.program, duration=spec.duration_s, out=path,
+                meta={"identify_role": spec.role, "experiment": name,
+                      "excitation": spec.program.to_dict()})
+        paths.append(path)
+    return paths
+
+
+def identify_rig(rig, experiments: dict | None = None, out=None,
+                 **identify_kwargs) -> IdentificationResult:
+    """Run the experiments on a rig and identify its plant.
+
+    Parameters
+    ----------
+    rig : Rig
+    experiments : dict, optional
+        ``name -> ExperimentSpec`` (default :data:`STANDARD_EXPERIMENTS`).
+    out : path-like, optional
+        Directory for the experiments' logs (default: a temporary one, removed; the
+        result then keeps the logs' data but not the files).
+    **identify_kwargs :
+        Passed to :func:`pfpa_blocks.identify.identify_logs` (``initial``, ``split``,
+        ``delay``).
+
+    Returns
+    -------
+    IdentificationResult
+    """
+    if out is None:
+        with tempfile.TemporaryDirectory(prefix="pfpa-identify-") as d:
+            return identify_logs(run_experiments(rig, d, experiments), **identify_kwargs)
+    return identify_logs(run_experiments(rig, out, experiments), **identify_kwargs)
