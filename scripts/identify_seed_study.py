@@ -1,10 +1,16 @@
 """Identification on simulated rigs over many seeds: errors, interval coverage, fits.
 
     .venv/bin/python scripts/identify_seed_study.py --seeds 20 [--integrator rk4] [--json]
+    .venv/bin/python scripts/identify_seed_study.py --seeds 20 --rig sim   # the rig path
+    .venv/bin/python scripts/identify_seed_study.py --seeds 1 --rig fil
 
 Each seed draws a perturbed plant (pfpa_blocks.simulated_logs.perturbed_plant, +/-25 %
-on stiffness scale, discharge coefficient, damping and supply pressure), simulates the
-standard open-loop experiments with realistic sensors and identifies it from the logs.
+on stiffness scale, discharge coefficient, damping and supply pressure) and identifies
+it: by default from the standard open-loop experiments simulated with realistic sensors
+(offline, pfpa_blocks.simulated_logs); with ``--rig sim`` by running them through the
+open-loop mode of the emulated rig (SimulatedRig with that plant and realistic noisy
+sensors) and with ``--rig fil`` of the real firmware in the loop (its ADC, no added
+noise), both through pfpa_blocks.identify_rig.
 Printed per parameter: the largest relative error, and the share of seeds whose true
 value lies in the reported 95 % interval; and the smallest held-out position fit.
 """
@@ -15,14 +21,26 @@ import json
 import tempfile
 
 from pfpa_blocks.identify import identify_logs
-from pfpa_blocks.simulated_logs import PERTURBED_FIELDS, perturbed_plant, simulate_identification_logs
+from pfpa_blocks.identify_rig import identify_rig
+from pfpa_blocks.rig import connect
+from pfpa_blocks.simulated_logs import (PERTURBED_FIELDS, perturbed_plant, realistic_sensors,
+                                        simulate_identification_logs)
 
 
-def one_seed(seed: int, integrator: str) -> dict:
+def identify_seed(seed: int, truth, rig: str | None, integrator: str = "rk4"):
+    """The identification of one perturbed rig: offline (``rig`` None) or on a rig."""
+    if rig is None:
+        with tempfile.TemporaryDirectory() as d:
+            return identify_logs(simulate_identification_logs(d, truth, seed=seed,
+                                                              integrator=integrator))
+    kw = {"sensors": realistic_sensors(seed)} if rig == "sim" else {}
+    with connect(rig, plant=truth, x0=0.0, **kw) as r:
+        return identify_rig(r)
+
+
+def one_seed(seed: int, integrator: str, rig: str | None = None) -> dict:
     truth, mult = perturbed_plant(seed)
-    with tempfile.TemporaryDirectory() as d:
-        res = identify_logs(simulate_identification_logs(d, truth, seed=seed,
-                                                         integrator=integrator))
+    res = identify_seed(seed, truth, rig, integrator)
     row = {"seed": seed, "multipliers": mult, "branches_differ": res.branches_differ,
            "dead_time_ticks": res.delay_ticks, "residual_rms": res.residual_rms,
            "fit": min(v["fit_identified"] for v in res.validation.values()),
@@ -45,15 +63,18 @@ def main(argv=None) -> int:
     ap.add_argument("--first", type=int, default=0)
     ap.add_argument("--integrator", default="rk4", choices=["rk4", "LSODA"],
                     help="the simulated rig's integrator (the fit always uses LSODA)")
+    ap.add_argument("--rig", default=None, choices=["sim", "fil"],
+                    help="run the experiments on a rig (default: offline simulated logs)")
     ap.add_argument("--json", action="store_true")
     args = ap.parse_args(argv)
     rows = []
     for seed in range(args.first, args.first + args.seeds):
-        rows.append(one_seed(seed, args.integrator))
+        rows.append(one_seed(seed, args.integrator, args.rig))
         if args.json:
             print(json.dumps(rows[-1]), flush=True)
     n = len(rows)
-    print(f"{n} seeds, simulated rig integrator {args.integrator}")
+    print(f"{n} seeds, " + (f"on the rig {args.rig!r}" if args.rig else
+                              f"offline logs, simulated rig integrator {args.integrator}"))
     for name in PERTURBED_FIELDS:
         worst = max(abs(r[name]["rel_err"]) for r in rows)
         cov = sum(r[name]["covered"] for r in rows) / n
