@@ -8,15 +8,14 @@ generated on the board from the program, every safety trip active, telemetry eve
 tick), each logged as a rig log whose sidecar names its role, then
 :func:`pfpa_blocks.identify.identify_logs` on those logs.
 
-Every experiment must start at rest, vented: before each one the valve is held at vent
-(``u = -1``) for :data:`VENT_S`, an open-loop run that is not logged.
+Every experiment must start at rest, vented: before each one the rig waits
+:data:`VENT_S` stopped, its valve at the safe vent (``Rig.run``'s ``rest_s``).
 """
 from __future__ import annotations
 
 import tempfile
 from pathlib import Path
 
-from .excitation import Staircase
 from .identify import IdentificationResult, identify_logs
 from .simulated_logs import STANDARD_EXPERIMENTS
 
@@ -25,11 +24,6 @@ from .simulated_logs import STANDARD_EXPERIMENTS
 VENT_S = 1.0
 #: The open-loop mode's controller name.
 OPEN = "open"
-
-
-def vent_program(duration_s: float = VENT_S) -> Staircase:
-    """The program that brings a rig to rest, vented: ``u = -1`` for ``duration_s``."""
-    return Staircase(levels=(-1.0,), dwell_s=(float(duration_s),))
 
 
 def run_experiments(rig, out, experiments: dict | None = None, progress=None) -> list[Path]:
@@ -64,11 +58,9 @@ def run_experiments(rig, out, experiments: dict | None = None, progress=None) ->
     for name, spec in experiments.items():
         if progress is not None:
             progress(name, spec)
-        rig.run(OPEN, excitation=vent_program(), duration=VENT_S)
         path = out / f"{name}.csv"
         rig.run(OPEN, excitation=spec.program, duration=spec.duration_s, out=path,
-                meta={"identify_role": spec.role, "experiment": name,
-                      "excitation": spec.program.to_dict()})
+                rest_s=VENT_S, meta={"identify_role": spec.role, "experiment": name})
         paths.append(path)
     return paths
 

@@ -2,18 +2,28 @@
 compiled into the firmware's tables, on the firmware in the loop."""
 import dataclasses
 import json
+import subprocess
+import sys
 
+import numpy as np
 import pytest
 
 from conftest import require_tools
+from pfpa_blocks.cli import main
+from pfpa_blocks.excitation import SquareWave
 from pfpa_blocks.identify import MODEL_FILE_FIELDS, identify_logs
+from pfpa_blocks.identify_rig import identify_rig
 from pfpa_blocks.params import PlantParams
+from pfpa_blocks.rig.emulator import SimulatedRig
+from pfpa_blocks.rig.log import read_log
 from pfpa_blocks.rig.model_file import RigModel, load_rig_model, write_rig_model
+from pfpa_blocks.rig.model_firmware import GENERATOR
 from pfpa_blocks.rig.serial_rig import RigError
 from pfpa_blocks.rig.tracking import (compare_models, fil_rig_for, simulated_rig_for,
                                       tracking_metrics)
 from pfpa_blocks.rig.fil import FilRig
-from pfpa_blocks.simulated_logs import perturbed_plant, simulate_identification_logs
+from pfpa_blocks.simulated_logs import (STANDARD_EXPERIMENTS, ExperimentSpec, perturbed_plant,
+                                        realistic_sensors, simulate_identification_logs)
 
 SEED = 3
 DURATION_S, T_START_S = 4.0, 2.0
@@ -75,3 +85,77 @@ def test_fil_runs_the_firmware_built_from_the_identified_file(identified, tmp_pa
     with simulated_rig_for(truth)(model) as rig:
         emu = tracking_metrics(rig, model, "pidsmc", duration=DURATION_S, t_start=T_START_S)
     assert abs(fil.rms / emu.rms - 1.0) < 0.05, (fil, emu)
+
+
+# --- identify_rig: the experiments through the open-loop mode -----------------------------
+
+#: Seeds of the rig-path acceptance test (scripts/identify_seed_study.py --rig sim runs 20
+#: for the coverage of the 95 % intervals, docs/identify.md).
+RIG_SEEDS = (0, 1)
+
+
+def _on_sim(seed, out=None):
+    truth, _ = perturbed_plant(seed)
+    with SimulatedRig(plant=truth, sensors=realistic_sensors(seed), x0=0.0) as rig:
+        return truth, identify_rig(rig, out=out)
+
+
+def _assert_accepted(truth, res):
+    """The issue's acceptance: stiffness scale and discharge coefficient within 3 %, damping
+    within 10 %, each true value within 3 standard errors (the 95 % coverage needs many
+    seeds), held-out position fit >= 90 %."""
+    for name, tol in (("stiffness_scale", 0.03), ("discharge_coefficient", 0.03),
+                      ("damping", 0.10), ("p_tank", 0.03)):
+        est = res.estimates.get(name) or res.estimates["discharge_fill"]
+        true = getattr(truth, name)
+        assert abs(est.value / true - 1.0) < tol, (name, est, true)
+        assert abs(est.value - true) <= 3.0 * est.se, (name, est, true)
+    assert res.validation
+    for v in res.validation.values():
+        assert v["fit_identified"] >= 90.0, v
+
+
+@pytest.mark.parametrize("seed", RIG_SEEDS)
+def test_identify_rig_on_the_emulated_rig_meets_the_acceptance(seed, tmp_path):
+    truth, res = _on_sim(seed, out=tmp_path)
+    _assert_accepted(truth, res)
+    # one log per standard experiment, each a rig log with its role and program
+    for name, spec in STANDARD_EXPERIMENTS.items():
+        cols, meta = read_log(tmp_path / f"{name}.csv")
+        assert meta["identify_role"] == spec.role and meta["controller"] == "open"
+        n = len(cols["u"])
+        assert np.array_equal(cols["u"], spec.program.commands(n))
+
+
+def test_identify_rig_refuses_a_program_that_leaves_the_stroke_before_start():
+    big = {"static": STANDARD_EXPERIMENTS["static"],
+           "square": ExperimentSpec("dynamic", SquareWave(amplitude=1.0, period_s=2.0), 2.0)}
+    with SimulatedRig(x0=0.0) as rig, pytest.raises(ValueError, match="amplitude"):
+        identify_rig(rig, experiments=big)
+
+
+def test_pfpa_rig_identify_writes_files_the_host_and_the_generator_accept(tmp_path, capsys):
+    out = tmp_path / "my_rig.json"
+    assert main(["rig", "identify", "--port", "sim", "--seed", "3", "--out", str(out)]) == 0
+    printed = capsys.readouterr().out
+    assert "95 % interval" in printed and "true values" in printed
+    truth, _ = perturbed_plant(3)
+    model = load_rig_model(out)
+    assert abs(model.plant.stiffness_scale / truth.stiffness_scale - 1.0) < 0.03
+    for suffix in (".report.json", ".report.md", ".report.png"):
+        assert (tmp_path / f"my_rig{suffix}").stat().st_size > 0
+    header = tmp_path / "model_tables.h"
+    done = subprocess.run([sys.executable, str(GENERATOR), "--model", str(out), "--out",
+                           str(header)], capture_output=True, text=True)
+    assert done.returncode == 0, done.stderr
+    assert "my_rig.json" in header.read_text()
+
+
+def test_identify_rig_on_fil_through_the_real_firmware_meets_the_acceptance(tmp_path):
+    """One seed on the firmware in the loop (its OPEN mode; the FIL's sensors are the
+    ADC's codes, no added noise)."""
+    require_tools("avr-gcc", "gcc", "simavr", "make", pkg_config=("simavr",))
+    truth, _ = perturbed_plant(RIG_SEEDS[0])
+    with FilRig(plant=truth, x0=0.0) as rig:
+        res = identify_rig(rig, out=tmp_path)
+    _assert_accepted(truth, res)
