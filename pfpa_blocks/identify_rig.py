@@ -26,7 +26,8 @@ VENT_S = 1.0
 OPEN = "open"
 
 
-def run_experiments(rig, out, experiments: dict | None = None, progress=None) -> list[Path]:
+def run_experiments(rig, out, experiments: dict | None = None, progress=None,
+                    run_kwargs: dict | None = None) -> list[Path]:
     """Run the identification experiments on ``rig``, one log each.
 
     Parameters
@@ -39,6 +40,9 @@ def run_experiments(rig, out, experiments: dict | None = None, progress=None) ->
         ``name -> ExperimentSpec`` (default :data:`STANDARD_EXPERIMENTS`).
     progress : callable, optional
         ``progress(name, spec)`` before each experiment.
+    run_kwargs : dict, optional
+        More keywords for every ``rig.run`` (e.g. the trips ``x_max`` [m], ``p_max`` [Pa],
+        or ``plant``: the model the pre-START check simulates, default the paper's).
 
     Returns
     -------
@@ -60,12 +64,13 @@ def run_experiments(rig, out, experiments: dict | None = None, progress=None) ->
             progress(name, spec)
         path = out / f"{name}.csv"
         rig.run(OPEN, excitation=spec.program, duration=spec.duration_s, out=path,
-                rest_s=VENT_S, meta={"identify_role": spec.role, "experiment": name})
+                rest_s=VENT_S, meta={"identify_role": spec.role, "experiment": name},
+                **(run_kwargs or {}))
         paths.append(path)
     return paths
 
 
-def identify_rig(rig, experiments: dict | None = None, out=None,
+def identify_rig(rig, experiments: dict | None = None, out=None, run_kwargs: dict | None = None,
                  **identify_kwargs) -> IdentificationResult:
     """Run the experiments on a rig and identify its plant.
 
@@ -77,6 +82,8 @@ def identify_rig(rig, experiments: dict | None = None, out=None,
     out : path-like, optional
         Directory for the experiments' logs (default: a temporary one, removed; the
         result then keeps the logs' data but not the files).
+    run_kwargs : dict, optional
+        As :func:`run_experiments`.
     **identify_kwargs :
         Passed to :func:`pfpa_blocks.identify.identify_logs` (``initial``, ``split``,
         ``delay``).
@@ -87,5 +94,7 @@ def identify_rig(rig, experiments: dict | None = None, out=None,
     """
     if out is None:
         with tempfile.TemporaryDirectory(prefix="pfpa-identify-") as d:
-            return identify_logs(run_experiments(rig, d, experiments), **identify_kwargs)
-    return identify_logs(run_experiments(rig, out, experiments), **identify_kwargs)
+            return identify_logs(run_experiments(rig, d, experiments, run_kwargs=run_kwargs),
+                                 **identify_kwargs)
+    return identify_logs(run_experiments(rig, out, experiments, run_kwargs=run_kwargs),
+                         **identify_kwargs)

@@ -128,10 +128,13 @@ def test_identify_rig_on_the_emulated_rig_meets_the_acceptance(seed, tmp_path):
 
 
 def test_identify_rig_refuses_a_program_that_leaves_the_stroke_before_start():
-    big = {"static": STANDARD_EXPERIMENTS["static"],
-           "square": ExperimentSpec("dynamic", SquareWave(amplitude=1.0, period_s=2.0), 2.0)}
-    with SimulatedRig(x0=0.0) as rig, pytest.raises(ValueError, match="amplitude"):
-        identify_rig(rig, experiments=big)
+    big = {"square": ExperimentSpec("dynamic", SquareWave(amplitude=1.0, period_s=2.0), 2.0)}
+    # full supply holds the paper's actuator near 25.4 mm: beyond a 22 mm trip (the
+    # reference, unused open loop, peaks at 20.96 mm)
+    with SimulatedRig(x0=0.0) as rig:
+        with pytest.raises(ValueError, match="square.amplitude"):
+            identify_rig(rig, experiments=big, run_kwargs={"x_max": 22e-3})
+        assert not rig.firmware.running and rig.firmware.run_tick == 0   # never started
 
 
 def test_pfpa_rig_identify_writes_files_the_host_and_the_generator_accept(tmp_path, capsys):

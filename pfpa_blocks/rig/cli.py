@@ -61,10 +61,9 @@ def add_rig_parser(sub) -> None:
     i.set_defaults(func=cmd_identify)
 
 
-def _connect(port: str, speed=None):
+def _connect(port: str, speed=None, **kw):
     from . import connect
 
-    kw = {}
     if port in ("sim", "fil") and speed is not None:
         kw["speed"] = speed
     return connect(port, **kw)
