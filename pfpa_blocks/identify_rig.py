@@ -17,6 +17,7 @@ import tempfile
 from pathlib import Path
 
 from .identify import IdentificationResult, identify_logs
+from .rig.serial_rig import RunIncomplete
 from .simulated_logs import STANDARD_EXPERIMENTS
 
 #: How long the valve vents before each experiment [s] (the actuator is back at rest,
@@ -54,6 +55,9 @@ def run_experiments(rig, out, experiments: dict | None = None, progress=None,
     ValueError
         A program that would leave the stroke or exceed the pressure limit is refused
         before START (by the rig's pre-START check), naming the field.
+    RunIncomplete
+        An experiment was cut short (its log is marked incomplete); after an
+        over-pressure trip the message says that the supply is above ``p_max``.
     """
     experiments = STANDARD_EXPERIMENTS if experiments is None else experiments
     out = Path(out)
@@ -63,9 +67,17 @@ def run_experiments(rig, out, experiments: dict | None = None, progress=None,
         if progress is not None:
             progress(name, spec)
         path = out / f"{name}.csv"
-        rig.run(OPEN, excitation=spec.program, duration=spec.duration_s, out=path,
-                rest_s=VENT_S, meta={"identify_role": spec.role, "experiment": name},
-                **(run_kwargs or {}))
+        try:
+            rig.run(OPEN, excitation=spec.program, duration=spec.duration_s, out=path,
+                    rest_s=VENT_S, meta={"identify_role": spec.role, "experiment": name},
+                    **(run_kwargs or {}))
+        except RunIncomplete as exc:
+            if "OVERPRESSURE" not in str(exc.reason):
+                raise
+            raise RunIncomplete(f"{exc} -- experiment {name!r}: the rig's supply is above the "
+                                "pressure trip p_max (SET_PARAMS, up to 800 kPa): raise it in "
+                                "run_kwargs if the actuator is rated for the supply, or lower "
+                                "the regulator", exc.reason, exc.result, exc.log_path) from exc
         paths.append(path)
     return paths
 

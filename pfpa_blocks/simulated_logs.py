@@ -150,6 +150,10 @@ def simulate_identification_logs(directory, plant: PlantParams, seed: int = 0,
     return paths
 
 
+#: A pressure trip [Pa abs] above every supply :func:`perturbed_plant` draws with its
+#: default spread (the paper's 441.3 kPa x 1.25 = 551.6 kPa; the rig's default trip,
+#: 500 kPa, is below it), so that the static experiment's full fill runs on those rigs.
+PERTURBED_P_MAX = 600e3
 #: The fields :func:`perturbed_plant` multiplies.
 PERTURBED_FIELDS = ("stiffness_scale", "discharge_coefficient", "damping", "p_tank")
 

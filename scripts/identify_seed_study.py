@@ -23,7 +23,8 @@ import tempfile
 from pfpa_blocks.identify import identify_logs
 from pfpa_blocks.identify_rig import identify_rig
 from pfpa_blocks.rig import connect
-from pfpa_blocks.simulated_logs import (PERTURBED_FIELDS, perturbed_plant, realistic_sensors,
+from pfpa_blocks.simulated_logs import (PERTURBED_FIELDS, PERTURBED_P_MAX, perturbed_plant,
+                                        realistic_sensors,
                                         simulate_identification_logs)
 
 
@@ -35,7 +36,7 @@ def identify_seed(seed: int, truth, rig: str | None, integrator: str = "rk4"):
                                                               integrator=integrator))
     kw = {"sensors": realistic_sensors(seed)} if rig == "sim" else {}
     with connect(rig, plant=truth, x0=0.0, **kw) as r:
-        return identify_rig(r)
+        return identify_rig(r, run_kwargs={"p_max": PERTURBED_P_MAX})
 
 
 def one_seed(seed: int, integrator: str, rig: str | None = None) -> dict:

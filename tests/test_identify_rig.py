@@ -22,8 +22,9 @@ from pfpa_blocks.rig.serial_rig import RigError
 from pfpa_blocks.rig.tracking import (compare_models, fil_rig_for, simulated_rig_for,
                                       tracking_metrics)
 from pfpa_blocks.rig.fil import FilRig
-from pfpa_blocks.simulated_logs import (STANDARD_EXPERIMENTS, ExperimentSpec, perturbed_plant,
-                                        realistic_sensors, simulate_identification_logs)
+from pfpa_blocks.simulated_logs import (PERTURBED_P_MAX, STANDARD_EXPERIMENTS, ExperimentSpec,
+                                        perturbed_plant, realistic_sensors,
+                                        simulate_identification_logs)
 
 SEED = 3
 DURATION_S, T_START_S = 4.0, 2.0
@@ -97,7 +98,7 @@ RIG_SEEDS = (0, 1)
 def _on_sim(seed, out=None):
     truth, _ = perturbed_plant(seed)
     with SimulatedRig(plant=truth, sensors=realistic_sensors(seed), x0=0.0) as rig:
-        return truth, identify_rig(rig, out=out)
+        return truth, identify_rig(rig, out=out, run_kwargs={"p_max": PERTURBED_P_MAX})
 
 
 def _assert_accepted(truth, res):
@@ -124,7 +125,8 @@ def test_identify_rig_on_the_emulated_rig_meets_the_acceptance(seed, tmp_path):
         cols, meta = read_log(tmp_path / f"{name}.csv")
         assert meta["identify_role"] == spec.role and meta["controller"] == "open"
         n = len(cols["u"])
-        assert np.array_equal(cols["u"], spec.program.commands(n))
+        # the command the rig generated (float32 on the wire) is the program's
+        assert np.max(np.abs(cols["u"] - spec.program.commands(n))) < 1e-6
 
 
 def test_identify_rig_refuses_a_program_that_leaves_the_stroke_before_start():
@@ -160,5 +162,5 @@ def test_identify_rig_on_fil_through_the_real_firmware_meets_the_acceptance(tmp_
     require_tools("avr-gcc", "gcc", "simavr", "make", pkg_config=("simavr",))
     truth, _ = perturbed_plant(RIG_SEEDS[0])
     with FilRig(plant=truth, x0=0.0) as rig:
-        res = identify_rig(rig, out=tmp_path)
+        res = identify_rig(rig, out=tmp_path, run_kwargs={"p_max": PERTURBED_P_MAX})
     _assert_accepted(truth, res)

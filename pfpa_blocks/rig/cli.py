@@ -56,6 +56,9 @@ def add_rig_parser(sub) -> None:
                    help="sim/fil: a perturbed plant drawn from this seed (default: the paper's)")
     i.add_argument("--speed", type=float, default=None,
                    help="sim: time factor (default as fast as possible); fil: default 1.0")
+    i.add_argument("--p-max-kpa", type=float, default=None,
+                   help="pressure trip [kPa abs] (default: the firmware's; with --seed, above "
+                        "every supply the seed can draw)")
     i.add_argument("--split", default="auto", choices=("auto", "always", "never"),
                    help="fill and vent discharge coefficients apart (default: when they differ)")
     i.set_defaults(func=cmd_identify)
@@ -193,7 +196,7 @@ def cmd_identify(args) -> int:
     matplotlib.use("Agg")
 
     from ..identify_rig import identify_rig
-    from ..simulated_logs import PERTURBED_FIELDS
+    from ..simulated_logs import PERTURBED_FIELDS, PERTURBED_P_MAX
     from .serial_rig import RigError
     out = Path(args.out)
     if out.suffix.lower() != ".json":
@@ -208,7 +211,10 @@ def cmd_identify(args) -> int:
         return 1
     with rig:
         print(f"{rig.describe()}: firmware {rig.firmware_version}; experiments -> {logs}/")
-        res = identify_rig(rig, out=logs, split=args.split)
+        p_max = PERTURBED_P_MAX if args.seed is not None else None
+        p_max = p_max if args.p_max_kpa is None else args.p_max_kpa * 1e3
+        res = identify_rig(rig, out=logs, split=args.split,
+                           run_kwargs=None if p_max is None else {"p_max": p_max})
     table = res.table()
     print(table)
     for w in res.warnings:
