@@ -25,6 +25,10 @@ from .simulated_logs import STANDARD_EXPERIMENTS
 VENT_S = 1.0
 #: The open-loop mode's controller name.
 OPEN = "open"
+#: ``run_kwargs`` for the emulated rig on a shared computer: its firmware measures the
+#: host's heartbeat in wall-clock time, and a process descheduled for longer than the
+#: default 0.25 s trips it (HB_TIMEOUT) although nothing is wrong with the host.
+EMULATED_RUN = {"hb_timeout": 2.0}
 
 
 def run_experiments(rig, out, experiments: dict | None = None, progress=None,

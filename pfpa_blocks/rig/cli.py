@@ -195,7 +195,7 @@ def cmd_identify(args) -> int:
     import matplotlib
     matplotlib.use("Agg")
 
-    from ..identify_rig import identify_rig
+    from ..identify_rig import EMULATED_RUN, identify_rig
     from ..simulated_logs import PERTURBED_FIELDS, PERTURBED_P_MAX
     from .serial_rig import RigError
     out = Path(args.out)
@@ -211,10 +211,12 @@ def cmd_identify(args) -> int:
         return 1
     with rig:
         print(f"{rig.describe()}: firmware {rig.firmware_version}; experiments -> {logs}/")
+        run_kwargs = dict(EMULATED_RUN) if args.port == "sim" else {}
         p_max = PERTURBED_P_MAX if args.seed is not None else None
         p_max = p_max if args.p_max_kpa is None else args.p_max_kpa * 1e3
-        res = identify_rig(rig, out=logs, split=args.split,
-                           run_kwargs=None if p_max is None else {"p_max": p_max})
+        if p_max is not None:
+            run_kwargs["p_max"] = p_max
+        res = identify_rig(rig, out=logs, split=args.split, run_kwargs=run_kwargs)
     table = res.table()
     print(table)
     for w in res.warnings:

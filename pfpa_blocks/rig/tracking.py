@@ -21,7 +21,7 @@ from .model_firmware import build_model_firmware
 
 
 def tracking_metrics(rig, model: RigModel, controller: str = "pidsmc", trajectory=None,
-                     duration: float = 4.0, t_start: float = 2.0, out=None):
+                     duration: float = 4.0, t_start: float = 2.0, out=None, **run_kwargs):
     """One closed-loop run of ``controller`` on ``rig`` with ``model`` as its model.
 
     Parameters
@@ -37,6 +37,8 @@ def tracking_metrics(rig, model: RigModel, controller: str = "pidsmc", trajector
         Run length [s] and start of the metrics window [s] (after the start-up transient).
     out : path-like, optional
         The run's log.
+    **run_kwargs :
+        More SET_PARAMS fields for ``rig.run`` (e.g. ``hb_timeout``).
 
     Returns
     -------
@@ -44,12 +46,13 @@ def tracking_metrics(rig, model: RigModel, controller: str = "pidsmc", trajector
         Of the position error from ``t_start`` on (rms, mean, max [m]).
     """
     run = rig.run(controller, trajectory, duration, plant=model.plant, out=out,
-                  **model.calibration)
+                  **model.calibration, **run_kwargs)
     return response_metrics(run, t_start=t_start)
 
 
 def compare_models(models: dict, open_rig, controller: str = "pidsmc", trajectory=None,
-                   duration: float = 4.0, t_start: float = 2.0, log_dir=None) -> dict:
+                   duration: float = 4.0, t_start: float = 2.0, log_dir=None,
+                   **run_kwargs) -> dict:
     """The tracking metrics of one controller on one rig, per model.
 
     Parameters
@@ -59,7 +62,7 @@ def compare_models(models: dict, open_rig, controller: str = "pidsmc", trajector
     open_rig : callable
         ``open_rig(model)`` -> a context manager yielding the rig on which ``model`` can
         run (the same simulated rig each time, or a FIL rig with that model's firmware).
-    controller, trajectory, duration, t_start :
+    controller, trajectory, duration, t_start, run_kwargs :
         As :func:`tracking_metrics`.
     log_dir : path-like, optional
         Each run's log as ``<log_dir>/<controller>_<label>.csv``.
@@ -75,7 +78,7 @@ def compare_models(models: dict, open_rig, controller: str = "pidsmc", trajector
             Path(log_dir) / f"{controller}_{label.replace(' ', '_')}.csv"
         with open_rig(model) as rig:
             out[label] = tracking_metrics(rig, model, controller, trajectory, duration,
-                                          t_start, out=log)
+                                          t_start, out=log, **run_kwargs)
     return out
 
 
