@@ -91,9 +91,12 @@ def test_fil_runs_the_firmware_built_from_the_identified_file(identified, tmp_pa
 
 # --- identify_rig: the experiments through the open-loop mode -----------------------------
 
-#: Seeds of the rig-path acceptance test (scripts/identify_seed_study.py --rig sim runs 20
-#: for the coverage of the 95 % intervals, docs/identify.md).
-RIG_SEEDS = (0, 1)
+#: Seeds of the rig-path acceptance test on the emulated rig (seed 1: a supply above the
+#: default trip), with seed 3 in the CLI test below; scripts/identify_seed_study.py
+#: --rig sim runs 20 for the coverage of the 95 % intervals (docs/identify.md).
+RIG_SEEDS = (1,)
+#: The FIL acceptance seed.
+FIL_SEED = 0
 
 
 def _on_sim(seed, out=None):
@@ -148,7 +151,11 @@ def test_pfpa_rig_identify_writes_files_the_host_and_the_generator_accept(tmp_pa
     assert "95 % interval" in printed and "true values" in printed
     truth, _ = perturbed_plant(3)
     model = load_rig_model(out)
-    assert abs(model.plant.stiffness_scale / truth.stiffness_scale - 1.0) < 0.03
+    for name, tol in (("stiffness_scale", 0.03), ("discharge_coefficient", 0.03),
+                      ("damping", 0.10)):
+        assert abs(getattr(model.plant, name) / getattr(truth, name) - 1.0) < tol, name
+    report = json.loads((tmp_path / "my_rig.report.json").read_text())
+    assert min(v["fit_identified"] for v in report["validation"].values()) >= 90.0
     for suffix in (".report.json", ".report.md", ".report.png"):
         assert (tmp_path / f"my_rig{suffix}").stat().st_size > 0
     header = tmp_path / "model_tables.h"
@@ -167,7 +174,7 @@ def test_identify_rig_on_fil_through_the_real_firmware_meets_the_acceptance(tmp_
     holds the programmed one: small, systematic errors the Jacobian's intervals do not
     include."""
     require_tools("avr-gcc", "gcc", "simavr", "make", pkg_config=("simavr",))
-    truth, _ = perturbed_plant(RIG_SEEDS[0])
+    truth, _ = perturbed_plant(FIL_SEED)
     with FilRig(plant=truth, x0=0.0) as rig:
         res = identify_rig(rig, out=tmp_path, run_kwargs={"p_max": PERTURBED_P_MAX})
     _assert_accepted(truth, res, intervals=False)
