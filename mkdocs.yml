@@ -148,6 +148,7 @@ nav:
       - openloop: api/openloop.md
       - simulated_logs: api/simulated_logs.md
       - identify_cli: api/identify_cli.md
+      - identify_rig: api/identify_rig.md
       - sweep: api/sweep.md
       - metrics: api/metrics.md
       - experiments: api/experiments.md
@@ -163,5 +164,7 @@ nav:
           - results: api/rig/results.md
           - live: api/rig/live.md
           - model_file: api/rig/model_file.md
+          - model_firmware: api/rig/model_firmware.md
+          - tracking: api/rig/tracking.md
           - cli: api/rig/cli.md
   - Contributing: contributing.md
