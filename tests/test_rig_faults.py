@@ -14,6 +14,7 @@ import pytest
 from pfpa_blocks import sensors
 from pfpa_blocks.rig import (FirmwareVersionError, LinkLost, RigError, RigNotFound, RigTimeout,
                              RunIncomplete, find_mega, list_ports, read_log)
+from pfpa_blocks.rig import emulator
 from pfpa_blocks.rig import protocol as P
 from pfpa_blocks.rig.emulator import SampledTickModel, SimulatedRig
 from pfpa_blocks.rig.serial_rig import Rig, check_set_params
@@ -430,3 +431,46 @@ def test_a_pot_rail_during_a_run_trips_pos_range_in_that_tick(code, rail):
         assert t["flags"] & _SAFE and t["flags"] & (1 << P.FLAGS["POS_RANGE"])
         with pytest.raises(RigError, match="UNSAFE"):   # still at the rail: no restart
             rig.start()
+
+
+class _RestingModel:
+    """A plant resting on the reference's offset: what the heartbeat test needs, no more."""
+
+    def measure(self):
+        return 12.7e-3, 2.0e5
+
+    def position_code(self):
+        return 300
+
+    def start(self, values):
+        pass
+
+    def rest_vented(self):
+        pass
+
+    def control(self, x, p):
+        return 0.0, x, 0
+
+    def advance(self, u):
+        pass
+
+
+def test_emulator_heartbeat_trips_on_a_silent_host_but_not_on_a_paused_process():
+    # the emulator shares its process with the host: a pause of the whole process (the
+    # loop itself stalls) is not a dead host, but a host that stays silent while the loop
+    # keeps ticking is
+    device, _host = memory_pair()
+    fw = emulator.EmulatedFirmware(device, _RestingModel())
+    fw.close()                           # stop its own loop: this test is the loop
+    fw.values["hb_timeout"] = 0.1
+    fw.running, fw.last_host_frame = True, time.monotonic()
+    fw._last_tick_wall = fw.last_host_frame
+    fw._tick()
+    time.sleep(3 * 0.1)                  # the process "paused" for three timeouts
+    fw._tick()
+    assert not fw.flags & (1 << P.FLAGS["HB_TIMEOUT"]), "a paused process tripped"
+    t_end = time.monotonic() + 3 * 0.1   # now the loop ticks on, and the host says nothing
+    while time.monotonic() < t_end and not fw.flags & (1 << P.FLAGS["HB_TIMEOUT"]):
+        fw._tick()
+        time.sleep(1e-3)
+    assert fw.flags & (1 << P.FLAGS["HB_TIMEOUT"]), "a silent host did not trip"

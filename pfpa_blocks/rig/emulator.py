@@ -13,7 +13,11 @@ written here.
 
 Time: ``speed=1.0`` paces the ticks at real time; ``speed=None`` (default) runs as fast
 as the computer allows (faster than real time). The host-heartbeat timeout is measured
-in *wall-clock* time in both cases (it detects a dead host, whatever the pace).
+in *wall-clock* time in both cases (it detects a dead host, whatever the pace), less the
+pauses of the emulator's own loop longer than :data:`PAUSE_S`: the emulator shares its
+process with the host, so a pause of the whole process (a busy computer descheduling it)
+stops the host's heartbeat thread too and is not a dead host. A host that stops sending
+while the emulator keeps ticking still trips after ``hb_timeout``.
 """
 from __future__ import annotations
 
@@ -29,6 +33,9 @@ from .transport import Transport, TransportClosed, memory_pair
 __all__ = ["TickModel", "EmulatedFirmware", "SampledTickModel", "SimulatedRig"]
 
 _SAFE_U = -1.0
+#: A gap between two ticks of the emulator's loop longer than this [s] is a pause of the
+#: whole process (see the module docstring), not time the host had to send a heartbeat.
+PAUSE_S = 0.05
 _FLAG = {name: 1 << bit for name, bit in P.FLAGS.items()}
 _LATCHED = _FLAG["HB_TIMEOUT"] | _FLAG["OVERPRESSURE"] | _FLAG["POS_RANGE"] | _FLAG["OVERRUN"]
 
@@ -102,6 +109,7 @@ class EmulatedFirmware:
         self.tx_seq = 0
         self.replies: deque = deque()
         self.last_host_frame = time.monotonic()
+        self._last_tick_wall = self.last_host_frame
         self.last_x, self.last_p = model.measure()
         self.last_cx = model.position_code()
         self.valve_u = _SAFE_U
@@ -223,6 +231,10 @@ class EmulatedFirmware:
 
     def _tick(self) -> bytes:
         v = self.values
+        now = time.monotonic()
+        if now - self._last_tick_wall > PAUSE_S:   # the process was paused, host included
+            self.last_host_frame += now - self._last_tick_wall
+        self._last_tick_wall = now
         x, p = self.model.measure()
         self.last_x, self.last_p, self.last_cx = x, p, self.model.position_code()
         if self._stop_pending:
