@@ -347,59 +347,9 @@ def simulate_sampled(controller="pidsmc", plant: PlantParams | None = None,
         ``"python"``) and ``kernel_reason`` (why the Python tick ran under ``"auto"``,
         or None).
     """
-    if not np.isfinite(duration) or duration <= 0:
-        raise ValueError(f"duration={duration!r} s is outside the allowed range (0, inf)")
-    check_range("Ts", Ts, 0.0, min(0.1, duration), high_open=False)
-    integrators = ("rk4", "LSODA", "Radau", "BDF", "RK45", "RK23", "DOP853")
-    if integrator not in integrators:
-        raise ValueError(f"integrator={integrator!r} is not known; allowed: {list(integrators)}")
-    if not isinstance(substeps, (int, np.integer)) or not 1 <= substeps <= 1000:
-        raise ValueError(f"substeps={substeps!r} is outside the allowed range 1..1000")
-    if kernel not in KERNELS:
-        raise ValueError(f"kernel={kernel!r} is not known; allowed: {list(KERNELS)}")
-    setting_name = "custom"
-    if isinstance(sensor_suite, str):
-        setting_name = sensor_suite
-        suite, default_valve = setting(sensor_suite)
-        valve = default_valve if valve is None else valve
-    elif sensor_suite is None:
-        suite = sensors.SensorSuite.exact()
-    else:
-        suite = sensor_suite
-    if seed is not None:
-        suite = _dc_replace(suite, seed=seed)
-    if estimator is not None:
-        suite = _dc_replace(suite, estimator=estimators.make_estimator(estimator)
-                            if isinstance(estimator, str) else estimator)
-
-    if isinstance(controller, ct.InterconnectedSystem):
-        loop = controller
-        info: LoopInfo = getattr(loop, "pfpa", None)
-        if info is None:
-            raise ValueError("controller: give a controller name or a loop built by "
-                             "pfpa_blocks.closed_loop (it has no .pfpa information)")
-        chain_replaced = sorted(set(info.replaced) - {"reference", "valve", "plant"})
-        if chain_replaced:  # the discrete chain is the registry's, not the loop's blocks
-            raise ValueError(f"controller: the loop's {chain_replaced} were replaced; the "
-                             "sampled-data loop runs the registered discrete chain only")
-        loop_params = loop.params
-    else:
-        if not isinstance(controller, str):
-            raise ValueError(f"controller={controller!r}: give a registered name "
-                             f"{sorted(SAMPLED_CONTROLLERS)} or a closed_loop system")
-        plant = PlantParams() if plant is None else plant
-        model = plant if model is None else model
-        trajectory = Trajectory() if trajectory is None else trajectory
-        trajectory.check_stroke(plant)
-        if isinstance(filter_params, str):
-            if filter_params != "default":
-                raise ValueError(f"filter_params={filter_params!r}: give a FilterParams, "
-                                 "None or 'default'")
-            filter_params = FilterParams()
-        info = LoopInfo(controller, plant, model, gains, trajectory, filter_params,
-                        {"reference": blocks.reference(trajectory), "valve": blocks.valve(plant),
-                         "plant": blocks.plant(plant)})
-        loop_params = {}
+    _check_run_options(duration, Ts, integrator, substeps, kernel)
+    setting_name, suite, valve = _sensing(sensor_suite, valve, seed, estimator)
+    info, loop_params = _loop_info(controller, plant, model, gains, trajectory, filter_params)
     ref_block = info.blocks["reference"]
     ref_params = {**ref_block.params, **loop_params}
 
@@ -414,8 +364,6 @@ def simulate_sampled(controller="pidsmc", plant: PlantParams | None = None,
                    and not (b == "valve" and valve is not None)]
     side = plant_side(valve_sys, info.blocks["plant"])
     side._update_params(None)
-    labels = list(side.output_labels)
-    idx = {name: labels.index(name) for name in ("x", "v", "a", "p", "mdot")}
 
     n = int(math.floor(duration / Ts + 1e-9)) + 1
     T = np.arange(n) * Ts
@@ -424,8 +372,6 @@ def simulate_sampled(controller="pidsmc", plant: PlantParams | None = None,
     state0 = blocks.rest_state(xs0, info.plant)
     side_state = np.array([state0.get(lbl.replace(".", "_"), 0.0)
                            for lbl in side.state_labels])
-    ix, iv, ip = (list(side.state_labels).index(f"plant_{q}") for q in ("x", "v", "p"))
-
     noise = suite.noise(suite.rng(), n)
     S = np.empty((len(side_state), n))
     log = np.empty((15, n))  # the compiled kernel also logs the plant's a and mdot
@@ -440,36 +386,132 @@ def simulate_sampled(controller="pidsmc", plant: PlantParams | None = None,
                 R = np.array([reference_fn(t) for t in T], dtype=float).reshape(n, 4).T
             else:
                 R = np.vstack(blocks.reference_signals(T, ref_params["trajectory"]))
-            failed = kern.run(S, log, side_state, xs0, T, fl, np.ascontiguousarray(R), noise, Ts,
-                              substeps, suite.delay_ticks)
-            if failed >= 0:
-                _raise_non_finite(side, T[failed], S[:, failed])
-            plant_out = {"x": S[ix], "v": S[iv], "a": log[13], "p": S[ip], "mdot": log[14]}
+            plant_out = _run_compiled(kern, side, S, log, side_state, xs0, T, fl, R, noise,
+                                      Ts, substeps, suite.delay_ticks)
         else:
-            plan = fast.plan(side, x0=side_state)
-            side._update_params(None)
-            ev = fast.Evaluator(plan)
-            # z indices of the plant side's v and a outputs (for exact measurements)
-            zi = {q: int(np.flatnonzero(plan.output_map[idx[q]])[0]) for q in ("v", "a")}
-            _python_loop(ctrl, suite, side, ev, S, log, side_state, T, fl, noise, Ts,
-                         integrator, substeps, (ix, ip, zi), info.plant.p_atm)
-            Y, ulist = fast._vector_outputs(plan, ev, T, S, np.vstack([log[6], fl]))
-            out = plan.output_map @ np.vstack([Y, ulist])
-            plant_out = {q: out[i] for q, i in idx.items()}
-    names = ["x", "v", "a", "p", "xd", "xd_dot", "xd_ddot", "xd_dddot", "u_c", "u_f", "u",
-             "s", "mdot", "x_meas", "p_meas", "x_est", "v_est", "a_est"]
-    rows = ([plant_out[q] for q in ("x", "v", "a", "p")] + [log[i] for i in range(8)]
-            + [plant_out["mdot"]] + [log[i] for i in range(8, 13)])
-    outputs = np.vstack(rows)
-    resp = ct.TimeResponseData(
-        T, outputs, S, fl, output_labels=names, input_labels=["f_load"],
-        state_labels=list(side.state_labels), sysname=f"{ctrl.name}_sampled",
-        title=f"Sampled-data response ({ctrl.name}, Ts={Ts:g} s, {setting_name})",
-        return_x=True, squeeze=False)
+            plant_out = _run_python(ctrl, suite, side, S, log, side_state, T, fl, noise, Ts,
+                                    integrator, substeps, info.plant.p_atm)
+    resp = _response(ctrl, side, T, S, fl, log, plant_out, Ts, setting_name)
     return SimulationResult.from_response(resp, setting=setting_name, Ts=Ts,
                                           controller=ctrl.name, path="sampled",
                                           kernel="python" if kern is None else "compiled",
                                           kernel_reason=reason)
+
+
+def _check_run_options(duration, Ts, integrator, substeps, kernel) -> None:
+    """ValueError naming the first of :func:`simulate_sampled`'s run options out of range."""
+    if not np.isfinite(duration) or duration <= 0:
+        raise ValueError(f"duration={duration!r} s is outside the allowed range (0, inf)")
+    check_range("Ts", Ts, 0.0, min(0.1, duration), high_open=False)
+    integrators = ("rk4", "LSODA", "Radau", "BDF", "RK45", "RK23", "DOP853")
+    if integrator not in integrators:
+        raise ValueError(f"integrator={integrator!r} is not known; allowed: {list(integrators)}")
+    if not isinstance(substeps, (int, np.integer)) or not 1 <= substeps <= 1000:
+        raise ValueError(f"substeps={substeps!r} is outside the allowed range 1..1000")
+    if kernel not in KERNELS:
+        raise ValueError(f"kernel={kernel!r} is not known; allowed: {list(KERNELS)}")
+
+
+def _sensing(sensor_suite, valve, seed, estimator):
+    """``(setting name, SensorSuite, valve dynamics)`` from :func:`simulate_sampled`'s
+    sensing arguments (a named setting brings its own valve unless one is given)."""
+    setting_name = "custom"
+    if isinstance(sensor_suite, str):
+        setting_name = sensor_suite
+        suite, default_valve = setting(sensor_suite)
+        valve = default_valve if valve is None else valve
+    elif sensor_suite is None:
+        suite = sensors.SensorSuite.exact()
+    else:
+        suite = sensor_suite
+    if seed is not None:
+        suite = _dc_replace(suite, seed=seed)
+    if estimator is not None:
+        suite = _dc_replace(suite, estimator=estimators.make_estimator(estimator)
+                            if isinstance(estimator, str) else estimator)
+    return setting_name, suite, valve
+
+
+def _loop_info(controller, plant, model, gains, trajectory, filter_params):
+    """``(LoopInfo, loop parameters)``: a :func:`pfpa_blocks.closed_loop` system's own, or
+    one built from a controller name and the dataclasses (defaults the paper's)."""
+    if isinstance(controller, ct.InterconnectedSystem):
+        info: LoopInfo = getattr(controller, "pfpa", None)
+        if info is None:
+            raise ValueError("controller: give a controller name or a loop built by "
+                             "pfpa_blocks.closed_loop (it has no .pfpa information)")
+        chain_replaced = sorted(set(info.replaced) - {"reference", "valve", "plant"})
+        if chain_replaced:  # the discrete chain is the registry's, not the loop's blocks
+            raise ValueError(f"controller: the loop's {chain_replaced} were replaced; the "
+                             "sampled-data loop runs the registered discrete chain only")
+        return info, controller.params
+    if not isinstance(controller, str):
+        raise ValueError(f"controller={controller!r}: give a registered name "
+                         f"{sorted(SAMPLED_CONTROLLERS)} or a closed_loop system")
+    plant = PlantParams() if plant is None else plant
+    model = plant if model is None else model
+    trajectory = Trajectory() if trajectory is None else trajectory
+    trajectory.check_stroke(plant)
+    if isinstance(filter_params, str):
+        if filter_params != "default":
+            raise ValueError(f"filter_params={filter_params!r}: give a FilterParams, "
+                             "None or 'default'")
+        filter_params = FilterParams()
+    info = LoopInfo(controller, plant, model, gains, trajectory, filter_params,
+                    {"reference": blocks.reference(trajectory), "valve": blocks.valve(plant),
+                     "plant": blocks.plant(plant)})
+    return info, {}
+
+
+def _plant_indices(side) -> tuple:
+    """Indices of the plant side's x, v, p states."""
+    return tuple(list(side.state_labels).index(f"plant_{q}") for q in ("x", "v", "p"))
+
+
+def _run_compiled(kern, side, S, log, side_state, xs0, T, fl, R, noise, Ts, substeps,
+                  delay) -> dict:
+    """The compiled tick over the run; the true plant outputs it logged, by name."""
+    failed = kern.run(S, log, side_state, xs0, T, fl, np.ascontiguousarray(R), noise, Ts,
+                      substeps, delay)
+    if failed >= 0:
+        _raise_non_finite(side, T[failed], S[:, failed])
+    ix, iv, ip = _plant_indices(side)
+    return {"x": S[ix], "v": S[iv], "a": log[13], "p": S[ip], "mdot": log[14]}
+
+
+def _run_python(ctrl, suite, side, S, log, side_state, T, fl, noise, Ts, integrator,
+                substeps, p_atm_true) -> dict:
+    """The Python tick over the run; the true plant outputs, evaluated on its states."""
+    labels = list(side.output_labels)
+    idx = {name: labels.index(name) for name in ("x", "v", "a", "p", "mdot")}
+    ix, _iv, ip = _plant_indices(side)
+    plan = fast.plan(side, x0=side_state)
+    side._update_params(None)
+    ev = fast.Evaluator(plan)
+    # z indices of the plant side's v and a outputs (for exact measurements)
+    zi = {q: int(np.flatnonzero(plan.output_map[idx[q]])[0]) for q in ("v", "a")}
+    _python_loop(ctrl, suite, side, ev, S, log, side_state, T, fl, noise, Ts,
+                 integrator, substeps, (ix, ip, zi), p_atm_true)
+    Y, ulist = fast._vector_outputs(plan, ev, T, S, np.vstack([log[6], fl]))
+    out = plan.output_map @ np.vstack([Y, ulist])
+    return {q: out[i] for q, i in idx.items()}
+
+
+#: :func:`simulate_sampled`'s output signals, in order.
+SAMPLED_OUTPUTS = ("x", "v", "a", "p", "xd", "xd_dot", "xd_ddot", "xd_dddot", "u_c", "u_f",
+                   "u", "s", "mdot", "x_meas", "p_meas", "x_est", "v_est", "a_est")
+
+
+def _response(ctrl, side, T, S, fl, log, plant_out, Ts, setting_name) -> ct.TimeResponseData:
+    """The run as python-control time response: true plant outputs, then the tick's log."""
+    rows = ([plant_out[q] for q in ("x", "v", "a", "p")] + [log[i] for i in range(8)]
+            + [plant_out["mdot"]] + [log[i] for i in range(8, 13)])
+    return ct.TimeResponseData(
+        T, np.vstack(rows), S, fl, output_labels=list(SAMPLED_OUTPUTS),
+        input_labels=["f_load"], state_labels=list(side.state_labels),
+        sysname=f"{ctrl.name}_sampled",
+        title=f"Sampled-data response ({ctrl.name}, Ts={Ts:g} s, {setting_name})",
+        return_x=True, squeeze=False)
 
 
 def _raise_non_finite(side, t, state):
