@@ -805,23 +805,7 @@ class Rig:
         cause: BaseException | None = None
         try:
             self.start()
-            rec.last_arrival = time.monotonic()
-            next_live = time.monotonic() + live_period_s
-            while not rec.event.wait(0.02):
-                now = time.monotonic()
-                if self._link_error is not None:
-                    break
-                if now - rec.last_arrival > self.stall_s:
-                    reason = (f"link stalled: no telemetry for {self.stall_s:g} s after "
-                              f"{rec.samples} samples")
-                    break
-                if live is not None and now >= next_live:
-                    next_live = now + live_period_s
-                    live(self._partial_result(rec, values, header, complete=False))
-            if self._link_error is not None and rec.ended is None:
-                reason = f"link lost after {rec.samples} samples: {self._link_error}"
-            elif rec.ended not in (None, "done"):
-                reason = rec.ended
+            reason = self._await_run(rec, values, header, live, live_period_s)
         except KeyboardInterrupt as exc:
             reason, cause = f"interrupted (Ctrl-C) after {rec.samples} samples", exc
         except Exception as exc:  # noqa: BLE001 - whatever it was, the samples are kept
@@ -830,16 +814,7 @@ class Rig:
             self._recorder = None
             if reason is None and rec.ended != "done":
                 reason = f"run ended after {rec.samples} samples"
-            if self._link_error is None:
-                try:
-                    self.stop(timeout=min(self.timeout, 1.0))
-                except RigError:
-                    self._emergency_stop()
-            else:
-                self._emergency_stop()
-            stats = self._run_stats(rec, stats0, n_err0)
-            stats.firmware = _counter_difference(
-                fw0, self._link_status_or_none() if self._link_error is None else None)
+            stats = self._stop_run(rec, stats0, n_err0, fw0)
             complete = rec.ended == "done" and reason is None
             if log is not None:
                 log.finish(complete, stats, reason if not complete else None,
@@ -854,6 +829,42 @@ class Rig:
             raise RunIncomplete(f"run incomplete: {reason} ({stats.summary()}){where}",
                                 reason, result, out) from cause
         return result
+
+    def _await_run(self, rec, values, header, live, live_period_s: float) -> str | None:
+        """Wait for the run's last sample, feeding ``live`` every ``live_period_s`` [s];
+        the reason it ended early (a stall, a lost link, a firmware trip), None if not."""
+        rec.last_arrival = time.monotonic()
+        next_live = time.monotonic() + live_period_s
+        while not rec.event.wait(0.02):
+            now = time.monotonic()
+            if self._link_error is not None:
+                break
+            if now - rec.last_arrival > self.stall_s:
+                return (f"link stalled: no telemetry for {self.stall_s:g} s after "
+                        f"{rec.samples} samples")
+            if live is not None and now >= next_live:
+                next_live = now + live_period_s
+                live(self._partial_result(rec, values, header, complete=False))
+        if self._link_error is not None and rec.ended is None:
+            return f"link lost after {rec.samples} samples: {self._link_error}"
+        if rec.ended not in (None, "done"):
+            return rec.ended
+        return None
+
+    def _stop_run(self, rec, stats0, n_err0: int, fw0) -> LinkStats:
+        """Stop the firmware (or vent it by the emergency path when the link is gone) and
+        return the run's link statistics, the firmware's counters included."""
+        if self._link_error is None:
+            try:
+                self.stop(timeout=min(self.timeout, 1.0))
+            except RigError:
+                self._emergency_stop()
+        else:
+            self._emergency_stop()
+        stats = self._run_stats(rec, stats0, n_err0)
+        stats.firmware = _counter_difference(
+            fw0, self._link_status_or_none() if self._link_error is None else None)
+        return stats
 
     def _load_run(self, controller, trajectory, duration: float, excitation, rest_s: float,
                   params: dict) -> tuple[dict, dict]:
