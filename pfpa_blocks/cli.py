@@ -15,7 +15,7 @@ import sys
 from .analysis import linearize_report
 from .experiments import (JSON_KEYS, SETTINGS, claim_lines, compare, markdown_table,
                           paper_scenarios, write_outputs)
-from .identify_cli import add_identify_parser
+from .identify_cli import add_identify_parser, add_rig_identify_parser
 from .params import PAPER_FREQUENCIES_HZ, Trajectory
 from .pid import design_pid
 from .rig.cli import add_rig_parser
@@ -102,7 +102,7 @@ def build_parser() -> argparse.ArgumentParser:
                    help="PID design phase margin [deg] (default 60)")
     p.add_argument("--json", action="store_true", help="print the report as JSON")
     p.set_defaults(func=_cmd_linearize)
-    add_rig_parser(sub)
+    add_rig_identify_parser(add_rig_parser(sub))
     add_identify_parser(sub)
     return parser
 
