@@ -14,6 +14,7 @@ Every experiment must start at rest, vented: before each one the rig waits
 from __future__ import annotations
 
 import tempfile
+from contextlib import nullcontext
 from pathlib import Path
 
 from .identify import IdentificationResult, identify_logs
@@ -25,9 +26,11 @@ from .simulated_logs import STANDARD_EXPERIMENTS
 VENT_S = 1.0
 #: The open-loop mode's controller name.
 OPEN = "open"
-#: ``run_kwargs`` for the emulated rig on a shared computer: its firmware measures the
-#: host's heartbeat in wall-clock time, and a process descheduled for longer than the
-#: default 0.25 s trips it (HB_TIMEOUT) although nothing is wrong with the host.
+#: ``run_kwargs`` for the emulated rig on a shared computer: a longer host-heartbeat
+#: timeout than a bench's 0.25 s. The emulator itself no longer counts a pause of its
+#: whole process toward the timeout (:data:`pfpa_blocks.rig.emulator.PAUSE_S`), and these
+#: runs pass at the default beside two CPU-bound processes; the margin stays until the
+#: labs and scripts that pass it are re-verified without it.
 EMULATED_RUN = {"hb_timeout": 2.0}
 
 
@@ -108,9 +111,8 @@ def identify_rig(rig, experiments: dict | None = None, out=None, run_kwargs: dic
     -------
     IdentificationResult
     """
-    if out is None:
-        with tempfile.TemporaryDirectory(prefix="pfpa-identify-") as d:
-            return identify_logs(run_experiments(rig, d, experiments, run_kwargs=run_kwargs),
-                                 **identify_kwargs)
-    return identify_logs(run_experiments(rig, out, experiments, run_kwargs=run_kwargs),
-                         **identify_kwargs)
+    logs = tempfile.TemporaryDirectory(prefix="pfpa-identify-") if out is None \
+        else nullcontext(out)
+    with logs as directory:
+        return identify_logs(run_experiments(rig, directory, experiments,
+                                             run_kwargs=run_kwargs), **identify_kwargs)

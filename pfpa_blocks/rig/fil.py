@@ -100,10 +100,16 @@ def _stale(target: Path, source_dir: Path) -> bool:
     return any(f.stat().st_mtime > t for f in source_dir.iterdir() if f.is_file())
 
 
-def _make(directory: Path) -> None:
-    r = subprocess.run(["make", "-C", str(directory)], capture_output=True, text=True)
+def run_build_step(cmd: list) -> None:
+    """Run one build command; FilUnavailable with the tail of its output if it fails."""
+    cmd = [str(c) for c in cmd]
+    r = subprocess.run(cmd, capture_output=True, text=True)
     if r.returncode != 0:
-        raise FilUnavailable(f"`make -C {directory}` failed:\n{r.stdout[-2000:]}\n{r.stderr[-2000:]}")
+        raise FilUnavailable(f"`{' '.join(cmd)}` failed:\n{r.stdout[-2000:]}\n{r.stderr[-2000:]}")
+
+
+def _make(directory: Path) -> None:
+    run_build_step(["make", "-C", directory])
 
 
 # --- the plant server (child process) -------------------------------------------------------

@@ -19,23 +19,15 @@ and the FIL's default ELF stay as they are::
 from __future__ import annotations
 
 import shutil
-import subprocess
 import sys
 from pathlib import Path
 
-from .fil import ELF, FIRMWARE_DIR, FilUnavailable, build
+from .fil import ELF, FIRMWARE_DIR, build, run_build_step
 
 #: The table generator (a script: the firmware's build reads its output).
 GENERATOR = FIRMWARE_DIR / "tools" / "gen_model_tables.py"
 #: The sketch's directory name (the Makefile's SKETCH).
 SKETCH = "pfpa_rig"
-
-
-def _run(cmd: list) -> None:
-    r = subprocess.run([str(c) for c in cmd], capture_output=True, text=True)
-    if r.returncode != 0:
-        raise FilUnavailable(f"`{' '.join(map(str, cmd))}` failed:\n{r.stdout[-2000:]}\n"
-                             f"{r.stderr[-2000:]}")
 
 
 def build_model_firmware(model_file, directory) -> Path:
@@ -65,7 +57,7 @@ def build_model_firmware(model_file, directory) -> Path:
     if src.exists():
         shutil.rmtree(src)
     shutil.copytree(FIRMWARE_DIR / SKETCH, src)
-    _run([sys.executable, GENERATOR, "--model", Path(model_file).resolve(),
+    run_build_step([sys.executable, GENERATOR, "--model", Path(model_file).resolve(),
           "--out", src / "model_tables.h"])
     out = directory / "build"
     core = ELF.parent / "core"
@@ -73,6 +65,6 @@ def build_model_firmware(model_file, directory) -> Path:
         # copy2 keeps the objects' times, so make sees the core as up to date
         shutil.copytree(core, out / "core", copy_function=shutil.copy2)
         shutil.copy2(ELF.parent / "core.a", out / "core.a")
-    _run(["make", "-C", FIRMWARE_DIR, f"SRC_DIR={src}", f"BUILD={out}",
+    run_build_step(["make", "-C", FIRMWARE_DIR, f"SRC_DIR={src}", f"BUILD={out}",
           f"{out}/{SKETCH}.elf"])
     return out / f"{SKETCH}.elf"
