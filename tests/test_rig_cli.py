@@ -1,8 +1,12 @@
 """`pfpa rig diagnose` and `pfpa rig run`."""
+import json
+
+import numpy as np
 import pytest
 
 from conftest import require_tools
 from pfpa_blocks.cli import main
+from pfpa_blocks.excitation import SquareWave
 from pfpa_blocks.rig import read_log
 
 
@@ -14,6 +18,42 @@ def test_rig_run_on_the_emulator_logs_every_tick(tmp_path, capsys):
     assert meta["complete"] and len(cols["seq"]) == 501 and meta["controller"] == "smc"
     text = capsys.readouterr().out
     assert "501 samples" in text and "RMS" in text
+
+
+def test_rig_run_open_loop_runs_a_program_and_again_from_its_log(tmp_path, capsys):
+    program = SquareWave(amplitude=0.5, period_s=0.2)
+    first = tmp_path / "square.csv"
+    assert main(["rig", "run", "--port", "sim", "--controller", "open", "--excitation",
+                 json.dumps(program.to_dict()), "--rest-s", "0.1", "--duration", "0.4",
+                 "--out", str(first)]) == 0
+    cols, meta = read_log(first)
+    assert meta["controller"] == "open" and len(cols["u"]) == 401
+    # the board generated the program's commands (float32 on the wire)
+    assert np.max(np.abs(cols["u"] - program.commands(401))) < 1e-6
+    assert "open loop: 401 samples" in capsys.readouterr().out
+    # the sidecar holds the program: the same experiment runs again from it
+    again = tmp_path / "again.csv"
+    assert main(["rig", "run", "--port", "sim", "--controller", "open", "--excitation",
+                 str(first.with_suffix(".json")), "--rest-s", "0.1", "--duration", "0.4",
+                 "--out", str(again)]) == 0
+    assert np.array_equal(read_log(again)[0]["u"], cols["u"])
+
+
+@pytest.mark.parametrize("argv, word", [
+    (["--controller", "open"], "--excitation"),
+    (["--controller", "smc", "--excitation", '{"kind": "square"}'], "--excitation"),
+    (["--controller", "open", "--excitation", "{not json"], "--excitation"),
+    (["--controller", "open", "--excitation", '{"kind": "sawtooth"}'], "sawtooth"),
+    (["--controller", "open", "--excitation",
+      '{"kind": "square", "amplitude": 1.5, "period_s": 1.0}'], "square.amplitude"),
+    (["--controller", "open", "--excitation", "missing.json"], "cannot read"),
+])
+def test_rig_run_open_loop_refuses_a_bad_program_naming_it(tmp_path, capsys, argv, word,
+                                                           monkeypatch):
+    monkeypatch.chdir(tmp_path)
+    assert main(["rig", "run", "--port", "sim", "--out", "r.csv", *argv]) == 2
+    assert word in capsys.readouterr().err
+    assert not (tmp_path / "r.csv").exists()          # refused before connecting
 
 
 def test_rig_run_on_the_firmware_in_the_loop(tmp_path):

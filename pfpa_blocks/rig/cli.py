@@ -9,6 +9,12 @@
     one experiment; every sample goes to ``run.csv`` (with ``run.json``) as it arrives;
     prints the tracking metrics and what the link lost. Exit status 0 when complete, 3
     when the run was cut short (the log keeps every sample received).
+``pfpa rig run --controller open --excitation PROGRAM --duration 2 --out square.csv``
+    open loop: the valve driven on the board by an excitation program
+    (:mod:`pfpa_blocks.excitation`), given as JSON, ``'{"kind": "square", "amplitude":
+    0.6, "period_s": 1.0}'``, or as a JSON file holding one (a run log's sidecar
+    included: its ``excitation`` entry, so a logged experiment can be run again), after
+    ``--rest-s`` seconds at rest, vented.
 ``pfpa rig identify --port sim|fil|auto|PORT --out my_rig.json [--seed N]``
     the identification experiments in the open-loop mode (:mod:`pfpa_blocks.identify_rig`),
     their logs in ``my_rig_logs/``; prints the table (value, 95 % interval, the paper's
@@ -20,10 +26,12 @@
 from __future__ import annotations
 
 import argparse
+import json
 import math
 import sys
 import time
 
+from ..excitation import excitation_from_dict
 from ..metrics import response_metrics
 from ..params import Trajectory
 from . import connect
@@ -47,7 +55,8 @@ def add_rig_parser(sub):
 
     r = rs.add_parser("run", help="run one tracking experiment and log every sample")
     r.add_argument("--port", default="auto", help="auto (default), sim, fil or a port name")
-    r.add_argument("--controller", default="pidsmc", help="smc, pidsmc or pid (default pidsmc)")
+    r.add_argument("--controller", default="pidsmc",
+                   help="smc, pidsmc, pid, or open (with --excitation) (default pidsmc)")
     r.add_argument("--freq", type=float, default=0.5, help="reference frequency [Hz] (default 0.5)")
     r.add_argument("--amplitude-mm", type=float, default=8.255,
                    help="reference amplitude [mm] (default 8.255)")
@@ -58,6 +67,11 @@ def add_rig_parser(sub):
     r.add_argument("--out", required=True, help="CSV log file (a .json sidecar is written beside it)")
     r.add_argument("--speed", type=float, default=None,
                    help="sim: time factor (default as fast as possible); fil: default 1.0")
+    r.add_argument("--excitation", default=None,
+                   help="open loop: the program as JSON or a .json file holding one "
+                        "(a run log's sidecar too)")
+    r.add_argument("--rest-s", type=float, default=1.0,
+                   help="open loop: seconds at rest, vented, before the program (default 1)")
     r.set_defaults(func=cmd_run)
     return rs
 
@@ -137,27 +151,68 @@ def cmd_diagnose(args) -> int:
     return 0 if ok else 1
 
 
+def excitation_argument(text: str):
+    """The program of ``--excitation``: JSON text, or a .json file holding a program or a
+    run log's sidecar (its ``excitation`` entry).
+
+    Raises
+    ------
+    ValueError
+        Naming ``--excitation`` when the text is neither, or the file has no program.
+    """
+    source = text
+    if text.lower().endswith(".json"):
+        try:
+            with open(text, encoding="utf-8") as fh:
+                source = fh.read()
+        except OSError as exc:
+            raise ValueError(f"--excitation={text!r}: cannot read the file ({exc})") from exc
+    try:
+        d = json.loads(source)
+    except json.JSONDecodeError as exc:
+        raise ValueError(f"--excitation={text!r} is neither a program in JSON (e.g. "
+                         '\'{"kind": "square", "amplitude": 0.6, "period_s": 1.0}\') '
+                         f"nor a .json file: {exc}") from exc
+    if isinstance(d, dict) and "kind" not in d and isinstance(d.get("excitation"), dict):
+        d = d["excitation"]                     # a run log's sidecar
+    if not isinstance(d, dict):
+        raise ValueError(f"--excitation={text!r}: expected a JSON object with a 'kind'")
+    return excitation_from_dict(d)
+
+
 def cmd_run(args) -> int:
     check_run_duration(args.duration)  # before connecting: a bad value costs no board time
     traj = Trajectory(freq_hz=args.freq, amplitude=args.amplitude_mm * 1e-3,
                       offset=args.offset_mm * 1e-3)
     if not args.out.lower().endswith(".csv"):
         raise ValueError(f"--out={args.out!r}: the log file name must end in .csv")
+    open_loop = args.controller.lower() == "open"
+    if open_loop != (args.excitation is not None):
+        raise ValueError(f"--controller={args.controller!r} with --excitation="
+                         f"{args.excitation!r}: an excitation program runs with "
+                         "--controller open only, which needs one")
+    program = excitation_argument(args.excitation) if open_loop else None
     try:
         rig = _connect(args.port, args.speed)
     except RigError as exc:
         print(f"pfpa rig run: cannot connect to {args.port}: {exc}", file=sys.stderr)
         return 1
     with rig:
-        print(f"{rig.describe()}: firmware {rig.firmware_version}; running {args.controller} "
-              f"at {args.freq:g} Hz for {args.duration:g} s -> {args.out}")
+        what = f"open loop, {program.kind}" if open_loop else f"{args.controller} at {args.freq:g} Hz"
+        print(f"{rig.describe()}: firmware {rig.firmware_version}; running {what} "
+              f"for {args.duration:g} s -> {args.out}")
+        run_kw = {"excitation": program, "rest_s": args.rest_s} if open_loop else {}
         try:
-            res = rig.run(args.controller, traj, duration=args.duration, out=args.out)
+            res = rig.run(args.controller, traj, duration=args.duration, out=args.out, **run_kw)
         except RunIncomplete as exc:
             print(f"pfpa rig run: {exc}", file=sys.stderr)
             return 3
     print(f"link: {res.stats.summary()}")
-    if args.duration > args.t_start:
+    if open_loop:
+        x = res["x"]
+        print(f"open loop: {len(x)} samples, position {x.min() * 1e3:.3f} .. "
+              f"{x.max() * 1e3:.3f} mm")
+    elif args.duration > args.t_start:
         m = response_metrics(res, t_start=args.t_start).as_mm()
         print("tracking after t = {:g} s: RMS {rms_mm:.4f} mm, mean |e| {mean_mm:.4f} mm, "
               "max |e| {max_mm:.4f} mm, bias {bias_mm:+.4f} mm".format(args.t_start, **m))
