@@ -57,6 +57,7 @@ from .openloop import OpenLoopError, simulate_open_loop
 from .params import PlantParams
 from .rig.log import read_log
 from .rig.model_file import RigModel, write_rig_model
+from .rig.valve_pwm import applied_command, has_counts
 from .sampled import TS_DEFAULT
 from .simulated_logs import ROLES
 
@@ -99,14 +100,33 @@ class Experiment:
     path: str = ""
 
 
+def valve_command_of(cols: dict, meta: dict, path) -> np.ndarray:
+    """The command [-] the valve saw at each logged tick: the PWM counts decoded with the
+    run's ``valve_null``/``valve_span`` (the sidecar's SET_PARAMS values) where the log
+    has counts, else the logged ``u`` (a rig whose valve takes u as is)."""
+    if not has_counts(cols["valve_counts"]):
+        return cols["u"].copy()
+    params = meta.get("params") or {}
+    missing = [k for k in ("valve_null", "valve_span") if k not in params]
+    if missing:
+        raise ValueError(f"{path}: the log has PWM counts but its sidecar's params lack "
+                         f"{missing}, needed to know the command the valve saw")
+    return applied_command(cols["valve_counts"], float(params["valve_null"]),
+                           float(params["valve_span"]))
+
+
 def read_experiment(path, role: str | None = None) -> Experiment:
-    """Read one rig log for identification.
+    """Read one rig log for identification. The command of a dynamic or validation
+    experiment is the one the valve saw (:func:`valve_command_of`: the PWM counts where
+    the rig has them); a static experiment keeps the logged command, whose levels mark
+    its rests.
 
     Raises
     ------
     ValueError
         If the log is incomplete, has missing ticks (the command sequence must be whole),
-        or has no role (pass ``role``) among :data:`pfpa_blocks.simulated_logs.ROLES`.
+        has no role (pass ``role``) among :data:`pfpa_blocks.simulated_logs.ROLES`, or
+        has PWM counts without the valve calibration in its sidecar.
     """
     cols, meta = read_log(path, allow_incomplete=False)
     role = meta.get("identify_role") if role is None else role
@@ -122,8 +142,12 @@ def read_experiment(path, role: str | None = None) -> Experiment:
                          f"tick {int(tick[gaps[0]])}); the logged command must be whole")
     Ts = float(meta.get("Ts", TS_DEFAULT))
     program = excitation_from_dict(meta["excitation"]) if "excitation" in meta else None
-    return Experiment(str(meta.get("experiment") or Path(path).stem), role, cols["u"].copy(),
-                      cols["x_mm"] * 1e-3, cols["p_kpa"] * 1e3, Ts, program, str(path))
+    # a static experiment's rests are found by the program's levels (u = 0: closed) and
+    # its command is never simulated; the others are simulated with what the valve saw
+    u = cols["u"].copy() if role == "static" else valve_command_of(cols, meta, path)
+    return Experiment(str(meta.get("experiment") or Path(path).stem), role, u,
+                      cols["x_mm"] * 1e-3,
+                      cols["p_kpa"] * 1e3, Ts, program, str(path))
 
 
 # --- a. sensor checks ------------------------------------------------------------------

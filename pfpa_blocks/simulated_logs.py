@@ -25,6 +25,7 @@ from .excitation import PRBS, SquareWave, Staircase, check_excitation, ticks
 from .openloop import simulate_open_loop
 from .params import PlantParams
 from .rig.log import RunLog
+from .rig.valve_pwm import VALVE_COUNTS_NONE
 from .sampled import TS_DEFAULT
 
 #: What the identification does with a log (its sidecar's ``"identify_role"``).
@@ -127,9 +128,9 @@ def simulate_experiment_log(path, spec: ExperimentSpec, plant: PlantParams,
                            "vent_discharge_coefficient": (vent_plant or plant).discharge_coefficient,
                            "noise_volts": suite.noise_volts, "delay_ticks": d}}
     log = RunLog(path, meta)
-    for k in range(n):
+    for k in range(n):      # the simulated valve takes u as is: no PWM counts
         log.append(k & 0xFFFF, k, k * Ts, float(x_m[k]), float(p_m[k]), float("nan"),
-                   float(u[k]), 0, 0)
+                   float(u[k]), VALVE_COUNTS_NONE, float("nan"), 0, 0)
     log.finish(True)
     return log.path
 

@@ -55,6 +55,7 @@ def one_seed(seed: int, integrator: str, rig: str | None = None) -> dict:
         true = getattr(truth, name)
         lo, hi = est.interval
         row[name] = {"true": true, "value": est.value, "rel_err": est.value / true - 1.0,
+                     "z": (est.value - true) / est.se if est.se > 0 else float("inf"),
                      "covered": bool(lo <= true <= hi)}
     return row
 

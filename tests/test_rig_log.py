@@ -12,13 +12,15 @@ from pfpa_blocks.metrics import tracking_metrics, response_metrics
 from pfpa_blocks.rig.log import LinkStats, RunLog, read_log, sidecar_path
 from pfpa_blocks.rig.results import load_result, rig_result
 from pfpa_blocks.rig.transport import FaultyTransport, TransportClosed, memory_pair
+from pfpa_blocks.rig.valve_pwm import VALVE_COUNTS_NONE
 from pfpa_blocks.simulate import SimulationResult
 
 
 def _write(log, n, start=0):
     for k in range(start, start + n):
         log.append(seq=k & 0xFFFF, tick=1000 + k, t_s=k * 1e-3, x=0.01 + 1e-6 * k,
-                   p=2e5 + k, xd=0.0127, u=-0.5, flags=5, isr_cycles=3000)
+                   p=2e5 + k, xd=0.0127, u=-0.5, valve_counts=400, u_valve=-0.4997,
+                   flags=5, isr_cycles=3000)
 
 
 def test_csv_has_the_required_columns_and_sidecar_the_metadata(tmp_path):
@@ -28,11 +30,13 @@ def test_csv_has_the_required_columns_and_sidecar_the_metadata(tmp_path):
     log.finish(True, LinkStats(samples=5))
     with open(path) as fh:
         rows = list(csv.reader(fh))
-    for col in ("seq", "t_s", "x_mm", "p_kpa", "ref_mm", "u"):
+    for col in ("seq", "t_s", "x_mm", "p_kpa", "ref_mm", "u", "valve_counts", "u_valve"):
         assert col in rows[0]
     assert len(rows) == 6
     assert float(rows[3][rows[0].index("x_mm")]) == pytest.approx(10.002)
     assert float(rows[3][rows[0].index("p_kpa")]) == pytest.approx(200.002)
+    assert int(rows[3][rows[0].index("valve_counts")]) == 400
+    assert float(rows[3][rows[0].index("u_valve")]) == pytest.approx(-0.4997)
     meta = json.loads(sidecar_path(path).read_text())
     assert meta["complete"] is True and meta["firmware_version"] == "1.2.3"
     assert meta["params"]["lam"] == 125.0
@@ -46,9 +50,10 @@ def test_a_run_that_dies_is_marked_incomplete_on_disk_with_every_row(tmp_path):
     code = textwrap.dedent(f"""
         import os
         from pfpa_blocks.rig.log import RunLog
+        from pfpa_blocks.rig.valve_pwm import VALVE_COUNTS_NONE
         log = RunLog({str(path)!r}, {{"controller": "smc"}})
         for k in range(250):
-            log.append(k, k, k * 1e-3, 0.01, 2e5, 0.0127, 0.0, 1, 0)
+            log.append(k, k, k * 1e-3, 0.01, 2e5, 0.0127, 0.0, VALVE_COUNTS_NONE, float('nan'), 1, 0)
         log.flush()
         os._exit(9)
     """)
@@ -95,7 +100,7 @@ def test_result_is_a_simulation_result_and_round_trips_through_the_log(tmp_path)
     path = tmp_path / "r.csv"
     log = RunLog(path)
     for k in range(len(t)):
-        log.append(k, k, t[k], x[k], 2e5, xd[k], 0.0, 1, 0)
+        log.append(k, k, t[k], x[k], 2e5, xd[k], 0.0, VALVE_COUNTS_NONE, np.nan, 1, 0)
     log.finish(True)
     back = load_result(path)
     assert back.complete

@@ -29,11 +29,11 @@
 #include "pfpa_protocol.h"
 #include "pfpa_rig_hw.h"
 
-#define PWM_TOP 1599u               /* 16 MHz / 1600 = 10 kHz */
 #define TICK_OCR 1999u              /* 16 MHz / 8 / 2000 = 1 kHz */
 #define SAFE_U (-1.0f)              /* safe state: full vent */
 #define RX_PER_PASS 64u            /* bytes decoded per loop() pass at most */
-#define TX_TELEMETRY_FILL 72u      /* TX ring bytes (two telemetry frames) before more telemetry */
+/* TX ring bytes (two telemetry frames, 76 B) before more telemetry */
+#define TX_TELEMETRY_FILL (2u * (PFPA_HEADER_LEN + PFPA_TELEMETRY_LEN + PFPA_CRC_LEN))
 #define LATCHED (PFPA_FLAG_HB_TIMEOUT | PFPA_FLAG_OVERPRESSURE | PFPA_FLAG_POS_RANGE | PFPA_FLAG_OVERRUN)
 
 /* ---- reset cause, kept before anything clears it --------------------------------------- */
@@ -324,8 +324,9 @@ static void tick_body(void) {
         }
         f |= flags & LATCHED;   /* a trip just now */
     }
-    /* 7. valve (safe state unless the controller ran) */
-    OCR4A = pfpa_valve_counts(c, u);
+    /* 7. valve (safe state unless the controller ran); the counts go into the telemetry */
+    uint16_t valve_counts = pfpa_valve_counts(c, u);
+    OCR4A = valve_counts;
     last_u = u;
     /* the sampled values: those the tick used, or converted the same way (saves two calls
      * and table reads per tick when the controller ran) */
@@ -360,6 +361,7 @@ static void tick_body(void) {
             t->p = p;
             t->xd = running ? last_xd : c->tk.xoff;
             t->u = u;
+            t->valve_counts = valve_counts;
             t->flags = f;
             t->isr_cycles = last_isr_cycles;
             oq_head = n;
@@ -460,7 +462,7 @@ static void handle_frame(void) {
             /* start from the active flow table: rebuilt only if gamma changes */
             cfgs[next].psi_gamma = cfgs[cfg_active].psi_gamma;
             memcpy(cfgs[next].psi_w, cfgs[cfg_active].psi_w, sizeof cfgs[next].psi_w);
-            res = pfpa_cfg_load(&cfgs[next], pl, len, PWM_TOP, &field);
+            res = pfpa_cfg_load(&cfgs[next], pl, len, PFPA_PWM_TOP, &field);
             if (res == PFPA_ACK_OK) { cfg_active = next; params_ok = 1; }
         }
         ack(type, seq, res, field);
@@ -569,13 +571,13 @@ void pfpa_setup(void) {
         memcpy(def + PFPA_SP_N_U8 + 4 * i, &v, 4);
     }
     uint8_t field;
-    pfpa_cfg_load(&cfgs[0], def, sizeof def, PWM_TOP, &field);
+    pfpa_cfg_load(&cfgs[0], def, sizeof def, PFPA_PWM_TOP, &field);
     cfg_active = 0;
 
     /* Timer4: fast PWM, TOP = ICR4, non-inverting OC4A, no prescaler */
     TCCR4A = _BV(COM4A1) | _BV(WGM41);
     TCCR4B = _BV(WGM43) | _BV(WGM42) | _BV(CS40);
-    ICR4 = PWM_TOP;
+    ICR4 = PFPA_PWM_TOP;
     OCR4A = pfpa_valve_counts(&cfgs[0], SAFE_U);
 
     /* ADC: AVcc reference, /128 (125 kHz), interrupt; one blocking pair to start with */

@@ -20,8 +20,8 @@
 #define PFPA_READ_BYTE(p) (*(p))
 #endif
 
-#define PFPA_PROTOCOL_VERSION 4
-#define PFPA_FW_MAJOR 4
+#define PFPA_PROTOCOL_VERSION 5
+#define PFPA_FW_MAJOR 5
 #define PFPA_FW_MINOR 0
 #define PFPA_FW_PATCH 0
 #define PFPA_SYNC0 0xA5
@@ -34,6 +34,8 @@
 #define PFPA_WDT_MAGIC 0x57445420UL
 #define PFPA_NO_FIELD 0xFF
 #define PFPA_RUN_TICK_STOPPED 0xFFFFFFFFUL
+#define PFPA_PWM_TOP 1599u /* Timer4 TOP (ICR4): the valve PWM's period - 1 */
+#define PFPA_VALVE_COUNTS_NONE 0xFFFFu
 #define PFPA_G_MIN 1e-12f
 #define PFPA_PRES_GAIN 759.497986f /* Pa per ADC code */
 #define PFPA_PRES_ZERO 31109.0371f /* Pa: the reading at 0 V is p_atm + pres_offset - this */
@@ -219,7 +221,7 @@ typedef char pfpa_ack_size_check[(sizeof(pfpa_ack_t) == 5) ? 1 : -1];
 
 /* TELEMETRY (fw->host): Sent every 1 ms tick from the control interrupt. */
 #define PFPA_MSG_TELEMETRY 0x83
-#define PFPA_TELEMETRY_LEN 28
+#define PFPA_TELEMETRY_LEN 30
 typedef struct __attribute__((packed)) {
     uint32_t tick; /* [ms] tick counter since boot (time = tick * 1 ms) */
     uint32_t run_tick; /* [ms] the controller tick k since START that this frame reports (0 at the first tick of a run, t = k * 1 ms); RUN_TICK_STOPPED when the controller did not run */
@@ -227,10 +229,11 @@ typedef struct __attribute__((packed)) {
     float p; /* [Pa] measured absolute pressure */
     float xd; /* [m] reference (NaN-free; offset when stopped) */
     float u; /* [-] valve command after saturation, [-1, 1] */
+    uint16_t valve_counts; /* [counts] the PWM compare value (OCR4A, TOP PWM_TOP) this tick wrote to the valve (valve_pwm.applied_command); VALVE_COUNTS_NONE: a rig whose valve takes u as is */
     uint16_t flags; /* [-] FLAGS bits */
     uint16_t isr_cycles; /* [cycles] duration of the previous control tick (Timer1, 8-cycle resolution) */
 } pfpa_telemetry_t;
-typedef char pfpa_telemetry_size_check[(sizeof(pfpa_telemetry_t) == 28) ? 1 : -1];
+typedef char pfpa_telemetry_size_check[(sizeof(pfpa_telemetry_t) == 30) ? 1 : -1];
 
 /* LINK_STATUS (fw->host): The firmware's link counters since boot (answer to LINK_STATUS_REQ; loop_max_ms: since the previous one). Every byte received is in exactly one of rx_overflow_bytes, rx_flushed_bytes, rx_frame_bytes, rx_discarded_bytes and rx_pending_bytes. */
 #define PFPA_MSG_LINK_STATUS 0x85

@@ -38,7 +38,7 @@
 #define HOST_PERIOD_CYCLES 16000         /* host script runs every simulated ms */
 #define UART_BYTE_CYCLES 160             /* 10 bits at 1 Mbaud */
 #define OCR4A_ADDR 0xA8
-#define PWM_TOP 1599.0
+
 #define VEC_TIMER1_COMPA 17
 #define VEC_USART0_RX 25
 #define VEC_USART0_UDRE 26
@@ -140,7 +140,7 @@ static void sensors_to_adc(void) {
 
 static double valve_u_from_ocr(void) {
     uint16_t ocr = (uint16_t)(avr->data[OCR4A_ADDR] | (avr->data[OCR4A_ADDR + 1] << 8));
-    double duty = ocr / PWM_TOP;
+    double duty = ocr / (double)PFPA_PWM_TOP;
     return (duty - P.valve_null) / P.valve_span;
 }
 
@@ -599,7 +599,7 @@ static void set_float_field(pfpa_set_params_t *p, int index, float v) {
 }
 
 static uint16_t vent_counts(void) {
-    return (uint16_t)(P.valve_null * PWM_TOP - P.valve_span * PWM_TOP + 0.5);
+    return (uint16_t)(P.valve_null * PFPA_PWM_TOP - P.valve_span * PFPA_PWM_TOP + 0.5);
 }
 
 static void settle_ticks(double s) { sim_until(s, NULL); }

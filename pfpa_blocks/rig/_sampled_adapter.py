@@ -153,7 +153,7 @@ class SampledTickModel:
     """
 
     def __init__(self, plant=None, sensor_suite=None, x0=None, valve=None, substeps=4):
-        self.suite = _default_suite() if sensor_suite is None else sensor_suite
+        self.suite = default_rig_sensors() if sensor_suite is None else sensor_suite
         self.ticker = PlantTicker(plant, valve, substeps)
         self.rng = self.suite.rng()
         self.x0 = x0
@@ -212,7 +212,8 @@ class SampledTickModel:
         self._push()
 
 
-def _default_suite():
-    """The emulator's default sensors: the rig's 10-bit ADC on both sensors, one tick of
-    conversion delay, no added noise (the firmware's estimator does the rest)."""
+def default_rig_sensors():
+    """The emulated rig's and the FIL's default sensors: the rig's 10-bit ADC on both
+    sensors, one tick of conversion delay, no added noise (the firmware's estimator does
+    the rest)."""
     return sensors.SensorSuite(noise_volts=0.0, estimator=None)

@@ -9,7 +9,8 @@ host sends is encoded, decoded and CRC-checked exactly as with a board. Each emu
 apply the safety limits, run one controller tick, drive the valve, send TELEMETRY, then
 one queued reply. The plant and the controller are the package's sampled-data loop
 (:mod:`pfpa_blocks.sampled`, through :class:`SampledTickModel`); nothing physical is
-written here.
+written here. The emulated valve takes the command as is (no PWM, no rounding to counts),
+so its TELEMETRY ``valve_counts`` is :data:`~pfpa_blocks.rig.valve_pwm.VALVE_COUNTS_NONE`.
 
 Time: ``speed=1.0`` paces the ticks at real time; ``speed=None`` (default) runs as fast
 as the computer allows (faster than real time). The host-heartbeat timeout is measured
@@ -29,6 +30,7 @@ from . import protocol as P
 from ._sampled_adapter import SampledTickModel
 from .serial_rig import Rig, RunIncomplete
 from .transport import Transport, TransportClosed, memory_pair
+from .valve_pwm import VALVE_COUNTS_NONE
 
 __all__ = ["TickModel", "EmulatedFirmware", "SampledTickModel", "SimulatedRig"]
 
@@ -282,7 +284,8 @@ class EmulatedFirmware:
             self._rx_unknown_seen = False
         out += self._frame("TELEMETRY", {"tick": self.tick,
                                          "run_tick": self.run_tick if ran else P.RUN_TICK_STOPPED,
-                                         "x": x, "p": p, "xd": xd, "u": u, "flags": f,
+                                         "x": x, "p": p, "xd": xd, "u": u,
+                                         "valve_counts": VALVE_COUNTS_NONE, "flags": f,
                                          "isr_cycles": 0})
         if ran:
             self.run_tick += 1

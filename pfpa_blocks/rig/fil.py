@@ -14,11 +14,13 @@ the C harness ``firmware/fil/build/pfpa_fil`` (libsimavr) running the unmodified
 ``firmware/build/pfpa_rig.elf`` at 16 MHz. Every simulated millisecond the harness hands
 the plant server the valve PWM register (OCR4A, TOP = ICR4) and waits for the two 10-bit
 ADC codes of the next millisecond; the plant server decodes the PWM into the valve
-command (``u = (OCR4A/ICR4 - valve_null) / valve_span``, the documented RC filter and
-amplifier taken as ideal), advances the package's valve + plant one tick
+command (:func:`~pfpa_blocks.rig.valve_pwm.applied_command`, ``(OCR4A/ICR4 - valve_null)
+/ valve_span``, the documented RC filter and amplifier taken as ideal), advances the
+package's valve + plant one tick
 (:class:`~pfpa_blocks.rig._sampled_adapter.PlantTicker`, the sampled-data loop's plant),
-and converts x and P to codes with :mod:`pfpa_blocks.sensors` (string potentiometer,
-MPX5700GP, the ATmega's ADC). The harness throttles simulated time to real time, so the
+and converts x and P to codes with a :class:`pfpa_blocks.sensors.SensorSuite` (string
+potentiometer, MPX5700GP, the ATmega's ADC; no added noise unless ``FilRig(sensors=...)``
+gives some). The harness throttles simulated time to real time, so the
 firmware's 250 ms heartbeat timeout and the host's heartbeat thread mean what they mean on
 a bench.
 
@@ -44,8 +46,8 @@ import threading
 import warnings
 from pathlib import Path
 
-from .. import sensors
-from ._sampled_adapter import DEFAULT_START, PlantTicker
+from . import valve_pwm
+from ._sampled_adapter import DEFAULT_START, PlantTicker, default_rig_sensors
 from .model_file import RigModel, load_rig_model, write_rig_model
 from .serial_rig import Rig, RigError
 
@@ -115,40 +117,77 @@ def _make(directory: Path) -> None:
 # --- the plant server (child process) -------------------------------------------------------
 
 class FilPlant:
-    """The plant side of the harness: PWM in, ADC codes out, one simulated ms at a time."""
+    """The plant side of the harness: PWM in, ADC codes out, one simulated ms at a time.
+
+    Parameters
+    ----------
+    plant : PlantParams, optional
+        The simulated plant (default the paper's).
+    valve : ValveDynamics, optional
+        Spool lag and dead band (default the ideal valve).
+    x0 : float
+        Position [m] at which the plant is held until the firmware first drives the valve.
+    valve_null, valve_span : float
+        The PWM calibration the plant decodes the duty with
+        (:func:`~pfpa_blocks.rig.valve_pwm.applied_command`).
+    substeps : int
+        RK4 steps per tick.
+    sensors : SensorSuite, optional
+        How x and P become the two ADC codes: its potentiometer, pressure sensor, ADC,
+        noise voltage and seed, through :meth:`SensorSuite.codes
+        <pfpa_blocks.sensors.SensorSuite.codes>` (default
+        :func:`~pfpa_blocks.rig._sampled_adapter.default_rig_sensors`: no added noise).
+        Its ``estimator`` and ``delay_ticks`` are not used: the firmware estimates, and
+        its ADC timing is the delay. Both sensors must be present (the firmware reads codes).
+    """
 
     def __init__(self, plant=None, valve=None, x0: float = DEFAULT_START,
                  valve_null: float = 0.5, valve_span: float = 0.5, substeps: int = 4,
-                 potentiometer=None, pressure_sensor=None, adc=None):
+                 sensors=None):
         self.ticker = PlantTicker(plant, valve, substeps)
         self.ticker.reset(x0)
-        self.pot = potentiometer or sensors.Potentiometer()
-        self.pres = pressure_sensor or sensors.PressureSensor(p_atm=self.ticker.plant.p_atm)
-        self.adc = adc or sensors.ADC()
+        self.suite = default_rig_sensors() if sensors is None else sensors
+        if self.suite.potentiometer is None or self.suite.pressure is None:
+            raise ValueError(f"sensors={self.suite!r}: the firmware reads ADC codes, so the "
+                             "FIL needs both a potentiometer and a pressure sensor")
+        self.rng = self.suite.rng()
         self.valve_null, self.valve_span = valve_null, valve_span
         self.held = True
         self.u = -1.0
         self.steps = 0
 
     def codes(self) -> tuple[int, int]:
-        x, p = self.ticker.x, self.ticker.p
-        return (int(self.adc.code(float(self.pot.voltage(x)))),
-                int(self.adc.code(float(self.pres.voltage(p, self.ticker.plant.p_atm)))))
+        """The ADC codes (position, pressure) of the plant's state now, noise included."""
+        return self.suite.codes(self.ticker.x, self.ticker.p, self.rng, self.ticker.plant.p_atm)
 
     def valve_command(self, ocr: int, icr: int) -> float:
-        duty = ocr / icr if icr else 0.0
-        u = (duty - self.valve_null) / self.valve_span
-        return -1.0 if u < -1.0 else (1.0 if u > 1.0 else u)
+        """The command [-1, 1] the valve sees from OCR4A = ``ocr`` with ICR4 = ``icr``
+        (before the firmware sets Timer4 up, ICR4 = 0: the pin is low, duty 0)."""
+        if not icr:
+            ocr, icr = 0, valve_pwm.PWM_TOP
+        # a compare value above TOP holds the pin high all period: duty 1
+        return valve_pwm.applied_command(min(ocr, icr), self.valve_null, self.valve_span, icr)
 
-    def step(self, ocr: int, icr: int) -> tuple[int, int]:
-        """Advance one millisecond with the valve PWM just read; return the ADC codes."""
-        self.u = self.valve_command(ocr, icr)
-        if self.held and self.u > -1.0 + 1e-6:
-            self.held = False          # the firmware drives the valve: the run has started
-        if not self.held:
-            self.ticker.advance(self.u)
-            self.steps += 1
-        return self.codes()
+def fil_sensors(noise_volts: float = 0.0, seed: int | None = None):
+    """The FIL's sensors: the rig's default potentiometer, MPX5700GP and 10-bit ADC (the
+    firmware's default calibration reads them) with ``noise_volts`` [V] of Gaussian noise
+    on each voltage from the generator seeded with ``seed``."""
+    return dataclasses.replace(default_rig_sensors(), noise_volts=noise_volts, seed=seed)
+
+
+def _noise_of(suite) -> tuple[float, int | None]:
+    """(noise_volts, seed) of a SensorSuite for the FIL, which takes only these two
+    across to its plant server; ValueError for a suite whose sensors are not the rig's."""
+    if suite is None:
+        return 0.0, None
+    base = fil_sensors(suite.noise_volts, suite.seed)
+    for name in ("potentiometer", "pressure", "adc"):
+        if getattr(suite, name) != getattr(base, name):
+            raise ValueError(f"sensors.{name}={getattr(suite, name)!r} is not allowed: the "
+                             f"FIL's sensors are the rig's ({getattr(base, name)!r}), which "
+                             "the firmware's default calibration reads; only noise_volts "
+                             "and seed may differ")
+    return float(suite.noise_volts), suite.seed
 
 
 def _die_with_parent() -> None:  # pragma: no cover - runs in the child before exec
@@ -172,14 +211,16 @@ def _read_exact(fd: int, n: int) -> bytes:
 
 def serve(elf: Path, speed: float = 1.0, x0: float = DEFAULT_START, valve_null: float = 0.5,
           valve_span: float = 0.5, substeps: int = 4, link: str | None = None,
-          out=sys.stdout, plant_file: str | None = None) -> int:
+          out=sys.stdout, plant_file: str | None = None, noise_volts: float = 0.0,
+          noise_seed: int | None = None) -> int:
     """Run the harness against a :class:`FilPlant` until the harness exits. Prints
     ``PTY <path>`` on ``out`` once the pty exists. ``plant_file``: a rig model file
     (:func:`~pfpa_blocks.rig.model_file.load_rig_model`) holding the simulated plant
-    (default: the paper's)."""
+    (default: the paper's). ``noise_volts`` [V], ``noise_seed``: the noise of the
+    rig's sensors (:func:`fil_sensors`)."""
     true_plant = None if plant_file is None else load_rig_model(plant_file).plant
     plant = FilPlant(plant=true_plant, x0=x0, valve_null=valve_null, valve_span=valve_span,
-                     substeps=substeps)
+                     substeps=substeps, sensors=fil_sensors(noise_volts, noise_seed))
     cmd = [str(HARNESS), "--elf", str(elf), "--speed", repr(float(speed))]
     if link:
         cmd += ["--link", link]
@@ -234,16 +275,23 @@ class FilProcess:
         another rig model's tables see :func:`pfpa_blocks.rig.model_firmware.build_model_firmware`).
     plant : PlantParams, optional
         The simulated plant on the firmware's pins (default: the paper's).
+    sensors : SensorSuite, optional
+        The sensors' noise (``noise_volts``, ``seed``; e.g.
+        :func:`pfpa_blocks.simulated_logs.realistic_sensors`); its potentiometer, pressure
+        sensor and ADC must be the rig's (:func:`fil_sensors`). Default: no added noise,
+        the codes the ADC gives of the exact x and P.
     """
 
     def __init__(self, speed: float = 1.0, x0: float = DEFAULT_START, valve_null: float = 0.5,
-                 valve_span: float = 0.5, elf=None, start: bool = True, plant=None):
+                 valve_span: float = 0.5, elf=None, start: bool = True, plant=None,
+                 sensors=None):
         if not (isinstance(speed, (int, float)) and 0 < speed <= 10):
             raise ValueError(f"speed={speed!r} is outside the allowed range (0, 10]")
         self.speed, self.x0 = float(speed), float(x0)
         self.valve_null, self.valve_span = float(valve_null), float(valve_span)
         self.elf = elf
         self.plant = plant
+        self.noise_volts, self.noise_seed = _noise_of(sensors)
         self._plant_dir: tempfile.TemporaryDirectory | None = None
         self.port: str | None = None
         self.proc: subprocess.Popen | None = None
@@ -255,7 +303,10 @@ class FilProcess:
         elf, _ = build(self.elf)
         cmd = [sys.executable, "-m", "pfpa_blocks.rig.fil", "serve", "--elf", str(elf),
                "--speed", repr(self.speed), "--x0", repr(self.x0),
-               "--valve-null", repr(self.valve_null), "--valve-span", repr(self.valve_span)]
+               "--valve-null", repr(self.valve_null), "--valve-span", repr(self.valve_span),
+               "--noise-volts", repr(self.noise_volts)]
+        if self.noise_seed is not None:
+            cmd += ["--noise-seed", str(int(self.noise_seed))]
         if self.plant is not None:
             # the plant server is another process: it reads the plant from a rig model file
             self._plant_dir = tempfile.TemporaryDirectory(prefix="pfpa-fil-plant-")
@@ -304,17 +355,17 @@ class FilRig(Rig):
     """A :class:`~pfpa_blocks.rig.Rig` on the firmware in the loop (pyserial on the pty).
 
     Parameters are those of :class:`FilProcess` (``speed``, ``x0``, ``valve_null``,
-    ``valve_span``, ``elf``, ``plant``) and of :class:`~pfpa_blocks.rig.Rig`.
+    ``valve_span``, ``elf``, ``plant``, ``sensors``) and of :class:`~pfpa_blocks.rig.Rig`.
     """
 
     kind = "fil"
 
     def __init__(self, speed: float = 1.0, x0: float = DEFAULT_START, valve_null: float = 0.5,
-                 valve_span: float = 0.5, elf=None, plant=None, **rig_kwargs):
+                 valve_span: float = 0.5, elf=None, plant=None, sensors=None, **rig_kwargs):
         # a loaded machine slows the simulation down (never up): that is not a stalled link
         rig_kwargs.setdefault("stall_s", 3.0)
         self.fil = FilProcess(speed=speed, x0=x0, valve_null=valve_null,
-                              valve_span=valve_span, elf=elf, plant=plant)
+                              valve_span=valve_span, elf=elf, plant=plant, sensors=sensors)
         try:
             super().__init__(port=self.fil.port, **rig_kwargs)
         except BaseException:
@@ -348,11 +399,15 @@ def main(argv=None) -> int:
     s.add_argument("--link", default=None, help="also make this symlink to the pty")
     s.add_argument("--plant-file", default=None,
                    help="rig model file (JSON) of the simulated plant (default: the paper's)")
+    s.add_argument("--noise-volts", type=float, default=0.0,
+                   help="Gaussian noise [V] on each sensor voltage (default 0)")
+    s.add_argument("--noise-seed", type=int, default=None, help="seed of the sensor noise")
     args = ap.parse_args(argv)
     if args.cmd == "serve":
         elf, _ = build(Path(args.elf))
         return serve(elf, args.speed, args.x0, args.valve_null, args.valve_span,
-                     args.substeps, args.link, plant_file=args.plant_file)
+                     args.substeps, args.link, plant_file=args.plant_file,
+                     noise_volts=args.noise_volts, noise_seed=args.noise_seed)
     return 2
 
 

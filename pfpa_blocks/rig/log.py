@@ -7,8 +7,13 @@ A run writes two files side by side:
     from the link. Columns (:data:`CSV_COLUMNS`): ``seq`` (frame sequence number, u16,
     wraps), ``tick`` (firmware tick counter since boot), ``t_s`` (time since START [s]),
     ``x_mm`` (measured position), ``p_kpa`` (measured *absolute* pressure), ``ref_mm``
-    (reference x_d), ``u`` (valve command after saturation, [-1, 1]), ``flags`` (the
-    firmware's FLAGS bits), ``isr_cycles`` (duration of the previous control tick).
+    (reference x_d), ``u`` (valve command after saturation, [-1, 1]), ``valve_counts``
+    (the PWM counts the tick wrote to the valve, TELEMETRY ``valve_counts``;
+    :data:`~pfpa_blocks.rig.valve_pwm.VALVE_COUNTS_NONE` on a rig without PWM),
+    ``u_valve`` (the command those counts gave the valve,
+    :func:`~pfpa_blocks.rig.valve_pwm.applied_command` with the run's ``valve_null`` and
+    ``valve_span``; ``nan`` without counts), ``flags`` (the firmware's FLAGS bits),
+    ``isr_cycles`` (duration of the previous control tick).
 ``run.json``
     the sidecar: parameters sent, firmware and protocol versions, package version, start
     time, and, at the end, the link statistics (samples, sequence gaps, missing ticks,
@@ -32,10 +37,11 @@ from pathlib import Path
 import numpy as np
 
 #: CSV columns, in order (see the module docstring for units).
-CSV_COLUMNS = ("seq", "tick", "t_s", "x_mm", "p_kpa", "ref_mm", "u", "flags", "isr_cycles")
+CSV_COLUMNS = ("seq", "tick", "t_s", "x_mm", "p_kpa", "ref_mm", "u", "valve_counts", "u_valve",
+               "flags", "isr_cycles")
 
 #: Format of the log files (bumped when the columns change).
-LOG_FORMAT = 1
+LOG_FORMAT = 2
 
 
 def sidecar_path(csv_path) -> Path:
@@ -156,7 +162,8 @@ class RunLog:
         self.sidecar = sidecar_path(self.path)
         self.meta = {"log_format": LOG_FORMAT, "columns": list(CSV_COLUMNS),
                      "units": {"t_s": "s", "x_mm": "mm", "p_kpa": "kPa (absolute)",
-                               "ref_mm": "mm", "u": "-", "isr_cycles": "CPU cycles"},
+                               "ref_mm": "mm", "u": "-", "valve_counts": "PWM counts",
+                               "u_valve": "-", "isr_cycles": "CPU cycles"},
                      "start_time": _now_iso(), "complete": False, "status": "running",
                      **_jsonable(meta or {})}
         self._write_sidecar()
@@ -168,10 +175,12 @@ class RunLog:
         self.closed = False
 
     def append(self, seq: int, tick: int, t_s: float, x: float, p: float, xd: float,
-               u: float, flags: int, isr_cycles: int) -> None:
+               u: float, valve_counts: int, u_valve: float, flags: int,
+               isr_cycles: int) -> None:
         """One telemetry sample in SI (x, xd [m], p [Pa]); written in the CSV's units."""
         self._csv.writerow((seq, tick, f"{t_s:.3f}", f"{x * 1e3:.9g}", f"{p * 1e-3:.9g}",
-                            f"{xd * 1e3:.9g}", f"{u:.9g}", flags, isr_cycles))
+                            f"{xd * 1e3:.9g}", f"{u:.9g}", valve_counts, f"{u_valve:.9g}",
+                            flags, isr_cycles))
         self.rows += 1
 
     def flush(self) -> None:
@@ -231,7 +240,7 @@ def read_log(path, allow_incomplete: bool = True) -> tuple[dict, dict]:
         if header is None or tuple(header) != CSV_COLUMNS:
             raise ValueError(f"{path}: header {header} is not the rig log's {list(CSV_COLUMNS)}")
         rows = [r for r in reader if len(r) == len(CSV_COLUMNS)]  # a torn last line is skipped
-    ints = {"seq", "tick", "flags", "isr_cycles"}
+    ints = {"seq", "tick", "valve_counts", "flags", "isr_cycles"}
     cols = {}
     for i, name in enumerate(CSV_COLUMNS):
         dtype = np.int64 if name in ints else float

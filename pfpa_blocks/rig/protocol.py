@@ -23,8 +23,8 @@ Frame (all multi-byte values little-endian, the AVR's native order)::
   byte first.
 
 Line: 1,000,000 baud, 8N1 (UBRR = 1 with U2X on a 16 MHz AVR: exact, 0 % error). One
-telemetry frame is 36 bytes = 360 us of line time, so a frame every 1 ms tick uses
-36 % of the line.
+telemetry frame is 38 bytes = 380 us of line time, so a frame every 1 ms tick uses
+38 % of the line.
 """
 from __future__ import annotations
 
@@ -43,10 +43,11 @@ import numpy as np
 from .. import estimators, excitation
 from ..params import PAPER_LAMBDA, RIG_PLANT_FIELDS
 from ..sensors import ADC, MPX5700_OFFSET, MPX5700_SLOPE_PER_KPA, Potentiometer
+from .valve_pwm import PWM_TOP, VALVE_COUNTS_NONE
 
 from .. import registry as _registry
 
-PROTOCOL_VERSION = 4
+PROTOCOL_VERSION = 5
 SYNC = b"\xa5\x5a"
 HEADER_LEN = 6          # sync(2) type(1) len(1) seq(2)
 CRC_LEN = 2
@@ -56,7 +57,7 @@ TICK_HZ = 1000
 F_CPU = 16_000_000
 
 #: Firmware version reported in HELLO (major, minor, patch).
-FIRMWARE_VERSION = (4, 0, 0)
+FIRMWARE_VERSION = (5, 0, 0)
 
 _CTYPES = {"u8": ("B", "uint8_t"), "u16": ("H", "uint16_t"), "u32": ("I", "uint32_t"),
            "u64": ("Q", "uint64_t"), "i64": ("q", "int64_t"), "i16": ("h", "int16_t"), "f32": ("f", "float")}
@@ -730,6 +731,9 @@ MESSAGES = (
         Field("p", "f32", "Pa", "measured absolute pressure"),
         Field("xd", "f32", "m", "reference (NaN-free; offset when stopped)"),
         Field("u", "f32", "-", "valve command after saturation, [-1, 1]"),
+        Field("valve_counts", "u16", "counts", "the PWM compare value (OCR4A, TOP "
+              "PWM_TOP) this tick wrote to the valve (valve_pwm.applied_command); "
+              "VALVE_COUNTS_NONE: a rig whose valve takes u as is"),
         Field("flags", "u16", "-", "FLAGS bits"),
         Field("isr_cycles", "u16", "cycles", "duration of the previous control tick "
               "(Timer1, 8-cycle resolution)"),
@@ -1252,6 +1256,8 @@ def _c_constants() -> list[str]:
         f"#define PFPA_WDT_MAGIC 0x{WDT_MAGIC:08X}UL",
         f"#define PFPA_NO_FIELD 0x{NO_FIELD:02X}",
         f"#define PFPA_RUN_TICK_STOPPED 0x{RUN_TICK_STOPPED:08X}UL",
+        f"#define PFPA_PWM_TOP {PWM_TOP}u /* Timer4 TOP (ICR4): the valve PWM's period - 1 */",
+        f"#define PFPA_VALVE_COUNTS_NONE 0x{VALVE_COUNTS_NONE:04X}u",
         f"#define PFPA_G_MIN {_c_float(G_MIN)}",
         f"#define PFPA_PRES_GAIN {_c_float(PRES_GAIN)} /* Pa per ADC code */",
         f"#define PFPA_PRES_ZERO {_c_float(PRES_ZERO)} "

@@ -35,6 +35,7 @@ from . import protocol as P
 from .log import LinkStats, RunLog
 from .results import RigResult, rig_result
 from .transport import SerialTransport, Transport, TransportClosed
+from .valve_pwm import VALVE_COUNTS_NONE, applied_command
 
 #: USB VID:PID of boards the firmware runs on (or of their USB-serial bridges).
 MEGA_USB_IDS = {
@@ -254,9 +255,11 @@ _LATCHED = ("HB_TIMEOUT", "OVERPRESSURE", "POS_RANGE", "OVERRUN")
 class _Recorder:
     """Collects the RUNNING telemetry of one run (reader-thread side)."""
 
-    def __init__(self, n_samples: int, log: RunLog | None):
+    def __init__(self, n_samples: int, log: RunLog | None, valve_null: float,
+                 valve_span: float):
         self.n_samples = n_samples
         self.log = log
+        self.valve_null, self.valve_span = valve_null, valve_span
         self.cols = {k: [] for k in ("seq", "tick", "t", "x", "p", "xd", "u", "flags")}
         self.tick0 = None
         self.last_tick = None
@@ -303,7 +306,11 @@ class _Recorder:
         c["u"].append(t["u"])
         c["flags"].append(flags)
         if self.log is not None:
-            self.log.append(seq, tick, ts, t["x"], t["p"], t["xd"], t["u"], flags, t["isr_cycles"])
+            counts = int(t["valve_counts"])
+            u_valve = math.nan if counts == VALVE_COUNTS_NONE else \
+                applied_command(counts, self.valve_null, self.valve_span)
+            self.log.append(seq, tick, ts, t["x"], t["p"], t["xd"], t["u"], counts, u_valve,
+                            flags, t["isr_cycles"])
         self.last_arrival = time.monotonic()
         if tick - self.tick0 + 1 >= self.n_samples:
             self.ended = "done"
@@ -794,7 +801,7 @@ class Rig:
                                         dict(gains=gains, plant=plant, filt=filt, **overrides))
         header.update(samples_expected=n_samples, **(meta or {}))
         log = RunLog(out, header) if out is not None else None
-        rec = _Recorder(n_samples, log)
+        rec = _Recorder(n_samples, log, values["valve_null"], values["valve_span"])
         stats0 = LinkStats(**{k: getattr(self.stats, k) for k in
                               ("seq_gaps", "crc_errors", "length_errors", "discarded_bytes",
                                "protocol_errors")})
