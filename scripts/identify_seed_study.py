@@ -2,7 +2,7 @@
 
     .venv/bin/python scripts/identify_seed_study.py --seeds 20 [--integrator rk4] [--json]
     .venv/bin/python scripts/identify_seed_study.py --seeds 20 --rig sim   # the rig path
-    .venv/bin/python scripts/identify_seed_study.py --seeds 1 --rig fil
+    .venv/bin/python scripts/identify_seed_study.py --seeds 1 --rig fil [--fil-noise]
 
 Each seed draws a perturbed plant (pfpa_blocks.simulated_logs.perturbed_plant, +/-25 %
 on stiffness scale, discharge coefficient, damping and supply pressure) and identifies
@@ -10,9 +10,12 @@ it: by default from the standard open-loop experiments simulated with realistic 
 (offline, pfpa_blocks.simulated_logs); with ``--rig sim`` by running them through the
 open-loop mode of the emulated rig (SimulatedRig with that plant and realistic noisy
 sensors) and with ``--rig fil`` of the real firmware in the loop (its ADC, no added
-noise), both through pfpa_blocks.identify_rig.
+noise; with ``--fil-noise`` the same realistic noisy sensors), both through
+pfpa_blocks.identify_rig.
 Printed per parameter: the largest relative error, and the share of seeds whose true
 value lies in the reported 95 % interval; and the smallest held-out position fit.
+``--json`` also prints each seed's row: per parameter the relative error, ``z`` (value -
+truth in standard errors) and whether the interval covers the truth.
 """
 from __future__ import annotations
 
@@ -28,21 +31,24 @@ from pfpa_blocks.simulated_logs import (PERTURBED_FIELDS, PERTURBED_P_MAX, pertu
                                         simulate_identification_logs)
 
 
-def identify_seed(seed: int, truth, rig: str | None, integrator: str = "rk4"):
-    """The identification of one perturbed rig: offline (``rig`` None) or on a rig."""
+def identify_seed(seed: int, truth, rig: str | None, integrator: str = "rk4",
+                  fil_noise: bool = False):
+    """The identification of one perturbed rig: offline (``rig`` None) or on a rig
+    (``fil_noise``: the FIL's sensors noisy as the emulated rig's)."""
     if rig is None:
         with tempfile.TemporaryDirectory() as d:
             return identify_logs(simulate_identification_logs(d, truth, seed=seed,
                                                               integrator=integrator))
-    kw = {"sensors": realistic_sensors(seed)} if rig == "sim" else {}
+    kw = {"sensors": realistic_sensors(seed)} if rig == "sim" or fil_noise else {}
     with connect(rig, plant=truth, x0=0.0, **kw) as r:
         limits = {"p_max": PERTURBED_P_MAX, **(EMULATED_RUN if rig == "sim" else {})}
         return identify_rig(r, run_kwargs=limits)
 
 
-def one_seed(seed: int, integrator: str, rig: str | None = None) -> dict:
+def one_seed(seed: int, integrator: str, rig: str | None = None,
+             fil_noise: bool = False) -> dict:
     truth, mult = perturbed_plant(seed)
-    res = identify_seed(seed, truth, rig, integrator)
+    res = identify_seed(seed, truth, rig, integrator, fil_noise)
     row = {"seed": seed, "multipliers": mult, "branches_differ": res.branches_differ,
            "dead_time_ticks": res.delay_ticks, "residual_rms": res.residual_rms,
            "fit": min(v["fit_identified"] for v in res.validation.values()),
@@ -68,15 +74,20 @@ def main(argv=None) -> int:
                     help="the simulated rig's integrator (the fit always uses LSODA)")
     ap.add_argument("--rig", default=None, choices=["sim", "fil"],
                     help="run the experiments on a rig (default: offline simulated logs)")
+    ap.add_argument("--fil-noise", action="store_true",
+                    help="with --rig fil: realistic noisy sensors (default: the ADC alone)")
     ap.add_argument("--json", action="store_true")
     args = ap.parse_args(argv)
+    if args.fil_noise and args.rig != "fil":
+        ap.error("--fil-noise needs --rig fil")
     rows = []
     for seed in range(args.first, args.first + args.seeds):
-        rows.append(one_seed(seed, args.integrator, args.rig))
+        rows.append(one_seed(seed, args.integrator, args.rig, args.fil_noise))
         if args.json:
             print(json.dumps(rows[-1]), flush=True)
     n = len(rows)
-    print(f"{n} seeds, " + (f"on the rig {args.rig!r}" if args.rig else
+    noise = " with realistic noisy sensors" if args.fil_noise else ""
+    print(f"{n} seeds, " + (f"on the rig {args.rig!r}{noise}" if args.rig else
                               f"offline logs, simulated rig integrator {args.integrator}"))
     for name in PERTURBED_FIELDS:
         worst = max(abs(r[name]["rel_err"]) for r in rows)

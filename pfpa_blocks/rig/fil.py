@@ -168,6 +168,16 @@ class FilPlant:
         # a compare value above TOP holds the pin high all period: duty 1
         return valve_pwm.applied_command(min(ocr, icr), self.valve_null, self.valve_span, icr)
 
+    def step(self, ocr: int, icr: int) -> tuple[int, int]:
+        """Advance one millisecond with the valve PWM just read; return the ADC codes."""
+        self.u = self.valve_command(ocr, icr)
+        if self.held and self.u > -1.0 + 1e-6:
+            self.held = False          # the firmware drives the valve: the run has started
+        if not self.held:
+            self.ticker.advance(self.u)
+            self.steps += 1
+        return self.codes()
+
 def fil_sensors(noise_volts: float = 0.0, seed: int | None = None):
     """The FIL's sensors: the rig's default potentiometer, MPX5700GP and 10-bit ADC (the
     firmware's default calibration reads them) with ``noise_volts`` [V] of Gaussian noise
