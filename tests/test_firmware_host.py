@@ -39,6 +39,7 @@ from pfpa_blocks.rig import protocol as P
 from pfpa_blocks.rig.emulator import SimulatedRig
 from pfpa_blocks.excitation import PRBS, Chirp, SquareWave, Staircase
 from pfpa_blocks.rig.serial_rig import ParamsRejected, check_set_excitation, check_set_params
+from pfpa_blocks.rig.valve_pwm import PWM_TOP, applied_command
 from pfpa_blocks.simulated_logs import STANDARD_EXPERIMENTS
 
 ROOT = Path(__file__).resolve().parents[1]
@@ -119,7 +120,6 @@ def load_lib(path):
     return so
 
 
-PWM_TOP = 1599
 
 
 class Cfg:
@@ -898,6 +898,10 @@ def test_valve_counts_are_the_rounded_duty_for_any_command(lib, null, span):
     assert np.array_equal(got[away], np.floor(exact[away] + 0.5).astype(int))
     assert np.all(np.abs(got - exact) <= 0.55)
     assert lib.pfpa_valve_counts(cfg.ptr, float("nan")) == lib.pfpa_valve_counts(cfg.ptr, -1.0)
+    # the host's decoding of the counts (valve_pwm.applied_command, the FIL plant's and the
+    # log's) gives back the command to within half a count (and the fixed point's 0.05)
+    back = applied_command(got, null, span)
+    assert np.all(np.abs(back - np.clip(us, -1, 1)) <= 0.55 / (span * PWM_TOP))
 
 
 # --- the whole tick against the Python sampled-data controller ------------------------

@@ -22,6 +22,7 @@ from pfpa_blocks.rig.serial_rig import RigError
 from pfpa_blocks.rig.tracking import (compare_models, fil_rig_for, simulated_rig_for,
                                       tracking_metrics)
 from pfpa_blocks.rig.fil import FilRig
+from pfpa_blocks.rig.valve_pwm import PWM_TOP, has_counts
 from pfpa_blocks.simulated_logs import (PERTURBED_P_MAX, STANDARD_EXPERIMENTS, ExperimentSpec,
                                         perturbed_plant, realistic_sensors,
                                         simulate_identification_logs)
@@ -166,15 +167,20 @@ def test_pfpa_rig_identify_writes_files_the_host_and_the_generator_accept(tmp_pa
 
 
 def test_identify_rig_on_fil_through_the_real_firmware_meets_the_acceptance(tmp_path):
-    """One seed on the firmware in the loop (its OPEN mode): accuracy and held-out fit.
-    The intervals are not asserted here: on FIL the discharge coefficient's and the
-    supply's miss their truth (errors 0.065 % and 0.026 %, about 11 and 3 standard errors;
-    docs/identify.md). The FIL's sensors add no noise (the ADC's quantisation alone is not
-    white), and the valve sees the command quantised to the PWM's counts while the log
-    holds the programmed one: small, systematic errors the Jacobian's intervals do not
-    include."""
+    """One seed on the firmware in the loop (its OPEN mode), with the emulated rig's
+    realistic noisy sensors (the issue's "the same on FIL"): accuracy, each true value
+    within 3 standard errors, held-out fit. The fit simulates the command the valve saw
+    (the PWM counts in the logs), not the programmed one. Without the noise the ADC's
+    quantisation is a bias, not white noise, and the intervals do not hold
+    (docs/identify.md gives both runs)."""
     require_tools("avr-gcc", "gcc", "simavr", "make", pkg_config=("simavr",))
     truth, _ = perturbed_plant(FIL_SEED)
-    with FilRig(plant=truth, x0=0.0) as rig:
+    with FilRig(plant=truth, x0=0.0, sensors=realistic_sensors(FIL_SEED)) as rig:
         res = identify_rig(rig, out=tmp_path, run_kwargs={"p_max": PERTURBED_P_MAX})
-    _assert_accepted(truth, res, intervals=False)
+    _assert_accepted(truth, res, intervals=True)
+    # every log holds the counts the firmware wrote, within half a count of its command
+    for name in STANDARD_EXPERIMENTS:
+        cols, meta = read_log(tmp_path / f"{name}.csv")
+        half = 0.5 / (meta["params"]["valve_span"] * PWM_TOP)
+        assert has_counts(cols["valve_counts"]), name
+        assert np.max(np.abs(cols["u_valve"] - np.clip(cols["u"], -1, 1))) <= 1.1 * half, name

@@ -27,6 +27,7 @@ import numpy as np
 import pytest
 
 import fil_replica
+from test_firmware_host import Cfg
 from conftest import require_tools
 from pfpa_blocks import sensors
 from pfpa_blocks.estimators import FIRMWARE_ESTIMATOR, make_estimator
@@ -89,6 +90,12 @@ def test_fil_is_the_host_built_tick_in_the_contracts_loop(fil_runs):
     # float32 value), and the commands differ by float rounding only (AVR vs host libm)
     assert np.abs(x_mm - cols["x_mm"]).max() < 1e-4
     assert np.abs(u - cols["u"]).max() < 1e-5
+    # TELEMETRY valve_counts is what the tick wrote to OCR4A: the host-built
+    # pfpa_valve_counts of the logged command, every tick
+    lib = fil_replica.load()
+    cfg = Cfg(lib, meta["params"])
+    counts = [lib.pfpa_valve_counts(cfg.ptr, float(v)) for v in cols["u"]]
+    assert np.array_equal(counts, cols["valve_counts"])
 
 
 def _sim_metrics(offset):
