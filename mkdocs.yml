@@ -159,6 +159,7 @@ nav:
       - rig:
           - Overview: api/rig/index.md
           - protocol: api/rig/protocol.md
+          - valve_pwm: api/rig/valve_pwm.md
           - transport: api/rig/transport.md
           - serial_rig: api/rig/serial_rig.md
           - emulator: api/rig/emulator.md

@@ -24,8 +24,8 @@ import time
 def _codec(n: int = 3000) -> dict:
     from pfpa_blocks.rig import protocol as P
 
-    tel = {"tick": 1, "run_tick": 0, "x": 0.0127, "p": 2e5, "xd": 0.0127, "u": 0.1, "flags": 5,
-           "isr_cycles": 9000}
+    tel = {"tick": 1, "run_tick": 0, "x": 0.0127, "p": 2e5, "xd": 0.0127, "u": 0.1,
+           "valve_counts": 879, "flags": 5, "isr_cycles": 9000}
     t0 = time.perf_counter()
     frames = [P.encode("TELEMETRY", i, tel) for i in range(n)]
     t1 = time.perf_counter()

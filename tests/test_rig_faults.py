@@ -19,6 +19,7 @@ from pfpa_blocks.rig import protocol as P
 from pfpa_blocks.rig.emulator import SampledTickModel, SimulatedRig
 from pfpa_blocks.rig.serial_rig import Rig, check_set_params
 from pfpa_blocks.rig.transport import FaultyTransport, memory_pair
+from pfpa_blocks.rig.valve_pwm import VALVE_COUNTS_NONE
 
 
 def _faulty_rig(**faults):
@@ -276,12 +277,13 @@ def test_losing_the_first_running_frames_does_not_shift_the_time_axis():
     # lost right after START, however many, leave the time axis where it is
     from pfpa_blocks.rig.serial_rig import _Recorder
 
-    rec = _Recorder(n_samples=60, log=None)
+    rec = _Recorder(n_samples=60, log=None, valve_null=0.5, valve_span=0.5)
     run = 1 << P.FLAGS["RUNNING"]
 
     def tel(tick, k, flags):
         return {"tick": tick, "run_tick": k if flags & run else P.RUN_TICK_STOPPED,
-                "x": 0.0127, "p": 2e5, "xd": 0.0127, "u": 0.0, "flags": flags, "isr_cycles": 0}
+                "x": 0.0127, "p": 2e5, "xd": 0.0127, "u": 0.0,
+                "valve_counts": VALVE_COUNTS_NONE, "flags": flags, "isr_cycles": 0}
     rec.on_telemetry(1, tel(100, 0, 0))                       # stopped
     # START took effect at tick 101 (k = 0); the frames of k = 0 .. 39 were lost
     for k in range(40, 60):
@@ -315,7 +317,8 @@ def test_frames_that_are_no_heartbeat_do_not_keep_a_run_alive():
         fakes = (P.encode_frame(P.BY_NAME["TELEMETRY"].type_id, 1,
                                 P.pack_payload("TELEMETRY", {"tick": 1, "run_tick": 0, "x": 0.0,
                                                              "p": 1e5, "xd": 0.0, "u": 0.0,
-                                                             "flags": 0, "isr_cycles": 0}))
+                                                             "valve_counts": 800, "flags": 0,
+                                                             "isr_cycles": 0}))
                  + P.encode_frame(0x10, 2, b"\0\0\0\0")
                  + P.encode_frame(P.BY_NAME["HEARTBEAT"].type_id, 3, b"\0\0\0"))
         deadline = time.monotonic() + 5.0
