@@ -73,9 +73,10 @@ def _simulated_plant(port: str, seed):
             raise ValueError(f"--seed={seed}: only a simulated rig (--port sim or fil) has one")
         return {}, None, None
     truth, mult = perturbed_plant(seed) if seed is not None else (None, None)
-    kw = {"x0": 0.0, "plant": truth}              # a bench rig at rest, vented
-    if port == "sim":
-        kw["sensors"] = realistic_sensors(seed=0 if seed is None else seed)
+    # a bench rig at rest, vented; noisy sensors as a bench's (on FIL too: without the
+    # noise the ADC's quantisation biases the rest readings, docs/identify.md)
+    kw = {"x0": 0.0, "plant": truth,
+          "sensors": realistic_sensors(seed=0 if seed is None else seed)}
     return kw, truth, mult
 
 
