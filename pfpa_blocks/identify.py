@@ -22,8 +22,15 @@ c. **Dynamic fit** (:func:`fit_dynamics`): the discharge coefficients of the fil
    candidate delay on the fitted simulation and the fit repeated at the best one. When
    the two branches' coefficients do not differ significantly (|z| < 1.96) the fit is
    repeated with one shared coefficient; either way the result says which.
-d. **Uncertainty**: covariance ``s^2 (J^T J)^-1`` from the Jacobian at the solution
-   (``s^2``: the reduced chi-square), standard errors, 95 % intervals
+d. **Uncertainty**: the dynamic fit's covariance is the Newey-West sandwich
+   (:func:`pfpa_blocks.uncertainty.sandwich_covariance`) of the Jacobian at the solution:
+   the scores' long-run covariance per time series (each sensor of each experiment,
+   Bartlett weights, bandwidth ``floor(4 (n/100)^(2/9))``), so residuals that are not
+   white (quantisation without dither) widen the intervals they narrow under
+   ``s^2 (J^T J)^-1``; the prior rows of steps a and b enter with their stated unit
+   variance. The supply's prior standard error is that of a mean of quantised readings
+   (:func:`pfpa_blocks.uncertainty.quantised_mean_se`: the part of the quantisation error
+   that averaging does not remove included). Standard errors, 95 % intervals
    (``value +/- 1.96 se``), correlations. A parameter is reported *not identified*
    (with a warning) when its 95 % half-interval exceeds half its value, its
    correlation with another parameter exceeds 0.99 (rule fixed before any fit), or the
@@ -59,6 +66,7 @@ from .rig.log import read_log
 from .rig.model_file import RigModel, write_rig_model
 from .sampled import TS_DEFAULT
 from .simulated_logs import ROLES
+from .uncertainty import quantised_mean_se, sandwich_covariance
 
 #: The PlantParams fields the identification determines (and the rig model file holds).
 MODEL_FILE_FIELDS = ("stiffness_scale", "p_tank", "discharge_coefficient", "damping")
@@ -184,6 +192,10 @@ class SensorCheck:
         Pressure read when vented [Pa abs].
     p_supply : float
         Pressure read at rest after a long full fill [Pa abs]: the supply pressure.
+    p_supply_se : float
+        Its standard error [Pa]: the mean of quantised readings
+        (:func:`pfpa_blocks.uncertainty.quantised_mean_se`, with the pooled rms scatter of
+        the rests), the part quantisation does not average away included.
     sigma_x, sigma_p : float
         Noise standard deviations of the position [m] and pressure [Pa] readings.
     lsb_x, lsb_p : float
@@ -195,6 +207,7 @@ class SensorCheck:
     position_zero: float
     p_atm_read: float
     p_supply: float
+    p_supply_se: float
     sigma_x: float
     sigma_p: float
     lsb_x: float
@@ -236,9 +249,14 @@ def sensor_checks(static: list) -> SensorCheck:
     sigma_p = float(np.median([s.p_step for s in segs]))
     sigma_x = max(sigma_x, lsb_x / math.sqrt(12.0))
     sigma_p = max(sigma_p, lsb_p / math.sqrt(12.0))
+    # the supply's error: the rms scatter is the phase average the quantisation theory
+    # needs (a median over few rests is not, when most rests read one code)
+    scatter_p = math.sqrt(float(np.mean([s.p_step ** 2 for s in segs])))
+    p_se = quantised_mean_se(scatter_p, lsb_p, filled[0].n) / math.sqrt(len(filled)) \
+        if lsb_p > 0 else scatter_p / math.sqrt(filled[0].n * len(filled))
     return SensorCheck(zero, float(np.mean([s.p for s in vented])),
-                       float(np.mean([s.p for s in filled])), sigma_x, sigma_p, lsb_x, lsb_p,
-                       closed + filled)
+                       float(np.mean([s.p for s in filled])), p_se, sigma_x, sigma_p, lsb_x,
+                       lsb_p, closed + filled)
 
 
 # --- b. static map ---------------------------------------------------------------------
@@ -401,13 +419,12 @@ def fit_dynamics(dynamic: list, base: PlantParams, sigma_x: float, sigma_p: floa
         if best != d:
             d = best
             sol, rms = solve(sol.x, d)
-    J = sol.jac
-    m, n = J.shape
-    s2 = 2.0 * sol.cost / max(m - n, 1)
-    try:
-        cov_theta = np.linalg.inv(J.T @ J) * s2
-    except np.linalg.LinAlgError:
-        cov_theta = np.full((n, n), np.inf)
+    # one time series per sensor and experiment; the prior rows have unit variance
+    edges = np.cumsum([0] + [n for e, m in zip(dynamic, masks)
+                             for n in (int(np.sum(m)), len(e.p))])
+    streams = [slice(a, b) for a, b in zip(edges[:-1], edges[1:])]
+    cov_theta = sandwich_covariance(sol.jac, sol.fun, streams,
+                                    known=slice(int(edges[-1]), None))
     return DynamicFit(names, sol.x * nominal, cov_theta * np.outer(nominal, nominal), d, rms,
                       int(sol.nfev), costs,
                       [k for k, a in zip(names, sol.active_mask) if a != 0])
@@ -639,11 +656,10 @@ def identify_logs(paths, initial: PlantParams | None = None, split: str = "auto"
     # b. static map
     ks, ks_se = fit_stiffness_scale(sc.rest, base)
     base = base.replace(stiffness_scale=ks)
-    p_se = sc.sigma_p / math.sqrt(REST_WINDOW_S / TS_DEFAULT)
 
     # c. dynamic fit (the measured supply and stiffness refined with their priors)
     x_floor = sc.position_zero + 3 * sc.lsb_x
-    priors = {"stiffness_scale": ks_se, "p_tank": p_se}
+    priors = {"stiffness_scale": ks_se, "p_tank": sc.p_supply_se}
     fit = fit_dynamics(by_role["dynamic"], base, sc.sigma_x, sc.sigma_p, x_floor,
                        split=split != "never", delay=delay, priors=priors)
     z = 0.0
