@@ -7,9 +7,11 @@ import pytest
 
 from pfpa_blocks import physics, sensors
 from pfpa_blocks.excitation import PRBS, SquareWave, Staircase
-from pfpa_blocks.identify import (IdentificationError, IdentifiabilityWarning, RestSegment, fit_dynamics,
-                                  fit_stiffness_scale, identify_logs, normalised_fit,
-                                  read_experiment, sensor_checks)
+from pfpa_blocks.identify import (REST_WINDOW_S, IdentificationError, IdentifiabilityWarning,
+                                  RestSegment, fit_dynamics, fit_stiffness_scale,
+                                  identify_logs, normalised_fit, read_experiment,
+                                  rest_segments, sensor_checks)
+from pfpa_blocks.sampled import TS_DEFAULT
 from pfpa_blocks.params import PlantParams
 from pfpa_blocks.rig.log import read_log
 from pfpa_blocks.rig.model_file import load_rig_model
@@ -82,6 +84,24 @@ def test_sensor_noise_estimate_matches_the_sensor_model(identified):
     _, paths, res = next(iter(identified.values()))
     expected = math.sqrt(realistic_sensors().position_noise_variance())
     assert res.sensors.sigma_x == pytest.approx(expected, rel=0.25)
+
+
+def test_supply_standard_error_is_that_of_a_mean_of_quantised_readings(tmp_path):
+    """Noise-free ADC: the rest mean is one reading, its error uniform over a code
+    (lsb/sqrt(12), not lsb/sqrt(12)/sqrt(n)); with the realistic noise (sigma about half
+    a code) the non-averaging part is negligible and the SE is the scatter's s/sqrt(n)."""
+    spec = STANDARD_EXPERIMENTS["static"]
+    quiet = sensors.SensorSuite(noise_volts=0.0, estimator=None)
+    exact = sensor_checks([read_experiment(simulate_experiment_log(
+        tmp_path / "quiet.csv", spec, PlantParams(), quiet, integrator="LSODA"))])
+    assert exact.p_supply_se == pytest.approx(exact.lsb_p / math.sqrt(12.0), rel=1e-6)
+    noisy = sensor_checks([read_experiment(simulate_experiment_log(
+        tmp_path / "noisy.csv", spec, PlantParams(), realistic_sensors(4),
+        integrator="LSODA"))])
+    n = int(round(REST_WINDOW_S / TS_DEFAULT))
+    naive = math.sqrt(np.mean([s.p_step ** 2 for s in rest_segments(read_experiment(
+        tmp_path / "noisy.csv"))])) / math.sqrt(n)
+    assert noisy.p_supply_se == pytest.approx(naive, rel=0.01)
 
 
 def test_model_file_is_accepted_by_the_rig(identified, tmp_path):
