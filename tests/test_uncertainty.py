@@ -74,8 +74,8 @@ def test_bandwidth_rule():
 
 
 def _ar1_regression(phi, n, rng):
-    """Mean of an AR(1) series as a one-parameter least squares: (J, r, true sd of the
-    estimate)."""
+    """The mean of an AR(1) series as a one-parameter least squares: (J, residuals,
+    the estimate)."""
     e = rng.standard_normal(n)
     y = np.empty(n)
     y[0] = e[0] / math.sqrt(1 - phi * phi)
