@@ -145,6 +145,7 @@ nav:
       - sensors: api/sensors.md
       - estimators: api/estimators.md
       - identify: api/identify.md
+      - uncertainty: api/uncertainty.md
       - excitation: api/excitation.md
       - openloop: api/openloop.md
       - simulated_logs: api/simulated_logs.md
