@@ -89,6 +89,21 @@ def test_read_log_refuses_a_foreign_csv(tmp_path):
         read_log(path)
 
 
+def test_read_log_reads_a_format_1_log_without_the_valve_counts(tmp_path):
+    # a log written before TELEMETRY carried the PWM counts (LOG_FORMAT 1): its columns
+    # as they were, written here by hand, not by the current writer
+    path = tmp_path / "old.csv"
+    path.write_text("seq,tick,t_s,x_mm,p_kpa,ref_mm,u,flags,isr_cycles\n"
+                    "0,10,0.000,0.0000,101.325,12.7,0.6,5,3000\n"
+                    "1,11,0.001,0.0152,101.900,12.7,-0.6,5,3001\n")
+    sidecar_path(path).write_text(json.dumps({"complete": True, "log_format": 1}))
+    cols, meta = read_log(path)
+    assert list(cols["tick"]) == [10, 11] and list(cols["u"]) == [0.6, -0.6]
+    assert list(cols["p_kpa"]) == [101.325, 101.9] and list(cols["isr_cycles"]) == [3000, 3001]
+    assert list(cols["valve_counts"]) == [VALVE_COUNTS_NONE] * 2     # not recorded then
+    assert np.all(np.isnan(cols["u_valve"]))
+
+
 def test_result_is_a_simulation_result_and_round_trips_through_the_log(tmp_path):
     t = np.arange(0, 3.001, 1e-3)
     xd = 0.0127 + 0.008 * np.sin(np.pi * t)

@@ -36,12 +36,18 @@ from pathlib import Path
 
 import numpy as np
 
+from .valve_pwm import VALVE_COUNTS_NONE
+
 #: CSV columns, in order (see the module docstring for units).
 CSV_COLUMNS = ("seq", "tick", "t_s", "x_mm", "p_kpa", "ref_mm", "u", "valve_counts", "u_valve",
                "flags", "isr_cycles")
 
 #: Format of the log files (bumped when the columns change).
 LOG_FORMAT = 2
+#: The columns of format 1 (before TELEMETRY carried the valve's PWM counts): still read,
+#: with ``valve_counts`` VALVE_COUNTS_NONE and ``u_valve`` NaN (the command the valve saw
+#: was not recorded), so earlier runs stay usable (e.g. for ``identify_logs``).
+CSV_COLUMNS_V1 = tuple(c for c in CSV_COLUMNS if c not in ("valve_counts", "u_valve"))
 
 
 def sidecar_path(csv_path) -> Path:
@@ -227,8 +233,9 @@ def read_log(path, allow_incomplete: bool = True) -> tuple[dict, dict]:
     Raises
     ------
     ValueError
-        If the CSV's header is not :data:`CSV_COLUMNS`, or the run is incomplete and
-        ``allow_incomplete`` is False.
+        If the CSV's header is neither :data:`CSV_COLUMNS` nor a format-1 log's
+        (:data:`CSV_COLUMNS_V1`), or the run is incomplete and ``allow_incomplete`` is
+        False.
     """
     path = Path(path)
     side = sidecar_path(path)
@@ -237,14 +244,20 @@ def read_log(path, allow_incomplete: bool = True) -> tuple[dict, dict]:
     with open(path, newline="", encoding="utf-8") as fh:
         reader = csv.reader(fh)
         header = next(reader, None)
-        if header is None or tuple(header) != CSV_COLUMNS:
-            raise ValueError(f"{path}: header {header} is not the rig log's {list(CSV_COLUMNS)}")
-        rows = [r for r in reader if len(r) == len(CSV_COLUMNS)]  # a torn last line is skipped
+        names = tuple(header or ())
+        if names not in (CSV_COLUMNS, CSV_COLUMNS_V1):
+            raise ValueError(f"{path}: header {header} is not the rig log's {list(CSV_COLUMNS)} "
+                             f"(nor format 1's {list(CSV_COLUMNS_V1)})")
+        rows = [r for r in reader if len(r) == len(names)]  # a torn last line is skipped
     ints = {"seq", "tick", "valve_counts", "flags", "isr_cycles"}
     cols = {}
-    for i, name in enumerate(CSV_COLUMNS):
+    for i, name in enumerate(names):
         dtype = np.int64 if name in ints else float
         cols[name] = np.array([r[i] for r in rows], dtype=dtype) if rows else np.zeros(0, dtype)
+    if names == CSV_COLUMNS_V1:
+        cols["valve_counts"] = np.full(len(rows), VALVE_COUNTS_NONE, dtype=np.int64)
+        cols["u_valve"] = np.full(len(rows), math.nan)
+    cols = {name: cols[name] for name in CSV_COLUMNS}
     if not meta.get("complete", False) and not allow_incomplete:
         raise ValueError(f"{path}: the run is incomplete ({meta.get('reason') or meta.get('status')}); "
                          "pass allow_incomplete=True to read the samples it kept")
