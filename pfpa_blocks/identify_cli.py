@@ -18,7 +18,7 @@ from pathlib import Path
 import matplotlib
 
 from .identify import identify_logs
-from .identify_rig import EMULATED_RUN, identify_rig
+from .identify_rig import identify_rig
 from .rig.cli import _connect
 from .rig.serial_rig import RigError
 from .simulated_logs import (PERTURBED_FIELDS, PERTURBED_P_MAX, perturbed_plant,
@@ -94,11 +94,9 @@ def _cmd_rig_identify(args) -> int:
         return 1
     with rig:
         print(f"{rig.describe()}: firmware {rig.firmware_version}; experiments -> {logs}/")
-        run_kwargs = dict(EMULATED_RUN) if args.port == "sim" else {}
         p_max = PERTURBED_P_MAX if args.seed is not None else None
         p_max = p_max if args.p_max_kpa is None else args.p_max_kpa * 1e3
-        if p_max is not None:
-            run_kwargs["p_max"] = p_max
+        run_kwargs = {} if p_max is None else {"p_max": p_max}
         res = identify_rig(rig, out=logs, split=args.split, run_kwargs=run_kwargs)
     table = res.table()
     print(table)

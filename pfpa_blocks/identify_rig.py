@@ -26,12 +26,6 @@ from .simulated_logs import STANDARD_EXPERIMENTS
 VENT_S = 1.0
 #: The open-loop mode's controller name.
 OPEN = "open"
-#: ``run_kwargs`` for the emulated rig on a shared computer: a longer host-heartbeat
-#: timeout than a bench's 0.25 s. The emulator itself no longer counts a pause of its
-#: whole process toward the timeout (:data:`pfpa_blocks.rig.emulator.PAUSE_S`), and these
-#: runs pass at the default beside two CPU-bound processes; the margin stays until the
-#: labs and scripts that pass it are re-verified without it.
-EMULATED_RUN = {"hb_timeout": 2.0}
 
 
 def run_experiments(rig, out, experiments: dict | None = None, progress=None,

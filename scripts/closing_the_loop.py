@@ -18,7 +18,6 @@ import tempfile
 from pathlib import Path
 
 from pfpa_blocks.identify import identify_logs
-from pfpa_blocks.identify_rig import EMULATED_RUN
 from pfpa_blocks.rig.model_file import RigModel, load_rig_model
 from pfpa_blocks.rig.tracking import compare_models, fil_rig_for, simulated_rig_for
 from pfpa_blocks.simulated_logs import perturbed_plant, simulate_identification_logs
@@ -47,9 +46,8 @@ def main(argv=None) -> int:
             rigs["fil"] = (fil_rig_for(truth, d / "fil"), models)
         for rig_name, (open_rig, these) in rigs.items():
             for controller in ("smc", "pidsmc"):
-                extra = EMULATED_RUN if rig_name == "emulator" else {}
                 got = compare_models(these, open_rig, controller, duration=args.duration,
-                                     t_start=args.t_start, **extra)
+                                     t_start=args.t_start)
                 for label, m in got.items():
                     rows.append({"rig": rig_name, "controller": controller, "model": label,
                                  "rms_mm": m.rms * 1e3, "max_mm": m.max * 1e3})

@@ -21,7 +21,7 @@ import json
 import tempfile
 
 from pfpa_blocks.identify import identify_logs
-from pfpa_blocks.identify_rig import EMULATED_RUN, identify_rig
+from pfpa_blocks.identify_rig import identify_rig
 from pfpa_blocks.rig import connect
 from pfpa_blocks.simulated_logs import (PERTURBED_FIELDS, PERTURBED_P_MAX, perturbed_plant,
                                         realistic_sensors,
@@ -36,8 +36,7 @@ def identify_seed(seed: int, truth, rig: str | None, integrator: str = "rk4"):
                                                               integrator=integrator))
     kw = {"sensors": realistic_sensors(seed)} if rig == "sim" else {}
     with connect(rig, plant=truth, x0=0.0, **kw) as r:
-        limits = {"p_max": PERTURBED_P_MAX, **(EMULATED_RUN if rig == "sim" else {})}
-        return identify_rig(r, run_kwargs=limits)
+        return identify_rig(r, run_kwargs={"p_max": PERTURBED_P_MAX})
 
 
 def one_seed(seed: int, integrator: str, rig: str | None = None) -> dict:

@@ -12,7 +12,7 @@ from conftest import require_tools
 from pfpa_blocks.cli import main
 from pfpa_blocks.excitation import SquareWave
 from pfpa_blocks.identify import MODEL_FILE_FIELDS, identify_logs
-from pfpa_blocks.identify_rig import EMULATED_RUN, identify_rig
+from pfpa_blocks.identify_rig import identify_rig
 from pfpa_blocks.params import PlantParams
 from pfpa_blocks.rig.emulator import SimulatedRig
 from pfpa_blocks.rig.log import read_log
@@ -68,7 +68,7 @@ def test_identified_model_tracks_like_the_true_plant_on_the_emulator(identified,
     truth, model, _ = identified
     got = compare_models({"identified": model, "true plant": RigModel(plant=truth),
                           "paper": RigModel()}, simulated_rig_for(truth), controller,
-                         duration=DURATION_S, t_start=T_START_S, **EMULATED_RUN)
+                         duration=DURATION_S, t_start=T_START_S)
     assert abs(got["identified"].rms / got["true plant"].rms - 1.0) < 0.05, got
     assert got["paper"].rms > 0.0
 
@@ -84,8 +84,7 @@ def test_fil_runs_the_firmware_built_from_the_identified_file(identified, tmp_pa
     fil = compare_models({"identified": model}, fil_rig_for(truth, tmp_path), "pidsmc",
                          duration=DURATION_S, t_start=T_START_S)["identified"]
     with simulated_rig_for(truth)(model) as rig:
-        emu = tracking_metrics(rig, model, "pidsmc", duration=DURATION_S, t_start=T_START_S,
-                               **EMULATED_RUN)
+        emu = tracking_metrics(rig, model, "pidsmc", duration=DURATION_S, t_start=T_START_S)
     assert abs(fil.rms / emu.rms - 1.0) < 0.05, (fil, emu)
 
 
@@ -103,7 +102,7 @@ def _on_sim(seed, out=None):
     truth, _ = perturbed_plant(seed)
     with SimulatedRig(plant=truth, sensors=realistic_sensors(seed), x0=0.0) as rig:
         return truth, identify_rig(rig, out=out,
-                                   run_kwargs={"p_max": PERTURBED_P_MAX, **EMULATED_RUN})
+                                   run_kwargs={"p_max": PERTURBED_P_MAX})
 
 
 def _assert_accepted(truth, res, intervals=True):
@@ -140,7 +139,7 @@ def test_identify_rig_refuses_a_program_that_leaves_the_stroke_before_start():
     # reference, unused open loop, peaks at 20.96 mm)
     with SimulatedRig(x0=0.0) as rig:
         with pytest.raises(ValueError, match="square.amplitude"):
-            identify_rig(rig, experiments=big, run_kwargs={"x_max": 22e-3, **EMULATED_RUN})
+            identify_rig(rig, experiments=big, run_kwargs={"x_max": 22e-3})
         assert not rig.firmware.running and rig.firmware.run_tick == 0   # never started
 
 
