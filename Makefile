@@ -26,9 +26,12 @@ demo: venv
 system-deps:
 	bash scripts/install-system-deps.sh
 
-## test: the whole suite (physics, controllers, firmware in simavr, notebooks, docs)
+## test: the whole suite (physics, controllers, firmware in simavr, notebooks, docs), one
+## pytest-xdist worker per core (TEST_WORKERS=0: in this process); the modules that share
+## the firmware build or the executed notebooks keep to one worker (tests/conftest.py)
+TEST_WORKERS ?= auto
 test: venv system-deps
-	$(BIN)/python -m pytest
+	$(BIN)/python -m pytest -n $(TEST_WORKERS) --dist loadgroup
 
 ## labs: install the labs extra (JupyterLab) and start it on labs/
 labs: $(LABS_STAMP)
