@@ -26,12 +26,18 @@ demo: venv
 system-deps:
 	bash scripts/install-system-deps.sh
 
-## test: the whole suite (physics, controllers, firmware in simavr, notebooks, docs), one
-## pytest-xdist worker per core (TEST_WORKERS=0: in this process); the modules that share
-## the firmware build or the executed notebooks keep to one worker (tests/conftest.py)
+## test: the whole suite (physics, controllers, firmware in simavr, notebooks, docs): the
+## tests that do not depend on wall-clock time on one pytest-xdist worker per core
+## (TEST_WORKERS=0: in this process), then the wall_clock ones alone (tests/conftest.py);
+## both phases run, and either failing fails make test. PYTEST_ARGS: more pytest options.
 TEST_WORKERS ?= auto
+PYTEST_ARGS ?=
 test: venv system-deps
-	$(BIN)/python -m pytest -n $(TEST_WORKERS) --dist loadgroup
+	$(BIN)/python -m pytest -n $(TEST_WORKERS) --dist loadgroup -m "not wall_clock" $(PYTEST_ARGS); \
+	parallel=$$?; \
+	$(BIN)/python -m pytest -p no:xdist -m wall_clock $(PYTEST_ARGS); \
+	wall_clock=$$?; \
+	[ $$parallel -eq 0 ] && [ $$wall_clock -eq 0 ]
 
 ## labs: install the labs extra (JupyterLab) and start it on labs/
 labs: $(LABS_STAMP)

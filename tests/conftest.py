@@ -5,9 +5,9 @@ Tests that need a system toolchain (avr-gcc, simavr, chromium) call
 (``CI=true``, set by the runner) or with ``PFPA_REQUIRE_TOOLCHAIN=1`` a missing tool is
 a failure, so CI can never pass by skipping.
 
-``make test`` runs the suite on every core (pytest-xdist, ``--dist loadgroup``). The
-modules in :data:`WORKER_GROUPS` share something that is not safe to split between
-workers, so each group runs in one worker, in file order.
+``make test`` runs the suite in two phases: every test not marked ``wall_clock`` on every
+core (pytest-xdist, ``--dist loadgroup``; the modules of :data:`WORKER_GROUPS` each in
+one worker), then the ``wall_clock`` tests (:data:`WALL_CLOCK`) in one process.
 """
 import os
 import shutil
@@ -29,14 +29,32 @@ WORKER_GROUPS = {
     "executed-labs": ("test_docs", "test_labs", "test_site_browser"),
 }
 _GROUP_OF = {module: group for group, modules in WORKER_GROUPS.items() for module in modules}
+#: Tests (``module`` or ``module::function``) whose outcome depends on wall-clock time:
+#: they run the emulated rig or the FIL, whose firmware stops a run when no host frame
+#: came for ``hb_timeout`` (0.25 s) of wall time, and a host starved of CPU misses it
+#: (measured: HB_TIMEOUT in FIL and emulator runs beside a second pytest-xdist worker at
+#: load 6-7 on 2 cores). Labs 05 and 08 run the emulated rig.
+WALL_CLOCK = ("test_identify_rig", "test_rig_cli", "test_rig_experiments", "test_rig_faults",
+              "test_rig_fil", "test_rig_log", "test_rig_open_loop",
+              "test_benchmarks_run::test_bench_rig_runs_and_reports_every_quantity",
+              "test_docs", "test_labs", "test_site_browser")
+
+
+def pytest_configure(config):
+    config.addinivalue_line("markers", "wall_clock: depends on wall-clock time "
+                                       "(conftest.WALL_CLOCK)")
 
 
 def pytest_collection_modifyitems(items):
-    """Mark the tests of :data:`WORKER_GROUPS` for ``--dist loadgroup``."""
+    """Mark the tests of :data:`WORKER_GROUPS` for ``--dist loadgroup`` and those of
+    :data:`WALL_CLOCK` ``wall_clock``."""
     for item in items:
-        group = _GROUP_OF.get(item.path.stem)
+        module = item.path.stem
+        group = _GROUP_OF.get(module)
         if group is not None:
             item.add_marker(pytest.mark.xdist_group(group))
+        if module in WALL_CLOCK or f"{module}::{item.originalname}" in WALL_CLOCK:
+            item.add_marker(pytest.mark.wall_clock)
 
 
 def toolchain_required() -> bool:
