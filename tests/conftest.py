@@ -7,7 +7,9 @@ a failure, so CI can never pass by skipping.
 
 ``make test`` runs the suite in two phases: every test not marked ``wall_clock`` on every
 core (pytest-xdist, ``--dist loadgroup``; the modules of :data:`WORKER_GROUPS` each in
-one worker), then the ``wall_clock`` tests (:data:`WALL_CLOCK`) in one process.
+one worker), then the ``wall_clock`` tests (:data:`WALL_CLOCK`) in one process. Each
+module keeps to one worker: its module-scoped fixtures (a simulation, a firmware run)
+are then computed once, not once per worker.
 """
 import os
 import shutil
@@ -46,13 +48,11 @@ def pytest_configure(config):
 
 
 def pytest_collection_modifyitems(items):
-    """Mark the tests of :data:`WORKER_GROUPS` for ``--dist loadgroup`` and those of
-    :data:`WALL_CLOCK` ``wall_clock``."""
+    """Put each test in its module's ``--dist loadgroup`` group (or its
+    :data:`WORKER_GROUPS` group), and mark those of :data:`WALL_CLOCK` ``wall_clock``."""
     for item in items:
         module = item.path.stem
-        group = _GROUP_OF.get(module)
-        if group is not None:
-            item.add_marker(pytest.mark.xdist_group(group))
+        item.add_marker(pytest.mark.xdist_group(_GROUP_OF.get(module, module)))
         if module in WALL_CLOCK or f"{module}::{item.originalname}" in WALL_CLOCK:
             item.add_marker(pytest.mark.wall_clock)
 
