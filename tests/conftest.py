@@ -45,6 +45,8 @@ WALL_CLOCK = ("test_identify_rig", "test_rig_cli", "test_rig_experiments", "test
 def pytest_configure(config):
     config.addinivalue_line("markers", "wall_clock: depends on wall-clock time "
                                        "(conftest.WALL_CLOCK)")
+    # pytest-xdist registers it only where it runs (not under -p no:xdist)
+    config.addinivalue_line("markers", "xdist_group(name): the tests share one worker")
 
 
 def pytest_collection_modifyitems(items):
