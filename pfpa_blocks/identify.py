@@ -275,9 +275,12 @@ def sensor_checks(static: list) -> SensorCheck:
     sigma_p = max(sigma_p, lsb_p / math.sqrt(12.0))
     # the supply's error: the rms scatter is the phase average the quantisation theory
     # needs (a median over few rests is not, when most rests read one code)
+    # the full-fill rests all read the one supply: the noise averages over all their
+    # readings, the quantisation's non-averaging part does not average over the rests
     scatter_p = math.sqrt(float(np.mean([s.p_step ** 2 for s in segs])))
-    p_se = quantised_mean_se(scatter_p, lsb_p, filled[0].n) / math.sqrt(len(filled)) \
-        if lsb_p > 0 else scatter_p / math.sqrt(filled[0].n * len(filled))
+    n_p = sum(s.n for s in filled)
+    p_se = quantised_mean_se(scatter_p, lsb_p, n_p) if lsb_p > 0 \
+        else scatter_p / math.sqrt(n_p)
     return SensorCheck(zero, float(np.mean([s.p for s in vented])),
                        float(np.mean([s.p for s in filled])), p_se, sigma_x, sigma_p, lsb_x,
                        lsb_p, closed + filled)
