@@ -32,23 +32,26 @@ from pfpa_blocks.simulated_logs import (PERTURBED_FIELDS, PERTURBED_P_MAX, pertu
 
 
 def identify_seed(seed: int, truth, rig: str | None, integrator: str = "rk4",
-                  fil_noise: bool = False):
+                  fil_noise: bool = False, noise_offset: int = 0):
     """The identification of one perturbed rig: offline (``rig`` None) or on a rig
-    (``fil_noise``: the FIL's sensors noisy as the emulated rig's)."""
+    (``fil_noise``: the FIL's sensors noisy as the emulated rig's); the sensor noise is
+    drawn from seed ``seed + noise_offset``."""
+    noise_seed = seed + noise_offset
     if rig is None:
         with tempfile.TemporaryDirectory() as d:
-            return identify_logs(simulate_identification_logs(d, truth, seed=seed,
+            return identify_logs(simulate_identification_logs(d, truth, seed=noise_seed,
                                                               integrator=integrator))
-    kw = {"sensors": realistic_sensors(seed)} if rig == "sim" or fil_noise else {}
+    kw = {"sensors": realistic_sensors(noise_seed)} if rig == "sim" or fil_noise else {}
     with connect(rig, plant=truth, x0=0.0, **kw) as r:
         return identify_rig(r, run_kwargs={"p_max": PERTURBED_P_MAX})
 
 
 def one_seed(seed: int, integrator: str, rig: str | None = None,
-             fil_noise: bool = False) -> dict:
+             fil_noise: bool = False, noise_offset: int = 0) -> dict:
     truth, mult = perturbed_plant(seed)
-    res = identify_seed(seed, truth, rig, integrator, fil_noise)
-    row = {"seed": seed, "multipliers": mult, "branches_differ": res.branches_differ,
+    res = identify_seed(seed, truth, rig, integrator, fil_noise, noise_offset)
+    row = {"seed": seed, "noise_seed": seed + noise_offset, "multipliers": mult,
+           "branches_differ": res.branches_differ,
            "dead_time_ticks": res.delay_ticks, "residual_rms": res.residual_rms,
            "fit": min(v["fit_identified"] for v in res.validation.values()),
            "fit_paper": min(v["fit_paper"] for v in res.validation.values()),
@@ -75,13 +78,17 @@ def main(argv=None) -> int:
                     help="run the experiments on a rig (default: offline simulated logs)")
     ap.add_argument("--fil-noise", action="store_true",
                     help="with --rig fil: realistic noisy sensors (default: the ADC alone)")
+    ap.add_argument("--noise-seed-offset", type=int, default=0,
+                    help="draw each seed's sensor noise from seed + this (default 0: the "
+                         "plant's seed; an offset gives noise independent of earlier runs)")
     ap.add_argument("--json", action="store_true")
     args = ap.parse_args(argv)
     if args.fil_noise and args.rig != "fil":
         ap.error("--fil-noise needs --rig fil")
     rows = []
     for seed in range(args.first, args.first + args.seeds):
-        rows.append(one_seed(seed, args.integrator, args.rig, args.fil_noise))
+        rows.append(one_seed(seed, args.integrator, args.rig, args.fil_noise,
+                             args.noise_seed_offset))
         if args.json:
             print(json.dumps(rows[-1]), flush=True)
     n = len(rows)
