@@ -132,7 +132,8 @@ def read_experiment(path, role: str | None = None) -> Experiment:
     Raises
     ------
     ValueError
-        If the log is incomplete, has missing ticks (the command sequence must be whole),
+        If the log is incomplete, has missing ticks (the command sequence must be whole,
+        from run tick 0),
         has no role (pass ``role``) among :data:`pfpa_blocks.simulated_logs.ROLES`, or
         has PWM counts without the valve calibration in its sidecar.
     """
@@ -149,6 +150,13 @@ def read_experiment(path, role: str | None = None) -> Experiment:
         raise ValueError(f"{path}: ticks are not consecutive ({gaps.size} gaps, first after "
                          f"tick {int(tick[gaps[0]])}); the logged command must be whole")
     Ts = float(meta.get("Ts", TS_DEFAULT))
+    # frames lost right after START leave no gap between rows: the log then starts at run
+    # tick k > 0 (t_s = k Ts), where the plant has left rest, and the fit starts at rest
+    t0 = float(cols["t_s"][0])
+    if abs(t0) > 0.5 * Ts:
+        raise ValueError(f"{path}: the log starts {t0:.3f} s after START (its first "
+                         f"{round(t0 / Ts)} ticks are missing); an experiment is simulated "
+                         "from rest at START, so its log must start at run tick 0")
     program = excitation_from_dict(meta["excitation"]) if "excitation" in meta else None
     # a static experiment's rests are found by the program's levels (u = 0: closed) and
     # its command is never simulated; the others are simulated with what the valve saw

@@ -216,6 +216,12 @@ def test_logs_with_missing_ticks_or_no_role_are_refused(static_log, tmp_path):
     (tmp_path / "gap.json").write_text(json.dumps(meta))
     with pytest.raises(ValueError, match="not consecutive"):
         read_experiment(gap)
+    # frames lost right after START: consecutive rows that start at run tick 3
+    late = tmp_path / "late.csv"
+    late.write_text("\n".join(lines[:1] + lines[4:]) + "\n")
+    (tmp_path / "late.json").write_text(json.dumps(meta))
+    with pytest.raises(ValueError, match="first 3 ticks are missing"):
+        read_experiment(late)
     meta.pop("identify_role")
     (tmp_path / "gap.json").write_text(json.dumps(meta))
     with pytest.raises(ValueError, match="identify_role"):
