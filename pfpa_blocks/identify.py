@@ -64,7 +64,7 @@ from .openloop import OpenLoopError, simulate_open_loop
 from .params import PlantParams
 from .rig.log import read_log
 from .rig.model_file import RigModel, write_rig_model
-from .rig.valve_pwm import applied_command, has_counts
+from .rig.valve_pwm import has_counts
 from .sampled import TS_DEFAULT
 from .simulated_logs import ROLES
 from .uncertainty import quantised_mean_se, sandwich_covariance
@@ -108,25 +108,23 @@ class Experiment:
     path: str = ""
 
 
-def valve_command_of(cols: dict, meta: dict, path) -> np.ndarray:
-    """The command [-] the valve saw at each logged tick: the PWM counts decoded with the
-    run's ``valve_null``/``valve_span`` (the sidecar's SET_PARAMS values) where the log
-    has counts, else the logged ``u`` (a rig whose valve takes u as is)."""
+def valve_command_of(cols: dict, path) -> np.ndarray:
+    """The command [-] the valve saw at each logged tick: the log's ``u_valve`` (the host
+    decoded the PWM counts with the run's ``valve_null``/``valve_span`` as it logged them)
+    where the rig logs counts, else the logged ``u`` (a rig whose valve takes u as is)."""
     if not has_counts(cols["valve_counts"]):
         return cols["u"].copy()
-    params = meta.get("params") or {}
-    missing = [k for k in ("valve_null", "valve_span") if k not in params]
+    missing = int(np.sum(~np.isfinite(cols["u_valve"])))
     if missing:
-        raise ValueError(f"{path}: the log has PWM counts but its sidecar's params lack "
-                         f"{missing}, needed to know the command the valve saw")
-    return applied_command(cols["valve_counts"], float(params["valve_null"]),
-                           float(params["valve_span"]))
+        raise ValueError(f"{path}: the log has PWM counts but no u_valve in {missing} rows; "
+                         "u_valve is the command the valve saw")
+    return cols["u_valve"].copy()
 
 
 def read_experiment(path, role: str | None = None) -> Experiment:
     """Read one rig log for identification. The command of a dynamic or validation
-    experiment is the one the valve saw (:func:`valve_command_of`: the PWM counts where
-    the rig has them); a static experiment keeps the logged command, whose levels mark
+    experiment is the one the valve saw (:func:`valve_command_of`: the log's ``u_valve``
+    where the rig logs PWM counts); a static experiment keeps the logged command, whose levels mark
     its rests.
 
     Raises
@@ -135,7 +133,7 @@ def read_experiment(path, role: str | None = None) -> Experiment:
         If the log is incomplete, has missing ticks (the command sequence must be whole,
         from run tick 0),
         has no role (pass ``role``) among :data:`pfpa_blocks.simulated_logs.ROLES`, or
-        has PWM counts without the valve calibration in its sidecar.
+        has PWM counts without the command they decode to (``u_valve``).
     """
     cols, meta = read_log(path, allow_incomplete=False)
     role = meta.get("identify_role") if role is None else role
@@ -160,7 +158,7 @@ def read_experiment(path, role: str | None = None) -> Experiment:
     program = excitation_from_dict(meta["excitation"]) if "excitation" in meta else None
     # a static experiment's rests are found by the program's levels (u = 0: closed) and
     # its command is never simulated; the others are simulated with what the valve saw
-    u = cols["u"].copy() if role == "static" else valve_command_of(cols, meta, path)
+    u = cols["u"].copy() if role == "static" else valve_command_of(cols, path)
     return Experiment(str(meta.get("experiment") or Path(path).stem), role, u,
                       cols["x_mm"] * 1e-3,
                       cols["p_kpa"] * 1e3, Ts, program, str(path))
@@ -414,6 +412,8 @@ def fit_dynamics(dynamic: list, base: PlantParams, sigma_x: float, sigma_p: floa
     masks = [e.x > x_floor for e in dynamic]
 
     def residual_parts(theta, d_list):
+        """Per delay: the weighted residuals as their time series (position, then
+        pressure, of each experiment), the prior rows last."""
         fill, vent = _branch_plants(base, names, theta)
         out = {d: [] for d in d_list}
         for e, m in zip(dynamic, masks):
@@ -423,11 +423,11 @@ def fit_dynamics(dynamic: list, base: PlantParams, sigma_x: float, sigma_p: floa
                 out[d] += [((e.x - _delayed(run.x, d)) / sigma_x)[m],
                            (e.p - _delayed(run.p, d)) / sigma_p]
         prior_res = (np.asarray(theta)[prior_idx] - 1.0) * prior_scale
-        return {d: np.concatenate(v + [prior_res]) for d, v in out.items()}
+        return {d: v + [prior_res] for d, v in out.items()}
 
     def solve(theta0, d):
         try:
-            sol = least_squares(lambda th: residual_parts(th, [d])[d], theta0,
+            sol = least_squares(lambda th: np.concatenate(residual_parts(th, [d])[d]), theta0,
                                 bounds=_bounds(base, names), diff_step=1e-4,
                                 x_scale=1.0, max_nfev=max_nfev)
         except (OpenLoopError, ValueError) as exc:
@@ -449,14 +449,14 @@ def fit_dynamics(dynamic: list, base: PlantParams, sigma_x: float, sigma_p: floa
     costs = {}
     if delay is None:
         parts = residual_parts(sol.x, list(range(MAX_DELAY_TICKS + 1)))
-        costs = {k: float(np.sum(v ** 2)) for k, v in parts.items()}
+        costs = {k: float(np.sum(np.concatenate(v) ** 2)) for k, v in parts.items()}
         best = min(costs, key=costs.get)
         if best != d:
             d = best
             sol, rms = solve(sol.x, d)
-    # one time series per sensor and experiment; the prior rows have unit variance
-    edges = np.cumsum([0] + [n for e, m in zip(dynamic, masks)
-                             for n in (int(np.sum(m)), len(e.p))])
+    # one time series per sensor and experiment, as residual_parts lays them out; the
+    # prior rows (last) have unit variance
+    edges = np.cumsum([0] + [len(a) for a in residual_parts(sol.x, [d])[d][:-1]])
     streams = [slice(a, b) for a, b in zip(edges[:-1], edges[1:])]
     cov_theta = sandwich_covariance(sol.jac, sol.fun, streams,
                                     known=slice(int(edges[-1]), None))

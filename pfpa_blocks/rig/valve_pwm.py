@@ -5,10 +5,10 @@ The firmware drives the proportional valve with Timer4's fast PWM (TOP = ICR4 =
 OCR4A every tick (``pfpa_valve_counts``, firmware/pfpa_rig/pfpa_control.cpp), so the valve
 sees the command in steps of ``1 / (valve_span TOP)``, not the float ``u`` the controller
 computed. TELEMETRY's ``valve_counts`` reports those counts; :func:`applied_command` turns
-them back into the command the valve saw. The FIL's plant (``FilPlant.valve_command``),
-the host's run log (its ``u_valve`` column) and the identification
-(``identify.valve_command_of``) all call it, so the plant on the firmware's pins, the log
-and the fit agree by construction.
+them back into the command the valve saw. The FIL's plant (``FilPlant.valve_command``)
+and the host's run log (its ``u_valve`` column) call it, and the identification
+(``identify.valve_command_of``) reads that column, so the plant on the firmware's pins, the
+log and the fit agree by construction.
 
 A rig with no PWM (the emulated rig: its valve takes ``u`` as is) sends
 :data:`VALVE_COUNTS_NONE`.
