@@ -23,9 +23,9 @@ import argparse
 import json
 import tempfile
 
-from pfpa_blocks.identify import identify_logs
+from pfpa_blocks.identify import IdentificationError, identify_logs
 from pfpa_blocks.identify_rig import identify_rig
-from pfpa_blocks.rig import connect
+from pfpa_blocks.rig import RigError, connect
 from pfpa_blocks.simulated_logs import (PERTURBED_FIELDS, PERTURBED_P_MAX, perturbed_plant,
                                         realistic_sensors,
                                         simulate_identification_logs)
@@ -87,24 +87,35 @@ def main(argv=None) -> int:
         ap.error("--fil-noise needs --rig fil")
     rows = []
     for seed in range(args.first, args.first + args.seeds):
-        rows.append(one_seed(seed, args.integrator, args.rig, args.fil_noise,
-                             args.noise_seed_offset))
+        try:
+            rows.append(one_seed(seed, args.integrator, args.rig, args.fil_noise,
+                                 args.noise_seed_offset))
+        except (RigError, IdentificationError, ValueError) as exc:
+            # kept, and counted as covering nothing: a study that drops its failures
+            # overstates the coverage
+            rows.append({"seed": seed, "noise_seed": seed + args.noise_seed_offset,
+                         "failed": f"{type(exc).__name__}: {exc}",
+                         **{name: {"covered": False} for name in PERTURBED_FIELDS}})
         if args.json:
             print(json.dumps(rows[-1]), flush=True)
     n = len(rows)
+    ok = [r for r in rows if "failed" not in r]
     noise = " with realistic noisy sensors" if args.fil_noise else ""
     print(f"{n} seeds, " + (f"on the rig {args.rig!r}{noise}" if args.rig else
-                              f"offline logs, simulated rig integrator {args.integrator}"))
+                              f"offline logs, simulated rig integrator {args.integrator}")
+          + f"; {n - len(ok)} failed (counted as not covered)")
+    if not ok:
+        return 1
     for name in PERTURBED_FIELDS:
-        worst = max(abs(r[name]["rel_err"]) for r in rows)
+        worst = max(abs(r[name]["rel_err"]) for r in ok)
         cov = sum(r[name]["covered"] for r in rows) / n
         print(f"  {name:22s} max |rel err| {100 * worst:.3f} %   95 % interval covers "
               f"{100 * cov:.0f} % of seeds")
-    print(f"  held-out position fit: min {min(r['fit'] for r in rows):.2f} % "
-          f"(paper's model: min {min(r['fit_paper'] for r in rows):.1f} %)")
-    print(f"  branches split in {sum(r['branches_differ'] for r in rows)} of {n} seeds; "
-          f"dead time {sorted({r['dead_time_ticks'] for r in rows})} ticks; residual rms "
-          f"{min(r['residual_rms'] for r in rows):.3f}..{max(r['residual_rms'] for r in rows):.3f}")
+    print(f"  held-out position fit: min {min(r['fit'] for r in ok):.2f} % "
+          f"(paper's model: min {min(r['fit_paper'] for r in ok):.1f} %)")
+    print(f"  branches split in {sum(r['branches_differ'] for r in ok)} of {len(ok)} seeds; "
+          f"dead time {sorted({r['dead_time_ticks'] for r in ok})} ticks; residual rms "
+          f"{min(r['residual_rms'] for r in ok):.3f}..{max(r['residual_rms'] for r in ok):.3f}")
     return 0
 
 
