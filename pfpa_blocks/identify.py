@@ -379,7 +379,8 @@ class DynamicFit:
 
 def fit_dynamics(dynamic: list, base: PlantParams, sigma_x: float, sigma_p: float,
                  x_floor: float, split: bool = True, delay: int | None = None,
-                 priors: dict | None = None, max_nfev: int = 60) -> DynamicFit:
+                 priors: dict | None = None, max_nfev: int = 60,
+                 start: dict | None = None) -> DynamicFit:
     """Fit discharge coefficient(s) and damping to the dynamic experiments.
 
     Parameters
@@ -401,6 +402,9 @@ def fit_dynamics(dynamic: list, base: PlantParams, sigma_x: float, sigma_p: floa
         ``name -> standard error`` of PlantParams fields measured by the earlier steps
         (their values are ``base``'s): fitted too, each with the residual
         ``(value - measured) / se``, so that their uncertainty reaches the others'.
+    start : dict, optional
+        ``name -> value`` where the search starts for fitted quantities (default:
+        ``base``'s values). Only the start: the priors stay centred on ``base``.
     """
     _check_branches(dynamic)
     priors = {} if priors is None else dict(priors)
@@ -443,7 +447,8 @@ def fit_dynamics(dynamic: list, base: PlantParams, sigma_x: float, sigma_p: floa
                                       "constrain the parameters")
         return sol, rms
 
-    theta = np.ones(len(names))
+    start = {} if start is None else start
+    theta = np.array([start.get(k, v) for k, v in zip(names, nominal)]) / nominal
     d = 0 if delay is None else int(delay)
     sol, rms = solve(theta, d)
     costs = {}
@@ -702,11 +707,12 @@ def identify_logs(paths, initial: PlantParams | None = None, split: str = "auto"
         var = fit.cov[0, 0] + fit.cov[1, 1] - 2 * fit.cov[0, 1]
         z = float((fit.values[0] - fit.values[1]) / math.sqrt(var)) if var > 0 else math.inf
         if split == "auto" and abs(z) < Z95:
-            start = _branch_plants(base, fit.names, fit.values / [
-                _nominal(base, n) for n in fit.names])[0]
-            start = start.replace(discharge_coefficient=float(np.mean(fit.values[:2])))
-            fit = fit_dynamics(by_role["dynamic"], start, sc.sigma_x, sc.sigma_p, x_floor,
-                               split=False, delay=fit.delay, priors=priors)
+            # the shared fit starts where the split one ended; its priors stay on the
+            # measured values (base), else the dynamic data would count twice
+            start = dict(zip(fit.names[2:], fit.values[2:]),
+                         discharge_coefficient=float(np.mean(fit.values[:2])))
+            fit = fit_dynamics(by_role["dynamic"], base, sc.sigma_x, sc.sigma_p, x_floor,
+                               split=False, delay=fit.delay, priors=priors, start=start)
     differ = "discharge_fill" in fit.names
     se = np.sqrt(np.diag(fit.cov))
     corr = fit.cov / np.outer(se, se) if np.all(se > 0) and np.all(np.isfinite(se)) \

@@ -301,3 +301,20 @@ def test_a_log_with_pwm_counts_is_fitted_on_its_u_valve(tmp_path):
     _with_counts(src, tmp_path / "bad.csv", lambda u: "nan")
     with pytest.raises(ValueError, match="no u_valve in 201 rows"):
         read_experiment(tmp_path / "bad.csv")
+
+
+def test_the_shared_refit_keeps_its_priors_on_the_measured_values(identified):
+    """When the branches agree, the default fit (split first, then one shared coefficient
+    from there) must land where a shared fit from the start does: the same objective,
+    whose priors are centred on the rest mean and the static map, not on the split fit's
+    estimates (that would count the dynamic data twice)."""
+    worst = 0.0
+    for seed in SEEDS:
+        _, paths, res = identified[seed]
+        assert not res.branches_differ, seed
+        shared = identify_logs(paths, split="never")
+        for name in PERTURBED_FIELDS:
+            a, b = res.estimates[name], shared.estimates[name]
+            worst = max(worst, abs(a.value - b.value) / b.se)
+            assert a.se == pytest.approx(b.se, rel=0.02), (seed, name)
+    assert worst < 0.2
