@@ -21,7 +21,8 @@ c. **Dynamic fit** (:func:`fit_dynamics`): the discharge coefficients of the fil
    noise. The dead time (whole ticks) is profiled: the cost is evaluated for each
    candidate delay on the fitted simulation and the fit repeated at the best one. When
    the two branches' coefficients do not differ significantly (|z| < 1.96) the fit is
-   repeated with one shared coefficient; either way the result says which.
+   repeated with one shared coefficient (started from the split fit's values, the
+   priors still on the measured supply and stiffness); either way the result says which.
 d. **Uncertainty**: the dynamic fit's covariance is the Newey-West sandwich
    (:func:`pfpa_blocks.uncertainty.sandwich_covariance`) of the Jacobian at the solution:
    the scores' long-run covariance per time series (each sensor of each experiment,
