@@ -298,9 +298,6 @@ def test_a_log_with_pwm_counts_is_fitted_on_its_u_valve(tmp_path):
     logged = read_log(src)[0]["u"]
     np.testing.assert_allclose(read_experiment(tmp_path / "pwm.csv").u, 0.99 * logged,
                                rtol=1e-8)
-    _with_counts(src, tmp_path / "bad.csv", lambda u: "nan")
-    with pytest.raises(ValueError, match="no u_valve in 201 rows"):
-        read_experiment(tmp_path / "bad.csv")
 
 
 def test_the_shared_refit_keeps_its_priors_on_the_measured_values(identified):

@@ -1,7 +1,6 @@
 """The valve's PWM counts: their one decoding, the logs that carry them, and the FIL's
 sensors (the same SensorSuite code path as the emulated rig's)."""
 import dataclasses
-import json
 
 import numpy as np
 import pytest
@@ -10,7 +9,7 @@ from pfpa_blocks import sensors
 from pfpa_blocks.identify import read_experiment
 from pfpa_blocks.rig.emulator import SimulatedRig
 from pfpa_blocks.rig.fil import FilPlant, FilProcess, fil_sensors
-from pfpa_blocks.rig.log import RunLog, read_log, sidecar_path
+from pfpa_blocks.rig.log import RunLog, read_log
 from pfpa_blocks.rig.valve_pwm import (PWM_TOP, VALVE_COUNTS_NONE, applied_command,
                                        has_counts)
 from pfpa_blocks.simulated_logs import realistic_sensors
@@ -57,10 +56,14 @@ def test_the_emulated_rig_logs_the_sentinel_and_no_applied_command(tmp_path):
     assert meta["units"]["valve_counts"] == "PWM counts"
 
 
-def _open_loop_log(path, role, counts, u, params):
+def _open_loop_log(path, role, counts, u, params, decode=True):
+    """A rig log as the host writes it: ``u_valve`` decoded from the counts with the
+    run's calibration (``decode=False``: left empty, as no host writes it)."""
     log = RunLog(path, {"identify_role": role, "controller": "open", "params": params})
     for k, (c, uk) in enumerate(zip(counts, u)):
-        log.append(k, k, k * 1e-3, 0.0, 101.3e3, 0.0, uk, c, np.nan, 1, 0)
+        seen = applied_command(c, params["valve_null"], params["valve_span"]) \
+            if decode and c != VALVE_COUNTS_NONE else np.nan
+        log.append(k, k, k * 1e-3, 0.0, 101.3e3, 0.0, uk, c, seen, 1, 0)
     log.finish(True)
     return path
 
@@ -70,7 +73,9 @@ def test_read_experiment_simulates_what_the_valve_saw_where_the_log_has_counts(t
     counts = [0, 800, 1279, 1279, PWM_TOP]
     cal = {"valve_null": 0.5, "valve_span": 0.5}
     exp = read_experiment(_open_loop_log(tmp_path / "d.csv", "dynamic", counts, u, cal))
-    assert np.array_equal(exp.u, applied_command(np.array(counts), 0.5, 0.5))
+    # the log's u_valve, to its 9 printed digits: the counts decoded once, by the host
+    np.testing.assert_allclose(exp.u, applied_command(np.array(counts), 0.5, 0.5),
+                               rtol=0, atol=1e-9)
     assert exp.u[2] != 0.6 and abs(exp.u[2] - 0.6) <= 0.5 / (0.5 * PWM_TOP)
     # a static experiment keeps the program's levels: they mark its rests (u = 0 closed)
     static = read_experiment(_open_loop_log(tmp_path / "s.csv", "static", counts, u, cal))
@@ -81,12 +86,11 @@ def test_read_experiment_simulates_what_the_valve_saw_where_the_log_has_counts(t
     assert np.array_equal(none.u, u)
 
 
-def test_read_experiment_refuses_counts_without_the_valve_calibration(tmp_path):
+def test_read_experiment_refuses_counts_without_the_command_they_decode_to(tmp_path):
     path = _open_loop_log(tmp_path / "d.csv", "dynamic", [0, 800], [-1.0, 0.0],
-                          {"valve_null": 0.5})
-    with pytest.raises(ValueError, match="valve_span"):
+                          {"valve_null": 0.5, "valve_span": 0.5}, decode=False)
+    with pytest.raises(ValueError, match="no u_valve in 2 rows"):
         read_experiment(path)
-    assert json.loads(sidecar_path(path).read_text())["params"] == {"valve_null": 0.5}
 
 
 # --- the FIL's sensors ------------------------------------------------------------------
