@@ -125,16 +125,16 @@ def valve_command_of(cols: dict, path) -> np.ndarray:
 def read_experiment(path, role: str | None = None) -> Experiment:
     """Read one rig log for identification. The command of a dynamic or validation
     experiment is the one the valve saw (:func:`valve_command_of`: the log's ``u_valve``
-    where the rig logs PWM counts); a static experiment keeps the logged command, whose levels mark
-    its rests.
+    where the rig logs PWM counts); a static experiment keeps the logged command, whose
+    levels mark its rests.
 
     Raises
     ------
     ValueError
         If the log is incomplete, has missing ticks (the command sequence must be whole,
-        from run tick 0),
-        has no role (pass ``role``) among :data:`pfpa_blocks.simulated_logs.ROLES`, or
-        has PWM counts without the command they decode to (``u_valve``).
+        from run tick 0), has no role (pass ``role``) among
+        :data:`pfpa_blocks.simulated_logs.ROLES`, or has PWM counts without the command
+        they decode to (``u_valve``).
     """
     cols, meta = read_log(path, allow_incomplete=False)
     role = meta.get("identify_role") if role is None else role
@@ -161,8 +161,7 @@ def read_experiment(path, role: str | None = None) -> Experiment:
     # its command is never simulated; the others are simulated with what the valve saw
     u = cols["u"].copy() if role == "static" else valve_command_of(cols, path)
     return Experiment(str(meta.get("experiment") or Path(path).stem), role, u,
-                      cols["x_mm"] * 1e-3,
-                      cols["p_kpa"] * 1e3, Ts, program, str(path))
+                      cols["x_mm"] * 1e-3, cols["p_kpa"] * 1e3, Ts, program, str(path))
 
 
 # --- a. sensor checks ------------------------------------------------------------------
@@ -281,9 +280,9 @@ def sensor_checks(static: list) -> SensorCheck:
     sigma_x = max(sigma_x, lsb_x / math.sqrt(12.0))
     sigma_p = max(sigma_p, lsb_p / math.sqrt(12.0))
     # the supply's error: the rms scatter is the phase average the quantisation theory
-    # needs (a median over few rests is not, when most rests read one code)
-    # the full-fill rests all read the one supply: the noise averages over all their
-    # readings, the quantisation's non-averaging part does not average over the rests
+    # needs (a median over few rests is not, when most rests read one code); the
+    # full-fill rests all read the one supply, so the noise averages over all their
+    # readings and the quantisation's non-averaging part counts once
     scatter_p = math.sqrt(float(np.mean([s.p_step ** 2 for s in segs])))
     n_p = sum(s.n for s in filled)
     p_se = quantised_mean_se(scatter_p, lsb_p, n_p) if lsb_p > 0 \
@@ -415,10 +414,11 @@ def fit_dynamics(dynamic: list, base: PlantParams, sigma_x: float, sigma_p: floa
     prior_idx = [names.index(k) for k in priors]
     prior_scale = np.array([nominal[i] / priors[k] for i, k in zip(prior_idx, priors)])
     masks = [e.x > x_floor for e in dynamic]
+    # the residual vector as residual_parts lays it out: per experiment its position rows
+    # (masked), then its pressure rows, one time series each; the prior rows last
+    lengths = [n for e, m in zip(dynamic, masks) for n in (int(np.sum(m)), len(e.p))]
 
     def residual_parts(theta, d_list):
-        """Per delay: the weighted residuals as their time series (position, then
-        pressure, of each experiment), the prior rows last."""
         fill, vent = _branch_plants(base, names, theta)
         out = {d: [] for d in d_list}
         for e, m in zip(dynamic, masks):
@@ -428,11 +428,11 @@ def fit_dynamics(dynamic: list, base: PlantParams, sigma_x: float, sigma_p: floa
                 out[d] += [((e.x - _delayed(run.x, d)) / sigma_x)[m],
                            (e.p - _delayed(run.p, d)) / sigma_p]
         prior_res = (np.asarray(theta)[prior_idx] - 1.0) * prior_scale
-        return {d: v + [prior_res] for d, v in out.items()}
+        return {d: np.concatenate(v + [prior_res]) for d, v in out.items()}
 
     def solve(theta0, d):
         try:
-            sol = least_squares(lambda th: np.concatenate(residual_parts(th, [d])[d]), theta0,
+            sol = least_squares(lambda th: residual_parts(th, [d])[d], theta0,
                                 bounds=_bounds(base, names), diff_step=1e-4,
                                 x_scale=1.0, max_nfev=max_nfev)
         except (OpenLoopError, ValueError) as exc:
@@ -455,14 +455,14 @@ def fit_dynamics(dynamic: list, base: PlantParams, sigma_x: float, sigma_p: floa
     costs = {}
     if delay is None:
         parts = residual_parts(sol.x, list(range(MAX_DELAY_TICKS + 1)))
-        costs = {k: float(np.sum(np.concatenate(v) ** 2)) for k, v in parts.items()}
+        costs = {k: float(np.sum(v ** 2)) for k, v in parts.items()}
         best = min(costs, key=costs.get)
         if best != d:
             d = best
             sol, rms = solve(sol.x, d)
-    # one time series per sensor and experiment, as residual_parts lays them out; the
-    # prior rows (last) have unit variance
-    edges = np.cumsum([0] + [len(a) for a in residual_parts(sol.x, [d])[d][:-1]])
+    # the time series of the residual vector (see lengths); the prior rows have unit
+    # variance
+    edges = np.cumsum([0] + lengths)
     streams = [slice(a, b) for a, b in zip(edges[:-1], edges[1:])]
     cov_theta = sandwich_covariance(sol.jac, sol.fun, streams,
                                     known=slice(int(edges[-1]), None))

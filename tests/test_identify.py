@@ -274,32 +274,6 @@ def test_cli_identify_without_logs_is_bad_input(capsys):
     assert "logs" in capsys.readouterr().err
 
 
-def _with_counts(src, dst, u_valve_of):
-    """A copy of log ``src`` as a rig with PWM logs it: every row's ``valve_counts`` set to
-    a real count (800) and ``u_valve`` to ``u_valve_of(u)``."""
-    lines = src.read_text().splitlines()
-    head = lines[0].split(",")
-    iu, ic, iv = head.index("u"), head.index("valve_counts"), head.index("u_valve")
-    rows = []
-    for line in lines[1:]:
-        f = line.split(",")
-        f[ic], f[iv] = "800", u_valve_of(float(f[iu]))
-        rows.append(",".join(f))
-    dst.write_text("\n".join([lines[0]] + rows) + "\n")
-    dst.with_suffix(".json").write_text(src.with_suffix(".json").read_text())
-
-
-def test_a_log_with_pwm_counts_is_fitted_on_its_u_valve(tmp_path):
-    spec = ExperimentSpec("dynamic", SquareWave(amplitude=0.3, period_s=0.2), 0.2)
-    src = simulate_experiment_log(tmp_path / "dyn.csv", spec, PlantParams(),
-                                  integrator="LSODA")
-    # the valve saw 0.99 of each command: the experiment carries that, not the logged u
-    _with_counts(src, tmp_path / "pwm.csv", lambda u: f"{0.99 * u:.9g}")
-    logged = read_log(src)[0]["u"]
-    np.testing.assert_allclose(read_experiment(tmp_path / "pwm.csv").u, 0.99 * logged,
-                               rtol=1e-8)
-
-
 def test_the_shared_refit_keeps_its_priors_on_the_measured_values(identified):
     """When the branches agree, the default fit (split first, then one shared coefficient
     from there) must land where a shared fit from the start does: the same objective,

@@ -56,13 +56,14 @@ def test_the_emulated_rig_logs_the_sentinel_and_no_applied_command(tmp_path):
     assert meta["units"]["valve_counts"] == "PWM counts"
 
 
-def _open_loop_log(path, role, counts, u, params, decode=True):
+def _open_loop_log(path, role, counts, u, params, u_valve=None):
     """A rig log as the host writes it: ``u_valve`` decoded from the counts with the
-    run's calibration (``decode=False``: left empty, as no host writes it)."""
+    run's calibration, unless given."""
+    if u_valve is None:
+        u_valve = [applied_command(c, params["valve_null"], params["valve_span"])
+                   if c != VALVE_COUNTS_NONE else np.nan for c in counts]
     log = RunLog(path, {"identify_role": role, "controller": "open", "params": params})
-    for k, (c, uk) in enumerate(zip(counts, u)):
-        seen = applied_command(c, params["valve_null"], params["valve_span"]) \
-            if decode and c != VALVE_COUNTS_NONE else np.nan
+    for k, (c, uk, seen) in enumerate(zip(counts, u, u_valve)):
         log.append(k, k, k * 1e-3, 0.0, 101.3e3, 0.0, uk, c, seen, 1, 0)
     log.finish(True)
     return path
@@ -77,6 +78,10 @@ def test_read_experiment_simulates_what_the_valve_saw_where_the_log_has_counts(t
     np.testing.assert_allclose(exp.u, applied_command(np.array(counts), 0.5, 0.5),
                                rtol=0, atol=1e-9)
     assert exp.u[2] != 0.6 and abs(exp.u[2] - 0.6) <= 0.5 / (0.5 * PWM_TOP)
+    # the column is what is fitted, not a second decoding of the counts
+    odd = read_experiment(_open_loop_log(tmp_path / "o.csv", "dynamic", counts, u, cal,
+                                         u_valve=0.99 * u))
+    np.testing.assert_allclose(odd.u, 0.99 * u, rtol=1e-8)
     # a static experiment keeps the program's levels: they mark its rests (u = 0 closed)
     static = read_experiment(_open_loop_log(tmp_path / "s.csv", "static", counts, u, cal))
     assert np.array_equal(static.u, u)
@@ -88,7 +93,7 @@ def test_read_experiment_simulates_what_the_valve_saw_where_the_log_has_counts(t
 
 def test_read_experiment_refuses_counts_without_the_command_they_decode_to(tmp_path):
     path = _open_loop_log(tmp_path / "d.csv", "dynamic", [0, 800], [-1.0, 0.0],
-                          {"valve_null": 0.5, "valve_span": 0.5}, decode=False)
+                          {"valve_null": 0.5, "valve_span": 0.5}, u_valve=[np.nan] * 2)
     with pytest.raises(ValueError, match="no u_valve in 2 rows"):
         read_experiment(path)
 
