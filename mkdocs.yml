@@ -125,51 +125,69 @@ nav:
       - Firmware: firmware.md
   - API reference:
       - Overview: api/index.md
-      - params: api/params.md
-      - numeric: api/numeric.md
-      - physics: api/physics.md
-      - blocks: api/blocks.md
-      - controllers: api/controllers.md
-      - registry: api/registry.md
-      - loops: api/loops.md
-      - results: api/results.md
-      - simulate: api/simulate.md
-      - fast: api/fast.md
-      - continuous: api/continuous.md
-      - linear: api/linear.md
-      - pid: api/pid.md
-      - analysis: api/analysis.md
-      - sampled: api/sampled.md
-      - discrete: api/discrete.md
-      - kernels: api/kernels.md
-      - sensors: api/sensors.md
-      - estimators: api/estimators.md
-      - identify: api/identify.md
-      - uncertainty: api/uncertainty.md
-      - excitation: api/excitation.md
-      - openloop: api/openloop.md
-      - simulated_logs: api/simulated_logs.md
-      - identify_cli: api/identify_cli.md
-      - identify_rig: api/identify_rig.md
-      - sweep: api/sweep.md
-      - batch: api/batch.md
-      - tuning: api/tuning.md
-      - metrics: api/metrics.md
-      - experiments: api/experiments.md
-      - cli: api/cli.md
+      - model:
+          - Overview: api/model/index.md
+          - numeric: api/model/numeric.md
+          - physics: api/model/physics.md
+          - params: api/model/params.md
+          - blocks: api/model/blocks.md
+          - valve: api/model/valve.md
+          - sensors: api/model/sensors.md
+      - control:
+          - Overview: api/control/index.md
+          - controllers: api/control/controllers.md
+          - linear: api/control/linear.md
+          - pid: api/control/pid.md
+          - estimators: api/control/estimators.md
+          - sensing: api/control/sensing.md
+          - registry: api/control/registry.md
+      - sim:
+          - Overview: api/sim/index.md
+          - loops: api/sim/loops.md
+          - simulate: api/sim/simulate.md
+          - results: api/sim/results.md
+          - fast: api/sim/fast.md
+          - continuous: api/sim/continuous.md
+          - kernels: api/sim/kernels.md
+          - sampled: api/sim/sampled.md
+          - discrete: api/sim/discrete.md
+          - batch: api/sim/batch.md
+          - sweep: api/sim/sweep.md
+          - metrics: api/sim/metrics.md
+          - experiments: api/sim/experiments.md
+          - analysis: api/sim/analysis.md
+          - openloop: api/sim/openloop.md
+          - excitation: api/sim/excitation.md
+      - course:
+          - Overview: api/course/index.md
+          - tuning: api/course/tuning.md
       - rig:
           - Overview: api/rig/index.md
-          - protocol: api/rig/protocol.md
-          - valve_pwm: api/rig/valve_pwm.md
-          - transport: api/rig/transport.md
           - serial_rig: api/rig/serial_rig.md
-          - emulator: api/rig/emulator.md
-          - fil: api/rig/fil.md
+          - transport: api/rig/transport.md
+          - protocol:
+              - Overview: api/rig/protocol/index.md
+              - messages: api/rig/protocol/messages.md
+              - rules: api/rig/protocol/rules.md
+              - framing: api/rig/protocol/framing.md
+              - fields: api/rig/protocol/fields.md
+              - generate: api/rig/protocol/generate.md
+          - valve_pwm: api/rig/valve_pwm.md
           - log: api/rig/log.md
           - results: api/rig/results.md
+          - emulator: api/rig/emulator.md
+          - fil: api/rig/fil.md
           - live: api/rig/live.md
           - model_file: api/rig/model_file.md
           - model_firmware: api/rig/model_firmware.md
           - tracking: api/rig/tracking.md
           - cli: api/rig/cli.md
+      - ident:
+          - Overview: api/ident/index.md
+          - identify: api/ident/identify.md
+          - identify_rig: api/ident/identify_rig.md
+          - simulated_logs: api/ident/simulated_logs.md
+          - uncertainty: api/ident/uncertainty.md
+          - cli: api/ident/cli.md
+      - cli: api/cli.md
   - Contributing: contributing.md

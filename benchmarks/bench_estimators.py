@@ -9,7 +9,7 @@
 
 A row per controller x estimator x trajectory frequency (0.5, 1.0 Hz), the same noise
 seed for all: ``controller, estimator, freq_hz, default`` (the estimator is
-``pfpa_blocks.estimators.DEFAULT_ESTIMATOR``), tracking error ``rms_mm, mean_mm, max_mm``
+``pfpa_blocks.control.estimators.DEFAULT_ESTIMATOR``), tracking error ``rms_mm, mean_mm, max_mm``
 (after ``t_start``), estimation error ``v_rms_err`` [m/s], ``a_rms_err`` [m/s^2] (and
 ``v_max_err``, ``a_max_err``), and ``wall_s``. ``--scores`` prints no tracking error: it
 is what chose the default (docs/estimation.md).
@@ -22,8 +22,9 @@ import sys
 import time
 from multiprocessing import Pool
 
-from pfpa_blocks import estimators, experiments, metrics, sampled
-from pfpa_blocks.params import PAPER_FREQUENCIES_HZ, Trajectory
+from pfpa_blocks.control import estimators
+from pfpa_blocks.sim import experiments, metrics, sampled
+from pfpa_blocks.model.params import PAPER_FREQUENCIES_HZ, Trajectory
 
 CONTROLLERS = ("smc", "pidsmc", "pid")
 

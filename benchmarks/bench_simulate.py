@@ -8,16 +8,16 @@ all four timed in one run on the same machine (ratios are what matter)::
     python benchmarks/bench_simulate.py --json     # one JSON object
 
 (a) ``ct.input_output_response`` on the ``closed_loop`` system (reference path);
-(b) ``pfpa_blocks.simulate(kernel="python")``, the Python fast path (blocks composed in
+(b) ``pfpa_blocks.sim.simulate(kernel="python")``, the Python fast path (blocks composed in
     signal order);
 (c) ``scipy.integrate.solve_ivp`` on a flat right-hand side: the same physics functions
-    (``pfpa_blocks.physics``/``controllers``) called directly, with the command filter and
+    (``pfpa_blocks.model.physics``/``controllers``) called directly, with the command filter and
     the PIDSMC action written inline (first-order filter), no block machinery;
-(d) ``pfpa_blocks.sampled.simulate_sampled``: the 1 kHz controller with zero-order hold,
+(d) ``pfpa_blocks.sim.sampled.simulate_sampled``: the 1 kHz controller with zero-order hold,
     in the ``"realistic"`` setting (10-bit sensors with noise, estimator, valve spool and
     dead band; RK4, 8 steps per tick); the ``"sampled"`` setting (exact measurements) is
     timed too (``t_sampled_exact_s``). Both with the Python tick (``kernel="python"``);
-(e) the same realistic run compiled (``kernel="compiled"``, :mod:`pfpa_blocks.kernels`):
+(e) the same realistic run compiled (``kernel="compiled"``, :mod:`pfpa_blocks.sim.kernels`):
     ``t_sampled_compiled_s``, ``ratio_sampled_python_over_compiled`` (against (d) in the
     same run) and ``max_abs_dx_sampled_compiled_m`` (same noise seed); and
     ``t_first_call_s``: the first compiled call in a fresh process with an empty numba
@@ -25,17 +25,17 @@ all four timed in one run on the same machine (ratios are what matter)::
     filled (what every later process pays); ``t_first_call_continuous_s`` (and
     ``_cached_s``) the same for the first compiled continuous run after it;
 (f) the continuous loop compiled (``pb.simulate(kernel="compiled")``,
-    :mod:`pfpa_blocks.continuous`: the same functions compiled, LSODA):
+    :mod:`pfpa_blocks.sim.continuous`: the same functions compiled, LSODA):
     ``t_continuous_compiled_s``, ``ratio_fast_over_compiled`` against (b) (the Python
     fast path, ``kernel="python"``) and ``ratio_ct_over_compiled`` against (a), with
     ``max_rel_metric_diff_continuous_compiled`` (the largest relative difference of the
     RMS / mean / max tracking errors against (b));
 (g) ``sweep`` over 256 realistic PIDSMC mismatch cases of 5 s (compiled batches,
-    :mod:`pfpa_blocks.batch`): ``t_sweep_256_s``, and
+    :mod:`pfpa_blocks.sim.batch`): ``t_sweep_256_s``, and
     ``ratio_sweep_python_over_compiled``: 256 times the Python sampled path's time per
     case (measured on two of the same cases) over ``t_sweep_256_s``;
 (h) ``t_widget_update_s``: one update of the tuning panel of labs 03 and 04
-    (:mod:`pfpa_blocks.tuning`: 4 s of realistic PIDSMC, its metrics and the redraw), warm.
+    (:mod:`pfpa_blocks.course.tuning`: 4 s of realistic PIDSMC, its metrics and the redraw), warm.
 
 All continuous runs use the package defaults: LSODA, rtol 1e-6, per-state atol.
 """
@@ -56,11 +56,13 @@ from scipy.integrate import solve_ivp
 matplotlib.use("Agg")  # the tuning panel's redraw, off screen
 
 import pfpa_blocks as pb
-from pfpa_blocks import blocks, controllers, physics, sampled
-from pfpa_blocks.metrics import response_metrics
-from pfpa_blocks.sweep import SweepConfig, mismatch_cases, sweep
-from pfpa_blocks.tuning import Tuning, TuningPanel
-from pfpa_blocks.simulate import state_scales
+from pfpa_blocks.model import blocks, physics
+from pfpa_blocks.control import controllers
+from pfpa_blocks.sim import sampled
+from pfpa_blocks.sim.metrics import response_metrics
+from pfpa_blocks.sim.sweep import SweepConfig, mismatch_cases, sweep
+from pfpa_blocks.course.tuning import Tuning, TuningPanel
+from pfpa_blocks.sim.simulate import state_scales
 
 
 def flat_rhs(loop):
@@ -220,7 +222,7 @@ def sweep_timing(duration: float, n_cases: int = 256, n_python: int = 2) -> dict
 
 
 def widget_update_time(duration: float = 4.0, repeat: int = 3) -> float:
-    """Best time of one tuning-panel update (:meth:`pfpa_blocks.tuning.TuningPanel.update`:
+    """Best time of one tuning-panel update (:meth:`pfpa_blocks.course.tuning.TuningPanel.update`:
     ``duration`` s of realistic PIDSMC at 1 Hz, its metrics and the redraw), warm."""
     panel = TuningPanel(Tuning(controller="pidsmc", setting="realistic", duration=duration,
                                t_start=min(2.0, duration / 2)))

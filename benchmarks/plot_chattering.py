@@ -14,7 +14,7 @@ import json
 import numpy as np
 
 import pfpa_blocks as pb
-from pfpa_blocks import sampled
+from pfpa_blocks.sim import sampled
 
 
 def chattering(res, t0: float = 0.1) -> float:

@@ -6,7 +6,7 @@
 #   make sim        build/pfpa_sim: the simavr harness (C, libsimavr)
 #   make check      all of the above, run the harness, write build/report.json
 #   make link-check the link under overload in simavr, write build/link_report.json
-#   make header     regenerate pfpa_rig/protocol_gen.h from pfpa_blocks/rig/protocol.py
+#   make header     regenerate pfpa_rig/protocol_gen.h from pfpa_blocks/rig/protocol/
 #   make profile    where the PIDSMC tick's cycles go, per function (tools/profile_tick.py)
 #   make upload     flash build/pfpa_rig.hex to a MEGA 2560 on PORT (default /dev/ttyACM0;
 #                   needs avrdude: apt-get install avrdude, or upload from the Arduino IDE)

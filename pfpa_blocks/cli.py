@@ -12,12 +12,12 @@ import json
 import os
 import sys
 
-from .analysis import linearize_report
-from .experiments import (JSON_KEYS, SETTINGS, claim_lines, compare, markdown_table,
-                          paper_scenarios, write_outputs)
-from .identify_cli import add_identify_parser, add_rig_identify_parser
-from .params import PAPER_FREQUENCIES_HZ, Trajectory
-from .pid import design_pid
+from .sim.analysis import linearize_report
+from .sim.experiments import (JSON_KEYS, SETTINGS, claim_lines, compare, markdown_table,
+                              paper_scenarios, write_outputs)
+from .ident.cli import add_identify_parser, add_rig_identify_parser
+from .model.params import PAPER_FREQUENCIES_HZ, Trajectory
+from .control.pid import design_pid
 from .rig.cli import add_rig_parser
 
 

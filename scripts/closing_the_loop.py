@@ -2,7 +2,7 @@
 
     .venv/bin/python scripts/closing_the_loop.py --seed 3 [--fil] [--duration 4]
 
-A perturbed plant (pfpa_blocks.simulated_logs.perturbed_plant) is identified from the
+A perturbed plant (pfpa_blocks.ident.simulated_logs.perturbed_plant) is identified from the
 standard simulated logs (realistic sensors); its rig model file is written and, on the
 emulated rig (the perturbed plant as its true plant) and with ``--fil`` on the firmware
 in the loop (the firmware compiled from the identified file's tables by
@@ -17,10 +17,10 @@ import json
 import tempfile
 from pathlib import Path
 
-from pfpa_blocks.identify import identify_logs
+from pfpa_blocks.ident.identify import identify_logs
 from pfpa_blocks.rig.model_file import RigModel, load_rig_model
 from pfpa_blocks.rig.tracking import compare_models, fil_rig_for, simulated_rig_for
-from pfpa_blocks.simulated_logs import perturbed_plant, simulate_identification_logs
+from pfpa_blocks.ident.simulated_logs import perturbed_plant, simulate_identification_logs
 
 
 def main(argv=None) -> int:

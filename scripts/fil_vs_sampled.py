@@ -11,7 +11,7 @@ so the quantisation grid sits at N positions across one code relative to the ref
 Each case runs twice: the firmware side is the FIL's replica (``tests/fil_replica.py``:
 the host-built firmware tick against the FIL plant in the harness's order, which
 ``tests/test_rig_fil.py`` holds to the real FIL tick by tick), the other side
-:func:`pfpa_blocks.sampled.simulate_sampled`. Printed per metric: both sides' means
+:func:`pfpa_blocks.sim.sampled.simulate_sampled`. Printed per metric: both sides' means
 over the offsets and the mean, standard deviation and standard error of the per-offset
 difference 100 (FIL - sim) / sim.
 """
@@ -27,13 +27,14 @@ import numpy as np
 sys.path.insert(0, str(Path(__file__).resolve().parents[1] / "tests"))  # the replica's home
 
 import fil_replica  # noqa: E402
-from pfpa_blocks import sensors  # noqa: E402
-from pfpa_blocks.estimators import make_estimator  # noqa: E402
-from pfpa_blocks.metrics import tracking_metrics  # noqa: E402
-from pfpa_blocks.params import Trajectory  # noqa: E402
+from pfpa_blocks.model import sensors  # noqa: E402
+from pfpa_blocks.control.estimators import make_estimator  # noqa: E402
+from pfpa_blocks.sim.metrics import tracking_metrics  # noqa: E402
+from pfpa_blocks.model.params import Trajectory  # noqa: E402
 from pfpa_blocks.rig import protocol as P  # noqa: E402
 from pfpa_blocks.rig.serial_rig import run_params  # noqa: E402
-from pfpa_blocks.sampled import simulate_sampled  # noqa: E402
+from pfpa_blocks.sim.sampled import simulate_sampled  # noqa: E402
+from pfpa_blocks.control.sensing import SensorSuite
 
 DURATION_S = 20.0
 T_START_S = 2.0
@@ -49,7 +50,7 @@ def one_case(lib, offset: float, estimator: str, pwm: bool = True,
     n = int(round(DURATION_S * 1000)) + 1
     x_mm, _ = fil_replica.replay(lib, values, offset, n, pwm=pwm, tick=tick)
     sim = simulate_sampled("pidsmc", trajectory=traj, duration=DURATION_S,
-                           sensor_suite=sensors.SensorSuite(
+                           sensor_suite=SensorSuite(
                                noise_volts=0.0, estimator=make_estimator(estimator)))
     m_fil = tracking_metrics(sim.time, x_mm * 1e-3, sim["xd"], T_START_S)
     m_sim = tracking_metrics(sim.time, sim["x_meas"], sim["xd"], T_START_S)

@@ -4,14 +4,14 @@
     .venv/bin/python scripts/identify_seed_study.py --seeds 20 --rig sim   # the rig path
     .venv/bin/python scripts/identify_seed_study.py --seeds 1 --rig fil [--fil-noise]
 
-Each seed draws a perturbed plant (pfpa_blocks.simulated_logs.perturbed_plant, +/-25 %
+Each seed draws a perturbed plant (pfpa_blocks.ident.simulated_logs.perturbed_plant, +/-25 %
 on stiffness scale, discharge coefficient, damping and supply pressure) and identifies
 it: by default from the standard open-loop experiments simulated with realistic sensors
-(offline, pfpa_blocks.simulated_logs); with ``--rig sim`` by running them through the
+(offline, pfpa_blocks.ident.simulated_logs); with ``--rig sim`` by running them through the
 open-loop mode of the emulated rig (SimulatedRig with that plant and realistic noisy
 sensors) and with ``--rig fil`` of the real firmware in the loop (its ADC, no added
 noise; with ``--fil-noise`` the same realistic noisy sensors), both through
-pfpa_blocks.identify_rig.
+pfpa_blocks.ident.identify_rig.
 Printed per parameter: the largest relative error, and the share of seeds whose true
 value lies in the reported 95 % interval; and the smallest held-out position fit.
 ``--json`` also prints each seed's row: per parameter the relative error, ``z`` (value -
@@ -23,12 +23,12 @@ import argparse
 import json
 import tempfile
 
-from pfpa_blocks.identify import IdentificationError, identify_logs
-from pfpa_blocks.identify_rig import identify_rig
+from pfpa_blocks.ident.identify import IdentificationError, identify_logs
+from pfpa_blocks.ident.identify_rig import identify_rig
 from pfpa_blocks.rig import RigError, connect
-from pfpa_blocks.simulated_logs import (PERTURBED_FIELDS, PERTURBED_P_MAX, perturbed_plant,
-                                        realistic_sensors,
-                                        simulate_identification_logs)
+from pfpa_blocks.ident.simulated_logs import (PERTURBED_FIELDS, PERTURBED_P_MAX,
+                                              perturbed_plant, realistic_sensors,
+                                              simulate_identification_logs)
 
 
 def identify_seed(seed: int, truth, rig: str | None, integrator: str = "rk4",

@@ -17,7 +17,7 @@ import subprocess
 
 import pytest
 
-from pfpa_blocks import kernels
+from pfpa_blocks.sim import kernels
 
 #: Test modules that must run in one pytest-xdist worker, by what they share:
 #: ``firmware/build`` (``make -C firmware`` targets, the FIL's ELF and harness, the

@@ -19,9 +19,11 @@ import subprocess
 
 import numpy as np
 
-from pfpa_blocks import sampled, sensors
+from pfpa_blocks.sim import sampled
+from pfpa_blocks.model import sensors
 from pfpa_blocks.rig._sampled_adapter import sampled_controller_from
 from pfpa_blocks.rig.fil import FilPlant
+from pfpa_blocks.control.sensing import SensorSuite
 from test_firmware_host import LIB, PWM_TOP, Cfg, load_lib
 
 TICKS = ("firmware", "python")
@@ -53,7 +55,7 @@ def replay(lib, values: dict, x0: float, n_ticks: int, pwm: bool = True,
         does); False: the command itself, unquantised.
     tick : {"firmware", "python"}
         Whose controller tick runs: the host-built firmware's, or the package's
-        :func:`pfpa_blocks.sampled.controller_step` on the values those codes stand for
+        :func:`pfpa_blocks.sim.sampled.controller_step` on the values those codes stand for
         (the emulator's controller, ``rig._sampled_adapter``).
 
     Returns
@@ -71,7 +73,7 @@ def replay(lib, values: dict, x0: float, n_ticks: int, pwm: bool = True,
     plant = FilPlant(x0=x0)
     codes_now = plant.codes()
     converted = codes_now                  # tick 0: the start-up conversion
-    ctrl, suite, state = sampled_controller_from(values), sensors.SensorSuite(), None
+    ctrl, suite, state = sampled_controller_from(values), SensorSuite(), None
     x_mm, u_log = np.empty(n_ticks), np.empty(n_ticks)
     for k in range(n_ticks):
         if tick == "firmware":

@@ -112,7 +112,7 @@ def test_find_cycle_reports_a_cycle_and_accepts_a_dag():
 
 def test_the_package_has_no_import_cycle():
     graph = import_graph()
-    assert "pfpa_blocks.physics" in graph and "pfpa_blocks.rig.protocol" in graph
+    assert "pfpa_blocks.model.physics" in graph and "pfpa_blocks.rig.protocol" in graph
     cycle = find_cycle(graph)
     assert cycle is None, "import cycle: " + " -> ".join(cycle)
 
@@ -121,7 +121,8 @@ DOC = PACKAGE.parent / "docs" / "architecture.md"
 
 
 def documented_layers() -> list[set[str]]:
-    """The ```layers block of docs/architecture.md, bottom layer first."""
+    """The ```layers block of docs/architecture.md, bottom layer first: each line names
+    the entries of ``pfpa_blocks/`` (subpackages and top-level modules) of one layer."""
     text = DOC.read_text()
     block = text.split("```layers\n", 1)[1].split("```", 1)[0]
     return [{name.strip() for name in line.split(",")} for line in block.splitlines()
@@ -129,35 +130,103 @@ def documented_layers() -> list[set[str]]:
 
 
 def _layer_of(module: str, layers) -> int:
-    """Index of a module's layer; ``pfpa_blocks.rig.*`` belong to ``rig``."""
+    """Index of a module's layer: the layer of its top-level entry
+    (``pfpa_blocks.sim.sampled`` is in ``sim``; the package's ``__init__`` is
+    ``pfpa_blocks``)."""
     short = module[len("pfpa_blocks."):] if module != "pfpa_blocks" else module
     top = short.split(".")[0]
     for i, layer in enumerate(layers):
-        if short in layer or top in layer:
+        if top in layer:
             return i
     raise AssertionError(f"{module} is in no layer of docs/architecture.md")
 
 
-def test_every_module_imports_only_lower_layers_of_the_documented_layering():
-    layers = documented_layers()
-    graph = import_graph()
+def layer_violations(graph: dict[str, set[str]], layers) -> list[str]:
+    """Every import of a module in the same or a higher layer, from another entry:
+    modules of one subpackage import each other freely (the no-cycle test holds them)."""
     wrong = []
-    for module, targets in graph.items():
+    for module, targets in sorted(graph.items()):
         here = _layer_of(module, layers)
-        for target in targets:
-            inside_rig = module.startswith("pfpa_blocks.rig") and target.startswith(
-                "pfpa_blocks.rig")
-            if not inside_rig and _layer_of(target, layers) >= here:
+        for target in sorted(targets):
+            same_entry = (module.split(".")[:2] == target.split(".")[:2]
+                          and module != "pfpa_blocks" and target != "pfpa_blocks")
+            if not same_entry and _layer_of(target, layers) >= here:
                 wrong.append(f"{module} (layer {here}) imports {target} "
                              f"(layer {_layer_of(target, layers)})")
+    return wrong
+
+
+def test_every_entry_of_the_package_is_in_a_documented_layer():
+    layers = documented_layers()
+    entries = {p.stem if p.suffix == ".py" else p.name for p in PACKAGE.iterdir()
+               if (p.suffix == ".py" and p.stem != "__init__")
+               or (p.is_dir() and (p / "__init__.py").exists())}
+    documented = set().union(*layers) - {"pfpa_blocks"}
+    assert entries == documented
+    assert len(entries) + 1 <= 12  # the __init__ counts as an entry too
+
+
+def test_every_module_imports_only_lower_layers_of_the_documented_layering():
+    wrong = layer_violations(import_graph(), documented_layers())
     assert not wrong, "\n".join(wrong)
 
 
-def test_the_layering_check_would_catch_an_upward_import():
-    layers = [{"physics"}, {"params"}]
-    assert _layer_of("pfpa_blocks.params", layers) > _layer_of("pfpa_blocks.physics", layers)
+def test_the_layering_check_catches_an_upward_import_and_allows_a_sibling():
+    layers = [{"model"}, {"control"}, {"sim"}]
+    graph = {"pfpa_blocks.model.physics": {"pfpa_blocks.sim.sampled"},   # upward: wrong
+             "pfpa_blocks.sim.sampled": {"pfpa_blocks.sim.kernels",    # sibling: fine
+                                         "pfpa_blocks.model.physics"}, # downward: fine
+             "pfpa_blocks.sim.kernels": set()}
+    assert layer_violations(graph, layers) == [
+        "pfpa_blocks.model.physics (layer 0) imports pfpa_blocks.sim.sampled (layer 2)"]
     with pytest.raises(AssertionError, match="in no layer"):
         _layer_of("pfpa_blocks.nowhere", layers)
+
+
+def test_the_real_tree_with_a_deliberate_upward_import_fails_the_check():
+    graph = import_graph()
+    graph["pfpa_blocks.model.physics"] = graph["pfpa_blocks.model.physics"] | {
+        "pfpa_blocks.control.estimators"}
+    assert layer_violations(graph, documented_layers()) == [
+        "pfpa_blocks.model.physics (layer 1) imports pfpa_blocks.control.estimators (layer 2)"]
+
+
+def test_every_module_of_a_subpackage_names_its_layer_in_its_docstring():
+    missing = []
+    for path in sorted(PACKAGE.glob("*/*.py")):
+        if path.name == "__init__.py":
+            continue
+        doc = ast.get_docstring(ast.parse(path.read_text())) or ""
+        if f"layer ``{path.parent.name}``" not in doc:
+            missing.append(str(path.relative_to(PACKAGE)))
+    assert not missing, "modules whose docstring does not name their layer: " + ", ".join(missing)
+
+
+def test_no_module_imports_an_old_path_from_before_the_layout():
+    from pfpa_blocks._legacy import MOVED
+
+    old = {f"pfpa_blocks.{m}" for m in MOVED}
+    used = {(m, t) for m, ts in import_graph().items() for t in ts if t in old}
+    assert not used
+
+
+def test_an_old_module_path_still_imports_with_a_warning_naming_the_new_place():
+    import importlib
+    import sys
+
+    sys.modules.pop("pfpa_blocks.sampled", None)
+    with pytest.warns(DeprecationWarning, match="pfpa_blocks.sim.sampled"):
+        old = importlib.import_module("pfpa_blocks.sampled")
+    from pfpa_blocks.sim import sampled
+
+    assert old is sampled
+    sys.modules.pop("pfpa_blocks.sensors", None)
+    with pytest.warns(DeprecationWarning, match="pfpa_blocks.control.sensing"):
+        old_sensors = importlib.import_module("pfpa_blocks.sensors")
+    from pfpa_blocks.control.sensing import SensorSuite
+    from pfpa_blocks.model.sensors import ADC
+
+    assert old_sensors.SensorSuite is SensorSuite and old_sensors.ADC is ADC
 
 
 def _documented_chains() -> dict[str, list[tuple]]:
@@ -198,11 +267,21 @@ def _documented_sampled_chains() -> dict[str, tuple[str, bool]]:
 
 @pytest.mark.parametrize("controller", ["smc", "pidsmc", "pid"])
 def test_the_documented_sampled_chain_is_the_registered_one(controller):
-    from pfpa_blocks.params import FilterParams
-    from pfpa_blocks.registry import CONTROLLERS
+    from pfpa_blocks.model.params import FilterParams
+    from pfpa_blocks.control.registry import CONTROLLERS
 
     spec = CONTROLLERS[controller]
     chain = spec.sampled_chain(None, spec.default_gains(None), FilterParams())
     law = type(chain.law)
     assert _documented_sampled_chains()[controller] == (
         f"{law.__module__.rsplit('.', 1)[1]}.{law.__name__}", chain.post is not None)
+
+
+def test_an_old_module_as_an_attribute_of_the_package_warns_and_gives_the_new_one():
+    import pfpa_blocks as pb
+    from pfpa_blocks.model import blocks
+
+    with pytest.warns(DeprecationWarning, match="pfpa_blocks.model.blocks"):
+        assert pb.blocks is blocks
+    with pytest.raises(AttributeError, match="no attribute 'nosuch'"):
+        pb.nosuch  # noqa: B018

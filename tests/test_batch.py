@@ -1,4 +1,4 @@
-"""Batched sampled-data runs (pfpa_blocks.batch) and the sweep behind them: each case of
+"""Batched sampled-data runs (pfpa_blocks.sim.batch) and the sweep behind them: each case of
 a batch is the run simulate_sampled gives for that plant and seed."""
 import concurrent.futures as cf
 
@@ -6,8 +6,8 @@ import numpy as np
 import pytest
 
 import pfpa_blocks as pb
-from pfpa_blocks import batch, kernels, sampled
-from pfpa_blocks.sweep import SweepConfig, mismatch_cases, run_case, run_cases, sweep
+from pfpa_blocks.sim import batch, kernels, sampled
+from pfpa_blocks.sim.sweep import SweepConfig, mismatch_cases, run_case, run_cases, sweep
 
 TR1 = pb.Trajectory(freq_hz=1.0)
 NOMINAL = pb.PlantParams()

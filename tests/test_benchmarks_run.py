@@ -56,7 +56,7 @@ def test_bench_estimators_runs_and_reports_every_key():
         assert keys <= set(r), keys - set(r)
         assert r["controller"] == "smc" and r["freq_hz"] == 0.5
         assert r["v_rms_err"] > 0 and r["a_rms_err"] > 0 and r["max_mm"] >= r["rms_mm"] > 0
-    from pfpa_blocks.estimators import DEFAULT_ESTIMATOR
+    from pfpa_blocks.control.estimators import DEFAULT_ESTIMATOR
     assert [r["default"] for r in rows] == [r["estimator"] == DEFAULT_ESTIMATOR for r in rows]
     # same seed, different estimators: really different runs
     assert rows[0]["a_rms_err"] != rows[1]["a_rms_err"]

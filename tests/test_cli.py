@@ -7,7 +7,7 @@ import sys
 import pytest
 
 from pfpa_blocks import cli
-from pfpa_blocks.experiments import PAPER_AMPLITUDE, PAPER_OFFSET, Scenario, compare
+from pfpa_blocks.sim.experiments import PAPER_AMPLITUDE, PAPER_OFFSET, Scenario, compare
 
 
 def test_compare_runs_the_given_sinusoid(capsys):

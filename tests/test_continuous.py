@@ -1,4 +1,4 @@
-"""The compiled continuous loop (pfpa_blocks.continuous) against python-control's
+"""The compiled continuous loop (pfpa_blocks.sim.continuous) against python-control's
 interconnection (the reference path).
 
 Both integrate with LSODA at the same tolerances; the compiled one evaluates the same
@@ -10,8 +10,10 @@ import numpy as np
 import pytest
 
 import pfpa_blocks as pb
-from pfpa_blocks import continuous, kernels, sensors
-from pfpa_blocks.metrics import response_metrics
+from pfpa_blocks.sim import continuous, kernels
+from pfpa_blocks.model import sensors
+from pfpa_blocks.sim.metrics import response_metrics
+from pfpa_blocks.model.valve import ValveDynamics, valve_block
 
 TR1 = pb.Trajectory(freq_hz=1.0)
 
@@ -66,7 +68,7 @@ def test_fallback_states_the_reason(numba_present, case, expect):
     loop = pb.closed_loop("smc", trajectory=TR1)
     if case == "replaced":
         loop = pb.closed_loop("smc", trajectory=TR1,
-                              replace={"valve": sensors.valve_block(sensors.ValveDynamics())})
+                              replace={"valve": valve_block(ValveDynamics())})
     elif case == "method":
         kw["method"] = "Radau"
     else:

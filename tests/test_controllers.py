@@ -3,9 +3,9 @@ import numpy as np
 import pytest
 
 import pfpa_blocks as pb
-from pfpa_blocks import physics as ph
-from pfpa_blocks.controllers import (integral_for_zero_surface, sliding_surface, smc_law,
-                                     smc_terms)
+from pfpa_blocks.model import physics as ph
+from pfpa_blocks.control.controllers import (integral_for_zero_surface, sliding_surface,
+                                             smc_law, smc_terms)
 
 P = pb.PlantParams()
 

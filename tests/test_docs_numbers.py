@@ -9,7 +9,7 @@ from pathlib import Path
 
 import pytest
 
-from pfpa_blocks.experiments import Scenario, compare
+from pfpa_blocks.sim.experiments import Scenario, compare
 
 DOC = Path(__file__).resolve().parents[1] / "docs" / "benchmarks.md"
 ROW = re.compile(r"^\| (SMC|PIDSMC|PID) ([\d.]+) Hz \| (\w+) \| ([\d.]+) \| ([\d.]+) \| ([\d.]+) \|",

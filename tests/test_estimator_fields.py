@@ -5,7 +5,8 @@ from __future__ import annotations
 import numpy as np
 import pytest
 
-from pfpa_blocks import estimators, sensors
+from pfpa_blocks.control import estimators
+from pfpa_blocks.model import sensors
 from pfpa_blocks.rig import protocol as P
 
 
@@ -25,7 +26,7 @@ def test_estimator_fields_carry_the_simulations_gains():
 
 def test_estimator_gain_rules_accept_exactly_the_stable_filters():
     """The three gain rules against the eigenvalues of the error dynamics (I - K C) A."""
-    A = sensors.kinematic_matrix(1.0 / P.TICK_HZ)
+    A = estimators.kinematic_matrix(1.0 / P.TICK_HZ)
     rng = np.random.default_rng(3)
     base = P.set_params_defaults()
     seen = {True: 0, False: 0}
@@ -53,4 +54,4 @@ def test_an_estimator_the_firmware_cannot_run_is_a_value_error(estimator, words)
 
 def test_a_tracker_bandwidth_above_nyquist_is_a_value_error():
     with pytest.raises(ValueError, match=r"bandwidth_hz=600.*500"):
-        P.set_params_from(estimator=sensors.TrackingEstimator(600.0))
+        P.set_params_from(estimator=estimators.TrackingEstimator(600.0))

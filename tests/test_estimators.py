@@ -1,6 +1,5 @@
-"""Estimators (pfpa_blocks.estimators): the ct systems are the per-tick steps, the designs
+"""Estimators (pfpa_blocks.control.estimators): the ct systems are the per-tick steps, the designs
 are what they claim, bad input names itself."""
-import math
 
 import control as ct
 import numpy as np
@@ -8,7 +7,10 @@ import pytest
 from scipy.linalg import solve_discrete_lyapunov
 
 import pfpa_blocks as pb
-from pfpa_blocks import estimators as E, physics, sampled, sensors
+from pfpa_blocks.control import estimators as E
+from pfpa_blocks.model import physics
+from pfpa_blocks.sim import sampled
+from pfpa_blocks.control.sensing import SensorSuite
 
 TS = 1e-3
 P = pb.PlantParams()
@@ -56,7 +58,7 @@ def test_ct_system_and_step_agree_sample_by_sample(name):
 def test_differences_transfer_function_is_the_contracts():
     # v_hat/x = alpha_v (1 - z^-1) / Ts / (1 - (1 - alpha_v) z^-1), a_hat/v_hat likewise
     sys = E.estimator_system("differences", TS)
-    av, aa = sensors.Estimator().alphas(TS)
+    av, aa = E.Estimator().alphas(TS)
     for f in (1.0, 50.0, 300.0):
         z = np.exp(2j * np.pi * f * TS)
         hv = av * (1 - 1 / z) / TS / (1 - (1 - av) / z)
@@ -70,7 +72,7 @@ def test_differences_transfer_function_is_the_contracts():
 def test_kalman_system_is_the_textbook_filter_and_its_gain_is_dlqes():
     est = E.KalmanEstimator()
     d = est.design(TS)
-    A = sensors.kinematic_matrix(TS)
+    A = E.kinematic_matrix(TS)
     # dlqe's predictor gain L is A times the filter gain M
     assert np.allclose(A @ d.M, d.L, rtol=1e-9, atol=0)
     sys = E.estimator_system(est, TS)
@@ -83,12 +85,12 @@ def test_kalman_system_is_the_textbook_filter_and_its_gain_is_dlqes():
 
 
 def test_measurement_noise_comes_from_the_sensor_model():
-    suite = sensors.SensorSuite()
+    suite = SensorSuite()
     lsb = 0.0508 / 1024
     expected = lsb ** 2 / 12 + (2.5e-3 * 0.0508 / 5.0) ** 2
     assert suite.position_noise_variance() == pytest.approx(expected, rel=1e-12)
     assert E.KalmanEstimator().design(TS).R == pytest.approx(expected, rel=1e-12)
-    assert sensors.SensorSuite.exact().position_noise_variance() == 0.0
+    assert SensorSuite.exact().position_noise_variance() == 0.0
 
 
 @pytest.mark.parametrize("name", ["differences", "tracking", "kalman"])
@@ -135,7 +137,7 @@ def test_sampled_controller_takes_an_estimator_name_and_binds_the_model():
     (lambda: E.KalmanEstimator(jerk_std=-1.0), r"jerk_std=-1\.0 is outside the allowed range \(0, inf\)"),
     (lambda: E.KalmanEstimator(x_noise_std=-2e-5), r"x_noise_std=-2e-05 is outside the allowed range \(0, inf\)"),
     (lambda: E.ModelAidedEstimator(jerk_std=-5.0), r"jerk_std=-5\.0 is outside the allowed range \(0, inf\)"),
-    (lambda: sensors.SensorSuite(noise_volts=-1e-3), r"noise_volts=-0\.001 is outside the allowed range \[0, inf\)"),
+    (lambda: SensorSuite(noise_volts=-1e-3), r"noise_volts=-0\.001 is outside the allowed range \[0, inf\)"),
     (lambda: E.noise_gain("kalman", x_noise_std=-1.0), r"x_noise_std=-1\.0 is outside the allowed range"),
 ])
 def test_negative_noise_is_refused_with_its_range(factory, pattern):
@@ -150,7 +152,7 @@ def test_negative_noise_is_refused_with_its_range(factory, pattern):
      r"f_v=501\.0 is outside the allowed range \(0, 500\)"),
     (lambda: E.make_estimator("differences", f_a=800.0).gains(TS),
      r"f_a=800\.0 is outside the allowed range \(0, 500\)"),
-    (lambda: sampled.sampled_controller("smc", estimator=sensors.TrackingEstimator(700.0)),
+    (lambda: sampled.sampled_controller("smc", estimator=E.TrackingEstimator(700.0)),
      r"bandwidth_hz=700\.0 is outside the allowed range \(0, 500\)"),
 ])
 def test_a_bandwidth_above_nyquist_is_refused_with_its_range(factory, pattern):
@@ -202,7 +204,7 @@ def test_pfpa_compare_realistic_names_its_estimator_in_the_json_rows(capsys):
 
 def test_the_default_is_one_estimator_everywhere_and_the_rig_runs_it_too():
     default = E.make_estimator("default")
-    assert default == sensors.SensorSuite().estimator == sampled.setting("realistic")[0].estimator
+    assert default == SensorSuite().estimator == sampled.setting("realistic")[0].estimator
     assert E.estimator_name(default) == E.DEFAULT_ESTIMATOR
     # the discrete controller (what the firmware, the emulated rig and FIL run) runs the
     # firmware's estimator, which is the chosen default since the tick runs it

@@ -2,10 +2,10 @@
 import numpy as np
 import pytest
 
-from pfpa_blocks.excitation import (EXCITATIONS, LFSR_TAPS, PRBS, Chirp, SquareWave,
-                                    Staircase, check_excitation, excitation_from_dict,
-                                    lfsr_bits)
-from pfpa_blocks.params import PlantParams
+from pfpa_blocks.sim.excitation import (EXCITATIONS, LFSR_TAPS, PRBS, Chirp, SquareWave,
+                                        Staircase, check_excitation, excitation_from_dict,
+                                        lfsr_bits)
+from pfpa_blocks.model.params import PlantParams
 
 
 def test_square_wave_is_high_for_the_first_half_period():

@@ -1,4 +1,4 @@
-"""The fast path (pfpa_blocks.fast) against python-control's reference path."""
+"""The fast path (pfpa_blocks.sim.fast) against python-control's reference path."""
 import warnings
 
 import control as ct
@@ -7,8 +7,10 @@ import pytest
 from hypothesis import given, settings, strategies as st
 
 import pfpa_blocks as pb
-from pfpa_blocks import fast, physics, sensors
-from pfpa_blocks.simulate import state_scales
+from pfpa_blocks.sim import fast
+from pfpa_blocks.model import physics, sensors
+from pfpa_blocks.sim.simulate import state_scales
+from pfpa_blocks.model.valve import ValveDynamics, valve_block
 
 
 def _both(loop, duration, f_load=0.0, params=None):
@@ -21,8 +23,9 @@ def _both(loop, duration, f_load=0.0, params=None):
 def test_fast_path_agrees_with_input_output_response():
     loop = pb.closed_loop("pidsmc", trajectory=pb.Trajectory(freq_hz=1.0))
     res_fast, res_ct = _both(loop, 0.4)
-    assert res_fast.path == "fast"
-    assert not hasattr(res_ct, "path")
+    assert res_fast.path == "fast" and res_fast.kernel == "python"
+    assert res_ct.path == "reference" and res_ct.kernel == "python"
+    assert res_ct.kernel_reason == "fast=False asks for the reference path"
     assert np.max(np.abs(res_fast["x"] - res_ct["x"])) <= 1e-9
     assert list(res_fast.output_labels) == list(res_ct.output_labels)
     assert np.allclose(np.asarray(res_fast.outputs), np.asarray(res_ct.outputs),
@@ -61,7 +64,7 @@ def test_signal_order_respects_the_wiring():
 
 def test_a_replaced_block_is_honoured():
     traj = pb.Trajectory(freq_hz=1.0)
-    real_valve = sensors.valve_block(sensors.ValveDynamics(tau=4e-3, deadband=0.05))
+    real_valve = valve_block(ValveDynamics(tau=4e-3, deadband=0.05))
     loop = pb.closed_loop("pidsmc", trajectory=traj, replace={"valve": real_valve})
     assert fast.supports(loop)
     res_fast, res_ct = _both(loop, 0.3)
@@ -155,8 +158,8 @@ def test_dependence_hidden_at_the_start_is_still_found():
     # valve with spool lag and dead band + plant: at the start the spool is closed (inside
     # the dead band), so mdot does not depend on p there; the plan must still order the
     # plant before the valve, and agree with python-control once the spool opens
-    from pfpa_blocks import sampled
-    side = sampled.plant_side(sensors.valve_block(sensors.ValveDynamics(5e-3, 0.05)), pb.plant())
+    from pfpa_blocks.sim import sampled
+    side = sampled.plant_side(valve_block(ValveDynamics(5e-3, 0.05)), pb.plant())
     p = fast.plan(side)
     names = [p.blocks[k].name for k in p.order]
     assert names.index("plant") < names.index("valve")

@@ -32,15 +32,18 @@ import numpy as np
 import pytest
 
 from conftest import require_tools
-from pfpa_blocks import controllers, physics, sampled, sensors
-from pfpa_blocks.params import (RIG_PLANT_FIELDS, FilterParams, PIDSMCGains, PlantParams, SMCGains,
-                                Trajectory)
+from pfpa_blocks.control import controllers
+from pfpa_blocks.model import physics, sensors
+from pfpa_blocks.sim import sampled
+from pfpa_blocks.model.params import (RIG_PLANT_FIELDS, FilterParams, PIDSMCGains,
+                                      PlantParams, SMCGains, Trajectory)
 from pfpa_blocks.rig import protocol as P
 from pfpa_blocks.rig.emulator import SimulatedRig
-from pfpa_blocks.excitation import PRBS, Chirp, SquareWave, Staircase
-from pfpa_blocks.rig.serial_rig import ParamsRejected, check_set_excitation, check_set_params
+from pfpa_blocks.sim.excitation import PRBS, Chirp, SquareWave, Staircase
+from pfpa_blocks.rig.serial_rig import (ParamsRejected, check_set_excitation,
+                                        check_set_params)
 from pfpa_blocks.rig.valve_pwm import PWM_TOP, applied_command
-from pfpa_blocks.simulated_logs import STANDARD_EXPERIMENTS
+from pfpa_blocks.ident.simulated_logs import STANDARD_EXPERIMENTS
 
 ROOT = Path(__file__).resolve().parents[1]
 FW = ROOT / "firmware"
@@ -1029,7 +1032,7 @@ def test_pid_tick_sees_each_estimator_as_the_contract_does(lib, estimator, codes
     """PID's error is x_d - x_hat with the predict-correct estimators (the estimate, not
     the measurement); it reads no model terms, so both paths get the float path's
     tolerances."""
-    from pfpa_blocks import pid
+    from pfpa_blocks.control import pid
     g = pid.default_gains()
     worst = _tick_compare(lib, "pid", None, FilterParams(order=1), codes=codes,
                           estimator=estimator,
@@ -1066,7 +1069,7 @@ def test_a_position_glitch_saturates_the_fixed_point_estimator_and_it_recovers(l
 
 
 def test_tick_pid_matches_the_contract(lib):
-    from pfpa_blocks import pid
+    from pfpa_blocks.control import pid
     gains = pid.default_gains()
     plant = plant_f32(PlantParams())
     traj = Trajectory()

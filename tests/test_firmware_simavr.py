@@ -16,7 +16,7 @@ from pathlib import Path
 import pytest
 
 from conftest import require_tools
-from pfpa_blocks.estimators import FIRMWARE_ESTIMATOR
+from pfpa_blocks.control.estimators import FIRMWARE_ESTIMATOR
 from pfpa_blocks.rig import protocol as P
 
 ROOT = Path(__file__).resolve().parents[1]

@@ -1,24 +1,25 @@
-"""Identification from simulated open-loop rig logs (pfpa_blocks.identify)."""
+"""Identification from simulated open-loop rig logs (pfpa_blocks.ident.identify)."""
 import json
 import math
 
 import numpy as np
 import pytest
 
-from pfpa_blocks import physics, sensors
-from pfpa_blocks.excitation import PRBS, SquareWave, Staircase
-from pfpa_blocks.identify import (REST_WINDOW_S, IdentificationError, IdentifiabilityWarning,
-                                  RestSegment, fit_dynamics, fit_stiffness_scale,
-                                  identify_logs, normalised_fit, read_experiment,
-                                  rest_segments, sensor_checks)
-from pfpa_blocks.sampled import TS_DEFAULT
-from pfpa_blocks.params import PlantParams
+from pfpa_blocks.model import physics, sensors
+from pfpa_blocks.sim.excitation import PRBS, SquareWave, Staircase
+from pfpa_blocks.ident.identify import (REST_WINDOW_S, IdentificationError,
+                                        IdentifiabilityWarning, RestSegment, fit_dynamics,
+                                        fit_stiffness_scale, identify_logs, normalised_fit,
+                                        read_experiment, rest_segments, sensor_checks)
+from pfpa_blocks.sim.sampled import TS_DEFAULT
+from pfpa_blocks.model.params import PlantParams
 from pfpa_blocks.rig.log import read_log
 from pfpa_blocks.rig.model_file import load_rig_model
-from pfpa_blocks.simulated_logs import (PERTURBED_FIELDS, STANDARD_EXPERIMENTS, ExperimentSpec,
-                                        perturbed_plant, realistic_sensors,
-                                        simulate_experiment_log,
-                                        simulate_identification_logs)
+from pfpa_blocks.ident.simulated_logs import (PERTURBED_FIELDS, STANDARD_EXPERIMENTS,
+                                              ExperimentSpec, perturbed_plant,
+                                              realistic_sensors, simulate_experiment_log,
+                                              simulate_identification_logs)
+from pfpa_blocks.control.sensing import SensorSuite
 
 #: Seeds of the fast acceptance test: the first three (scripts/identify_seed_study.py runs
 #: 20 and reports per-parameter coverage).
@@ -91,7 +92,7 @@ def test_supply_standard_error_is_that_of_a_mean_of_quantised_readings(tmp_path)
     (lsb/sqrt(12), not lsb/sqrt(12)/sqrt(n)); with the realistic noise (sigma about half
     a code) the non-averaging part is negligible and the SE is the scatter's s/sqrt(n)."""
     spec = STANDARD_EXPERIMENTS["static"]
-    quiet = sensors.SensorSuite(noise_volts=0.0, estimator=None)
+    quiet = SensorSuite(noise_volts=0.0, estimator=None)
     exact = sensor_checks([read_experiment(simulate_experiment_log(
         tmp_path / "quiet.csv", spec, PlantParams(), quiet, integrator="LSODA"))])
     assert exact.p_supply_se == pytest.approx(exact.lsb_p / math.sqrt(12.0), rel=1e-6)
@@ -196,7 +197,7 @@ def test_a_fit_that_does_not_converge_says_so(static_log, tmp_path):
 def test_a_parameter_the_data_do_not_determine_is_flagged(tmp_path):
     # sensors 200 times noisier than the rig's and 0.4 s of excitation: the damping's
     # effect (the position lagging the pressure by ~c/k) drowns
-    noisy = sensors.SensorSuite(noise_volts=0.5, estimator=None)
+    noisy = SensorSuite(noise_volts=0.5, estimator=None)
     st = simulate_experiment_log(tmp_path / "static.csv", STANDARD_EXPERIMENTS["static"],
                                  PlantParams(), noisy, integrator="LSODA")
     dyn = simulate_experiment_log(tmp_path / "dyn.csv",

@@ -10,10 +10,10 @@ import pytest
 
 from conftest import require_tools
 from pfpa_blocks.cli import main
-from pfpa_blocks.excitation import SquareWave
-from pfpa_blocks.identify import MODEL_FILE_FIELDS, identify_logs
-from pfpa_blocks.identify_rig import identify_rig
-from pfpa_blocks.params import PlantParams
+from pfpa_blocks.sim.excitation import SquareWave
+from pfpa_blocks.ident.identify import MODEL_FILE_FIELDS, identify_logs
+from pfpa_blocks.ident.identify_rig import identify_rig
+from pfpa_blocks.model.params import PlantParams
 from pfpa_blocks.rig.emulator import SimulatedRig
 from pfpa_blocks.rig.log import read_log
 from pfpa_blocks.rig.model_file import RigModel, load_rig_model, write_rig_model
@@ -23,9 +23,10 @@ from pfpa_blocks.rig.tracking import (compare_models, fil_rig_for, simulated_rig
                                       tracking_metrics)
 from pfpa_blocks.rig.fil import FilRig
 from pfpa_blocks.rig.valve_pwm import PWM_TOP, has_counts
-from pfpa_blocks.simulated_logs import (PERTURBED_P_MAX, STANDARD_EXPERIMENTS, ExperimentSpec,
-                                        perturbed_plant, realistic_sensors,
-                                        simulate_identification_logs)
+from pfpa_blocks.ident.simulated_logs import (PERTURBED_P_MAX, STANDARD_EXPERIMENTS,
+                                              ExperimentSpec, perturbed_plant,
+                                              realistic_sensors,
+                                              simulate_identification_logs)
 
 SEED = 3
 DURATION_S, T_START_S = 4.0, 2.0

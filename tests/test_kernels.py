@@ -1,4 +1,4 @@
-"""The compiled sampled-data kernel (pfpa_blocks.kernels) against the Python tick.
+"""The compiled sampled-data kernel (pfpa_blocks.sim.kernels) against the Python tick.
 
 The kernel compiles the package's own functions, so for the same seed the two paths
 must give the same run (to rounding): every controller x estimator x setting here, with
@@ -13,7 +13,12 @@ import numpy as np
 import pytest
 
 import pfpa_blocks as pb
-from pfpa_blocks import controllers, discrete, kernels, physics, sampled, sensors
+from pfpa_blocks.control import controllers
+from pfpa_blocks.sim import discrete, kernels, sampled
+from pfpa_blocks.model import blocks, physics, sensors
+from pfpa_blocks.control.sensing import SensorSuite
+from pfpa_blocks.model.valve import ValveDynamics
+from pfpa_blocks.control.estimators import Estimator, tracker_step
 
 TR1 = pb.Trajectory(freq_hz=1.0)
 DURATION = 0.2
@@ -51,16 +56,16 @@ def test_compiled_noise_follows_the_seed(numba_present):
 
 
 def test_compiled_runs_the_realistic_valve_a_load_and_a_delay(numba_present):
-    suite = sensors.SensorSuite(delay_ticks=3, estimator=sensors.Estimator())
+    suite = SensorSuite(delay_ticks=3, estimator=Estimator())
     load = np.linspace(0.0, 5.0, int(DURATION / 1e-3) + 1)
-    fast, slow = _both("smc", sensor_suite=suite, valve=sensors.ValveDynamics(0.0, 0.1),
+    fast, slow = _both("smc", sensor_suite=suite, valve=ValveDynamics(0.0, 0.1),
                        f_load=load)
     assert fast.kernel == "compiled"
     assert np.max(np.abs(fast["x"] - slow["x"])) <= 1e-9
 
 
 def test_compiled_twin_runs_the_same_code_object(numba_present):
-    for func in (physics.mass_flux, controllers.smc_law, sensors.tracker_step,
+    for func in (physics.mass_flux, controllers.smc_law, tracker_step,
                  discrete.df2t_update):
         assert kernels.compiled(func).py_func.__code__ is func.__code__
     p = pb.PlantParams()
@@ -95,7 +100,7 @@ def test_fallback_to_python_states_the_reason(numba_present, case, expect):
     elif case == "lsoda":
         kw.update(integrator="LSODA")
     elif case == "valve":
-        my_valve = pb.blocks.valve(pb.PlantParams())
+        my_valve = blocks.valve(pb.PlantParams())
         controller = pb.closed_loop("smc", trajectory=TR1, replace={"valve": my_valve})
     elif case == "law":
         _plugged_law_controller()
@@ -139,9 +144,9 @@ def test_import_compiles_nothing_and_the_kernels_are_cached_on_disk(numba_presen
 
 def test_a_users_reference_block_is_evaluated_tick_by_tick_by_the_kernel(numba_present):
     slower = pb.Trajectory(freq_hz=0.5, amplitude=5e-3)
-    loop = pb.closed_loop("smc", trajectory=TR1, replace={"reference": pb.blocks.reference(slower)})
+    loop = pb.closed_loop("smc", trajectory=TR1, replace={"reference": blocks.reference(slower)})
     fast = sampled.simulate_sampled(loop, duration=DURATION, kernel="compiled")
     slow = sampled.simulate_sampled(loop, duration=DURATION, kernel="python")
     assert np.max(np.abs(fast["x"] - slow["x"])) <= 1e-9
-    np.testing.assert_allclose(fast["xd"], pb.blocks.reference_signals(fast.time, slower)[0],
+    np.testing.assert_allclose(fast["xd"], blocks.reference_signals(fast.time, slower)[0],
                                rtol=0, atol=1e-15)

@@ -10,7 +10,10 @@ import numpy as np
 import pytest
 
 import pfpa_blocks as pb
-from pfpa_blocks import analysis, cli, linear, physics
+from pfpa_blocks.sim import analysis
+from pfpa_blocks import cli
+from pfpa_blocks.control import linear
+from pfpa_blocks.model import physics
 
 P = pb.PlantParams()
 POSITIONS = [x * 1e-3 for x in linear.STROKE_POSITIONS_MM]
@@ -62,7 +65,7 @@ def test_linear_models_keep_signal_names():
 
 def test_ct_linearize_default_eps_lands_on_the_fill_branch():
     """A forward difference at u = 0 sees only the fill side (the valve's kink:
-    ``pfpa_blocks.linear``, branch ``"fill"``)."""
+    ``pfpa_blocks.control.linear``, branch ``"fill"``)."""
     x = 0.0127
     default = linear.default_linearize(x, P)
     fill = linear.analytic_jacobian(x, P, "fill")

@@ -4,7 +4,7 @@ import numpy as np
 import pytest
 
 import pfpa_blocks as pb
-from pfpa_blocks import physics as ph
+from pfpa_blocks.model import physics as ph
 
 
 def test_blocks_have_named_signals():
@@ -125,7 +125,7 @@ def test_loop_info_says_the_filter_was_replaced():
     loop = pb.closed_loop("pidsmc", replace={"command_filter": _pidsmc_filter("u_f")})
     assert loop.pfpa.filter is None and loop.pfpa.replaced == ("command_filter",)
     assert pb.closed_loop("pidsmc").pfpa.filter == pb.FilterParams()
-    from pfpa_blocks import sampled
+    from pfpa_blocks.sim import sampled
     with pytest.raises(ValueError, match=r"\['command_filter'\] were replaced"):
         sampled.simulate_sampled(loop, duration=0.01)
 

@@ -6,8 +6,8 @@ import sys
 import numpy as np
 import pytest
 
-from pfpa_blocks.experiments import claims, markdown_table
-from pfpa_blocks.metrics import tracking_metrics
+from pfpa_blocks.sim.experiments import claims, markdown_table
+from pfpa_blocks.sim.metrics import tracking_metrics
 
 
 def test_metrics_of_a_sinusoidal_error_are_the_textbook_values():

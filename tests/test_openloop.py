@@ -1,11 +1,11 @@
-"""The plant driven open loop (pfpa_blocks.openloop)."""
+"""The plant driven open loop (pfpa_blocks.sim.openloop)."""
 import numpy as np
 import pytest
 
-from pfpa_blocks import physics
-from pfpa_blocks.excitation import PRBS, Staircase
-from pfpa_blocks.openloop import simulate_open_loop
-from pfpa_blocks.params import PlantParams
+from pfpa_blocks.model import physics
+from pfpa_blocks.sim.excitation import PRBS, Staircase
+from pfpa_blocks.sim.openloop import simulate_open_loop
+from pfpa_blocks.model.params import PlantParams
 
 
 def test_rk4_and_lsoda_agree_on_a_prbs():

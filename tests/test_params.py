@@ -3,8 +3,9 @@ import math
 
 import pytest
 
-from pfpa_blocks import physics
-from pfpa_blocks.params import (FilterParams, PIDSMCGains, PlantParams, SMCGains, Trajectory)
+from pfpa_blocks.model import physics
+from pfpa_blocks.model.params import (FilterParams, PIDSMCGains, PlantParams, SMCGains,
+                                      Trajectory)
 
 POSITIVE_PLANT_FIELDS = ["mass", "damping", "length0", "fiber_length", "turns", "radius",
                          "thickness", "youngs_modulus", "p_atm", "gas_constant",

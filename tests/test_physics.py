@@ -4,9 +4,9 @@ import math
 import numpy as np
 import pytest
 
-from pfpa_blocks import physics as ph
-from pfpa_blocks.params import PAPER_LAMBDA, PlantParams
-from pfpa_blocks.physics import INCH
+from pfpa_blocks.model import physics as ph
+from pfpa_blocks.model.params import PAPER_LAMBDA, PlantParams
+from pfpa_blocks.model.physics import INCH
 
 P = PlantParams()
 
@@ -135,7 +135,7 @@ def test_functions_are_vectorised():
 
 
 def test_the_scalar_fast_helpers_give_numpys_values_on_floats_and_arrays():
-    from pfpa_blocks import numeric
+    from pfpa_blocks.model import numeric
     values = [-2.0, -0.5, 0.0, 0.3, 1.7, float("nan")]
     arr = np.array(values)
     pairs = [(numeric.clip(v, -1.0, 1.0), np.clip(v, -1.0, 1.0)) for v in values]

@@ -7,8 +7,9 @@ import numpy as np
 import pytest
 
 import pfpa_blocks as pb
-from pfpa_blocks import analysis, linear, pid
-from pfpa_blocks.experiments import Scenario, compare, paper_scenarios
+from pfpa_blocks.sim import analysis
+from pfpa_blocks.control import linear, pid
+from pfpa_blocks.sim.experiments import Scenario, compare, paper_scenarios
 
 P = pb.PlantParams()
 X_MID = 0.0127
@@ -181,8 +182,8 @@ def test_one_hz_is_valve_limited(tracking_rows):
 
 
 def test_sampled_data_pid_tracks_like_the_continuous_one():
-    """The 1 kHz law (registered for pfpa_blocks.sampled) against the continuous loop."""
-    sampled = pytest.importorskip("pfpa_blocks.sampled")
+    """The 1 kHz law (registered for pfpa_blocks.sim.sampled) against the continuous loop."""
+    sampled = pytest.importorskip("pfpa_blocks.sim.sampled")
     assert "pid" in sampled.SAMPLED_CONTROLLERS
     traj = pb.Trajectory(freq_hz=0.5)
     rs = sampled.simulate_sampled("pid", trajectory=traj, duration=1.5)

@@ -11,8 +11,10 @@ import pytest
 from hypothesis import given, settings
 from hypothesis import strategies as st
 
-from pfpa_blocks.params import RIG_PLANT_FIELDS, FilterParams, PIDSMCGains, PlantParams, Trajectory
+from pfpa_blocks.model.params import (RIG_PLANT_FIELDS, FilterParams, PIDSMCGains,
+                                      PlantParams, Trajectory)
 from pfpa_blocks.rig import protocol as P
+from pfpa_blocks.control.estimators import Estimator
 
 ROOT = Path(__file__).resolve().parents[1]
 
@@ -80,12 +82,13 @@ def test_set_params_defaults_equal_the_package_defaults():
     traj = Trajectory()
     assert (d["traj_offset"], d["traj_amp"], d["traj_freq"], d["traj_phase"]) == \
         (traj.offset, traj.amplitude, traj.freq_hz, traj.phase)
-    from pfpa_blocks import pid, sensors
+    from pfpa_blocks.control import pid
+    from pfpa_blocks.model import sensors
     pg = pid.default_gains()
     for ours, theirs in (("pid_kp", pg.kp), ("pid_ki", pg.ki), ("pid_kd", pg.kd),
                          ("pid_tf", pg.t_f)):
         assert d[ours] == pytest.approx(theirs, rel=1e-4), ours
-    est = sensors.Estimator()
+    est = Estimator()
     assert (d["est_fv"], d["est_fa"]) == (est.f_v, est.f_a)
     pot = sensors.Potentiometer()
     assert d["pos_gain"] == pytest.approx(pot.stroke / 1024) and d["pos_offset"] == pot.x_zero

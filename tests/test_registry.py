@@ -5,7 +5,8 @@ from pathlib import Path
 import pytest
 
 import pfpa_blocks as pb
-from pfpa_blocks import registry, sampled
+from pfpa_blocks.control import registry
+from pfpa_blocks.sim import sampled
 from pfpa_blocks.rig import protocol
 
 PACKAGE = Path(pb.__file__).parent

@@ -6,7 +6,7 @@ import pytest
 
 from conftest import require_tools
 from pfpa_blocks.cli import main
-from pfpa_blocks.excitation import SquareWave
+from pfpa_blocks.sim.excitation import SquareWave
 from pfpa_blocks.rig import read_log
 
 

@@ -14,7 +14,7 @@ import pytest
 import pfpa_blocks
 
 from conftest import require_tools
-from pfpa_blocks.params import Trajectory
+from pfpa_blocks.model.params import Trajectory
 from pfpa_blocks.rig import (ParamsRejected, RigNotFound, RunIncomplete, connect, find_mega,
                              load_result, read_log)
 from pfpa_blocks.rig import protocol as P
@@ -87,7 +87,7 @@ def test_short_run_logs_one_row_per_tick_and_reads_back(rig, tmp_path):
 
 @pytest.mark.parametrize("controller", ["smc", "pid"])
 def test_result_works_with_the_metrics_of_simulations(rig, controller):
-    from pfpa_blocks.metrics import response_metrics
+    from pfpa_blocks.sim.metrics import response_metrics
 
     res = rig.run(controller, Trajectory(), duration=0.6)
     assert res.meta["params"]["controller"] == P.CONTROLLERS[controller.upper()]

@@ -11,15 +11,16 @@ import time
 import numpy as np
 import pytest
 
-from pfpa_blocks import sensors
-from pfpa_blocks.rig import (FirmwareVersionError, LinkLost, RigError, RigNotFound, RigTimeout,
-                             RunIncomplete, find_mega, list_ports, read_log)
+from pfpa_blocks.model import sensors
+from pfpa_blocks.rig import (FirmwareVersionError, LinkLost, RigError, RigNotFound,
+                             RigTimeout, RunIncomplete, find_mega, list_ports, read_log)
 from pfpa_blocks.rig import emulator
 from pfpa_blocks.rig import protocol as P
 from pfpa_blocks.rig.emulator import SampledTickModel, SimulatedRig
 from pfpa_blocks.rig.serial_rig import Rig, check_set_params
 from pfpa_blocks.rig.transport import FaultyTransport, memory_pair
 from pfpa_blocks.rig.valve_pwm import VALVE_COUNTS_NONE
+from pfpa_blocks.control.sensing import SensorSuite
 
 
 def _faulty_rig(**faults):
@@ -382,7 +383,7 @@ def _pot_reading(code_at_x: int, x: float):
     """A suite whose pot reads ADC code ``code_at_x`` at position x [m] (no noise)."""
     stroke = sensors.Potentiometer().stroke
     pot = sensors.Potentiometer(x_zero=x - stroke * (code_at_x + 0.5) / 1024)
-    return sensors.SensorSuite(potentiometer=pot, noise_volts=0.0, estimator=None)
+    return SensorSuite(potentiometer=pot, noise_volts=0.0, estimator=None)
 
 
 @pytest.mark.parametrize("code", [0, 1023])

@@ -29,13 +29,14 @@ import pytest
 import fil_replica
 from test_firmware_host import Cfg
 from conftest import require_tools
-from pfpa_blocks import sensors
-from pfpa_blocks.estimators import FIRMWARE_ESTIMATOR, make_estimator
-from pfpa_blocks.metrics import response_metrics, tracking_metrics
-from pfpa_blocks.params import Trajectory
+from pfpa_blocks.model import sensors
+from pfpa_blocks.control.estimators import FIRMWARE_ESTIMATOR, make_estimator
+from pfpa_blocks.sim.metrics import response_metrics, tracking_metrics
+from pfpa_blocks.model.params import Trajectory
 from pfpa_blocks.rig import connect, read_log
 from pfpa_blocks.rig import protocol as P
-from pfpa_blocks.sampled import simulate_sampled
+from pfpa_blocks.sim.sampled import simulate_sampled
+from pfpa_blocks.control.sensing import SensorSuite
 
 DURATION_S = 20.0
 T_START_S = 2.0
@@ -103,7 +104,7 @@ def _sim_metrics(offset):
     noise-free 10-bit sensors; metrics of the measured position (what the rig logs)."""
     sim = simulate_sampled("pidsmc", trajectory=Trajectory(freq_hz=0.5, offset=offset),
                            duration=DURATION_S,
-                           sensor_suite=sensors.SensorSuite(
+                           sensor_suite=SensorSuite(
                                noise_volts=0.0, estimator=make_estimator(FIRMWARE_ESTIMATOR)))
     return tracking_metrics(sim.time, sim["x_meas"], sim["xd"], T_START_S)
 

@@ -8,12 +8,12 @@ import textwrap
 import numpy as np
 import pytest
 
-from pfpa_blocks.metrics import tracking_metrics, response_metrics
+from pfpa_blocks.sim.metrics import tracking_metrics, response_metrics
 from pfpa_blocks.rig.log import LinkStats, RunLog, read_log, sidecar_path
 from pfpa_blocks.rig.results import load_result, rig_result
 from pfpa_blocks.rig.transport import FaultyTransport, TransportClosed, memory_pair
 from pfpa_blocks.rig.valve_pwm import VALVE_COUNTS_NONE
-from pfpa_blocks.simulate import SimulationResult
+from pfpa_blocks.sim.simulate import SimulationResult
 
 
 def _write(log, n, start=0):

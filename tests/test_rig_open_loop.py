@@ -5,7 +5,7 @@ from the integers SET_EXCITATION carries (tests/test_firmware_host.py checks the
 against the programs); here: the emulated rig's logged command is the program's and the
 firmware's (the host-built library), a program that would leave the stroke or that the
 firmware cannot run is refused before START naming its field, the rig log is what
-:func:`pfpa_blocks.identify.read_experiment` reads, and one short square wave runs through
+:func:`pfpa_blocks.ident.identify.read_experiment` reads, and one short square wave runs through
 the real firmware in the loop (FIL).
 """
 from __future__ import annotations
@@ -16,8 +16,8 @@ import numpy as np
 import pytest
 
 from conftest import require_tools
-from pfpa_blocks import identify
-from pfpa_blocks.excitation import PRBS, Chirp, SquareWave, Staircase
+from pfpa_blocks.ident import identify
+from pfpa_blocks.sim.excitation import PRBS, Chirp, SquareWave, Staircase
 from pfpa_blocks.rig import protocol as P
 from pfpa_blocks.rig.emulator import SimulatedRig
 from pfpa_blocks.rig.fil import FilRig

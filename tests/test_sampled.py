@@ -1,4 +1,4 @@
-"""The 1 kHz sampled-data loop (pfpa_blocks.sampled) against docs/sampled-data.md."""
+"""The 1 kHz sampled-data loop (pfpa_blocks.sim.sampled) against docs/sampled-data.md."""
 import math
 
 import numpy as np
@@ -6,8 +6,11 @@ import pytest
 from scipy import signal
 
 import pfpa_blocks as pb
-from pfpa_blocks import estimators, sampled, sensors
-from pfpa_blocks.metrics import response_metrics
+from pfpa_blocks.control import estimators
+from pfpa_blocks.sim import sampled
+from pfpa_blocks.sim.metrics import response_metrics
+from pfpa_blocks.control.sensing import SensorSuite
+from pfpa_blocks.model.valve import ValveDynamics, valve_block
 
 TR1 = pb.Trajectory(freq_hz=1.0)
 
@@ -188,7 +191,7 @@ def test_result_is_a_simulation_result_with_named_signals():
 
 def test_takes_a_closed_loop_and_its_replaced_blocks():
     loop = pb.closed_loop("smc", trajectory=TR1,
-                          replace={"valve": sensors.valve_block(sensors.ValveDynamics(0.02, 0.2))})
+                          replace={"valve": valve_block(ValveDynamics(0.02, 0.2))})
     slow = sampled.simulate_sampled(loop, duration=0.2)
     ideal = sampled.simulate_sampled("smc", trajectory=TR1, duration=0.2)
     assert "valve_spool" in slow.state_labels
@@ -222,11 +225,11 @@ def test_pfpa_compare_realistic_reports_each_setting(capsys):
 def test_tracking_estimator_plugs_into_the_tick_and_reduces_realistic_errors():
     tr = pb.Trajectory(freq_hz=0.5)
     runs = {}
-    for name, est in (("contract", sensors.Estimator()),
-                      ("tracker", sensors.TrackingEstimator(bandwidth_hz=40.0))):
-        suite = sensors.SensorSuite(estimator=est)
+    for name, est in (("contract", estimators.Estimator()),
+                      ("tracker", estimators.TrackingEstimator(bandwidth_hz=40.0))):
+        suite = SensorSuite(estimator=est)
         res = sampled.simulate_sampled("smc", trajectory=tr, duration=1.5, sensor_suite=suite,
-                                       valve=sensors.ValveDynamics())
+                                       valve=ValveDynamics())
         runs[name] = response_metrics(res, 0.5)
     assert runs["tracker"].max < runs["contract"].max
     assert runs["tracker"].rms < runs["contract"].rms
@@ -238,7 +241,7 @@ def test_the_estimator_starts_at_the_first_measurement_not_the_true_position(ker
     # the firmware can only start its estimator on the code it reads (x_{-1} = x_meas,0):
     # at rest on the reference the first tick then sees no motion. Starting from the true
     # x_0 instead read the 0-1 code quantisation step as a velocity kick
-    suite = sensors.SensorSuite(noise_volts=0.0, estimator=estimators.make_estimator(estimator))
+    suite = SensorSuite(noise_volts=0.0, estimator=estimators.make_estimator(estimator))
     sim = sampled.simulate_sampled("pidsmc", sensor_suite=suite, duration=0.01, kernel=kernel)
     assert sim["x_meas"][0] != sim["x"][0]          # the quantisation step is there
     assert sim["x_est"][0] == sim["x_meas"][0]

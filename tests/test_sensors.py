@@ -1,4 +1,4 @@
-"""Sensors, ADC, estimator and valve realism (pfpa_blocks.sensors)."""
+"""Sensors, ADC, estimator and valve realism (pfpa_blocks.model.sensors)."""
 import math
 
 import control as ct
@@ -7,7 +7,10 @@ import pytest
 from hypothesis import given, settings, strategies as st
 
 import pfpa_blocks as pb
-from pfpa_blocks import physics, sensors
+from pfpa_blocks.model import physics, sensors
+from pfpa_blocks.control.sensing import SensorSuite
+from pfpa_blocks.model.valve import ValveDynamics, deadband_opening, valve_block
+from pfpa_blocks.control.estimators import Estimator, TrackingEstimator, estimator_step
 
 P = pb.PlantParams()
 
@@ -34,7 +37,7 @@ def test_adc_codes_follow_the_datasheet_formula():
 @settings(max_examples=200, deadline=None)
 @given(st.floats(0.0, 0.999))
 def test_potentiometer_quantization_within_half_a_code(frac):
-    suite = sensors.SensorSuite(pressure=None, noise_volts=0.0)
+    suite = SensorSuite(pressure=None, noise_volts=0.0)
     pot = suite.potentiometer
     x = pot.x_zero + frac * pot.stroke            # anywhere on the pot's full scale
     xm, _ = suite.measure(x, 2e5, None, P.p_atm)
@@ -63,20 +66,20 @@ def test_the_default_pot_reads_the_whole_stroke_off_the_adc_rails():
 
 
 def test_codes_then_read_is_measure():
-    suite = sensors.SensorSuite(noise_volts=2.5e-3, seed=3)
+    suite = SensorSuite(noise_volts=2.5e-3, seed=3)
     x, p = np.linspace(0.0, 0.03, 7), np.linspace(1.2e5, 4e5, 7)
     m = suite.measure(x, p, suite.rng(), P.p_atm)
     cx, cp = suite.codes(x, p, suite.rng(), P.p_atm)
     r = suite.read((cx, cp), x, p)
     assert np.array_equal(m[0], r[0]) and np.array_equal(m[1], r[1])
     assert cx.dtype.kind == "i" and cx.min() >= 1      # x = 0 reads off the rail
-    exact = sensors.SensorSuite.exact()
+    exact = SensorSuite.exact()
     assert exact.codes(x, p, None, P.p_atm) == (None, None)
 
 
 
-@pytest.mark.parametrize("suite", [sensors.SensorSuite(noise_volts=2.5e-3, seed=5),
-                                   sensors.SensorSuite(noise_volts=2.5e-3, seed=5,
+@pytest.mark.parametrize("suite", [SensorSuite(noise_volts=2.5e-3, seed=5),
+                                   SensorSuite(noise_volts=2.5e-3, seed=5,
                                                        pressure=None)])
 def test_noise_drawn_up_front_is_the_tick_by_tick_stream(suite):
     """The compiled loop draws the noise up front (noise, measure_with_noise); the Python
@@ -91,14 +94,14 @@ def test_noise_drawn_up_front_is_the_tick_by_tick_stream(suite):
 @settings(max_examples=200, deadline=None)
 @given(st.floats(P.p_atm, P.p_atm + 690e3))
 def test_pressure_quantization_within_half_a_code(p):
-    suite = sensors.SensorSuite(potentiometer=None, noise_volts=0.0)
+    suite = SensorSuite(potentiometer=None, noise_volts=0.0)
     _, pm = suite.measure(0.01, p, None, P.p_atm)
     half_code_pa = 5.0 / 1024 / (5.0 * 0.0012858) * 1e3 / 2     # 0.38 kPa
     assert abs(pm - p) <= half_code_pa * (1 + 1e-9)
 
 
 def test_noise_is_seeded_and_has_the_stated_size():
-    suite = sensors.SensorSuite(potentiometer=None, noise_volts=2.5e-3, seed=7)
+    suite = SensorSuite(potentiometer=None, noise_volts=2.5e-3, seed=7)
     p_true = 2.345678e5
     a = [suite.measure(0.01, p_true, r, P.p_atm)[1] for r in [suite.rng()] for _ in range(4000)]
     b = [suite.measure(0.01, p_true, r, P.p_atm)[1] for r in [suite.rng()] for _ in range(4000)]
@@ -107,19 +110,19 @@ def test_noise_is_seeded_and_has_the_stated_size():
     # 2.5 mV on the sensor output is 2.5e-3 / (5 * 0.0012858) kPa = 389 Pa rms, plus
     # the quantization (762 Pa / sqrt(12) = 220 Pa rms), independent: ~447 Pa in total
     assert np.std(err) == pytest.approx(math.hypot(389.0, 220.0), rel=0.1)
-    other = sensors.SensorSuite(potentiometer=None, noise_volts=2.5e-3, seed=8)
+    other = SensorSuite(potentiometer=None, noise_volts=2.5e-3, seed=8)
     c = [other.measure(0.01, p_true, r, P.p_atm)[1] for r in [other.rng()] for _ in range(50)]
     assert c != a[:50]
 
 
 def test_estimator_tracks_a_ramp_and_a_parabola():
     Ts = 1e-3
-    av, aa = sensors.Estimator().alphas(Ts)
+    av, aa = Estimator().alphas(Ts)
     # ramp at 0.03 m/s: v -> 0.03, a -> 0
     x_prev, v, a = 0.0, 0.0, 0.0
     for k in range(1, 400):
         x = 0.03 * k * Ts
-        v, a = sensors.estimator_step(x, x_prev, v, a, av, aa, Ts)
+        v, a = estimator_step(x, x_prev, v, a, av, aa, Ts)
         x_prev = x
     assert v == pytest.approx(0.03, rel=1e-9)
     assert abs(a) < 1e-6
@@ -127,31 +130,31 @@ def test_estimator_tracks_a_ramp_and_a_parabola():
     x_prev, v, a = 0.0, 0.0, 0.0
     for k in range(1, 600):
         x = 0.5 * 2.0 * (k * Ts) ** 2
-        v, a = sensors.estimator_step(x, x_prev, v, a, av, aa, Ts)
+        v, a = estimator_step(x, x_prev, v, a, av, aa, Ts)
         x_prev = x
     assert a == pytest.approx(2.0, rel=1e-6)
 
 
 def test_estimator_smoothing_factors():
-    av, aa = sensors.Estimator(f_v=100.0, f_a=50.0).alphas(1e-3)
+    av, aa = Estimator(f_v=100.0, f_a=50.0).alphas(1e-3)
     assert av == pytest.approx(1 - math.exp(-2 * math.pi * 0.1))
     assert aa == pytest.approx(1 - math.exp(-2 * math.pi * 0.05))
 
 
 def test_deadband_opening():
     d = 0.05
-    assert sensors.deadband_opening(0.04, d) == 0.0
-    assert sensors.deadband_opening(-0.049, d) == 0.0
-    assert sensors.deadband_opening(1.0, d) == pytest.approx(1.0)
-    assert sensors.deadband_opening(0.525, d) == pytest.approx(0.5)
-    assert sensors.deadband_opening(-0.525, d) == pytest.approx(-0.5)
-    arr = sensors.deadband_opening(np.array([-2.0, 0.0, 0.525]), d)
+    assert deadband_opening(0.04, d) == 0.0
+    assert deadband_opening(-0.049, d) == 0.0
+    assert deadband_opening(1.0, d) == pytest.approx(1.0)
+    assert deadband_opening(0.525, d) == pytest.approx(0.5)
+    assert deadband_opening(-0.525, d) == pytest.approx(-0.5)
+    arr = deadband_opening(np.array([-2.0, 0.0, 0.525]), d)
     assert np.allclose(arr, [-1.0, 0.0, 0.5])
 
 
 def test_valve_block_spool_lag_and_flow():
-    dyn = sensors.ValveDynamics(tau=5e-3, deadband=0.05)
-    blk = sensors.valve_block(dyn, P)
+    dyn = ValveDynamics(tau=5e-3, deadband=0.05)
+    blk = valve_block(dyn, P)
     T = np.linspace(0, 0.02, 201)
     p = 2.0e5
     U = np.vstack([np.full_like(T, 0.6), np.full_like(T, p)])
@@ -167,7 +170,7 @@ def test_valve_block_spool_lag_and_flow():
 
 
 def test_static_valve_block_without_lag():
-    blk = sensors.valve_block(sensors.ValveDynamics(tau=0.0, deadband=0.1), P)
+    blk = valve_block(ValveDynamics(tau=0.0, deadband=0.1), P)
     assert blk.nstates == 0
     y = blk.output(0, [], [0.05, 2e5])
     assert float(np.squeeze(y)) == 0.0
@@ -176,11 +179,11 @@ def test_static_valve_block_without_lag():
 @pytest.mark.parametrize("factory, name", [
     (lambda: sensors.Potentiometer(stroke=0.0), "stroke"),
     (lambda: sensors.ADC(bits=0), "bits"),
-    (lambda: sensors.ValveDynamics(deadband=1.0), "deadband"),
-    (lambda: sensors.ValveDynamics(tau=-1.0), "tau"),
-    (lambda: sensors.SensorSuite(noise_volts=-1.0), "noise_volts"),
-    (lambda: sensors.SensorSuite(delay_ticks=11), "delay_ticks"),
-    (lambda: sensors.Estimator(f_v=600.0).alphas(1e-3), "f_v"),
+    (lambda: ValveDynamics(deadband=1.0), "deadband"),
+    (lambda: ValveDynamics(tau=-1.0), "tau"),
+    (lambda: SensorSuite(noise_volts=-1.0), "noise_volts"),
+    (lambda: SensorSuite(delay_ticks=11), "delay_ticks"),
+    (lambda: Estimator(f_v=600.0).alphas(1e-3), "f_v"),
 ])
 def test_bad_parameters_name_themselves(factory, name):
     with pytest.raises(ValueError, match=name):
@@ -189,7 +192,7 @@ def test_bad_parameters_name_themselves(factory, name):
 
 def test_tracking_estimator_poles_and_exactness_on_its_model():
     Ts, fb = 1e-3, 25.0
-    est = sensors.TrackingEstimator(bandwidth_hz=fb)
+    est = TrackingEstimator(bandwidth_hz=fb)
     K = np.array(est.gains(Ts))
     A = np.array([[1, Ts, Ts * Ts / 2], [0, 1, Ts], [0, 0, 1]])
     C = np.array([[1.0, 0.0, 0.0]])
@@ -204,4 +207,4 @@ def test_tracking_estimator_poles_and_exactness_on_its_model():
     assert vh == pytest.approx(0.02 + 3.0 * t, rel=1e-6)
     assert ah == pytest.approx(3.0, rel=1e-6)
     with pytest.raises(ValueError, match="bandwidth_hz"):
-        sensors.TrackingEstimator(bandwidth_hz=600.0).gains(1e-3)
+        TrackingEstimator(bandwidth_hz=600.0).gains(1e-3)

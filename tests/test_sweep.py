@@ -1,4 +1,4 @@
-"""Model-mismatch sweeps (pfpa_blocks.sweep)."""
+"""Model-mismatch sweeps (pfpa_blocks.sim.sweep)."""
 import concurrent.futures as cf
 import math
 
@@ -6,7 +6,7 @@ import numpy as np
 import pytest
 
 import pfpa_blocks as pb
-from pfpa_blocks.sweep import Case, mismatch_cases, perturbed_plant, sweep
+from pfpa_blocks.sim.sweep import Case, mismatch_cases, perturbed_plant, sweep
 
 P = pb.PlantParams()
 

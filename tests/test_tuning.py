@@ -1,4 +1,4 @@
-"""The tuning panel's callback (pfpa_blocks.tuning), called as the sliders call it."""
+"""The tuning panel's callback (pfpa_blocks.course.tuning), called as the sliders call it."""
 import matplotlib
 
 matplotlib.use("Agg")
@@ -7,8 +7,8 @@ import numpy as np  # noqa: E402
 import pytest  # noqa: E402
 
 import pfpa_blocks as pb  # noqa: E402
-from pfpa_blocks import sampled  # noqa: E402
-from pfpa_blocks.tuning import Tuning, TuningPanel  # noqa: E402
+from pfpa_blocks.sim import sampled  # noqa: E402
+from pfpa_blocks.course.tuning import Tuning, TuningPanel  # noqa: E402
 
 SHORT = dict(duration=0.6, t_start=0.2)
 

@@ -1,13 +1,13 @@
 """Standard errors of quantised means and the Newey-West covariance
-(pfpa_blocks.uncertainty), against Monte Carlo draws."""
+(pfpa_blocks.ident.uncertainty), against Monte Carlo draws."""
 import math
 
 import numpy as np
 import pytest
 
-from pfpa_blocks.uncertainty import (dither_sigma, newey_west_bandwidth,
-                                     quantisation_bias_variance, quantised_mean_se,
-                                     quantised_scatter, sandwich_covariance)
+from pfpa_blocks.ident.uncertainty import (dither_sigma, newey_west_bandwidth,
+                                           quantisation_bias_variance, quantised_mean_se,
+                                           quantised_scatter, sandwich_covariance)
 
 LSB = 0.76e3          # one code of the pressure sensor [Pa], about
 N_READINGS = 100      # a rest mean's readings (REST_WINDOW_S at 1 kHz)

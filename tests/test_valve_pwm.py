@@ -5,14 +5,14 @@ import dataclasses
 import numpy as np
 import pytest
 
-from pfpa_blocks import sensors
-from pfpa_blocks.identify import read_experiment
+from pfpa_blocks.model import sensors
+from pfpa_blocks.ident.identify import read_experiment
 from pfpa_blocks.rig.emulator import SimulatedRig
 from pfpa_blocks.rig.fil import FilPlant, FilProcess, fil_sensors
 from pfpa_blocks.rig.log import RunLog, read_log
 from pfpa_blocks.rig.valve_pwm import (PWM_TOP, VALVE_COUNTS_NONE, applied_command,
                                        has_counts)
-from pfpa_blocks.simulated_logs import realistic_sensors
+from pfpa_blocks.ident.simulated_logs import realistic_sensors
 
 
 def test_counts_decode_to_the_duty_over_the_span_clipped_to_the_valve():

@@ -461,7 +461,7 @@ static inline float clamp_mag(float v, float lim, uint32_t lim_bits) {
 }
 
 /* The common end of the law once the numerator and the input gain are known
- * (pfpa_blocks.controllers.smc_law: clipped to the valve range before the filter, so that a
+ * (pfpa_blocks.control.controllers.smc_law: clipped to the valve range before the filter, so that a
  * demand beyond the valve cannot wind the filter up). */
 static inline float law_finish(const law_k_t *L, float num, float g, uint8_t *guard) {
     if (g > PFPA_G_MIN) {

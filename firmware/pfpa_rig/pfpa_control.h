@@ -1,7 +1,7 @@
 /* pfpa_control.h -- the 1 kHz control algorithm of docs/sampled-data.md, in float.
  *
  * Plain C++ (no AVR headers): the same file builds for the ATmega2560 and, as a shared
- * library, for the host tests that compare it with pfpa_blocks.controllers.
+ * library, for the host tests that compare it with pfpa_blocks.control.controllers.
  * SI units inside: m, m/s, Pa absolute, s. The command u is the valve aperture
  * normalised to A_max, saturated to [-1, 1] at the end of the tick.
  */
@@ -24,7 +24,7 @@ extern "C" {
  *   s   = e2 + s1 e1 + s0 e + li
  *   num = v (b1(x) P + b0(x) + bw) + dm a + n2 e2 + n1 e1 + n0 e [+ x_d'''] - eta sat(s/phi)
  *   u   = clip(k num (1/g), -lim, lim), or +-k_guard clipped alike when g has no authority.
- * law_unit: the physical law of pfpa_blocks.controllers (s1 = 3 lam, s0 = 3 lam^2,
+ * law_unit: the physical law of pfpa_blocks.control.controllers (s1 = 3 lam, s0 = 3 lam^2,
  * n2 = -3 lam, n1 = -3 lam^2, n0 = -lam^3, dm = c/M, bw = 0, k = kp/A_max, lim = 1).
  * law_tick: the same law on the tick's scaled quantities (v/v_sc, a/a_sc, e1/v_sc,
  * e2/a_sc, s/a_sc, num/v_sc with v_sc, a_sc the estimator's state scales, see tick_core,
@@ -130,14 +130,14 @@ uint8_t pfpa_cfg_load(pfpa_cfg_t *cfg, const uint8_t *payload, uint8_t len, uint
 
 /* A copy of a loaded cfg keeps its table: pass an all-zero *cfg to force a rebuild. */
 
-/* Model terms of x''' = f + g A_v (pfpa_blocks.controllers.smc_terms). */
+/* Model terms of x''' = f + g A_v (pfpa_blocks.control.controllers.smc_terms). */
 void pfpa_smc_terms(const pfpa_cfg_t *cfg, float x, float v, float a, float p,
                     float *f, float *g_fill, float *g_vent);
 
 /* Area-normalised mass flux Psi(p_up, p_down) [kg/(s m^2)]; table for the unchoked branch. */
 float pfpa_psi(const pfpa_cfg_t *cfg, float p_up, float p_down);
 
-/* The SMC law, u = clip(kp A_v / A_max, -1, 1) (pfpa_blocks.controllers.smc_law); *s gets
+/* The SMC law, u = clip(kp A_v / A_max, -1, 1) (pfpa_blocks.control.controllers.smc_law); *s gets
  * the sliding surface, *guard 1 when |g| <= G_MIN. Model terms from the formulas. */
 float pfpa_smc_law(const pfpa_cfg_t *cfg, float x, float v, float a, float p,
                    float xd, float xd1, float xd2, float xd3, float int_e,

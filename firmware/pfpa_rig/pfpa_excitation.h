@@ -1,5 +1,5 @@
 /* pfpa_excitation.h -- the OPEN mode's valve command: the SET_EXCITATION program of
- * pfpa_blocks.excitation, generated tick by tick from integers (tick counts, the PRBS
+ * pfpa_blocks.sim.excitation, generated tick by tick from integers (tick counts, the PRBS
  * register, the chirp's phase), so that it equals float32(program.commands(n)) exactly
  * for the square wave, staircase and PRBS, and to the sine table's error for the chirp
  * (docs/protocol.md, Open loop). Plain C++: builds for the AVR and the host tests. */

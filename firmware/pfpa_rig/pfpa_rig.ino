@@ -4,7 +4,7 @@
  * Everything lives in the .cpp files beside this sketch:
  *   pfpa_control.*   the 1 kHz algorithm (estimator, reference, SMC/PIDSMC/PID, filter)
  *   pfpa_protocol.*  frames, CRC-16, streaming decoder; protocol_gen.h is generated from
- *                    pfpa_blocks/rig/protocol.py
+ *                    pfpa_blocks/rig/protocol/
  *   pfpa_rig_hw.cpp  timers, ADC, PWM, UART, the control interrupt, safety
  * The host talks to it at 1,000,000 baud (see docs/protocol.md); the Serial Monitor is
  * not useful: the protocol is binary. Do not use Serial in this sketch: the firmware has

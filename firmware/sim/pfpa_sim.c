@@ -11,7 +11,7 @@
  *
  * Host side: an independent C implementation of the frame format (bitwise CRC-16/
  * CCITT-FALSE, its own decoder), using only the layouts from protocol_gen.h.
- * Plant: the equations of pfpa_blocks.physics (force area, volume, calibrated stiffness
+ * Plant: the equations of pfpa_blocks.model.physics (force area, volume, calibrated stiffness
  * polynomial, Psi, isothermal chamber), explicit Euler at 10 us, in double.
  * Sensors: string pot on ADC0 (x = pos_gain * code), MPX5700GP on ADC1; valve: the
  * firmware's OCR4A register, decoded with the same null/span as the parameters sent.

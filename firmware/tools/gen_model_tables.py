@@ -2,7 +2,7 @@
 
 The 10-bit ADC quantises x and P to 1024 values each, so every term of the SMC law that
 depends on x alone, or on P alone, can be tabulated *exactly* per code, from the Python
-physics (pfpa_blocks.physics, the one source of the equations), for the default model and
+physics (pfpa_blocks.model.physics, the one source of the equations), for the default model and
 sensor calibration of the SET_PARAMS spec (pfpa_blocks.rig.protocol):
 
     f = -(v (B1(x) P + B0(x)) + (c/M) a)        B1 = (dA_F/dL + A_F^2 / V) / M
@@ -35,9 +35,9 @@ import numpy as np
 ROOT = Path(__file__).resolve().parents[2]
 sys.path.insert(0, str(ROOT))
 
-from pfpa_blocks import physics  # noqa: E402
-from pfpa_blocks.params import RIG_PLANT_FIELDS, PlantParams  # noqa: E402
-from pfpa_blocks.sensors import ADC, pressure_sensor_pressure  # noqa: E402
+from pfpa_blocks.model import physics  # noqa: E402
+from pfpa_blocks.model.params import RIG_PLANT_FIELDS, PlantParams  # noqa: E402
+from pfpa_blocks.model.sensors import ADC, pressure_sensor_pressure  # noqa: E402
 from pfpa_blocks.rig import protocol as P  # noqa: E402
 from pfpa_blocks.rig.model_file import RigModel, load_rig_model  # noqa: E402
 

@@ -13,16 +13,16 @@ One API for three rigs, chosen by one argument (:func:`connect`)::
 * :mod:`~pfpa_blocks.rig.transport`  -- byte transports: serial port, in-memory, fault injection
 * :mod:`~pfpa_blocks.rig.serial_rig` -- :class:`Rig`: handshake, parameters, runs, heartbeats
 * :mod:`~pfpa_blocks.rig.log`        -- CSV + JSON logs that lose nothing
-* :mod:`~pfpa_blocks.rig.results`    -- runs as :class:`~pfpa_blocks.simulate.SimulationResult`
+* :mod:`~pfpa_blocks.rig.results`    -- runs as :class:`~pfpa_blocks.sim.simulate.SimulationResult`
 * :mod:`~pfpa_blocks.rig.emulator`   -- :class:`SimulatedRig`
 * :mod:`~pfpa_blocks.rig.fil`        -- firmware in the loop (:class:`FilRig`)
 * :mod:`~pfpa_blocks.rig.live`       -- a live plot for Jupyter
 * :mod:`~pfpa_blocks.rig.model_file` -- your own actuator: the firmware's tables and the host
 """
 from .serial_rig import (MEGA_USB_IDS, FirmwareVersionError, LinkLost, ParamsRejected, Rig,
-                         RigError, RigNotFound, RigTimeout, RunIncomplete, check_set_excitation,
-                         check_set_params,
-                         find_mega, list_ports, run_params)
+                         RigError, RigNotFound, RigTimeout, RunIncomplete,
+                         check_set_excitation, check_set_params, find_mega, list_ports,
+                         run_params)
 from .log import LinkStats, RunLog, read_log
 from .results import RigResult, load_result
 from .model_file import RigModel, load_rig_model

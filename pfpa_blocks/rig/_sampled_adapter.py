@@ -1,10 +1,11 @@
-"""Glue between the rig's SET_PARAMS values and the package's sampled-data loop.
+"""Glue between the rig's SET_PARAMS values and the package's sampled-data loop
+(layer ``rig``).
 
 Nothing physical is computed here: the controller tick is
-:func:`pfpa_blocks.sampled.controller_step`, the plant over one tick is the sampled-data
-loop's own valve + plant side (:mod:`pfpa_blocks.blocks` through :mod:`pfpa_blocks.fast`,
-integrated by the same fixed-step RK4 as :func:`pfpa_blocks.sampled.simulate_sampled`),
-the sensors are :mod:`pfpa_blocks.sensors`. This module only translates the firmware's
+:func:`pfpa_blocks.sim.sampled.controller_step`, the plant over one tick is the sampled-data
+loop's own valve + plant side (:mod:`pfpa_blocks.model.blocks` through :mod:`pfpa_blocks.sim.fast`,
+integrated by the same fixed-step RK4 as :func:`pfpa_blocks.sim.sampled.simulate_sampled`),
+the sensors are :mod:`pfpa_blocks.model.sensors`. This module only translates the firmware's
 parameter fields into the package's dataclasses and keeps the per-tick state.
 """
 from __future__ import annotations
@@ -13,11 +14,15 @@ from collections import deque
 
 import numpy as np
 
-from .. import blocks, estimators, fast, pid, sampled, sensors
-from ..discrete import rk4_tick
-from ..params import (RIG_PLANT_FIELDS, FilterParams, PIDSMCGains, PlantParams, SMCGains,
-                      Trajectory)
+from ..model import blocks
+from ..control import estimators, pid
+from ..sim import fast, sampled
+from ..sim.discrete import rk4_tick
+from ..model.params import (RIG_PLANT_FIELDS, FilterParams, PIDSMCGains, PlantParams,
+                            SMCGains, Trajectory)
 from . import protocol as P
+from ..model.valve import valve_block
+from ..control.sensing import SensorSuite
 
 _NAMES = {v: k.lower() for k, v in P.CONTROLLERS.items()}
 
@@ -41,7 +46,7 @@ def estimator_from(values: dict):
     filtered differences at ``est_fv``, ``est_fa``, or the predict-correct tracker with the
     gains ``est_k1..3`` it carries (:data:`protocol.FIRMWARE_ESTIMATORS`)."""
     if int(values["estimator"]) == P.FIRMWARE_ESTIMATORS["differences"]:
-        return sensors.Estimator(f_v=values["est_fv"], f_a=values["est_fa"])
+        return estimators.Estimator(f_v=values["est_fv"], f_a=values["est_fa"])
     return estimators.GivenGainsTracker(values["est_k1"], values["est_k2"], values["est_k3"])
 
 
@@ -77,12 +82,12 @@ DEFAULT_START = blocks.start_position(trajectory_from(P.set_params_defaults()))
 
 class PlantTicker:
     """The continuous valve + plant, advanced one control tick at a time with the valve
-    command held (zero-order hold), as in :func:`pfpa_blocks.sampled.simulate_sampled`.
+    command held (zero-order hold), as in :func:`pfpa_blocks.sim.sampled.simulate_sampled`.
 
     Parameters
     ----------
     plant : PlantParams, optional
-    valve : sensors.ValveDynamics, optional
+    valve : ValveDynamics, optional
         Spool lag and dead band; None: the ideal valve.
     substeps : int
         RK4 steps per tick (1..1000; 4 is inside RK4's stability limit for this plant,
@@ -94,7 +99,7 @@ class PlantTicker:
         if not isinstance(substeps, int) or not 1 <= substeps <= 1000:
             raise ValueError(f"substeps={substeps!r} is outside the allowed range 1..1000")
         self.plant = PlantParams() if plant is None else plant
-        valve_sys = sensors.valve_block(valve, self.plant) if valve is not None \
+        valve_sys = valve_block(valve, self.plant) if valve is not None \
             else blocks.valve(self.plant)
         side = sampled.plant_side(valve_sys, blocks.plant(self.plant))
         side._update_params(None)
@@ -132,8 +137,8 @@ class PlantTicker:
 class SampledTickModel:
     """The emulated firmware's plant and controller (its
     :class:`~pfpa_blocks.rig.emulator.TickModel`): the plant side of the sampled-data loop
-    (:class:`PlantTicker`), read through :mod:`pfpa_blocks.sensors`, and the package's
-    controller tick (:func:`pfpa_blocks.sampled.controller_step`).
+    (:class:`PlantTicker`), read through :mod:`pfpa_blocks.model.sensors`, and the package's
+    controller tick (:func:`pfpa_blocks.sim.sampled.controller_step`).
 
     Parameters
     ----------
@@ -145,7 +150,7 @@ class SampledTickModel:
     x0 : float, optional
         Initial position [m]; default: the reference's start at the first START (the
         plant is held at rest there, at its equilibrium pressure, until the first
-        START, as :func:`pfpa_blocks.simulate` starts).
+        START, as :func:`pfpa_blocks.sim.simulate` starts).
     valve : ValveDynamics, optional
         Spool lag and dead band (default: the ideal valve).
     substeps : int
@@ -216,4 +221,4 @@ def default_rig_sensors():
     """The emulated rig's and the FIL's default sensors: the rig's 10-bit ADC on both
     sensors, one tick of conversion delay, no added noise (the firmware's estimator does
     the rest)."""
-    return sensors.SensorSuite(noise_volts=0.0, estimator=None)
+    return SensorSuite(noise_volts=0.0, estimator=None)

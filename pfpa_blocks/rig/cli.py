@@ -1,4 +1,4 @@
-"""``pfpa rig diagnose`` and ``pfpa rig run``: the rig from the command line.
+"""``pfpa rig diagnose`` and ``pfpa rig run``: the rig from the command line (layer ``rig``).
 
 ``pfpa rig diagnose [--port auto|sim|fil|PORT]``
     serial ports seen (and which look like a MEGA), then, on the chosen rig: firmware and
@@ -11,12 +11,12 @@
     when the run was cut short (the log keeps every sample received).
 ``pfpa rig run --controller open --excitation PROGRAM --duration 2 --out square.csv``
     open loop: the valve driven on the board by an excitation program
-    (:mod:`pfpa_blocks.excitation`), given as JSON, ``'{"kind": "square", "amplitude":
+    (:mod:`pfpa_blocks.sim.excitation`), given as JSON, ``'{"kind": "square", "amplitude":
     0.6, "period_s": 1.0}'``, or as a JSON file holding one (a run log's sidecar
     included: its ``excitation`` entry, so a logged experiment can be run again), after
     ``--rest-s`` seconds at rest, vented.
 ``pfpa rig identify --port sim|fil|auto|PORT --out my_rig.json [--seed N]``
-    the identification experiments in the open-loop mode (:mod:`pfpa_blocks.identify_rig`),
+    the identification experiments in the open-loop mode (:mod:`pfpa_blocks.ident.identify_rig`),
     their logs in ``my_rig_logs/``; prints the table (value, 95 % interval, the paper's
     value), writes the rig model file, ``my_rig.report.json``, ``my_rig.report.md`` and the
     measured-vs-model figure ``my_rig.report.png``. On ``sim`` and ``fil`` the simulated
@@ -31,9 +31,9 @@ import math
 import sys
 import time
 
-from ..excitation import excitation_from_dict
-from ..metrics import response_metrics
-from ..params import Trajectory
+from ..sim.excitation import excitation_from_dict
+from ..sim.metrics import response_metrics
+from ..model.params import Trajectory
 from . import connect
 from . import protocol as P
 from .log import firmware_summary
@@ -44,7 +44,7 @@ from .serial_rig import (ParamsRejected, RigError, RigNotFound, RunIncomplete,
 def add_rig_parser(sub):
     """Add the ``rig`` command (with ``diagnose`` and ``run``) to a subparsers object;
     return its own subparsers (``pfpa rig identify`` is added there by
-    :mod:`pfpa_blocks.identify_cli`, which sits above the rig package)."""
+    :mod:`pfpa_blocks.ident.cli`, which sits above the rig package)."""
     p = sub.add_parser("rig", help="the rig: diagnose, run an experiment (board, emulator, FIL)",
                        description=__doc__, formatter_class=argparse.RawDescriptionHelpFormatter)
     rs = p.add_subparsers(dest="rig_command", required=True)

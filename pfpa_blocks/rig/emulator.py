@@ -1,4 +1,5 @@
-"""An emulated rig: :class:`SimulatedRig`, the same API as :class:`~pfpa_blocks.rig.Rig`.
+"""An emulated rig: :class:`SimulatedRig`, the same API as :class:`~pfpa_blocks.rig.Rig`
+(layer ``rig``).
 
 The host side is the real :class:`~pfpa_blocks.rig.serial_rig.Rig`; only the far end of
 the wire differs. :class:`EmulatedFirmware` speaks the firmware's protocol
@@ -8,7 +9,7 @@ host sends is encoded, decoded and CRC-checked exactly as with a board. Each emu
 1 ms tick it does what the firmware does, in the firmware's order: sample the sensors,
 apply the safety limits, run one controller tick, drive the valve, send TELEMETRY, then
 one queued reply. The plant and the controller are the package's sampled-data loop
-(:mod:`pfpa_blocks.sampled`, through :class:`SampledTickModel`); nothing physical is
+(:mod:`pfpa_blocks.sim.sampled`, through :class:`SampledTickModel`); nothing physical is
 written here. The emulated valve takes the command as is (no PWM, no rounding to counts),
 so its TELEMETRY ``valve_counts`` is :data:`~pfpa_blocks.rig.valve_pwm.VALVE_COUNTS_NONE`.
 
@@ -354,8 +355,8 @@ class SimulatedRig(Rig):
         None (default): faster than real time, as fast as possible; 1.0: real time.
     plant, sensors, x0, valve, substeps :
         Passed to :class:`SampledTickModel` (``sensors``, a
-        :class:`~pfpa_blocks.sensors.SensorSuite`, as its ``sensor_suite``; ``valve``: a
-        :class:`~pfpa_blocks.sensors.ValveDynamics`, default the ideal valve;
+        :class:`~pfpa_blocks.control.sensing.SensorSuite`, as its ``sensor_suite``; ``valve``: a
+        :class:`~pfpa_blocks.model.valve.ValveDynamics`, default the ideal valve;
         ``substeps``: RK4 steps per tick, default 4).
     model : TickModel, optional
         Replaces the sampled-data model (tests).

@@ -1,5 +1,5 @@
 """Firmware in the loop: the real firmware ELF in simavr, the package's plant on its pins,
-reachable through a pseudo-terminal exactly like a board.
+reachable through a pseudo-terminal exactly like a board (layer ``rig``).
 
 ::
 
@@ -18,13 +18,13 @@ command (:func:`~pfpa_blocks.rig.valve_pwm.applied_command`, ``(OCR4A/ICR4 - val
 / valve_span``, the documented RC filter and amplifier taken as ideal), advances the
 package's valve + plant one tick
 (:class:`~pfpa_blocks.rig._sampled_adapter.PlantTicker`, the sampled-data loop's plant),
-and converts x and P to codes with a :class:`pfpa_blocks.sensors.SensorSuite` (string
+and converts x and P to codes with a :class:`pfpa_blocks.control.sensing.SensorSuite` (string
 potentiometer, MPX5700GP, the ATmega's ADC; no added noise unless ``FilRig(sensors=...)``
 gives some). The harness throttles simulated time to real time, so the
 firmware's 250 ms heartbeat timeout and the host's heartbeat thread mean what they mean on
 a bench.
 
-Start-up: a bench rig sits vented at x = 0; to compare with :func:`pfpa_blocks.simulate`
+Start-up: a bench rig sits vented at x = 0; to compare with :func:`pfpa_blocks.sim.simulate`
 (which starts at rest on the reference) the plant is held at rest at ``x0`` (default: the
 start of the firmware's default reference, 12.7 mm) with its equilibrium pressure until
 the firmware first drives the valve away from its safe (vent) state, i.e. until the first
@@ -135,7 +135,7 @@ class FilPlant:
     sensors : SensorSuite, optional
         How x and P become the two ADC codes: its potentiometer, pressure sensor, ADC,
         noise voltage and seed, through :meth:`SensorSuite.codes
-        <pfpa_blocks.sensors.SensorSuite.codes>` (default
+        <pfpa_blocks.control.sensing.SensorSuite.codes>` (default
         :func:`~pfpa_blocks.rig._sampled_adapter.default_rig_sensors`: no added noise).
         Its ``estimator`` and ``delay_ticks`` are not used: the firmware estimates, and
         its ADC timing is the delay. Both sensors must be present (the firmware reads codes).
@@ -287,7 +287,7 @@ class FilProcess:
         The simulated plant on the firmware's pins (default: the paper's).
     sensors : SensorSuite, optional
         The sensors' noise (``noise_volts``, ``seed``; e.g.
-        :func:`pfpa_blocks.simulated_logs.realistic_sensors`); its potentiometer, pressure
+        :func:`pfpa_blocks.ident.simulated_logs.realistic_sensors`); its potentiometer, pressure
         sensor and ADC must be the rig's (:func:`fil_sensors`). Default: no added noise,
         the codes the ADC gives of the exact x and P.
     """

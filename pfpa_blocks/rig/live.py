@@ -1,4 +1,4 @@
-"""A live plot of a run, for Jupyter (and any matplotlib backend).
+"""A live plot of a run, for Jupyter (and any matplotlib backend) (layer ``rig``).
 
 ::
 

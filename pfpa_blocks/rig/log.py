@@ -1,4 +1,4 @@
-"""Run logs that lose nothing: every telemetry sample on disk as it arrives.
+"""Run logs that lose nothing: every telemetry sample on disk as it arrives (layer ``rig``).
 
 A run writes two files side by side:
 

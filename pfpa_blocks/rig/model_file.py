@@ -1,4 +1,5 @@
-"""Your own actuator on the firmware: one JSON file for the compiled tables and the host.
+"""Your own actuator on the firmware: one JSON file for the compiled tables and the host
+(layer ``rig``).
 
 The firmware's SMC and PIDSMC run on model terms tabulated per ADC code for one plant and
 one sensor calibration (``firmware/pfpa_rig/model_tables.h``); a parameter set whose
@@ -17,11 +18,11 @@ and, on the host::
     with connect("auto") as rig:
         run = rig.run("pidsmc", Trajectory(), plant=m.plant, **m.calibration)
 
-The file is a JSON object whose keys are :class:`~pfpa_blocks.params.PlantParams` fields
+The file is a JSON object whose keys are :class:`~pfpa_blocks.model.params.PlantParams` fields
 (any subset; the others keep the paper's values) and, optionally, the sensor
 calibration fields of SET_PARAMS (``pos_offset``, ``pos_gain``, ``pres_offset``), e.g.
 ``{"mass": 0.9, "turns": 1.6, "pos_gain": 9.92e-5}``. :func:`write_rig_model` writes one
-(the identification's output, :mod:`pfpa_blocks.identify`); :func:`load_rig_model` reads it
+(the identification's output, :mod:`pfpa_blocks.ident.identify`); :func:`load_rig_model` reads it
 back to the same :class:`RigModel`.
 """
 from __future__ import annotations
@@ -31,7 +32,7 @@ import json
 from dataclasses import dataclass, field
 from pathlib import Path
 
-from ..params import PlantParams
+from ..model.params import PlantParams
 from . import protocol as P
 from .serial_rig import check_set_params
 
@@ -115,7 +116,7 @@ def write_rig_model(path, model: RigModel, fields=None) -> Path:
         Plant and sensor calibration.
     fields : sequence of str, optional
         The PlantParams fields to write (default: those that differ from the paper's
-        :class:`~pfpa_blocks.params.PlantParams` defaults); the calibration is always
+        :class:`~pfpa_blocks.model.params.PlantParams` defaults); the calibration is always
         written.
 
     Returns

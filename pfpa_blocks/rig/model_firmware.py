@@ -1,4 +1,4 @@
-"""The firmware compiled for one rig model file, beside the default build.
+"""The firmware compiled for one rig model file, beside the default build (layer ``rig``).
 
 SMC and PIDSMC on the firmware run on per-ADC-code tables generated for one plant
 (``firmware/tools/gen_model_tables.py``); START refuses any other model. For an identified

@@ -1,8 +1,9 @@
-"""Rig data as a simulation result: the same type as :func:`pfpa_blocks.simulate`.
+"""Rig data as a simulation result: the same type as :func:`pfpa_blocks.sim.simulate`
+(layer ``rig``).
 
-:class:`RigResult` is a :class:`pfpa_blocks.simulate.SimulationResult` (a
+:class:`RigResult` is a :class:`pfpa_blocks.sim.simulate.SimulationResult` (a
 ``ct.TimeResponseData``) with outputs ``x`` [m], ``xd`` [m], ``u`` [-] and ``p`` [Pa,
-absolute], so ``res["x"]``, :func:`pfpa_blocks.metrics.response_metrics`, the tracking
+absolute], so ``res["x"]``, :func:`pfpa_blocks.sim.metrics.response_metrics`, the tracking
 plots and the comparison table work on rig data unchanged. Extra attributes: ``meta``
 (the sidecar), ``stats`` (:class:`~pfpa_blocks.rig.log.LinkStats`), ``flags``, ``seq``,
 ``tick``, ``complete``, ``log_path``.
@@ -11,7 +12,7 @@ from __future__ import annotations
 
 import numpy as np
 
-from ..results import SimulationResult
+from ..sim.results import SimulationResult
 from .log import LinkStats, read_log
 
 #: Output signals of a rig result, in order, in SI.

@@ -1,5 +1,5 @@
 """The host side of the rig: :class:`Rig`, one API for a board, the emulator and the
-firmware in simavr.
+firmware in simavr (layer ``rig``).
 
 ::
 
@@ -29,8 +29,9 @@ import numbers
 import threading
 import time
 
-from .. import __version__, excitation
-from ..params import FilterParams, PlantParams, Trajectory
+from .. import __version__
+from ..sim import excitation
+from ..model.params import FilterParams, PlantParams, Trajectory
 from . import protocol as P
 from .log import LinkStats, RunLog
 from .results import RigResult, rig_result
@@ -176,7 +177,7 @@ def check_open_loop_run(program, values: dict, plant, duration: float) -> dict:
     """Refuse, before START, an open-loop program that would leave the stroke or exceed
     the pressure limit, or that the firmware cannot run.
 
-    :func:`pfpa_blocks.excitation.check_excitation` simulates ``program`` from rest,
+    :func:`pfpa_blocks.sim.excitation.check_excitation` simulates ``program`` from rest,
     vented, on ``plant`` (default the paper's) against the run's limits (SET_PARAMS
     ``x_max``, ``p_max``); the program must fit SET_EXCITATION
     (:func:`~pfpa_blocks.rig.protocol.excitation_fields`, :func:`check_set_excitation`).
@@ -186,11 +187,11 @@ def check_open_loop_run(program, values: dict, plant, duration: float) -> dict:
     -------
     dict
         The log's metadata: ``excitation`` (``program.to_dict()``, read back by
-        :func:`pfpa_blocks.identify.read_experiment`) and ``Ts`` [s].
+        :func:`pfpa_blocks.ident.identify.read_experiment`) and ``Ts`` [s].
     """
     if not isinstance(program, tuple(excitation.EXCITATIONS.values())):
         raise ValueError(f"excitation={program!r} is not a program of "
-                         f"{sorted(excitation.EXCITATIONS)} (pfpa_blocks.excitation)")
+                         f"{sorted(excitation.EXCITATIONS)} (pfpa_blocks.sim.excitation)")
     check_set_excitation(P.excitation_fields(program))
     plant = PlantParams() if plant is None else plant
     excitation.check_excitation(program, plant, duration,
@@ -682,7 +683,7 @@ class Rig:
     def set_excitation(self, program, check: bool = True) -> dict:
         """Upload the OPEN mode's excitation program (only while stopped).
 
-        ``program`` is a program of :data:`pfpa_blocks.excitation.EXCITATIONS` (sent as
+        ``program`` is a program of :data:`pfpa_blocks.sim.excitation.EXCITATIONS` (sent as
         :func:`~pfpa_blocks.rig.protocol.excitation_fields`) or a dict of SET_EXCITATION
         values. Validation and rejection as :meth:`set_params`. Returns the values sent.
         """
@@ -773,9 +774,9 @@ class Rig:
             The sinusoidal reference (default 0.5 Hz, 8.255 mm about 12.7 mm).
         duration : float
             Length [s], in (0, 3600]; ``round(duration * 1000) + 1`` ticks are recorded
-            (t = 0 .. duration, like :func:`pfpa_blocks.simulate`).
+            (t = 0 .. duration, like :func:`pfpa_blocks.sim.simulate`).
         gains, plant, filt : optional
-            Package dataclasses (:class:`~pfpa_blocks.params.PIDSMCGains`, ...)
+            Package dataclasses (:class:`~pfpa_blocks.model.params.PIDSMCGains`, ...)
             translated into SET_PARAMS fields; any field can be overridden by keyword.
             For ``"open"``, ``plant`` is the model :func:`check_open_loop_run` simulates.
         out : path-like, optional

@@ -1,6 +1,7 @@
-"""Closing the loop: a model-based controller on a rig, with one rig model or another.
+"""Closing the loop: a model-based controller on a rig, with one rig model or another
+(layer ``rig``).
 
-The identification (:mod:`pfpa_blocks.identify`) ends with a rig model file; SMC and
+The identification (:mod:`pfpa_blocks.ident.identify`) ends with a rig model file; SMC and
 PIDSMC use it as their model of the plant. :func:`compare_models` runs the same
 controller, reference and gains on the same rig once per model (typically the
 identified one and the paper's) and returns each run's tracking metrics, whatever they
@@ -13,7 +14,7 @@ from __future__ import annotations
 from contextlib import contextmanager
 from pathlib import Path
 
-from ..metrics import response_metrics
+from ..sim.metrics import response_metrics
 from .emulator import SimulatedRig
 from .fil import FilRig
 from .model_file import RigModel, write_rig_model

@@ -1,5 +1,5 @@
 """Byte transports between the host and a rig: a serial port, an in-memory pipe, and a
-fault-injecting wrapper for tests.
+fault-injecting wrapper for tests (layer ``rig``).
 
 A transport moves raw bytes; framing is :mod:`pfpa_blocks.rig.protocol`'s job. Every
 transport has the same three calls, so :class:`~pfpa_blocks.rig.serial_rig.Rig` does not

@@ -1,4 +1,5 @@
-"""What the valve's PWM counts mean: the one decoding of the duty the firmware writes.
+"""What the valve's PWM counts mean: the one decoding of the duty the firmware writes
+(layer ``rig``).
 
 The firmware drives the proportional valve with Timer4's fast PWM (TOP = ICR4 =
 :data:`PWM_TOP`, 10 kHz) and writes ``round((valve_null + valve_span u) TOP)`` counts to

@@ -1,0 +1,765 @@
+"""Identify your own rig: its plant parameters from open-loop logs, with uncertainty
+(layer ``ident``).
+
+The procedure (``docs/identify.md``), on rig logs (:mod:`pfpa_blocks.rig.log`, CSV +
+sidecar) whose sidecar names an ``"identify_role"`` (``static``, ``dynamic``,
+``validation``; see :mod:`pfpa_blocks.ident.simulated_logs`) and in which every experiment
+starts at rest, vented:
+
+a. **Sensor checks** (:func:`sensor_checks`) on the static experiment's rest segments:
+   the position read when vented (its zero), the pressure read when vented (atmosphere)
+   and after a long full fill (the supply pressure, measured, not assumed), and the
+   sensor noise (pooled scatter about each rest mean, at least the quantisation
+   ``LSB/sqrt(12)``), which weights every residual below.
+b. **Static map** (:func:`fit_stiffness_scale`): at each rest with the valve closed the
+   pressure force balances the spring, ``A_F(x) (p - p_atm) = k_s poly(x) x``, which is
+   linear in the stiffness scale ``k_s``: least squares through the origin on the
+   measured (x, p) rest pairs, with its standard error.
+c. **Dynamic fit** (:func:`fit_dynamics`): the discharge coefficients of the fill and
+   vent branches and the damping, by :func:`scipy.optimize.least_squares` on the
+   package's own plant (:func:`pfpa_blocks.sim.openloop.simulate_open_loop`) driven by the
+   *logged* command, residuals in position and pressure divided by their measured
+   noise. The dead time (whole ticks) is profiled: the cost is evaluated for each
+   candidate delay on the fitted simulation and the fit repeated at the best one. When
+   the two branches' coefficients do not differ significantly (|z| < 1.96) the fit is
+   repeated with one shared coefficient (started from the split fit's values, the
+   priors still on the measured supply and stiffness); either way the result says which.
+d. **Uncertainty**: the dynamic fit's covariance is the Newey-West sandwich
+   (:func:`pfpa_blocks.ident.uncertainty.sandwich_covariance`) of the Jacobian at the solution:
+   the scores' long-run covariance per time series (each sensor of each experiment,
+   Bartlett weights, bandwidth ``floor(4 (n/100)^(2/9))``), so residuals that are not
+   white (quantisation without dither) widen the intervals they narrow under
+   ``s^2 (J^T J)^-1``; the prior rows of steps a and b enter with their stated unit
+   variance. The supply's prior standard error is that of a mean of quantised readings
+   (:func:`pfpa_blocks.ident.uncertainty.quantised_mean_se`: the part of the quantisation error
+   that averaging does not remove included). Standard errors, 95 % intervals
+   (``value +/- 1.96 se``), correlations. A parameter is reported *not identified*
+   (with a warning) when its 95 % half-interval exceeds half its value, its
+   correlation with another parameter exceeds 0.99 (rule fixed before any fit), or the
+   fit stopped at one of its bounds.
+e. **Validation** on held-out logs: the normalised fit
+   ``100 (1 - ||y - y_hat|| / ||y - mean(y)||)`` of the position, for the identified
+   model and for the paper's model (:class:`PlantParams` defaults), both with the
+   identified dead time, and a measured-vs-model plot in the manner of the paper's
+   Figure 5 (:meth:`IdentificationResult.plot`).
+
+Entry point: :func:`identify_logs`. Bad data give a ValueError naming what is missing
+(e.g. "no vent-branch data"); a fit that does not converge raises
+:class:`IdentificationError` with its residual; the initial guess is never returned
+silently.
+"""
+from __future__ import annotations
+
+import dataclasses
+import json
+import math
+import warnings
+from dataclasses import dataclass, field
+from pathlib import Path
+
+import numpy as np
+from scipy.optimize import least_squares
+
+from ..model import physics
+from ..sim.excitation import excitation_from_dict
+from ..sim.openloop import OpenLoopError, simulate_open_loop
+from ..model.params import PlantParams
+from ..rig.log import read_log
+from ..rig.model_file import RigModel, write_rig_model
+from ..rig.valve_pwm import has_counts
+from ..sim.sampled import TS_DEFAULT
+from .simulated_logs import ROLES
+from .uncertainty import quantised_mean_se, sandwich_covariance
+
+#: The PlantParams fields the identification determines (and the rig model file holds).
+MODEL_FILE_FIELDS = ("stiffness_scale", "p_tank", "discharge_coefficient", "damping")
+#: z for a two-sided 95 % interval.
+Z95 = 1.959963984540054
+#: Largest dead time tried [ticks].
+MAX_DELAY_TICKS = 5
+#: Rest segments: the valve command constant for at least this long [s] ...
+REST_MIN_S = 0.2
+#: ... of which this last part is averaged [s].
+REST_WINDOW_S = 0.1
+#: A command of at least this size counts as exciting its branch [-].
+BRANCH_MIN_COMMAND = 0.1
+#: Samples of each branch needed for a dynamic fit.
+BRANCH_MIN_SAMPLES = 100
+
+
+class IdentificationError(RuntimeError):
+    """The fit failed (did not converge, or did not move from its initial guess)."""
+
+
+class IdentifiabilityWarning(UserWarning):
+    """A parameter is poorly determined by the data."""
+
+
+@dataclass(frozen=True)
+class Experiment:
+    """One open-loop log, in SI: command ``u`` [-], measured position ``x`` [m] and
+    absolute pressure ``p`` [Pa] at consecutive ticks of ``Ts`` [s]."""
+
+    name: str
+    role: str
+    u: np.ndarray
+    x: np.ndarray
+    p: np.ndarray
+    Ts: float
+    program: object = None
+    path: str = ""
+
+
+def valve_command_of(cols: dict, path) -> np.ndarray:
+    """The command [-] the valve saw at each logged tick: the log's ``u_valve`` (the host
+    decoded the PWM counts with the run's ``valve_null``/``valve_span`` as it logged them)
+    where the rig logs counts, else the logged ``u`` (a rig whose valve takes u as is)."""
+    if not has_counts(cols["valve_counts"]):
+        return cols["u"].copy()
+    missing = int(np.sum(~np.isfinite(cols["u_valve"])))
+    if missing:
+        raise ValueError(f"{path}: the log has PWM counts but no u_valve in {missing} rows; "
+                         "u_valve is the command the valve saw")
+    return cols["u_valve"].copy()
+
+
+def read_experiment(path, role: str | None = None) -> Experiment:
+    """Read one rig log for identification. The command of a dynamic or validation
+    experiment is the one the valve saw (:func:`valve_command_of`: the log's ``u_valve``
+    where the rig logs PWM counts); a static experiment keeps the logged command, whose
+    levels mark its rests.
+
+    Raises
+    ------
+    ValueError
+        If the log is incomplete, has missing ticks (the command sequence must be whole,
+        from run tick 0), has no role (pass ``role``) among
+        :data:`pfpa_blocks.ident.simulated_logs.ROLES`, or has PWM counts without the command
+        they decode to (``u_valve``).
+    """
+    cols, meta = read_log(path, allow_incomplete=False)
+    role = meta.get("identify_role") if role is None else role
+    if role not in ROLES:
+        raise ValueError(f"{path}: identify_role={role!r} is not one of {list(ROLES)}; "
+                         "pass role= or write it in the sidecar")
+    tick = cols["tick"]
+    if len(tick) < 2:
+        raise ValueError(f"{path}: {len(tick)} samples; an experiment needs at least 2")
+    gaps = np.flatnonzero(np.diff(tick) != 1)
+    if gaps.size:
+        raise ValueError(f"{path}: ticks are not consecutive ({gaps.size} gaps, first after "
+                         f"tick {int(tick[gaps[0]])}); the logged command must be whole")
+    Ts = float(meta.get("Ts", TS_DEFAULT))
+    # frames lost right after START leave no gap between rows: the log then starts at run
+    # tick k > 0 (t_s = k Ts), where the plant has left rest, and the fit starts at rest
+    t0 = float(cols["t_s"][0])
+    if abs(t0) > 0.5 * Ts:
+        raise ValueError(f"{path}: the log starts {t0:.3f} s after START (its first "
+                         f"{round(t0 / Ts)} ticks are missing); an experiment is simulated "
+                         "from rest at START, so its log must start at run tick 0")
+    program = excitation_from_dict(meta["excitation"]) if "excitation" in meta else None
+    # a static experiment's rests are found by the program's levels (u = 0: closed) and
+    # its command is never simulated; the others are simulated with what the valve saw
+    u = cols["u"].copy() if role == "static" else valve_command_of(cols, path)
+    return Experiment(str(meta.get("experiment") or Path(path).stem), role, u,
+                      cols["x_mm"] * 1e-3, cols["p_kpa"] * 1e3, Ts, program, str(path))
+
+
+# --- a. sensor checks ------------------------------------------------------------------
+
+@dataclass(frozen=True)
+class RestSegment:
+    """The end of a run of constant command: the command held [-], mean position [m]
+    and pressure [Pa], and their tick-to-tick scatter ``std(diff(y)) / sqrt(2)``."""
+
+    u: float
+    x: float
+    p: float
+    x_step: float
+    p_step: float
+    n: int
+
+
+def _step_scatter(y) -> float:
+    """White-noise standard deviation from successive differences."""
+    return float(np.std(np.diff(y), ddof=1) / math.sqrt(2.0))
+
+
+def rest_segments(exp: Experiment) -> list:
+    """The rest segments of an experiment: runs of constant command lasting at least
+    :data:`REST_MIN_S`, averaged over their last :data:`REST_WINDOW_S`."""
+    n_min = int(round(REST_MIN_S / exp.Ts))
+    n_win = int(round(REST_WINDOW_S / exp.Ts))
+    edges = np.r_[0, np.flatnonzero(np.diff(exp.u) != 0.0) + 1, len(exp.u)]
+    out = []
+    for a, b in zip(edges[:-1], edges[1:]):
+        if b - a >= n_min:
+            sl = slice(b - n_win, b)
+            out.append(RestSegment(float(exp.u[a]), float(np.mean(exp.x[sl])),
+                                   float(np.mean(exp.p[sl])), _step_scatter(exp.x[sl]),
+                                   _step_scatter(exp.p[sl]), n_win))
+    return out
+
+
+def _lsb(values) -> float:
+    """The sensor's resolution seen in its readings: the smallest step between distinct
+    values (rounded to 1e-9 of the range, the CSV's precision)."""
+    v = np.unique(np.round(np.asarray(values), 12))
+    steps = np.diff(v)
+    steps = steps[steps > 1e-9 * max(np.ptp(v), 1e-30)]
+    return float(np.min(steps)) if steps.size else 0.0
+
+
+@dataclass(frozen=True)
+class SensorCheck:
+    """What the rest segments say about the sensors and the supply.
+
+    Attributes
+    ----------
+    position_zero : float
+        Position read when vented at rest [m] (0 for a zeroed potentiometer, up to half
+        a code of quantisation).
+    p_atm_read : float
+        Pressure read when vented [Pa abs].
+    p_supply : float
+        Pressure read at rest after a long full fill [Pa abs]: the supply pressure.
+    p_supply_se : float
+        Its standard error [Pa]: the mean of quantised readings
+        (:func:`pfpa_blocks.ident.uncertainty.quantised_mean_se`, with the pooled rms scatter of
+        the rests), the part quantisation does not average away included.
+    sigma_x, sigma_p : float
+        Noise standard deviations of the position [m] and pressure [Pa] readings.
+    lsb_x, lsb_p : float
+        Their resolutions [m], [Pa].
+    rest : list of RestSegment
+        The rest segments with the valve closed (for the static map).
+    """
+
+    position_zero: float
+    p_atm_read: float
+    p_supply: float
+    p_supply_se: float
+    sigma_x: float
+    sigma_p: float
+    lsb_x: float
+    lsb_p: float
+    rest: list = field(default_factory=list)
+
+
+def sensor_checks(static: list) -> SensorCheck:
+    """Sensor checks from the static experiments' rest segments.
+
+    Raises
+    ------
+    ValueError
+        Naming what is missing: a vented rest (``u = -1``), a full-fill rest (``u = +1``),
+        or rest segments with the valve closed (``u = 0``).
+    """
+    segs = [s for e in static for s in rest_segments(e)]
+    vented = [s for s in segs if s.u <= -1.0]
+    filled = [s for s in segs if s.u >= 1.0]
+    closed = [s for s in segs if s.u == 0.0]
+    if not vented:
+        raise ValueError("no vented rest data: the static experiment needs u = -1 held for "
+                         f">= {REST_MIN_S} s (position zero, atmospheric reading)")
+    if not filled:
+        raise ValueError("no supply-pressure data: the static experiment needs u = +1 held "
+                         f"for >= {REST_MIN_S} s (the supply pressure at rest)")
+    if len(closed) < 3:
+        raise ValueError(f"no static-map data: {len(closed)} rest segments with the valve "
+                         "closed (u = 0); need at least 3 at different pressures")
+    xs = np.concatenate([e.x for e in static])
+    ps = np.concatenate([e.p for e in static])
+    lsb_x, lsb_p = _lsb(xs), _lsb(ps)
+    zero = float(np.mean([s.x for s in vented]))
+    # noise: the median over rests of the tick-to-tick scatter (a slow drift of a rest
+    # that has not quite settled cancels in the differences), away from the position
+    # sensor's clipped zero, and at least the quantisation
+    away = [s for s in segs if s.x > zero + 3 * lsb_x]
+    sigma_x = float(np.median([s.x_step for s in away])) if away else 0.0
+    sigma_p = float(np.median([s.p_step for s in segs]))
+    sigma_x = max(sigma_x, lsb_x / math.sqrt(12.0))
+    sigma_p = max(sigma_p, lsb_p / math.sqrt(12.0))
+    # the supply's error: the rms scatter is the phase average the quantisation theory
+    # needs (a median over few rests is not, when most rests read one code); the
+    # full-fill rests all read the one supply, so the noise averages over all their
+    # readings and the quantisation's non-averaging part counts once
+    scatter_p = math.sqrt(float(np.mean([s.p_step ** 2 for s in segs])))
+    n_p = sum(s.n for s in filled)
+    p_se = quantised_mean_se(scatter_p, lsb_p, n_p) if lsb_p > 0 \
+        else scatter_p / math.sqrt(n_p)
+    return SensorCheck(zero, float(np.mean([s.p for s in vented])),
+                       float(np.mean([s.p for s in filled])), p_se, sigma_x, sigma_p, lsb_x,
+                       lsb_p, closed + filled)
+
+
+# --- b. static map ---------------------------------------------------------------------
+
+def fit_stiffness_scale(rest: list, plant: PlantParams) -> tuple[float, float]:
+    """Stiffness scale k_s [N/m] and its standard error from rest (x, p) pairs.
+
+    ``A_F(x) (p - p_atm) = k_s poly(x) x`` at each rest (valve closed, or open with no
+    flow): least squares through the origin, ``k_s = sum(F s) / sum(s^2)`` with
+    ``F`` :func:`pfpa_blocks.model.physics.actuator_force` and ``s`` the spring force of a unit
+    scale, :func:`pfpa_blocks.model.physics.spring_force`.
+    """
+    x = np.array([r.x for r in rest])
+    p = np.array([r.p for r in rest])
+    F = physics.actuator_force(x, p, plant)
+    s = physics.spring_force(x, plant.replace(stiffness_scale=1.0))
+    ks = float(np.sum(F * s) / np.sum(s * s))
+    dof = max(len(x) - 1, 1)
+    se = math.sqrt(float(np.sum((F - ks * s) ** 2)) / dof / float(np.sum(s * s)))
+    return ks, se
+
+
+# --- c. dynamic fit --------------------------------------------------------------------
+
+def _delayed(y: np.ndarray, d: int) -> np.ndarray:
+    """``y`` seen ``d`` ticks late (the first value held before)."""
+    return y if d == 0 else np.r_[np.full(d, y[0]), y[:-d]]
+
+
+def _nominal(base: PlantParams, name: str) -> float:
+    """The base value of a fitted quantity (the fit works on multipliers of it)."""
+    return base.discharge_coefficient if name.startswith("discharge") else getattr(base, name)
+
+
+def _branch_plants(base: PlantParams, names, theta):
+    """(fill, vent) parameter sets for fit multipliers ``theta`` on ``names``."""
+    vals = dict(zip(names, np.asarray(theta) * [_nominal(base, n) for n in names]))
+    c_fill = vals.pop("discharge_fill", vals.pop("discharge_coefficient", None))
+    c_vent = vals.pop("discharge_vent", c_fill)
+    fill = base.replace(discharge_coefficient=float(c_fill),
+                        **{k: float(v) for k, v in vals.items()})
+    return fill, fill.replace(discharge_coefficient=float(c_vent))
+
+
+def _bounds(base: PlantParams, names) -> tuple:
+    """Multiplier bounds: coefficients in (0, 1], the supply above the atmosphere."""
+    lo = [1.01 * base.p_atm / base.p_tank if n == "p_tank" else 0.1 for n in names]
+    hi = [1.0 / base.discharge_coefficient if n.startswith("discharge") else 10.0
+          for n in names]
+    return np.array(lo), np.array(hi)
+
+
+def predict(exp: Experiment, plant: PlantParams, vent_plant: PlantParams | None = None,
+            delay: int = 0):
+    """Model position [m] and pressure [Pa] for an experiment's logged command, from rest
+    vented, seen ``delay`` ticks late."""
+    run = simulate_open_loop(exp.u, plant, x0=0.0, p0=plant.p_atm, vent_plant=vent_plant,
+                             Ts=exp.Ts, integrator="LSODA")
+    return _delayed(run.x, delay), _delayed(run.p, delay)
+
+
+def _check_branches(dynamic: list) -> None:
+    u = np.concatenate([e.u for e in dynamic])
+    for name, count in (("fill", int(np.sum(u >= BRANCH_MIN_COMMAND))),
+                        ("vent", int(np.sum(u <= -BRANCH_MIN_COMMAND)))):
+        if count < BRANCH_MIN_SAMPLES:
+            raise ValueError(f"no {name}-branch data: {count} dynamic samples with "
+                             f"{'u >= ' if name == 'fill' else 'u <= -'}{BRANCH_MIN_COMMAND}; "
+                             f"need at least {BRANCH_MIN_SAMPLES}")
+
+
+@dataclass
+class DynamicFit:
+    """The dynamic fit's outcome: parameter names, values and covariance, dead time,
+    the least-squares solution and the weighted residual's rms (1 when the model
+    explains the data down to the sensor noise)."""
+
+    names: list
+    values: np.ndarray
+    cov: np.ndarray
+    delay: int
+    residual_rms: float
+    nfev: int
+    delay_costs: dict
+    at_bound: list = field(default_factory=list)
+
+
+def fit_dynamics(dynamic: list, base: PlantParams, sigma_x: float, sigma_p: float,
+                 x_floor: float, split: bool = True, delay: int | None = None,
+                 priors: dict | None = None, max_nfev: int = 60,
+                 start: dict | None = None) -> DynamicFit:
+    """Fit discharge coefficient(s) and damping to the dynamic experiments.
+
+    Parameters
+    ----------
+    dynamic : list of Experiment
+    base : PlantParams
+        Everything else (stiffness scale, supply pressure: from steps a and b); its
+        discharge coefficient and damping are the initial guess.
+    sigma_x, sigma_p : float
+        Sensor noise [m], [Pa]: each residual is divided by it.
+    x_floor : float
+        Position readings at or below this [m] are left out (the potentiometer's
+        clipped zero biases them).
+    split : bool
+        Fit the fill and vent coefficients separately.
+    delay : int, optional
+        Dead time [ticks]; None profiles 0 to :data:`MAX_DELAY_TICKS`.
+    priors : dict, optional
+        ``name -> standard error`` of PlantParams fields measured by the earlier steps
+        (their values are ``base``'s): fitted too, each with the residual
+        ``(value - measured) / se``, so that their uncertainty reaches the others'.
+    start : dict, optional
+        ``name -> value`` where the search starts for fitted quantities (default:
+        ``base``'s values). Only the start: the priors stay centred on ``base``.
+    """
+    _check_branches(dynamic)
+    priors = {} if priors is None else dict(priors)
+    names = (["discharge_fill", "discharge_vent"] if split else ["discharge_coefficient"]) \
+        + ["damping"] + list(priors)
+    nominal = np.array([_nominal(base, k) for k in names])
+    prior_idx = [names.index(k) for k in priors]
+    prior_scale = np.array([nominal[i] / priors[k] for i, k in zip(prior_idx, priors)])
+    masks = [e.x > x_floor for e in dynamic]
+    # the residual vector as residual_parts lays it out: per experiment its position rows
+    # (masked), then its pressure rows, one time series each; the prior rows last
+    lengths = [n for e, m in zip(dynamic, masks) for n in (int(np.sum(m)), len(e.p))]
+
+    def residual_parts(theta, d_list):
+        fill, vent = _branch_plants(base, names, theta)
+        out = {d: [] for d in d_list}
+        for e, m in zip(dynamic, masks):
+            run = simulate_open_loop(e.u, fill, x0=0.0, p0=fill.p_atm, vent_plant=vent,
+                                     Ts=e.Ts, integrator="LSODA")
+            for d in d_list:
+                out[d] += [((e.x - _delayed(run.x, d)) / sigma_x)[m],
+                           (e.p - _delayed(run.p, d)) / sigma_p]
+        prior_res = (np.asarray(theta)[prior_idx] - 1.0) * prior_scale
+        return {d: np.concatenate(v + [prior_res]) for d, v in out.items()}
+
+    def solve(theta0, d):
+        try:
+            sol = least_squares(lambda th: residual_parts(th, [d])[d], theta0,
+                                bounds=_bounds(base, names), diff_step=1e-4,
+                                x_scale=1.0, max_nfev=max_nfev)
+        except (OpenLoopError, ValueError) as exc:
+            raise IdentificationError(f"the dynamic fit failed while simulating: {exc}") from exc
+        rms = float(np.sqrt(np.mean(sol.fun ** 2)))
+        if sol.status <= 0:
+            raise IdentificationError(f"the dynamic fit did not converge ({sol.message}); "
+                                      f"weighted residual rms {rms:.3g} after {sol.nfev} "
+                                      "evaluations")
+        if np.allclose(sol.x, theta0, rtol=1e-9, atol=0.0):
+            raise IdentificationError("the dynamic fit did not move from its initial guess "
+                                      f"(weighted residual rms {rms:.3g}); the data do not "
+                                      "constrain the parameters")
+        return sol, rms
+
+    start = {} if start is None else start
+    theta = np.array([start.get(k, v) for k, v in zip(names, nominal)]) / nominal
+    d = 0 if delay is None else int(delay)
+    sol, rms = solve(theta, d)
+    costs = {}
+    if delay is None:
+        parts = residual_parts(sol.x, list(range(MAX_DELAY_TICKS + 1)))
+        costs = {k: float(np.sum(v ** 2)) for k, v in parts.items()}
+        best = min(costs, key=costs.get)
+        if best != d:
+            d = best
+            sol, rms = solve(sol.x, d)
+    # the time series of the residual vector (see lengths); the prior rows have unit
+    # variance
+    edges = np.cumsum([0] + lengths)
+    streams = [slice(a, b) for a, b in zip(edges[:-1], edges[1:])]
+    cov_theta = sandwich_covariance(sol.jac, sol.fun, streams,
+                                    known=slice(int(edges[-1]), None))
+    return DynamicFit(names, sol.x * nominal, cov_theta * np.outer(nominal, nominal), d, rms,
+                      int(sol.nfev), costs,
+                      [k for k, a in zip(names, sol.active_mask) if a != 0])
+
+
+# --- d./e. the result ------------------------------------------------------------------
+
+#: Display units and the paper's value of each identified quantity.
+_UNITS = {"stiffness_scale": "N/m", "p_tank": "Pa", "discharge_coefficient": "-",
+          "discharge_fill": "-", "discharge_vent": "-", "damping": "N s/m",
+          "dead_time": "s"}
+
+
+@dataclass(frozen=True)
+class Estimate:
+    """One identified parameter: value, standard error, the paper's value."""
+
+    name: str
+    value: float
+    se: float
+    paper: float
+    identified: bool = True
+
+    @property
+    def interval(self) -> tuple:
+        """95 % interval ``value +/- 1.96 se``."""
+        return (self.value - Z95 * self.se, self.value + Z95 * self.se)
+
+    @property
+    def unit(self) -> str:
+        return _UNITS.get(self.name, "")
+
+
+def normalised_fit(y, y_hat) -> float:
+    """``100 (1 - ||y - y_hat|| / ||y - mean(y)||)`` [%]."""
+    y, y_hat = np.asarray(y, float), np.asarray(y_hat, float)
+    return float(100.0 * (1.0 - np.linalg.norm(y - y_hat) / np.linalg.norm(y - np.mean(y))))
+
+
+@dataclass
+class IdentificationResult:
+    """What :func:`identify_logs` found.
+
+    Attributes
+    ----------
+    plant : PlantParams
+        The identified plant (the paper's values for everything not identified; one
+        discharge coefficient: the shared one, or, when the branches differ, their
+        inverse-variance weighted mean -- see ``branches_differ``).
+    estimates : dict of Estimate
+        By name: ``stiffness_scale``, ``p_tank``, ``discharge_coefficient`` (or
+        ``discharge_fill`` and ``discharge_vent``), ``damping``; plus ``dead_time``.
+    correlations : dict
+        ``(name_i, name_j) -> r`` among the dynamic fit's parameters.
+    branches_differ : bool
+        Whether the fill and vent coefficients differ significantly (and ``branch_z``,
+        the z statistic of their difference).
+    sensors : SensorCheck
+    validation : dict
+        Per held-out experiment: ``fit_identified`` and ``fit_paper`` (position, %),
+        and the pressure's fits.
+    warnings : list of str
+    """
+
+    plant: PlantParams
+    estimates: dict
+    correlations: dict
+    branches_differ: bool
+    branch_z: float
+    fill_plant: PlantParams
+    vent_plant: PlantParams
+    delay_ticks: int
+    sensors: object
+    residual_rms: float
+    validation: dict
+    experiments: list
+    warnings: list = field(default_factory=list)
+
+    def rows(self) -> list:
+        """One dict per estimate: name, unit, value, se, ci_low, ci_high, paper,
+        identified."""
+        out = []
+        for e in self.estimates.values():
+            lo, hi = e.interval
+            out.append({"name": e.name, "unit": e.unit, "value": e.value, "se": e.se,
+                        "ci_low": lo, "ci_high": hi, "paper": e.paper,
+                        "identified": bool(e.identified)})
+        return out
+
+    def table(self) -> str:
+        """Markdown table: value, 95 % interval and the paper's value per parameter."""
+        lines = ["| parameter | unit | value | 95 % interval | paper | identified |",
+                 "|---|---|---|---|---|---|"]
+        for r in self.rows():
+            interval = "whole ticks, profiled" if r["name"] == "dead_time" \
+                else f"[{r['ci_low']:.5g}, {r['ci_high']:.5g}]"
+            lines.append(f"| {r['name']} | {r['unit']} | {r['value']:.5g} | {interval} | "
+                         f"{r['paper']:.5g} | {'yes' if r['identified'] else 'NO'} |")
+        for name, v in self.validation.items():
+            lines.append(f"\nvalidation `{name}`: position fit {v['fit_identified']:.1f} % "
+                         f"(paper's model {v['fit_paper']:.1f} %), pressure fit "
+                         f"{v['p_fit_identified']:.1f} % (paper's {v['p_fit_paper']:.1f} %)")
+        lines.append(f"\nfill/vent discharge coefficients "
+                     f"{'differ' if self.branches_differ else 'agree'} (z = {self.branch_z:.2f}); "
+                     f"weighted residual rms {self.residual_rms:.3f}")
+        return "\n".join(lines)
+
+    def model_dict(self) -> dict:
+        """The rig model file's content (:func:`pfpa_blocks.rig.model_file.load_rig_model`):
+        the identified PlantParams fields."""
+        return {n: getattr(self.plant, n) for n in MODEL_FILE_FIELDS}
+
+    @property
+    def model(self) -> RigModel:
+        """The identified rig model (its ``.plant``: :attr:`plant`; the sensor
+        calibration: the defaults)."""
+        return RigModel(plant=self.plant, source="identification")
+
+    def write_model(self, path) -> Path:
+        """Write the rig model file (JSON, :func:`pfpa_blocks.rig.model_file.write_rig_model`)
+        and, beside it, ``<stem>.report.json`` with the table's numbers, correlations,
+        validation and warnings."""
+        path = write_rig_model(path, self.model, fields=MODEL_FILE_FIELDS)
+        report = {"estimates": self.rows(), "dead_time_ticks": self.delay_ticks,
+                  "branches_differ": self.branches_differ, "branch_z": self.branch_z,
+                  "correlations": {f"{a}/{b}": r for (a, b), r in self.correlations.items()},
+                  "validation": self.validation, "warnings": self.warnings,
+                  "residual_rms": self.residual_rms,
+                  "logs": [e.path for e in self.experiments]}
+        path.with_name(path.stem + ".report.json").write_text(json.dumps(report, indent=2) + "\n")
+        return path
+
+    def plot(self, name: str | None = None, ax=None):
+        """Measured vs model on a held-out experiment (the paper's Figure 5): command,
+        position (measured, identified model, paper's model) and pressure. Returns the
+        figure."""
+        import matplotlib.pyplot as plt  # plotting is optional for the package
+
+        held = [e for e in self.experiments if e.role == "validation"]
+        if not held:
+            raise ValueError("no validation experiment to plot")
+        exp = held[0] if name is None else next(e for e in held if e.name == name)
+        t = np.arange(len(exp.u)) * exp.Ts
+        xi, pi = predict(exp, self.fill_plant, self.vent_plant, self.delay_ticks)
+        xp, pp = predict(exp, PlantParams(), None, self.delay_ticks)
+        fig, axes = plt.subplots(3, 1, sharex=True, figsize=(7, 6),
+                                 gridspec_kw={"height_ratios": [1, 2, 2]})
+        axes[0].step(t, exp.u, where="post", color="k", lw=0.8)
+        axes[0].set_ylabel("u [-]")
+        v = self.validation[exp.name]
+        axes[1].plot(t, exp.x * 1e3, ".", ms=1.5, color="0.5", label="measured")
+        axes[1].plot(t, xi * 1e3, label=f"identified ({v['fit_identified']:.1f} %)")
+        axes[1].plot(t, xp * 1e3, "--", label=f"paper's model ({v['fit_paper']:.1f} %)")
+        axes[1].set_ylabel("x [mm]")
+        axes[1].legend(loc="best", fontsize=8)
+        axes[2].plot(t, exp.p * 1e-3, ".", ms=1.5, color="0.5")
+        axes[2].plot(t, pi * 1e-3)
+        axes[2].plot(t, pp * 1e-3, "--")
+        axes[2].set_ylabel("p [kPa abs]")
+        axes[2].set_xlabel("t [s]")
+        axes[0].set_title(f"Dynamic simulation vs experiment ({exp.name})")
+        fig.tight_layout()
+        return fig
+
+
+def _flag(name: str, value: float, se: float, worst_corr: float, out: list,
+          at_bound: bool = False) -> bool:
+    """The identification rule of the module docstring (d)."""
+    ok = (math.isfinite(se) and Z95 * se <= 0.5 * abs(value) and worst_corr <= 0.99
+          and not at_bound)
+    if not ok:
+        msg = (f"{name} is not identified by these data (value {value:.4g}, standard error "
+               f"{se:.3g}, largest correlation {worst_corr:.3f}"
+               f"{', at a bound of the fit' if at_bound else ''})")
+        out.append(msg)
+        warnings.warn(msg, IdentifiabilityWarning, stacklevel=3)
+    return bool(ok)
+
+
+def identify_logs(paths, initial: PlantParams | None = None, split: str = "auto",
+                  delay: int | None = None) -> IdentificationResult:
+    """Identify the plant from open-loop rig logs (the module docstring's procedure).
+
+    Parameters
+    ----------
+    paths : sequence of path-like
+        CSV logs with their sidecars; each sidecar's ``identify_role`` says whether it is
+        ``static`` (staircase: sensor checks and static map), ``dynamic`` (fitted) or
+        ``validation`` (held out).
+    initial : PlantParams, optional
+        Initial guess and every parameter not identified (default: the paper's).
+    split : {"auto", "always", "never"}
+        Fill and vent discharge coefficients: apart when they differ significantly
+        (``auto``), always apart, or one shared.
+    delay : int, optional
+        Dead time [ticks]; None: profiled.
+
+    Returns
+    -------
+    IdentificationResult
+    """
+    if split not in ("auto", "always", "never"):
+        raise ValueError(f"split={split!r} is not one of ['auto', 'always', 'never']")
+    initial = PlantParams() if initial is None else initial
+    exps = [read_experiment(p) for p in paths]
+    by_role = {r: [e for e in exps if e.role == r] for r in ROLES}
+    if not by_role["static"]:
+        raise ValueError("no static experiment (identify_role='static': a staircase with "
+                         "vented, full-fill and closed-valve rests)")
+    if not by_role["dynamic"]:
+        raise ValueError("no dynamic experiment (identify_role='dynamic': square wave, PRBS)")
+    notes: list = []
+
+    # a. sensor checks
+    sc = sensor_checks(by_role["static"])
+    if abs(sc.position_zero) > 2 * sc.lsb_x:
+        notes.append(f"position reads {sc.position_zero * 1e3:.3f} mm when vented "
+                     f"(more than 2 codes): check the potentiometer's zero")
+    if abs(sc.p_atm_read - initial.p_atm) > 3 * sc.lsb_p:
+        notes.append(f"pressure reads {sc.p_atm_read * 1e-3:.2f} kPa when vented, "
+                     f"{initial.p_atm * 1e-3:.2f} kPa expected: check the sensor offset")
+    for e in exps:
+        if (e.x[0] > sc.position_zero + 3 * sc.lsb_x + 5 * sc.sigma_x
+                or e.p[0] > sc.p_atm_read + 3 * sc.lsb_p + 5 * sc.sigma_p):
+            raise ValueError(f"{e.name}: does not start at rest vented (x = "
+                             f"{e.x[0] * 1e3:.3f} mm, p = {e.p[0] * 1e-3:.2f} kPa)")
+    base = initial.replace(p_tank=sc.p_supply)
+
+    # b. static map
+    ks, ks_se = fit_stiffness_scale(sc.rest, base)
+    base = base.replace(stiffness_scale=ks)
+
+    # c. dynamic fit (the measured supply and stiffness refined with their priors)
+    x_floor = sc.position_zero + 3 * sc.lsb_x
+    priors = {"stiffness_scale": ks_se, "p_tank": sc.p_supply_se}
+    fit = fit_dynamics(by_role["dynamic"], base, sc.sigma_x, sc.sigma_p, x_floor,
+                       split=split != "never", delay=delay, priors=priors)
+    z = 0.0
+    if split != "never":
+        var = fit.cov[0, 0] + fit.cov[1, 1] - 2 * fit.cov[0, 1]
+        z = float((fit.values[0] - fit.values[1]) / math.sqrt(var)) if var > 0 else math.inf
+        if split == "auto" and abs(z) < Z95:
+            # the shared fit starts where the split one ended; its priors stay on the
+            # measured values (base), else the dynamic data would count twice
+            start = dict(zip(fit.names[2:], fit.values[2:]),
+                         discharge_coefficient=float(np.mean(fit.values[:2])))
+            fit = fit_dynamics(by_role["dynamic"], base, sc.sigma_x, sc.sigma_p, x_floor,
+                               split=False, delay=fit.delay, priors=priors, start=start)
+    differ = "discharge_fill" in fit.names
+    se = np.sqrt(np.diag(fit.cov))
+    corr = fit.cov / np.outer(se, se) if np.all(se > 0) and np.all(np.isfinite(se)) \
+        else np.eye(len(se))
+    if fit.residual_rms > 2.0:
+        notes.append(f"weighted residual rms {fit.residual_rms:.2f} (1 = sensor noise): the "
+                     "model does not explain the data down to the noise")
+
+    plant_fill, vent_plant = _branch_plants(
+        base, fit.names, fit.values / [_nominal(base, n) for n in fit.names])
+    if differ:
+        w = 1.0 / np.array([fit.cov[0, 0], fit.cov[1, 1]])
+        c_plant = float(np.sum(w * fit.values[:2]) / np.sum(w))
+        notes.append(f"fill ({plant_fill.discharge_coefficient:.4f}) and vent "
+                     f"({vent_plant.discharge_coefficient:.4f}) discharge coefficients differ "
+                     f"(z = {z:.1f}); the rig model file holds one: {c_plant:.4f}")
+        plant = plant_fill.replace(discharge_coefficient=c_plant)
+    else:
+        plant = plant_fill
+
+    paper = PlantParams()
+    estimates = {}
+    for i, name in enumerate(fit.names):
+        others = [abs(corr[i, j]) for j in range(len(fit.names)) if j != i]
+        estimates[name] = Estimate(name, float(fit.values[i]), float(se[i]),
+                                   _nominal(paper, name),
+                                   _flag(name, float(fit.values[i]), float(se[i]),
+                                         max(others, default=0.0), notes,
+                                         name in fit.at_bound))
+    estimates["dead_time"] = Estimate("dead_time", fit.delay * TS_DEFAULT, 0.0, 0.0)
+    correlations = {(a, b): float(corr[i, j]) for i, a in enumerate(fit.names)
+                    for j, b in enumerate(fit.names) if j > i}
+
+    # e. validation
+    validation = {}
+    for e in by_role["validation"]:
+        xi, pi = predict(e, plant_fill, vent_plant, fit.delay)
+        xp, pp = predict(e, paper, None, fit.delay)
+        validation[e.name] = {"fit_identified": normalised_fit(e.x, xi),
+                              "fit_paper": normalised_fit(e.x, xp),
+                              "p_fit_identified": normalised_fit(e.p, pi),
+                              "p_fit_paper": normalised_fit(e.p, pp)}
+    if not validation:
+        notes.append("no validation experiment (identify_role='validation'): the model is "
+                     "not checked on held-out data")
+    return IdentificationResult(plant, estimates, correlations, differ, z, plant_fill,
+                                vent_plant, fit.delay, sc, fit.residual_rms,
+                                validation, exps, notes)

@@ -1,0 +1,96 @@
+"""The proportional valve's spool: first-order lag and a dead band around the null
+(layer ``model``).
+
+:class:`ValveDynamics` -- spool dynamics (first-order lag, default 5 ms: the Enfield
+LS-V05s' spool is not characterised in the paper; a stated choice) and a dead band
+around the null (default 5 % of the command range, chosen), as a python-control block
+(:func:`valve_block`) that replaces the ideal :func:`pfpa_blocks.model.blocks.valve` in
+:func:`pfpa_blocks.closed_loop` (``replace={"valve": valve_block(...)}``) and in the
+sampled-data loop. The flow is :func:`pfpa_blocks.model.physics.valve_mass_flow` at the
+dead-banded opening.
+"""
+from __future__ import annotations
+
+from dataclasses import dataclass
+
+import control as ct
+import numpy as np
+
+from . import physics
+from .numeric import as_float as _num, clip as _clip, maximum as _maximum, sign as _sign
+from .params import PlantParams, check_range as _check
+
+
+@dataclass(frozen=True)
+class ValveDynamics:
+    """Proportional valve spool: first-order lag and a dead band around the null.
+
+    The spool position ``y`` follows the command, ``tau dy/dt = sat(u) - y``; the
+    opening is ``sign(y) max(|y| - deadband, 0) / (1 - deadband)`` (a closed centre of
+    width ``deadband`` either side, full opening at ``|y| = 1``).
+
+    Parameters
+    ----------
+    tau : float
+        Spool time constant [s] (default 5 ms; chosen, the paper is silent), >= 0
+        (0: no lag).
+    deadband : float
+        Half-width of the closed centre as a fraction of full command (default 0.05;
+        chosen), in [0, 1).
+    """
+
+    tau: float = 5e-3
+    deadband: float = 0.05
+
+    def __post_init__(self):
+        _check("tau", self.tau, 0.0, None, low_open=False)
+        _check("deadband", self.deadband, 0.0, 1.0, low_open=False)
+
+
+def spool_rate(u, y, tau: float):
+    """Spool velocity dy/dt = (sat(u) - y) / tau [1/s] (first-order lag, tau [s] > 0)."""
+    return (min(max(u, -1.0), 1.0) - y) / tau
+
+
+def deadband_opening(y, deadband: float):
+    """Normalised opening for spool position(s) y: ``sign(y) max(|y|-d, 0)/(1-d)``."""
+    y = _clip(_num(y), -1.0, 1.0)
+    return _sign(y) * _maximum(abs(y) - deadband, 0.0) / (1.0 - deadband)
+
+
+def valve_block(dyn: ValveDynamics | None = None, params: PlantParams | None = None,
+                name: str = "valve") -> ct.NonlinearIOSystem:
+    """The 5/3 valve with spool lag and dead band, as a python-control block.
+
+    Same signals as :func:`pfpa_blocks.model.blocks.valve` (inputs ``u``, ``p``; output
+    ``mdot``) plus a state ``spool`` [-] when ``tau > 0``, so it replaces the ideal
+    valve: ``closed_loop(..., replace={"valve": valve_block()})``. The flow is
+    :func:`pfpa_blocks.model.physics.valve_mass_flow` at the dead-banded spool opening.
+    Parameter keys ``"plant"`` and ``"valve_dynamics"``.
+    """
+    dyn = ValveDynamics() if dyn is None else dyn
+    params = PlantParams() if params is None else params
+
+    if dyn.tau > 0:
+        def update(t, state, inputs, prm):
+            return np.array([spool_rate(float(inputs[0]), state[0],
+                                        prm["valve_dynamics"].tau)])
+
+        def output(t, state, inputs, prm):
+            d = prm["valve_dynamics"]
+            opening = deadband_opening(state[0], d.deadband)
+            return np.array([physics.valve_mass_flow(opening, inputs[1], prm["plant"])],
+                            dtype=float)
+
+        return ct.nlsys(update, output, name=name,
+                        params={"plant": params, "valve_dynamics": dyn},
+                        inputs=["u", "p"], outputs=["mdot"], states=["spool"])
+
+    def output_static(t, state, inputs, prm):
+        opening = deadband_opening(inputs[0], prm["valve_dynamics"].deadband)
+        return np.array([physics.valve_mass_flow(opening, inputs[1], prm["plant"])],
+                        dtype=float).reshape(-1)
+
+    return ct.nlsys(None, output_static, name=name,
+                    params={"plant": params, "valve_dynamics": dyn},
+                    inputs=["u", "p"], outputs=["mdot"])
