@@ -34,6 +34,7 @@ void pfpa_decoder_counters(const pfpa_decoder_t *d, uint32_t out[3]) {
 
 static void drop(pfpa_decoder_t *d, uint16_t k) {
     d->need = 0;
+    d->drops++;
     d->n = (uint16_t)(d->n - k);
     d->start = d->n ? (uint16_t)(d->start + k) : 0;
 }
@@ -46,7 +47,12 @@ static uint8_t process(pfpa_decoder_t *d) {
         while (k < d->n && b[k] != PFPA_SYNC0) k++;
         if (k) { d->discarded += k; drop(d, k); b = d->buf + d->start; }
         if (d->n >= 2 && b[1] != PFPA_SYNC1) { d->discarded++; drop(d, 1); continue; }
-        if (d->n < PFPA_HEADER_LEN) return 0;
+        if (d->n < PFPA_HEADER_LEN) {
+            /* the sync is in: nothing is decided before the header is (the next bytes
+             * only wait, pfpa_decoder_push stores them without a call) */
+            if (d->n >= 2) d->need = PFPA_HEADER_LEN;
+            return 0;
+        }
         uint8_t len = b[3];
         if (len > PFPA_MAX_PAYLOAD) { d->length_errors++; d->discarded++; drop(d, 1); continue; }
         uint16_t end = (uint16_t)(PFPA_HEADER_LEN + len + PFPA_CRC_LEN);

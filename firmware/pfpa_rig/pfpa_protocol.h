@@ -35,6 +35,8 @@ typedef struct {
     uint16_t frame_len;
     uint16_t need;              /* the candidate's whole length once its header is in
                                  * (0: not known): until then a new byte only waits */
+    uint8_t drops;              /* +1 whenever bytes leave the candidate's front (the
+                                 * candidate changed): the loop's staleness clock */
     uint32_t discarded, length_errors, crc_errors;
     uint8_t buf[PFPA_DECODER_CAP];
 } pfpa_decoder_t;
@@ -46,6 +48,9 @@ uint8_t pfpa_decoder_feed(pfpa_decoder_t *d, uint8_t byte);
 /* pfpa_decoder_feed with its common case inline: a byte inside a candidate whose header
  * is in (the loop's per-byte cost at line rate). */
 static inline uint8_t pfpa_decoder_push(pfpa_decoder_t *d, uint8_t byte) {
+    /* hunting with nothing buffered: a byte other than the first sync byte is noise (what
+     * pfpa_decoder_feed would drop at once), counted without the call */
+    if (d->n == 0 && byte != PFPA_SYNC0) { d->discarded++; return 0; }
     uint16_t at = (uint16_t)(d->start + d->n);
     if (!d->ready && (uint16_t)(d->n + 1) < d->need && at < PFPA_DECODER_CAP) {
         d->buf[at] = byte;

@@ -30,10 +30,15 @@
 #include "pfpa_rig_hw.h"
 
 #define TICK_OCR 1999u              /* 16 MHz / 8 / 2000 = 1 kHz */
+#define TICK_EXIT_COUNTS 12u        /* Timer1 counts (8 cycles) the interrupt's exit takes at
+                                     * most after its overrun check (disassembly: 32 POPs,
+                                     * 2 OUTs, the stores before them and RETI: ~85 cycles) */
 #define SAFE_U (-1.0f)              /* safe state: full vent */
 #define RX_PER_PASS 64u            /* bytes decoded per loop() pass at most */
-/* TX ring bytes (two telemetry frames, 76 B) before more telemetry */
-#define TX_TELEMETRY_FILL (2u * (PFPA_HEADER_LEN + PFPA_TELEMETRY_LEN + PFPA_CRC_LEN))
+/* The TX ring holds at most PFPA_TX_WINDOW bytes (protocol_gen.h): loop() never runs
+ * during the tick, so what the ring holds when a tick starts is the most the UDRE
+ * interrupt can send, nested, inside it (37 cycles a byte). Frames are staged whole and
+ * copied into the ring as it drains, so a frame longer than the window still goes out. */
 #define LATCHED (PFPA_FLAG_HB_TIMEOUT | PFPA_FLAG_OVERPRESSURE | PFPA_FLAG_POS_RANGE | PFPA_FLAG_OVERRUN)
 
 /* ---- reset cause, kept before anything clears it --------------------------------------- */
@@ -198,36 +203,49 @@ static void out_push(uint8_t type, const void *payload, uint8_t len) {
     oq_head = n;
 }
 
-/* Frame a message into the TX ring (loop() only) if it fits; 0 if not (never waits: the
- * caller keeps the message queued and tries again on a later pass). */
-static uint8_t tx_try_frame(uint8_t type, const uint8_t *payload, uint8_t len) {
-    uint8_t need = (uint8_t)(len + PFPA_HEADER_LEN + PFPA_CRC_LEN);
-    if ((uint8_t)(tx_tail - tx_head - 1) < need) return 0;
-    uint16_t seq = tx_seq++;
-    uint8_t h = tx_head;
-    uint16_t crc = 0xFFFFu;
-    tx_buf[h++] = PFPA_SYNC0;
-    tx_buf[h++] = PFPA_SYNC1;
-    uint8_t hdr[4] = {type, len, (uint8_t)seq, (uint8_t)(seq >> 8)};
-    for (uint8_t i = 0; i < 4; i++) { crc = pfpa_crc16_update(crc, hdr[i]); tx_buf[h++] = hdr[i]; }
-    for (uint8_t i = 0; i < len; i++) { crc = pfpa_crc16_update(crc, payload[i]); tx_buf[h++] = payload[i]; }
-    tx_buf[h++] = (uint8_t)crc;
-    tx_buf[h++] = (uint8_t)(crc >> 8);
+/* The frame being sent (loop() only): framed whole here (sequence number, CRC), then
+ * copied into the TX ring as far as the window allows, on this pass and the next ones. */
+static uint8_t stage[PFPA_HEADER_LEN + PFPA_LINK_STATUS_LEN + PFPA_CRC_LEN];
+static uint8_t stage_len, stage_pos;        /* stage_pos == stage_len: nothing staged */
+typedef char stage_fits_telemetry[(PFPA_TELEMETRY_LEN <= PFPA_LINK_STATUS_LEN) ? 1 : -1];
+
+static void stage_frame(uint8_t type, const void *payload, uint8_t len) {
+    stage_len = (uint8_t)pfpa_frame_encode(type, tx_seq++, (const uint8_t *)payload, len, stage);
+    stage_pos = 0;
+}
+
+/* Copy the staged frame into the TX ring up to the window; 1 once it is all in. */
+static uint8_t tx_feed(void) {
+    uint8_t pos = stage_pos, len = stage_len;
+    if (pos == len) return 1;
+    uint8_t h = tx_head, fill = (uint8_t)(h - tx_tail);
+    if (fill >= PFPA_TX_WINDOW) return 0;
+    uint8_t k = (uint8_t)(PFPA_TX_WINDOW - fill);
+    if (k > (uint8_t)(len - pos)) k = (uint8_t)(len - pos);
+    for (; k; k--) tx_buf[h++] = stage[pos++];
+    stage_pos = pos;
     cli();
     tx_head = h;
     UCSR0B |= _BV(UDRIE0);
     sei();
-    return 1;
+    return pos == len;
 }
 
-/* loop()'s replies (HELLO, ACK, ERROR, LINK_STATUS), framed after the tick's messages as
- * the TX ring makes room. loop() decodes no further frame while this queue is full, so
- * a flood of requests backs up into the RX ring (whose overflow is counted). */
-typedef struct { uint8_t type, len; uint8_t payload[PFPA_LINK_STATUS_LEN]; } reply_t;
-typedef char reply_fits_hello[(PFPA_HELLO_LEN <= PFPA_LINK_STATUS_LEN) ? 1 : -1];
+/* loop()'s replies. HELLO and LINK_STATUS are coalesced: a request while one is pending
+ * is answered by the same reply (LINK_STATUS reads its counters when it is framed). ACKs
+ * (and ERROR UNKNOWN_TYPE) answer one frame each and wait in a small queue; loop()
+ * decodes no further frame while it is full, so a flood of such requests backs up into
+ * the RX ring (whose overflow is counted). Replies are framed within a budget of
+ * PFPA_REPLY_BYTES_PER_TICK bytes a tick (up to PFPA_REPLY_BURST_BYTES saved up), so
+ * that no rate of requests takes the line from the telemetry. */
+typedef struct { uint8_t type, len; uint8_t payload[PFPA_ERROR_LEN]; } reply_t;
+typedef char reply_fits_ack[(PFPA_ACK_LEN <= PFPA_ERROR_LEN) ? 1 : -1];
 #define REPLYQ 4
 static reply_t replyq[REPLYQ];
 static uint8_t rq_head, rq_tail;
+static uint8_t hello_pending, link_status_pending;
+static uint16_t reply_credit = PFPA_REPLY_BURST_BYTES;
+static uint32_t credit_tick;
 static uint8_t reply_room(void) { return (uint8_t)((rq_head + 1) % REPLYQ) != rq_tail; }
 
 static void post(uint8_t type, const void *payload, uint8_t len) {
@@ -238,27 +256,57 @@ static void post(uint8_t type, const void *payload, uint8_t len) {
     rq_head = (uint8_t)((rq_head + 1) % REPLYQ);
 }
 
-/* The replies first (an ACK must not wait behind a telemetry backlog; there are at most
- * REPLYQ - 1 of them, and a flood of requests backs up into the RX buffer), then the
- * tick's telemetry and errors in their order, as far as the TX ring has room now; at most
- * what was queued on entry (the tick queues one frame a millisecond, and framing one can
- * take the loop's whole share of a millisecond: an open-ended loop here would not end). */
-static uint8_t pump_replies(void) {
-    while (rq_tail != rq_head) {
-        if (!tx_try_frame(replyq[rq_tail].type, replyq[rq_tail].payload, replyq[rq_tail].len)) return 0;
-        rq_tail = (uint8_t)((rq_tail + 1) % REPLYQ);
-    }
-    return 1;
+static void stage_hello(void);
+static void stage_link_status(void);
+
+/* The budget, refilled by the ticks since the last look (loop() only). */
+static void refill_credit(void) {
+    cli();
+    uint32_t t = tick;
+    sei();
+    uint32_t dt = t - credit_tick;
+    credit_tick = t;
+    if (dt > PFPA_REPLY_BURST_BYTES) dt = PFPA_REPLY_BURST_BYTES;
+    uint16_t c = (uint16_t)(reply_credit + (uint16_t)dt * PFPA_REPLY_BYTES_PER_TICK);
+    reply_credit = c > PFPA_REPLY_BURST_BYTES ? PFPA_REPLY_BURST_BYTES : c;
 }
 
-static void pump_tx(void) {
-    if (!pump_replies()) return;
-    for (uint8_t head = oq_head; oq_tail != head;) {
+/* Stage the next reply if the budget has its length; 1 if one was staged. */
+static uint8_t spend(uint8_t payload_len) {
+    uint8_t n = (uint8_t)(payload_len + PFPA_HEADER_LEN + PFPA_CRC_LEN);
+    if (reply_credit < n) return 0;
+    reply_credit = (uint16_t)(reply_credit - n);
+    return 1;
+}
+static uint8_t stage_reply(void) {
+    if (rq_tail != rq_head) {           /* ACKs first, in order */
+        if (!spend(replyq[rq_tail].len)) return 0;
+        stage_frame(replyq[rq_tail].type, replyq[rq_tail].payload, replyq[rq_tail].len);
+        rq_tail = (uint8_t)((rq_tail + 1) % REPLYQ);
+        return 1;
+    }
+    if (hello_pending && spend(PFPA_HELLO_LEN)) { hello_pending = 0; stage_hello(); return 1; }
+    if (link_status_pending && spend(PFPA_LINK_STATUS_LEN)) {
+        link_status_pending = 0;
+        stage_link_status();
+        return 1;
+    }
+    return 0;
+}
+
+/* Feed the TX ring: the staged frame's rest, then the replies within their budget (an
+ * ACK does not wait behind a telemetry backlog), then the tick's telemetry and errors in
+ * their order; at most what was queued on entry (the tick queues one frame a
+ * millisecond, and framing one can take the loop's whole share of a millisecond: an
+ * open-ended loop here would not end). The window ends it earlier while the line is busy. */
+static void pump_tx(uint8_t replies_only) {
+    refill_credit();
+    for (uint8_t head = oq_head;;) {
+        if (!tx_feed()) return;
+        if (stage_reply()) continue;
+        if (replies_only || oq_tail == head) return;
         uint8_t q = oq_tail;
-        /* telemetry fills the TX ring to TX_TELEMETRY_FILL at most, so that a reply
-         * queued next waits for ~1 ms of line at most, not for a 2.5 ms backlog */
-        if ((uint8_t)(tx_head - tx_tail) > TX_TELEMETRY_FILL) return;
-        if (!tx_try_frame(outq[q].type, outq[q].payload, outq[q].len)) return;
+        stage_frame(outq[q].type, outq[q].payload, outq[q].len);
         oq_tail = (uint8_t)((q + 1) & (OUTQ - 1));
     }
 }
@@ -377,7 +425,11 @@ ISR(TIMER1_COMPA_vect) {
     tick_body();
     cli();
     uint16_t counts = TCNT1;
-    if (TIFR1 & _BV(OCF1A)) {           /* the next compare already happened: overrun */
+    /* the next compare already happened, or comes before this interrupt's exit (its
+     * register restores and RETI, ~80 cycles after this read) is done: an overrun,
+     * reported once per latch (the flag stays in every telemetry frame until START) */
+    if ((TIFR1 & _BV(OCF1A)) || counts > TICK_OCR - TICK_EXIT_COUNTS) {
+        if (!(flags & PFPA_FLAG_OVERRUN)) send_error(PFPA_ERR_OVERRUN, 0);
         flags |= PFPA_FLAG_OVERRUN;
         counts = 0xFFFFu / 8u;
     }
@@ -410,10 +462,11 @@ static void send_hello(void) {
     h.f_cpu = F_CPU;
     h.tick_hz = PFPA_TICK_HZ;
     h.baud = PFPA_BAUD;
-    post(PFPA_MSG_HELLO, &h, sizeof h);
+    stage_frame(PFPA_MSG_HELLO, &h, sizeof h);
 }
+static void stage_hello(void) { send_hello(); }
 
-static void send_link_status(void) {
+static void stage_link_status(void) {
     pfpa_link_status_t s;
     cli();
     s.tick = tick;
@@ -432,7 +485,7 @@ static void send_link_status(void) {
     s.rx_frames = rx_frames;
     s.unknown_type_frames = unknown_type_frames;
     s.bad_length_frames = bad_length_frames;
-    post(PFPA_MSG_LINK_STATUS, &s, sizeof s);
+    stage_frame(PFPA_MSG_LINK_STATUS, &s, sizeof s);
 }
 
 static void handle_frame(void) {
@@ -452,7 +505,7 @@ static void handle_frame(void) {
     switch (type) {
     case PFPA_MSG_HELLO_REQ:
         if (len != PFPA_HELLO_REQ_LEN) ack(type, seq, PFPA_ACK_BAD_LENGTH, PFPA_NO_FIELD);
-        else send_hello();
+        else hello_pending = 1;
         break;
     case PFPA_MSG_SET_PARAMS: {
         uint8_t field = PFPA_NO_FIELD, res;
@@ -517,7 +570,7 @@ static void handle_frame(void) {
         break;
     case PFPA_MSG_LINK_STATUS_REQ:
         if (len != PFPA_LINK_STATUS_REQ_LEN) ack(type, seq, PFPA_ACK_BAD_LENGTH, PFPA_NO_FIELD);
-        else send_link_status();
+        else link_status_pending = 1;
         break;
     case PFPA_MSG_WDT_TEST: {
         uint32_t magic = 0;
@@ -550,7 +603,7 @@ extern "C" void pfpa_load_progress(void) {
     uint32_t t = tick;
     sei();
     if (t != fed_tick) { wdt_reset(); fed_tick = t; }
-    pump_tx();
+    pump_tx(0);
 }
 
 /* ---- setup and loop --------------------------------------------------------------------- */
@@ -609,7 +662,7 @@ void pfpa_setup(void) {
     pfpa_decoder_init(&dec);
     wdt_enable(WDTO_250MS);
     sei();
-    send_hello();
+    hello_pending = 1;                  /* the boot HELLO */
 }
 
 void pfpa_loop(void) {
@@ -625,13 +678,14 @@ void pfpa_loop(void) {
         fed_tick = t;
     }
     if (wdt_hang) {                     /* WDT_TEST: keep the tick, starve the watchdog; */
-        pump_replies();                 /* its ACK goes out, then the line is quiet until */
+        pump_tx(1);                     /* its ACK goes out, then the line is quiet until */
         return;                         /* the reset (no frame cut by it) */
     }
     /* Bounded: at most RX_PER_PASS bytes per pass and none while a reply could not be
      * queued, so the pass ends and the watchdog is fed whatever arrives; bytes the loop
      * cannot take in time are dropped by the RX interrupt and counted. */
-    static uint32_t last_rx_tick;
+    static uint32_t cand_tick;          /* when the decoder's candidate was last seen to change */
+    static uint8_t cand_drops;
     cli();
     uint16_t lost = rx_dropped16;
     rx_dropped16 = 0;
@@ -649,6 +703,8 @@ void pfpa_loop(void) {
     }
     uint8_t room = reply_room(), taken = 0;
     for (uint8_t n = 0; n < RX_PER_PASS && room; n++) {
+        /* the TX ring drains ~6 bytes in the time 16 are decoded: keep it fed */
+        if ((n & 15) == 15) { rx_bytes += taken; taken = 0; pump_tx(0); }
         /* complete frames already buffered behind the one handled (a rescan after a
          * damaged frame can expose several) come before new bytes */
         if (dec.ready && pfpa_decoder_next(&dec)) { handle_frame(); room = reply_room(); continue; }
@@ -656,18 +712,29 @@ void pfpa_loop(void) {
         if (tl == rx_head) break;
         uint8_t b = rx_buf[tl];
         rx_tail = (uint8_t)(tl + 1);
-        taken = 1;
-        rx_bytes++;
-        if (pfpa_decoder_push(&dec, b)) { handle_frame(); room = reply_room(); }
+        taken++;
+        if (pfpa_decoder_push(&dec, b)) {
+            rx_bytes += taken;          /* counted before a reply could read the counters */
+            taken = 0;
+            handle_frame();
+            room = reply_room();
+        }
     }
-    if (taken) last_rx_tick = t;
-    if (dec.n && !dec.ready && t - last_rx_tick > 5 && reply_room()) {  /* quiet line, stale partial frame */
+    rx_bytes += taken;
+    /* A candidate that has not changed for PFPA_FRAME_STALE_TICKS (twice the longest
+     * frame's line time) is stale: a false sync in noise, or a frame whose length byte
+     * was hit, waiting for bytes that belong to later frames. Abandon its first byte and
+     * rescan the rest, so that the frames behind it are found while the host keeps
+     * sending (a quiet line is the special case of this). */
+    if (dec.n == 0 || dec.ready || dec.drops != cand_drops) { cand_drops = dec.drops; cand_tick = t; }
+    else if (t - cand_tick > PFPA_FRAME_STALE_TICKS && reply_room()) {
         if (pfpa_decoder_flush(&dec)) {
             do { handle_frame(); } while (reply_room() && pfpa_decoder_next(&dec));
         }
-        last_rx_tick = t;
+        cand_drops = dec.drops;
+        cand_tick = t;
     }
-    pump_tx();
+    pump_tx(0);
     uint32_t errs = dec.crc_errors + dec.length_errors;
     if (errs != errs_seen) { errs_seen = errs; rx_error_seen = 1; }
 }

@@ -22,7 +22,7 @@
 
 #define PFPA_PROTOCOL_VERSION 5
 #define PFPA_FW_MAJOR 5
-#define PFPA_FW_MINOR 0
+#define PFPA_FW_MINOR 1
 #define PFPA_FW_PATCH 0
 #define PFPA_SYNC0 0xA5
 #define PFPA_SYNC1 0x5A
@@ -36,6 +36,10 @@
 #define PFPA_RUN_TICK_STOPPED 0xFFFFFFFFUL
 #define PFPA_PWM_TOP 1599u /* Timer4 TOP (ICR4): the valve PWM's period - 1 */
 #define PFPA_VALVE_COUNTS_NONE 0xFFFFu
+#define PFPA_TX_WINDOW 48u /* TX ring bytes at most */
+#define PFPA_FRAME_STALE_TICKS 4u /* a decoder candidate unchanged this long is stale */
+#define PFPA_REPLY_BYTES_PER_TICK 8u /* the replies' budget */
+#define PFPA_REPLY_BURST_BYTES 77u /* ... saved up at most */
 #define PFPA_G_MIN 1e-12f
 #define PFPA_PRES_GAIN 759.497986f /* Pa per ADC code */
 #define PFPA_PRES_ZERO 31109.0371f /* Pa: the reading at 0 V is p_atm + pres_offset - this */
@@ -414,6 +418,16 @@ static inline uint8_t pfpa_sp_rules(const pfpa_set_params_t *r, uint8_t *field) 
     if (!((((r->p_atm + r->pres_offset) - 31109.0371f) + (759.497986f * 0.5f)) >= 0.0f)) { *field = PFPA_SP_PRES_OFFSET; return PFPA_ACK_INCONSISTENT; }
     /* the sensor's full scale reads above p_max (OVERPRESSURE can trip) */
     if (!((((r->p_atm + r->pres_offset) - 31109.0371f) + (759.497986f * 1023.5f)) > r->p_max)) { *field = PFPA_SP_PRES_OFFSET; return PFPA_ACK_INCONSISTENT; }
+    /* x_min falls on an ADC code inside 1..1022 (the converter can report it) */
+    if (!(((r->x_min - (r->pos_offset + (r->pos_gain * 1.0f))) * (r->x_min - (r->pos_offset + (r->pos_gain * 1023.0f)))) < 0.0f)) { *field = PFPA_SP_POS_GAIN; return PFPA_ACK_INCONSISTENT; }
+    /* x_max falls on an ADC code inside 1..1022 (the converter can report it) */
+    if (!(((r->x_max - (r->pos_offset + (r->pos_gain * 1.0f))) * (r->x_max - (r->pos_offset + (r->pos_gain * 1023.0f)))) < 0.0f)) { *field = PFPA_SP_POS_GAIN; return PFPA_ACK_INCONSISTENT; }
+    /* the rest position x = 0 falls on an ADC code inside 1..1022 */
+    if (!(((0.0f - (r->pos_offset + (r->pos_gain * 1.0f))) * (0.0f - (r->pos_offset + (r->pos_gain * 1023.0f)))) < 0.0f)) { *field = PFPA_SP_POS_OFFSET; return PFPA_ACK_INCONSISTENT; }
+    /* atmosphere (gauge 0) falls on an ADC code inside 1..1022 */
+    if (!(((r->p_atm - (((r->p_atm + r->pres_offset) - 31109.0371f) + (759.497986f * 1.0f))) * (r->p_atm - (((r->p_atm + r->pres_offset) - 31109.0371f) + (759.497986f * 1023.0f)))) < 0.0f)) { *field = PFPA_SP_PRES_OFFSET; return PFPA_ACK_INCONSISTENT; }
+    /* p_max falls on an ADC code inside 1..1022 (OVERPRESSURE trips before the rail) */
+    if (!(((r->p_max - (((r->p_atm + r->pres_offset) - 31109.0371f) + (759.497986f * 1.0f))) * (r->p_max - (((r->p_atm + r->pres_offset) - 31109.0371f) + (759.497986f * 1023.0f)))) < 0.0f)) { *field = PFPA_SP_PRES_OFFSET; return PFPA_ACK_INCONSISTENT; }
     /* the estimator's error decays: p(1) = 2 k3 Ts^2/2 > 0 */
     if (!((r->est_k3 * 5e-07f) > 0.0f)) { *field = PFPA_SP_EST_K3; return PFPA_ACK_INCONSISTENT; }
     /* the estimator's error decays: p(-1) < 0, 2 k1 + k2 Ts < 4 */

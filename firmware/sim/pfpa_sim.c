@@ -194,7 +194,10 @@ static void host_send(uint8_t type, const void *payload, uint8_t len) {
  * frames: a frame once started is sent to its end) and otherwise a link-stress source
  * (--link-stress): generated HEARTBEAT frames, seeded noise, or the firmware's own output
  * looped back. Every byte put on the line is counted (bytes_fed). */
-enum { SRC_NONE, SRC_HEARTBEATS, SRC_NOISE, SRC_LOOPBACK };
+/* SRC_HEARTBEATS: frames of burst.type (HEARTBEAT unless set: LINK_STATUS_REQ for a
+ * request flood); SRC_SYNC_NOISE: random bytes in which a sync pair 0xA5 0x5A starts
+ * every eighth byte on average (false frame starts with random headers) */
+enum { SRC_NONE, SRC_HEARTBEATS, SRC_NOISE, SRC_LOOPBACK, SRC_SYNC_NOISE };
 #define HB_FRAME_LEN (PFPA_HEADER_LEN + PFPA_HEARTBEAT_LEN + PFPA_CRC_LEN)
 static struct {
     int kind;
@@ -202,28 +205,34 @@ static struct {
     uint64_t gap;                   /* cycles from one frame's (byte's) start to the next's */
     uint64_t next;                  /* the cycle from which the next one may start */
     uint32_t rng;                   /* xorshift32 state (NOISE) */
+    uint8_t type;                   /* SRC_HEARTBEATS: the frames' type */
+    int flen;                       /* ... and their length */
     uint8_t frame[HB_FRAME_LEN];
-    int pos;                        /* next byte of frame; HB_FRAME_LEN: none in progress */
-    uint64_t frames;                /* HEARTBEAT frames generated */
-} burst = {.pos = HB_FRAME_LEN};
+    int pos;                        /* next byte of frame; flen: none in progress */
+    int sync_half;                  /* SRC_SYNC_NOISE: 0x5A is next */
+    uint64_t frames;                /* frames generated */
+} burst = {.pos = HB_FRAME_LEN, .type = PFPA_MSG_HEARTBEAT, .flen = HB_FRAME_LEN};
 static uint64_t bytes_fed;
 static int txq_frame_left;          /* bytes of the txq frame in progress */
 static uint8_t lb[65536];           /* the firmware's output, for SRC_LOOPBACK */
 static uint32_t lb_head, lb_tail;
 static int lb_on, lb_stop;          /* looping back; stop at the next frame boundary */
 
+/* a HEARTBEAT (host_ms payload) or an empty request frame of burst.type */
 static void make_heartbeat(uint8_t *f) {
     uint32_t ms = (uint32_t)(avr->cycle / HOST_PERIOD_CYCLES);
-    f[0] = PFPA_SYNC0; f[1] = PFPA_SYNC1; f[2] = PFPA_MSG_HEARTBEAT; f[3] = PFPA_HEARTBEAT_LEN;
+    uint8_t len = burst.type == PFPA_MSG_HEARTBEAT ? PFPA_HEARTBEAT_LEN : 0;
+    f[0] = PFPA_SYNC0; f[1] = PFPA_SYNC1; f[2] = burst.type; f[3] = len;
     f[4] = (uint8_t)host_seq; f[5] = (uint8_t)(host_seq >> 8);
     host_seq++;
-    memcpy(f + 6, &ms, 4);
-    uint16_t c = crc16(f + 2, 4 + PFPA_HEARTBEAT_LEN);
-    f[10] = (uint8_t)c; f[11] = (uint8_t)(c >> 8);
+    if (len) memcpy(f + 6, &ms, 4);
+    uint16_t c = crc16(f + 2, 4 + len);
+    f[6 + len] = (uint8_t)c; f[7 + len] = (uint8_t)(c >> 8);
+    burst.flen = 8 + len;
 }
 
 static int next_line_byte(uint8_t *b) {
-    if (txq_frame_left == 0 && txq_tail != txq_head && burst.pos == HB_FRAME_LEN)
+    if (txq_frame_left == 0 && txq_tail != txq_head && burst.pos >= burst.flen && !burst.sync_half)
         txq_frame_left = PFPA_HEADER_LEN + txq[(txq_tail + 3) & 0xFFFF] + PFPA_CRC_LEN;
     if (txq_frame_left > 0) {
         *b = txq[txq_tail];
@@ -231,8 +240,8 @@ static int next_line_byte(uint8_t *b) {
         txq_frame_left--;
         return 1;
     }
-    if (burst.kind == SRC_HEARTBEATS && (burst.left || burst.pos < HB_FRAME_LEN)) {
-        if (burst.pos == HB_FRAME_LEN) {
+    if (burst.kind == SRC_HEARTBEATS && (burst.left || burst.pos < burst.flen)) {
+        if (burst.pos >= burst.flen) {
             if (avr->cycle < burst.next) return 0;
             make_heartbeat(burst.frame);
             burst.pos = 0;
@@ -243,12 +252,14 @@ static int next_line_byte(uint8_t *b) {
         *b = burst.frame[burst.pos++];
         return 1;
     }
-    if (burst.kind == SRC_NOISE && burst.left) {
+    if ((burst.kind == SRC_NOISE || burst.kind == SRC_SYNC_NOISE) && (burst.left || burst.sync_half)) {
+        if (burst.sync_half) { *b = PFPA_SYNC1; burst.sync_half = 0; return 1; }
         if (avr->cycle < burst.next) return 0;
         uint32_t x = burst.rng;
         x ^= x << 13; x ^= x >> 17; x ^= x << 5;
         burst.rng = x;
         *b = (uint8_t)x;
+        if (burst.kind == SRC_SYNC_NOISE && (x >> 29) == 0) { *b = PFPA_SYNC0; burst.sync_half = 1; }
         burst.left--;
         burst.next = avr->cycle + burst.gap;
         return 1;
@@ -261,10 +272,18 @@ static int next_line_byte(uint8_t *b) {
     return 0;
 }
 
-/* simavr's UART takes a byte from its 64-byte input FIFO every byte time of its own
- * (somewhat slower than 160 cycles) and drops what arrives while the FIFO is full: it
- * says so with XOFF, and the feed waits for XON (a line at simavr's rate, no byte lost
- * before the firmware sees it). */
+/* The line runs at 1 MBd 8N1: 160 cycles a byte both ways. simavr's UART paces both
+ * directions with its cycles_per_byte, which it sets from UBRR with a parity bit that 8N1
+ * has not (176 cycles, a line ~9 % slow): the feed puts 160 back every time it runs (the
+ * firmware sets UBRR at every boot). simavr takes a byte from its 64-byte input FIFO
+ * every byte time and says XOFF when that FIFO is full; the feed then waits for XON.
+ * A real USART holds two received bytes (and a third in its shift register): the depth
+ * of simavr's FIFO when a byte arrives is recorded, and a depth that would have lost the
+ * byte on the ATmega (data overrun) is counted (uart_hw_overruns). */
+static avr_uart_t *uart0;
+static unsigned line_cycles = UART_BYTE_CYCLES;   /* != 160 only in the overrun injection */
+static unsigned uart_fifo_max;
+static uint64_t uart_hw_overruns;
 static int uart_xoff;
 static void uart_xoff_irq(avr_irq_t *irq, uint32_t value, void *param) { (void)irq; (void)value; (void)param; uart_xoff = 1; }
 static void uart_xon_irq(avr_irq_t *irq, uint32_t value, void *param) { (void)irq; (void)value; (void)param; uart_xoff = 0; }
@@ -272,11 +291,19 @@ static void uart_xon_irq(avr_irq_t *irq, uint32_t value, void *param) { (void)ir
 static avr_cycle_count_t uart_feed_timer(avr_t *a, avr_cycle_count_t when, void *param) {
     (void)a; (void)param;
     uint8_t b;
+    if (uart0 && uart0->cycles_per_byte != line_cycles) uart0->cycles_per_byte = line_cycles;
     if (!uart_xoff && next_line_byte(&b)) {
+        if (uart0) {
+            /* unread bytes, the one that completes now included: a third means the
+             * ATmega's two-byte receive buffer was full when it completed */
+            unsigned depth = ((unsigned)uart0->input.write + uart_fifo_fifo_size - uart0->input.read) & (uart_fifo_fifo_size - 1);
+            if (depth > uart_fifo_max) uart_fifo_max = depth;
+            if (depth >= 3) uart_hw_overruns++;
+        }
         avr_raise_irq(uart_in, b);
         bytes_fed++;
     }
-    return when + UART_BYTE_CYCLES;
+    return when + line_cycles;
 }
 
 /* firmware -> host decoding */
@@ -304,6 +331,9 @@ static pfpa_hello_t last_hello;
 static pfpa_ack_t last_ack;
 static pfpa_error_t last_error;
 static int got_ack, got_error, got_ls;
+static unsigned n_ls_frames;             /* LINK_STATUS frames received */
+static unsigned n_overrun_errors;        /* ERROR OVERRUN frames received */
+static uint64_t host_hb_sent;            /* HEARTBEAT frames the host script sent */
 static pfpa_link_status_t last_ls;
 static int hello_expected;               /* an answer awaited */
 static int hello_spare;                  /* requests whose answer may still come */
@@ -376,7 +406,7 @@ static void on_frame(uint8_t type, uint16_t seq, const uint8_t *pl, uint8_t len)
         }
         break;
     case PFPA_MSG_LINK_STATUS:
-        if (len == PFPA_LINK_STATUS_LEN) { memcpy(&last_ls, pl, len); got_ls = 1; }
+        if (len == PFPA_LINK_STATUS_LEN) { memcpy(&last_ls, pl, len); got_ls = 1; n_ls_frames++; }
         break;
     case PFPA_MSG_ACK:
         if (len == PFPA_ACK_LEN) { memcpy(&last_ack, pl, len); n_ack++; got_ack = 1; }
@@ -384,6 +414,7 @@ static void on_frame(uint8_t type, uint16_t seq, const uint8_t *pl, uint8_t len)
         break;
     case PFPA_MSG_ERROR:
         if (len == PFPA_ERROR_LEN && pl[0] == PFPA_ERR_UNKNOWN_TYPE) n_unknown_type_errors++;
+        else if (len == PFPA_ERROR_LEN && pl[0] == PFPA_ERR_OVERRUN) n_overrun_errors++;
         else if (len == PFPA_ERROR_LEN) {       /* a trip */
             memcpy(&last_error, pl, len); n_error++; error_cycle = avr->cycle; got_error = 1;
         }
@@ -476,14 +507,19 @@ static void pin_a0(avr_irq_t *irq, uint32_t value, void *param) {
  * nested interrupts, count the program counter. For tuning only; not in the report. */
 #define PROF_PERIOD 11
 static uint32_t *prof_hist;
+static int prof_active = 1;             /* PFPA_SIM_PROFILE_ONLY=name: that stress scenario only */
 static avr_cycle_count_t prof_timer(avr_t *a, avr_cycle_count_t when, void *param) {
     (void)param;
-    if (isr.in_t1 && isr.nested_depth == 0 && (isr.bucket == ISR_PIDSMC || isr.bucket == ISR_STRESS)) prof_hist[a->pc >> 1]++;
+    static int loop_side = -1;          /* PFPA_SIM_PROFILE_LOOP: loop() instead, in a stress window */
+    if (loop_side < 0) loop_side = getenv("PFPA_SIM_PROFILE_LOOP") != NULL;
+    if (!prof_active) return when + PROF_PERIOD;
+    if (loop_side) { if (!isr.in_t1 && isr.nested_depth == 0 && isr.bucket == ISR_STRESS) prof_hist[a->pc >> 1]++; }
+    else if (isr.in_t1 && isr.nested_depth == 0 && (isr.bucket == ISR_PIDSMC || isr.bucket == ISR_STRESS)) prof_hist[a->pc >> 1]++;
     return when + PROF_PERIOD;
 }
 
 /* ---------------------------------------------------------------- checks ------------- */
-#define MAX_CHECKS 64
+#define MAX_CHECKS 128
 static struct { char name[64]; int ok; char detail[160]; } checks[MAX_CHECKS];
 static int n_checks, n_failed;
 
@@ -545,6 +581,7 @@ static avr_cycle_count_t host_timer(avr_t *a, avr_cycle_count_t when, void *para
     if (hb_on && avr->cycle - hb_last_cycle >= 50 * HOST_PERIOD_CYCLES) {
         uint32_t ms = (uint32_t)(avr->cycle / HOST_PERIOD_CYCLES);
         host_send(PFPA_MSG_HEARTBEAT, &ms, 4);
+        host_hb_sent++;
         hb_last_cycle = avr->cycle;
         last_host_frame_cycle = avr->cycle;
     }
@@ -615,8 +652,8 @@ static void settle_ticks(double s) { sim_until(s, NULL); }
 static int c_ls(void) { return got_ls; }
 static int c_hello_answered(void) { return hello_expected == 0; }
 static int c_burst_done(void) {
-    return (burst.kind == SRC_HEARTBEATS || burst.kind == SRC_NOISE)
-               ? burst.left == 0 && burst.pos == HB_FRAME_LEN : !lb_on;
+    return (burst.kind == SRC_HEARTBEATS || burst.kind == SRC_NOISE || burst.kind == SRC_SYNC_NOISE)
+               ? burst.left == 0 && burst.pos >= burst.flen && !burst.sync_half : !lb_on;
 }
 
 static int link_status(void) {
@@ -638,7 +675,18 @@ typedef struct {
     stat_t gross, net, nested, period;  /* the control interrupt in the timed window */
     uint64_t src_left;              /* frames (HEARTBEATS) or bytes (NOISE) */
     uint32_t src_seed;
+    uint8_t src_type;               /* HEARTBEATS: the frames' type (0: HEARTBEAT) */
+    double src_rate;                /* B/s on the line (0: line rate) */
+    uint64_t tel_lost;              /* telemetry records missing during the window (ticks) */
+    uint32_t replies;               /* LINK_STATUS frames received during the window */
+    uint64_t hw_overruns;           /* bytes a real USART would have lost (uart_hw_overruns) */
 } stress_t;
+
+/* the acceptance (issue 26): the control interrupt, nested interrupts included, ends
+ * within 95 % of the 1 ms tick in every scenario at the true line rate */
+#define GROSS_LIMIT_CYCLES 15200u
+static uint64_t worst_gross;             /* over the scenarios */
+static char worst_gross_name[48];
 
 static FILE *stress_json;
 static int stress_first = 1;
@@ -651,14 +699,16 @@ static void stress_report(const stress_t *r) {
             "\"overrun\": %d, \"hello_ms\": %.2f, \"all_counted\": %d, \"no_reset\": %d, "
             "\"valve_safe\": %d, \"resumed\": %d, \"isr_net_avg_cycles\": %.1f, \"isr_net_max_cycles\": %llu, "
             "\"isr_gross_avg_cycles\": %.1f, \"isr_gross_max_cycles\": %llu, \"isr_nested_avg_cycles\": %.1f, "
-            "\"isr_nested_max_cycles\": %llu, \"isr_period_max_cycles\": %llu}",
+            "\"isr_nested_max_cycles\": %llu, \"isr_period_max_cycles\": %llu, \"rate_Bps\": %.0f, "
+            "\"telemetry_lost\": %llu, \"link_status_replies\": %u, \"uart_hw_overruns\": %llu}",
             stress_first ? "" : ",\n", r->name, r->running, r->seconds, (unsigned long long)r->fed,
             (unsigned long long)r->t1_min, (unsigned long long)r->t1_max, r->overflow, r->flushed,
             r->discarded, r->crc, r->unknown, r->tx_dropped, r->rx_frames, r->hb_trip,
             r->still_running, r->overrun, r->hello_ms, r->ok_counted, r->ok_reset, r->ok_valve,
             r->ok_resume, stat_avg(&r->net), (unsigned long long)r->net.max, stat_avg(&r->gross),
             (unsigned long long)r->gross.max, stat_avg(&r->nested), (unsigned long long)r->nested.max,
-            (unsigned long long)r->period.max);
+            (unsigned long long)r->period.max, r->src_rate > 0 ? r->src_rate : 1e5,
+            (unsigned long long)r->tel_lost, r->replies, (unsigned long long)r->hw_overruns);
     stress_first = 0;
 }
 
@@ -671,9 +721,20 @@ static void stress_scenario(stress_t *r, double seconds) {
     uint64_t fed0 = bytes_fed;
     burst.kind = r->src;                    /* the source, from now on */
     burst.left = r->src_left;
+    burst.type = r->src_type ? r->src_type : PFPA_MSG_HEARTBEAT;
     burst.gap = 0;
+    if (r->src_rate > 0) {                  /* frames (bytes) spaced to the rate */
+        double unit = r->src == SRC_HEARTBEATS ? (burst.type == PFPA_MSG_HEARTBEAT ? HB_FRAME_LEN : 8) : 1.0;
+        burst.gap = (uint64_t)(unit * 16e6 / r->src_rate + 0.5);
+    }
     burst.next = 0;
     burst.rng = r->src_seed;
+    /* telemetry during the window: every tick's record expected */
+    cont.have_seq = cont.have_tick = 0;
+    cont.monitor = 1;
+    cont.seq_gaps = cont.tick_gaps = cont.telemetry = 0;
+    n_ls_frames = 0;
+    uint64_t hw0 = uart_hw_overruns;
     if (r->src == SRC_LOOPBACK) { lb_head = lb_tail = 0; lb_on = 1; }
     unsigned boots0 = hello_unsolicited + tick_resets;
     int n_err0 = n_error;
@@ -686,6 +747,7 @@ static void stress_scenario(stress_t *r, double seconds) {
     memset(&isr.nested[ISR_STRESS], 0, sizeof isr.nested[ISR_STRESS]);
     memset(&isr.period[ISR_STRESS], 0, sizeof isr.period[ISR_STRESS]);
     isr.bucket = ISR_STRESS;
+    if (getenv("PFPA_SIM_PROFILE_ONLY")) prof_active = !strcmp(getenv("PFPA_SIM_PROFILE_ONLY"), r->name);
     int whole = (int)(seconds + 1e-9);
     for (int k = 0; k < whole; k++) {        /* whole simulated seconds of interrupts */
         uint64_t e0 = t1_entries;
@@ -696,6 +758,15 @@ static void stress_scenario(stress_t *r, double seconds) {
     }
     if (seconds > whole) sim_until(seconds - whole, NULL);
     isr.bucket = ISR_IDLE;
+    prof_active = !getenv("PFPA_SIM_PROFILE_ONLY");
+    r->tel_lost = cont.tick_gaps;
+    r->replies = n_ls_frames;
+    cont.monitor = 0;
+    r->hw_overruns = uart_hw_overruns - hw0;
+    if (r->gross.max > worst_gross) {
+        worst_gross = r->gross.max;
+        snprintf(worst_gross_name, sizeof worst_gross_name, "%s", r->name);
+    }
     r->gross = isr.gross[ISR_STRESS];
     r->net = isr.net[ISR_STRESS];
     r->nested = isr.nested[ISR_STRESS];
@@ -760,12 +831,12 @@ static void stress_scenario(stress_t *r, double seconds) {
     char name[64];
     snprintf(name, sizeof name, "stress_%s", r->name);
     check(name, r->ok_counted && r->ok_ticks && r->ok_reset && r->ok_hello && r->ok_resume &&
-          r->ok_valve && !r->overrun,
-          "%.2f s, %llu B fed, %u dropped on overflow, %u flushed, %u discarded, %u CRC err, %u foreign, "
-          "ticks/s %llu..%llu, HELLO %.1f ms, hb trip %d, running %d, counted %d, resumed %d",
+          r->ok_valve && !r->overrun && r->gross.max <= GROSS_LIMIT_CYCLES && r->hw_overruns == 0,
+          "%.2f s, %llu B fed, %u ovf, %u flushed, %u disc, %u CRC, %u foreign, "
+          "ticks/s %llu..%llu, HELLO %.1f ms, hb trip %d, run %d, counted %d, resumed %d, gross %llu",
           r->seconds, (unsigned long long)r->fed, r->overflow, r->flushed, r->discarded, r->crc, r->unknown,
           (unsigned long long)r->t1_min, (unsigned long long)r->t1_max, r->hello_ms, r->hb_trip,
-          r->still_running, r->ok_counted, r->ok_resume);
+          r->still_running, r->ok_counted, r->ok_resume, (unsigned long long)r->gross.max);
     stress_report(r);
 }
 
@@ -799,6 +870,7 @@ static double stress_rate_sweep(int kind, FILE *js, const char *name) {
         pfpa_link_status_t s0 = last_ls;
         uint64_t frames0 = burst.frames;
         burst.kind = kind;
+        burst.type = PFPA_MSG_HEARTBEAT;
         burst.rng = 0x12345u + (uint32_t)i;
         burst.left = UINT64_MAX / 2;
         double unit = kind == SRC_HEARTBEATS ? HB_FRAME_LEN : 1.0;
@@ -831,9 +903,22 @@ static double stress_rate_sweep(int kind, FILE *js, const char *name) {
 static int link_stress(const char *path) {
     stress_json = fopen(path, "w");
     if (!stress_json) { perror(path); return 2; }
-    fprintf(stress_json, "{\n  \"scenarios\": {\n");
+    fprintf(stress_json, "{\n");
     hello_unsolicited = 0;          /* the boot HELLO */
     stress_t r;
+
+    /* 0. a calibration ten times too small (issue 26: PID ran 3 s at full valve with x read
+     * as 2.8 mm at 25.4 mm): x_max would read at ADC code ~7,000, beyond the converter */
+    {
+        pfpa_set_params_t bad = P;
+        bad.pos_gain = 5e-6f;
+        bad.pos_offset = 0.0f;
+        send_params(&bad);
+        int ok = expect_ack(PFPA_MSG_SET_PARAMS, PFPA_ACK_INCONSISTENT, PFPA_SP_POS_GAIN, "reject_calibration_off_scale");
+        fprintf(stress_json, "  \"calibration_refused\": {\"ok\": %d, \"result\": %u, \"field\": %u},\n",
+                ok, last_ack.result, last_ack.field);
+    }
+    fprintf(stress_json, "  \"scenarios\": {\n");
 
     /* 1. stopped: 2 s of back-to-back HEARTBEAT frames at line rate */
     memset(&r, 0, sizeof r); r.name = "heartbeats_stopped";
@@ -869,7 +954,113 @@ static int link_stress(const char *path) {
           r.unknown > 1000, "HB_TIMEOUT %d, %.1f ms after the last host frame, %u echoed "
           "frames counted as foreign", r.hb_trip, lb_hb_ms, r.unknown);
     stress_stop();
+
+    /* 5. sync-heavy noise at line rate, running: a false frame start every eighth byte on
+     * average (random headers: the decoder waits for up to 200 bytes, then rescans), five
+     * seeds, 40,000 bytes each */
+    for (int k = 0; k < 5; k++) {
+        static char nm[5][32];
+        snprintf(nm[k], sizeof nm[k], "sync_noise_running_%d", k + 1);
+        stress_start_run();
+        memset(&r, 0, sizeof r); r.name = nm[k]; r.running = 1;
+        r.src = SRC_SYNC_NOISE; r.src_left = 40000; r.src_seed = 101u + (uint32_t)k; r.finite = 1;
+        stress_scenario(&r, 0.5);
+        stress_stop();
+    }
+
+    /* 6. request floods at a third of the line (33 kB/s), running: HEARTBEAT frames (no
+     * reply) against LINK_STATUS_REQ (each asks for a 68-byte reply: coalesced, within
+     * the reply budget); the telemetry records lost during each 2 s window compared */
+    stress_start_run();
+    memset(&r, 0, sizeof r); r.name = "flood_heartbeats_33k"; r.running = 1;
+    r.src = SRC_HEARTBEATS; r.src_left = UINT64_MAX / 2; r.src_rate = 33e3;
+    stress_scenario(&r, 2.0);
+    uint64_t lost_hb33 = r.tel_lost;
+    double hello_hb33 = r.hello_ms;
+    stress_stop();
+    stress_start_run();
+    memset(&r, 0, sizeof r); r.name = "flood_link_status_33k"; r.running = 1;
+    r.src = SRC_HEARTBEATS; r.src_type = PFPA_MSG_LINK_STATUS_REQ; r.src_left = UINT64_MAX / 2;
+    r.src_rate = 33e3;
+    stress_scenario(&r, 2.0);
+    check("request_flood_keeps_telemetry", r.tel_lost <= lost_hb33 && r.replies > 0 && r.still_running,
+          "LINK_STATUS_REQ flood: %llu telemetry records lost, %u replies, HELLO %.1f ms after; "
+          "HEARTBEAT flood: %llu lost, HELLO %.1f ms after", (unsigned long long)r.tel_lost,
+          r.replies, r.hello_ms, (unsigned long long)lost_hb33, hello_hb33);
+    stress_stop();
     fprintf(stress_json, "\n  }");
+
+    /* 7. random bytes at half the line rate (50 kB/s) for 4 s while running, the host's
+     * own heartbeat every 50 ms among them: the heartbeats must be found (>= 90 %) and
+     * the run must stay alive */
+    {
+        stress_start_run();
+        link_status();
+        pfpa_link_status_t s0 = last_ls;
+        uint64_t hb0 = host_hb_sent, fed0 = bytes_fed, hw0 = uart_hw_overruns;
+        unsigned boots0 = hello_unsolicited + tick_resets;
+        got_error = 0;
+        burst.kind = SRC_NOISE; burst.rng = 7777u; burst.left = UINT64_MAX / 2;
+        burst.gap = (uint64_t)(16e6 / 50e3 + 0.5); burst.next = avr->cycle;
+        memset(&isr.gross[ISR_STRESS], 0, sizeof isr.gross[ISR_STRESS]);
+        isr.bucket = ISR_STRESS;
+        sim_until(4.0, NULL);
+        isr.bucket = ISR_IDLE;
+        burst.left = 0;
+        sim_until(0.01, c_burst_done);
+        burst.kind = SRC_NONE;
+        settle_ticks(0.01);         /* a stale candidate is abandoned, the last frames found */
+        int hb_was = hb_on;
+        hb_on = 0;                  /* the count: no heartbeat after the request */
+        uint64_t sent = host_hb_sent - hb0;
+        int have = link_status();
+        hb_on = hb_was;
+        uint32_t decoded = last_ls.rx_frames - s0.rx_frames - 1;   /* the request itself */
+        int tripped = got_error && last_error.code == PFPA_ERR_HB_TIMEOUT;
+        uint64_t gross = isr.gross[ISR_STRESS].max;
+        if (gross > worst_gross) { worst_gross = gross; snprintf(worst_gross_name, sizeof worst_gross_name, "noise_50k_heartbeats"); }
+        int counted = have && bytes_fed == (uint64_t)last_ls.rx_bytes + last_ls.rx_overflow_bytes + last_ls.rx_flushed_bytes &&
+                      last_ls.rx_bytes == last_ls.rx_frame_bytes + last_ls.rx_discarded_bytes + last_ls.rx_pending_bytes;
+        int no_reset = hello_unsolicited + tick_resets == boots0;
+        check("noise_half_rate_heartbeats", decoded * 10u >= sent * 9u && sent >= 70 && !tripped &&
+              running_flag() && counted && no_reset && gross <= GROSS_LIMIT_CYCLES && uart_hw_overruns == hw0,
+              "%u of %llu heartbeats decoded in 50 kB/s noise, hb trip %d, running %d, counted %d, gross %llu",
+              decoded, (unsigned long long)sent, tripped, running_flag(), counted, (unsigned long long)gross);
+        fprintf(stress_json, ",\n  \"noise_half_rate_heartbeats\": {\"rate_Bps\": 50000, \"seconds\": 4.0, "
+                "\"bytes_fed\": %llu, \"heartbeats_sent\": %llu, \"heartbeats_decoded\": %u, "
+                "\"rx_overflow_bytes\": %u, \"hb_trip\": %d, \"still_running\": %d, \"all_counted\": %d, "
+                "\"no_reset\": %d, \"isr_gross_max_cycles\": %llu}",
+                (unsigned long long)(bytes_fed - fed0), (unsigned long long)sent, decoded,
+                last_ls.rx_overflow_bytes - s0.rx_overflow_bytes, tripped, running_flag(), counted, no_reset,
+                (unsigned long long)gross);
+        stress_stop();
+    }
+
+    /* 8. fault injection: a line four times faster than 1 MBd (40 cycles a byte, no real
+     * line can) stretches the tick past its 1 ms; the firmware must flag OVERRUN and send
+     * the ERROR. Not a link scenario: outside the gross-tick limit. */
+    {
+        stress_start_run();
+        unsigned e0 = n_overrun_errors;
+        line_cycles = 40;
+        burst.kind = SRC_HEARTBEATS; burst.type = PFPA_MSG_HEARTBEAT; burst.left = UINT64_MAX / 2;
+        burst.gap = 0; burst.next = avr->cycle;
+        uint64_t c0 = avr->cycle;
+        sim_until(0.05, NULL);
+        burst.left = 0;
+        sim_until(0.01, c_burst_done);
+        burst.kind = SRC_NONE;
+        line_cycles = UART_BYTE_CYCLES;
+        settle_ticks(0.05);
+        double ms = (double)(avr->cycle - c0) / 16000.0;
+        check("overrun_reported", n_overrun_errors == e0 + 1 && (last_tel.flags & PFPA_FLAG_OVERRUN),
+              "%u ERROR OVERRUN frames in %.0f ms of a 4x line (one per latch), flags 0x%04x",
+              n_overrun_errors - e0, ms, last_tel.flags);
+        fprintf(stress_json, ",\n  \"overrun_injection\": {\"line_cycles_per_byte\": 40, "
+                "\"overrun_errors\": %u, \"overrun_flag\": %d}", n_overrun_errors - e0,
+                (last_tel.flags & PFPA_FLAG_OVERRUN) != 0);
+        stress_stop();
+    }
 
     /* 5. the highest sustained rate handled without drops while PIDSMC runs */
     double hb_rate = stress_rate_sweep(SRC_HEARTBEATS, stress_json, "sweep_heartbeats");
@@ -878,10 +1069,30 @@ static int link_stress(const char *path) {
     fprintf(stress_json, ",\n  \"max_clean_heartbeat_rate_Bps\": %.0f,\n  \"max_clean_noise_rate_Bps\": %.0f",
             hb_rate, noise_rate);
     fprintf(stress_json, ",\n  \"loopback_hb_trip_ms\": %.2f", lb_hb_ms);
+    unsigned resets = hello_unsolicited + tick_resets;
+    check("worst_gross_tick", worst_gross > 0 && worst_gross <= GROSS_LIMIT_CYCLES,
+          "%llu cycles (%s), limit %u", (unsigned long long)worst_gross, worst_gross_name, GROSS_LIMIT_CYCLES);
+    check("no_reset_at_all", resets == 0, "%u unsolicited HELLOs or tick resets", resets);
+    check("no_byte_lost_by_the_usart", uart_hw_overruns == 0,
+          "%llu bytes would have met a full receive buffer (deepest: %u unread)",
+          (unsigned long long)uart_hw_overruns, uart_fifo_max);
+    fprintf(stress_json, ",\n  \"line_cycles_per_byte\": %d,\n  \"worst_gross_tick_cycles\": %llu,\n"
+            "  \"worst_gross_tick_scenario\": \"%s\",\n  \"gross_limit_cycles\": %u,\n  \"resets\": %u,\n"
+            "  \"uart_hw_overruns\": %llu,\n  \"uart_fifo_max\": %u",
+            UART_BYTE_CYCLES, (unsigned long long)worst_gross, worst_gross_name, GROSS_LIMIT_CYCLES, resets,
+            (unsigned long long)uart_hw_overruns, uart_fifo_max);
     fprintf(stress_json, ",\n");
     write_checks(stress_json);
     fclose(stress_json);
     fprintf(stderr, "%d checks, %d failed; link-stress report in %s\n", n_checks, n_failed, path);
+    if (prof_hist && getenv("PFPA_SIM_PROFILE")) {
+        FILE *pf = fopen(getenv("PFPA_SIM_PROFILE"), "w");
+        if (pf) {
+            for (uint32_t w = 0; w < 128 * 1024; w++)
+                if (prof_hist[w]) fprintf(pf, "%x %u\n", w * 2, prof_hist[w] * PROF_PERIOD);
+            fclose(pf);
+        }
+    }
     return n_failed ? 1 : 0;
 }
 
@@ -915,6 +1126,9 @@ int main(int argc, char **argv) {
     f &= ~AVR_UART_FLAG_STDIO;
     avr_ioctl(avr, AVR_IOCTL_UART_SET_FLAGS('0'), &f);
     uart_in = avr_io_getirq(avr, AVR_IOCTL_UART_GETIRQ('0'), UART_IRQ_INPUT);
+    for (avr_io_t *io = avr->io_port; io; io = io->next)
+        if (io->kind && !strcmp(io->kind, "uart") && ((avr_uart_t *)io)->name == '0') uart0 = (avr_uart_t *)io;
+    if (!uart0) { fprintf(stderr, "no UART0 in this simavr\n"); return 2; }
     avr_irq_register_notify(avr_io_getirq(avr, AVR_IOCTL_UART_GETIRQ('0'), UART_IRQ_OUTPUT), uart_out, NULL);
     avr_irq_register_notify(avr_io_getirq(avr, AVR_IOCTL_UART_GETIRQ('0'), UART_IRQ_OUT_XOFF), uart_xoff_irq, NULL);
     avr_irq_register_notify(avr_io_getirq(avr, AVR_IOCTL_UART_GETIRQ('0'), UART_IRQ_OUT_XON), uart_xon_irq, NULL);

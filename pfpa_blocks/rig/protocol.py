@@ -57,7 +57,20 @@ TICK_HZ = 1000
 F_CPU = 16_000_000
 
 #: Firmware version reported in HELLO (major, minor, patch).
-FIRMWARE_VERSION = (5, 0, 0)
+FIRMWARE_VERSION = (5, 1, 0)
+
+# --- link limits (firmware loop(); docs/firmware.md, the main loop under load) ------------
+#: Line bytes per tick: 10 bits a byte (8N1).
+LINE_BYTES_PER_TICK = BAUD // 10 // TICK_HZ
+#: The longest frame on the line [B].
+FRAME_MAX = HEADER_LEN + MAX_PAYLOAD + CRC_LEN
+#: The TX ring holds at most this many bytes. loop() never runs during the control tick,
+#: so this is the most the TX interrupt (37 cycles a byte) can add, nested, to one tick.
+TX_WINDOW = 48
+#: A decoder candidate that has not changed for more than this many ticks is stale and
+#: abandoned (its first byte dropped, the rest rescanned): twice the longest frame's line
+#: time, rounded up to whole ticks.
+FRAME_STALE_TICKS = -(-2 * FRAME_MAX // LINE_BYTES_PER_TICK)
 
 _CTYPES = {"u8": ("B", "uint8_t"), "u16": ("H", "uint16_t"), "u32": ("I", "uint32_t"),
            "u64": ("Q", "uint64_t"), "i64": ("q", "int64_t"), "i16": ("h", "int16_t"), "f32": ("f", "float")}
@@ -524,6 +537,22 @@ def _p_at(code: float) -> Expr:
     return (F("p_atm") + F("pres_offset") - PRES_ZERO) + Const(PRES_GAIN) * (code + 0.5)
 
 
+def _off_the_rails(value: Expr, edge) -> Cond:
+    """``value`` falls on an ADC code strictly inside 1 .. ADC_CODES - 2: between the lower
+    edge of code 1 and the lower edge of the top code, ``edge(1)`` and ``edge(ADC_CODES - 1)``
+    (where the reading at mid-code is ``edge(code + 0.5)``). Written as a product of the two
+    differences, negative between the edges whatever the calibration's sign."""
+    return (value - edge(1.0)) * (value - edge(float(ADC_CODES - 1))) < 0.0
+
+
+def _x_edge(code: float) -> Expr:
+    return F("pos_offset") + F("pos_gain") * code
+
+
+def _p_edge(code: float) -> Expr:
+    return (F("p_atm") + F("pres_offset") - PRES_ZERO) + Const(PRES_GAIN) * code
+
+
 _x_min, _x_max = F("x_min"), F("x_max")
 _traj_lo, _traj_hi = F("traj_offset") - F("traj_amp"), F("traj_offset") + F("traj_amp")
 _fiber = F("fiber_length")
@@ -575,6 +604,16 @@ RULES = (
     Rule("pres_offset", _p_at(0) >= 0.0, "code 0 reads a non-negative absolute pressure"),
     Rule("pres_offset", _p_at(ADC_CODES - 1) > F("p_max"),
          "the sensor's full scale reads above p_max (OVERPRESSURE can trip)"),
+    Rule("pos_gain", _off_the_rails(_x_min, _x_edge),
+         "x_min falls on an ADC code inside 1..1022 (the converter can report it)"),
+    Rule("pos_gain", _off_the_rails(_x_max, _x_edge),
+         "x_max falls on an ADC code inside 1..1022 (the converter can report it)"),
+    Rule("pos_offset", _off_the_rails(Const(0.0), _x_edge),
+         "the rest position x = 0 falls on an ADC code inside 1..1022"),
+    Rule("pres_offset", _off_the_rails(F("p_atm"), _p_edge),
+         "atmosphere (gauge 0) falls on an ADC code inside 1..1022"),
+    Rule("pres_offset", _off_the_rails(F("p_max"), _p_edge),
+         "p_max falls on an ADC code inside 1..1022 (OVERPRESSURE trips before the rail)"),
     Rule("est_k3", _g3 > 0.0, "the estimator's error decays: p(1) = 2 k3 Ts^2/2 > 0"),
     Rule("est_k2", 2.0 * _g1 + _g2 < 4.0, "the estimator's error decays: p(-1) < 0, "
          "2 k1 + k2 Ts < 4"),
@@ -775,6 +814,21 @@ MESSAGES = (
 BY_NAME = {m.name: m for m in MESSAGES}
 BY_TYPE = {m.type_id: m for m in MESSAGES}
 WDT_MAGIC = 0x57445420
+
+
+def frame_len(name: str) -> int:
+    """The length of a ``name`` frame on the line [B]."""
+    return HEADER_LEN + BY_NAME[name].size + CRC_LEN
+
+
+#: The replies' budget: loop() frames replies (HELLO, ACK, ERROR, LINK_STATUS) of at most
+#: this many bytes a tick on average, so that with the telemetry frame of every tick they
+#: fit the TX window with two bytes a tick to spare (38 + 8 <= 48 - 2): no rate of
+#: requests takes the line from the telemetry. Requests beyond it wait (HELLO_REQ and
+#: LINK_STATUS_REQ are coalesced, the others back up into the RX ring).
+REPLY_BYTES_PER_TICK = TX_WINDOW - 2 - frame_len("TELEMETRY")
+#: The budget saved up while the host is quiet: one LINK_STATUS and one ACK at once.
+REPLY_BURST_BYTES = frame_len("LINK_STATUS") + frame_len("ACK")
 
 # --- CRC and frames ----------------------------------------------------------------------
 
@@ -1258,6 +1312,11 @@ def _c_constants() -> list[str]:
         f"#define PFPA_RUN_TICK_STOPPED 0x{RUN_TICK_STOPPED:08X}UL",
         f"#define PFPA_PWM_TOP {PWM_TOP}u /* Timer4 TOP (ICR4): the valve PWM's period - 1 */",
         f"#define PFPA_VALVE_COUNTS_NONE 0x{VALVE_COUNTS_NONE:04X}u",
+        f"#define PFPA_TX_WINDOW {TX_WINDOW}u /* TX ring bytes at most */",
+        f"#define PFPA_FRAME_STALE_TICKS {FRAME_STALE_TICKS}u "
+        "/* a decoder candidate unchanged this long is stale */",
+        f"#define PFPA_REPLY_BYTES_PER_TICK {REPLY_BYTES_PER_TICK}u /* the replies' budget */",
+        f"#define PFPA_REPLY_BURST_BYTES {REPLY_BURST_BYTES}u /* ... saved up at most */",
         f"#define PFPA_G_MIN {_c_float(G_MIN)}",
         f"#define PFPA_PRES_GAIN {_c_float(PRES_GAIN)} /* Pa per ADC code */",
         f"#define PFPA_PRES_ZERO {_c_float(PRES_ZERO)} "
