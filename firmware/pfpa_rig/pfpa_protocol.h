@@ -48,14 +48,31 @@ uint8_t pfpa_decoder_feed(pfpa_decoder_t *d, uint8_t byte);
 /* pfpa_decoder_feed with its common case inline: a byte inside a candidate whose header
  * is in (the loop's per-byte cost at line rate). */
 static inline uint8_t pfpa_decoder_push(pfpa_decoder_t *d, uint8_t byte) {
-    /* hunting with nothing buffered: a byte other than the first sync byte is noise (what
-     * pfpa_decoder_feed would drop at once), counted without the call */
-    if (d->n == 0 && byte != PFPA_SYNC0) { d->discarded++; return 0; }
-    uint16_t at = (uint16_t)(d->start + d->n);
-    if (!d->ready && (uint16_t)(d->n + 1) < d->need && at < PFPA_DECODER_CAP) {
-        d->buf[at] = byte;
-        d->n++;
+    /* hunting, nothing buffered (then start is 0): what pfpa_decoder_feed would do, without
+     * the call: noise is dropped and counted, the first sync byte starts a candidate */
+    if (d->n == 0) {
+        if (byte != PFPA_SYNC0) { d->discarded++; return 0; }
+        d->buf[0] = byte;
+        d->n = 1;
         return 0;
+    }
+    uint16_t at = (uint16_t)(d->start + d->n);
+    if (!d->ready && at < PFPA_DECODER_CAP) {
+        if ((uint16_t)(d->n + 1) < d->need) {
+            /* the length byte: a frame's whole length is known from here (a length above
+             * PFPA_MAX_PAYLOAD takes the full path, which counts it once the header is in) */
+            if (d->n == 3 && byte <= PFPA_MAX_PAYLOAD)
+                d->need = (uint16_t)(PFPA_HEADER_LEN + byte + PFPA_CRC_LEN);
+            d->buf[at] = byte;
+            d->n++;
+            return 0;
+        }
+        if (d->n == 1 && byte == PFPA_SYNC1) {   /* the sync is in: wait for the header */
+            d->buf[at] = byte;
+            d->n = 2;
+            d->need = PFPA_HEADER_LEN;
+            return 0;
+        }
     }
     return pfpa_decoder_feed(d, byte);
 }
@@ -69,6 +86,18 @@ static inline const uint8_t *pfpa_frame_payload(const pfpa_decoder_t *d) { retur
 
 /* After handling a frame: drop it and look for another complete one already buffered. */
 uint8_t pfpa_decoder_next(pfpa_decoder_t *d);
+/* pfpa_decoder_next when the frame is all that is buffered (the common case): no call. */
+static inline uint8_t pfpa_decoder_next_inline(pfpa_decoder_t *d) {
+    if (d->ready && d->n == d->frame_len) {
+        d->ready = 0;
+        d->n = 0;
+        d->start = 0;
+        d->need = 0;
+        d->drops++;
+        return 0;
+    }
+    return pfpa_decoder_next(d);
+}
 /* The line went quiet with a partial frame buffered (e.g. its length byte was corrupted
  * and it claims more bytes than will come): abandon that candidate and rescan the rest.
  * Returns 1 if that exposes a complete frame (then call pfpa_decoder_next for more). */

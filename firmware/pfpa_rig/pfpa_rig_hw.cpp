@@ -209,20 +209,35 @@ static uint8_t stage[PFPA_HEADER_LEN + PFPA_LINK_STATUS_LEN + PFPA_CRC_LEN];
 static uint8_t stage_len, stage_pos;        /* stage_pos == stage_len: nothing staged */
 typedef char stage_fits_telemetry[(PFPA_TELEMETRY_LEN <= PFPA_LINK_STATUS_LEN) ? 1 : -1];
 
+/* pfpa_frame_encode's frame, its payload copied and CRC'd in one pass */
 static void stage_frame(uint8_t type, const void *payload, uint8_t len) {
-    stage_len = (uint8_t)pfpa_frame_encode(type, tx_seq++, (const uint8_t *)payload, len, stage);
+    uint16_t seq = tx_seq++;
+    uint8_t hdr[4] = {type, len, (uint8_t)seq, (uint8_t)(seq >> 8)};
+    uint16_t crc = 0xFFFFu;
+    uint8_t *o = stage;
+    *o++ = PFPA_SYNC0;
+    *o++ = PFPA_SYNC1;
+    for (uint8_t i = 0; i < 4; i++) { crc = pfpa_crc16_update(crc, hdr[i]); *o++ = hdr[i]; }
+    const uint8_t *p = (const uint8_t *)payload;
+    for (uint8_t i = len; i; i--) { uint8_t b = *p++; crc = pfpa_crc16_update(crc, b); *o++ = b; }
+    *o++ = (uint8_t)crc;
+    *o = (uint8_t)(crc >> 8);
+    stage_len = (uint8_t)(len + PFPA_HEADER_LEN + PFPA_CRC_LEN);
     stage_pos = 0;
 }
 
 /* Copy the staged frame into the TX ring up to the window; 1 once it is all in. */
-static uint8_t tx_feed(void) {
+static inline uint8_t tx_feed(void) {
     uint8_t pos = stage_pos, len = stage_len;
     if (pos == len) return 1;
     uint8_t h = tx_head, fill = (uint8_t)(h - tx_tail);
     if (fill >= PFPA_TX_WINDOW) return 0;
     uint8_t k = (uint8_t)(PFPA_TX_WINDOW - fill);
     if (k > (uint8_t)(len - pos)) k = (uint8_t)(len - pos);
-    for (; k; k--) tx_buf[h++] = stage[pos++];
+    const uint8_t *src = stage + pos;
+    pos = (uint8_t)(pos + k);
+    /* the ring is 256 B on a 256-byte boundary: a slot's address is (page, index) */
+    for (; k; k--) *(uint8_t *)(((uint16_t)(uintptr_t)tx_buf & 0xFF00u) | h++) = *src++;
     stage_pos = pos;
     cli();
     tx_head = h;
@@ -256,8 +271,10 @@ static void post(uint8_t type, const void *payload, uint8_t len) {
     rq_head = (uint8_t)((rq_head + 1) % REPLYQ);
 }
 
-static void stage_hello(void);
-static void stage_link_status(void);
+/* out of line: pump_tx runs every 16 bytes decoded, and these two (a 56-byte record on
+ * the stack, the HELLO constants) would weigh on every call */
+static void stage_hello(void) __attribute__((noinline));
+static void stage_link_status(void) __attribute__((noinline));
 
 /* The budget, refilled by the ticks since the last look (loop() only). */
 static void refill_credit(void) {
@@ -278,6 +295,7 @@ static uint8_t spend(uint8_t payload_len) {
     reply_credit = (uint16_t)(reply_credit - n);
     return 1;
 }
+static uint8_t stage_reply(void) __attribute__((noinline));
 static uint8_t stage_reply(void) {
     if (rq_tail != rq_head) {           /* ACKs first, in order */
         if (!spend(replyq[rq_tail].len)) return 0;
@@ -300,10 +318,12 @@ static uint8_t stage_reply(void) {
  * millisecond, and framing one can take the loop's whole share of a millisecond: an
  * open-ended loop here would not end). The window ends it earlier while the line is busy. */
 static void pump_tx(uint8_t replies_only) {
-    refill_credit();
     for (uint8_t head = oq_head;;) {
         if (!tx_feed()) return;
-        if (stage_reply()) continue;
+        if (rq_tail != rq_head || hello_pending || link_status_pending) {
+            refill_credit();
+            if (stage_reply()) continue;
+        }
         if (replies_only || oq_tail == head) return;
         uint8_t q = oq_tail;
         stage_frame(outq[q].type, outq[q].payload, outq[q].len);
@@ -704,12 +724,34 @@ void pfpa_loop(void) {
     uint8_t room = reply_room(), taken = 0;
     for (uint8_t n = 0; n < RX_PER_PASS && room; n++) {
         /* the TX ring drains ~6 bytes in the time 16 are decoded: keep it fed */
-        if ((n & 15) == 15) { rx_bytes += taken; taken = 0; pump_tx(0); }
+        if ((n & 15) == 15) {
+            rx_bytes += taken;
+            taken = 0;
+            if (tx_feed() && (oq_tail != oq_head || rq_tail != rq_head || hello_pending || link_status_pending))
+                pump_tx(0);
+        }
         /* complete frames already buffered behind the one handled (a rescan after a
          * damaged frame can expose several) come before new bytes */
-        if (dec.ready && pfpa_decoder_next(&dec)) { handle_frame(); room = reply_room(); continue; }
-        uint8_t tl = rx_tail;
-        if (tl == rx_head) break;
+        if (dec.ready && pfpa_decoder_next_inline(&dec)) { handle_frame(); room = reply_room(); continue; }
+        uint8_t tl = rx_tail, hd = rx_head;
+        if (tl == hd) break;
+        if (dec.n == 0) {
+            /* hunting, nothing buffered: the noise up to the next sync byte is skipped in a
+             * tight loop and counted once (pfpa_decoder_push would drop it a byte at a
+             * time, ~60 cycles each; this is ~8) */
+            uint8_t k = 0;
+            while (*(const uint8_t *)(((uint16_t)(uintptr_t)rx_buf & 0xFF00u) | tl) != PFPA_SYNC0) {
+                tl++;
+                k++;
+                if (tl == hd) break;
+            }
+            if (k) {
+                rx_tail = tl;
+                rx_bytes += k;
+                dec.discarded += k;
+                continue;
+            }
+        }
         uint8_t b = rx_buf[tl];
         rx_tail = (uint8_t)(tl + 1);
         taken++;

@@ -297,7 +297,7 @@ static avr_cycle_count_t uart_feed_timer(avr_t *a, avr_cycle_count_t when, void 
             /* unread bytes, the one that completes now included: a third means the
              * ATmega's two-byte receive buffer was full when it completed */
             unsigned depth = ((unsigned)uart0->input.write + uart_fifo_fifo_size - uart0->input.read) & (uart_fifo_fifo_size - 1);
-            if (depth > uart_fifo_max) uart_fifo_max = depth;
+            if (line_cycles == UART_BYTE_CYCLES && depth > uart_fifo_max) uart_fifo_max = depth;
             if (depth >= 3) uart_hw_overruns++;
         }
         avr_raise_irq(uart_in, b);
@@ -686,6 +686,7 @@ typedef struct {
  * within 95 % of the 1 ms tick in every scenario at the true line rate */
 #define GROSS_LIMIT_CYCLES 15200u
 static uint64_t worst_gross;             /* over the scenarios */
+static uint64_t injected_hw_overruns;    /* in the overrun injection (a 4x line) */
 static char worst_gross_name[48];
 
 static FILE *stress_json;
@@ -763,14 +764,14 @@ static void stress_scenario(stress_t *r, double seconds) {
     r->replies = n_ls_frames;
     cont.monitor = 0;
     r->hw_overruns = uart_hw_overruns - hw0;
-    if (r->gross.max > worst_gross) {
-        worst_gross = r->gross.max;
-        snprintf(worst_gross_name, sizeof worst_gross_name, "%s", r->name);
-    }
     r->gross = isr.gross[ISR_STRESS];
     r->net = isr.net[ISR_STRESS];
     r->nested = isr.nested[ISR_STRESS];
     r->period = isr.period[ISR_STRESS];
+    if (r->gross.max > worst_gross) {
+        worst_gross = r->gross.max;
+        snprintf(worst_gross_name, sizeof worst_gross_name, "%s", r->name);
+    }
     if (burst.kind == SRC_LOOPBACK) lb_stop = 1;
     else if (!r->finite) burst.left = 0;
     sim_until(0.05, c_burst_done);
@@ -964,7 +965,7 @@ static int link_stress(const char *path) {
         stress_start_run();
         memset(&r, 0, sizeof r); r.name = nm[k]; r.running = 1;
         r.src = SRC_SYNC_NOISE; r.src_left = 40000; r.src_seed = 101u + (uint32_t)k; r.finite = 1;
-        stress_scenario(&r, 0.5);
+        stress_scenario(&r, 1.0);
         stress_stop();
     }
 
@@ -1004,8 +1005,10 @@ static int link_stress(const char *path) {
         burst.gap = (uint64_t)(16e6 / 50e3 + 0.5); burst.next = avr->cycle;
         memset(&isr.gross[ISR_STRESS], 0, sizeof isr.gross[ISR_STRESS]);
         isr.bucket = ISR_STRESS;
+        if (getenv("PFPA_SIM_PROFILE_ONLY")) prof_active = !strcmp(getenv("PFPA_SIM_PROFILE_ONLY"), "noise_50k_heartbeats");
         sim_until(4.0, NULL);
         isr.bucket = ISR_IDLE;
+        prof_active = !getenv("PFPA_SIM_PROFILE_ONLY");
         burst.left = 0;
         sim_until(0.01, c_burst_done);
         burst.kind = SRC_NONE;
@@ -1042,6 +1045,7 @@ static int link_stress(const char *path) {
     {
         stress_start_run();
         unsigned e0 = n_overrun_errors;
+        uint64_t hw_before = uart_hw_overruns;
         line_cycles = 40;
         burst.kind = SRC_HEARTBEATS; burst.type = PFPA_MSG_HEARTBEAT; burst.left = UINT64_MAX / 2;
         burst.gap = 0; burst.next = avr->cycle;
@@ -1060,6 +1064,7 @@ static int link_stress(const char *path) {
                 "\"overrun_errors\": %u, \"overrun_flag\": %d}", n_overrun_errors - e0,
                 (last_tel.flags & PFPA_FLAG_OVERRUN) != 0);
         stress_stop();
+        injected_hw_overruns = uart_hw_overruns - hw_before;   /* the 4x line's, not a link's */
     }
 
     /* 5. the highest sustained rate handled without drops while PIDSMC runs */
@@ -1073,14 +1078,14 @@ static int link_stress(const char *path) {
     check("worst_gross_tick", worst_gross > 0 && worst_gross <= GROSS_LIMIT_CYCLES,
           "%llu cycles (%s), limit %u", (unsigned long long)worst_gross, worst_gross_name, GROSS_LIMIT_CYCLES);
     check("no_reset_at_all", resets == 0, "%u unsolicited HELLOs or tick resets", resets);
-    check("no_byte_lost_by_the_usart", uart_hw_overruns == 0,
-          "%llu bytes would have met a full receive buffer (deepest: %u unread)",
-          (unsigned long long)uart_hw_overruns, uart_fifo_max);
+    check("no_byte_lost_by_the_usart", uart_hw_overruns == injected_hw_overruns,
+          "%llu bytes at 1 MBd would have met a full receive buffer (%llu in the 4x-line injection)",
+          (unsigned long long)(uart_hw_overruns - injected_hw_overruns), (unsigned long long)injected_hw_overruns);
     fprintf(stress_json, ",\n  \"line_cycles_per_byte\": %d,\n  \"worst_gross_tick_cycles\": %llu,\n"
             "  \"worst_gross_tick_scenario\": \"%s\",\n  \"gross_limit_cycles\": %u,\n  \"resets\": %u,\n"
             "  \"uart_hw_overruns\": %llu,\n  \"uart_fifo_max\": %u",
             UART_BYTE_CYCLES, (unsigned long long)worst_gross, worst_gross_name, GROSS_LIMIT_CYCLES, resets,
-            (unsigned long long)uart_hw_overruns, uart_fifo_max);
+            (unsigned long long)(uart_hw_overruns - injected_hw_overruns), uart_fifo_max);
     fprintf(stress_json, ",\n");
     write_checks(stress_json);
     fclose(stress_json);
