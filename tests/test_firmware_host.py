@@ -39,6 +39,7 @@ from pfpa_blocks.rig import protocol as P
 from pfpa_blocks.rig.emulator import SimulatedRig
 from pfpa_blocks.excitation import PRBS, Chirp, SquareWave, Staircase
 from pfpa_blocks.rig.serial_rig import ParamsRejected, check_set_excitation, check_set_params
+from pfpa_blocks.rig import valve_pwm
 from pfpa_blocks.rig.valve_pwm import PWM_TOP, applied_command
 from pfpa_blocks.simulated_logs import STANDARD_EXPERIMENTS
 
@@ -478,6 +479,8 @@ def set_params_cases():
         assert found, f"no boundary found for rule {rule.cond}"
     # the calibrations of issue 12 that used to pass: a 1 um full scale, a denormal gain
     cases += [("issue", _field("pos_gain"), dict(base, pos_gain=g)) for g in (1e-9, 1e-40)]
+    # issue 26's: a gain ten times too small (x_max would read at code ~7,000)
+    cases += [("issue", _field("pos_gain"), dict(base, pos_gain=5e-6, pos_offset=0.0))]
     return cases
 
 
@@ -813,7 +816,7 @@ def test_sensor_conversions_match_the_sensor_models(lib):
     {},                                                        # table path
     {"mass": 0.06},                                            # formula path
     {"x_min": 0.0031, "x_max": 0.0302, "p_max": 3.5e5},
-    {"pos_gain": -4.96e-5, "pos_offset": 0.0508, "x_min": 0.01, "x_max": 0.03,
+    {"pos_gain": -4.96e-5, "pos_offset": 0.04826, "x_min": 0.01, "x_max": 0.03,
      "traj_offset": 0.02, "traj_amp": 0.005},                  # x decreasing in the code
     {"x_min": 0.0, "x_max": 0.036},
 ])
@@ -836,10 +839,10 @@ def test_limit_checks_on_codes_equal_the_float_comparisons(lib, change):
 
 
 @pytest.mark.parametrize("change", [
-    {}, {"pos_gain": -4.96e-5, "pos_offset": 0.0508, "x_min": 0.01, "x_max": 0.03,
+    {}, {"pos_gain": -4.96e-5, "pos_offset": 0.04826, "x_min": 0.01, "x_max": 0.03,
          "traj_offset": 0.02, "traj_amp": 0.005},
-    {"pos_offset": -0.04, "pos_gain": 1.3e-4, "x_min": -0.045, "x_max": 0.095,
-     "length0": 0.34, "fiber_length": 0.4},       # limits beyond the pot's full scale
+    {"pos_offset": -0.04, "pos_gain": 1.3e-4, "x_min": -0.0349, "x_max": 0.0929,
+     "length0": 0.34, "fiber_length": 0.4},       # limits a few codes off the rails
 ])
 def test_the_pot_rails_trip_whatever_the_calibration(lib, change):
     """Raw position code 0 or 1023 (a broken wire, a pot beyond its travel) trips POS_RANGE
@@ -872,36 +875,67 @@ def test_start_from_rest_passes_the_start_checks_with_the_default_calibration(li
     assert lo == 0.0 and int(adc.code(float(pot.voltage(0.0)))) not in (0, 1023)
 
 
+def _fast_pwm_duty(ocr: int, top: int = PWM_TOP) -> float:
+    """The duty of Timer4 in fast PWM mode 14 (TOP = ICR4), non-inverting, counted off
+    the ATmega2560 datasheet's description of the mode: the counter runs BOTTOM .. TOP, OC4A
+    is set at BOTTOM and cleared on the compare match TCNT4 == OCR4A, the pin changing on
+    the timer clock after the event; OCR4A = BOTTOM gives a one-clock spike per period and
+    OCR4A = TOP a constant high output (the set at BOTTOM wins)."""
+    high, pin = 0, 0
+    for tcnt in range(top + 1):
+        if tcnt == 0:
+            pin = 1                  # set at BOTTOM
+        high += pin
+        if tcnt == ocr and ocr != top:
+            pin = 0                  # cleared from the next clock on
+    return high / (top + 1)
+
+
 def test_valve_mapping_null_span_and_safe_state(lib):
+    # the counts whose fast-PWM duty (the datasheet's waveform) is nearest to null + span u
     cfg = Cfg(lib, dict(P.set_params_defaults(), valve_null=0.6, valve_span=0.3))
-    assert lib.pfpa_valve_counts(cfg.ptr, 0.0) == round(0.6 * PWM_TOP)
-    assert lib.pfpa_valve_counts(cfg.ptr, 1.0) == round(0.9 * PWM_TOP)
-    assert lib.pfpa_valve_counts(cfg.ptr, -1.0) == round(0.3 * PWM_TOP)
+    for u, duty in ((0.0, 0.6), (1.0, 0.9), (-1.0, 0.3)):
+        c = lib.pfpa_valve_counts(cfg.ptr, u)
+        assert _fast_pwm_duty(c) == pytest.approx(duty, abs=1e-12), (u, c)
     dflt = Cfg(lib, P.set_params_defaults())
-    assert lib.pfpa_valve_counts(dflt.ptr, -1.0) == 0     # default vent = duty 0 = pin low
+    # the default vent (duty 0): OCR 0, the one-count spike, the lowest duty there is
+    assert lib.pfpa_valve_counts(dflt.ptr, -1.0) == 0
+    assert lib.pfpa_valve_counts(dflt.ptr, 1.0) == PWM_TOP   # duty 1: the pin always high
+
+
+def test_the_firmware_counts_give_the_duty_the_datasheet_s_fast_pwm_gives():
+    # valve_pwm's decoding (the FIL's plant, the host's log) is the datasheet's waveform
+    for ocr in (0, 1, 2, 799, 800, 1000, PWM_TOP - 1, PWM_TOP):
+        assert valve_pwm.duty_of(ocr) == _fast_pwm_duty(ocr), ocr
+        assert valve_pwm.counts_of(_fast_pwm_duty(ocr)) == ocr
 
 
 @pytest.mark.parametrize("null, span", [(0.5, 0.5), (0.6, 0.3), (0.37, 0.21)])
 def test_valve_counts_are_the_rounded_duty_for_any_command(lib, null, span):
-    # the firmware forms the duty in integers (fixed point from the bits of u): within
-    # 0.05 PWM counts of null + span u, so it is the rounded exact duty except where that
-    # lies within 0.05 of a half count; NaN vents (as u = -1)
+    # the firmware forms the duty in integers (fixed point from the bits of u): the counts
+    # high, OCR + 1, within 0.05 PWM counts of (null + span u)(TOP + 1), so OCR is the one
+    # whose fast-PWM duty is nearest the exact one, except where that lies within 0.05 of a
+    # half count; below half a count the lowest, OCR 0; NaN vents (as u = -1)
     cfg = Cfg(lib, dict(P.set_params_defaults(), valve_null=null, valve_span=span))
     rng = np.random.default_rng(7)
     us = np.concatenate([rng.uniform(-1, 1, 20000), rng.uniform(-1e-3, 1e-3, 2000),
                          [0.0, -0.0, 1.0, -1.0, 2.0 ** -16, -2.0 ** -16]]).astype(np.float32)
-    nf, sf = np.float32(null) * PWM_TOP, np.float32(span) * PWM_TOP
-    exact = np.float64(nf) + np.float64(sf) * us.astype(np.float64)
+    period = PWM_TOP + 1
+    nf, sf = np.float32(null) * np.float32(period), np.float32(span) * np.float32(period)
+    exact = np.float64(nf) + np.float64(sf) * us.astype(np.float64)    # counts high
     got = np.array([lib.pfpa_valve_counts(cfg.ptr, float(u)) for u in us])
     away = np.abs(exact - np.floor(exact) - 0.5) > 0.05
     assert away.mean() > 0.8
-    assert np.array_equal(got[away], np.floor(exact[away] + 0.5).astype(int))
-    assert np.all(np.abs(got - exact) <= 0.55)
+    want = np.maximum(np.floor(exact + 0.5).astype(int) - 1, 0)
+    assert np.array_equal(got[away], want[away])
+    above = exact >= 0.55                 # where a count of duty is not below the lowest
+    assert np.all(np.abs(got + 1 - exact)[above] <= 0.55)
+    assert np.all(got[~above] == 0)
     assert lib.pfpa_valve_counts(cfg.ptr, float("nan")) == lib.pfpa_valve_counts(cfg.ptr, -1.0)
     # the host's decoding of the counts (valve_pwm.applied_command, the FIL plant's and the
     # log's) gives back the command to within half a count (and the fixed point's 0.05)
     back = applied_command(got, null, span)
-    assert np.all(np.abs(back - np.clip(us, -1, 1)) <= 0.55 / (span * PWM_TOP))
+    assert np.all(np.abs(back - np.clip(us, -1, 1))[above] <= 0.55 / (span * period))
 
 
 # --- the whole tick against the Python sampled-data controller ------------------------

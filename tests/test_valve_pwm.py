@@ -16,13 +16,15 @@ from pfpa_blocks.simulated_logs import realistic_sensors
 
 
 def test_counts_decode_to_the_duty_over_the_span_clipped_to_the_valve():
-    # the ends of the PWM are the ends of the valve; mid-scale is the null
-    assert applied_command(0, 0.5, 0.5) == -1.0
+    # fast PWM: OCR = TOP holds the pin high (the valve's end); OCR = 0 is a one-count
+    # spike, the lowest duty, one count above the vent end; TOP + 1 counts a period
     assert applied_command(PWM_TOP, 0.5, 0.5) == 1.0
-    # a count is 1 / (span TOP) of command, whichever the calibration
+    assert applied_command(0, 0.5, 0.5) == pytest.approx(-1.0 + 1.0 / (0.5 * (PWM_TOP + 1)))
+    assert applied_command(PWM_TOP // 2, 0.5, 0.5) == pytest.approx(0.0)   # 800 of 1600
+    # a count is 1 / (span (TOP + 1)) of command, whichever the calibration
     for null, span in ((0.5, 0.5), (0.6, 0.3)):
         step = applied_command(1000, null, span) - applied_command(999, null, span)
-        assert step == pytest.approx(1.0 / (span * PWM_TOP))
+        assert step == pytest.approx(1.0 / (span * (PWM_TOP + 1)))
     # duties beyond null +/- span are the valve's ends, and arrays decode elementwise
     got = applied_command(np.array([0, 800, PWM_TOP]), 0.6, 0.3)
     assert got[0] == -1.0 and got[2] == 1.0 and -1.0 < got[1] < 1.0
@@ -70,14 +72,14 @@ def _open_loop_log(path, role, counts, u, params, u_valve=None):
 
 
 def test_read_experiment_simulates_what_the_valve_saw_where_the_log_has_counts(tmp_path):
-    u = np.array([-1.0, 0.0, 0.6, 0.6, 1.0])
-    counts = [0, 800, 1279, 1279, PWM_TOP]
+    u = np.array([-1.0, 0.0, 0.6003, 0.6003, 1.0])
+    counts = [0, 799, 1279, 1279, PWM_TOP]
     cal = {"valve_null": 0.5, "valve_span": 0.5}
     exp = read_experiment(_open_loop_log(tmp_path / "d.csv", "dynamic", counts, u, cal))
     # the log's u_valve, to its 9 printed digits: the counts decoded once, by the host
     np.testing.assert_allclose(exp.u, applied_command(np.array(counts), 0.5, 0.5),
                                rtol=0, atol=1e-9)
-    assert exp.u[2] != 0.6 and abs(exp.u[2] - 0.6) <= 0.5 / (0.5 * PWM_TOP)
+    assert exp.u[2] != 0.6003 and abs(exp.u[2] - 0.6003) <= 0.5 / (0.5 * (PWM_TOP + 1))
     # the column is what is fitted, not a second decoding of the counts
     odd = read_experiment(_open_loop_log(tmp_path / "o.csv", "dynamic", counts, u, cal,
                                          u_valve=0.99 * u))

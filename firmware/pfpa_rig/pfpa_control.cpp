@@ -339,9 +339,11 @@ static void load_io(pfpa_cfg_t *c, const pfpa_set_params_t *r, const uint8_t *pa
         if (memcmp(&v, &t, sizeof v) != 0) c->tk.fast = 0;
     }
     limits_by_code(c);
-    /* the valve's duty in PWM counts, fixed point (pfpa_valve_counts) */
-    c->duty_null_q21 = (uint32_t)(r->valve_null * (float)pwm_counts * 2097152.0f + 0.5f);
-    c->duty_span_q6 = (uint16_t)(r->valve_span * (float)pwm_counts * 64.0f + 0.5f);
+    /* the valve's duty in timer counts of the PWM period (TOP + 1), fixed point
+     * (pfpa_valve_counts): null <= 0.95 of 1600 counts in 2^-21, span <= 0.5 in 2^-6 */
+    float period = (float)pwm_counts + 1.0f;
+    c->duty_null_q21 = (uint32_t)(r->valve_null * period * 2097152.0f + 0.5f);
+    c->duty_span_q6 = (uint16_t)(r->valve_span * period * 64.0f + 0.5f);
 }
 
 /* The SMC law's coefficients: the physical law and the tick's scaled one, which hands the
@@ -843,11 +845,16 @@ float pfpa_pressure_from_adc(const pfpa_cfg_t *c, uint16_t code) {
 }
 
 uint16_t pfpa_valve_counts(const pfpa_cfg_t *c, float u) {
-    /* duty = round(null + span u) in PWM counts, in integers (the float multiply, add and
-     * conversion cost ~300 cycles): |u| <= 1 (the tick saturates it) to 2^-15 units from its
-     * IEEE bits, span in 2^-6 counts, null in 2^-21 counts, so the product fits 32 bits and
-     * the duty is within 0.05 counts of the exact value. null - span >= 0 and null + span
-     * <= 1 are checked at load; NaN (the tick never gives it: step 7 vents) vents too. */
+    /* Fast PWM (Timer4 mode 14, non-inverting) holds OC4A high for OCR + 1 of every TOP + 1
+     * timer counts (ATmega2560 datasheet, fast PWM: set at BOTTOM, cleared on the compare
+     * match; OCR = BOTTOM a one-count spike, OCR = TOP always high): duty (OCR + 1)/(TOP + 1).
+     * So OCR = round((null + span u)(TOP + 1)) - 1, and the lowest duty is one count,
+     * 1/(TOP + 1) (a duty below half a count gets it). In integers (the float multiply,
+     * add and conversion cost ~300 cycles): |u| <= 1 (the tick saturates it) to 2^-15
+     * units from its IEEE bits, span in 2^-6 counts, null in 2^-21 counts, so the product
+     * fits 32 bits and the duty is within 0.05 counts of the exact value. null - span >= 0
+     * and null + span <= 1 are checked at load; NaN (the tick never gives it: step 7
+     * vents) vents too. */
     /* the IEEE bytes (little-endian), so that no 32-bit shift is needed (at -Os avr-gcc
      * makes each a loop of 6 cycles per bit) */
     uint8_t by[4];
@@ -865,7 +872,8 @@ uint16_t pfpa_valve_counts(const pfpa_cfg_t *c, float u) {
     uint32_t d = (uint32_t)c->duty_span_q6 * mag;       /* 16 x 16 -> 32 bits, 2^-21 counts */
     uint32_t q = neg ? (d >= c->duty_null_q21 ? 0 : c->duty_null_q21 - d) : c->duty_null_q21 + d;
     q += 1UL << 20;                                     /* round to the nearest count */
-    return (uint16_t)((uint16_t)(q >> 16) >> 5);
+    uint16_t high = (uint16_t)((uint16_t)(q >> 16) >> 5);   /* counts high, 0 .. TOP + 1 */
+    return high ? (uint16_t)(high - 1u) : 0u;
 }
 
 /* ---- host-test accessors (tiny; also compiled for the AVR, where nothing calls them) ---- */

@@ -124,7 +124,8 @@ typedef struct {
 /* Validate a SET_PARAMS payload and, only if it is acceptable, fill *cfg.
  * Returns PFPA_ACK_OK or the rejection reason; *field gets the offending field index
  * (PFPA_NO_FIELD when none). On rejection *cfg is not touched. pwm_counts is the PWM TOP
- * (PFPA_PWM_TOP: the counts of duty 1.0, duty = OCR / TOP as pfpa_valve_counts rounds it). */
+ * (PFPA_PWM_TOP: a period of TOP + 1 counts, duty (OCR + 1)/(TOP + 1) as the ATmega2560's
+ * fast PWM gives it and pfpa_valve_counts rounds it). */
 uint8_t pfpa_cfg_load(pfpa_cfg_t *cfg, const uint8_t *payload, uint8_t len, uint16_t pwm_counts,
                       uint8_t *field);
 

@@ -140,7 +140,7 @@ static void sensors_to_adc(void) {
 
 static double valve_u_from_ocr(void) {
     uint16_t ocr = (uint16_t)(avr->data[OCR4A_ADDR] | (avr->data[OCR4A_ADDR + 1] << 8));
-    double duty = ocr / (double)PFPA_PWM_TOP;
+    double duty = (ocr + 1.0) / (PFPA_PWM_TOP + 1.0);   /* fast PWM: OCR + 1 of TOP + 1 counts high */
     return (duty - P.valve_null) / P.valve_span;
 }
 
@@ -635,8 +635,10 @@ static void set_float_field(pfpa_set_params_t *p, int index, float v) {
     memcpy((uint8_t *)p + PFPA_SP_N_U8 + 4 * (index - PFPA_SP_FIRST_FLOAT), &v, 4);
 }
 
+/* the counts of duty null - span (u = -1): round(duty (TOP + 1)) - 1, at least 0 */
 static uint16_t vent_counts(void) {
-    return (uint16_t)(P.valve_null * PFPA_PWM_TOP - P.valve_span * PFPA_PWM_TOP + 0.5);
+    long high = lround(((double)P.valve_null - (double)P.valve_span) * (PFPA_PWM_TOP + 1.0));
+    return (uint16_t)(high > 0 ? high - 1 : 0);
 }
 
 static void settle_ticks(double s) { sim_until(s, NULL); }

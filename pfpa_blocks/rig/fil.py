@@ -14,8 +14,8 @@ the C harness ``firmware/fil/build/pfpa_fil`` (libsimavr) running the unmodified
 ``firmware/build/pfpa_rig.elf`` at 16 MHz. Every simulated millisecond the harness hands
 the plant server the valve PWM register (OCR4A, TOP = ICR4) and waits for the two 10-bit
 ADC codes of the next millisecond; the plant server decodes the PWM into the valve
-command (:func:`~pfpa_blocks.rig.valve_pwm.applied_command`, ``(OCR4A/ICR4 - valve_null)
-/ valve_span``, the documented RC filter and amplifier taken as ideal), advances the
+command (:func:`~pfpa_blocks.rig.valve_pwm.applied_command`, ``((OCR4A + 1)/(ICR4 + 1) -
+valve_null) / valve_span``, the documented RC filter and amplifier taken as ideal), advances the
 package's valve + plant one tick
 (:class:`~pfpa_blocks.rig._sampled_adapter.PlantTicker`, the sampled-data loop's plant),
 and converts x and P to codes with a :class:`pfpa_blocks.sensors.SensorSuite` (string
@@ -164,14 +164,17 @@ class FilPlant:
         """The command [-1, 1] the valve sees from OCR4A = ``ocr`` with ICR4 = ``icr``
         (before the firmware sets Timer4 up, ICR4 = 0: the pin is low, duty 0)."""
         if not icr:
-            ocr, icr = 0, valve_pwm.PWM_TOP
+            return valve_pwm.command_of_duty(0.0, self.valve_null, self.valve_span)
         # a compare value above TOP holds the pin high all period: duty 1
         return valve_pwm.applied_command(min(ocr, icr), self.valve_null, self.valve_span, icr)
 
     def step(self, ocr: int, icr: int) -> tuple[int, int]:
         """Advance one millisecond with the valve PWM just read; return the ADC codes."""
         self.u = self.valve_command(ocr, icr)
-        if self.held and self.u > -1.0 + 1e-6:
+        # the vent's own counts leave a one-count spike of duty (fast PWM): still vented
+        vent = self.valve_command(valve_pwm.counts_of(self.valve_null - self.valve_span,
+                                                      icr or valve_pwm.PWM_TOP), icr)
+        if self.held and self.u > max(vent, -1.0) + 1e-6:
             self.held = False          # the firmware drives the valve: the run has started
         if not self.held:
             self.ticker.advance(self.u)

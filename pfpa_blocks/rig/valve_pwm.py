@@ -1,10 +1,11 @@
 """What the valve's PWM counts mean: the one decoding of the duty the firmware writes.
 
 The firmware drives the proportional valve with Timer4's fast PWM (TOP = ICR4 =
-:data:`PWM_TOP`, 10 kHz) and writes ``round((valve_null + valve_span u) TOP)`` counts to
-OCR4A every tick (``pfpa_valve_counts``, firmware/pfpa_rig/pfpa_control.cpp), so the valve
-sees the command in steps of ``1 / (valve_span TOP)``, not the float ``u`` the controller
-computed. TELEMETRY's ``valve_counts`` reports those counts; :func:`applied_command` turns
+:data:`PWM_TOP`, 10 kHz), which holds the pin high for ``OCR + 1`` of every ``TOP + 1``
+timer counts (:func:`duty_of`), and writes ``round((valve_null + valve_span u) (TOP + 1)) -
+1`` counts (at least 0) to OCR4A every tick (``pfpa_valve_counts``,
+firmware/pfpa_rig/pfpa_control.cpp), so the valve sees the command in steps of
+``1 / (valve_span (TOP + 1))``, not the float ``u`` the controller computed. TELEMETRY's ``valve_counts`` reports those counts; :func:`applied_command` turns
 them back into the command the valve saw. The FIL's plant (``FilPlant.valve_command``)
 and the host's run log (its ``u_valve`` column) call it, and the identification
 (``identify.valve_command_of``) reads that column, so the plant on the firmware's pins, the
@@ -26,17 +27,37 @@ PWM_TOP = 1599
 VALVE_COUNTS_NONE = 0xFFFF
 
 
+def duty_of(counts, top: int = PWM_TOP):
+    """The duty [0..1] of OCR4A = ``counts`` with TOP = ``top``: ``(counts + 1) / (top + 1)``.
+
+    The ATmega2560's fast PWM (non-inverting) sets the pin at BOTTOM and clears it on the
+    compare match, so it is high for ``OCR + 1`` of the ``TOP + 1`` counts of a period
+    (OCR = 0: a one-count spike; OCR = TOP: always high). The lowest duty is
+    ``1 / (top + 1)``, not 0.
+    """
+    return (np.asarray(counts) + 1.0) / (top + 1.0)
+
+
+def counts_of(duty: float, top: int = PWM_TOP) -> int:
+    """The OCR4A counts nearest to ``duty`` [0..1] under :func:`duty_of`:
+    ``round(duty (top + 1)) - 1``, at least 0 (what ``pfpa_valve_counts`` writes, to its
+    fixed point's 0.05 counts)."""
+    return max(int(np.floor(duty * (top + 1.0) + 0.5)) - 1, 0)
+
+
+def command_of_duty(duty, valve_null: float, valve_span: float):
+    """The valve command [-1, 1] of PWM ``duty``: ``(duty - valve_null) / valve_span``,
+    clipped (the valve's spool is fully open at the ends)."""
+    u = np.clip((np.asarray(duty) - valve_null) / valve_span, -1.0, 1.0)
+    return float(u) if u.ndim == 0 else u
+
+
 def applied_command(counts, valve_null: float, valve_span: float, top: int = PWM_TOP):
     """The valve command [-] that ``counts`` of PWM duty give the valve.
 
-    ``u = (counts / top - valve_null) / valve_span``, clipped to [-1, 1] (the valve's spool
-    is fully open at the ends). This is the duty as the firmware's rounding and the FIL's
-    plant define it, ``OCR / TOP``. A real ATmega2560 in fast PWM mode holds OC4A high for
-    ``OCR + 1`` of every ``TOP + 1`` timer counts, a duty of ``(OCR + 1) / (TOP + 1)``: on a
-    bench valve the duty is higher by ``(1 - OCR / TOP) / (TOP + 1)``, half a count at duty
-    0.5 and one count at OCR = 0 (before the RC filter and the amplifier). The firmware,
-    the FIL and this function keep ``OCR / TOP`` (the behaviour is left as it is); a
-    valve_null found on a bench includes the offset at the null.
+    ``u = (duty_of(counts) - valve_null) / valve_span``, clipped to [-1, 1], with the duty
+    ``(counts + 1) / (top + 1)`` that a real ATmega2560's fast PWM gives (:func:`duty_of`);
+    the firmware rounds to it, the FIL's plant and the host's log decode with it.
 
     Parameters
     ----------
@@ -67,8 +88,7 @@ def applied_command(counts, valve_null: float, valve_span: float, top: int = PWM
     if c.size and (np.min(c) < 0 or np.max(c) > top):
         bad = c[(c < 0) | (c > top)].flat[0]
         raise ValueError(f"counts={int(bad)!r} is outside the allowed range [0, {top}]")
-    u = np.clip((c / top - valve_null) / valve_span, -1.0, 1.0)
-    return float(u) if u.ndim == 0 else u
+    return command_of_duty(duty_of(c, top), valve_null, valve_span)
 
 
 def has_counts(counts) -> bool:
