@@ -568,11 +568,20 @@ def set_excitation_cases():
             for at in ((0, f.count - 1) if f.count > 1 else (None,)):
                 if at is None:
                     vals = dict(base, **{f.name: v})
-                else:
+                else:               # a staircase that reads every element
                     arr = list(base[f.name])
                     arr[at] = v
-                    vals = dict(base, **{f.name: tuple(arr)})
+                    vals = dict(base, exc_n_levels=P.EXC_MAX_LEVELS, **{f.name: tuple(arr)})
                 cases.append(("range", f, vals))
+    # the elements a program does not read are neither checked nor read: NaN levels and
+    # zero dwells there are accepted (a staircase of 3 levels, a square wave, a chirp)
+    nan_tail = (float("nan"),) * (P.EXC_MAX_LEVELS - 3)
+    stair = dict(base, exc_n_levels=3, exc_level=(0.1, 0.2, 0.3) + nan_tail,
+                 exc_dwell=(5, 6, 7) + (0,) * (P.EXC_MAX_LEVELS - 3))
+    cases.append(("unused", _exc_field("exc_level"), stair))
+    cases.append(("unused", _exc_field("exc_dwell"),
+                  dict(base, exc_kind=P.EXCITATION_KINDS["square"], exc_level=(0.5, -0.5, 0.0) + nan_tail,
+                       exc_dwell=(0,) * P.EXC_MAX_LEVELS)))
     square = dict(base, exc_kind=P.EXCITATION_KINDS["square"])
     lv = lambda hi, lo: (hi, lo) + (0.0,) * (P.EXC_MAX_LEVELS - 2)     # noqa: E731
     # 0.25 + the float32 after 0.75 rounds back to 1 (a tie to even): two steps above
@@ -633,7 +642,7 @@ def test_the_three_set_excitation_checkers_agree_on_every_boundary(lib):
                 assert rejected_here != inside, label
             if kind == "nan":
                 assert fw == (P.ACK_RESULTS["NOT_FINITE"], P.Rule.index_of(what.name)), label
-            if kind == "program":
+            if kind in ("program", "unused"):
                 assert fw == ok, label
     for rule in P.SET_EXCITATION_RULES:
         fails = [v for k, w, v in cases if k == "rule" and w is rule and not rule.cond.holds(v)]

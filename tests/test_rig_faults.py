@@ -477,3 +477,44 @@ def test_emulator_heartbeat_trips_on_a_silent_host_but_not_on_a_paused_process()
         fw._tick()
         time.sleep(1e-3)
     assert fw.flags & (1 << P.FLAGS["HB_TIMEOUT"]), "a silent host did not trip"
+
+
+# --- the emulated firmware's START checks and calibration, as the firmware's ------------
+
+def test_the_emulator_refuses_smc_and_pidsmc_on_a_model_it_has_no_tables_for():
+    """As the firmware (MODEL_NOT_COMPILED): SMC and PIDSMC run only on the model the tables
+    are compiled for; PID runs with any; an emulator compiled for the other model runs it."""
+    from pfpa_blocks.params import PlantParams
+    from pfpa_blocks.rig.model_file import RigModel
+    other = PlantParams().replace(mass=0.06)
+    with SimulatedRig() as rig:
+        for controller in ("smc", "pidsmc"):
+            with pytest.raises(RunIncomplete, match="MODEL_NOT_COMPILED"):
+                rig.run(controller, duration=0.02, plant=other)
+        assert rig.run("pid", duration=0.02, plant=other).complete
+        assert rig.run("pidsmc", duration=0.02).complete
+    with SimulatedRig(compiled_model=RigModel(plant=other)) as rig:
+        assert rig.run("pidsmc", duration=0.02, plant=other).complete
+        with pytest.raises(RunIncomplete, match="MODEL_NOT_COMPILED"):
+            rig.run("pidsmc", duration=0.02)
+
+
+def test_the_emulator_reads_its_codes_with_the_calibration_it_was_sent():
+    """pos_offset, pos_gain, pres_offset of SET_PARAMS convert the ADC codes, as the
+    firmware's formula path does: an offset 1 mm lower reads 1 mm less, a 1.5 kPa offset
+    1.5 kPa more (float32: to a few ulps), at the same codes of the same resting plant."""
+    base = P.set_params_defaults()
+    with SimulatedRig() as rig:
+        rig.set_params(base)
+        t0 = rig.read_telemetry()
+        t0 = rig.read_telemetry()
+        moved = dict(base, pos_offset=base["pos_offset"] - 1e-3, pres_offset=1500.0)
+        rig.set_params(moved)
+        rig.read_telemetry()
+        t1 = rig.read_telemetry()
+        assert abs(t0["x"] - t1["x"] - 1e-3) < 1e-6, (t0["x"], t1["x"])
+        assert abs(t1["p"] - t0["p"] - 1500.0) < 0.1, (t0["p"], t1["p"])
+        # what the firmware would read at those codes, exactly
+        cx = rig.firmware.model.position_code()
+        cp = rig.firmware.model.pressure_code()
+        assert (t1["x"], t1["p"]) == P.reading_at(moved, cx, cp)

@@ -465,13 +465,33 @@ static inline uint8_t pfpa_exc_check(const pfpa_set_excitation_t *r, uint8_t *fi
     /* exc_chirp_b */
     /* (every value allowed) */
     /* exc_level */
-    for (uint8_t i = 0; i < 26; i++) {
+    {
+        uint8_t used;
+        switch (r->exc_kind) {
+        case 1: used = r->exc_n_levels; break;  /* staircase */
+        case 0: used = 2; break;  /* square */
+        case 2: used = 2; break;  /* prbs */
+        case 3: used = 0; break;  /* chirp */
+        default: used = 0; break;
+        }
+    for (uint8_t i = 0; i < used; i++) {
         if (!pfpa_finite_f32(r->exc_level[i])) { *field = 9; return PFPA_ACK_NOT_FINITE; }
         if (r->exc_level[i] < -1.0f || r->exc_level[i] > 1.0f) { *field = 9; return PFPA_ACK_OUT_OF_RANGE; }
     }
+    }
     /* exc_dwell */
-    for (uint8_t i = 0; i < 26; i++) {
+    {
+        uint8_t used;
+        switch (r->exc_kind) {
+        case 1: used = r->exc_n_levels; break;  /* staircase */
+        case 0: used = 0; break;  /* square */
+        case 2: used = 0; break;  /* prbs */
+        case 3: used = 0; break;  /* chirp */
+        default: used = 0; break;
+        }
+    for (uint8_t i = 0; i < used; i++) {
         if (r->exc_dwell[i] < 1) { *field = 10; return PFPA_ACK_OUT_OF_RANGE; }
+    }
     }
     /* a maximal-length register of excitation.LFSR_TAPS */
     if (!(r->exc_prbs_order == 5 || r->exc_prbs_order == 7 || r->exc_prbs_order == 9 || r->exc_prbs_order == 11 || r->exc_prbs_order == 15)) { *field = 2; return PFPA_ACK_INCONSISTENT; }

@@ -39,13 +39,10 @@ from pfpa_blocks import physics  # noqa: E402
 from pfpa_blocks.params import RIG_PLANT_FIELDS, PlantParams  # noqa: E402
 from pfpa_blocks.sensors import ADC, pressure_sensor_pressure  # noqa: E402
 from pfpa_blocks.rig import protocol as P  # noqa: E402
-from pfpa_blocks.rig.model_file import RigModel, load_rig_model  # noqa: E402
+from pfpa_blocks.rig.model_file import TABLE_FIELDS, RigModel, load_rig_model  # noqa: E402
 
-#: SET_PARAMS fields the tables depend on (the fast path needs them bit-equal): the rig's
-#: plant fields but the valve aperture (the tables hold no valve term), and the sensor
-#: calibration.
-MODEL_FIELDS = tuple(f for f in RIG_PLANT_FIELDS if f != "valve_area_max") \
-    + ("pos_offset", "pos_gain", "pres_offset")
+#: SET_PARAMS fields the tables depend on (model_file.TABLE_FIELDS).
+MODEL_FIELDS = TABLE_FIELDS
 
 #: The firmware's ADC (10 bit, ratiometric: the sensors share its 5 V reference).
 _ADC = ADC()

@@ -179,6 +179,11 @@ class SampledTickModel:
         cx = self._codes[0]
         return None if cx is None else int(cx)
 
+    def pressure_code(self):
+        """The raw pressure ADC code behind the last :meth:`measure` (None: exact)."""
+        cp = self._codes[1]
+        return None if cp is None else int(cp)
+
     def start(self, values: dict) -> None:
         self.ctrl = sampled_controller_from(values)
         if self.held:

@@ -26,8 +26,11 @@ import threading
 import time
 from collections import deque
 
+import numpy as np
+
 from . import protocol as P
 from ._sampled_adapter import SampledTickModel
+from .model_file import CALIBRATION_FIELDS, TABLE_FIELDS, RigModel
 from .serial_rig import Rig, RunIncomplete
 from .transport import Transport, TransportClosed, memory_pair
 from .valve_pwm import VALVE_COUNTS_NONE
@@ -35,6 +38,12 @@ from .valve_pwm import VALVE_COUNTS_NONE
 __all__ = ["TickModel", "EmulatedFirmware", "SampledTickModel", "SimulatedRig"]
 
 _SAFE_U = -1.0
+
+
+def _f32(v) -> float:
+    """``v`` as the wire carries it (float32)."""
+    return float(np.float32(v))
+
 #: A gap between two ticks of the emulator's loop longer than this [s] is a pause of the
 #: whole process (see the module docstring), not time the host had to send a heartbeat.
 PAUSE_S = 0.05
@@ -48,6 +57,7 @@ class TickModel:
     ``measure()`` -> (x [m], P [Pa]) as the sensors read them now;
     ``position_code()`` -> the raw potentiometer ADC code behind the last ``measure()``,
     or None when the position is read exactly (no converter: no rail to trip on);
+    ``pressure_code()`` (optional) -> the same for the pressure sensor;
     ``start(values)`` resets the controller for a run with SET_PARAMS ``values``;
     ``rest_vented()`` an open-loop program was loaded: a plant still held at its start
     position is released at rest, vented (as a rig rests, stopped), so that the open-loop
@@ -89,11 +99,18 @@ class EmulatedFirmware:
         Pace [-]: ticks at ``speed`` times real time, or as fast as possible (None).
     protocol_version, firmware_version : optional
         What HELLO reports (tests use a wrong version to check the host refuses it).
+    compiled_model : RigModel, optional
+        The model the emulated firmware's SMC/PIDSMC tables are compiled for (default:
+        the default build's, ``RigModel()``): as the firmware, START of SMC or PIDSMC with
+        any other model or calibration is refused (``MODEL_NOT_COMPILED``), and a
+        calibration other than its own reads the ADC codes with the SET_PARAMS
+        ``pos_offset``, ``pos_gain``, ``pres_offset`` (the firmware's formula path).
     """
 
     def __init__(self, transport: Transport, model: TickModel, speed: float | None = None,
                  protocol_version: int = P.PROTOCOL_VERSION,
-                 firmware_version: tuple = P.FIRMWARE_VERSION, max_ticks: int | None = None):
+                 firmware_version: tuple = P.FIRMWARE_VERSION, max_ticks: int | None = None,
+                 compiled_model: RigModel | None = None):
         if speed is not None and not (isinstance(speed, (int, float)) and 0 < speed <= 1000):
             raise ValueError(f"speed={speed!r} is outside the allowed range: None (as fast as "
                              "possible) or (0, 1000]")
@@ -101,7 +118,9 @@ class EmulatedFirmware:
         self.protocol_version, self.firmware_version = protocol_version, firmware_version
         self.max_ticks = max_ticks
         self.decoder = P.StreamDecoder()
+        self.compiled = (RigModel() if compiled_model is None else compiled_model).table_values()
         self.values = P.set_params_defaults()
+        self._own_calibration = True     # the compiled calibration: the sensors' own reading
         self.params_ok = False
         self.program = None             # the OPEN mode's program (SET_EXCITATION)
         self.running = False
@@ -181,6 +200,8 @@ class EmulatedFirmware:
             result, field = P.validate_message(name, values).ack
             if result == P.ACK_RESULTS["OK"] and name == "SET_PARAMS":
                 self.values, self.params_ok = values, True
+                self._own_calibration = all(_f32(values[k]) == self.compiled[k]
+                                            for k in CALIBRATION_FIELDS)
             elif result == P.ACK_RESULTS["OK"]:
                 # the firmware's program, as the package's program class generates it
                 self.program = P.excitation_from_fields(values, 1.0 / P.TICK_HZ)
@@ -192,10 +213,12 @@ class EmulatedFirmware:
                 self._ack(fr, P.ACK_RESULTS["BUSY"])    # the run goes on
             elif not self.params_ok:
                 self._ack(fr, P.ACK_RESULTS["NO_PARAMS"])
+            elif self._limit_trip() is not None:      # the firmware's order
+                self._ack(fr, P.ACK_RESULTS["UNSAFE"])
             elif self._open_loop and self.program is None:
                 self._ack(fr, P.ACK_RESULTS["NO_EXCITATION"])
-            elif self._limit_trip() is not None:
-                self._ack(fr, P.ACK_RESULTS["UNSAFE"])
+            elif self._needs_tables and not self._tables_fit():
+                self._ack(fr, P.ACK_RESULTS["MODEL_NOT_COMPILED"])
             else:
                 self._start_pending = True
                 self._ack(fr, P.ACK_RESULTS["OK"])
@@ -215,6 +238,26 @@ class EmulatedFirmware:
     @property
     def _open_loop(self) -> bool:
         return int(self.values["controller"]) == P.CONTROLLERS["OPEN"]
+
+    @property
+    def _needs_tables(self) -> bool:
+        """SMC and PIDSMC run on the compiled tables (PID and OPEN run with any model)."""
+        return int(self.values["controller"]) not in (P.CONTROLLERS["PID"], P.CONTROLLERS["OPEN"])
+
+    def _tables_fit(self) -> bool:
+        """Every field the tables depend on equals the compiled model's, bit for bit."""
+        return all(_f32(self.values[k]) == self.compiled[k] for k in TABLE_FIELDS)
+
+    def _read(self):
+        """(x, P) of the sensors now, as the firmware converts them: the sensors' own
+        reading with the compiled calibration, else the SET_PARAMS calibration applied to
+        the ADC codes (where the model has them)."""
+        x, p = self.model.measure()
+        if self._own_calibration:
+            return x, p
+        cp = getattr(self.model, "pressure_code", lambda: None)()
+        rx, rp = P.reading_at(self.values, self.model.position_code(), cp)
+        return (x if rx is None else rx), (p if rp is None else rp)
 
     def _limit_trip(self):
         """The limit the last sample breaks, as (ERROR code, FLAG, detail), or None; in
@@ -237,7 +280,7 @@ class EmulatedFirmware:
         if now - self._last_tick_wall > PAUSE_S:   # the process was paused, host included
             self.last_host_frame += now - self._last_tick_wall
         self._last_tick_wall = now
-        x, p = self.model.measure()
+        x, p = self._read()
         self.last_x, self.last_p, self.last_cx = x, p, self.model.position_code()
         if self._stop_pending:
             self._stop_pending = False
@@ -365,6 +408,9 @@ class SimulatedRig(Rig):
         emulated firmware.
     protocol_version, firmware_version :
         What the emulated firmware reports in HELLO.
+    compiled_model : RigModel, optional
+        The model the emulated firmware's tables are compiled for (default the default
+        build's; see :class:`EmulatedFirmware`).
     **rig_kwargs :
         Passed to :class:`~pfpa_blocks.rig.Rig` (``timeout``, ``heartbeat_s``, ``stall_s``).
     """
@@ -376,13 +422,14 @@ class SimulatedRig(Rig):
                  transport_wrapper=None,
                  protocol_version: int = P.PROTOCOL_VERSION,
                  firmware_version: tuple = P.FIRMWARE_VERSION, connect: bool = True,
-                 **rig_kwargs):
+                 compiled_model: RigModel | None = None, **rig_kwargs):
         host, device = memory_pair("sim")
         model = (SampledTickModel(plant=plant, sensor_suite=sensors, x0=x0, valve=valve,
                                   substeps=substeps) if model is None else model)
         self.firmware = EmulatedFirmware(device, model, speed=speed,
                                          protocol_version=protocol_version,
-                                         firmware_version=firmware_version)
+                                         firmware_version=firmware_version,
+                                         compiled_model=compiled_model)
         transport = transport_wrapper(host) if transport_wrapper is not None else host
         try:
             super().__init__(port="sim", transport=transport, connect=connect, **rig_kwargs)

@@ -31,12 +31,18 @@ import json
 from dataclasses import dataclass, field
 from pathlib import Path
 
-from ..params import PlantParams
+import numpy as np
+
+from ..params import RIG_PLANT_FIELDS, PlantParams
 from . import protocol as P
 from .serial_rig import check_set_params
 
 #: SET_PARAMS fields of the sensor calibration that the compiled tables depend on.
 CALIBRATION_FIELDS = ("pos_offset", "pos_gain", "pres_offset")
+#: Every SET_PARAMS field the compiled tables depend on (the fast path needs them
+#: bit-equal): the rig's plant fields but the valve aperture (the tables hold no valve
+#: term), and the sensor calibration.
+TABLE_FIELDS = tuple(f for f in RIG_PLANT_FIELDS if f != "valve_area_max") + CALIBRATION_FIELDS
 
 
 @dataclass(frozen=True)
@@ -63,6 +69,13 @@ class RigModel:
         against the protocol's ranges."""
         values = P.set_params_from(plant=self.plant, **self.calibration, **more)
         return check_set_params(values)
+
+    def table_values(self) -> dict:
+        """The :data:`TABLE_FIELDS` of :meth:`set_params` as float32 (as the host sends
+        them): what a parameter set must carry, bit for bit, to run on tables compiled
+        for this model."""
+        values = self.set_params()
+        return {k: float(np.float32(values[k])) for k in TABLE_FIELDS}
 
 
 def load_rig_model(path) -> RigModel:

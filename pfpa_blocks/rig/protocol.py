@@ -308,7 +308,9 @@ SET_PARAMS_FIELDS = (
 #   chirp      exc_offset + exc_amplitude sin(2 pi phi_k) while k < exc_hold_ticks, then
 #              exc_offset; phi_k = (exc_chirp_a k + exc_chirp_b k^2) mod 2^64, in 2^-64
 #              cycles (integer arithmetic: no phase error accumulates).
-# Every field is checked whatever the kind (the host sends valid values for unused ones).
+# Every scalar field is checked whatever the kind (the host sends valid values for unused
+# ones); of the arrays only the elements the kind reads (EXC_USED_SLOTS): the others are
+# neither checked nor read (a host may leave NaN or a zero dwell there).
 
 #: SET_EXCITATION ``exc_kind``: the excitation programs by code (their registry's order).
 EXCITATION_KINDS = {kind: i for i, kind in enumerate(excitation.EXCITATIONS)}
@@ -340,6 +342,25 @@ SET_EXCITATION_FIELDS = (
     Field("exc_dwell", "u16", "ticks", "staircase: how long each level is held", 1,
           2 ** 16 - 1, 1, EXC_MAX_LEVELS),
 )
+
+#: The elements of each SET_EXCITATION array a program of each kind reads: a count, or the
+#: name of the field that holds it. Unused elements are not checked (and never read).
+EXC_USED_SLOTS = {
+    "exc_level": {"staircase": "exc_n_levels", "square": 2, "prbs": 2, "chirp": 0},
+    "exc_dwell": {"staircase": "exc_n_levels", "square": 0, "prbs": 0, "chirp": 0},
+}
+assert all(set(v) == set(EXCITATION_KINDS) for v in EXC_USED_SLOTS.values())
+
+
+def used_slots(name: str, values: dict) -> int:
+    """How many leading elements of array field ``name`` the program in ``values`` reads
+    (all of them for an array outside :data:`EXC_USED_SLOTS`)."""
+    if name not in EXC_USED_SLOTS:
+        return VALIDATED_FIELDS[name][2].count
+    kind = {code: k for k, code in EXCITATION_KINDS.items()}[int(values["exc_kind"])]
+    n = EXC_USED_SLOTS[name][kind]
+    return int(values[n]) if isinstance(n, str) else n
+
 
 #: Every validated field by name: (message, index in its payload, Field).
 VALIDATED_FIELDS = {f.name: (msg, i, f)
@@ -537,6 +558,15 @@ def _p_at(code: float) -> Expr:
     return (F("p_atm") + F("pres_offset") - PRES_ZERO) + Const(PRES_GAIN) * (code + 0.5)
 
 
+def reading_at(values: dict, code_x: int | None, code_p: int | None) -> tuple:
+    """(x [m], P [Pa]) the firmware reads at ADC codes ``code_x``, ``code_p`` with the
+    SET_PARAMS ``values``' calibration, in its float32 arithmetic (the formula path:
+    ``x = pos_offset + pos_gain (code + 0.5)``, P as :data:`PRES_GAIN`); None for a code
+    that is None."""
+    return (None if code_x is None else float(_x_at(float(code_x)).eval(values)),
+            None if code_p is None else float(_p_at(float(code_p)).eval(values)))
+
+
 def _off_the_rails(value: Expr, edge) -> Cond:
     """``value`` falls on an ADC code strictly inside 1 .. ADC_CODES - 2: between the lower
     edge of code 1 and the lower edge of the top code, ``edge(1)`` and ``edge(ADC_CODES - 1)``
@@ -674,8 +704,9 @@ def validate_message(name: str, values: dict) -> Verdict:
     float32 arithmetic.
 
     Order (as ``pfpa_cfg_load`` and ``pfpa_exc_check``): each field in payload order
-    (each element of an array in turn), non-finite then range ``[lo, hi]``; then the
-    message's rules of :data:`RULES` in order. The first failure decides.
+    (each element of an array in turn, those the program reads: :func:`used_slots`),
+    non-finite then range ``[lo, hi]``; then the message's rules of :data:`RULES` in
+    order. The first failure decides.
     """
     sent = {}
     for i, f in enumerate(BY_NAME[name].fields):
@@ -683,7 +714,10 @@ def validate_message(name: str, values: dict) -> Verdict:
         if len(items) != f.count:
             raise ValueError(f"{name}.{f.name} has {len(items)} values; it takes {f.count}")
         checked = []
-        for v in items:
+        # an array's elements the program reads (the kind and count before it are valid
+        # by now); the others pass as sent
+        used = used_slots(f.name, sent) if f.count > 1 else 1
+        for v in items[:used]:
             if f.ctype == "f32":
                 if not math.isfinite(v):
                     return Verdict(ACK_RESULTS["NOT_FINITE"], i)
@@ -693,6 +727,7 @@ def validate_message(name: str, values: dict) -> Verdict:
             elif not f.lo <= v <= f.hi:
                 return Verdict(ACK_RESULTS["OUT_OF_RANGE"], i)
             checked.append(v)
+        checked += items[used:]
         sent[f.name] = tuple(checked) if f.count > 1 else checked[0]
     for rule in rules_of(name):
         if not rule.cond.holds(sent):
@@ -1230,6 +1265,7 @@ def _c_excitation_check(w) -> None:
     w("/* SET_EXCITATION: each field's range in payload order (every array element), then")
     w(" * its rules of RULES; the first failure is the ACK (result, field). */")
     w("static inline uint8_t pfpa_exc_check(const pfpa_set_excitation_t *r, uint8_t *field) {")
+    codes = EXCITATION_KINDS
     for i, f in enumerate(SET_EXCITATION_FIELDS):
         w(f"    /* {f.name} */")
         lines = []
@@ -1237,9 +1273,19 @@ def _c_excitation_check(w) -> None:
         if not lines:
             w("    /* (every value allowed) */")
         elif f.count > 1:
-            w(f"    for (uint8_t i = 0; i < {f.count}; i++) {{")
+            slots = EXC_USED_SLOTS[f.name]      # the elements the kind reads (EXC_USED_SLOTS)
+            w("    {")
+            w("        uint8_t used;")
+            w("        switch (r->exc_kind) {")
+            for kind, n in slots.items():
+                w(f"        case {codes[kind]}: used = {f'r->{n}' if isinstance(n, str) else n}; "
+                  f"break;  /* {kind} */")
+            w("        default: used = 0; break;")
+            w("        }")
+            w("    for (uint8_t i = 0; i < used; i++) {")
             for line in lines:
                 w(line)
+            w("    }")
             w("    }")
         else:
             for line in lines:

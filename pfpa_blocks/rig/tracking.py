@@ -84,10 +84,11 @@ def compare_models(models: dict, open_rig, controller: str = "pidsmc", trajector
 
 def simulated_rig_for(true_plant, **rig_kwargs):
     """``open_rig`` for :func:`compare_models`: a fresh emulated rig on ``true_plant`` per
-    run (the same plant and sensor noise stream for every model)."""
+    run (the same plant and sensor noise stream for every model), its firmware compiled
+    for the model (as :func:`fil_rig_for` builds it)."""
     @contextmanager
     def open_rig(model):
-        with SimulatedRig(plant=true_plant, **rig_kwargs) as rig:
+        with SimulatedRig(plant=true_plant, compiled_model=model, **rig_kwargs) as rig:
             yield rig
     return open_rig
 
