@@ -6,6 +6,9 @@
 #   make sim        build/pfpa_sim: the simavr harness (C, libsimavr)
 #   make check      all of the above, run the harness, write build/report.json
 #   make link-check the link under overload in simavr, write build/link_report.json
+#   make measurements  check + link-check, their reports (and the HEX's SHA-256) copied to
+#                   measurements/ (committed), docs/firmware.md and docs/protocol.md's
+#                   generated sections rewritten from them (tools/link_docs.py)
 #   make header     regenerate pfpa_rig/protocol_gen.h from pfpa_blocks/rig/protocol/
 #   make profile    where the PIDSMC tick's cycles go, per function (tools/profile_tick.py)
 #   make upload     flash build/pfpa_rig.hex to a MEGA 2560 on PORT (default /dev/ttyACM0;
@@ -51,7 +54,7 @@ HOST_SRCS := $(SRC_DIR)/pfpa_control.cpp $(SRC_DIR)/pfpa_protocol.cpp $(SRC_DIR)
 HOST_LIB  := $(BUILD)/host/libpfpa_fw.so
 SIM_BIN   := $(BUILD)/pfpa_sim
 
-.PHONY: all host sim check link-check header size profile upload clean
+.PHONY: all host sim check link-check measurements header size profile upload clean
 
 all: $(BUILD)/$(SKETCH).hex size
 
@@ -119,6 +122,15 @@ check: all host sim
 # the link under overload (issue 12): bursts, noise, loopback, the clean-rate sweep
 link-check: all sim
 	./$(SIM_BIN) --elf $(BUILD)/$(SKETCH).elf --link-stress $(BUILD)/link_report.json
+
+# the committed measurements the docs print (make check must pass first; link-check's
+# report is kept whatever it says: the docs print its verdicts)
+measurements: check
+	-$(MAKE) link-check
+	mkdir -p measurements
+	cp $(BUILD)/report.json $(BUILD)/link_report.json measurements/
+	sha256sum $(BUILD)/$(SKETCH).hex | cut -d' ' -f1 > measurements/hex.sha256
+	cd .. && $(PYTHON) firmware/tools/link_docs.py
 
 header:
 	cd .. && $(PYTHON) -m pfpa_blocks.rig.protocol --header firmware/$(SRC_DIR)/protocol_gen.h

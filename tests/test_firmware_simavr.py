@@ -214,8 +214,12 @@ def link_report():
     return _make_report("link-check", LINK_REPORT)
 
 
-@pytest.mark.parametrize("name", ["heartbeats_stopped", "heartbeats_running", "noise_running",
-                                  "loopback_running"])
+STRESS_SCENARIOS = ["heartbeats_stopped", "heartbeats_running", "noise_running",
+                    "loopback_running", "flood_heartbeats_33k", "flood_link_status_33k"] + \
+    [f"sync_noise_running_{k}" for k in range(1, 6)]
+
+
+@pytest.mark.parametrize("name", STRESS_SCENARIOS)
 def test_overload_degrades_to_counted_drops_never_to_a_reset(link_report, name):
     sc = link_report["scenarios"][name]
     assert sc["no_reset"] == 1                                 # no boot HELLO, no tick reset
@@ -223,7 +227,8 @@ def test_overload_degrades_to_counted_drops_never_to_a_reset(link_report, name):
     assert sc["overrun"] == 0
     # simavr's own timing of the control interrupt agrees: nested UART interrupts included,
     # every tick of the window ends within the 1 ms period
-    assert 0 < sc["isr_net_max_cycles"] <= sc["isr_gross_max_cycles"] < 16_000
+    assert 0 < sc["isr_net_max_cycles"] <= sc["isr_gross_max_cycles"] <= 0.95 * BUDGET
+    assert sc["uart_hw_overruns"] == 0   # no byte a real USART's 2-byte buffer would lose
     assert sc["all_counted"] == 1      # every byte on the line: received, dropped or flushed
     assert sc["valve_safe"] == 1       # vented wherever the run stopped
     assert 0.0 < sc["hello_ms"] <= 10.0 and sc["resumed"] == 1
@@ -231,9 +236,11 @@ def test_overload_degrades_to_counted_drops_never_to_a_reset(link_report, name):
 
 
 def test_the_line_rate_scenarios_run_at_line_rate_and_do_overload(link_report):
+    # the true line rate (issue 26): 160 cycles a byte, not simavr's own 176
+    assert link_report["line_cycles_per_byte"] == 16_000_000 // LINE_BPS
     for name in ("heartbeats_stopped", "heartbeats_running"):
         sc = link_report["scenarios"][name]
-        assert sc["bytes_fed"] >= 0.85 * LINE_BPS * sc["seconds"]
+        assert sc["bytes_fed"] >= 0.99 * LINE_BPS * sc["seconds"]
         assert sc["rx_overflow_bytes"] > 0        # an overload, handled by counted drops
     noise = link_report["scenarios"]["noise_running"]
     assert noise["bytes_fed"] >= 10_000
@@ -262,3 +269,53 @@ def test_the_clean_input_rate_while_pidsmc_runs_is_measured(link_report):
         assert best > 0
         assert all(r["rx_overflow_bytes"] == 0 for r in rows if r["rate_Bps"] <= best)
         assert rows[-1]["rx_overflow_bytes"] > 0
+
+
+# --- issue 26: the acceptance at the true line rate ---------------------------------------
+
+def test_an_off_scale_calibration_is_refused_naming_its_field(link_report):
+    cal = link_report["calibration_refused"]
+    assert (cal["result"], cal["field"]) == (P.ACK_RESULTS["INCONSISTENT"],
+                                             P.Rule.index_of("pos_gain"))
+    assert link_report["checks"]["reject_calibration_off_scale"]["ok"]
+
+
+def test_a_request_flood_takes_no_more_telemetry_than_a_heartbeat_flood(link_report):
+    sc = link_report["scenarios"]
+    ls, hb = sc["flood_link_status_33k"], sc["flood_heartbeats_33k"]
+    assert ls["telemetry_lost"] <= hb["telemetry_lost"] and ls["link_status_replies"] > 0
+    assert ls["resumed"] == 1 and 0 < ls["hello_ms"] <= 10.0
+    assert link_report["checks"]["request_flood_keeps_telemetry"]["ok"]
+
+
+def test_heartbeats_in_half_rate_noise_keep_the_run_alive(link_report):
+    n = link_report["noise_half_rate_heartbeats"]
+    assert n["heartbeats_decoded"] >= 0.9 * n["heartbeats_sent"] and n["heartbeats_sent"] >= 70
+    assert n["hb_trip"] == 0 and n["still_running"] == 1 and n["all_counted"] == 1
+    assert link_report["checks"]["noise_half_rate_heartbeats"]["ok"]
+
+
+def test_the_worst_tick_keeps_a_margin_and_an_overrun_is_reported(link_report):
+    assert 0 < link_report["worst_gross_tick_cycles"] <= 0.95 * BUDGET
+    assert link_report["resets"] == 0 and link_report["uart_hw_overruns"] == 0
+    for name in ("worst_gross_tick", "no_reset_at_all", "no_byte_lost_by_the_usart",
+                 "overrun_reported"):
+        assert link_report["checks"][name]["ok"], link_report["checks"][name]["detail"]
+    assert link_report["overrun_injection"]["overrun_errors"] == 1
+
+
+MEASUREMENTS = FW / "measurements"
+
+
+@pytest.mark.parametrize("name", ["report.json", "link_report.json"])
+def test_the_committed_measurements_are_this_firmware_s(report, link_report, name):
+    """The docs print firmware/measurements/ (tests/test_link_docs.py): a fresh run of the
+    same firmware (the same HEX: the simulation is deterministic) gives the same reports;
+    another firmware needs them measured again."""
+    import hashlib
+    hex_sha = hashlib.sha256((FW / "build" / "pfpa_rig.hex").read_bytes()).hexdigest()
+    assert (MEASUREMENTS / "hex.sha256").read_text().strip() == hex_sha, \
+        "firmware/measurements/ is of another firmware: run make -C firmware measurements"
+    fresh = {"report.json": report, "link_report.json": link_report}[name]
+    fresh = {k: v for k, v in fresh.items() if not k.startswith("_")}
+    assert json.loads((MEASUREMENTS / name).read_text()) == fresh

@@ -108,7 +108,8 @@ FLAGS = {
     "HB_TIMEOUT": 3,     # stopped because no host frame arrived within hb_timeout (latched)
     "OVERPRESSURE": 4,   # stopped and vented because P > p_max (latched)
     "POS_RANGE": 5,      # stopped because x left [x_min, x_max] (latched)
-    "OVERRUN": 6,        # a control tick took longer than 1 ms (latched)
+    "OVERRUN": 6,        # a control tick ran into the next one's start, its exit included
+                         # (latched; ERROR OVERRUN is sent when it sets)
     "TX_DROPPED": 7,     # at least one frame was dropped (TX queue full) since the last telemetry
     "RX_ERROR": 8,       # the decoder saw a CRC/length error since the last telemetry
     "U_SATURATED": 9,    # the command was clipped to [-1, 1] this tick
@@ -144,7 +145,8 @@ ERROR_CODES = {
     "OVERPRESSURE": 2,   # detail: 0
     "POS_RANGE": 3,      # detail: POS_RANGE_DETAILS (0 below x_min, 1 above x_max, 2 raw
                          # code 0, 3 raw code 1023)
-    "OVERRUN": 4,        # detail: 0
+    "OVERRUN": 4,        # detail: 0; sent once when the OVERRUN flag latches (the run goes
+                         # on; the flag stays set until START)
     "UNKNOWN_TYPE": 5,   # detail: the unknown type id (< 0x80 only: fw->host types, e.g.
                          # the firmware's own output looped back, are counted, not answered)
 }
