@@ -9,7 +9,10 @@
  * - the host opens /dev/pts/N with pyserial exactly as it opens a board's /dev/ttyACM0
  *   (the baud rate of a pty is ignored; the bytes are paced at 1 Mbaud inside simavr:
  *   one byte into the simulated USART every 160 cycles);
- * - unless --static is given, every simulated millisecond (16,000 cycles) the harness
+ * - unless --static is given, every simulated millisecond (16,000 cycles; once the
+ *   firmware's 1 kHz control interrupt runs, 15,000 cycles after each of its entries, so
+ *   that the plant steps with the command the tick just wrote and the next tick's
+ *   conversions read the codes it returns, whatever the phase the boot left) the harness
  *   writes a 12-byte record to stdout, {u32 ms, u16 OCR4A, u16 ICR4, u8 PORTA, u8 0,
  *   u16 0}, and blocks until the plant process answers on stdin with 8 bytes
  *   {u16 adc0_code, u16 adc1_code, u8 command (0 continue, 1 quit), 3 x u8 0}: the
@@ -41,6 +44,7 @@
 #include "sim_cycle_timers.h"
 #include "avr_uart.h"
 #include "avr_adc.h"
+#include "sim_interrupts.h"
 
 #define F_CPU_HZ 16000000ULL
 #define MS_CYCLES 16000u
@@ -49,6 +53,10 @@
 #define ICR4_ADDR 0xA6
 #define PORTA_ADDR 0x22
 #define AVCC_MV 5000u
+#define VEC_TIMER1_COMPA 17
+/* the exchange this many cycles after each control-interrupt entry: after the tick's valve
+ * write (a PIDSMC tick ends ~9,500 cycles in), before the next tick's conversions start */
+#define EXCHANGE_PHASE_CYCLES 15000u
 
 static avr_t *avr;
 static int pty_master = -1, pty_slave = -1;
@@ -200,6 +208,13 @@ static avr_cycle_count_t every_ms(avr_t *a, avr_cycle_count_t when, void *param)
     return when + MS_CYCLES;
 }
 
+/* The control interrupt entered: the next exchange EXCHANGE_PHASE_CYCLES from now (this
+ * replaces the free-running one; without ticks, e.g. while booting, it runs every ms). */
+static void tick_entry(avr_irq_t *irq, uint32_t value, void *param) {
+    (void)irq; (void)param;
+    if (value) avr_cycle_timer_register(avr, EXCHANGE_PHASE_CYCLES, every_ms, NULL);
+}
+
 static int open_pty(const char *link) {
     pty_master = posix_openpt(O_RDWR | O_NOCTTY);
     if (pty_master < 0 || grantpt(pty_master) || unlockpt(pty_master)) return -1;
@@ -281,6 +296,9 @@ int main(int argc, char **argv) {
     set_adc(static_code);
     avr_cycle_timer_register(avr, UART_BYTE_CYCLES, uart_feed, NULL);
     avr_cycle_timer_register(avr, MS_CYCLES, every_ms, NULL);
+    avr_irq_t *t1 = avr_get_interrupt_irq(avr, VEC_TIMER1_COMPA);
+    if (!t1) { fprintf(stderr, "pfpa_fil: no TIMER1_COMPA vector irq\n"); return 2; }
+    avr_irq_register_notify(t1 + AVR_INT_IRQ_RUNNING, tick_entry, NULL);
     clock_gettime(CLOCK_MONOTONIC, &wall0);
 
     int state = cpu_Running;
