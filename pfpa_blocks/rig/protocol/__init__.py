@@ -42,11 +42,13 @@ from .messages import (PROTOCOL_VERSION, SYNC, HEADER_LEN, CRC_LEN, MAX_PAYLOAD,
                        RUN_TICK_STOPPED, G_MIN, FIRMWARE_ESTIMATORS, SET_PARAMS_FIELDS,
                        EXCITATION_KINDS, EXC_MAX_LEVELS, SET_EXCITATION_FIELDS,
                        VALIDATED_FIELDS, MESSAGES, BY_NAME, BY_TYPE, WDT_MAGIC,
-                       STIFFNESS_POLY)
+                       STIFFNESS_POLY, LINE_BYTES_PER_TICK, FRAME_MAX, TX_WINDOW,
+                       FRAME_STALE_TICKS, frame_len, REPLY_BYTES_PER_TICK, REPLY_BURST_BYTES,
+                       EXC_USED_SLOTS, used_slots)
 from .rules import (Expr, F, Const, Pow2, OneOf, Either, Cond, Rule, ADC_CODES, PRES_GAIN,
                     PRES_ZERO, POS_BAND, POS_SPAN_MIN, RULES, rules_of, SET_PARAMS_RULES,
                     SET_EXCITATION_RULES, Verdict, validate_message, validate_set_params,
-                    describe_rejection)
+                    describe_rejection, reading_at)
 from .framing import (crc16_ccitt_false, crc16_table, encode_frame, pack_payload, encode,
                       unpack_payload, is_host_frame, ProtocolError, Frame, StreamDecoder)
 from .fields import (set_params_defaults, estimator_fields, set_params_from,

@@ -126,7 +126,8 @@ class StreamDecoder:
     the CRC fails once the claimed length has arrived and the rescan recovers the new one.
     So a corrupted length byte can hold later frames back until up to
     ``HEADER_LEN + MAX_PAYLOAD + CRC_LEN`` more bytes arrive; when the line goes quiet,
-    call :meth:`flush` (the firmware does so after 5 ms without a byte).
+    call :meth:`flush` (the firmware abandons a candidate that has not changed for
+    :data:`~pfpa_blocks.rig.protocol.messages.FRAME_STALE_TICKS` ms, whether the line is quiet or not).
     """
 
     def __init__(self):

@@ -18,7 +18,8 @@ from .messages import (ACK_RESULTS, BAUD, BY_NAME, CONTROLLERS, CRC_LEN, ERROR_C
                        G_MIN, HEADER_LEN, MAX_PAYLOAD, MESSAGES, Message, NO_FIELD,
                        POS_RANGE_DETAILS, PROTOCOL_VERSION, RUN_TICK_STOPPED,
                        SET_EXCITATION_FIELDS, STIFFNESS_POLY, SYNC, TICK_HZ, WDT_MAGIC,
-                       _CTYPES)
+                       EXC_USED_SLOTS, FRAME_STALE_TICKS, REPLY_BURST_BYTES,
+                       REPLY_BYTES_PER_TICK, TX_WINDOW, _CTYPES)
 from .rules import (PRES_GAIN, PRES_ZERO, SET_EXCITATION_RULES, SET_PARAMS_RULES, _c_float,
                     rules_of)
 from .framing import crc16_table
@@ -52,6 +53,7 @@ def _c_excitation_check(w) -> None:
     w("/* SET_EXCITATION: each field's range in payload order (every array element), then")
     w(" * its rules of RULES; the first failure is the ACK (result, field). */")
     w("static inline uint8_t pfpa_exc_check(const pfpa_set_excitation_t *r, uint8_t *field) {")
+    codes = EXCITATION_KINDS
     for i, f in enumerate(SET_EXCITATION_FIELDS):
         w(f"    /* {f.name} */")
         lines = []
@@ -59,9 +61,19 @@ def _c_excitation_check(w) -> None:
         if not lines:
             w("    /* (every value allowed) */")
         elif f.count > 1:
-            w(f"    for (uint8_t i = 0; i < {f.count}; i++) {{")
+            slots = EXC_USED_SLOTS[f.name]      # the elements the kind reads (EXC_USED_SLOTS)
+            w("    {")
+            w("        uint8_t used;")
+            w("        switch (r->exc_kind) {")
+            for kind, n in slots.items():
+                w(f"        case {codes[kind]}: used = {f'r->{n}' if isinstance(n, str) else n}; "
+                  f"break;  /* {kind} */")
+            w("        default: used = 0; break;")
+            w("        }")
+            w("    for (uint8_t i = 0; i < used; i++) {")
             for line in lines:
                 w(line)
+            w("    }")
             w("    }")
         else:
             for line in lines:
@@ -134,6 +146,11 @@ def _c_constants() -> list[str]:
         f"#define PFPA_RUN_TICK_STOPPED 0x{RUN_TICK_STOPPED:08X}UL",
         f"#define PFPA_PWM_TOP {PWM_TOP}u /* Timer4 TOP (ICR4): the valve PWM's period - 1 */",
         f"#define PFPA_VALVE_COUNTS_NONE 0x{VALVE_COUNTS_NONE:04X}u",
+        f"#define PFPA_TX_WINDOW {TX_WINDOW}u /* TX ring bytes at most */",
+        f"#define PFPA_FRAME_STALE_TICKS {FRAME_STALE_TICKS}u "
+        "/* a decoder candidate unchanged this long is stale */",
+        f"#define PFPA_REPLY_BYTES_PER_TICK {REPLY_BYTES_PER_TICK}u /* the replies' budget */",
+        f"#define PFPA_REPLY_BURST_BYTES {REPLY_BURST_BYTES}u /* ... saved up at most */",
         f"#define PFPA_G_MIN {_c_float(G_MIN)}",
         f"#define PFPA_PRES_GAIN {_c_float(PRES_GAIN)} /* Pa per ADC code */",
         f"#define PFPA_PRES_ZERO {_c_float(PRES_ZERO)} "

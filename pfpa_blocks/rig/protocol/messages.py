@@ -23,7 +23,20 @@ TICK_HZ = 1000
 F_CPU = 16_000_000
 
 #: Firmware version reported in HELLO (major, minor, patch).
-FIRMWARE_VERSION = (5, 0, 0)
+FIRMWARE_VERSION = (5, 1, 0)
+
+# --- link limits (firmware loop(); docs/firmware.md, the main loop under load) ------------
+#: Line bytes per tick: 10 bits a byte (8N1).
+LINE_BYTES_PER_TICK = BAUD // 10 // TICK_HZ
+#: The longest frame on the line [B].
+FRAME_MAX = HEADER_LEN + MAX_PAYLOAD + CRC_LEN
+#: The TX ring holds at most this many bytes. loop() never runs during the control tick,
+#: so this is the most the TX interrupt (37 cycles a byte) can add, nested, to one tick.
+TX_WINDOW = 48
+#: A decoder candidate that has not changed for more than this many ticks is stale and
+#: abandoned (its first byte dropped, the rest rescanned): twice the longest frame's line
+#: time, rounded up to whole ticks.
+FRAME_STALE_TICKS = -(-2 * FRAME_MAX // LINE_BYTES_PER_TICK)
 
 _CTYPES = {"u8": ("B", "uint8_t"), "u16": ("H", "uint16_t"), "u32": ("I", "uint32_t"),
            "u64": ("Q", "uint64_t"), "i64": ("q", "int64_t"), "i16": ("h", "int16_t"), "f32": ("f", "float")}
@@ -95,7 +108,8 @@ FLAGS = {
     "HB_TIMEOUT": 3,     # stopped because no host frame arrived within hb_timeout (latched)
     "OVERPRESSURE": 4,   # stopped and vented because P > p_max (latched)
     "POS_RANGE": 5,      # stopped because x left [x_min, x_max] (latched)
-    "OVERRUN": 6,        # a control tick took longer than 1 ms (latched)
+    "OVERRUN": 6,        # a control tick ran into the next one's start, its exit included
+                         # (latched; ERROR OVERRUN is sent when it sets)
     "TX_DROPPED": 7,     # at least one frame was dropped (TX queue full) since the last telemetry
     "RX_ERROR": 8,       # the decoder saw a CRC/length error since the last telemetry
     "U_SATURATED": 9,    # the command was clipped to [-1, 1] this tick
@@ -131,7 +145,8 @@ ERROR_CODES = {
     "OVERPRESSURE": 2,   # detail: 0
     "POS_RANGE": 3,      # detail: POS_RANGE_DETAILS (0 below x_min, 1 above x_max, 2 raw
                          # code 0, 3 raw code 1023)
-    "OVERRUN": 4,        # detail: 0
+    "OVERRUN": 4,        # detail: 0; sent once when the OVERRUN flag latches (the run goes
+                         # on; the flag stays set until START)
     "UNKNOWN_TYPE": 5,   # detail: the unknown type id (< 0x80 only: fw->host types, e.g.
                          # the firmware's own output looped back, are counted, not answered)
 }
@@ -261,7 +276,9 @@ SET_PARAMS_FIELDS = (
 #   chirp      exc_offset + exc_amplitude sin(2 pi phi_k) while k < exc_hold_ticks, then
 #              exc_offset; phi_k = (exc_chirp_a k + exc_chirp_b k^2) mod 2^64, in 2^-64
 #              cycles (integer arithmetic: no phase error accumulates).
-# Every field is checked whatever the kind (the host sends valid values for unused ones).
+# Every scalar field is checked whatever the kind (the host sends valid values for unused
+# ones); of the arrays only the elements the kind reads (EXC_USED_SLOTS): the others are
+# neither checked nor read (a host may leave NaN or a zero dwell there).
 
 #: SET_EXCITATION ``exc_kind``: the excitation programs by code (their registry's order).
 EXCITATION_KINDS = {kind: i for i, kind in enumerate(excitation.EXCITATIONS)}
@@ -293,6 +310,25 @@ SET_EXCITATION_FIELDS = (
     Field("exc_dwell", "u16", "ticks", "staircase: how long each level is held", 1,
           2 ** 16 - 1, 1, EXC_MAX_LEVELS),
 )
+
+#: The elements of each SET_EXCITATION array a program of each kind reads: a count, or the
+#: name of the field that holds it. Unused elements are not checked (and never read).
+EXC_USED_SLOTS = {
+    "exc_level": {"staircase": "exc_n_levels", "square": 2, "prbs": 2, "chirp": 0},
+    "exc_dwell": {"staircase": "exc_n_levels", "square": 0, "prbs": 0, "chirp": 0},
+}
+assert all(set(v) == set(EXCITATION_KINDS) for v in EXC_USED_SLOTS.values())
+
+
+def used_slots(name: str, values: dict) -> int:
+    """How many leading elements of array field ``name`` the program in ``values`` reads
+    (all of them for an array outside :data:`EXC_USED_SLOTS`)."""
+    if name not in EXC_USED_SLOTS:
+        return VALIDATED_FIELDS[name][2].count
+    kind = {code: k for k, code in EXCITATION_KINDS.items()}[int(values["exc_kind"])]
+    n = EXC_USED_SLOTS[name][kind]
+    return int(values[n]) if isinstance(n, str) else n
+
 
 #: Every validated field by name: (message, index in its payload, Field).
 VALIDATED_FIELDS = {f.name: (msg, i, f)
@@ -393,6 +429,21 @@ MESSAGES = (
 BY_NAME = {m.name: m for m in MESSAGES}
 BY_TYPE = {m.type_id: m for m in MESSAGES}
 WDT_MAGIC = 0x57445420
+
+
+def frame_len(name: str) -> int:
+    """The length of a ``name`` frame on the line [B]."""
+    return HEADER_LEN + BY_NAME[name].size + CRC_LEN
+
+
+#: The replies' budget: loop() frames replies (HELLO, ACK, ERROR, LINK_STATUS) of at most
+#: this many bytes a tick on average, so that with the telemetry frame of every tick they
+#: fit the TX window with two bytes a tick to spare (38 + 8 <= 48 - 2): no rate of
+#: requests takes the line from the telemetry. Requests beyond it wait (HELLO_REQ and
+#: LINK_STATUS_REQ are coalesced, the others back up into the RX ring).
+REPLY_BYTES_PER_TICK = TX_WINDOW - 2 - frame_len("TELEMETRY")
+#: The budget saved up while the host is quiet: one LINK_STATUS and one ACK at once.
+REPLY_BURST_BYTES = frame_len("LINK_STATUS") + frame_len("ACK")
 
 
 #: Table 1's stiffness polynomial (x in inches), compiled into the firmware.

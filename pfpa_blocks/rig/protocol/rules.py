@@ -18,7 +18,7 @@ import numpy as np
 from ...model.sensors import MPX5700_OFFSET, MPX5700_SLOPE_PER_KPA
 from ...sim import excitation
 from .messages import (ACK_NAMES, ACK_RESULTS, BY_NAME, EXCITATION_KINDS, NO_FIELD, TICK_HZ,
-                       VALIDATED_FIELDS)
+                       VALIDATED_FIELDS, used_slots)
 
 # --- SET_PARAMS consistency rules --------------------------------------------------------
 #
@@ -209,6 +209,30 @@ def _p_at(code: float) -> Expr:
     """The pressure the firmware reads at ADC code ``code`` [Pa]."""
     return (F("p_atm") + F("pres_offset") - PRES_ZERO) + Const(PRES_GAIN) * (code + 0.5)
 
+def reading_at(values: dict, code_x: int | None, code_p: int | None) -> tuple:
+    """(x [m], P [Pa]) the firmware reads at ADC codes ``code_x``, ``code_p`` with the
+    SET_PARAMS ``values``' calibration, in its float32 arithmetic (the formula path:
+    ``x = pos_offset + pos_gain (code + 0.5)``, P as :data:`PRES_GAIN`); None for a code
+    that is None."""
+    return (None if code_x is None else float(_x_at(float(code_x)).eval(values)),
+            None if code_p is None else float(_p_at(float(code_p)).eval(values)))
+
+
+def _off_the_rails(value: Expr, edge) -> Cond:
+    """``value`` falls on an ADC code strictly inside 1 .. ADC_CODES - 2: between the lower
+    edge of code 1 and the lower edge of the top code, ``edge(1)`` and ``edge(ADC_CODES - 1)``
+    (where the reading at mid-code is ``edge(code + 0.5)``). Written as a product of the two
+    differences, negative between the edges whatever the calibration's sign."""
+    return (value - edge(1.0)) * (value - edge(float(ADC_CODES - 1))) < 0.0
+
+
+def _x_edge(code: float) -> Expr:
+    return F("pos_offset") + F("pos_gain") * code
+
+
+def _p_edge(code: float) -> Expr:
+    return (F("p_atm") + F("pres_offset") - PRES_ZERO) + Const(PRES_GAIN) * code
+
 
 _x_min, _x_max = F("x_min"), F("x_max")
 _traj_lo, _traj_hi = F("traj_offset") - F("traj_amp"), F("traj_offset") + F("traj_amp")
@@ -261,6 +285,16 @@ RULES = (
     Rule("pres_offset", _p_at(0) >= 0.0, "code 0 reads a non-negative absolute pressure"),
     Rule("pres_offset", _p_at(ADC_CODES - 1) > F("p_max"),
          "the sensor's full scale reads above p_max (OVERPRESSURE can trip)"),
+    Rule("pos_gain", _off_the_rails(_x_min, _x_edge),
+         "x_min falls on an ADC code inside 1..1022 (the converter can report it)"),
+    Rule("pos_gain", _off_the_rails(_x_max, _x_edge),
+         "x_max falls on an ADC code inside 1..1022 (the converter can report it)"),
+    Rule("pos_offset", _off_the_rails(Const(0.0), _x_edge),
+         "the rest position x = 0 falls on an ADC code inside 1..1022"),
+    Rule("pres_offset", _off_the_rails(F("p_atm"), _p_edge),
+         "atmosphere (gauge 0) falls on an ADC code inside 1..1022"),
+    Rule("pres_offset", _off_the_rails(F("p_max"), _p_edge),
+         "p_max falls on an ADC code inside 1..1022 (OVERPRESSURE trips before the rail)"),
     Rule("est_k3", _g3 > 0.0, "the estimator's error decays: p(1) = 2 k3 Ts^2/2 > 0"),
     Rule("est_k2", 2.0 * _g1 + _g2 < 4.0, "the estimator's error decays: p(-1) < 0, "
          "2 k1 + k2 Ts < 4"),
@@ -321,8 +355,9 @@ def validate_message(name: str, values: dict) -> Verdict:
     float32 arithmetic.
 
     Order (as ``pfpa_cfg_load`` and ``pfpa_exc_check``): each field in payload order
-    (each element of an array in turn), non-finite then range ``[lo, hi]``; then the
-    message's rules of :data:`RULES` in order. The first failure decides.
+    (each element of an array in turn, those the program reads: :func:`used_slots`),
+    non-finite then range ``[lo, hi]``; then the message's rules of :data:`RULES` in
+    order. The first failure decides.
     """
     sent = {}
     for i, f in enumerate(BY_NAME[name].fields):
@@ -330,7 +365,10 @@ def validate_message(name: str, values: dict) -> Verdict:
         if len(items) != f.count:
             raise ValueError(f"{name}.{f.name} has {len(items)} values; it takes {f.count}")
         checked = []
-        for v in items:
+        # an array's elements the program reads (the kind and count before it are valid
+        # by now); the others pass as sent
+        used = used_slots(f.name, sent) if f.count > 1 else 1
+        for v in items[:used]:
             if f.ctype == "f32":
                 if not math.isfinite(v):
                     return Verdict(ACK_RESULTS["NOT_FINITE"], i)
@@ -340,6 +378,7 @@ def validate_message(name: str, values: dict) -> Verdict:
             elif not f.lo <= v <= f.hi:
                 return Verdict(ACK_RESULTS["OUT_OF_RANGE"], i)
             checked.append(v)
+        checked += items[used:]
         sent[f.name] = tuple(checked) if f.count > 1 else checked[0]
     for rule in rules_of(name):
         if not rule.cond.holds(sent):
