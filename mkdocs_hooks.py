@@ -2,10 +2,18 @@
 
 What a reader sees:
 
-* nbconvert's HTML template, which mkdocs-jupyter uses for the labs, carries two loaders
-  that point outside the site (an empty MathJax ``<script src="">``, and a module script
-  importing Mermaid from a CDN); both are removed, so a built page requests nothing from
-  outside the site.
+* nbconvert's HTML template, which mkdocs-jupyter uses for the labs, carries three loaders
+  that point outside the site (an empty MathJax ``<script src="">``, a module script
+  importing Mermaid from a CDN, and a script that inserts the widget manager
+  ``@jupyter-widgets/html-manager`` from unpkg.com); the first two are removed and the
+  third is replaced by the manager shipped in ``docs/assets/widgets/``
+  (``scripts/fetch-widget-manager.sh``), so a built page requests nothing from outside
+  the site and a lab's saved widgets (the tuning panels) render from ``file://``.
+* ``404.html`` (a static template the theme renders with the site's root as ``/``) gets
+  relative links, so that it is styled when opened from disk like every other page.
+* Each saved widget view also gets a static rendering beside it: the pictures its state
+  holds (the panel's figure as the notebook left it), shown until, or unless, the widget
+  manager renders the live view.
 * Links written in a notebook's Markdown cells as ``../theory.md`` or ``01_modeling.ipynb``
   (so that they work inside Jupyter) are pointed at the built ``.html`` pages.
 * Each lab page offers its notebook for download (the ``.ipynb`` that mkdocs-jupyter's
@@ -21,9 +29,15 @@ What a reader sees:
   ("¶") and long tables are left out of the text the search plugin indexes (the page
   itself is unchanged).
 
+* The tooltips mkdocs-autorefs puts on links to API objects (the object's heading, tags
+  stripped) are HTML-escaped: autorefs 1.4 leaves a quote in them raw, so a constant's
+  value holding one ended the ``title`` attribute and the rest spilled into the page as
+  text (``api/rig/protocol``, ``api/rig/serial_rig``).
+
 What fails the build (:class:`mkdocs.exceptions.PluginError`), so that ``mkdocs build``
 and the test suite catch it: a link to an ``.ipynb`` that is not a download link, a Sphinx
-role left in a page, and a build-machine path (the repository, the home or temporary
+role left in a page, a tag whose attribute list is broken (text spilled out of an
+attribute), and a build-machine path (the repository, the home or temporary
 folder) or, in a notebook's outputs, a serial port name of the build machine.
 """
 from __future__ import annotations
@@ -39,6 +53,7 @@ from pathlib import Path
 
 from mkdocs.exceptions import PluginError
 from mkdocs.plugins import CombinedEvent, event_priority
+from mkdocs.utils import get_relative_url
 
 ROOT = Path(__file__).resolve().parent
 PACKAGE = "pfpa_blocks"
@@ -56,6 +71,76 @@ def strip_external_loaders(html: str) -> str:
     html = _MATHJAX.sub("", html)
     html = _EMPTY_SRC.sub("", html)
     return _MODULE.sub(lambda m: "" if "https://" in m.group(0) else m.group(0), html)
+
+
+# -- saved widgets: the shipped manager and a static rendering ------------------------------
+#: The widget manager shipped with the site, relative to the site's root.
+WIDGET_MANAGER = "assets/widgets/embed.js"
+_WIDGET_LOADER = re.compile(
+    r"<script>\s*\(function\(\) \{\s*function addWidgetsRenderer\(\).*?\}\(\)\);\s*</script>", re.S)
+_WIDGET_STATE = re.compile(
+    r'<script type="application/vnd\.jupyter\.widget-state\+json">\s*(.*?)\s*</script>', re.S)
+_WIDGET_VIEW = re.compile(
+    r'(<script type="application/vnd\.jupyter\.widget-view\+json">\s*(.*?)\s*</script>)', re.S)
+_MODEL_REF = "IPY_MODEL_"
+
+
+def local_widget_manager(html: str, manager_url: str) -> str:
+    """Replace nbconvert's loader of the CDN widget manager by a deferred script tag for
+    the shipped one at ``manager_url`` (relative to the page). ``embed.js`` renders every
+    saved widget view on the window's load event."""
+    tag = f'<script src="{manager_url}" defer></script>'
+    return _WIDGET_LOADER.sub(lambda m: tag, html)
+
+
+def _widget_pictures(model_id: str, models: dict, seen: set) -> list[tuple[str, str]]:
+    """(MIME type, base64 data) of the pictures a widget and its children hold, in order:
+    an Image widget's value, an Output widget's image outputs."""
+    if model_id in seen or model_id not in models:
+        return []
+    seen.add(model_id)
+    model = models[model_id]
+    state = model.get("state", {})
+    pictures = []
+    if model.get("model_name") == "ImageModel":
+        for buf in model.get("buffers", []):
+            if buf.get("path") == ["value"] and buf.get("encoding") == "base64":
+                pictures.append((f"image/{state.get('format', 'png')}", buf["data"]))
+    for out in state.get("outputs", []) if model.get("model_name") == "OutputModel" else []:
+        for mime in ("image/png", "image/jpeg"):
+            if mime in out.get("data", {}):
+                pictures.append((mime, "".join(out["data"][mime]).replace("\n", "")))
+                break
+    for value in state.values():   # children, and any other reference to a widget
+        refs = value if isinstance(value, list) else [value]
+        for ref in refs:
+            if isinstance(ref, str) and ref.startswith(_MODEL_REF):
+                pictures += _widget_pictures(ref[len(_MODEL_REF):], models, seen)
+    return pictures
+
+
+def static_widget_views(html: str) -> str:
+    """Put a static rendering after each saved widget view: the pictures of its state, in
+    a ``div.pfpa-widget-static`` (extra.css hides it once the manager has drawn the live
+    view before it)."""
+    m = _WIDGET_STATE.search(html)
+    if not m:
+        return html
+    models = json.loads(m.group(1)).get("state", {})   # script text: not HTML-escaped
+
+    def one(view: re.Match) -> str:
+        try:
+            model_id = json.loads(view.group(2))["model_id"]
+        except (ValueError, KeyError, TypeError):
+            return view.group(1)
+        pictures = _widget_pictures(model_id, models, set())
+        if not pictures:
+            return view.group(1)
+        imgs = "".join(f'<img src="data:{mime};base64,{data}" alt="the panel as the notebook '
+                       f'left it">' for mime, data in pictures)
+        return (view.group(1) + f'<div class="pfpa-widget-static">{imgs}<p>The panel as '
+                'the notebook left it; open the notebook to move its sliders.</p></div>')
+    return _WIDGET_VIEW.sub(one, html)
 
 
 # -- links between notebook pages ---------------------------------------------------------
@@ -125,6 +210,52 @@ def _page_modules(page) -> list[str]:
     return [*mods, PACKAGE, f"{PACKAGE}.rig"]
 
 
+# -- link tooltips ------------------------------------------------------------------------
+def escape_autorefs_tooltips() -> bool:
+    """Make mkdocs-autorefs escape the tooltip it builds from a heading after stripping the
+    heading's tags (its stripper returns plain text, quotes and ``&`` raw, and autorefs
+    puts that between double quotes). Returns whether autorefs had that stripper to wrap
+    (if a later version drops it, :func:`broken_attributes` still fails the page)."""
+    try:
+        from mkdocs_autorefs._internal import references
+    except ImportError:
+        return False
+    stripper = getattr(references, "_html_tag_stripper", None)
+    if stripper is None or getattr(stripper, "pfpa_escapes", False):
+        return stripper is not None
+    strip = stripper.strip
+    stripper.strip = lambda html: html_lib.escape(strip(html), quote=True)
+    stripper.pfpa_escapes = True
+    return True
+
+
+escape_autorefs_tooltips()
+
+
+class _Attributes(HTMLParser):
+    """Attribute names of every tag of a page that are words but not names: text that
+    spilled out of an attribute whose value was ended early by a raw quote. (A lone
+    punctuation mark is not text: mkdocs-jupyter's template writes a stray comma into its
+    copy buttons, harmless.)"""
+
+    NAME = re.compile(r"^[a-zA-Z_:@][-a-zA-Z0-9_:.@]*$")
+
+    def __init__(self, html: str):
+        super().__init__(convert_charrefs=True)
+        self.bad: list[str] = []
+        self.feed(html)
+
+    def handle_starttag(self, tag, attrs):
+        for name, _ in attrs:
+            if re.search(r"\w", name) and not self.NAME.match(name):
+                self.bad.append(f"<{tag}> attribute {name[:60]!r}")
+
+
+def broken_attributes(html: str) -> list[str]:
+    """Attribute names of a page's tags that are text spilled out of an attribute."""
+    return _Attributes(html).bad
+
+
 # -- build-machine leaks ------------------------------------------------------------------
 def _machine_paths() -> list[str]:
     paths = {str(ROOT), str(Path.home()), tempfile.gettempdir().rstrip("/") + "/", "/tmp/"}
@@ -154,9 +285,11 @@ def ipynb_links(html: str) -> list[str]:
 
 
 def check_page(html: str, where: str) -> None:
-    """Raise PluginError on an ``.ipynb`` link, a Sphinx role or a build-machine leak."""
+    """Raise PluginError on an ``.ipynb`` link, a Sphinx role, a broken attribute list or
+    a build-machine leak."""
     problems = [f"link to a notebook source (use the lab's page): {a}" for a in ipynb_links(html)]
     problems += [f"Sphinx role shown literally: {m.group(0)}" for m in _ROLE_LEFT.finditer(html)]
+    problems += [f"text spilled out of an attribute: {b}" for b in broken_attributes(html)]
     problems += [f"build-machine path or port: {leak}" for leak in machine_leaks(html)]
     if problems:
         raise PluginError(f"{where}:\n  " + "\n  ".join(problems[:20]))
@@ -302,7 +435,24 @@ def on_page_content(html: str, page, config, files) -> str:  # mkdocs event hook
     return html
 
 
+_ROOT_LINK = re.compile(r'\b(href|src)="/(?!/)')
+
+
+def root_links_relative(html: str) -> str:
+    """``href="/x"`` and ``src="/x"`` as ``"x"``: for a page at the site's root."""
+    return _ROOT_LINK.sub(lambda m: f'{m.group(1)}="', html)
+
+
+def on_post_template(output: str, template_name: str, config) -> str:  # mkdocs event hook
+    if template_name == "404.html":
+        output = root_links_relative(output)
+    return output
+
+
 def on_post_page(output: str, page, config) -> str:  # mkdocs event hook
     output = strip_external_loaders(output)
+    if _is_notebook(page):
+        output = local_widget_manager(output, get_relative_url(WIDGET_MANAGER, page.url))
+        output = static_widget_views(output)
     check_page(output, page.file.src_uri)
     return output

@@ -4,6 +4,11 @@ package beyond the standard library.
 
 The DevTools protocol over a pipe is JSON messages separated by NUL bytes; Chromium
 reads commands on file descriptor 3 and writes replies and events on descriptor 4.
+
+The browser runs with the network blocked (every host name but the loopback's resolves to
+nothing) and logs every request a page makes, the ones its scripts insert included
+(``Network.requestWillBeSent``): :attr:`Chromium.requests`, and
+:func:`external_requests` picks the ones that would leave the machine.
 """
 from __future__ import annotations
 
@@ -14,11 +19,32 @@ import shutil
 import subprocess
 import tempfile
 from pathlib import Path
+from urllib.parse import urlsplit
 
 #: The flags of /work/shared/notes/toolchain-notes.md: offline, no first-run work.
 FLAGS = ("--headless", "--no-sandbox", "--disable-gpu", "--disable-quic", "--no-first-run",
          "--disable-background-networking", "--disable-component-update", "--disable-sync",
          "--disable-dev-shm-usage", "--hide-scrollbars", "--remote-debugging-pipe")
+#: The network blocked: no host name resolves except the loopback's, and every request
+#: that is not for the loopback goes to a proxy on a closed local port (so an address
+#: typed as digits fails too); :func:`external_requests` finds them in the request log.
+OFFLINE_FLAGS = ("--host-resolver-rules=MAP * ~NOTFOUND , EXCLUDE localhost , "
+                 "EXCLUDE 127.0.0.1", "--proxy-server=http://127.0.0.1:9")
+#: Schemes that never leave the machine.
+LOCAL_SCHEMES = ("file", "data", "blob", "about", "chrome", "chrome-extension", "devtools")
+LOOPBACK = ("localhost", "127.0.0.1", "::1", "[::1]")
+
+
+def external_requests(urls) -> list[str]:
+    """The URLs among ``urls`` that would leave the machine (not a local scheme, not the
+    loopback)."""
+    out = []
+    for url in urls:
+        parts = urlsplit(url)
+        if parts.scheme in LOCAL_SCHEMES or (parts.hostname or "") in LOOPBACK:
+            continue
+        out.append(url)
+    return out
 
 
 class ChromiumError(RuntimeError):
@@ -49,7 +75,8 @@ class Chromium:
             os.dup2(out, 4)
 
         self._proc = subprocess.Popen(
-            [shutil.which(executable) or executable, *FLAGS, f"--user-data-dir={self._profile}",
+            [shutil.which(executable) or executable, *FLAGS, *OFFLINE_FLAGS,
+             f"--user-data-dir={self._profile}",
              f"--window-size={width},{height}", "about:blank"],
             stdin=subprocess.DEVNULL, stdout=subprocess.DEVNULL, stderr=self._log,
             pass_fds=(3, 4), preexec_fn=to_fds_3_and_4)
@@ -58,11 +85,14 @@ class Chromium:
         self._buf = b""
         self._next_id = 0
         self._events: list[dict] = []
+        #: Every URL a page of this tab asked for, in order (since the last :meth:`open`).
+        self.requests: list[str] = []
         target = self._call("Target.createTarget", {"url": "about:blank"})["targetId"]
         self._session = self._call("Target.attachToTarget",
                                    {"targetId": target, "flatten": True})["sessionId"]
         self.call("Page.enable")
         self.call("Runtime.enable")
+        self.call("Network.enable")
         self.call("Emulation.setDeviceMetricsOverride",
                   {"width": width, "height": height, "deviceScaleFactor": 1, "mobile": False})
 
@@ -76,7 +106,12 @@ class Chromium:
                 raise ChromiumError(f"chromium closed its DevTools pipe: {err[-2000:]}")
             self._buf += chunk
         raw, self._buf = self._buf.split(b"\0", 1)
-        return json.loads(raw)
+        msg = json.loads(raw)
+        if msg.get("method") == "Network.requestWillBeSent":
+            self.requests.append(msg["params"]["request"]["url"])
+        elif msg.get("method") == "Network.webSocketCreated":
+            self.requests.append(msg["params"]["url"])
+        return msg
 
     def _call(self, method: str, params: dict | None = None, session: str | None = None) -> dict:
         self._next_id += 1
@@ -108,6 +143,7 @@ class Chromium:
     def open(self, url: str) -> None:
         """Load ``url`` and wait for its load event (scripts, images and styles done)."""
         self._events.clear()
+        self.requests = []
         result = self.call("Page.navigate", {"url": url})
         if result.get("errorText"):
             raise ChromiumError(f"{url}: {result['errorText']}")
@@ -120,6 +156,15 @@ class Chromium:
         if "exceptionDetails" in result:
             raise ChromiumError(f"script failed: {result['exceptionDetails']}")
         return result["result"].get("value")
+
+    def wait_for(self, condition: str, timeout_s: float = 10.0) -> bool:
+        """Poll the JavaScript expression ``condition`` in the page every 100 ms until it
+        is true or ``timeout_s`` has passed; return its last value (as a bool)."""
+        return bool(self.evaluate(
+            "new Promise(done => { const t0 = Date.now(); (function poll() {"
+            f" const ok = Boolean({condition});"
+            f" if (ok || Date.now() - t0 > {1000 * timeout_s}) done(ok);"
+            " else setTimeout(poll, 100); })(); })"))
 
     def screenshot(self, path: Path, full_page: bool = False) -> Path:
         """Save a PNG of the viewport (or of the whole page)."""

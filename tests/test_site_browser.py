@@ -1,7 +1,12 @@
-"""Every page of the built site, loaded in headless Chromium from ``file://``: no KaTeX
+"""Every page of the built site, loaded in headless Chromium from ``file://`` with the
+network blocked: no request that would leave the machine (script-inserted ones included:
+the browser's request log), no KaTeX
 error (a parse error, or a command KaTeX does not know, which it shows as red source),
 every image loaded, no table or equation wider than the content area unless it sits in a
-scroll container, and a lab's figures as wide as the content area allows.
+scroll container, no site table of up to eight columns or code line of a page (not a
+notebook) wider than the content area at 1400 px, and a lab's figures as wide as the content area allows. The lab pages
+with saved widgets (the tuning panels of labs 03 and 04) show them: the shipped widget
+manager draws the sliders and the panel's figure, or at least the static rendering shows.
 
 The same checks run on a small site with deliberately broken pages, built here with the
 project's hooks, styles and KaTeX setup, to show that each check catches its defect; and
@@ -19,7 +24,7 @@ from pathlib import Path
 import pytest
 
 import labs_support
-from chromium_pages import Chromium
+from chromium_pages import Chromium, external_requests
 from conftest import require_tools
 
 ROOT = labs_support.ROOT
@@ -72,6 +77,22 @@ PAGE_CHECKS_JS = r"""
                     `${Math.round(r.width)} px wide in a ${Math.round(box.width)} px content ` +
                     `area, not in a scroll container: ` + el.textContent.trim().slice(0, 60));
   }
+  // a command or code line of a page (a block with a language: not a notebook's cell, not
+  // a text diagram) is not cut at the right
+  for (const pre of content.querySelectorAll("[class*='language-'] pre, [class*='language-'] pre > code"))
+    if (!pre.closest(".jupyter-wrapper") && pre.getBoundingClientRect().width > 0 &&
+        pre.scrollWidth > pre.clientWidth + 1)
+      problems.push("code line cut: " + pre.textContent.split("\n")
+                    .reduce((a, b) => (b.length > a.length ? b : a), "").slice(0, 80));
+  // the site's own tables of up to eight columns fit the content area: no scrolling (the
+  // API pages' parameter tables, in .doc, may scroll: a default value can be long)
+  for (const t of content.querySelectorAll("table:not([class])")) {
+    if (t.closest(".doc")) continue;
+    const r = t.getBoundingClientRect(), cols = t.rows.length ? t.rows[0].cells.length : 0;
+    if (r.width > 0 && cols <= 8 && (r.right > box.right + 1 || r.left < box.left - 1))
+      problems.push(`site table of ${cols} columns ${Math.round(r.width)} px wide in a ` +
+                    `${Math.round(box.width)} px content area: ` + t.textContent.trim().slice(0, 60));
+  }
   for (const img of content.querySelectorAll(".jp-OutputArea-output img")) {
     const want = Math.min(img.naturalWidth, box.width);
     const got = img.getBoundingClientRect().width;
@@ -83,13 +104,41 @@ PAGE_CHECKS_JS = r"""
 """
 
 
-def check_pages(site: Path, pages: list[str], width: int = 1280) -> dict[str, dict]:
-    """Load each page (relative to ``site``) and run :data:`PAGE_CHECKS_JS` in it."""
+#: What a page's saved widgets show, once the manager has had its chance to draw them.
+WIDGETS_JS = r"""
+(() => {
+  const shown = (el) => { const r = el.getBoundingClientRect();
+                          return r.width > 0 && r.height > 0 && getComputedStyle(el).visibility !== "hidden"; };
+  const loaded = (img) => img.complete && img.naturalWidth > 0 && shown(img);
+  const views = document.querySelectorAll('script[type="application/vnd.jupyter.widget-view+json"]');
+  const live = document.querySelectorAll(".widget-subarea");
+  return {
+    views: views.length, live: live.length,
+    sliders: document.querySelectorAll(".widget-subarea .widget-slider").length,
+    live_figures: [...document.querySelectorAll(".widget-subarea img")].filter(loaded).length,
+    static_figures: [...document.querySelectorAll(".pfpa-widget-static img")].filter(loaded).length,
+  };
+})()
+"""
+#: True once every saved view is drawn (or the page has none).
+_WIDGETS_DRAWN = ("document.querySelectorAll('.widget-subarea').length >= "
+                  "document.querySelectorAll('script[type=\"application/vnd.jupyter.widget-view+json\"]').length")
+
+
+def check_pages(site: Path, pages: list[str], width: int = 1400) -> dict[str, dict]:
+    """Load each page (relative to ``site``) with the network blocked and run
+    :data:`PAGE_CHECKS_JS` in it; ``external`` holds the requests that would have left
+    the machine, ``widgets`` what :data:`WIDGETS_JS` found (after waiting up to 20 s for
+    the widget manager to draw the page's saved widgets)."""
     results = {}
     with Chromium("chromium", width=width, height=900) as browser:
         for page in pages:
             browser.open((site / page).as_uri())
+            browser.wait_for(_WIDGETS_DRAWN, timeout_s=20.0)
             results[page] = browser.evaluate(PAGE_CHECKS_JS)
+            results[page]["widgets"] = browser.evaluate(WIDGETS_JS)
+            browser.evaluate("new Promise(done => setTimeout(done, 200))")  # late requests
+            results[page]["external"] = external_requests(browser.requests)
     return results
 
 
@@ -110,10 +159,52 @@ def test_every_page_renders_cleanly_in_chromium(site):
     labs = [p for p in pages if p.startswith("labs/")]
     assert len(labs) == len(labs_support.notebooks()) and len(pages) > len(labs) + 10
     results = check_pages(site, pages)
+    external = {page: r["external"] for page, r in results.items() if r["external"]}
+    assert not external, f"pages ask for something outside the site: {external}"
     bad = {page: r["problems"] for page, r in results.items() if r["problems"]}
     report = "\n".join(f"{page}:\n    " + "\n    ".join(p[:8]) for page, p in bad.items())
     assert not bad, f"{len(bad)} of {len(pages)} pages have rendering defects:\n{report}"
     assert all(results[p]["katex"] > 0 for p in labs), "a lab page shows no typeset math"
+    for lab in ("labs/03_sliding_mode.html", "labs/04_pidsmc_tuning.html"):
+        w = results[lab]["widgets"]
+        assert w["views"] >= 1, f"{lab} holds no saved widget view (the tuning panel): {w}"
+        assert w["live_figures"] + w["static_figures"] >= 1, f"{lab} shows no panel figure: {w}"
+        assert w["live"] == w["views"] and w["sliders"] >= 3, \
+            f"{lab}: the shipped widget manager did not draw the panel offline: {w}"
+
+
+def test_the_404_page_is_styled_from_disk(site):
+    """404.html is rendered by the theme with the site's root as ``/``; from disk it needs
+    relative links (mkdocs_hooks.on_post_template) to find its styles."""
+    require_tools("chromium")
+    assert 'href="/assets' not in (site / "404.html").read_text(encoding="utf-8")
+    with Chromium("chromium", width=1400, height=900) as browser:
+        browser.open((site / "404.html").as_uri())
+        # Material's stylesheet makes the header sticky; unstyled, it is static
+        position = browser.evaluate("getComputedStyle(document.querySelector('.md-header')).position")
+        external = external_requests(browser.requests)
+    assert position == "sticky" and not external, (position, external)
+
+
+def test_the_network_block_and_request_log_catch_a_script_inserted_request(tmp_path):
+    """A page whose script inserts an external script and image, loaded the way the site
+    test loads pages: the request log holds both, and neither loaded."""
+    require_tools("chromium")
+    page = tmp_path / "leaky.html"
+    page.write_text('<html><body><p>leaky</p><script>'
+                    'const s = document.createElement("script");'
+                    's.src = "https://cdn.example.org/lib.js"; document.body.appendChild(s);'
+                    'const i = new Image(); i.src = "http://192.0.2.1/pixel.png";'
+                    'document.body.appendChild(i);'
+                    '</script></body></html>')
+    with Chromium("chromium") as browser:
+        browser.open(page.as_uri())
+        browser.evaluate("new Promise(done => setTimeout(done, 300))")
+        found = external_requests(browser.requests)
+        loaded = browser.evaluate("document.images[0].naturalWidth")
+    assert "https://cdn.example.org/lib.js" in found, found
+    assert "http://192.0.2.1/pixel.png" in found, found
+    assert loaded == 0
 
 
 # -- the checks catch the defects: a small site with broken pages --------------------------
@@ -126,6 +217,10 @@ _BROKEN = """\
     <img src="missing.png" alt="an image that is not there">
 
     <table class="wide" style="min-width: 2400px"><tr><td>a table wider than the page</td></tr></table>
+
+    | a | b | c | d | e | f | g | h |
+    |---|---|---|---|---|---|---|---|
+    | """ + " | ".join(["unbreakable_cell_text_of_some_length"] * 8) + """ |
 
     <div class="no-scroll" markdown>
     $$x = a_1 + a_2 + a_3 + a_4 + a_5 + a_6 + a_7 + a_8 + a_9 + a_{10} + a_{11} + a_{12} + a_{13} + a_{14} + a_{15} + a_{16} + a_{17} + a_{18} + a_{19} + a_{20} + a_{21} + a_{22} + a_{23} + a_{24} + a_{25}$$
@@ -181,7 +276,8 @@ def test_page_checks_catch_each_defect(tmp_path):
     assert results["index.html"]["problems"] == [], results["index.html"]
     found = "\n".join(results["broken.html"]["problems"])
     for defect in ("KaTeX does not know \\dddotnotamacro", "KaTeX error", "math left as TeX",
-                   "image did not load", "table 2400 px wide", "equation"):
+                   "image did not load", "table 2400 px wide", "equation",
+                   "site table of 8 columns"):
         assert defect in found, f"the page checks missed {defect!r}; they found:\n{found}"
 
 
