@@ -9,7 +9,7 @@ LABS_STAMP := $(VENV)/.labs-stamp
 export MPLBACKEND := Agg
 export NO_MKDOCS_2_WARNING := 1
 
-.PHONY: demo test labs venv system-deps firmware docs docs-serve clean
+.PHONY: demo test labs labs-instructor venv system-deps firmware docs docs-serve clean
 
 venv: $(STAMP)
 
@@ -39,9 +39,17 @@ test: venv system-deps
 	wall_clock=$$?; \
 	[ $$parallel -eq 0 ] && [ $$wall_clock -eq 0 ]
 
-## labs: install the labs extra (JupyterLab) and start it on labs/
+## labs: install the labs extra (JupyterLab) and start it on labs/ for students: the file
+## browser does not list labs/solutions/, and notebooks are saved without outputs, so a
+## lab session leaves `git status` clean (jupyter/jupyter_server_config.py).
+## labs-instructor: the same with labs/solutions/ listed.
+JUPYTER_LAB = JUPYTER_CONFIG_PATH=$(CURDIR)/jupyter $(BIN)/jupyter lab --notebook-dir=labs \
+	$(if $(filter 0,$(shell id -u)),--allow-root)
 labs: $(LABS_STAMP)
-	$(BIN)/jupyter lab --notebook-dir=labs $(if $(filter 0,$(shell id -u)),--allow-root)
+	PFPA_LABS_ROLE=student $(JUPYTER_LAB)
+
+labs-instructor: $(LABS_STAMP)
+	PFPA_LABS_ROLE=instructor $(JUPYTER_LAB)
 
 $(LABS_STAMP): $(STAMP)
 	$(BIN)/pip install -q -e '.[labs]'

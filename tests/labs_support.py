@@ -65,7 +65,8 @@ async def _run_one(path: Path, sem: asyncio.Semaphore) -> LabRun:
     async with sem:
         nb = nbformat.read(path, as_version=4)
         client = NotebookClient(nb, timeout=CELL_TIMEOUT_S, kernel_name="python3",
-                                allow_errors=False, resources={"metadata": {"path": str(path.parent)}})
+                                allow_errors=False, resources={"metadata": {"path": str(path.parent)}},
+                                config=kernel_config())
         t0 = time.perf_counter()
         error = None
         try:
@@ -80,6 +81,18 @@ async def _run_one(path: Path, sem: asyncio.Semaphore) -> LabRun:
 async def _run_all(paths, parallel: int):
     sem = asyncio.Semaphore(parallel)
     return await asyncio.gather(*(_run_one(p, sem) for p in paths))
+
+
+@lru_cache(maxsize=1)
+def kernel_config():
+    """The kernel manager's part of the repository's Jupyter configuration
+    (jupyter/jupyter_server_config.py, what ``make labs`` uses): the kernels get CurveZMQ
+    keys, so none warns that it runs over TCP without encryption."""
+    from traitlets.config import Config
+    from traitlets.config.loader import PyFileConfigLoader
+
+    config = PyFileConfigLoader("jupyter_server_config.py", path=str(ROOT / "jupyter")).load_config()
+    return Config({"KernelManager": config.KernelManager})
 
 
 def _kernel_env() -> dict:

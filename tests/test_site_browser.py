@@ -77,10 +77,10 @@ PAGE_CHECKS_JS = r"""
                     `${Math.round(r.width)} px wide in a ${Math.round(box.width)} px content ` +
                     `area, not in a scroll container: ` + el.textContent.trim().slice(0, 60));
   }
-  // a command or code line of a page (a block with a language: not a notebook's cell, not
-  // a text diagram) is not cut at the right
-  for (const pre of content.querySelectorAll("[class*='language-'] pre, [class*='language-'] pre > code"))
-    if (!pre.closest(".jupyter-wrapper") && pre.getBoundingClientRect().width > 0 &&
+  // a command or code line of a page (not a notebook's cell, not a diagram marked
+  // `{.text .pfpa-wide}`, which may scroll) is not cut at the right
+  for (const pre of content.querySelectorAll("pre, pre > code"))
+    if (!pre.closest(".jupyter-wrapper, .pfpa-wide") && pre.getBoundingClientRect().width > 0 &&
         pre.scrollWidth > pre.clientWidth + 1)
       problems.push("code line cut: " + pre.textContent.split("\n")
                     .reduce((a, b) => (b.length > a.length ? b : a), "").slice(0, 80));
