@@ -25,6 +25,14 @@ What a reader sees:
 * The course plan's table of labs (``<!-- pfpa:lab-table -->`` on a page) is built from
   each lab's first cell (title, student time, prerequisites, whether it needs the rig),
   so it lists every lab and cannot disagree with them.
+* Measured numbers are never typed into a page: ``{{ measured NAME KEY FORMAT }}`` is
+  replaced by the value ``KEY`` of the measurement file ``benchmarks/data/NAME.json``
+  (written by a test, a benchmark or a script: ``benchmarks/measurements.py``),
+  ``{{ measured-at NAME }}`` by when, on what machine and by what command it was
+  measured, ``<!-- pfpa:notebook-times -->`` by the table of the labs' run times and
+  ``<!-- pfpa:compare-table NAME -->`` by the RMS / max errors of a ``pfpa compare
+  --realistic --json`` measurement, one row per controller and frequency.
+  A missing file or key fails the build.
 * The search index holds prose only: notebook code and outputs, TeX, heading anchors
   ("¶") and long tables are left out of the text the search plugin indexes (the page
   itself is unchanged).
@@ -415,6 +423,86 @@ def lab_table(labs_dir: Path) -> str:
     return "\n".join(rows)
 
 
+# -- measured numbers ---------------------------------------------------------------------
+MEASUREMENTS_DIR = ROOT / "benchmarks" / "data"
+_MEASURED = re.compile(r"\{\{\s*measured(-at)?\s+([\w-]+)(?:\s+([\w.\-]+))?(?:\s+([^\s}]+))?\s*\}\}")
+NOTEBOOK_TIMES_MARK = "<!-- pfpa:notebook-times -->"
+
+
+def _measurements():
+    """benchmarks/measurements.py as a module (benchmarks/ is not a package)."""
+    import importlib.util
+
+    spec = importlib.util.spec_from_file_location("pfpa_measurements",
+                                                  ROOT / "benchmarks" / "measurements.py")
+    module = importlib.util.module_from_spec(spec)
+    spec.loader.exec_module(module)
+    return module
+
+
+def measured_numbers(markdown: str, where: str, data_dir: Path = MEASUREMENTS_DIR) -> str:
+    """Replace the ``{{ measured ... }}`` marks of a page (see the module's docstring)."""
+    m_mod = _measurements()
+
+    def one(m: re.Match) -> str:
+        at, name, key, fmt = m.groups()
+        try:
+            record = m_mod.read(name, data_dir)
+            if at:
+                return m_mod.when_and_where(record)
+            if key is None:
+                raise KeyError(f"{name}: a key is needed")
+            value = m_mod.value(record, key)
+            return format(value, fmt) if fmt else str(value)
+        except (OSError, KeyError, ValueError, IndexError) as exc:
+            raise PluginError(f"{where}: {m.group(0)}: {exc}") from exc
+    return _MEASURED.sub(one, markdown)
+
+
+def notebook_times_table(data_dir: Path = MEASUREMENTS_DIR) -> str:
+    """The labs' run times (measurement ``notebook_times``, written by
+    tests/test_labs.py with ``PFPA_RECORD_MEASUREMENTS=1``) as a Markdown table: each lab,
+    its solution, and the totals."""
+    m_mod = _measurements()
+    record = m_mod.read("notebook_times", data_dir)
+    runs = record["values"]["notebooks"]
+    rows = ["| Notebook | lab [s] | its solution [s] |", "|---|---:|---:|"]
+    labs = sorted(n for n in runs if "/" not in n)
+    for lab in labs:
+        sol = runs.get(f"solutions/{lab[:-6]}_solutions.ipynb")
+        rows.append(f"| {lab[:-6].replace('_', ' ', 1)} | {runs[lab]:.0f} | "
+                    f"{'' if sol is None else format(sol, '.0f')} |")
+    lab_sum = sum(runs[n] for n in labs)
+    sol_sum = sum(v for n, v in runs.items() if "/" in n)
+    rows.append(f"| **all {len(labs)} labs** | **{lab_sum:.0f}** | **{sol_sum:.0f}** |")
+    v = record["values"]
+    return ("\n".join(rows) + f"\n\nMeasured {m_mod.when_and_where(record)}: each notebook "
+            f"top to bottom in a fresh kernel, {v['parallel']} at a time; all "
+            f"{len(runs)} took {v['wall_s']:.0f} s of wall time together.\n")
+
+
+_COMPARE_MARK = re.compile(r"<!-- pfpa:compare-table ([\w-]+) -->")
+
+
+def compare_table(name: str, data_dir: Path = MEASUREMENTS_DIR) -> str:
+    """RMS / max tracking error [mm] per controller and frequency (rows) and setting
+    (columns) of the ``pfpa compare`` rows in measurement ``name``, with its date."""
+    m_mod = _measurements()
+    record = m_mod.read(name, data_dir)
+    rows = record["values"]["rows"]
+    settings = [s for s in ("ideal", "sampled", "realistic") if any(r["setting"] == s for r in rows)]
+    cells: dict = {}
+    for r in rows:
+        cells.setdefault((r["controller"], r["freq_hz"]), {})[r["setting"]] = r
+    out = ["| Controller | " + " | ".join(f"{s} RMS / max" for s in settings) + " |",
+           "|---|" + "---|" * len(settings)]
+    for (controller, freq), by in cells.items():
+        vals = [f"{by[s]['rms_mm']:.3g} / {by[s]['max_mm']:.3g}" if s in by else "--"
+                for s in settings]
+        out.append(f"| {controller.upper()} {freq:.1f} Hz | " + " | ".join(vals) + " |")
+    return "\n".join(out) + f"\n\nMeasured {m_mod.when_and_where(record)}.\n"
+
+
 # -- events -------------------------------------------------------------------------------
 def _is_notebook(page) -> bool:
     return page.file.src_uri.endswith(".ipynb")
@@ -423,7 +511,10 @@ def _is_notebook(page) -> bool:
 def on_page_markdown(markdown: str, page, config, files) -> str:  # mkdocs event hook
     if LAB_TABLE_MARK in markdown:
         markdown = markdown.replace(LAB_TABLE_MARK, lab_table(Path(config.docs_dir) / "labs"))
-    return markdown
+    if NOTEBOOK_TIMES_MARK in markdown:
+        markdown = markdown.replace(NOTEBOOK_TIMES_MARK, notebook_times_table())
+    markdown = _COMPARE_MARK.sub(lambda m: compare_table(m.group(1)), markdown)
+    return measured_numbers(markdown, page.file.src_uri)
 
 
 def on_page_content(html: str, page, config, files) -> str:  # mkdocs event hook
@@ -451,6 +542,9 @@ def on_post_template(output: str, template_name: str, config) -> str:  # mkdocs 
 
 def on_post_page(output: str, page, config) -> str:  # mkdocs event hook
     output = strip_external_loaders(output)
+    if "{{ measured" in output:   # a mark in an included snippet: never substituted
+        raise PluginError(f"{page.file.src_uri}: a {{{{ measured ... }}}} mark was left in the "
+                          "page (marks work in the page's own Markdown, not in snippets)")
     if _is_notebook(page):
         output = local_widget_manager(output, get_relative_url(WIDGET_MANAGER, page.url))
         output = static_widget_views(output)

@@ -6,6 +6,11 @@ all four timed in one run on the same machine (ratios are what matter)::
 
     python benchmarks/bench_simulate.py            # human-readable
     python benchmarks/bench_simulate.py --json     # one JSON object
+    python benchmarks/bench_simulate.py --widget-only --record   # (h) only
+
+``--record`` also writes the measurement file the docs read
+(``benchmarks/data/bench_simulate.json``, or ``bench_widget.json`` with
+``--widget-only``; :mod:`measurements`).
 
 (a) ``ct.input_output_response`` on the ``closed_loop`` system (reference path);
 (b) ``pfpa_blocks.simulate(kernel="python")``, the Python fast path (blocks composed in
@@ -34,8 +39,16 @@ all four timed in one run on the same machine (ratios are what matter)::
     :mod:`pfpa_blocks.batch`): ``t_sweep_256_s``, and
     ``ratio_sweep_python_over_compiled``: 256 times the Python sampled path's time per
     case (measured on two of the same cases) over ``t_sweep_256_s``;
-(h) ``t_widget_update_s``: one update of the tuning panel of labs 03 and 04
-    (:mod:`pfpa_blocks.tuning`: 4 s of realistic PIDSMC, its metrics and the redraw), warm.
+(h) the tuning panel of labs 03 and 04 (:mod:`pfpa_blocks.tuning`) as a student uses it:
+    a real IPython kernel (jupyter_client, the repository's Jupyter configuration) shows
+    lab 03's panel (SMC, realistic, 0.5 Hz) and the benchmark moves its eta slider the
+    way JupyterLab does (a ``comm_msg`` setting the slider's value); timed is slider
+    message sent to the panel's new figure (the PNG of the Image widget) received,
+    ``widget_moves`` moves: ``t_widget_slider_to_figure_median_s`` (target <= 0.2 s),
+    ``_p90_s``, ``_max_s``, all of them in ``t_widget_slider_to_figure_s``, and the load
+    average before and after (``widget_load_average``). The browser's decoding of the PNG
+    is not included. ``t_widget_update_s``: one ``TuningPanel.update`` in this process,
+    the simulation and the figure's PNG (4 s of realistic PIDSMC), warm.
 
 All continuous runs use the package defaults: LSODA, rtol 1e-6, per-state atol.
 """
@@ -183,6 +196,7 @@ def run(duration: float = 10.0, freq_hz: float = 1.0, repeat: int = 3) -> dict:
             abs(m_compiled[k] / m_fast[k] - 1.0) for k in m_fast),
         **sweep_times,
         "t_widget_update_s": widget_update_time(min(4.0, duration), repeat),
+        **widget_latency(),
         "t_first_call_s": t_first, "t_first_call_cached_s": t_first_cached,
         "t_first_call_continuous_s": t_first_continuous,
         "t_first_call_continuous_cached_s": t_first_continuous_cached,
@@ -221,7 +235,7 @@ def sweep_timing(duration: float, n_cases: int = 256, n_python: int = 2) -> dict
 
 def widget_update_time(duration: float = 4.0, repeat: int = 3) -> float:
     """Best time of one tuning-panel update (:meth:`pfpa_blocks.tuning.TuningPanel.update`:
-    ``duration`` s of realistic PIDSMC at 1 Hz, its metrics and the redraw), warm."""
+    ``duration`` s of realistic PIDSMC at 1 Hz, its metrics and the figure's PNG), warm."""
     panel = TuningPanel(Tuning(controller="pidsmc", setting="realistic", duration=duration,
                                t_start=min(2.0, duration / 2)))
     times = []
@@ -230,6 +244,80 @@ def widget_update_time(duration: float = 4.0, repeat: int = 3) -> float:
         panel.update(lam=120.0 + k)
         times.append(time.perf_counter() - t0)
     return min(times)
+
+
+#: Run in the kernel: lab 03's panel, shown (its widgets' comms open), and the ids of the
+#: eta slider and of the figure's Image widget.
+PANEL_SETUP = """
+import json
+from IPython.display import display
+from pfpa_blocks.tuning import Tuning, TuningPanel
+panel = TuningPanel(Tuning(controller="smc", setting="realistic", freq_hz=0.5))
+ui = panel.widgets()
+display(ui)
+print(json.dumps({"slider": panel.controls["eta"].model_id, "figure": panel.image.model_id}))
+"""
+
+
+def widget_latency(moves: int = 15, timeout_s: float = 120.0) -> dict:
+    """Slider to new figure in a real kernel (see (h) of the module's docstring).
+
+    The kernel is started by jupyter_client with the configuration ``make labs`` uses
+    (jupyter/jupyter_server_config.py) and the inline backend; the panel is lab 03's.
+    Each move sets the eta slider to the next of ``moves`` values between 10 and 300 as
+    JupyterLab's slider does (``comm_msg`` with ``method: update``), and waits for the
+    Image widget's state update carrying the new PNG."""
+    from jupyter_client import KernelManager
+    from traitlets.config.loader import PyFileConfigLoader
+
+    root = os.path.dirname(os.path.dirname(os.path.abspath(__file__)))
+    config = PyFileConfigLoader("jupyter_server_config.py",
+                                path=os.path.join(root, "jupyter")).load_config()
+    km = KernelManager(kernel_name="python3", config=config)
+    km.start_kernel(env={**os.environ, "MPLBACKEND": "module://matplotlib_inline.backend_inline"},
+                    stdout=subprocess.DEVNULL, stderr=subprocess.DEVNULL)
+    kc = km.client()
+    kc.start_channels()
+    try:
+        kc.wait_for_ready(timeout=timeout_s)
+        printed = []
+        reply = kc.execute_interactive(
+            PANEL_SETUP, timeout=timeout_s,
+            output_hook=lambda m: printed.append(m["content"].get("text", ""))
+            if m["msg_type"] == "stream" else None)
+        if reply["content"]["status"] != "ok":
+            raise RuntimeError(f"the panel did not start: {reply['content']}")
+        ids = json.loads("".join(printed).strip().splitlines()[-1])
+        load_before = os.getloadavg()
+        times = []
+        for value in np.geomspace(10.0, 300.0, moves):
+            msg = kc.session.msg("comm_msg", {"comm_id": ids["slider"], "data": {
+                "method": "update", "state": {"value": float(value)}, "buffer_paths": []}})
+            t0 = time.perf_counter()
+            kc.shell_channel.send(msg)
+            while True:
+                m = kc.get_iopub_msg(timeout=timeout_s)
+                data = m["content"].get("data", {}) if m["msg_type"] == "comm_msg" else {}
+                if (m["content"].get("comm_id") == ids["figure"] and data.get("method") == "update"
+                        and ["value"] in data.get("buffer_paths", [])):   # the new PNG
+                    times.append(time.perf_counter() - t0)
+                    break
+            # let the callback finish (status label cleared, kernel idle) before the next move
+            while True:
+                m = kc.get_iopub_msg(timeout=timeout_s)
+                if m["msg_type"] == "status" and m["content"]["execution_state"] == "idle":
+                    break
+        load_after = os.getloadavg()
+    finally:
+        kc.stop_channels()
+        km.shutdown_kernel(now=True)
+    t = np.sort(times)
+    return {"t_widget_slider_to_figure_s": [round(x, 4) for x in times],
+            "t_widget_slider_to_figure_median_s": float(np.median(t)),
+            "t_widget_slider_to_figure_p90_s": float(np.quantile(t, 0.9)),
+            "t_widget_slider_to_figure_max_s": float(t[-1]), "widget_moves": moves,
+            "widget_panel": "lab 03: SMC, realistic, 0.5 Hz, 4 s, eta slider 10..300",
+            "widget_load_average": [round(load_before[0], 2), round(load_after[0], 2)]}
 
 
 FIRST_CALL = """
@@ -262,10 +350,33 @@ def main(argv=None) -> int:
     ap.add_argument("--duration", type=float, default=10.0, help="simulated time [s]")
     ap.add_argument("--repeat", type=int, default=3,
                     help="rounds; the best time of each path is kept (default 3)")
+    ap.add_argument("--widget-only", action="store_true",
+                    help="only (h): the tuning panel in a real kernel, and one update here")
+    ap.add_argument("--record", action="store_true",
+                    help="write the measurement file benchmarks/data/bench_simulate.json "
+                         "(bench_widget.json with --widget-only)")
     args = ap.parse_args(argv)
-    r = run(args.duration, repeat=args.repeat)
+    if args.widget_only:
+        r = {"t_widget_update_s": widget_update_time(4.0, args.repeat), **widget_latency()}
+    else:
+        r = run(args.duration, repeat=args.repeat)
+    if args.record:
+        sys.path.insert(0, os.path.dirname(os.path.abspath(__file__)))
+        import measurements
+        name = "bench_widget" if args.widget_only else "bench_simulate"
+        flags = " --widget-only" if args.widget_only else ""
+        path = measurements.write(name, r, f"python benchmarks/bench_simulate.py{flags} --record")
+        print(f"written: {path}", file=sys.stderr)
     if args.json:
         print(json.dumps(r))
+        return 0
+    if args.widget_only:
+        print(f"(h) tuning panel, lab 03 (SMC, realistic, 0.5 Hz) in a real kernel: slider to "
+              f"new figure median {r['t_widget_slider_to_figure_median_s']:.3f} s, p90 "
+              f"{r['t_widget_slider_to_figure_p90_s']:.3f} s, max "
+              f"{r['t_widget_slider_to_figure_max_s']:.3f} s over {r['widget_moves']} moves "
+              f"(load {r['widget_load_average'][0]:.1f} -> {r['widget_load_average'][1]:.1f}); "
+              f"one update here {r['t_widget_update_s']:.3f} s")
         return 0
     print(f"PIDSMC, {r['freq_hz']:g} Hz, {r['duration_s']:g} s, {r['output_points']} output points")
     print(f"(a) ct.input_output_response : {r['t_ct_s']:8.3f} s")
@@ -287,7 +398,9 @@ def main(argv=None) -> int:
           f"{r['t_sweep_256_s']:.2f} s (Python {r['t_sweep_python_per_case_s']:.2f} s per "
           f"case: python/compiled = {r['ratio_sweep_python_over_compiled']:.0f})")
     print(f"(h) tuning panel, one update : {r['t_widget_update_s']:8.3f} s  (4 s realistic "
-          "PIDSMC, metrics, redraw)")
+          "PIDSMC, metrics, PNG); lab 03's panel in a real kernel, slider to new figure: "
+          f"median {r['t_widget_slider_to_figure_median_s']:.3f} s, p90 "
+          f"{r['t_widget_slider_to_figure_p90_s']:.3f} s")
     print(f"a/b = {r['ratio_ct_over_fast']:.2f}   b/c = {r['ratio_fast_over_flat']:.2f}   "
           f"d/b = {r['ratio_sampled_over_fast']:.2f}")
     print(f"max |x_ct - x_fast| = {r['max_abs_dx_m']:.3e} m   "

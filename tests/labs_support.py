@@ -104,13 +104,41 @@ def _kernel_env() -> dict:
     return env
 
 
+#: Notebooks executed side by side (one per core of the build machine, at most 2).
+PARALLEL = max(1, min(2, os.cpu_count() or 1))
+#: Wall time [s] of :func:`executed`'s run of every notebook (set by it).
+EXECUTION_WALL_S: list[float] = []
+
+
 @lru_cache(maxsize=1)
 def executed() -> dict[str, LabRun]:
     """Execute every lab and solution notebook once (cached for the session); keyed by
     file name."""
-    parallel = max(1, min(2, os.cpu_count() or 1))
-    runs = asyncio.run(_run_all(notebooks() + solutions(), parallel))
+    t0 = time.perf_counter()
+    runs = asyncio.run(_run_all(notebooks() + solutions(), PARALLEL))
+    EXECUTION_WALL_S.append(time.perf_counter() - t0)
     return {r.path.name: r for r in runs}
+
+
+def record_notebook_times() -> Path | None:
+    """With ``PFPA_RECORD_MEASUREMENTS=1``, write the measurement file
+    ``benchmarks/data/notebook_times.json`` (the docs' run-time table, mkdocs_hooks.py)
+    from this session's executions; otherwise write nothing (a test run leaves the
+    repository as it was). Returns the file written, or None."""
+    if os.environ.get("PFPA_RECORD_MEASUREMENTS") != "1":
+        return None
+    import importlib.util
+
+    spec = importlib.util.spec_from_file_location("pfpa_measurements",
+                                                  ROOT / "benchmarks" / "measurements.py")
+    measurements = importlib.util.module_from_spec(spec)
+    spec.loader.exec_module(measurements)
+    runs = executed()
+    values = {"notebooks": {str(r.path.relative_to(LABS)): round(r.seconds, 1)
+                            for r in runs.values()},
+              "parallel": PARALLEL, "wall_s": round(EXECUTION_WALL_S[-1], 1)}
+    return measurements.write("notebook_times", values,
+                              "PFPA_RECORD_MEASUREMENTS=1 pytest tests/test_labs.py")
 
 
 @lru_cache(maxsize=1)

@@ -124,3 +124,6 @@ def test_total_run_time():
           f"(guideline: {labs_support.TOTAL_BUDGET_S:.0f} s for all, "
           f"{labs_support.NOTEBOOK_BUDGET_S:.0f} s for one)")
     assert sorted(runs) == sorted(p.name for p in EVERY), "every lab and solution was executed"
+    written = labs_support.record_notebook_times()   # PFPA_RECORD_MEASUREMENTS=1 only
+    if written:
+        print(f"measurement file written: {written.relative_to(labs_support.ROOT)}")
