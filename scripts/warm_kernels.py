@@ -25,9 +25,9 @@ def main() -> int:
           "(numba's disk cache; a few minutes the first time, seconds when cached) ...",
           flush=True)
     import pfpa_blocks as pb
-    from pfpa_blocks.estimators import ESTIMATORS
-    from pfpa_blocks.sampled import simulate_sampled
-    from pfpa_blocks.sweep import mismatch_cases, sweep
+    from pfpa_blocks.control.estimators import ESTIMATORS
+    from pfpa_blocks.sim.sampled import simulate_sampled
+    from pfpa_blocks.sim.sweep import mismatch_cases, sweep
 
     duration = 0.02
     steps = []
