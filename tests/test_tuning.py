@@ -62,3 +62,35 @@ def test_the_widgets_call_the_callback():
     assert panel.tuning.eta == pytest.approx(10.0)
     controls["setting"].value = "ideal"
     assert panel.tuning.setting == "ideal" and panel.result.kernel in ("compiled", "python")
+
+
+def test_an_smc_panel_has_no_pidsmc_sliders_and_a_slider_renders_a_new_figure():
+    panel = TuningPanel(Tuning(controller="smc", setting="sampled", **SHORT))
+    box = panel.widgets()
+    shown = {c.description for row in box.children[:2] for c in row.children}
+    assert shown == {"lambda", "eta", "phi", "cut-off Hz", "estimator", "setting"}
+    before = panel.image.value
+    assert before[:8] == b"\x89PNG\r\n\x1a\n"
+    panel.controls["eta"].value = 10.0
+    assert panel.tuning.eta == pytest.approx(10.0)
+    assert panel.image.value != before and panel.image.value == panel.png
+
+
+def test_a_slow_setting_says_it_is_busy_before_it_runs(monkeypatch):
+    panel = TuningPanel(Tuning(setting="sampled", **SHORT))
+    panel.widgets()
+    seen = []
+    panel.status.observe(lambda change: seen.append(change["new"]), names="value")
+    simulate = Tuning.simulate
+
+    def watched(self):   # what the status line says while the run goes on
+        seen.append(("running", panel.status.value))
+        return simulate(self)
+    monkeypatch.setattr(Tuning, "simulate", watched)
+    panel.controls["eta"].value = 20.0            # fast: no busy message
+    assert ("running", "") in seen
+    seen.clear()
+    panel.controls["setting"].value = "realistic"
+    panel.controls["estimator"].value = "model"   # slow: says so before it runs
+    running = [s for s in seen if isinstance(s, tuple)]
+    assert running and "model" in running[-1][1] and seen[-1] == ""
