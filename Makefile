@@ -17,6 +17,7 @@ $(STAMP): pyproject.toml
 	$(PYTHON) -m venv $(VENV)
 	$(BIN)/pip install -q --upgrade pip
 	$(BIN)/pip install -q -e '.[dev,docs,dask]'
+	$(BIN)/python scripts/warm_kernels.py   # numba's disk cache, once: no cold first cell
 	touch $(STAMP)
 
 ## demo: PID/SMC/PIDSMC on the paper's trajectories -> out/ (table, CSV, JSON, plots)
@@ -58,8 +59,10 @@ $(LABS_STAMP): $(STAMP)
 firmware:
 	$(MAKE) -C firmware
 
+## docs: the site in site/ (executes the labs); PFPA_RECORD_MEASUREMENTS=1 also keeps its
+## build time in benchmarks/data/docs_build.json (the docs quote it)
 docs: venv
-	$(BIN)/mkdocs build --strict
+	$(if $(filter 1,$(PFPA_RECORD_MEASUREMENTS)),$(BIN)/python benchmarks/record.py docs_build --wall-only --) $(BIN)/mkdocs build --strict
 
 ## docs-serve: the site on http://127.0.0.1:8000 (search needs http; pages work from file://)
 docs-serve: venv

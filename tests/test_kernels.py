@@ -150,3 +150,29 @@ def test_a_users_reference_block_is_evaluated_tick_by_tick_by_the_kernel(numba_p
     assert np.max(np.abs(fast["x"] - slow["x"])) <= 1e-9
     np.testing.assert_allclose(fast["xd"], blocks.reference_signals(fast.time, slower)[0],
                                rtol=0, atol=1e-15)
+
+
+def test_a_slow_first_compiled_call_says_it_is_compiling_and_a_quick_one_does_not():
+    import io
+    import threading
+
+    from pfpa_blocks.sim import kernels as k
+
+    said = io.StringIO()
+    spoke = threading.Event()
+
+    class Stream(io.StringIO):   # lets the "compiling" call wait until the notice is out
+        def write(self, text):
+            said.write(text)
+            spoke.set()
+            return len(text)
+    with k.first_call_notice("test loop A", after_s=0.01, stream=Stream()):
+        assert spoke.wait(30.0), "no notice while the first call went on"
+    assert "compiling the test loop A" in said.getvalue()
+    assert "compiled the test loop A in" in said.getvalue()
+    quiet = io.StringIO()
+    with k.first_call_notice("test loop B", after_s=600.0, stream=quiet):
+        pass                                   # returns at once: loaded, not compiled
+    with k.first_call_notice("test loop A", after_s=0.0, stream=quiet):
+        threading.Event().wait(0.05)           # a later call is not watched
+    assert quiet.getvalue() == ""

@@ -181,11 +181,12 @@ def simulate_sampled_batch(plants, seeds, controller: str = "pidsmc",
     threads = min(m, max(1, workers or os.cpu_count() or 1))
     bounds = np.linspace(0, m, threads + 1).round().astype(int) if m else []
     slices = [slice(lo, hi) for lo, hi in zip(bounds[:-1], bounds[1:])]
-    if len(slices) == 1:
-        run_slice(slices[0])
-    elif slices:
-        with cf.ThreadPoolExecutor(len(slices)) as pool:
-            list(pool.map(run_slice, slices))
+    with kernels.first_call_notice("batch loop"):
+        if len(slices) == 1:
+            run_slice(slices[0])
+        elif slices:
+            with cf.ThreadPoolExecutor(len(slices)) as pool:
+                list(pool.map(run_slice, slices))
     x = np.full((len(plants), n), np.nan)
     for j, i in enumerate(good):
         if failed[j] >= 0:

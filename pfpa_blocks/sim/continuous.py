@@ -244,7 +244,7 @@ def simulate_compiled(kernel: ContinuousKernel, T, U, X0, rtol: float, atol) -> 
     loop = kernel.loop
     T = np.ascontiguousarray(T, dtype=float)
     U = np.ascontiguousarray(np.asarray(U, dtype=float).reshape(-1))
-    with np.errstate(all="ignore"):
+    with np.errstate(all="ignore"), kernels.first_call_notice("continuous loop"):
         Y, info = odeint(compiled(loop_rhs), np.asarray(X0, dtype=float), T,
                          args=(T, U, kernel.P, kernel.shape), tfirst=True,
                          rtol=rtol, atol=atol, full_output=True, mxstep=100_000)

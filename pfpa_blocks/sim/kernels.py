@@ -19,7 +19,10 @@ namedtuples of floats (:func:`as_record`).
 
 numba is optional (``pip install pfpa_blocks[fast]``); it is imported and anything is
 compiled only on the first compiled run (``import pfpa_blocks`` compiles nothing), and
-compiled code is cached on disk (``cache=True``), so a fresh process reuses it.
+compiled code is cached on disk (``cache=True``), so a fresh process reuses it
+(``make venv`` fills the cache once: ``scripts/warm_kernels.py``). When a first call
+does compile (an empty or stale cache), :func:`first_call_notice` says so on stderr
+after a few seconds, so a student's first cell does not wait in silence.
 :func:`sampled_support` says whether a loop can run compiled and, if not, why.
 """
 from __future__ import annotations
@@ -29,7 +32,11 @@ import dataclasses
 import importlib
 import importlib.util
 import math
+import sys
+import threading
+import time
 import types
+from contextlib import contextmanager
 
 import numpy as np
 
@@ -70,6 +77,42 @@ def available() -> bool:
 # --- compiling the package's functions -------------------------------------------------
 
 _COMPILED: dict = {}
+
+#: Seconds a first compiled call may take before :func:`first_call_notice` speaks (loading
+#: the disk cache takes about one; compiling, tens).
+NOTICE_AFTER_S = 3.0
+_ANNOUNCED: set = set()
+
+
+@contextmanager
+def first_call_notice(what: str, after_s: float = NOTICE_AFTER_S, stream=None):
+    """Around the first compiled call of ``what`` in this process: if it has not returned
+    after ``after_s`` seconds (numba is compiling, not loading its disk cache), print on
+    ``stream`` (default stderr) that it is compiling and, when done, how long it took.
+    Later calls of ``what`` are not watched."""
+    if what in _ANNOUNCED:
+        yield
+        return
+    _ANNOUNCED.add(what)
+    out = stream if stream is not None else sys.stderr
+    fired = threading.Event()
+    t0 = time.perf_counter()
+
+    def speak():
+        fired.set()
+        print(f"pfpa_blocks: compiling the {what} with numba for this machine (first use; "
+              "kept in numba's disk cache afterwards; `make venv` does it once) ...",
+              file=out, flush=True)
+    timer = threading.Timer(after_s, speak)
+    timer.daemon = True
+    timer.start()
+    try:
+        yield
+    finally:
+        timer.cancel()
+        if fired.is_set():
+            print(f"pfpa_blocks: compiled the {what} in {time.perf_counter() - t0:.0f} s",
+                  file=out, flush=True)
 _PROXIES: dict = {}
 
 

@@ -472,8 +472,9 @@ def _plant_indices(side) -> tuple:
 def _run_compiled(kern, side, S, log, side_state, xs0, T, fl, R, noise, Ts, substeps,
                   delay) -> dict:
     """The compiled tick over the run; the true plant outputs it logged, by name."""
-    failed = kern.run(S, log, side_state, xs0, T, fl, np.ascontiguousarray(R), noise, Ts,
-                      substeps, delay)
+    with kernels.first_call_notice("1 kHz loop"):
+        failed = kern.run(S, log, side_state, xs0, T, fl, np.ascontiguousarray(R), noise, Ts,
+                          substeps, delay)
     if failed >= 0:
         _raise_non_finite(side, T[failed], S[:, failed])
     ix, iv, ip = _plant_indices(side)
