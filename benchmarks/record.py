@@ -29,9 +29,11 @@ def main(argv=None) -> int:
     ap.add_argument("name", help="measurement file name (benchmarks/data/NAME.json)")
     ap.add_argument("--wall-only", action="store_true",
                     help="keep only the wall time (the command's output is shown, not parsed)")
-    ap.add_argument("command", nargs=argparse.REMAINDER, help="-- then the command")
-    args = ap.parse_args(argv)
-    cmd = args.command[1:] if args.command[:1] == ["--"] else args.command
+    argv = list(sys.argv[1:] if argv is None else argv)
+    if "--" not in argv:
+        ap.error("give the command after --")
+    cut = argv.index("--")
+    args, cmd = ap.parse_args(argv[:cut]), argv[cut + 1:]
     if not cmd:
         ap.error("give the command after --")
     t0 = time.perf_counter()
