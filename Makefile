@@ -62,6 +62,7 @@ firmware:
 ## docs: the site in site/ (executes the labs); PFPA_RECORD_MEASUREMENTS=1 also keeps its
 ## build time in benchmarks/data/docs_build.json (the docs quote it)
 docs: venv
+	JUPYTER_CONFIG_PATH=$(CURDIR)/jupyter \
 	$(if $(filter 1,$(PFPA_RECORD_MEASUREMENTS)),$(BIN)/python benchmarks/record.py docs_build --wall-only --) $(BIN)/mkdocs build --strict
 
 ## docs-serve: the site on http://127.0.0.1:8000 (search needs http; pages work from file://)
