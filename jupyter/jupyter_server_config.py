@@ -14,7 +14,9 @@ and ``make labs-instructor`` (the Makefile puts this folder on JUPYTER_CONFIG_PA
 """
 from __future__ import annotations
 
+import json
 import os
+from pathlib import Path
 
 #: Notebook metadata a run adds and a stored lab does not carry.
 RUN_METADATA = ("widgets", "language_info")
@@ -46,9 +48,15 @@ def save_without_outputs(model, path=None, contents_manager=None, **kwargs):
     """jupyter_server's pre-save hook: a notebook is written without its run state."""
     if model.get("type") != "notebook" or not isinstance(model.get("content"), dict):
         return
+    # the file being overwritten, read from disk: JupyterLab's contents manager is the
+    # asynchronous one, whose get() a (synchronous) hook cannot await
     stored = None
-    if contents_manager is not None and path and contents_manager.file_exists(path):
-        stored = contents_manager.get(path, content=True, type="notebook")["content"]
+    root = getattr(contents_manager, "root_dir", None)
+    if root and path:
+        try:
+            stored = json.loads((Path(root) / path.lstrip("/")).read_text(encoding="utf-8"))
+        except (OSError, ValueError):
+            stored = None
     strip_run_state(model["content"], stored.get("metadata", {}) if stored else None)
 
 

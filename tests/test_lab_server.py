@@ -12,6 +12,7 @@ manager and jupyter_client's kernel manager, configured from that file:
 """
 from __future__ import annotations
 
+import asyncio
 import copy
 import json
 import shutil
@@ -23,7 +24,8 @@ import pytest
 import labs_support
 
 jupyter_server = pytest.importorskip("jupyter_server", reason="jupyter_server (the labs or dev extra) is not installed")
-from jupyter_server.services.contents.filemanager import FileContentsManager  # noqa: E402
+from jupyter_server.services.contents.filemanager import (  # noqa: E402
+    AsyncFileContentsManager, FileContentsManager)
 from traitlets.config import Config  # noqa: E402
 from traitlets.config.loader import PyFileConfigLoader  # noqa: E402
 
@@ -46,12 +48,15 @@ def labs_copy(tmp_path):
     return root
 
 
-def save(root, config, relpath: str, notebook) -> bytes:
+def save(root, config, relpath: str, notebook, manager=AsyncFileContentsManager) -> bytes:
     """Save ``notebook`` as JupyterLab does (a PUT of the notebook model through the
-    server's contents manager) and return the file's bytes."""
-    cm = FileContentsManager(root_dir=str(root), config=config)
-    cm.save({"type": "notebook", "format": "json", "content": json.loads(nbformat.writes(notebook))},
-            relpath)
+    server's contents manager: the asynchronous one, JupyterLab's default, or the
+    synchronous one) and return the file's bytes."""
+    cm = manager(root_dir=str(root), config=config)
+    model = {"type": "notebook", "format": "json", "content": json.loads(nbformat.writes(notebook))}
+    saved = cm.save(model, relpath)
+    if asyncio.iscoroutine(saved):
+        asyncio.run(saved)
     return (root / relpath).read_bytes()
 
 
@@ -69,14 +74,16 @@ def as_run(notebook):
     return nb
 
 
-@pytest.mark.parametrize("role", ["student", "instructor"])
-def test_a_saved_run_is_the_stored_file(role, labs_copy, monkeypatch):
+@pytest.mark.parametrize("role, manager", [("student", AsyncFileContentsManager),
+                                           ("instructor", FileContentsManager)])
+def test_a_saved_run_is_the_stored_file(role, manager, labs_copy, monkeypatch):
     config = repo_config(role, monkeypatch)
     for path in EVERY:
         rel = str(path.relative_to(labs_support.LABS))
         stored = path.read_bytes()
         ran = as_run(nbformat.read(path, as_version=4))
-        assert save(labs_copy, config, rel, ran) == stored, f"{rel}: saving a run changed the file"
+        assert save(labs_copy, config, rel, ran, manager) == stored, \
+            f"{rel}: saving a run changed the file"
     # without the repository's configuration the same save writes the outputs: the
     # comparison above can fail
     rel = EVERY_IDS[0]
