@@ -136,7 +136,8 @@ def record_notebook_times() -> Path | None:
     runs = executed()
     values = {"notebooks": {str(r.path.relative_to(LABS)): round(r.seconds, 1)
                             for r in runs.values()},
-              "parallel": PARALLEL, "wall_s": round(EXECUTION_WALL_S[-1], 1)}
+              "count": len(runs), "parallel": PARALLEL,
+              "wall_s": round(EXECUTION_WALL_S[-1], 1)}
     return measurements.write("notebook_times", values,
                               "PFPA_RECORD_MEASUREMENTS=1 pytest tests/test_labs.py")
 

@@ -93,7 +93,8 @@ PAGE_CHECKS_JS = r"""
       problems.push(`site table of ${cols} columns ${Math.round(r.width)} px wide in a ` +
                     `${Math.round(box.width)} px content area: ` + t.textContent.trim().slice(0, 60));
   }
-  for (const img of content.querySelectorAll(".jp-OutputArea-output img")) {
+  // (a saved widget's static rendering hides once the live view is drawn: WIDGETS_JS)
+  for (const img of content.querySelectorAll(".jp-OutputArea-output img:not(.pfpa-widget-static img)")) {
     const want = Math.min(img.naturalWidth, box.width);
     const got = img.getBoundingClientRect().width;
     if (img.naturalWidth > 0 && got < 0.9 * want)
