@@ -174,6 +174,21 @@ def test_every_page_renders_cleanly_in_chromium(site):
             f"{lab}: the shipped widget manager did not draw the panel offline: {w}"
 
 
+def test_without_scripts_the_lab_03_page_shows_the_panel_as_a_picture(site):
+    """The static rendering (mkdocs_hooks.static_widget_views) for a reader whose browser
+    runs no scripts: the panel's figure as the notebook left it, and nothing asked for
+    outside the site."""
+    require_tools("chromium")
+    with Chromium("chromium", width=1400, height=900) as browser:
+        browser.call("Emulation.setScriptExecutionDisabled", {"value": True})
+        browser.open((site / "labs/03_sliding_mode.html").as_uri())
+        w = browser.evaluate(WIDGETS_JS)
+        external = external_requests(browser.requests)
+    assert w["views"] >= 1 and w["live"] == 0, w
+    assert w["static_figures"] >= 1, f"no static rendering of the panel: {w}"
+    assert not external, external
+
+
 def test_the_404_page_is_styled_from_disk(site):
     """404.html is rendered by the theme with the site's root as ``/``; from disk it needs
     relative links (mkdocs_hooks.on_post_template) to find its styles."""
