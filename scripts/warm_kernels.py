@@ -41,6 +41,11 @@ def main() -> int:
         steps.append((f"{controller}: 1 kHz loop, sampled",
                       lambda c=controller: simulate_sampled(c, duration=duration,
                                                             sensor_suite="sampled")))
+        # the default estimator as the labs and the tuning panel call it (no estimator
+        # argument): a specialisation of its own, not the same as naming it
+        steps.append((f"{controller}: 1 kHz loop, realistic, default estimator",
+                      lambda c=controller: simulate_sampled(c, duration=duration,
+                                                            sensor_suite="realistic")))
         for name in ESTIMATORS:
             steps.append((f"{controller}: 1 kHz loop, realistic, {name}",
                           lambda c=controller, e=name: simulate_sampled(

@@ -96,7 +96,7 @@ def test_saving_the_executed_lab_leaves_it_unchanged(path, labs_copy, monkeypatc
     run = labs_support.executed()[path.name]
     assert run.error is None, run.error
     rel = str(path.relative_to(labs_support.LABS))
-    assert any(c.get("outputs") for c in run.notebook.cells if c.cell_type == "code")
+    assert any(c.get("execution_count") for c in run.notebook.cells if c.cell_type == "code")
     assert save(labs_copy, repo_config("student", monkeypatch), rel, run.notebook) == \
         path.read_bytes(), f"{rel}: saving the executed notebook changed the stored file"
 
