@@ -9,7 +9,7 @@ LABS_STAMP := $(VENV)/.labs-stamp
 export MPLBACKEND := Agg
 export NO_MKDOCS_2_WARNING := 1
 
-.PHONY: demo test labs venv system-deps firmware docs docs-serve clean
+.PHONY: demo test labs labs-instructor venv system-deps firmware docs docs-serve clean
 
 venv: $(STAMP)
 
@@ -17,6 +17,7 @@ $(STAMP): pyproject.toml
 	$(PYTHON) -m venv $(VENV)
 	$(BIN)/pip install -q --upgrade pip
 	$(BIN)/pip install -q -e '.[dev,docs,dask]'
+	$(BIN)/python scripts/warm_kernels.py   # numba's disk cache, once: no cold first cell
 	touch $(STAMP)
 
 ## demo: PID/SMC/PIDSMC on the paper's trajectories -> out/ (table, CSV, JSON, plots)
@@ -39,9 +40,17 @@ test: venv system-deps
 	wall_clock=$$?; \
 	[ $$parallel -eq 0 ] && [ $$wall_clock -eq 0 ]
 
-## labs: install the labs extra (JupyterLab) and start it on labs/
+## labs: install the labs extra (JupyterLab) and start it on labs/ for students: the file
+## browser does not list labs/solutions/, and notebooks are saved without outputs, so a
+## lab session leaves `git status` clean (jupyter/jupyter_server_config.py).
+## labs-instructor: the same with labs/solutions/ listed.
+JUPYTER_LAB = JUPYTER_CONFIG_PATH=$(CURDIR)/jupyter $(BIN)/jupyter lab --notebook-dir=labs \
+	$(if $(filter 0,$(shell id -u)),--allow-root)
 labs: $(LABS_STAMP)
-	$(BIN)/jupyter lab --notebook-dir=labs $(if $(filter 0,$(shell id -u)),--allow-root)
+	PFPA_LABS_ROLE=student $(JUPYTER_LAB)
+
+labs-instructor: $(LABS_STAMP)
+	PFPA_LABS_ROLE=instructor $(JUPYTER_LAB)
 
 $(LABS_STAMP): $(STAMP)
 	$(BIN)/pip install -q -e '.[labs]'
@@ -50,8 +59,11 @@ $(LABS_STAMP): $(STAMP)
 firmware:
 	$(MAKE) -C firmware
 
+## docs: the site in site/ (executes the labs); PFPA_RECORD_MEASUREMENTS=1 also keeps its
+## build time in benchmarks/data/docs_build.json (the docs quote it)
 docs: venv
-	$(BIN)/mkdocs build --strict
+	JUPYTER_CONFIG_PATH=$(CURDIR)/jupyter \
+	$(if $(filter 1,$(PFPA_RECORD_MEASUREMENTS)),$(BIN)/python benchmarks/record.py docs_build --wall-only --) $(BIN)/mkdocs build --strict
 
 ## docs-serve: the site on http://127.0.0.1:8000 (search needs http; pages work from file://)
 docs-serve: venv
