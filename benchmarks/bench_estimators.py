@@ -4,6 +4,8 @@
     python benchmarks/bench_estimators.py --json     # one JSON list, a row per run
     python benchmarks/bench_estimators.py --scores   # estimation errors and noise gains only,
                                                      # and the default by docs/estimation.md's rule
+    python benchmarks/bench_estimators.py --law-scores  # the command error each estimator
+                                                     # causes in each law, per-controller default
     options: --duration 6 (s), --t-start 2 (s), --seed 0, --jobs 2, --controllers,
              --estimators, --freqs
 
@@ -23,7 +25,7 @@ import time
 from multiprocessing import Pool
 
 from pfpa_blocks.control import estimators
-from pfpa_blocks.sim import experiments, metrics, sampled
+from pfpa_blocks.sim import experiments, law_scores, metrics, sampled
 from pfpa_blocks.model.params import PAPER_FREQUENCIES_HZ, Trajectory
 
 CONTROLLERS = ("smc", "pidsmc", "pid")
@@ -41,6 +43,7 @@ def run_one(task) -> dict:
             "default": estimator == estimators.DEFAULT_ESTIMATOR,
             "rms_mm": track["rms_mm"], "mean_mm": track["mean_mm"], "max_mm": track["max_mm"],
             **estimators.estimation_errors(res, t_start),
+            **law_scores.law_command_difference(res, controller, t_start=t_start),
             "wall_s": time.perf_counter() - t0}
 
 
@@ -75,6 +78,47 @@ def choose_default(rows: list[dict], gains: dict) -> tuple[str, str]:
         best, reason = order[1], (f"within 5 % on mean a_rms_err and smaller mean v_rms_err "
                                   f"({mean[order[1]][1]:.4g} m/s)")
     return best, reason
+
+
+def choose_per_controller(rows: list[dict], rest: dict) -> dict:
+    """docs/estimation.md's second rule, per controller, on the law scores only.
+
+    (1) eligible: every run of the controller present and ``du_rest`` <= that of
+    ``"differences"``; (2) smallest mean ``du_rms``; (3) a runner-up within 5 % of it
+    wins on a smaller ``du_rest``. Returns ``{controller: (name, reason)}``."""
+    out = {}
+    for c in dict.fromkeys(r["controller"] for r in rows):
+        runs = {}
+        for r in rows:
+            if r["controller"] == c:
+                runs.setdefault(r["estimator"], []).append(r)
+        n_runs = max(len(v) for v in runs.values())
+        limit = rest[(c, "differences")]
+        eligible = {e: v for e, v in runs.items()
+                    if len(v) == n_runs and rest[(c, e)] <= limit}
+        mean = {e: sum(r["du_rms"] for r in v) / len(v) for e, v in eligible.items()}
+        order = sorted(mean, key=mean.get)
+        best, reason = order[0], f"smallest mean du_rms ({mean[order[0]]:.4g})"
+        if len(order) > 1 and mean[order[1]] <= 1.05 * mean[best] \
+                and rest[(c, order[1])] < rest[(c, best)]:
+            best, reason = order[1], (f"within 5 % on mean du_rms and smaller du_rest "
+                                      f"({rest[(c, order[1])]:.4g})")
+        out[c] = (best, reason)
+    return out
+
+
+def law_scores_table(rows, rest) -> str:
+    lines = ["| controller | estimator | freq [Hz] | du_rms [-] | du_max [-] | du_rest [-] "
+             "| old: v_rms_err [mm/s] | old: a_rms_err [m/s^2] |",
+             "|---|---|---:|---:|---:|---:|---:|---:|"]
+    for r in sorted(rows, key=lambda r: (CONTROLLERS.index(r["controller"])
+                                         if r["controller"] in CONTROLLERS else 9,
+                                         r["estimator"], r["freq_hz"])):
+        lines.append(f"| {r['controller']} | {r['estimator']} | {r['freq_hz']:g} "
+                     f"| {r['du_rms']:.4f} | {r['du_max']:.4f} "
+                     f"| {rest[(r['controller'], r['estimator'])]:.4f} "
+                     f"| {r['v_rms_err'] * 1e3:.3f} | {r['a_rms_err']:.4f} |")
+    return "\n".join(lines)
 
 
 def scores_table(rows, gains) -> str:
@@ -130,6 +174,9 @@ def main(argv=None) -> int:
     ap.add_argument("--json", action="store_true", help="print one JSON list of rows")
     ap.add_argument("--scores", action="store_true",
                     help="estimation errors and noise gains only, and the rule's default")
+    ap.add_argument("--law-scores", action="store_true",
+                    help="the command error each estimator causes in each law, the "
+                         "per-controller default by docs/estimation.md's second rule")
     ap.add_argument("--duration", type=float, default=6.0)
     ap.add_argument("--t-start", type=float, default=2.0)
     ap.add_argument("--seed", type=int, default=0)
@@ -144,6 +191,18 @@ def main(argv=None) -> int:
                    args.t_start, args.seed, args.jobs)
     if args.json:
         print(json.dumps(rows, indent=2))
+        return 0
+    if args.law_scores:
+        rest = {(c, e): law_scores.law_command_noise(c, e) for c in args.controllers
+                for e in args.estimators}
+        for r in rows:
+            for k in ("rms_mm", "mean_mm", "max_mm"):
+                del r[k]
+        print(law_scores_table(rows, rest))
+        if "differences" in args.estimators:
+            print()
+            for c, (name, why) in choose_per_controller(rows, rest).items():
+                print(f"default for {c} by the rule: {name} ({why})")
         return 0
     if args.scores:
         gains = {e: estimators.noise_gain(e) for e in args.estimators}

@@ -13,19 +13,20 @@ TR1 = pb.Trajectory(freq_hz=1.0)
 NOMINAL = pb.PlantParams()
 
 
-@pytest.mark.parametrize("controller, setting", [("pidsmc", "realistic"), ("pid", "sampled"),
-                                                 ("smc", "realistic")])
-def test_each_case_is_the_single_run(numba_present, controller, setting):
+@pytest.mark.parametrize("controller, setting, estimator", [
+    ("pidsmc", "realistic", "suite"), ("pid", "sampled", "suite"), ("smc", "realistic", "suite"),
+    ("smc", "realistic", "model")])
+def test_each_case_is_the_single_run(numba_present, controller, setting, estimator):
     cases = mismatch_cases(5, seed=9)
     plants = [c.plant(NOMINAL) for c in cases]
     res = batch.simulate_sampled_batch(plants, [c.seed for c in cases], controller,
                                        model=NOMINAL, trajectory=TR1, sensor_suite=setting,
-                                       duration=0.3, workers=2)
+                                       duration=0.3, workers=2, estimator=estimator)
     assert res.errors == [""] * 5
     for i in (0, 3, 4):
         one = sampled.simulate_sampled(controller, plant=plants[i], model=NOMINAL,
                                        trajectory=TR1, sensor_suite=setting, duration=0.3,
-                                       seed=cases[i].seed)
+                                       seed=cases[i].seed, estimator=estimator)
         assert np.max(np.abs(one["x"] - res.x[i])) <= 1e-12
         np.testing.assert_array_equal(one["xd"], res.xd)
     assert np.ptp(res.x[:, -1]) > 0          # the plants differ, so do the runs

@@ -11,6 +11,7 @@ from pfpa_blocks.control import estimators as E
 from pfpa_blocks.model import physics
 from pfpa_blocks.sim import sampled
 from pfpa_blocks.control.sensing import SensorSuite
+from pfpa_blocks.control.registry import default_estimator
 
 TS = 1e-3
 P = pb.PlantParams()
@@ -192,11 +193,12 @@ def test_pfpa_compare_realistic_names_its_estimator_in_the_json_rows(capsys):
         assert main(["compare", "--realistic", "--controllers", "smc", "--duration", "0.06",
                      "--t-start", "0.01", "--json", *extra]) == 0
         rows[arg] = json.loads(capsys.readouterr().out)
-    for arg, want in ((None, E.DEFAULT_ESTIMATOR), ("kalman", "kalman")):
+    for arg, want in ((None, default_estimator("smc")), ("kalman", "kalman")):
         by = {r["setting"]: r["estimator"] for r in rows[arg]}
         assert by == {"ideal": None, "sampled": None, "realistic": want}
     # the estimator really changes the realistic run, and nothing else
     real = {arg: [r for r in rows[arg] if r["setting"] == "realistic"] for arg in rows}
+    assert default_estimator("smc") != "kalman"
     assert real[None][0]["rms_mm"] != real["kalman"][0]["rms_mm"]
     ideal = {arg: [r["rms_mm"] for r in rows[arg] if r["setting"] == "ideal"] for arg in rows}
     assert ideal[None] == ideal["kalman"]

@@ -8,6 +8,7 @@ package compiles (and imports) nothing.
 import os
 import subprocess
 import sys
+import warnings
 
 import numpy as np
 import pytest
@@ -33,7 +34,7 @@ def _both(controller, **kw):
 
 @pytest.mark.parametrize("controller", ["pidsmc", "smc", "pid"])
 @pytest.mark.parametrize("setting", ["sampled", "realistic"])
-@pytest.mark.parametrize("estimator", [None, "differences", "tracking", "kalman"])
+@pytest.mark.parametrize("estimator", [None, "differences", "tracking", "kalman", "model"])
 def test_compiled_equals_python_for_the_same_seed(numba_present, controller, setting,
                                                    estimator):
     fast, slow = _both(controller, sensor_suite=setting, estimator=estimator, seed=7)
@@ -86,7 +87,6 @@ def _plugged_law_controller():
 
 
 @pytest.mark.parametrize("case, expect", [
-    ("model", "ModelAidedEstimator"),
     ("lsoda", "integrator='LSODA'"),
     ("valve", "valve"),
     ("law", "ClosedValveLaw"),
@@ -95,9 +95,7 @@ def _plugged_law_controller():
 def test_fallback_to_python_states_the_reason(numba_present, case, expect):
     kw = {"duration": 0.02}
     controller = "smc"
-    if case == "model":
-        kw.update(sensor_suite="realistic", estimator="model")
-    elif case == "lsoda":
+    if case == "lsoda":
         kw.update(integrator="LSODA")
     elif case == "valve":
         my_valve = blocks.valve(pb.PlantParams())
@@ -108,7 +106,13 @@ def test_fallback_to_python_states_the_reason(numba_present, case, expect):
     elif case == "python":
         kw.update(kernel="python")
     try:
-        res = sampled.simulate_sampled(controller, **kw)
+        if case == "python":  # asked for: no warning
+            with warnings.catch_warnings():
+                warnings.simplefilter("error", kernels.KernelFallbackWarning)
+                res = sampled.simulate_sampled(controller, **kw)
+        else:  # the default kernel fell back: a warning says why
+            with pytest.warns(kernels.KernelFallbackWarning, match=expect.split("=")[0]):
+                res = sampled.simulate_sampled(controller, **kw)
         assert res.kernel == "python"
         assert expect in res.kernel_reason
         if case != "python":
@@ -150,3 +154,18 @@ def test_a_users_reference_block_is_evaluated_tick_by_tick_by_the_kernel(numba_p
     assert np.max(np.abs(fast["x"] - slow["x"])) <= 1e-9
     np.testing.assert_allclose(fast["xd"], blocks.reference_signals(fast.time, slower)[0],
                                rtol=0, atol=1e-15)
+
+
+def test_the_model_aided_estimator_runs_compiled_with_the_controllers_model(numba_present):
+    # a mismatched controller model: the estimator predicts with the controller's model,
+    # not the plant's, on both paths
+    plant = pb.PlantParams().replace(mass=0.06)
+    fast, slow = _both("smc", plant=plant, model=pb.PlantParams(), sensor_suite="realistic",
+                       estimator="model", seed=3)
+    assert fast.kernel == "compiled" and fast.kernel_reason is None
+    np.testing.assert_allclose(np.asarray(fast.outputs), np.asarray(slow.outputs),
+                               rtol=1e-9, atol=1e-12, equal_nan=True)
+    same_model = sampled.simulate_sampled("smc", plant=plant, model=plant, trajectory=TR1,
+                                          duration=DURATION, sensor_suite="realistic",
+                                          estimator="model", seed=3)
+    assert np.max(np.abs(same_model["a_est"] - fast["a_est"])) > 0  # the model is used

@@ -2,6 +2,7 @@
 import ast
 from pathlib import Path
 
+import numpy as np
 import pytest
 
 import pfpa_blocks as pb
@@ -61,3 +62,28 @@ def test_no_module_registers_a_controller_on_import_except_the_registry():
                                                     "register_sampled_controller"):
                     if not isinstance(node, (ast.FunctionDef, ast.ClassDef)):
                         pytest.fail(f"{path.name}:{call.lineno} registers a controller on import")
+
+
+def test_each_controller_has_a_registered_default_estimator_and_the_realistic_setting_runs_it(
+        numba_present):
+    from pfpa_blocks.control import estimators
+    from pfpa_blocks.control.registry import default_estimator
+    from pfpa_blocks.sim import sampled
+    for name in pb.CONTROLLERS:
+        assert default_estimator(name) in estimators.ESTIMATORS
+    assert default_estimator("not_a_controller") == estimators.DEFAULT_ESTIMATOR
+    for name in ("smc", "pidsmc"):
+        kw = dict(sensor_suite="realistic", duration=0.2, seed=4)
+        asked = sampled.simulate_sampled(name, estimator=default_estimator(name), **kw)
+        for est in ("suite", "default"):
+            got = sampled.simulate_sampled(name, estimator=est, **kw)
+            np.testing.assert_array_equal(got["x"], asked["x"])
+    # two controllers with different defaults: the default is really per controller
+    assert len({default_estimator(n) for n in ("smc", "pidsmc")}) == 2
+
+
+def test_an_unknown_default_estimator_is_refused_naming_it():
+    with pytest.raises(ValueError, match="estimator='nope'.*allowed"):
+        pb.register_controller("bad_est_test", lambda m, g, f: [], lambda m: None,
+                               default_estimator="nope")
+    assert "bad_est_test" not in pb.CONTROLLERS

@@ -340,14 +340,27 @@ class ModelAidedEstimator:
     def step(self, memory, x_k, p_k, u_prev, gains, Ts):
         """One tick, as :meth:`Estimator.step`; the memory is the
         estimate ``(x_hat, v_hat, a_hat)`` of the previous tick."""
-        model = self.plant_model()
-        x, v, a = memory
-        f0, g_fill, g_vent = controllers.smc_terms(x, v, 0.0, p_k, model)
-        area = float(physics.valve_aperture(u_prev, model))
-        jerk_in = float(f0) + float(g_fill if area >= 0.0 else g_vent) * area
-        a_pred = gains[3] * a + gains[4] * jerk_in
-        est = tracker_step(memory, x_k, gains, Ts, a_predicted=a_pred)
+        est = model_aided_step(memory, float(x_k), float(p_k), float(u_prev), gains, Ts,
+                               self.plant_model())
+        est = tuple(float(q) for q in est)
         return (est,) + est
+
+
+def model_aided_step(memory, x_k, p_k, u_prev, gains, Ts, model):
+    """One tick of :class:`ModelAidedEstimator` on numbers (the compiled kernel calls it
+    too). Pure.
+
+    ``memory`` is the previous estimate ``(x, v, a)``, ``p_k`` the measured pressure
+    [Pa], ``u_prev`` the command applied in the previous tick [-], ``gains``
+    ``(m1, m2, m3, phi, (1 - phi)/beta)``, ``model`` the plant model. Returns the new
+    ``(x, v, a)``.
+    """
+    x, v, a = memory
+    f0, g_fill, g_vent = controllers.smc_terms(x, v, 0.0, p_k, model)
+    area = physics.valve_aperture(u_prev, model)
+    g = g_fill if area >= 0.0 else g_vent
+    a_pred = gains[3] * a + gains[4] * (f0 + g * area)
+    return tracker_step(memory, x_k, gains, Ts, a_pred)
 
 
 @dataclass(frozen=True)
@@ -506,12 +519,12 @@ def estimator_system(est, Ts: float = TS_DEFAULT, name: str = "estimator"):
                  inputs=["x_meas", "p_meas"], outputs=ESTIMATOR_OUTPUTS)
 
 
-def noise_gain(est, Ts: float = TS_DEFAULT, x_noise_std: float | None = None,
-               n: int = 20000, seed: int = 0, x0: float = 12.7e-3):
-    """Std of (v_hat, a_hat) [m/s, m/s^2] when the measured position is a constant
-    ``x0`` [m] plus white noise of std ``x_noise_std`` [m] (default: the realistic
-    sensors'), pressure at its equilibrium and no command: the noise the estimator passes
-    to the law at rest. Run through ``step`` for ``n`` ticks (the first 10 % dropped)."""
+def rest_estimates(est, Ts: float = TS_DEFAULT, x_noise_std: float | None = None,
+                   n: int = 20000, seed: int = 0, x0: float = 12.7e-3):
+    """``(x_hat, v_hat, a_hat, p0)``: the estimates [m, m/s, m/s^2] of ``n`` ticks when the
+    measured position is a constant ``x0`` [m] plus white noise of std ``x_noise_std`` [m]
+    (default: the realistic sensors'), the pressure at its equilibrium ``p0`` [Pa] and
+    no command (an array of shape (n, 3), and ``p0``)."""
     est = make_estimator(est) if isinstance(est, str) else est
     model = PlantParams()
     est = bind_model(est, model)
@@ -521,12 +534,22 @@ def noise_gain(est, Ts: float = TS_DEFAULT, x_noise_std: float | None = None,
     rng = np.random.default_rng(seed)
     p0 = float(physics.equilibrium_pressure(x0, model))
     mem = (x0, 0.0, 0.0)
-    out = np.empty((n, 2))
+    out = np.empty((n, 3))
     for k, w in enumerate(rng.standard_normal(n)):
-        mem, _, v, a = est.step(mem, x0 + sigma * w, p0, 0.0, gains, Ts)
-        out[k] = v, a
+        mem, x, v, a = est.step(mem, x0 + sigma * w, p0, 0.0, gains, Ts)
+        out[k] = x, v, a
+    return out, p0
+
+
+def noise_gain(est, Ts: float = TS_DEFAULT, x_noise_std: float | None = None,
+               n: int = 20000, seed: int = 0, x0: float = 12.7e-3):
+    """Std of (v_hat, a_hat) [m/s, m/s^2] when the measured position is a constant
+    ``x0`` [m] plus white noise of std ``x_noise_std`` [m] (default: the realistic
+    sensors'), pressure at its equilibrium and no command: the noise the estimator passes
+    to the law at rest. Run through ``step`` for ``n`` ticks (the first 10 % dropped)."""
+    out, _ = rest_estimates(est, Ts, x_noise_std, n, seed, x0)
     tail = out[n // 10:]
-    return float(np.std(tail[:, 0])), float(np.std(tail[:, 1]))
+    return float(np.std(tail[:, 1])), float(np.std(tail[:, 2]))
 
 
 def estimation_errors(result, t_start: float = 2.0) -> dict:

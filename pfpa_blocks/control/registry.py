@@ -27,10 +27,11 @@ from dataclasses import dataclass
 from typing import Callable
 
 from ..model import blocks
-from . import controllers, pid
+from . import controllers, estimators, pid
 from ..model.params import FilterParams, PIDSMCGains, SMCGains
 
 __all__ = ["ControllerSpec", "SampledChain", "CONTROLLERS", "SAMPLED_CONTROLLERS",
+           "default_estimator",
            "OPEN_LOOP", "OPEN_LOOP_FIRMWARE_ID", "register_controller",
            "register_sampled_controller"]
 
@@ -87,6 +88,11 @@ class ControllerSpec:
         firmware does not run it.
     description : str
         One line for tables and help text.
+    default_estimator : str or None
+        The estimator (a name in :data:`pfpa_blocks.control.estimators.ESTIMATORS`) the
+        realistic setting and ``estimator="default"`` use for this controller, chosen by
+        the law score of ``docs/estimation.md`` ("The estimate as the law sees it"); None:
+        :data:`pfpa_blocks.control.estimators.DEFAULT_ESTIMATOR`.
     """
 
     name: str
@@ -95,6 +101,7 @@ class ControllerSpec:
     sampled_chain: Callable | None = None
     firmware_id: int | None = None
     description: str = ""
+    default_estimator: str | None = None
 
 
 CONTROLLERS: dict[str, ControllerSpec] = {}
@@ -102,7 +109,8 @@ CONTROLLERS: dict[str, ControllerSpec] = {}
 
 def register_controller(name: str, chain: Callable, default_gains: Callable,
                         description: str = "", sampled_chain: Callable | None = None,
-                        firmware_id: int | None = None) -> ControllerSpec:
+                        firmware_id: int | None = None,
+                        default_estimator: str | None = None) -> ControllerSpec:
     """Register a controller so :func:`~pfpa_blocks.closed_loop`, ``pfpa compare`` and
     (with ``sampled_chain``) :mod:`pfpa_blocks.sim.sampled` know it.
 
@@ -115,7 +123,10 @@ def register_controller(name: str, chain: Callable, default_gains: Callable,
         if firmware_id in taken:
             raise ValueError(f"firmware_id={firmware_id!r} is already used by "
                              f"{taken[firmware_id]!r}; used ids: {sorted(taken)}")
-    spec = ControllerSpec(name, chain, default_gains, sampled_chain, firmware_id, description)
+    if default_estimator is not None:
+        estimators.make_estimator(default_estimator)  # ValueError naming an unknown one
+    spec = ControllerSpec(name, chain, default_gains, sampled_chain, firmware_id, description,
+                          default_estimator)
     CONTROLLERS[name] = spec
     return spec
 
@@ -128,7 +139,17 @@ def register_sampled_controller(name: str, builder: Callable) -> ControllerSpec:
                          f"register_controller first; registered: {sorted(CONTROLLERS)}")
     old = CONTROLLERS[name]
     return register_controller(old.name, old.chain, old.default_gains, old.description,
-                               builder, old.firmware_id)
+                               builder, old.firmware_id, old.default_estimator)
+
+
+def default_estimator(name: str) -> str:
+    """The estimator name the controller ``name`` runs by default (its registry entry's
+    ``default_estimator``, else :data:`pfpa_blocks.control.estimators.DEFAULT_ESTIMATOR`,
+    also for a name that is not registered)."""
+    spec = CONTROLLERS.get(name)
+    if spec is None or spec.default_estimator is None:
+        return estimators.DEFAULT_ESTIMATOR
+    return spec.default_estimator
 
 
 class _SampledChains(Mapping):
@@ -195,13 +216,15 @@ def _pid_sampled(model, gains, filter_params):
     return SampledChain(pid.SampledPIDLaw(gains), filter_params, None)
 
 
+# default_estimator: each controller's by the law score's rule (docs/estimation.md, "The
+# estimate as the law sees it"; benchmarks/data/law_scores.md), never by tracking error
 register_controller("smc", _smc_chain, lambda model: SMCGains(),
                     "sliding mode control (Eq 29, corrected), Table 3 gains",
-                    sampled_chain=_smc_sampled, firmware_id=0)
+                    sampled_chain=_smc_sampled, firmware_id=0, default_estimator="model")
 register_controller("pidsmc", _pidsmc_chain, lambda model: PIDSMCGains(),
                     "SMC + integral/derivative after the 20 Hz filter (Eq 30), Table 4 gains",
-                    sampled_chain=_pidsmc_sampled, firmware_id=1)
+                    sampled_chain=_pidsmc_sampled, firmware_id=1, default_estimator="kalman")
 register_controller("pid", _pid_chain, pid.default_gains,
                     "classical PID, loop-shaped at mid-stroke (5 Hz, 60 deg), "
                     "clamping anti-windup, 20 Hz command filter",
-                    sampled_chain=_pid_sampled, firmware_id=2)
+                    sampled_chain=_pid_sampled, firmware_id=2, default_estimator="model")

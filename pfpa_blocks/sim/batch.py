@@ -25,7 +25,7 @@ from . import kernels
 from .kernels import PLANT_SIZE, PlantRecord, as_record, flat, plant_from, sampled_loop
 from ..model.params import FilterParams, PlantParams, Trajectory
 from ..model.physics import equilibrium_pressure
-from .sampled import TS_DEFAULT, plant_side, sampled_controller, setting
+from .sampled import TS_DEFAULT, _sensing, plant_side, sampled_controller
 from ..model.valve import valve_block
 
 __all__ = ["BatchResult", "BatchUnsupported", "simulate_sampled_batch", "batch_loop"]
@@ -37,8 +37,8 @@ class BatchUnsupported(ValueError):
 
 
 def batch_loop(x_out, failed, plants, S0, x0, T, fl, R, W, Ts, substeps, delay, sensing,
-               estimator, est_gains, law, model, smc_gains, pid_gains, b, a, order, post,
-               side_shape):
+               estimator, est_gains, est_model, law, model, smc_gains, pid_gains, b, a,
+               order, post, side_shape):
     """Run :func:`pfpa_blocks.sim.kernels.sampled_loop` for every case ``i``: the plant laid
     flat in ``plants[i]``
     (:func:`pfpa_blocks.sim.kernels.flat`), its initial state ``S0[i]`` and noise ``W[i]``;
@@ -53,7 +53,8 @@ def batch_loop(x_out, failed, plants, S0, x0, T, fl, R, W, Ts, substeps, delay, 
         log = np.empty((15, n))
         side = (plant, plant, valve_kind, tau, deadband, i_spool, ix, iv, ip)
         failed[i] = sampled_loop(S, log, S0[i].copy(), x0, T, fl, R, W[i], Ts, substeps,
-                                 delay, sensing, estimator, est_gains, law, model,
+                                 delay, sensing, estimator, est_gains, est_model, law,
+                                 model,
                                  smc_gains, pid_gains, b, a, order, post, side)
         for k in range(n):
             x_out[i, k] = S[ix, k]
@@ -87,7 +88,7 @@ def simulate_sampled_batch(plants, seeds, controller: str = "pidsmc",
                            filter_params: FilterParams | None | str = "default",
                            sensor_suite: str = "realistic", duration: float = 5.0,
                            Ts: float = TS_DEFAULT, substeps: int = 8,
-                           workers: int | None = None) -> BatchResult:
+                           workers: int | None = None, estimator="suite") -> BatchResult:
     """Sampled-data runs of one controller against many plants, compiled, in parallel.
 
     Parameters
@@ -110,6 +111,9 @@ def simulate_sampled_batch(plants, seeds, controller: str = "pidsmc",
         RK4 steps per tick.
     workers : int, optional
         Threads, each running a slice of the cases (default: all cores).
+    estimator : object, str or None
+        As for :func:`pfpa_blocks.sim.sampled.simulate_sampled`: ``"suite"`` (default)
+        the setting's own, else an instance, a registered name, ``"default"`` or None.
 
     Returns
     -------
@@ -133,7 +137,7 @@ def simulate_sampled_batch(plants, seeds, controller: str = "pidsmc",
         raise ValueError(f"duration={duration!r} s is outside the allowed range (0, inf)")
     model = PlantParams() if model is None else model
     trajectory = Trajectory() if trajectory is None else trajectory
-    suite, valve = setting(sensor_suite)
+    _, suite, valve = _sensing(sensor_suite, None, None, estimator, controller)
     ctrl = sampled_controller(controller, model, gains, trajectory, filter_params, Ts,
                               suite.estimator)
     valve_sys = valve_block(valve, plants[0]) if valve is not None \
@@ -168,7 +172,8 @@ def simulate_sampled_batch(plants, seeds, controller: str = "pidsmc",
     failed = np.full(m, -1, dtype=np.int64)
     _, _, valve_kind, tau, deadband, i_spool, *_ = kern.side
     constants = (float(Ts), int(substeps), int(suite.delay_ticks), kern.sensing,
-                 kern.estimator, kern.est_gains, kern.law, kern.model, kern.smc_gains,
+                 kern.estimator, kern.est_gains, kern.est_model, kern.law, kern.model,
+                 kern.smc_gains,
                  kern.pid_gains, kern.b, kern.a, kern.order, kern.post,
                  (valve_kind, tau, deadband, i_spool, ix, iv, ip))
     run = kernels.compiled(batch_loop)

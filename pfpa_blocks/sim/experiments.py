@@ -15,11 +15,11 @@ from pathlib import Path
 
 import numpy as np
 
-from ..control.estimators import DEFAULT_ESTIMATOR, make_estimator
+from ..control.estimators import make_estimator
 from .loops import closed_loop
 from .metrics import response_metrics
 from ..model.params import PAPER_FREQUENCIES_HZ, PAPER_TABLE5_MM, PlantParams, Trajectory
-from ..control.registry import CONTROLLERS
+from ..control.registry import CONTROLLERS, default_estimator
 from . import sampled
 from .sampled import simulate_sampled
 from .simulate import simulate
@@ -82,7 +82,8 @@ class Scenario:
         """Registry name of the estimator the run uses (None: exact or continuous)."""
         if self.setting != "realistic":
             return None
-        return DEFAULT_ESTIMATOR if self.estimator == "default" else self.estimator
+        return (default_estimator(self.controller) if self.estimator == "default"
+                else self.estimator)
 
     @property
     def is_paper_test(self) -> bool:
@@ -113,7 +114,7 @@ def paper_scenarios(controllers=None, frequencies=PAPER_FREQUENCIES_HZ,
     exact measurements) and ``"realistic"`` (1 kHz with 10-bit sensors, noise, the
     estimator, valve spool lag and dead band; :mod:`pfpa_blocks.sim.sampled`). ``estimator``
     names the realistic setting's estimator (:data:`pfpa_blocks.control.estimators.ESTIMATORS`,
-    default :data:`~pfpa_blocks.control.estimators.DEFAULT_ESTIMATOR`).
+    default: each controller's registered default estimator).
 
     ``frequencies`` [Hz], ``amplitude`` [m] and ``offset`` [m] change the sinusoid
     (default: the paper's 0.5 and 1.0 Hz, 8.255 mm about 12.7 mm); each trajectory is

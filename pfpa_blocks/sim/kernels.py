@@ -43,17 +43,28 @@ from ..model.physics import acceleration, plant_derivatives, valve_mass_flow
 from ..model.valve import deadband_opening, spool_rate
 
 __all__ = ["available", "compiled", "as_record", "sampled_support", "SampledKernel",
+           "KernelFallbackWarning",
            "side_rhs", "valve_flow", "sampled_loop"]
 
 _PACKAGE = __name__.split(".")[0]  # "pfpa_blocks": every module of the package
 
 #: Estimator kinds of :func:`sampled_loop`: exact v and a from the plant (no estimator),
 #: filtered differences (:func:`estimators.estimator_step`), predict-correct tracker
-#: (:func:`estimators.tracker_step`, with the estimator's gains).
-EXACT, DIFFERENCES, TRACKER = 0, 1, 2
+#: (:func:`estimators.tracker_step`, with the estimator's gains), model-aided
+#: (:func:`estimators.model_aided_step`, with the estimator's own plant model).
+EXACT, DIFFERENCES, TRACKER, MODEL_AIDED = 0, 1, 2, 3
 #: The estimator classes whose ``step`` is exactly one of those cores.
 ESTIMATOR_KINDS = {estimators.Estimator: DIFFERENCES, estimators.TrackingEstimator: TRACKER,
-                   estimators.KalmanEstimator: TRACKER, estimators.GivenGainsTracker: TRACKER}
+                   estimators.KalmanEstimator: TRACKER, estimators.GivenGainsTracker: TRACKER,
+                   estimators.ModelAidedEstimator: MODEL_AIDED}
+#: Length of the estimator constants the kernel carries (the model-aided one's five;
+#: the others' are padded with zeros).
+EST_GAINS_SIZE = 5
+
+
+class KernelFallbackWarning(UserWarning):
+    """A sampled-data run asked for the default kernel ran the (much slower) Python tick;
+    the message says why."""
 #: Law kinds: :class:`controllers.SMCLaw` and :class:`pid.SampledPIDLaw`.
 SMC_LAW, PID_LAW = 0, 1
 LAW_KINDS = {controllers.SMCLaw: SMC_LAW, pid.SampledPIDLaw: PID_LAW}
@@ -246,7 +257,8 @@ side_tick = rk4_integrator(side_rhs)
 
 
 def sampled_loop(S, log, s, x0, T, fl, R, W, Ts, substeps, delay, sensing, estimator,
-                 est_gains, law, model, smc_gains, pid_gains, b, a, order, post, side):
+                 est_gains, est_model, law, model, smc_gains, pid_gains, b, a, order, post,
+                 side):
     """The sampled-data loop of :func:`pfpa_blocks.sim.sampled.simulate_sampled`, on numbers.
 
     Fills the states ``S[:, k]`` and the log rows ``(xd, xd1, xd2, xd3, u_law, u_f, u, s,
@@ -256,7 +268,8 @@ def sampled_loop(S, log, s, x0, T, fl, R, W, Ts, substeps, delay, sensing, estim
     reference (4 rows), ``W`` the noise voltages
     (:meth:`pfpa_blocks.control.sensing.SensorSuite.noise`), ``sensing`` the sensors' constants,
     ``post = (on, ki, kd)``, ``side`` the constants of :func:`side_rhs` after the
-    command and the load.
+    command and the load; ``est_model`` the model-aided estimator's plant record (the
+    law's model otherwise; unused).
     """
     n = T.shape[0]
     has_pot, pot_supply, pot_x0, pot_stroke, has_press, pr_supply, pr_atm, p_atm_true, \
@@ -266,7 +279,7 @@ def sampled_loop(S, log, s, x0, T, fl, R, W, Ts, substeps, delay, sensing, estim
     integral, pid_i, pid_d, e_prev = 0.0, 0.0, 0.0, 0.0
     z = np.zeros(max(order, 1))
     z_new = np.zeros(max(order, 1))
-    uf_prev, J = 0.0, 0.0
+    uf_prev, J, u_prev = 0.0, 0.0, 0.0
     for k in range(n):
         S[:, k] = s
         j = max(k - delay, 0)
@@ -289,8 +302,11 @@ def sampled_loop(S, log, s, x0, T, fl, R, W, Ts, substeps, delay, sensing, estim
             x = xm
             v, a_hat = estimators.estimator_step(xm, x_prev, v_prev, a_prev, est_gains[0],
                                               est_gains[1], Ts)
-        else:
+        elif estimator == TRACKER:
             x, v, a_hat = estimators.tracker_step((x_prev, v_prev, a_prev), xm, est_gains, Ts)
+        else:
+            x, v, a_hat = estimators.model_aided_step((x_prev, v_prev, a_prev), xm, pm,
+                                                      u_prev, est_gains, Ts, est_model)
         x_prev, v_prev, a_prev = x, v, a_hat
         # steps 3-4: reference and law
         xd, xd1, xd2, xd3 = R[0, k], R[1, k], R[2, k], R[3, k]
@@ -315,6 +331,7 @@ def sampled_loop(S, log, s, x0, T, fl, R, W, Ts, substeps, delay, sensing, estim
             u = uf
         u = saturate(u)
         uf_prev = uf
+        u_prev = u
         a_true = acceleration(s[ix], s[iv], s[ip], plant, fl[k])
         mdot = valve_flow(s, u, valve_plant, valve_kind, deadband, i_spool, ip)
         row = (xd, xd1, xd2, xd3, u_law, uf, u, s_val, xm, pm, x, v, a_hat, a_true, mdot)
@@ -338,6 +355,7 @@ class SampledKernel:
     sensing: tuple
     estimator: int
     est_gains: tuple
+    est_model: tuple
     law: int
     model: tuple
     smc_gains: tuple
@@ -352,7 +370,8 @@ class SampledKernel:
         """Run :func:`sampled_loop` compiled (arguments as there); returns its result."""
         return compiled(sampled_loop)(S, log, s, float(x0), T, fl, R, W, float(Ts),
                                       int(substeps), int(delay), self.sensing,
-                                      self.estimator, self.est_gains, self.law, self.model,
+                                      self.estimator, self.est_gains, self.est_model,
+                                      self.law, self.model,
                                       self.smc_gains, self.pid_gains, self.b, self.a,
                                       self.order, self.post, self.side)
 
@@ -430,15 +449,19 @@ def sampled_support(ctrl, suite, valve_sys, plant_sys, state_labels, integrator:
         valve_kind, tau, deadband, i_spool = DEADBAND_VALVE, 0.0, float(dyn.deadband), 0
     gains = ctrl.chain.law.gains
     kind = LAW_KINDS[type(law)]
-    est_gains = tuple(float(g) for g in ctrl.alphas)[:3] if est is not None else ()
-    est_gains = est_gains + (0.0,) * (3 - len(est_gains))
+    est_gains = tuple(float(g) for g in ctrl.alphas)[:EST_GAINS_SIZE] if est is not None \
+        else ()
+    est_gains = est_gains + (0.0,) * (EST_GAINS_SIZE - len(est_gains))
+    law_model = law.model if LAW_KINDS[type(law)] == SMC_LAW else plant
+    est_model = (est.plant_model() if type(est) is estimators.ModelAidedEstimator
+                 else law_model)
     post = ctrl.chain.post
     order = max(len(ctrl.a) - 1, 0)
     kernel = SampledKernel(
         sensing=sensing,
         estimator=EXACT if est is None else ESTIMATOR_KINDS[type(est)],
-        est_gains=est_gains, law=kind,
-        model=as_record(law.model if kind == SMC_LAW else plant, PlantRecord),
+        est_gains=est_gains, est_model=as_record(est_model, PlantRecord), law=kind,
+        model=as_record(law_model, PlantRecord),
         smc_gains=as_record(gains, SMCGainsRecord) if kind == SMC_LAW else UNUSED_SMC_GAINS,
         pid_gains=as_record(gains, PIDGainsRecord) if kind == PID_LAW else UNUSED_PID_GAINS,
         b=np.asarray(ctrl.b if order else (0.0, 0.0), dtype=float),

@@ -25,6 +25,7 @@ or None) and the post-filter integral/derivative gains (step 6, or None).
 from __future__ import annotations
 
 import math
+import warnings
 from dataclasses import dataclass, field, replace as _dc_replace
 from typing import Callable, NamedTuple
 
@@ -43,7 +44,7 @@ from ..model.params import (FilterParams, PlantParams, Trajectory, check_range,
 from .loops import LoopInfo
 from .results import SimulationError, SimulationResult
 from ..control.registry import (CONTROLLERS, SAMPLED_CONTROLLERS, SampledChain,
-                                register_sampled_controller)  # the registry's entries for this loop
+                                default_estimator, register_sampled_controller)  # the registry's entries for this loop
 from ..model.valve import ValveDynamics, valve_block
 from ..control.sensing import SensorSuite
 
@@ -335,11 +336,16 @@ def simulate_sampled(controller="pidsmc", plant: PlantParams | None = None,
         everywhere: an instance or a registered name of
         :data:`pfpa_blocks.control.estimators.ESTIMATORS`, ``"default"`` (the realistic
         setting's, :data:`pfpa_blocks.control.estimators.DEFAULT_ESTIMATOR`) or ``None``
-        (the exact v and a).
+        (the exact v and a). The named ``"realistic"`` setting with ``"suite"``, and
+        ``"default"``, run the controller's registered default estimator
+        (:func:`pfpa_blocks.control.registry.default_estimator`, chosen by the law score
+        of ``docs/estimation.md``).
     kernel : {"auto", "compiled", "python"}
         Which implementation runs the loop. ``"auto"`` (default): the compiled kernel
         (:mod:`pfpa_blocks.sim.kernels`, the same functions compiled with numba) when it
-        supports the loop, else the Python tick; ``"compiled"`` refuses (ValueError
+        supports the loop, else the Python tick with a
+        :class:`~pfpa_blocks.sim.kernels.KernelFallbackWarning` naming the reason;
+        ``"compiled"`` refuses (ValueError
         with the reason) a loop the kernel does not support; ``"python"``: always the
         Python tick (:func:`controller_step`).
 
@@ -354,8 +360,9 @@ def simulate_sampled(controller="pidsmc", plant: PlantParams | None = None,
         Python tick ran, or None).
     """
     _check_run_options(duration, Ts, integrator, substeps, kernel)
-    setting_name, suite, valve = _sensing(sensor_suite, valve, seed, estimator)
     info, loop_params = _loop_info(controller, plant, model, gains, trajectory, filter_params)
+    setting_name, suite, valve = _sensing(sensor_suite, valve, seed, estimator,
+                                          info.controller)
     ref_block = info.blocks["reference"]
     ref_params = {**ref_block.params, **loop_params}
 
@@ -386,6 +393,9 @@ def simulate_sampled(controller="pidsmc", plant: PlantParams | None = None,
                     if kernel != "python" else (None, "kernel='python' was asked for"))
     if kernel == "compiled" and kern is None:
         raise ValueError(f"kernel='compiled' cannot run this loop: {reason}")
+    if kernel == "auto" and kern is None:  # 50-100x slower: say so, not only in the result
+        warnings.warn(f"simulate_sampled runs the Python tick: {reason}",
+                      kernels.KernelFallbackWarning, stacklevel=2)
     with np.errstate(all="ignore"):
         if kern is not None:
             if "reference" in info.replaced:  # a user's block: evaluate it tick by tick
@@ -418,9 +428,16 @@ def _check_run_options(duration, Ts, integrator, substeps, kernel) -> None:
         raise ValueError(f"kernel={kernel!r} is not known; allowed: {list(KERNELS)}")
 
 
-def _sensing(sensor_suite, valve, seed, estimator):
+def _sensing(sensor_suite, valve, seed, estimator, controller=None):
     """``(setting name, SensorSuite, valve dynamics)`` from :func:`simulate_sampled`'s
-    sensing arguments (a named setting brings its own valve unless one is given)."""
+    sensing arguments (a named setting brings its own valve unless one is given).
+
+    The named ``"realistic"`` setting with the suite's estimator, and ``"default"``,
+    run the controller's default estimator (:func:`pfpa_blocks.control.registry.default_estimator`).
+    """
+    if controller is not None and (estimator == "default" or (
+            estimator == "suite" and sensor_suite == "realistic")):
+        estimator = default_estimator(controller)
     setting_name = "custom"
     if isinstance(sensor_suite, str):
         setting_name = sensor_suite
