@@ -116,6 +116,7 @@ nav:
       - Simulation paths: simulation.md
       - Sampled-data controller: sampled-data.md
       - State estimation: estimation.md
+      - Designing SMC for the loop: smc-design.md
   - Identifying your rig: identify.md
   - Benchmark results: benchmarks.md
   - Hardware: hardware.md
@@ -152,6 +153,7 @@ nav:
           - sampled: api/sim/sampled.md
           - discrete: api/sim/discrete.md
           - batch: api/sim/batch.md
+          - law_scores: api/sim/law_scores.md
           - sweep: api/sim/sweep.md
           - metrics: api/sim/metrics.md
           - experiments: api/sim/experiments.md
