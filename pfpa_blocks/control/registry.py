@@ -26,7 +26,7 @@ from collections.abc import Mapping
 from dataclasses import dataclass
 from typing import Callable
 
-from ..model import blocks
+from ..model import blocks, valve
 from . import controllers, estimators, pid
 from ..model.params import FilterParams, PIDSMCGains, SMCGains
 
@@ -59,11 +59,15 @@ class SampledChain:
         Command filter, or None to feed the law's command straight to step 6/7.
     post : tuple (ki, kd) or None
         PIDSMC integral and derivative gains after the filter, or None.
+    valve : tuple (deadband, width, tau) or None
+        The valve in the law (``docs/smc-design.md``), applied after step 6 and before
+        the saturation of step 7; None: off.
     """
 
     law: object
     filter: FilterParams | None
     post: tuple | None = None
+    valve: tuple | None = None
 
 
 @dataclass(frozen=True)
@@ -173,12 +177,12 @@ class _SampledChains(Mapping):
 SAMPLED_CONTROLLERS: Mapping = _SampledChains()
 
 
-def _filtered(law, filter_params, name="command_filter"):
-    """The law block followed by the command filter (``u_c -> u``), or the law alone
-    with its output renamed ``u`` when there is no filter."""
+def _filtered(law, filter_params, name="command_filter", output="u"):
+    """The law block followed by the command filter (``u_c -> output``), or the law
+    alone with its output named ``output`` when there is no filter."""
     if filter_params is None:
-        return [law("u")]
-    return [law("u_c"), blocks.command_filter(filter_params, input="u_c", output="u",
+        return [law(output)]
+    return [law("u_c"), blocks.command_filter(filter_params, input="u_c", output=output,
                                               name=name)]
 
 
@@ -188,15 +192,33 @@ def _require_filter(name, filter_params):
                          "derivative act on the filtered command (Eq 30); give a FilterParams")
 
 
+def _valve_out(gains):
+    """The name of the chain's last output: ``u``, or ``u_w`` (the opening the law wants)
+    when the valve in the law (``docs/smc-design.md``) follows it."""
+    return "u" if gains.valve_options() is None else "u_w"
+
+
+def _with_valve(chain, gains):
+    """The chain with the valve in the law appended (``u_w -> u``) when ``gains`` turn it
+    on."""
+    opts = gains.valve_options()
+    if opts is None:
+        return chain
+    return [*chain, valve.compensation_block(*opts, input="u_w", output="u")]
+
+
 def _smc_chain(model, gains, filter_params):
-    return _filtered(lambda out: controllers.smc(model, gains, output=out), filter_params)
+    out = _valve_out(gains)
+    return _with_valve(_filtered(lambda o: controllers.smc(model, gains, output=o),
+                                 filter_params, output=out), gains)
 
 
 def _pidsmc_chain(model, gains, filter_params):
     _require_filter("pidsmc", filter_params)
-    return [controllers.smc(model, gains, output="u_c"),
-            blocks.command_filter(filter_params, input="u_c", output="u_f"),
-            controllers.pid_action(gains, input="u_f", output="u")]
+    return _with_valve([controllers.smc(model, gains, output="u_c"),
+                        blocks.command_filter(filter_params, input="u_c", output="u_f"),
+                        controllers.pid_action(gains, input="u_f", output=_valve_out(gains))],
+                       gains)
 
 
 def _pid_chain(model, gains, filter_params):
@@ -204,12 +226,14 @@ def _pid_chain(model, gains, filter_params):
 
 
 def _smc_sampled(model, gains, filter_params):
-    return SampledChain(controllers.SMCLaw(model, gains), filter_params, None)
+    return SampledChain(controllers.SMCLaw(model, gains), filter_params, None,
+                        gains.valve_options())
 
 
 def _pidsmc_sampled(model, gains, filter_params):
     _require_filter("pidsmc", filter_params)
-    return SampledChain(controllers.SMCLaw(model, gains), filter_params, (gains.ki, gains.kd))
+    return SampledChain(controllers.SMCLaw(model, gains), filter_params, (gains.ki, gains.kd),
+                        gains.valve_options())
 
 
 def _pid_sampled(model, gains, filter_params):

@@ -222,18 +222,42 @@ class SMCGains:
         Gain on the command [-]. With the command normalised to the valve aperture,
         ``kp = 1`` is the consistent value; the paper's 1e-9 belongs to its own mixed
         units (paper-vs-package row 16).
+    deadband_comp : float
+        The valve in the law (``docs/smc-design.md``): the dead band [-] the command
+        compensates with a smoothed inverse, in [0, 1); 0 (default, the paper's ideal
+        valve): off.
+    deadband_width : float
+        Smoothing width [-] of that inverse, > 0 when ``deadband_comp`` > 0.
+    spool_tau : float
+        The spool time constant [s] the command predicts one tick ahead, >= 0; 0
+        (default): off.
     """
 
     lam: float = 125.0
     eta: float = 1.27
     phi: float = 2.54e-4
     kp: float = 1.0
+    deadband_comp: float = 0.0
+    deadband_width: float = 0.0
+    spool_tau: float = 0.0
 
     def __post_init__(self):
         check_range("lam", self.lam, 0.0, None)
         check_range("eta", self.eta, 0.0, None, low_open=False)
         check_range("phi", self.phi, 0.0, None)
         check_range("kp", self.kp, 0.0, None)
+        check_range("deadband_comp", self.deadband_comp, 0.0, 1.0, low_open=False)
+        check_range("spool_tau", self.spool_tau, 0.0, None, low_open=False)
+        if self.deadband_comp > 0:
+            check_range("deadband_width", self.deadband_width, 0.0, None)
+        else:
+            check_range("deadband_width", self.deadband_width, 0.0, None, low_open=False)
+
+    def valve_options(self):
+        """``(deadband, width, tau)`` of the valve in the law, or None when both are off."""
+        if self.deadband_comp == 0 and self.spool_tau == 0:
+            return None
+        return (float(self.deadband_comp), float(self.deadband_width), float(self.spool_tau))
 
 
 @dataclass(frozen=True)

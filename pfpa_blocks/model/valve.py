@@ -11,6 +11,7 @@ dead-banded opening.
 """
 from __future__ import annotations
 
+import math
 from dataclasses import dataclass
 
 import control as ct
@@ -56,6 +57,80 @@ def deadband_opening(y, deadband: float):
     """Normalised opening for spool position(s) y: ``sign(y) max(|y|-d, 0)/(1-d)``."""
     y = _clip(_num(y), -1.0, 1.0)
     return _sign(y) * _maximum(abs(y) - deadband, 0.0) / (1.0 - deadband)
+
+
+def deadband_inverse(w, deadband: float, width: float):
+    """Spool target for the opening ``w`` [-]: the smoothed inverse of
+    :func:`deadband_opening`, ``(1 - d) w + d tanh(w / width)`` (``docs/smc-design.md``),
+    ``w`` itself when ``deadband`` is 0. ``width`` [-] > 0 when ``deadband`` > 0."""
+    if deadband <= 0.0:
+        return w
+    return (1.0 - deadband) * w + deadband * math.tanh(w / width)
+
+
+def spool_step_factor(tau: float, Ts: float) -> float:
+    """``alpha = 1 - exp(-Ts / tau)``: one zero-order-hold tick of ``tau y' = u - y``
+    (0 for no lag, ``tau = 0``); ``tau``, ``Ts`` [s]."""
+    return 1.0 - math.exp(-Ts / tau) if tau > 0.0 else 0.0
+
+
+def compensate_valve(w, y_hat, deadband: float, width: float, alpha: float):
+    """The valve in the law, one tick: ``(u, y_hat_next)``.
+
+    ``w`` [-] is the opening the law wants (clipped to [-1, 1] first); its spool target
+    is :func:`deadband_inverse`; with ``alpha > 0`` (spool-lag awareness, ``alpha`` from
+    :func:`spool_step_factor`) the command is the one-tick prediction
+    ``sat(y_hat + (target - y_hat) / alpha)`` that puts the controller's spool model
+    ``y_hat`` on the target at the end of the tick, and the model steps with it.
+    Pure; the sampled tick and the compiled kernel call it."""
+    target = deadband_inverse(_clip(w, -1.0, 1.0), deadband, width)
+    if alpha > 0.0:
+        u = _clip(y_hat + (target - y_hat) / alpha, -1.0, 1.0)
+        return u, y_hat + alpha * (u - y_hat)
+    u = _clip(target, -1.0, 1.0)
+    return u, u
+
+
+def compensation_block(deadband: float, width: float, tau: float, Ts: float = 1e-3,
+                       input: str = "u_w", output: str = "u",
+                       name: str = "valve_compensation") -> ct.NonlinearIOSystem:
+    """The valve in the law as a python-control block (``docs/smc-design.md``).
+
+    Input ``input`` (the opening the law wants), output ``output`` (the valve command).
+    With ``tau > 0`` it has the state ``spool_hat`` (the controller's spool model,
+    ``tau y' = u - y``) and outputs ``sat(y + K (target - y))``, ``K = 1 / alpha``
+    (:func:`spool_step_factor` at ``Ts``): the continuous counterpart of the one-tick
+    prediction. Parameter ``"valve_compensation"`` = ``(deadband, width, tau, K)``.
+    """
+    _check("deadband", deadband, 0.0, 1.0, low_open=False)
+    _check("tau", tau, 0.0, None, low_open=False)
+    if deadband > 0:
+        _check("width", width, 0.0, None)
+    gain = 1.0 / spool_step_factor(tau, Ts) if tau > 0 else 0.0
+    prm0 = {"valve_compensation": (deadband, width, tau, gain)}
+
+    def command(y, w, prm):
+        d, wd, _tau, k = prm["valve_compensation"]
+        target = deadband_inverse(min(max(float(w), -1.0), 1.0), d, wd)
+        return min(max(y + k * (target - y), -1.0), 1.0) if k > 0 else \
+            min(max(target, -1.0), 1.0)
+
+    if tau > 0:
+        def update(t, state, inputs, prm):
+            return np.array([(command(state[0], inputs[0], prm) - state[0])
+                             / prm["valve_compensation"][2]])
+
+        def out(t, state, inputs, prm):
+            return np.array([command(state[0], inputs[0], prm)])
+
+        return ct.nlsys(update, out, name=name, params=prm0, inputs=[input],
+                        outputs=[output], states=["spool_hat"])
+
+    def out_static(t, state, inputs, prm):
+        return np.array([command(0.0, inputs[0], prm)])
+
+    return ct.nlsys(None, out_static, name=name, params=prm0, inputs=[input],
+                    outputs=[output])
 
 
 def valve_block(dyn: ValveDynamics | None = None, params: PlantParams | None = None,

@@ -38,7 +38,7 @@ class BatchUnsupported(ValueError):
 
 def batch_loop(x_out, failed, plants, S0, x0, T, fl, R, W, Ts, substeps, delay, sensing,
                estimator, est_gains, est_model, law, model, smc_gains, pid_gains, b, a,
-               order, post, side_shape):
+               order, post, side_shape, comp):
     """Run :func:`pfpa_blocks.sim.kernels.sampled_loop` for every case ``i``: the plant laid
     flat in ``plants[i]``
     (:func:`pfpa_blocks.sim.kernels.flat`), its initial state ``S0[i]`` and noise ``W[i]``;
@@ -55,7 +55,7 @@ def batch_loop(x_out, failed, plants, S0, x0, T, fl, R, W, Ts, substeps, delay, 
         failed[i] = sampled_loop(S, log, S0[i].copy(), x0, T, fl, R, W[i], Ts, substeps,
                                  delay, sensing, estimator, est_gains, est_model, law,
                                  model,
-                                 smc_gains, pid_gains, b, a, order, post, side)
+                                 smc_gains, pid_gains, b, a, order, post, side, comp)
         for k in range(n):
             x_out[i, k] = S[ix, k]
 
@@ -175,7 +175,7 @@ def simulate_sampled_batch(plants, seeds, controller: str = "pidsmc",
                  kern.estimator, kern.est_gains, kern.est_model, kern.law, kern.model,
                  kern.smc_gains,
                  kern.pid_gains, kern.b, kern.a, kern.order, kern.post,
-                 (valve_kind, tau, deadband, i_spool, ix, iv, ip))
+                 (valve_kind, tau, deadband, i_spool, ix, iv, ip), kern.comp)
     run = kernels.compiled(batch_loop)
     fl = np.zeros(n)
 

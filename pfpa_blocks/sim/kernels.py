@@ -40,7 +40,8 @@ from ..model.numeric import SCALAR_CORES
 from ..model.params import PlantParams, SMCGains, Trajectory
 from ..control.pid import PIDGains
 from ..model.physics import acceleration, plant_derivatives, valve_mass_flow
-from ..model.valve import deadband_opening, spool_rate
+from ..model.valve import (compensate_valve, deadband_opening, spool_rate,
+                           spool_step_factor)
 
 __all__ = ["available", "compiled", "as_record", "sampled_support", "SampledKernel",
            "KernelFallbackWarning",
@@ -120,6 +121,11 @@ def compiled(func):
                       for v in inner)
         # the disk cache is keyed by the qualified name: one per captured function
         qualname += "_" + "_".join(v.__name__ for v in inner if _is_package_function(v))
+    # the record layouts are compile-time constants of every twin that unpacks a record
+    # (fixed_tuple(P[o:o + SMC_SIZE], SMC_SIZE)), but numba's disk cache is keyed by the
+    # function's own file only: a field added to a parameter dataclass would leave the
+    # cached twins of *other* files unpacking the old layout. The layout is in the name.
+    qualname += "_L" + _LAYOUT_TAG
     twin = types.FunctionType(src.__code__, env, src.__name__, src.__defaults__, cells)
     twin.__qualname__, twin.__module__ = qualname, src.__module__
     try:
@@ -165,6 +171,8 @@ PLANT_SIZE = PLANT_HEAD + PLANT_POLY + PLANT_TAIL
 SMC_SIZE = len(SMCGainsRecord._fields)
 PID_SIZE = len(PIDGainsRecord._fields)
 TRAJECTORY_SIZE = len(TrajectoryRecord._fields)
+#: The record layouts, part of every compiled twin's cache name (see :func:`compiled`).
+_LAYOUT_TAG = f"{PLANT_HEAD}_{PLANT_POLY}_{PLANT_TAIL}_{SMC_SIZE}_{PID_SIZE}_{TRAJECTORY_SIZE}"
 
 
 def as_record(obj, record):
@@ -258,7 +266,7 @@ side_tick = rk4_integrator(side_rhs)
 
 def sampled_loop(S, log, s, x0, T, fl, R, W, Ts, substeps, delay, sensing, estimator,
                  est_gains, est_model, law, model, smc_gains, pid_gains, b, a, order, post,
-                 side):
+                 side, comp):
     """The sampled-data loop of :func:`pfpa_blocks.sim.sampled.simulate_sampled`, on numbers.
 
     Fills the states ``S[:, k]`` and the log rows ``(xd, xd1, xd2, xd3, u_law, u_f, u, s,
@@ -268,7 +276,8 @@ def sampled_loop(S, log, s, x0, T, fl, R, W, Ts, substeps, delay, sensing, estim
     reference (4 rows), ``W`` the noise voltages
     (:meth:`pfpa_blocks.control.sensing.SensorSuite.noise`), ``sensing`` the sensors' constants,
     ``post = (on, ki, kd)``, ``side`` the constants of :func:`side_rhs` after the
-    command and the load; ``est_model`` the model-aided estimator's plant record (the
+    command and the load; ``comp = (on, deadband, width, alpha)`` the valve in the law
+    (:func:`pfpa_blocks.model.valve.compensate_valve`); ``est_model`` the model-aided estimator's plant record (the
     law's model otherwise; unused).
     """
     n = T.shape[0]
@@ -279,7 +288,7 @@ def sampled_loop(S, log, s, x0, T, fl, R, W, Ts, substeps, delay, sensing, estim
     integral, pid_i, pid_d, e_prev = 0.0, 0.0, 0.0, 0.0
     z = np.zeros(max(order, 1))
     z_new = np.zeros(max(order, 1))
-    uf_prev, J, u_prev = 0.0, 0.0, 0.0
+    uf_prev, J, u_prev, spool_hat = 0.0, 0.0, 0.0, 0.0
     for k in range(n):
         S[:, k] = s
         j = max(k - delay, 0)
@@ -329,6 +338,8 @@ def sampled_loop(S, log, s, x0, T, fl, R, W, Ts, substeps, delay, sensing, estim
             u, J = post_filter_action(uf, uf_prev, J, post[1], post[2], Ts)
         else:
             u = uf
+        if comp[0]:
+            u, spool_hat = compensate_valve(u, spool_hat, comp[1], comp[2], comp[3])
         u = saturate(u)
         uf_prev = uf
         u_prev = u
@@ -365,6 +376,7 @@ class SampledKernel:
     order: int
     post: tuple
     side: tuple
+    comp: tuple = (False, 0.0, 0.0, 0.0)
 
     def run(self, S, log, s, x0, T, fl, R, W, Ts, substeps, delay) -> int:
         """Run :func:`sampled_loop` compiled (arguments as there); returns its result."""
@@ -373,7 +385,7 @@ class SampledKernel:
                                       self.estimator, self.est_gains, self.est_model,
                                       self.law, self.model,
                                       self.smc_gains, self.pid_gains, self.b, self.a,
-                                      self.order, self.post, self.side)
+                                      self.order, self.post, self.side, self.comp)
 
 
 #: Placeholders for the law a run does not use (the compiled loops take both records).
@@ -469,5 +481,15 @@ def sampled_support(ctrl, suite, valve_sys, plant_sys, state_labels, integrator:
         order=order,
         post=(post is not None,) + (tuple(float(g) for g in post) if post else (0.0, 0.0)),
         side=(as_record(valve_plant, PlantRecord), as_record(plant, PlantRecord),
-              valve_kind, tau, deadband, i_spool, ix, iv, ip))
+              valve_kind, tau, deadband, i_spool, ix, iv, ip),
+        comp=_compensation(ctrl))
     return kernel, None
+
+
+def _compensation(ctrl):
+    """The kernel's ``comp`` constants for the chain's valve in the law."""
+    opts = ctrl.chain.valve
+    if opts is None:
+        return (False, 0.0, 0.0, 0.0)
+    d, width, tau = opts
+    return (True, float(d), float(width), float(spool_step_factor(tau, ctrl.Ts)))

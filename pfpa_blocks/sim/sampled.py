@@ -45,7 +45,7 @@ from .loops import LoopInfo
 from .results import SimulationError, SimulationResult
 from ..control.registry import (CONTROLLERS, SAMPLED_CONTROLLERS, SampledChain,
                                 default_estimator, register_sampled_controller)  # the registry's entries for this loop
-from ..model.valve import ValveDynamics, valve_block
+from ..model.valve import ValveDynamics, compensate_valve, spool_step_factor, valve_block
 from ..control.sensing import SensorSuite
 
 #: The paper's control period [s] (1 kHz on the Arduino MEGA 2560).
@@ -117,6 +117,7 @@ class TickState(NamedTuple):
     uf_prev: float         # u_f,k-1
     J: float               # integral of u_f (PIDSMC)
     u_prev: float = 0.0    # u_{k-1}, the command applied in the previous tick
+    spool_hat: float = 0.0  # the law's spool model (the valve in the law), after tick k-1
 
 
 class TickInfo(NamedTuple):
@@ -253,9 +254,14 @@ def controller_step(ctrl: SampledController, state: TickState, x_meas: float,
         u, J = post_filter_action(uf, state.uf_prev, J, *ctrl.chain.post, Ts)
     else:
         u = uf
-    # step 7: saturate
+    # step 7: the valve in the law (docs/smc-design.md), saturate
+    spool_hat = state.spool_hat
+    if ctrl.chain.valve is not None:
+        d, width, tau = ctrl.chain.valve
+        u, spool_hat = compensate_valve(u, spool_hat, d, width,
+                                        spool_step_factor(tau, Ts))
     u = saturate(u)
-    new = TickState(k + 1, *mem, law_state, zf, uf, J, u)
+    new = TickState(k + 1, *mem, law_state, zf, uf, J, u, spool_hat)
     return u, new, TickInfo(t, x, v, a, float(p_meas), ref, u_law, uf, s, u)
 
 
