@@ -139,6 +139,7 @@ nav:
           - controllers: api/control/controllers.md
           - linear: api/control/linear.md
           - pid: api/control/pid.md
+          - design: api/control/design.md
           - estimators: api/control/estimators.md
           - sensing: api/control/sensing.md
           - registry: api/control/registry.md

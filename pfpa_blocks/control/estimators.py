@@ -520,13 +520,15 @@ def estimator_system(est, Ts: float = TS_DEFAULT, name: str = "estimator"):
 
 
 def rest_estimates(est, Ts: float = TS_DEFAULT, x_noise_std: float | None = None,
-                   n: int = 20000, seed: int = 0, x0: float = 12.7e-3):
+                   n: int = 20000, seed: int = 0, x0: float = 12.7e-3,
+                   model: PlantParams | None = None):
     """``(x_hat, v_hat, a_hat, p0)``: the estimates [m, m/s, m/s^2] of ``n`` ticks when the
     measured position is a constant ``x0`` [m] plus white noise of std ``x_noise_std`` [m]
-    (default: the realistic sensors'), the pressure at its equilibrium ``p0`` [Pa] and
+    (default: the realistic sensors'), the pressure at its equilibrium ``p0`` [Pa] in
+    ``model`` (default the paper's, also the model-aided estimator's if it has none) and
     no command (an array of shape (n, 3), and ``p0``)."""
     est = make_estimator(est) if isinstance(est, str) else est
-    model = PlantParams()
+    model = PlantParams() if model is None else model
     est = bind_model(est, model)
     sigma = _noise_std_or_default(x_noise_std)
     _check_noise("x_noise_std", sigma)
@@ -539,6 +541,21 @@ def rest_estimates(est, Ts: float = TS_DEFAULT, x_noise_std: float | None = None
         mem, x, v, a = est.step(mem, x0 + sigma * w, p0, 0.0, gains, Ts)
         out[k] = x, v, a
     return out, p0
+
+
+def error_bandwidth(est, Ts: float = TS_DEFAULT) -> float:
+    """The estimator's bandwidth [rad/s]: ``-ln|z| / Ts`` for its slowest error pole
+    ``z`` (poles at 0, dead-beat, are left out): the error dynamics ``(I - M C) A`` of a
+    Kalman design, else the state matrix of :func:`estimator_system` (for a linear
+    estimator the error dynamics)."""
+    est = make_estimator(est) if isinstance(est, str) else est
+    if hasattr(est, "design"):
+        poles = np.asarray(est.design(Ts).poles)
+    else:
+        poles = np.linalg.eigvals(np.asarray(estimator_system(est, Ts).A))
+    mags = np.abs(poles)
+    mags = mags[mags > 1e-12]
+    return float(-math.log(float(np.max(mags))) / Ts)
 
 
 def noise_gain(est, Ts: float = TS_DEFAULT, x_noise_std: float | None = None,

@@ -15,6 +15,7 @@ import numpy as np
 
 from ..model import blocks
 from ..control import controllers
+from ..control.design import resolve_gains
 from ..model.blocks import reference_signals, rest_state, start_position
 from ..model.params import FilterParams, PlantParams, Trajectory, resolve_filter
 from ..control.registry import CONTROLLERS, ControllerSpec, register_controller  # noqa: F401
@@ -134,7 +135,8 @@ def closed_loop(controller: str = "pidsmc", plant: PlantParams | None = None,
     model : PlantParams, optional
         The controller's model of the plant (default: the same as ``plant``).
     gains : optional
-        The controller's gains (default: the registered defaults, Tables 3 and 4).
+        The controller's gains (default: the registered defaults, Tables 3 and 4);
+        ``"paper"`` or ``"designed"`` (:func:`pfpa_blocks.control.design.resolve_gains`).
     trajectory : Trajectory, optional
         Reference (default 0.5 Hz, 8.255 mm about 12.7 mm). Checked against the stroke.
     filter_params : FilterParams or None
@@ -161,7 +163,7 @@ def closed_loop(controller: str = "pidsmc", plant: PlantParams | None = None,
     spec = CONTROLLERS[controller]
     plant = PlantParams() if plant is None else plant
     model = plant if model is None else model
-    gains = spec.default_gains(model) if gains is None else gains
+    gains = resolve_gains(controller, gains, model)
     trajectory = Trajectory() if trajectory is None else trajectory
     trajectory.check_stroke(plant)
     filter_params = resolve_filter(filter_params)

@@ -36,6 +36,7 @@ from scipy.integrate import solve_ivp
 
 from ..model import blocks
 from ..control import controllers, estimators
+from ..control.design import resolve_gains
 from . import fast, kernels
 from .discrete import df2t_step, post_filter_action, rk4_tick, saturate  # noqa: F401 - re-exported
 from ..control.controllers import SMCLaw  # noqa: F401 - step 4 for SMC/PIDSMC, re-exported
@@ -151,7 +152,9 @@ def sampled_controller(controller: str = "pidsmc", model: PlantParams | None = N
     model : PlantParams, optional
         The controller's model of the plant (default: the paper's).
     gains : optional
-        Default: the controller's registered default gains.
+        Default: the controller's registered default gains; ``"paper"`` (Table 3/4) or
+        ``"designed"`` (:func:`pfpa_blocks.control.design.resolve_gains`: the design
+        rule for this ``Ts``, the realistic valve and the controller's default estimator).
     trajectory : Trajectory, optional
     filter_params : FilterParams, None or "default"
         The command filter (default 20 Hz, first order), discretized by Tustin with
@@ -177,10 +180,9 @@ def sampled_controller(controller: str = "pidsmc", model: PlantParams | None = N
         raise ValueError(f"controller={controller!r} is not registered; allowed: "
                          f"{sorted(SAMPLED_CONTROLLERS)}")
     model = PlantParams() if model is None else model
-    if gains is None:
-        if controller not in CONTROLLERS:
-            raise ValueError(f"controller={controller!r} has no default gains; pass gains=")
-        gains = CONTROLLERS[controller].default_gains(model)
+    if gains is None and controller not in CONTROLLERS:
+        raise ValueError(f"controller={controller!r} has no default gains; pass gains=")
+    gains = resolve_gains(controller, gains, model, Ts)
     trajectory = Trajectory() if trajectory is None else trajectory
     filter_params = resolve_filter(filter_params)
     estimator = estimators.resolve_estimator(estimator, model,
