@@ -155,6 +155,7 @@ nav:
           - discrete: api/sim/discrete.md
           - batch: api/sim/batch.md
           - law_scores: api/sim/law_scores.md
+          - tune: api/sim/tune.md
           - sweep: api/sim/sweep.md
           - metrics: api/sim/metrics.md
           - experiments: api/sim/experiments.md

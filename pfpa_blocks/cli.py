@@ -2,6 +2,8 @@
 
 ``pfpa compare``    run the paper's tracking tests for every registered controller.
 ``pfpa linearize``  operating point, poles, zeros and PID margins at a position.
+``pfpa tune``       tune PID, SMC or PIDSMC on a training set (the same optimizer and
+                    budget for each), optionally judged on a held-out set.
 ``pfpa rig``        the rig: ``diagnose``, ``run`` (board, emulator or firmware in the loop).
 ``pfpa identify``   the plant from open-loop rig logs: table, rig model file, plot.
 """
@@ -12,12 +14,15 @@ import json
 import os
 import sys
 
+import numpy as np
+
 from .sim.analysis import linearize_report
 from .sim.experiments import (JSON_KEYS, SETTINGS, claim_lines, compare, markdown_table,
                               paper_scenarios, write_outputs)
 from .ident.cli import add_identify_parser, add_rig_identify_parser
 from .model.params import PAPER_FREQUENCIES_HZ, Trajectory
 from .control.pid import design_pid
+from .sim import tune as tune_mod
 from .rig.cli import add_rig_parser
 
 
@@ -65,6 +70,29 @@ def _cmd_linearize(args) -> int:
     return 0
 
 
+def _cmd_tune(args) -> int:
+    train = tune_mod.draw_cases(args.train_trajectories, 3, seed=args.seed, seed_offset=0)
+    res = tune_mod.tune(args.controller, args.budget, cases=train, duration=args.duration,
+                        t_start=args.t_start, seed=args.seed)
+    out = {"controller": args.controller, "evaluations": res.evaluations,
+           "gains": {n: getattr(res.gains, n) for n in tune_mod.PARAMETERS[args.controller]},
+           "train_median_rms_mm": {"default": res.history[0] * 1e3,
+                                   "tuned": min(res.history) * 1e3},
+           "wall_s": res.wall_s}
+    if args.held_out:
+        held = tune_mod.draw_cases(args.held_out, 3, seed=args.seed + 1,
+                                   seed_offset=100000)
+        for which, g in (("default", res.default), ("tuned", res.gains)):
+            sc = tune_mod.evaluate(args.controller, g, held, args.duration, args.t_start)
+            out[f"held_out_median_rms_mm_{which}"] = float(np.median(sc[:, 0])) * 1e3
+    if args.json:
+        print(json.dumps(out, indent=2))
+    else:
+        for k, v in out.items():
+            print(f"{k}: {v}")
+    return 0
+
+
 def build_parser() -> argparse.ArgumentParser:
     """The ``pfpa`` argument parser with its subcommands (compare, linearize, rig)."""
     parser = argparse.ArgumentParser(prog="pfpa", description=__doc__,
@@ -102,6 +130,21 @@ def build_parser() -> argparse.ArgumentParser:
                    help="PID design phase margin [deg] (default 60)")
     p.add_argument("--json", action="store_true", help="print the report as JSON")
     p.set_defaults(func=_cmd_linearize)
+    p = sub.add_parser("tune", help="tune a controller's gains on a training set "
+                                    "(realistic 1 kHz loop, compiled batches)")
+    p.add_argument("controller", choices=sorted(tune_mod.PARAMETERS))
+    p.add_argument("--budget", type=int, default=30,
+                   help="closed-loop evaluations (candidates on the whole training set), "
+                        "at least one per tuned parameter (default 30)")
+    p.add_argument("--train-trajectories", type=int, default=4,
+                   help="training trajectories, 3 plants each (default 4)")
+    p.add_argument("--held-out", type=int, default=0, metavar="N",
+                   help="also judge on N held-out trajectories x 3 plants (disjoint seeds)")
+    p.add_argument("--duration", type=float, default=6.0, help="run length [s]")
+    p.add_argument("--t-start", type=float, default=2.0, help="start of the metrics [s]")
+    p.add_argument("--seed", type=int, default=1, help="seed of the cases and the search")
+    p.add_argument("--json", action="store_true", help="print the result as JSON")
+    p.set_defaults(func=_cmd_tune)
     add_rig_identify_parser(add_rig_parser(sub))
     add_identify_parser(sub)
     return parser
