@@ -43,3 +43,13 @@ def test_an_untunable_controller_is_refused():
 def test_the_interval_brackets_its_estimate():
     est, lo, hi = T.interval(np.arange(20.0), np.median)
     assert lo <= est <= hi and est == 9.5
+
+
+def test_an_executor_gives_the_same_scores_as_this_process(numba_present):
+    import concurrent.futures as cf
+    cases = T.draw_cases(2, 2, seed=4, seed_offset=0)
+    here = T.evaluate("pid", None, cases, 1.0, 0.3)
+    with cf.ThreadPoolExecutor(2) as ex:
+        there = T.evaluate("pid", None, cases, 1.0, 0.3, executor=ex)
+    np.testing.assert_array_equal(here, there)
+    assert np.all(np.isfinite(here))

@@ -86,28 +86,41 @@ def draw_cases(n_trajectories: int, plants_per_trajectory: int, seed: int,
     return cases
 
 
+def _group_scores(controller, gains, cases, duration, t_start, nominal, workers):
+    """RMS and max [m] of the cases of one trajectory, one compiled batch (a task)."""
+    res = simulate_sampled_batch([c.plant(nominal) for c in cases], [c.seed for c in cases],
+                                 controller, model=nominal, gains=gains,
+                                 trajectory=cases[0].trajectory(), sensor_suite="realistic",
+                                 duration=duration, workers=workers, estimator="default")
+    out = np.full((len(cases), 2), np.inf)
+    for j in range(len(cases)):
+        if res.errors[j] or not np.all(np.isfinite(res.x[j])):
+            continue
+        m = tracking_metrics(res.time, res.x[j], res.xd, t_start)
+        out[j] = m.rms, m.max
+    return out
+
+
 def evaluate(controller: str, gains, cases, duration: float = 6.0, t_start: float = 2.0,
-             nominal: PlantParams | None = None, workers: int | None = None) -> np.ndarray:
+             nominal: PlantParams | None = None, workers: int | None = None,
+             executor=None) -> np.ndarray:
     """RMS and max tracking error [m] of ``gains`` on each case, shape (cases, 2)
     (``inf`` for a case that failed). Cases sharing a trajectory run as one compiled
-    batch."""
+    batch, in this process or, with ``executor`` (anything with ``submit``, e.g. a
+    ``concurrent.futures`` pool or a Dask ``Client``), one batch per task."""
     nominal = PlantParams() if nominal is None else nominal
     out = np.full((len(cases), 2), np.inf)
     groups: dict = {}
     for i, c in enumerate(cases):
         groups.setdefault((c.freq_hz, c.amplitude), []).append(i)
-    for idx in groups.values():
-        tr = cases[idx[0]].trajectory()
-        res = simulate_sampled_batch([cases[i].plant(nominal) for i in idx],
-                                     [cases[i].seed for i in idx], controller, model=nominal,
-                                     gains=gains, trajectory=tr, sensor_suite="realistic",
-                                     duration=duration, workers=workers,
-                                     estimator="default")
-        for j, i in enumerate(idx):
-            if res.errors[j] or not np.all(np.isfinite(res.x[j])):
-                continue
-            m = tracking_metrics(res.time, res.x[j], res.xd, t_start)
-            out[i] = m.rms, m.max
+    args = [(controller, gains, [cases[i] for i in idx], duration, t_start, nominal, workers)
+            for idx in groups.values()]
+    if executor is None:
+        scores = [_group_scores(*a) for a in args]
+    else:
+        scores = [f.result() for f in [executor.submit(_group_scores, *a) for a in args]]
+    for idx, sc in zip(groups.values(), scores):
+        out[idx] = sc
     return out
 
 
@@ -133,7 +146,7 @@ def _box(controller, default):
 
 def tune(controller: str, budget: int, cases=None, duration: float = 6.0,
          t_start: float = 2.0, seed: int = 0, nominal: PlantParams | None = None,
-         workers: int | None = None) -> TuneResult:
+         workers: int | None = None, executor=None) -> TuneResult:
     """Tune ``controller``'s gains with ``budget`` closed-loop evaluations on ``cases``.
 
     Parameters
@@ -149,6 +162,9 @@ def tune(controller: str, budget: int, cases=None, duration: float = 6.0,
         Run length and start of the metrics [s].
     seed : int
         Seed of the Halton scrambling.
+    executor : optional
+        Where the batches run (:func:`evaluate`): None, this process; a
+        ``concurrent.futures`` pool or a Dask ``Client``, one trajectory's batch per task.
     """
     if controller not in PARAMETERS:
         raise ValueError(f"controller={controller!r} is not tunable; allowed: "
@@ -173,7 +189,8 @@ def tune(controller: str, budget: int, cases=None, duration: float = 6.0,
             logs = lo + unit[k] * (hi - lo)
             cand = dataclasses.replace(default, **{n: float(math.exp(v))
                                                    for n, v in zip(names, logs)})
-        scores = evaluate(controller, cand, cases, duration, t_start, nominal, workers)
+        scores = evaluate(controller, cand, cases, duration, t_start, nominal, workers,
+                          executor)
         obj = float(np.median(scores[:, 0]))
         history.append(obj)
         if obj < best_obj:
