@@ -26,11 +26,12 @@ from collections.abc import Mapping
 from dataclasses import dataclass
 from typing import Callable
 
-from ..model import blocks
-from . import controllers, pid
+from ..model import blocks, valve
+from . import controllers, estimators, pid
 from ..model.params import FilterParams, PIDSMCGains, SMCGains
 
 __all__ = ["ControllerSpec", "SampledChain", "CONTROLLERS", "SAMPLED_CONTROLLERS",
+           "default_estimator",
            "OPEN_LOOP", "OPEN_LOOP_FIRMWARE_ID", "register_controller",
            "register_sampled_controller"]
 
@@ -58,11 +59,15 @@ class SampledChain:
         Command filter, or None to feed the law's command straight to step 6/7.
     post : tuple (ki, kd) or None
         PIDSMC integral and derivative gains after the filter, or None.
+    valve : tuple (deadband, width, tau) or None
+        The valve in the law (``docs/smc-design.md``), applied after step 6 and before
+        the saturation of step 7; None: off.
     """
 
     law: object
     filter: FilterParams | None
     post: tuple | None = None
+    valve: tuple | None = None
 
 
 @dataclass(frozen=True)
@@ -87,6 +92,11 @@ class ControllerSpec:
         firmware does not run it.
     description : str
         One line for tables and help text.
+    default_estimator : str or None
+        The estimator (a name in :data:`pfpa_blocks.control.estimators.ESTIMATORS`) the
+        realistic setting and ``estimator="default"`` use for this controller, chosen by
+        the law score of ``docs/estimation.md`` ("The estimate as the law sees it"); None:
+        :data:`pfpa_blocks.control.estimators.DEFAULT_ESTIMATOR`.
     """
 
     name: str
@@ -95,6 +105,7 @@ class ControllerSpec:
     sampled_chain: Callable | None = None
     firmware_id: int | None = None
     description: str = ""
+    default_estimator: str | None = None
 
 
 CONTROLLERS: dict[str, ControllerSpec] = {}
@@ -102,7 +113,8 @@ CONTROLLERS: dict[str, ControllerSpec] = {}
 
 def register_controller(name: str, chain: Callable, default_gains: Callable,
                         description: str = "", sampled_chain: Callable | None = None,
-                        firmware_id: int | None = None) -> ControllerSpec:
+                        firmware_id: int | None = None,
+                        default_estimator: str | None = None) -> ControllerSpec:
     """Register a controller so :func:`~pfpa_blocks.closed_loop`, ``pfpa compare`` and
     (with ``sampled_chain``) :mod:`pfpa_blocks.sim.sampled` know it.
 
@@ -115,7 +127,10 @@ def register_controller(name: str, chain: Callable, default_gains: Callable,
         if firmware_id in taken:
             raise ValueError(f"firmware_id={firmware_id!r} is already used by "
                              f"{taken[firmware_id]!r}; used ids: {sorted(taken)}")
-    spec = ControllerSpec(name, chain, default_gains, sampled_chain, firmware_id, description)
+    if default_estimator is not None:
+        estimators.make_estimator(default_estimator)  # ValueError naming an unknown one
+    spec = ControllerSpec(name, chain, default_gains, sampled_chain, firmware_id, description,
+                          default_estimator)
     CONTROLLERS[name] = spec
     return spec
 
@@ -128,7 +143,17 @@ def register_sampled_controller(name: str, builder: Callable) -> ControllerSpec:
                          f"register_controller first; registered: {sorted(CONTROLLERS)}")
     old = CONTROLLERS[name]
     return register_controller(old.name, old.chain, old.default_gains, old.description,
-                               builder, old.firmware_id)
+                               builder, old.firmware_id, old.default_estimator)
+
+
+def default_estimator(name: str) -> str:
+    """The estimator name the controller ``name`` runs by default (its registry entry's
+    ``default_estimator``, else :data:`pfpa_blocks.control.estimators.DEFAULT_ESTIMATOR`,
+    also for a name that is not registered)."""
+    spec = CONTROLLERS.get(name)
+    if spec is None or spec.default_estimator is None:
+        return estimators.DEFAULT_ESTIMATOR
+    return spec.default_estimator
 
 
 class _SampledChains(Mapping):
@@ -152,12 +177,12 @@ class _SampledChains(Mapping):
 SAMPLED_CONTROLLERS: Mapping = _SampledChains()
 
 
-def _filtered(law, filter_params, name="command_filter"):
-    """The law block followed by the command filter (``u_c -> u``), or the law alone
-    with its output renamed ``u`` when there is no filter."""
+def _filtered(law, filter_params, name="command_filter", output="u"):
+    """The law block followed by the command filter (``u_c -> output``), or the law
+    alone with its output named ``output`` when there is no filter."""
     if filter_params is None:
-        return [law("u")]
-    return [law("u_c"), blocks.command_filter(filter_params, input="u_c", output="u",
+        return [law(output)]
+    return [law("u_c"), blocks.command_filter(filter_params, input="u_c", output=output,
                                               name=name)]
 
 
@@ -167,15 +192,33 @@ def _require_filter(name, filter_params):
                          "derivative act on the filtered command (Eq 30); give a FilterParams")
 
 
+def _valve_out(gains):
+    """The name of the chain's last output: ``u``, or ``u_w`` (the opening the law wants)
+    when the valve in the law (``docs/smc-design.md``) follows it."""
+    return "u" if gains.valve_options() is None else "u_w"
+
+
+def _with_valve(chain, gains):
+    """The chain with the valve in the law appended (``u_w -> u``) when ``gains`` turn it
+    on."""
+    opts = gains.valve_options()
+    if opts is None:
+        return chain
+    return [*chain, valve.compensation_block(*opts, input="u_w", output="u")]
+
+
 def _smc_chain(model, gains, filter_params):
-    return _filtered(lambda out: controllers.smc(model, gains, output=out), filter_params)
+    out = _valve_out(gains)
+    return _with_valve(_filtered(lambda o: controllers.smc(model, gains, output=o),
+                                 filter_params, output=out), gains)
 
 
 def _pidsmc_chain(model, gains, filter_params):
     _require_filter("pidsmc", filter_params)
-    return [controllers.smc(model, gains, output="u_c"),
-            blocks.command_filter(filter_params, input="u_c", output="u_f"),
-            controllers.pid_action(gains, input="u_f", output="u")]
+    return _with_valve([controllers.smc(model, gains, output="u_c"),
+                        blocks.command_filter(filter_params, input="u_c", output="u_f"),
+                        controllers.pid_action(gains, input="u_f", output=_valve_out(gains))],
+                       gains)
 
 
 def _pid_chain(model, gains, filter_params):
@@ -183,25 +226,29 @@ def _pid_chain(model, gains, filter_params):
 
 
 def _smc_sampled(model, gains, filter_params):
-    return SampledChain(controllers.SMCLaw(model, gains), filter_params, None)
+    return SampledChain(controllers.SMCLaw(model, gains), filter_params, None,
+                        gains.valve_options())
 
 
 def _pidsmc_sampled(model, gains, filter_params):
     _require_filter("pidsmc", filter_params)
-    return SampledChain(controllers.SMCLaw(model, gains), filter_params, (gains.ki, gains.kd))
+    return SampledChain(controllers.SMCLaw(model, gains), filter_params, (gains.ki, gains.kd),
+                        gains.valve_options())
 
 
 def _pid_sampled(model, gains, filter_params):
     return SampledChain(pid.SampledPIDLaw(gains), filter_params, None)
 
 
+# default_estimator: each controller's by the law score's rule (docs/estimation.md, "The
+# estimate as the law sees it"; benchmarks/data/law_scores.md), never by tracking error
 register_controller("smc", _smc_chain, lambda model: SMCGains(),
                     "sliding mode control (Eq 29, corrected), Table 3 gains",
-                    sampled_chain=_smc_sampled, firmware_id=0)
+                    sampled_chain=_smc_sampled, firmware_id=0, default_estimator="model")
 register_controller("pidsmc", _pidsmc_chain, lambda model: PIDSMCGains(),
                     "SMC + integral/derivative after the 20 Hz filter (Eq 30), Table 4 gains",
-                    sampled_chain=_pidsmc_sampled, firmware_id=1)
+                    sampled_chain=_pidsmc_sampled, firmware_id=1, default_estimator="kalman")
 register_controller("pid", _pid_chain, pid.default_gains,
                     "classical PID, loop-shaped at mid-stroke (5 Hz, 60 deg), "
                     "clamping anti-windup, 20 Hz command filter",
-                    sampled_chain=_pid_sampled, firmware_id=2)
+                    sampled_chain=_pid_sampled, firmware_id=2, default_estimator="model")

@@ -25,6 +25,7 @@ or None) and the post-filter integral/derivative gains (step 6, or None).
 from __future__ import annotations
 
 import math
+import warnings
 from dataclasses import dataclass, field, replace as _dc_replace
 from typing import Callable, NamedTuple
 
@@ -35,6 +36,7 @@ from scipy.integrate import solve_ivp
 
 from ..model import blocks
 from ..control import controllers, estimators
+from ..control.design import resolve_gains
 from . import fast, kernels
 from .discrete import df2t_step, post_filter_action, rk4_tick, saturate  # noqa: F401 - re-exported
 from ..control.controllers import SMCLaw  # noqa: F401 - step 4 for SMC/PIDSMC, re-exported
@@ -43,8 +45,8 @@ from ..model.params import (FilterParams, PlantParams, Trajectory, check_range,
 from .loops import LoopInfo
 from .results import SimulationError, SimulationResult
 from ..control.registry import (CONTROLLERS, SAMPLED_CONTROLLERS, SampledChain,
-                                register_sampled_controller)  # the registry's entries for this loop
-from ..model.valve import ValveDynamics, valve_block
+                                default_estimator, register_sampled_controller)  # the registry's entries for this loop
+from ..model.valve import ValveDynamics, compensate_valve, spool_step_factor, valve_block
 from ..control.sensing import SensorSuite
 
 #: The paper's control period [s] (1 kHz on the Arduino MEGA 2560).
@@ -116,6 +118,7 @@ class TickState(NamedTuple):
     uf_prev: float         # u_f,k-1
     J: float               # integral of u_f (PIDSMC)
     u_prev: float = 0.0    # u_{k-1}, the command applied in the previous tick
+    spool_hat: float = 0.0  # the law's spool model (the valve in the law), after tick k-1
 
 
 class TickInfo(NamedTuple):
@@ -149,7 +152,9 @@ def sampled_controller(controller: str = "pidsmc", model: PlantParams | None = N
     model : PlantParams, optional
         The controller's model of the plant (default: the paper's).
     gains : optional
-        Default: the controller's registered default gains.
+        Default: the controller's registered default gains; ``"paper"`` (Table 3/4) or
+        ``"designed"`` (:func:`pfpa_blocks.control.design.resolve_gains`: the design
+        rule for this ``Ts``, the realistic valve and the controller's default estimator).
     trajectory : Trajectory, optional
     filter_params : FilterParams, None or "default"
         The command filter (default 20 Hz, first order), discretized by Tustin with
@@ -175,10 +180,9 @@ def sampled_controller(controller: str = "pidsmc", model: PlantParams | None = N
         raise ValueError(f"controller={controller!r} is not registered; allowed: "
                          f"{sorted(SAMPLED_CONTROLLERS)}")
     model = PlantParams() if model is None else model
-    if gains is None:
-        if controller not in CONTROLLERS:
-            raise ValueError(f"controller={controller!r} has no default gains; pass gains=")
-        gains = CONTROLLERS[controller].default_gains(model)
+    if gains is None and controller not in CONTROLLERS:
+        raise ValueError(f"controller={controller!r} has no default gains; pass gains=")
+    gains = resolve_gains(controller, gains, model, Ts)
     trajectory = Trajectory() if trajectory is None else trajectory
     filter_params = resolve_filter(filter_params)
     estimator = estimators.resolve_estimator(estimator, model,
@@ -252,9 +256,14 @@ def controller_step(ctrl: SampledController, state: TickState, x_meas: float,
         u, J = post_filter_action(uf, state.uf_prev, J, *ctrl.chain.post, Ts)
     else:
         u = uf
-    # step 7: saturate
+    # step 7: the valve in the law (docs/smc-design.md), saturate
+    spool_hat = state.spool_hat
+    if ctrl.chain.valve is not None:
+        d, width, tau = ctrl.chain.valve
+        u, spool_hat = compensate_valve(u, spool_hat, d, width,
+                                        spool_step_factor(tau, Ts))
     u = saturate(u)
-    new = TickState(k + 1, *mem, law_state, zf, uf, J, u)
+    new = TickState(k + 1, *mem, law_state, zf, uf, J, u, spool_hat)
     return u, new, TickInfo(t, x, v, a, float(p_meas), ref, u_law, uf, s, u)
 
 
@@ -335,11 +344,16 @@ def simulate_sampled(controller="pidsmc", plant: PlantParams | None = None,
         everywhere: an instance or a registered name of
         :data:`pfpa_blocks.control.estimators.ESTIMATORS`, ``"default"`` (the realistic
         setting's, :data:`pfpa_blocks.control.estimators.DEFAULT_ESTIMATOR`) or ``None``
-        (the exact v and a).
+        (the exact v and a). The named ``"realistic"`` setting with ``"suite"``, and
+        ``"default"``, run the controller's registered default estimator
+        (:func:`pfpa_blocks.control.registry.default_estimator`, chosen by the law score
+        of ``docs/estimation.md``).
     kernel : {"auto", "compiled", "python"}
         Which implementation runs the loop. ``"auto"`` (default): the compiled kernel
         (:mod:`pfpa_blocks.sim.kernels`, the same functions compiled with numba) when it
-        supports the loop, else the Python tick; ``"compiled"`` refuses (ValueError
+        supports the loop, else the Python tick with a
+        :class:`~pfpa_blocks.sim.kernels.KernelFallbackWarning` naming the reason;
+        ``"compiled"`` refuses (ValueError
         with the reason) a loop the kernel does not support; ``"python"``: always the
         Python tick (:func:`controller_step`).
 
@@ -354,8 +368,9 @@ def simulate_sampled(controller="pidsmc", plant: PlantParams | None = None,
         Python tick ran, or None).
     """
     _check_run_options(duration, Ts, integrator, substeps, kernel)
-    setting_name, suite, valve = _sensing(sensor_suite, valve, seed, estimator)
     info, loop_params = _loop_info(controller, plant, model, gains, trajectory, filter_params)
+    setting_name, suite, valve = _sensing(sensor_suite, valve, seed, estimator,
+                                          info.controller)
     ref_block = info.blocks["reference"]
     ref_params = {**ref_block.params, **loop_params}
 
@@ -386,6 +401,9 @@ def simulate_sampled(controller="pidsmc", plant: PlantParams | None = None,
                     if kernel != "python" else (None, "kernel='python' was asked for"))
     if kernel == "compiled" and kern is None:
         raise ValueError(f"kernel='compiled' cannot run this loop: {reason}")
+    if kernel == "auto" and kern is None:  # 50-100x slower: say so, not only in the result
+        warnings.warn(f"simulate_sampled runs the Python tick: {reason}",
+                      kernels.KernelFallbackWarning, stacklevel=2)
     with np.errstate(all="ignore"):
         if kern is not None:
             if "reference" in info.replaced:  # a user's block: evaluate it tick by tick
@@ -418,9 +436,16 @@ def _check_run_options(duration, Ts, integrator, substeps, kernel) -> None:
         raise ValueError(f"kernel={kernel!r} is not known; allowed: {list(KERNELS)}")
 
 
-def _sensing(sensor_suite, valve, seed, estimator):
+def _sensing(sensor_suite, valve, seed, estimator, controller=None):
     """``(setting name, SensorSuite, valve dynamics)`` from :func:`simulate_sampled`'s
-    sensing arguments (a named setting brings its own valve unless one is given)."""
+    sensing arguments (a named setting brings its own valve unless one is given).
+
+    The named ``"realistic"`` setting with the suite's estimator, and ``"default"``,
+    run the controller's default estimator (:func:`pfpa_blocks.control.registry.default_estimator`).
+    """
+    if controller is not None and (estimator == "default" or (
+            estimator == "suite" and sensor_suite == "realistic")):
+        estimator = default_estimator(controller)
     setting_name = "custom"
     if isinstance(sensor_suite, str):
         setting_name = sensor_suite
