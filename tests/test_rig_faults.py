@@ -519,3 +519,32 @@ def test_the_emulator_reads_its_codes_with_the_calibration_it_was_sent():
         cx = rig.firmware.model.position_code()
         cp = rig.firmware.model.pressure_code()
         assert (t1["x"], t1["p"]) == P.reading_at(moved, cx, cp)
+
+
+class _StallsOnceAtRest(SampledTickModel):
+    """The sampled-data model whose tick stalls once for 1.5 s while the plant rests
+    vented (a loaded machine holding the emulator's thread up)."""
+
+    stalled = False
+
+    def rest_vented(self):
+        super().rest_vented()
+        self.ticks_at_rest = 0
+
+    def advance(self, u):
+        if hasattr(self, "ticks_at_rest"):
+            self.ticks_at_rest += 1
+            if self.ticks_at_rest == 50 and not self.stalled:   # the host is in its rest wait
+                self.stalled = True
+                time.sleep(1.5)
+        super().advance(u)
+
+
+def test_the_rest_before_an_open_loop_run_waits_out_a_telemetry_pause():
+    """issue 26: Rig._rest_vented waited 1 s for each frame and raised "no telemetry
+    within 1 s" under load; it waits as long as the rig's response timeout (3 s)."""
+    from pfpa_blocks.sim.excitation import SquareWave
+    model = _StallsOnceAtRest()
+    with SimulatedRig(model=model, timeout=3.0) as rig:
+        res = rig.run("open", excitation=SquareWave(0.2, 0.02), duration=0.05, rest_s=0.2)
+    assert res.complete and model.stalled

@@ -908,8 +908,10 @@ class Rig:
         that an open-loop run starts at rest."""
         if not (isinstance(seconds, (int, float)) and 0 <= seconds <= 60):
             raise ValueError(f"rest_s={seconds!r} is outside the allowed range [0, 60] s")
-        t0 = self.read_telemetry()["tick"]
-        while (self.read_telemetry()["tick"] - t0) & 0xFFFFFFFF < seconds * P.TICK_HZ:
+        # each frame within the rig's response timeout, as any other wait on it: a loaded
+        # machine can hold an emulated or FIL rig's telemetry up for longer than a second
+        t0 = self.read_telemetry(self.timeout)["tick"]
+        while (self.read_telemetry(self.timeout)["tick"] - t0) & 0xFFFFFFFF < seconds * P.TICK_HZ:
             pass
 
     def _run_stats(self, rec: _Recorder, s0: LinkStats, n_err0: int) -> LinkStats:
