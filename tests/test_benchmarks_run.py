@@ -36,8 +36,11 @@ def test_bench_simulate_runs_and_reports_the_ratios():
                 "t_first_call_s", "t_first_call_cached_s", "t_continuous_compiled_s",
                 "ratio_fast_over_compiled", "ratio_ct_over_compiled",
                 "t_first_call_continuous_s", "t_first_call_continuous_cached_s",
-                "t_sweep_256_s", "ratio_sweep_python_over_compiled", "t_widget_update_s"):
+                "t_sweep_256_s", "ratio_sweep_python_over_compiled", "t_widget_update_s",
+                "t_widget_slider_to_figure_median_s", "t_widget_slider_to_figure_p90_s"):
         assert out[key] > 0, key
+    # lab 03's panel in a real kernel: every slider move brought a new figure
+    assert len(out["t_widget_slider_to_figure_s"]) == out["widget_moves"] > 0
     # the compiled continuous loop is the same LSODA run on compiled functions; over this
     # 0.25 s window PIDSMC's chattering moves the metrics by ~1 % under rounding-level
     # differences (the 0.1 % agreement on 10 s is tests/test_continuous.py's)
