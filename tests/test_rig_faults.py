@@ -17,8 +17,9 @@ from pfpa_blocks.rig import (FirmwareVersionError, LinkLost, RigError, RigNotFou
 from pfpa_blocks.rig import emulator
 from pfpa_blocks.rig import protocol as P
 from pfpa_blocks.rig.emulator import SampledTickModel, SimulatedRig
+from pfpa_blocks.rig import serial_rig
 from pfpa_blocks.rig.serial_rig import Rig, check_set_params
-from pfpa_blocks.rig.transport import FaultyTransport, memory_pair
+from pfpa_blocks.rig.transport import FaultyTransport, LockstepTransport, memory_pair
 from pfpa_blocks.rig.valve_pwm import VALVE_COUNTS_NONE
 from pfpa_blocks.control.sensing import SensorSuite
 
@@ -322,10 +323,12 @@ def test_frames_that_are_no_heartbeat_do_not_keep_a_run_alive():
                                                              "isr_cycles": 0}))
                  + P.encode_frame(0x10, 2, b"\0\0\0\0")
                  + P.encode_frame(P.BY_NAME["HEARTBEAT"].type_id, 3, b"\0\0\0"))
-        deadline = time.monotonic() + 5.0
-        while time.monotonic() < deadline and not any(e["code"] == hb_error for e in rig.errors):
+        for _ in range(100):             # 1 s of the rig's clock, fakes every 10 ms
+            if any(e["code"] == hb_error for e in rig.errors):
+                break
             rig.transport.write(fakes)
-            time.sleep(0.01)
+            for _ in range(10):
+                rig.read_telemetry()
         assert any(e["code"] == hb_error for e in rig.errors), rig.errors
         assert not rig.read_telemetry()["flags"] & (1 << P.FLAGS["RUNNING"])
 
@@ -459,22 +462,45 @@ class _RestingModel:
         pass
 
 
-def test_emulator_heartbeat_trips_on_a_silent_host_but_not_on_a_paused_process():
-    # the emulator shares its process with the host: a pause of the whole process (the
-    # loop itself stalls) is not a dead host, but a host that stays silent while the loop
-    # keeps ticking is
-    device, _host = memory_pair()
-    fw = emulator.EmulatedFirmware(device, _RestingModel())
-    fw.close()                           # stop its own loop: this test is the loop
+def test_emulator_heartbeat_counts_ticks_as_the_firmware_does():
+    # the firmware's hb_ms: reset by a host frame, +1 each tick without one, a trip at
+    # round(hb_timeout * 1000) ticks; wall time plays no part (a paused process is not
+    # a dead host: nothing ticks while it is paused)
+    fw = emulator.EmulatedFirmware(_RestingModel())
     fw.values["hb_timeout"] = 0.1
-    fw.running, fw.last_host_frame = True, time.monotonic()
-    fw._last_tick_wall = fw.last_host_frame
-    fw._tick()
-    time.sleep(3 * 0.1)                  # the process "paused" for three timeouts
-    fw._tick()
-    assert not fw.flags & (1 << P.FLAGS["HB_TIMEOUT"]), "a paused process tripped"
-    t_end = time.monotonic() + 3 * 0.1   # now the loop ticks on, and the host says nothing
-    while time.monotonic() < t_end and not fw.flags & (1 << P.FLAGS["HB_TIMEOUT"]):
-        fw._tick()
-        time.sleep(1e-3)
-    assert fw.flags & (1 << P.FLAGS["HB_TIMEOUT"]), "a silent host did not trip"
+    fw.running = True
+    heartbeat = P.encode("HEARTBEAT", 0, {"host_ms": 0})
+    fw.step(heartbeat)
+    assert fw.hb_ms == 0
+    time.sleep(0.3)                      # three timeouts of wall time, no tick
+    for _ in range(99):
+        fw.step(b"")
+    assert fw.running and not fw.flags & (1 << P.FLAGS["HB_TIMEOUT"]), fw.hb_ms
+    fw.step(heartbeat)                   # a host frame 99 ticks later: the count restarts
+    for _ in range(99):
+        fw.step(b"")
+    assert fw.running, "tripped before hb_timeout of ticks"
+    fw.step(b"")                         # the 100th silent tick
+    assert not fw.running and fw.flags & (1 << P.FLAGS["HB_TIMEOUT"]), "a silent host did not trip"
+
+
+def test_a_twin_that_stops_ticking_fails_with_a_clear_error_not_a_hang(monkeypatch):
+    # simulated time: the rig's deadlines are on the link's clock; a twin whose ticks
+    # stop coming (here: each takes 50 ms of wall time and answers nothing) is caught by
+    # the wall-clock backstop instead of waiting for simulated time that never comes
+    monkeypatch.setattr(serial_rig, "SIMULATED_BACKSTOP_S", 0.3)
+
+    def stuck(data):
+        time.sleep(0.05)
+        return b""
+    t0 = time.monotonic()
+    with pytest.raises(RigTimeout, match="not ticking"):
+        Rig(transport=LockstepTransport(stuck, name="stuck"), timeout=10.0)
+    assert time.monotonic() - t0 < 5.0
+
+
+def test_a_twin_that_raises_closes_the_link_naming_the_failure():
+    def broken(data):
+        raise ZeroDivisionError("the plant blew up")
+    with pytest.raises(LinkLost, match="ZeroDivisionError: the plant blew up"):
+        Rig(transport=LockstepTransport(broken, name="broken"))

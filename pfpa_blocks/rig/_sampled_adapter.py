@@ -16,7 +16,7 @@ import numpy as np
 
 from ..model import blocks
 from ..control import estimators, pid
-from ..sim import fast, sampled
+from ..sim import fast, kernels, sampled
 from ..sim.discrete import rk4_tick
 from ..model.params import (RIG_PLANT_FIELDS, FilterParams, PIDSMCGains, PlantParams,
                             SMCGains, Trajectory)
@@ -80,9 +80,20 @@ def sampled_controller_from(values: dict) -> sampled.SampledController:
 DEFAULT_START = blocks.start_position(trajectory_from(P.set_params_defaults()))
 
 
+#: Values of ``PlantTicker(kernel=...)``: the compiled side tick when numba is there
+#: ("auto"), insisted on ("compiled"), or the Python one ("python").
+TICK_KERNELS = ("auto", "compiled", "python")
+
+
 class PlantTicker:
     """The continuous valve + plant, advanced one control tick at a time with the valve
     command held (zero-order hold), as in :func:`pfpa_blocks.sim.sampled.simulate_sampled`.
+
+    The tick is the sampled-data loop's own: compiled, :data:`pfpa_blocks.sim.kernels.
+    side_tick` (RK4 of :func:`~pfpa_blocks.sim.kernels.side_rhs`, what the compiled
+    sampled kernel steps with) when numba is installed; otherwise the Python path's RK4
+    (:func:`pfpa_blocks.sim.discrete.rk4_tick`) of the plant side through
+    :mod:`pfpa_blocks.sim.fast`. The two agree to rounding (tests/test_rig_time.py).
 
     Parameters
     ----------
@@ -92,19 +103,35 @@ class PlantTicker:
     substeps : int
         RK4 steps per tick (1..1000; 4 is inside RK4's stability limit for this plant,
         8 is the sampled-data simulation's default).
+    kernel : str
+        One of :data:`TICK_KERNELS`; ``kernel_reason`` says why the tick is Python.
     """
 
     def __init__(self, plant: PlantParams | None = None, valve=None, substeps: int = 8,
-                 Ts: float = 1e-3):
+                 Ts: float = 1e-3, kernel: str = "auto"):
+        if kernel not in TICK_KERNELS:
+            raise ValueError(f"kernel={kernel!r} is outside the allowed values {TICK_KERNELS}")
         if not isinstance(substeps, int) or not 1 <= substeps <= 1000:
             raise ValueError(f"substeps={substeps!r} is outside the allowed range 1..1000")
         self.plant = PlantParams() if plant is None else plant
         valve_sys = valve_block(valve, self.plant) if valve is not None \
             else blocks.valve(self.plant)
-        side = sampled.plant_side(valve_sys, blocks.plant(self.plant))
+        plant_sys = blocks.plant(self.plant)
+        side = sampled.plant_side(valve_sys, plant_sys)
         side._update_params(None)
         self._ev = fast.Evaluator(fast.plan(side))
         self.labels = list(side.state_labels)
+        self._side, self.kernel_reason = None, "kernel='python' was asked for"
+        if kernel != "python":
+            self._side, self.kernel_reason = kernels.side_support(valve_sys, plant_sys,
+                                                                  self.labels) \
+                if kernels.available() else (None, "numba is not installed "
+                                                   "(pip install 'pfpa_blocks[fast]')")
+        if kernel == "compiled" and self._side is None:
+            raise ValueError(f"kernel='compiled' cannot run this plant: {self.kernel_reason}")
+        self.kernel = "python" if self._side is None else "compiled"
+        self._tick = kernels.compiled(kernels.side_step) if self._side is not None else None
+        self._numbers = kernels.side_numbers(self._side) if self._side is not None else None
         self._ix, self._ip = self.labels.index("plant_x"), self.labels.index("plant_p")
         self.substeps, self.Ts = substeps, Ts
         self.t = 0.0
@@ -126,9 +153,13 @@ class PlantTicker:
         return float(self.s[self._ip])
 
     def advance(self, u: float, f_load: float = 0.0) -> None:
-        with np.errstate(all="ignore"):
-            self.s = rk4_tick(self._ev.rhs, self.t, self.s, np.array([u, f_load]), self.Ts,
-                              self.substeps)
+        if self._tick is not None:
+            self.s = self._tick(self.t, self.s, float(u), float(f_load), *self._numbers,
+                                self.Ts, self.substeps)
+        else:
+            with np.errstate(all="ignore"):
+                self.s = rk4_tick(self._ev.rhs, self.t, self.s, np.array([u, f_load]),
+                                  self.Ts, self.substeps)
         self.t += self.Ts
         if not np.all(np.isfinite(self.s)):
             raise FloatingPointError(f"plant state became non-finite at t={self.t:.4f} s")

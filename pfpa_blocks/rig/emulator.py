@@ -3,42 +3,42 @@
 
 The host side is the real :class:`~pfpa_blocks.rig.serial_rig.Rig`; only the far end of
 the wire differs. :class:`EmulatedFirmware` speaks the firmware's protocol
-(:mod:`pfpa_blocks.rig.protocol` frames, byte for byte) on the device end of an
-in-memory transport (:func:`~pfpa_blocks.rig.transport.memory_pair`), so every byte the
-host sends is encoded, decoded and CRC-checked exactly as with a board. Each emulated
-1 ms tick it does what the firmware does, in the firmware's order: sample the sensors,
+(:mod:`pfpa_blocks.rig.protocol` frames, byte for byte) on the device end of a
+:class:`~pfpa_blocks.rig.transport.LockstepTransport`, so every byte the host sends is
+encoded, decoded and CRC-checked exactly as with a board. Each emulated 1 ms tick
+(:meth:`EmulatedFirmware.step`) it does what the firmware does, in the firmware's
+order: take the bytes received since the last tick, sample the sensors,
 apply the safety limits, run one controller tick, drive the valve, send TELEMETRY, then
 one queued reply. The plant and the controller are the package's sampled-data loop
 (:mod:`pfpa_blocks.sim.sampled`, through :class:`SampledTickModel`); nothing physical is
 written here. The emulated valve takes the command as is (no PWM, no rounding to counts),
 so its TELEMETRY ``valve_counts`` is :data:`~pfpa_blocks.rig.valve_pwm.VALVE_COUNTS_NONE`.
 
-Time: ``speed=1.0`` paces the ticks at real time; ``speed=None`` (default) runs as fast
-as the computer allows (faster than real time). The host-heartbeat timeout is measured
-in *wall-clock* time in both cases (it detects a dead host, whatever the pace), less the
-pauses of the emulator's own loop longer than :data:`PAUSE_S`: the emulator shares its
-process with the host, so a pause of the whole process (a busy computer descheduling it)
-stops the host's heartbeat thread too and is not a dead host. A host that stops sending
-while the emulator keeps ticking still trips after ``hb_timeout``.
+Time is simulated, as the firmware counts it: in ticks. The host-heartbeat timeout
+counts the ticks since the last host frame (the firmware's ``hb_ms``: reset by a host
+frame, tripping at ``round(hb_timeout * 1000)``), and the host's
+:class:`~pfpa_blocks.rig.serial_rig.Rig` runs its heartbeat and deadlines on the link's
+simulated clock, advancing the twin one tick per read: the two go in lock-step, so a
+busy computer slows a run down but changes nothing in it, and the same plant, noise seed
+and commands give the same log, byte for byte, tick numbers included. ``speed=None``
+(default) runs as fast as the computer allows; ``speed=1.0`` paces the ticks at real
+time (a live demonstration), ``speed=s`` at s x real time. A host that stops sending
+heartbeats while the twin ticks (``Rig.heartbeat_enabled = False``) trips after
+``hb_timeout`` of simulated time, as on a board.
 """
 from __future__ import annotations
 
-import threading
-import time
 from collections import deque
 
 from . import protocol as P
 from ._sampled_adapter import SampledTickModel
 from .serial_rig import Rig, RunIncomplete
-from .transport import Transport, TransportClosed, memory_pair
+from .transport import LockstepTransport
 from .valve_pwm import VALVE_COUNTS_NONE
 
 __all__ = ["TickModel", "EmulatedFirmware", "SampledTickModel", "SimulatedRig"]
 
 _SAFE_U = -1.0
-#: A gap between two ticks of the emulator's loop longer than this [s] is a pause of the
-#: whole process (see the module docstring), not time the host had to send a heartbeat.
-PAUSE_S = 0.05
 _FLAG = {name: 1 << bit for name, bit in P.FLAGS.items()}
 _LATCHED = _FLAG["HB_TIMEOUT"] | _FLAG["OVERPRESSURE"] | _FLAG["POS_RANGE"] | _FLAG["OVERRUN"]
 
@@ -78,29 +78,20 @@ class TickModel:
 
 
 class EmulatedFirmware:
-    """The firmware's protocol and safety logic, in Python, on a device-side transport.
+    """The firmware's protocol and safety logic, in Python, one tick per :meth:`step`.
 
     Parameters
     ----------
-    transport : Transport
-        The device end of the link.
     model : TickModel
         Plant and controller (see :class:`SampledTickModel`).
-    speed : float or None
-        Pace [-]: ticks at ``speed`` times real time, or as fast as possible (None).
     protocol_version, firmware_version : optional
         What HELLO reports (tests use a wrong version to check the host refuses it).
     """
 
-    def __init__(self, transport: Transport, model: TickModel, speed: float | None = None,
-                 protocol_version: int = P.PROTOCOL_VERSION,
-                 firmware_version: tuple = P.FIRMWARE_VERSION, max_ticks: int | None = None):
-        if speed is not None and not (isinstance(speed, (int, float)) and 0 < speed <= 1000):
-            raise ValueError(f"speed={speed!r} is outside the allowed range: None (as fast as "
-                             "possible) or (0, 1000]")
-        self.transport, self.model, self.speed = transport, model, speed
+    def __init__(self, model: TickModel, protocol_version: int = P.PROTOCOL_VERSION,
+                 firmware_version: tuple = P.FIRMWARE_VERSION):
+        self.model = model
         self.protocol_version, self.firmware_version = protocol_version, firmware_version
-        self.max_ticks = max_ticks
         self.decoder = P.StreamDecoder()
         self.values = P.set_params_defaults()
         self.params_ok = False
@@ -111,8 +102,9 @@ class EmulatedFirmware:
         self.run_tick = 0               # the controller's k since START (TELEMETRY run_tick)
         self.tx_seq = 0
         self.replies: deque = deque()
-        self.last_host_frame = time.monotonic()
-        self._last_tick_wall = self.last_host_frame
+        self.hb_ms = 0                  # ticks since the last host frame (the firmware's)
+        self._host_frame_seen = False
+        self._errors_seen = 0
         self.last_x, self.last_p = model.measure()
         self.last_cx = model.position_code()
         self.valve_u = _SAFE_U
@@ -120,11 +112,7 @@ class EmulatedFirmware:
         self._rx_unknown_seen = False
         # LINK_STATUS: the counters the firmware keeps (its RX buffer cannot overflow here)
         self.link = {f.name: 0 for f in P.BY_NAME["LINK_STATUS"].fields}
-        self.failure: Exception | None = None   # why the emulated firmware stopped, if it failed
-        self._stop = threading.Event()
-        self._thread = threading.Thread(target=self._run, daemon=True, name="emulated-firmware")
         self._queue_hello(reset_cause=1)
-        self._thread.start()
 
     # -- frames ---------------------------------------------------------------------
     def _frame(self, name: str, values: dict) -> bytes:
@@ -156,7 +144,7 @@ class EmulatedFirmware:
         link["rx_frame_bytes"] += P.HEADER_LEN + len(fr.payload) + P.CRC_LEN
         msg = P.BY_TYPE.get(fr.type_id)
         if P.is_host_frame(fr.type_id, len(fr.payload)):   # a heartbeat, as the firmware's
-            self.last_host_frame = time.monotonic()
+            self._host_frame_seen = True
         else:
             self._rx_unknown_seen = True
             known = msg is not None and msg.direction == "host->fw"
@@ -232,12 +220,19 @@ class EmulatedFirmware:
             return ("POS_RANGE", "POS_RANGE", self._DETAIL["ABOVE_X_MAX"])
         return None
 
+    def step(self, data: bytes) -> bytes:
+        """One tick: take ``data`` (the bytes the host sent since the last tick), run the
+        tick, return the bytes it sends (TELEMETRY, an ERROR on a trip, one reply)."""
+        self.link["rx_bytes"] += len(data)
+        for fr in self.decoder.feed(data):
+            self._handle(fr)
+        e = self.decoder.crc_errors + self.decoder.length_errors
+        if e != self._errors_seen:
+            self._errors_seen, self._rx_error_seen = e, True
+        return self._tick()
+
     def _tick(self) -> bytes:
         v = self.values
-        now = time.monotonic()
-        if now - self._last_tick_wall > PAUSE_S:   # the process was paused, host included
-            self.last_host_frame += now - self._last_tick_wall
-        self._last_tick_wall = now
         x, p = self.model.measure()
         self.last_x, self.last_p, self.last_cx = x, p, self.model.position_code()
         if self._stop_pending:
@@ -248,14 +243,18 @@ class EmulatedFirmware:
             if not self._open_loop:         # open loop: no controller to reset
                 self.model.start(v)
             self.flags &= ~_LATCHED
-            self.last_host_frame = time.monotonic()
+            self.hb_ms = 0
             self.running = True
             self.run_tick = 0
+        if self._host_frame_seen:           # as the firmware: reset, else count (u16)
+            self._host_frame_seen, self.hb_ms = False, 0
+        elif self.hb_ms != 0xFFFF:
+            self.hb_ms += 1
         u, xd, extra = _SAFE_U, v["traj_offset"], 0
         trip, ran = None, False
         if self.running:
             trip = self._limit_trip()
-            if trip is None and time.monotonic() - self.last_host_frame >= v["hb_timeout"]:
+            if trip is None and self.hb_ms >= int(v["hb_timeout"] * 1000.0 + 0.5):
                 trip = ("HB_TIMEOUT", "HB_TIMEOUT", 0)
             if trip is None and self._open_loop:
                 u, ran = self.program.command(self.run_tick, 1.0 / P.TICK_HZ), True
@@ -297,55 +296,6 @@ class EmulatedFirmware:
         self.tick = (self.tick + 1) & 0xFFFFFFFF
         return out
 
-    def _run(self) -> None:
-        t0, k0 = None, 0
-        errs = 0
-        try:
-            while not self._stop.is_set():
-                try:
-                    data = self.transport.read(0.0)
-                except TransportClosed:
-                    return
-                self.link["rx_bytes"] += len(data)
-                for fr in self.decoder.feed(data):
-                    self._handle(fr)
-                e = self.decoder.crc_errors + self.decoder.length_errors
-                if e != errs:
-                    errs, self._rx_error_seen = e, True
-                self.transport.write(self._tick())
-                if self.max_ticks is not None and self.tick >= self.max_ticks:
-                    return
-                # pace: `speed` x real time; as fast as possible while running with
-                # speed=None, but idle ticks at real time (no flood of idle telemetry)
-                speed = self.speed if self.speed is not None else (None if self.running else 1.0)
-                if speed is None:
-                    t0 = None
-                    if self.tick % 20 == 0:
-                        time.sleep(0)  # let the host's threads run
-                else:
-                    now = time.monotonic()
-                    if t0 is None:
-                        t0, k0 = now, self.tick
-                    ahead = t0 + (self.tick - k0) * 1e-3 / speed - now
-                    if ahead > 0:
-                        time.sleep(ahead)
-                    elif ahead < -0.1:
-                        t0 = None   # fell behind (a busy machine): do not rush to catch up
-        except TransportClosed:
-            return
-        except Exception as exc:  # noqa: BLE001 - the model failed: the "board" goes away
-            self.failure = exc
-            self.transport.close()
-        finally:
-            self.running = False
-            self.valve_u = _SAFE_U
-
-    def close(self) -> None:
-        self._stop.set()
-        if self._thread is not threading.current_thread():
-            self._thread.join(timeout=2.0)
-
-
 class SimulatedRig(Rig):
     """An emulated rig with the same API as :class:`~pfpa_blocks.rig.Rig`.
 
@@ -378,32 +328,22 @@ class SimulatedRig(Rig):
                  protocol_version: int = P.PROTOCOL_VERSION,
                  firmware_version: tuple = P.FIRMWARE_VERSION, connect: bool = True,
                  **rig_kwargs):
-        host, device = memory_pair("sim")
+        link = LockstepTransport(lambda data: self.firmware.step(data), 1.0 / P.TICK_HZ,
+                                 speed, "sim")
         model = (SampledTickModel(plant=plant, sensor_suite=sensors, x0=x0, valve=valve,
                                   substeps=substeps) if model is None else model)
-        self.firmware = EmulatedFirmware(device, model, speed=speed,
-                                         protocol_version=protocol_version,
+        self.firmware = EmulatedFirmware(model, protocol_version=protocol_version,
                                          firmware_version=firmware_version)
-        transport = transport_wrapper(host) if transport_wrapper is not None else host
-        try:
-            super().__init__(port="sim", transport=transport, connect=connect, **rig_kwargs)
-        except BaseException:
-            device.close()
-            self.firmware.close()
-            raise
+        self.link = link
+        transport = transport_wrapper(link) if transport_wrapper is not None else link
+        super().__init__(port="sim", transport=transport, connect=connect, **rig_kwargs)
 
     def run(self, *args, **kwargs):
         try:
             return super().run(*args, **kwargs)
         except RunIncomplete as exc:
-            fail = self.firmware.failure
+            fail = self.link.failure
             if fail is None:
                 raise
             reason = f"the emulated plant/controller failed: {type(fail).__name__}: {fail}"
             raise RunIncomplete(f"{exc} -- {reason}", reason, exc.result, exc.log_path) from fail
-
-    def close(self, stop_first: bool = True) -> None:
-        try:
-            super().close(stop_first=stop_first)
-        finally:
-            self.firmware.close()

@@ -21,6 +21,16 @@ stops the controller, which puts the valve in its safe (vent) state.
 Threads: a *reader* thread owns the decoder and the log (so a slow notebook never
 delays a sample reaching the disk); a *heartbeat* thread sends HEARTBEAT every
 ``heartbeat_s``; the caller's thread sends commands and waits.
+
+Simulated time: on a transport with a ``clock`` (the emulated firmware's
+:class:`~pfpa_blocks.rig.transport.LockstepTransport`) there are no threads. Whenever the
+caller waits, the rig itself reads the link, one device tick per read, processes the
+frames, and sends its heartbeat every ``heartbeat_s`` of the *simulated* clock; every
+deadline (``timeout``, ``stall_s``, ``live_period_s``) is on that clock too. The host and
+the twin then advance in lock-step: the same commands give the same ticks, frames and
+log, whatever the computer's load. A wall-clock backstop (:data:`SIMULATED_BACKSTOP_S`)
+fails a wait whose simulated deadline does not come (a twin that stopped ticking) with a
+:class:`RigTimeout` saying so.
 """
 from __future__ import annotations
 
@@ -253,11 +263,16 @@ _LATCHED = ("HB_TIMEOUT", "OVERPRESSURE", "POS_RANGE", "OVERRUN")
 
 # --- the recorder of one run ---------------------------------------------------------------
 
+#: Wall-clock time [s] a wait on simulated time may take beyond its simulated deadline
+#: paced at the link's speed: past it the twin is not ticking (RigTimeout).
+SIMULATED_BACKSTOP_S = 30.0
+
+
 class _Recorder:
     """Collects the RUNNING telemetry of one run (reader-thread side)."""
 
     def __init__(self, n_samples: int, log: RunLog | None, valve_null: float,
-                 valve_span: float):
+                 valve_span: float, clock=time.monotonic):
         self.n_samples = n_samples
         self.log = log
         self.valve_null, self.valve_span = valve_null, valve_span
@@ -268,7 +283,8 @@ class _Recorder:
         self.tx_dropped = 0
         self.ended = None          # None while running; else "done" or a fault description
         self.event = threading.Event()
-        self.last_arrival = time.monotonic()
+        self.clock = clock
+        self.last_arrival = clock()
 
     def on_telemetry(self, seq: int, t: dict) -> None:
         if self.ended is not None:
@@ -312,7 +328,7 @@ class _Recorder:
                 applied_command(counts, self.valve_null, self.valve_span)
             self.log.append(seq, tick, ts, t["x"], t["p"], t["xd"], t["u"], counts, u_valve,
                             flags, t["isr_cycles"])
-        self.last_arrival = time.monotonic()
+        self.last_arrival = self.clock()
         if tick - self.tick0 + 1 >= self.n_samples:
             self.ended = "done"
             self.event.set()
@@ -380,6 +396,7 @@ class Rig:
         self._opened = False
         #: set False to stop sending heartbeats (tests the firmware's heartbeat timeout)
         self.heartbeat_enabled = True
+        self._next_heartbeat = 0.0     # simulated time: when the next heartbeat is due [s]
         if connect:
             self.open()
 
@@ -399,16 +416,29 @@ class Rig:
             self.port = port
         return SerialTransport(port, self.baud)
 
+    @property
+    def simulated(self) -> bool:
+        """True when the link runs on simulated time (see the module docstring)."""
+        return getattr(self._transport, "clock", None) is not None
+
+    def now(self) -> float:
+        """The rig's clock [s]: the link's simulated time, else ``time.monotonic()``."""
+        clock = getattr(self._transport, "clock", None)
+        return time.monotonic() if clock is None else clock
+
     def open(self) -> "Rig":
-        """Open the transport, start the reader and heartbeat threads, and handshake."""
+        """Open the transport, start the reader and heartbeat threads (none on simulated
+        time: the waits advance the link), and handshake."""
         if self._opened:
             return self
         if self._transport is None:
             self._transport = self._make_transport()
         self._opened = True
         self._stop.clear()
-        self._threads = [threading.Thread(target=self._reader, daemon=True, name="rig-reader"),
-                         threading.Thread(target=self._heartbeat, daemon=True, name="rig-heartbeat")]
+        self._threads = [] if self.simulated else [
+            threading.Thread(target=self._reader, daemon=True, name="rig-reader"),
+            threading.Thread(target=self._heartbeat, daemon=True, name="rig-heartbeat")]
+        self._next_heartbeat = self.now() + self.heartbeat_s
         for th in self._threads:
             th.start()
         try:
@@ -423,11 +453,11 @@ class Rig:
 
         Raises :class:`FirmwareVersionError` naming both versions, :class:`RigTimeout`.
         """
-        deadline = time.monotonic() + self.timeout
+        deadline = self.now() + self.timeout
         hello = None
         while hello is None:
             seq = self._send("HELLO_REQ")
-            left = deadline - time.monotonic()
+            left = deadline - self.now()
             if left <= 0:
                 break
             hello = self._wait_reply(lambda f: f.type_id == P.BY_NAME["HELLO"].type_id,
@@ -528,19 +558,60 @@ class Rig:
         if self._link_error is not None:
             raise LinkLost(f"{self.describe()}: link lost ({self._link_error})")
 
+    def _wait_for(self, ready, timeout: float):
+        """``ready()``'s first true value within ``timeout`` [s of :meth:`now`], or None.
+
+        With threads, ``ready`` is evaluated under ``self._cond`` each time the reader
+        notifies; on simulated time each evaluation is followed by one tick of the link
+        (:meth:`_step`), so the wait takes exactly the ticks it needs.
+        """
+        deadline = self.now() + timeout
+        if not self.simulated:
+            with self._cond:
+                while True:
+                    value = ready()
+                    if value:
+                        return value
+                    left = deadline - time.monotonic()
+                    if left <= 0:
+                        return None
+                    self._cond.wait(left)
+        speed = getattr(self._transport, "speed", None) or 0.0
+        wall_limit = time.monotonic() + SIMULATED_BACKSTOP_S + \
+            (timeout / speed if speed else 0.0)
+        while True:
+            value = ready()
+            if value:
+                return value
+            if self.now() >= deadline:
+                return None
+            if time.monotonic() > wall_limit:
+                raise RigTimeout(
+                    f"{self.describe()}: the link's simulated clock did not reach its "
+                    f"deadline ({timeout:g} s) within {SIMULATED_BACKSTOP_S:g} s of wall time "
+                    f"(at {self.now():.3f} s simulated): the twin is not ticking")
+            self._step()
+
+    def _step(self) -> None:
+        """Simulated time: one tick of the link (read and process what it sent), and the
+        heartbeat when it is due on the link's clock."""
+        if self._link_error is not None:
+            return
+        self._read_once()
+        if self._link_error is None and self.now() >= self._next_heartbeat:
+            self._next_heartbeat += self.heartbeat_s
+            if self.heartbeat_enabled:
+                self._send_heartbeat()
+
     def _wait_reply(self, match, timeout: float, seq=None):
-        deadline = time.monotonic() + timeout
-        with self._cond:
-            while True:
-                for i, fr in enumerate(self._replies):
-                    if match(fr):
-                        return self._replies.pop(i)
-                if self._link_error is not None:
-                    raise LinkLost(f"{self.describe()}: link lost ({self._link_error})")
-                left = deadline - time.monotonic()
-                if left <= 0:
-                    return None
-                self._cond.wait(left)
+        def ready():
+            for i, fr in enumerate(self._replies):
+                if match(fr):
+                    return self._replies.pop(i)
+            if self._link_error is not None:
+                raise LinkLost(f"{self.describe()}: link lost ({self._link_error})")
+            return None
+        return self._wait_for(ready, timeout)
 
     def _command(self, name: str, values: dict | None = None, timeout: float | None = None,
                  attempts: int = 3, ok_on_retry: tuple = ()) -> dict:
@@ -576,15 +647,12 @@ class Rig:
 
     def _wait_safe_valve(self, timeout: float) -> bool:
         safe = 1 << P.FLAGS["SAFE_VALVE"]
-        deadline = time.monotonic() + timeout
         n0 = self._telemetry_count
-        with self._cond:
-            while time.monotonic() < deadline:
-                t = self.last_telemetry
-                if t is not None and self._telemetry_count > n0 and t["flags"] & safe:
-                    return True
-                self._cond.wait(0.02)
-        return False
+
+        def ready():
+            t = self.last_telemetry
+            return t is not None and self._telemetry_count > n0 and bool(t["flags"] & safe)
+        return bool(self._wait_for(ready, timeout))
 
     # -- threads ------------------------------------------------------------------------
     def _reader(self) -> None:
@@ -599,75 +667,98 @@ class Rig:
                 rec.event.set()
 
     def _read_loop(self) -> None:
-        telemetry_id = P.BY_NAME["TELEMETRY"].type_id
-        error_id = P.BY_NAME["ERROR"].type_id
-        while not self._stop.is_set():
+        while not self._stop.is_set() and self._read_once():
+            pass
+
+    def _read_once(self) -> bool:
+        """Read the link once (up to 50 ms) and process what came; False once it closed."""
+        try:
+            data = self._transport.read(0.05)
+        except TransportClosed as exc:
+            if not self._stop.is_set():
+                self._link_error = exc
+            with self._cond:
+                self._cond.notify_all()
+            rec = self._recorder
+            if rec is not None:
+                rec.event.set()
+            return False
+        if data and not self.simulated:
+            self._process(data)
+        elif data:
             try:
-                data = self._transport.read(0.05)
-            except TransportClosed as exc:
-                if not self._stop.is_set():
-                    self._link_error = exc
-                with self._cond:
-                    self._cond.notify_all()
+                self._process(data)
+            except Exception as exc:  # noqa: BLE001 - as the reader thread reports it
+                self._link_error = RigError(f"processing the link's data failed: "
+                                            f"{type(exc).__name__}: {exc}")
                 rec = self._recorder
                 if rec is not None:
                     rec.event.set()
-                return
-            if not data:
+                return False
+        return True
+
+    def _process(self, data: bytes) -> None:
+        """Decode bytes from the link: telemetry to the recorder, errors, replies."""
+        telemetry_id = P.BY_NAME["TELEMETRY"].type_id
+        error_id = P.BY_NAME["ERROR"].type_id
+        frames = self._decoder.feed(data)
+        d = self._decoder
+        self.stats.crc_errors, self.stats.length_errors = d.crc_errors, d.length_errors
+        self.stats.discarded_bytes = d.discarded
+        rec = self._recorder
+        notify = False
+        for fr in frames:
+            if fr.type_id < 0x80:
+                self.stats.protocol_errors += 1   # a host->fw type coming back: not ours
                 continue
-            frames = self._decoder.feed(data)
-            d = self._decoder
-            self.stats.crc_errors, self.stats.length_errors = d.crc_errors, d.length_errors
-            self.stats.discarded_bytes = d.discarded
-            rec = self._recorder
-            notify = False
-            for fr in frames:
-                if fr.type_id < 0x80:
-                    self.stats.protocol_errors += 1   # a host->fw type coming back: not ours
-                    continue
-                gap = 0
-                if self._rx_seq is not None:
-                    gap = (fr.seq - self._rx_seq - 1) & 0xFFFF
-                    self.stats.seq_gaps += gap
-                self._rx_seq = fr.seq
-                try:
-                    fields = fr.fields()
-                except P.ProtocolError:
-                    self.stats.protocol_errors += 1
-                    continue
-                if fr.type_id == telemetry_id:
-                    self.last_telemetry = fields
-                    self._telemetry_count += 1
-                    if rec is not None:
-                        rec.on_telemetry(fr.seq, fields)
-                    notify = True
-                elif fr.type_id == error_id:
-                    err = {"code": _ERROR_NAMES.get(fields["code"], fields["code"]),
-                           "detail": fields["detail"], "tick": fields["tick"]}
-                    self.errors.append(err)
-                    self.stats.fw_errors.append(err)
-                else:
-                    with self._cond:
-                        self._replies.append(fr)
-                        del self._replies[:-64]
-                    notify = True
-            if rec is not None and rec.log is not None:
-                rec.log.flush()
-            if notify:
+            gap = 0
+            if self._rx_seq is not None:
+                gap = (fr.seq - self._rx_seq - 1) & 0xFFFF
+                self.stats.seq_gaps += gap
+            self._rx_seq = fr.seq
+            try:
+                fields = fr.fields()
+            except P.ProtocolError:
+                self.stats.protocol_errors += 1
+                continue
+            if fr.type_id == telemetry_id:
+                self.last_telemetry = fields
+                self._telemetry_count += 1
+                if rec is not None:
+                    rec.on_telemetry(fr.seq, fields)
+                notify = True
+            elif fr.type_id == error_id:
+                err = {"code": _ERROR_NAMES.get(fields["code"], fields["code"]),
+                       "detail": fields["detail"], "tick": fields["tick"]}
+                self.errors.append(err)
+                self.stats.fw_errors.append(err)
+            else:
                 with self._cond:
-                    self._cond.notify_all()
+                    self._replies.append(fr)
+                    del self._replies[:-64]
+                notify = True
+        if rec is not None and rec.log is not None:
+            rec.log.flush()
+        if notify:
+            with self._cond:
+                self._cond.notify_all()
 
     def _heartbeat(self) -> None:
-        t0 = time.monotonic()
         while not self._stop.wait(self.heartbeat_s):
             if self._link_error is not None:
                 return
             if not self.heartbeat_enabled:
                 continue
-            try:
-                self._send("HEARTBEAT", {"host_ms": int((time.monotonic() - t0) * 1000) & 0xFFFFFFFF})
-            except (LinkLost, RigError):
+            if not self._send_heartbeat():
                 return
+
+    def _send_heartbeat(self) -> bool:
+        """Send one HEARTBEAT (``host_ms``: the rig's clock); False if the link is gone."""
+        try:
+            self._send("HEARTBEAT", {"host_ms": int(self.now() * 1000) & 0xFFFFFFFF})
+        except (LinkLost, RigError):
+            return False
+        return True
 
     # -- commands -----------------------------------------------------------------------
     def set_params(self, values: dict | None = None, check: bool = True) -> dict:
@@ -747,15 +838,16 @@ class Rig:
     def read_telemetry(self, timeout: float = 1.0) -> dict:
         """The next telemetry frame's fields (waits up to ``timeout``)."""
         n0 = self._telemetry_count
-        deadline = time.monotonic() + timeout
-        with self._cond:
-            while self._telemetry_count == n0:
-                self._check_link()
-                left = deadline - time.monotonic()
-                if left <= 0:
-                    raise RigTimeout(f"no telemetry from {self.describe()} within {timeout:g} s")
-                self._cond.wait(left)
-            return dict(self.last_telemetry)
+
+        def ready():
+            if self._telemetry_count != n0:
+                return dict(self.last_telemetry)
+            self._check_link()
+            return None
+        t = self._wait_for(ready, timeout)
+        if t is None:
+            raise RigTimeout(f"no telemetry from {self.describe()} within {timeout:g} s")
+        return t
 
     # -- experiments --------------------------------------------------------------------
     def run(self, controller="pidsmc", trajectory=None, duration: float = 10.0, *, gains=None,
@@ -802,7 +894,7 @@ class Rig:
                                         dict(gains=gains, plant=plant, filt=filt, **overrides))
         header.update(samples_expected=n_samples, **(meta or {}))
         log = RunLog(out, header) if out is not None else None
-        rec = _Recorder(n_samples, log, values["valve_null"], values["valve_span"])
+        rec = _Recorder(n_samples, log, values["valve_null"], values["valve_span"], self.now)
         stats0 = LinkStats(**{k: getattr(self.stats, k) for k in
                               ("seq_gaps", "crc_errors", "length_errors", "discarded_bytes",
                                "protocol_errors")})
@@ -841,10 +933,10 @@ class Rig:
     def _await_run(self, rec, values, header, live, live_period_s: float) -> str | None:
         """Wait for the run's last sample, feeding ``live`` every ``live_period_s`` [s];
         the reason it ended early (a stall, a lost link, a firmware trip), None if not."""
-        rec.last_arrival = time.monotonic()
-        next_live = time.monotonic() + live_period_s
-        while not rec.event.wait(0.02):
-            now = time.monotonic()
+        rec.last_arrival = self.now()
+        next_live = self.now() + live_period_s
+        while not self._wait_for(rec.event.is_set, 0.02):
+            now = self.now()
             if self._link_error is not None:
                 break
             if now - rec.last_arrival > self.stall_s:

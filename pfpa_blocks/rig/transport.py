@@ -13,6 +13,11 @@ care whether it talks to a board, to the emulator, or to the firmware in simavr:
     nothing is left to read;
 ``close()``
     idempotent.
+
+A transport that runs its far end on simulated time (:class:`LockstepTransport`, the
+emulated firmware) also has ``clock`` (its simulated time [s]); a
+:class:`~pfpa_blocks.rig.serial_rig.Rig` on such a transport keeps its deadlines and its
+heartbeat on that clock and advances the far end itself, one tick per ``read``.
 """
 from __future__ import annotations
 
@@ -174,6 +179,98 @@ def memory_pair(name: str = "memory") -> tuple[MemoryTransport, MemoryTransport]
             MemoryTransport(a_to_b, b_to_a, f"{name}:device"))
 
 
+class LockstepTransport(Transport):
+    """The host end of a link to a device that runs on simulated time, one tick per read.
+
+    ``read`` hands the device the bytes written since the last read (they arrive before
+    its next tick, as bytes received during a millisecond reach the firmware before its
+    next tick), runs that one tick and returns what the tick sent: tick k+1 runs only
+    once the host has read tick k, so the host and the device advance in lock-step and a
+    run is the same, byte for byte, however busy the computer is. ``timeout`` is not
+    waited: one read is one tick of simulated time (:attr:`clock`).
+
+    Parameters
+    ----------
+    step : callable
+        ``step(host_bytes) -> device_bytes``: one device tick (e.g.
+        :meth:`pfpa_blocks.rig.emulator.EmulatedFirmware.step`). An exception from it
+        closes the link; :attr:`failure` keeps it and the next read raises
+        :class:`TransportClosed` naming it.
+    tick_s : float
+        Simulated time of one tick [s] (the firmware's 1 ms).
+    speed : float or None
+        None: as fast as the computer allows; a number in (0, 1000]: ticks paced at
+        ``speed`` x real time (a live demonstration), never faster.
+    name : str
+        For messages.
+    """
+
+    def __init__(self, step, tick_s: float = 1e-3, speed: float | None = None,
+                 name: str = "lockstep"):
+        if speed is not None and not (isinstance(speed, (int, float)) and 0 < speed <= 1000):
+            raise ValueError(f"speed={speed!r} is outside the allowed range: None (as fast as "
+                             "possible) or (0, 1000]")
+        self._step, self.tick_s, self.speed, self.name = step, float(tick_s), speed, name
+        self._to_device = bytearray()
+        self.ticks = 0
+        self.failure: BaseException | None = None
+        self._closed = False
+        self._pace0: tuple[float, int] | None = None
+
+    @property
+    def clock(self) -> float:
+        """Simulated time [s]: ticks run so far times the tick."""
+        return self.ticks * self.tick_s
+
+    def write(self, data: bytes) -> None:
+        if self._closed:
+            raise TransportClosed(self._why_closed())
+        self._to_device += data
+
+    def read(self, timeout: float = 0.1) -> bytes:
+        if self._closed:
+            raise TransportClosed(self._why_closed())
+        data = bytes(self._to_device)
+        self._to_device.clear()
+        try:
+            out = self._step(data)
+        except Exception as exc:  # noqa: BLE001 - the device failed: the "board" goes away
+            self.failure = exc
+            self._closed = True
+            raise TransportClosed(self._why_closed()) from exc
+        self.ticks += 1
+        if self.speed is not None:
+            self._pace()
+        return out
+
+    def _pace(self) -> None:
+        """Sleep so that tick n ends no earlier than n ticks / speed after pacing began;
+        after falling behind by more than 0.1 s (a busy computer) pace afresh rather
+        than rush to catch up."""
+        now = time.monotonic()
+        if self._pace0 is None:
+            self._pace0 = (now, self.ticks)
+        t0, k0 = self._pace0
+        ahead = t0 + (self.ticks - k0) * self.tick_s / self.speed - now
+        if ahead > 0:
+            time.sleep(ahead)
+        elif ahead < -0.1:
+            self._pace0 = None
+
+    def _why_closed(self) -> str:
+        if self.failure is not None:
+            return (f"{self.name}: the device failed at tick {self.ticks}: "
+                    f"{type(self.failure).__name__}: {self.failure}")
+        return f"{self.name} is closed"
+
+    def close(self) -> None:
+        self._closed = True
+
+    @property
+    def closed(self) -> bool:
+        return self._closed
+
+
 class FaultyTransport(Transport):
     """Wraps a transport and damages what is *read* through it, reproducibly.
 
@@ -228,7 +325,8 @@ class FaultyTransport(Transport):
 
     def read(self, timeout: float = 0.1) -> bytes:
         if self.stall_after is not None and self._received >= self.stall_after:
-            time.sleep(timeout)
+            if getattr(self.inner, "clock", None) is None:   # simulated time is not waited
+                time.sleep(timeout)
             try:
                 self.inner.read(0.0)  # keep draining, deliver nothing
             except TransportClosed:
@@ -257,6 +355,11 @@ class FaultyTransport(Transport):
             if not out:
                 raise TransportClosed(f"{self.name}: closed after {self.close_after} bytes")
         return bytes(out)
+
+    @property
+    def clock(self):
+        """The inner transport's simulated time [s], or None (wall-clock time)."""
+        return getattr(self.inner, "clock", None)
 
     def close(self) -> None:
         self.inner.close()

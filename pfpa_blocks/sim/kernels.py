@@ -43,7 +43,7 @@ from ..model.physics import acceleration, plant_derivatives, valve_mass_flow
 from ..model.valve import deadband_opening, spool_rate
 
 __all__ = ["available", "compiled", "as_record", "sampled_support", "SampledKernel",
-           "side_rhs", "valve_flow", "sampled_loop"]
+           "side_rhs", "side_tick", "side_support", "valve_flow", "sampled_loop"]
 
 _PACKAGE = __name__.split(".")[0]  # "pfpa_blocks": every module of the package
 
@@ -245,6 +245,28 @@ def side_rhs(t, s, ext):
 side_tick = rk4_integrator(side_rhs)
 
 
+def side_step(t, s, u, f_load, P, kinds, Ts, substeps):
+    """:data:`side_tick` with its constants laid flat, to be called from Python (a float
+    array enters compiled code in ~0.3 us, the records of ``side`` in tens of us).
+
+    ``P`` is :func:`side_numbers` (the valve's plant record, the plant's, tau [s], dead
+    band [-]), ``kinds`` the integers ``(valve_kind, i_spool, ix, iv, ip)``.
+    """
+    side = (plant_from(P, 0), plant_from(P, PLANT_SIZE), int(kinds[0]), P[2 * PLANT_SIZE],
+            P[2 * PLANT_SIZE + 1], int(kinds[1]), int(kinds[2]), int(kinds[3]), int(kinds[4]))
+    valve_plant, plant, valve_kind, tau, deadband, i_spool, ix, iv, ip = side
+    return side_tick(t, s, (u, f_load, valve_plant, plant, valve_kind, tau, deadband,
+                            i_spool, ix, iv, ip), Ts, substeps)
+
+
+def side_numbers(side):
+    """``(P, kinds)`` of :func:`side_step` for the constants ``side`` of
+    :func:`side_support`."""
+    valve_plant, plant, valve_kind, tau, deadband, i_spool, ix, iv, ip = side
+    P = np.array(flat(valve_plant) + flat(plant) + [tau, deadband], dtype=float)
+    return P, np.array([valve_kind, i_spool, ix, iv, ip], dtype=np.int64)
+
+
 def sampled_loop(S, log, s, x0, T, fl, R, W, Ts, substeps, delay, sensing, estimator,
                  est_gains, law, model, smc_gains, pid_gains, b, a, order, post, side):
     """The sampled-data loop of :func:`pfpa_blocks.sim.sampled.simulate_sampled`, on numbers.
@@ -411,23 +433,13 @@ def sampled_support(ctrl, suite, valve_sys, plant_sys, state_labels, integrator:
     if est is not None and type(est) not in ESTIMATOR_KINDS:
         return None, (f"the estimator {type(est).__name__} is not compiled; compiled: "
                       f"{sorted(c.__name__ for c in ESTIMATOR_KINDS)} or none")
-    plant = plant_sys.params.get("plant")
-    valve_plant = valve_sys.params.get("plant")
-    dyn = valve_sys.params.get("valve_dynamics")
-    if not isinstance(plant, PlantParams) or not isinstance(valve_plant, PlantParams):
-        return None, "the valve or plant block carries no PlantParams under 'plant'"
+    side, why = side_support(valve_sys, plant_sys, state_labels)
+    if side is None:
+        return None, why
+    plant = plant_sys.params["plant"]
     sensing = _sensing(suite, plant.p_atm)
     if isinstance(sensing, str):
         return None, sensing
-    labels = [lbl.replace(".", "_") for lbl in state_labels]
-    ix, iv, ip = (labels.index(f"plant_{q}") for q in ("x", "v", "p"))
-    if dyn is None:
-        valve_kind, tau, deadband, i_spool = IDEAL_VALVE, 0.0, 0.0, 0
-    elif dyn.tau > 0:
-        valve_kind, tau, deadband = SPOOL_VALVE, float(dyn.tau), float(dyn.deadband)
-        i_spool = labels.index("valve_spool")
-    else:
-        valve_kind, tau, deadband, i_spool = DEADBAND_VALVE, 0.0, float(dyn.deadband), 0
     gains = ctrl.chain.law.gains
     kind = LAW_KINDS[type(law)]
     est_gains = tuple(float(g) for g in ctrl.alphas)[:3] if est is not None else ()
@@ -445,6 +457,28 @@ def sampled_support(ctrl, suite, valve_sys, plant_sys, state_labels, integrator:
         a=np.asarray(ctrl.a if order else (1.0, 0.0), dtype=float),
         order=order,
         post=(post is not None,) + (tuple(float(g) for g in post) if post else (0.0, 0.0)),
-        side=(as_record(valve_plant, PlantRecord), as_record(plant, PlantRecord),
-              valve_kind, tau, deadband, i_spool, ix, iv, ip))
+        side=side)
     return kernel, None
+
+
+def side_support(valve_sys, plant_sys, state_labels):
+    """``(side, None)``: the constants of :func:`side_rhs` after the command and the load
+    (``(valve_plant, plant, valve_kind, tau, deadband, i_spool, ix, iv, ip)``) for the
+    package's valve and plant blocks with the plant side's ``state_labels``; or
+    ``(None, reason)`` when a block is not one the compiled side tick has."""
+    plant = plant_sys.params.get("plant")
+    valve_plant = valve_sys.params.get("plant")
+    dyn = valve_sys.params.get("valve_dynamics")
+    if not isinstance(plant, PlantParams) or not isinstance(valve_plant, PlantParams):
+        return None, "the valve or plant block carries no PlantParams under 'plant'"
+    labels = [lbl.replace(".", "_") for lbl in state_labels]
+    ix, iv, ip = (labels.index(f"plant_{q}") for q in ("x", "v", "p"))
+    if dyn is None:
+        valve_kind, tau, deadband, i_spool = IDEAL_VALVE, 0.0, 0.0, 0
+    elif dyn.tau > 0:
+        valve_kind, tau, deadband = SPOOL_VALVE, float(dyn.tau), float(dyn.deadband)
+        i_spool = labels.index("valve_spool")
+    else:
+        valve_kind, tau, deadband, i_spool = DEADBAND_VALVE, 0.0, float(dyn.deadband), 0
+    return (as_record(valve_plant, PlantRecord), as_record(plant, PlantRecord), valve_kind,
+            tau, deadband, i_spool, ix, iv, ip), None

@@ -6,6 +6,7 @@ from __future__ import annotations
 from dataclasses import dataclass
 from dataclasses import field
 import dataclasses
+import functools
 import struct
 
 from ...model.sensors import ADC, Potentiometer
@@ -63,8 +64,9 @@ class Message:
     doc: str
     fields: tuple = field(default_factory=tuple)
 
-    @property
+    @functools.cached_property
     def struct(self) -> struct.Struct:
+        # cached: the emulated rig packs and unpacks one TELEMETRY frame per tick
         return struct.Struct("<" + "".join(f.fmt for f in self.fields))
 
     @property
