@@ -9,7 +9,7 @@ LABS_STAMP := $(VENV)/.labs-stamp
 export MPLBACKEND := Agg
 export NO_MKDOCS_2_WARNING := 1
 
-.PHONY: demo test labs venv system-deps firmware docs docs-serve clean
+.PHONY: demo test check labs venv system-deps firmware docs docs-serve clean
 
 venv: $(STAMP)
 
@@ -26,18 +26,20 @@ demo: venv
 system-deps:
 	bash scripts/install-system-deps.sh
 
-## test: the whole suite (physics, controllers, firmware in simavr, notebooks, docs): the
-## tests that do not depend on wall-clock time on one pytest-xdist worker per core
-## (TEST_WORKERS=0: in this process), then the wall_clock ones alone (tests/conftest.py);
-## both phases run, and either failing fails make test. PYTEST_ARGS: more pytest options.
+## test: every unit, contract, parity and emulated-rig test (and the firmware in simavr),
+## on one pytest-xdist worker per core (TEST_WORKERS=0: in this process); the slow
+## acceptance runs are `make check` (tests/conftest.py). PYTEST_ARGS: more pytest options.
 TEST_WORKERS ?= auto
 PYTEST_ARGS ?=
+PYTEST := $(BIN)/python -m pytest -n $(TEST_WORKERS) --dist loadgroup --durations=20
 test: venv system-deps
-	$(BIN)/python -m pytest -n $(TEST_WORKERS) --dist loadgroup -m "not wall_clock" $(PYTEST_ARGS); \
-	parallel=$$?; \
-	$(BIN)/python -m pytest -p no:xdist -m wall_clock $(PYTEST_ARGS); \
-	wall_clock=$$?; \
-	[ $$parallel -eq 0 ] && [ $$wall_clock -eq 0 ]
+	$(PYTEST) -m "not acceptance" $(PYTEST_ARGS)
+
+## check: the slow acceptance runs: the notebooks executed once, the docs build on those
+## executed notebooks, the site in Chromium, the firmware-in-the-loop runs, the
+## identification runs
+check: venv system-deps
+	$(PYTEST) -m acceptance $(PYTEST_ARGS)
 
 ## labs: install the labs extra (JupyterLab) and start it on labs/
 labs: $(LABS_STAMP)

@@ -5,11 +5,17 @@ Tests that need a system toolchain (avr-gcc, simavr, chromium) call
 (``CI=true``, set by the runner) or with ``PFPA_REQUIRE_TOOLCHAIN=1`` a missing tool is
 a failure, so CI can never pass by skipping.
 
-``make test`` runs the suite in two phases: every test not marked ``wall_clock`` on every
-core (pytest-xdist, ``--dist loadgroup``; the modules of :data:`WORKER_GROUPS` each in
-one worker), then the ``wall_clock`` tests (:data:`WALL_CLOCK`) in one process. Each
-module keeps to one worker: its module-scoped fixtures (a simulation, a firmware run)
-are then computed once, not once per worker.
+Two tiers (docs/contributing.md): ``make test`` runs every test not marked
+``acceptance`` (units, contracts, parity, the emulated rig, the firmware in simavr) on
+every core (pytest-xdist, ``--dist loadgroup``: each module keeps to one worker, so its
+module-scoped fixtures run once, and the modules of :data:`WORKER_GROUPS` share one);
+``make check`` runs the ``acceptance`` tests (:data:`ACCEPTANCE`: the notebooks, the
+docs build and the site in Chromium, the firmware-in-the-loop runs, the identification
+runs). ``wall_clock`` (:data:`WALL_CLOCK`) marks the few tests whose subject is wall-time
+behaviour (the host's heartbeat thread and deadlines on a real link, a board on a real
+serial port); it is a label, not a phase: the emulated rig runs on simulated time and
+the FIL is gated on the host in simulated time (rig/fil.py), so no test needs a quiet
+machine.
 """
 import os
 import shutil
@@ -31,19 +37,46 @@ WORKER_GROUPS = {
     "executed-labs": ("test_docs", "test_labs", "test_site_browser"),
 }
 _GROUP_OF = {module: group for group, modules in WORKER_GROUPS.items() for module in modules}
-#: Tests (``module`` or ``module::function``) whose outcome depends on wall-clock time:
-#: they run the emulated rig or the FIL, whose firmware stops a run when no host frame
-#: came for ``hb_timeout`` (0.25 s) of wall time, and a host starved of CPU misses it
-#: (measured: HB_TIMEOUT in FIL and emulator runs beside a second pytest-xdist worker at
-#: load 6-7 on 2 cores). Labs 05 and 08 run the emulated rig.
-WALL_CLOCK = ("test_identify_rig", "test_rig_cli", "test_rig_experiments", "test_rig_faults",
-              "test_rig_fil", "test_rig_log", "test_rig_open_loop",
-              "test_benchmarks_run::test_bench_rig_runs_and_reports_every_quantity",
-              "test_docs", "test_labs", "test_site_browser")
+#: The slow acceptance runs of ``make check`` (``module``, ``module::function`` or
+#: ``module::function[param``): the notebooks executed once, the docs build on them and
+#: the site in Chromium; the firmware-in-the-loop runs; the identification runs.
+ACCEPTANCE = ("test_labs", "test_docs", "test_site_browser",
+              "test_rig_fil::test_fil_logs_one_sample_per_millisecond_without_gaps",
+              "test_rig_fil::test_fil_ran_the_real_firmware",
+              "test_rig_fil::test_fil_is_the_host_built_tick_in_the_contracts_loop",
+              "test_rig_fil::test_fil_tracking_agrees_with_the_sampled_data_simulation",
+              "test_rig_experiments::*[fil",
+              "test_rig_cli::test_rig_run_on_the_firmware_in_the_loop",
+              "test_rig_open_loop::test_a_square_wave_through_the_firmware_in_the_loop",
+              "test_identify_rig::test_the_identification_writes_its_file_through_the_writer",
+              "test_identify_rig::test_identified_model_tracks_like_the_true_plant_on_the_emulator",
+              "test_identify_rig::test_fil_runs_the_firmware_built_from_the_identified_file",
+              "test_identify_rig::test_identify_rig_on_the_emulated_rig_meets_the_acceptance",
+              "test_identify_rig::test_identify_rig_on_fil_through_the_real_firmware_meets_the_acceptance",
+              "test_identify_rig::test_two_emulated_identifications_of_one_plant_and_seed_are_identical")
+#: Tests of wall-time behaviour (at most 10, tests/test_suite_phases.py): a board on a
+#: real serial port, the host's heartbeat thread and deadlines on a wall-clock link.
+WALL_CLOCK = ("test_rig_experiments::*[board",
+              "test_rig_faults::test_on_a_wall_clock_link_the_heartbeat_thread_beats_and_a_silent_device_times_out")
+
+
+def _matches(item, entries) -> bool:
+    module, name = item.path.stem, item.name
+    for entry in entries:
+        mod, _, test = entry.partition("::")
+        if mod != module:
+            continue
+        if not test or test == item.originalname:
+            return True
+        if test.startswith("*[") and f"[{test[2:]}" in name:
+            return True
+    return False
 
 
 def pytest_configure(config):
-    config.addinivalue_line("markers", "wall_clock: depends on wall-clock time "
+    config.addinivalue_line("markers", "acceptance: a slow acceptance run of make check "
+                                       "(conftest.ACCEPTANCE)")
+    config.addinivalue_line("markers", "wall_clock: a test of wall-time behaviour "
                                        "(conftest.WALL_CLOCK)")
     # pytest-xdist registers it only where it runs (not under -p no:xdist)
     config.addinivalue_line("markers", "xdist_group(name): the tests share one worker")
@@ -51,11 +84,14 @@ def pytest_configure(config):
 
 def pytest_collection_modifyitems(items):
     """Put each test in its module's ``--dist loadgroup`` group (or its
-    :data:`WORKER_GROUPS` group), and mark those of :data:`WALL_CLOCK` ``wall_clock``."""
+    :data:`WORKER_GROUPS` group); mark those of :data:`ACCEPTANCE` ``acceptance`` and
+    those of :data:`WALL_CLOCK` ``wall_clock``."""
     for item in items:
         module = item.path.stem
         item.add_marker(pytest.mark.xdist_group(_GROUP_OF.get(module, module)))
-        if module in WALL_CLOCK or f"{module}::{item.originalname}" in WALL_CLOCK:
+        if _matches(item, ACCEPTANCE):
+            item.add_marker(pytest.mark.acceptance)
+        if _matches(item, WALL_CLOCK):
             item.add_marker(pytest.mark.wall_clock)
 
 

@@ -122,9 +122,22 @@ def _assert_accepted(truth, res, intervals=True):
         assert v["fit_identified"] >= 90.0, v
 
 
+@pytest.fixture(scope="module")
+def on_sim(tmp_path_factory):
+    """seed -> (truth, result, log directory) of one identification on the emulated rig."""
+    done = {}
+
+    def run(seed):
+        if seed not in done:
+            out = tmp_path_factory.mktemp(f"on_sim_{seed}")
+            done[seed] = (*_on_sim(seed, out=out), out)
+        return done[seed]
+    return run
+
+
 @pytest.mark.parametrize("seed", RIG_SEEDS)
-def test_identify_rig_on_the_emulated_rig_meets_the_acceptance(seed, tmp_path):
-    truth, res = _on_sim(seed, out=tmp_path)
+def test_identify_rig_on_the_emulated_rig_meets_the_acceptance(seed, on_sim):
+    truth, res, tmp_path = on_sim(seed)
     _assert_accepted(truth, res)
     # one log per standard experiment, each a rig log with its role and program
     for name, spec in STANDARD_EXPERIMENTS.items():
@@ -133,6 +146,19 @@ def test_identify_rig_on_the_emulated_rig_meets_the_acceptance(seed, tmp_path):
         n = len(cols["u"])
         # the command the rig generated (float32 on the wire) is the program's
         assert np.max(np.abs(cols["u"] - spec.program.commands(n))) < 1e-6
+
+
+def test_two_emulated_identifications_of_one_plant_and_seed_are_identical(on_sim, tmp_path):
+    # the twin runs on simulated time: the same plant, noise seed and programs give the
+    # same logs, byte for byte, and so the same fit, whatever the machine's load
+    seed = RIG_SEEDS[0]
+    _, first, first_dir = on_sim(seed)
+    _, again = _on_sim(seed, out=tmp_path)
+    for name in STANDARD_EXPERIMENTS:
+        assert (tmp_path / f"{name}.csv").read_bytes() == \
+            (first_dir / f"{name}.csv").read_bytes(), name
+    assert {k: (e.value, e.se) for k, e in again.estimates.items()} == \
+        {k: (e.value, e.se) for k, e in first.estimates.items()}
 
 
 def test_identify_rig_refuses_a_program_that_leaves_the_stroke_before_start():

@@ -138,11 +138,22 @@ def test_wrong_protocol_version_is_refused_naming_both_versions(theirs):
     assert "make -C firmware upload PORT=" in msg
 
 
-def test_silent_device_times_out_with_advice():
+def test_on_a_wall_clock_link_the_heartbeat_thread_beats_and_a_silent_device_times_out():
+    # a link without a simulated clock (a board's serial port): the host's threads and
+    # its deadlines run on wall time. A device that never answers: the handshake gives
+    # up after `timeout` with advice, and meanwhile the heartbeat thread has sent a
+    # HEARTBEAT every heartbeat_s, each stamped with the host's clock
     host, device = memory_pair()
+    t0 = time.monotonic()
     with pytest.raises(RigTimeout) as exc:
-        Rig(transport=host, timeout=0.3)
+        Rig(transport=host, timeout=0.5, heartbeat_s=0.05)
+    waited = time.monotonic() - t0
     assert "HELLO" in str(exc.value)
+    assert waited >= 0.5
+    frames = P.StreamDecoder().feed(device.read(0.0))
+    beats = [f.fields()["host_ms"] for f in frames if f.type_id == P.BY_NAME["HEARTBEAT"].type_id]
+    assert len(beats) >= 2, beats               # a beat every 50 ms of the 0.5 s
+    assert beats == sorted(beats) and beats[-1] - beats[0] >= 50, beats
     device.close()
 
 

@@ -1,8 +1,8 @@
 /* pfpa_fil.c -- firmware in the loop: the real pfpa_rig ELF in simavr, its UART0 on a
  * pseudo-terminal, its ADC inputs and valve output exchanged with a plant process.
  *
- *   pfpa_fil --elf ../build/pfpa_rig.elf [--speed 1.0] [--link /tmp/pfpa-fil]
- *            [--static ADC0_CODE ADC1_CODE]
+ *   pfpa_fil --elf ../build/pfpa_rig.elf [--speed 0] [--gate-ms 100] [--silent-ms 2000]
+ *            [--link /tmp/pfpa-fil] [--static ADC0_CODE ADC1_CODE]
  *
  * On start it prints one text line on stdout, "PTY /dev/pts/N\n", then:
  *
@@ -16,9 +16,15 @@
  *   10-bit ADC codes a real ATmega2560 would convert on A0 (position) and A1 (pressure)
  *   during the next millisecond. The plant process owns the physics and the sensor
  *   models (pfpa_blocks); this file only moves numbers.
- * - --speed S throttles simulated time to S x wall-clock time (default 1.0, so the
- *   firmware's 250 ms heartbeat timeout means 250 ms of the host's time); 0 runs
- *   unthrottled.
+ * - --speed S throttles simulated time to S x wall-clock time; 0 (default) runs
+ *   unthrottled, as fast as simavr and the plant process go.
+ * - --gate-ms G (default 100; 0: no gate) gates simulated time on the host: once G
+ *   simulated ms have passed since the last byte from the host, the simulation waits
+ *   (in wall time) for the host's next byte, so a live host, however slow or busy, is
+ *   never more than G simulated ms silent to the firmware (G below its 250 ms heartbeat
+ *   timeout). A host silent for --silent-ms M of wall time (default 2000) is taken to
+ *   be gone: the gate opens until its next byte, simulated time runs on, and the
+ *   firmware's heartbeat timeout trips in simulated time as on a bench.
  *
  * Exits when the plant process closes its pipe or says quit, on SIGTERM/SIGINT, or
  * when the simulated CPU stops. Statistics go to stderr at exit.
@@ -26,6 +32,7 @@
 #define _GNU_SOURCE
 #include <errno.h>
 #include <fcntl.h>
+#include <poll.h>
 #include <signal.h>
 #include <stdint.h>
 #include <stdio.h>
@@ -54,7 +61,10 @@ static avr_t *avr;
 static int pty_master = -1, pty_slave = -1;
 static int plant_mode = 1;
 static uint16_t static_code[2];
-static double speed = 1.0;
+static double speed = 0.0;
+static uint32_t gate_ms = 100, silent_wall_ms = 2000;
+static uint64_t last_host_ms, gate_waits, gate_opened;
+static int gate_open;               /* the host was silent for silent_wall_ms: not gated */
 static volatile sig_atomic_t quit;
 static int plant_out = -1;          /* our stdout; fd 1 itself goes to stderr (simavr prints) */
 static avr_irq_t *uart_in, *adc_irq[2];
@@ -116,6 +126,8 @@ static void pump_pty(void) {
         if (r <= 0) break;              /* EAGAIN, or EIO while no host has the pty open */
         in_head += (uint32_t)r;
         bytes_in += (uint64_t)r;
+        last_host_ms = ms_count;        /* the host is alive at this simulated ms */
+        gate_open = 0;
     }
 }
 
@@ -156,10 +168,28 @@ static uint16_t reg16(unsigned addr) {
     return (uint16_t)(avr->data[addr] | (avr->data[addr + 1] << 8));
 }
 
+/* The gate (see --gate-ms): wait, in wall time, for the host's next byte once gate_ms
+ * simulated ms have passed without one; open the gate after silent_wall_ms of wall
+ * time without any. */
+static void gate_on_host(void) {
+    if (!gate_ms || gate_open || ms_count - last_host_ms < gate_ms) return;
+    gate_waits++;
+    double t0 = wall_s();
+    while (!quit && ms_count - last_host_ms >= gate_ms) {
+        double left_ms = (double)silent_wall_ms - (wall_s() - t0) * 1e3;
+        if (left_ms <= 0.0) { gate_open = 1; gate_opened++; return; }
+        struct pollfd pfd = {pty_master, POLLIN, 0};
+        int wait = left_ms < 10.0 ? (int)left_ms + 1 : 10;  /* 10 ms: see quit soon */
+        if (poll(&pfd, 1, wait) < 0 && errno != EINTR) return;
+        pump_pty();
+    }
+}
+
 static avr_cycle_count_t every_ms(avr_t *a, avr_cycle_count_t when, void *param) {
     (void)a; (void)param;
     ms_count++;
     pump_pty();
+    gate_on_host();
     if (plant_mode) {
         uint8_t rec[12] = {0};
         uint32_t ms = (uint32_t)ms_count;
@@ -230,15 +260,22 @@ int main(int argc, char **argv) {
         if (!strcmp(argv[i], "--elf") && i + 1 < argc) elf = argv[++i];
         else if (!strcmp(argv[i], "--speed") && i + 1 < argc) speed = atof(argv[++i]);
         else if (!strcmp(argv[i], "--link") && i + 1 < argc) link = argv[++i];
+        else if (!strcmp(argv[i], "--gate-ms") && i + 1 < argc) gate_ms = (uint32_t)atol(argv[++i]);
+        else if (!strcmp(argv[i], "--silent-ms") && i + 1 < argc) silent_wall_ms = (uint32_t)atol(argv[++i]);
         else if (!strcmp(argv[i], "--static") && i + 2 < argc) {
             plant_mode = 0;
             static_code[0] = (uint16_t)atoi(argv[++i]);
             static_code[1] = (uint16_t)atoi(argv[++i]);
         } else {
-            fprintf(stderr, "usage: %s --elf FILE [--speed S] [--link PATH] "
-                    "[--static ADC0_CODE ADC1_CODE]\n", argv[0]);
+            fprintf(stderr, "usage: %s --elf FILE [--speed S] [--gate-ms G] [--silent-ms M] "
+                    "[--link PATH] [--static ADC0_CODE ADC1_CODE]\n", argv[0]);
             return 2;
         }
+    }
+    if (gate_ms >= 250 || silent_wall_ms < 1 || silent_wall_ms > 600000) {
+        fprintf(stderr, "--gate-ms %u must be below the firmware's 250 ms heartbeat timeout "
+                "and --silent-ms %u in [1, 600000]\n", gate_ms, silent_wall_ms);
+        return 2;
     }
     if (!(speed >= 0.0) || speed > 1000.0) {
         fprintf(stderr, "--speed %g is outside the allowed range [0, 1000] (0: unthrottled)\n", speed);
@@ -290,11 +327,13 @@ int main(int argc, char **argv) {
     }
     pump_pty();
     fprintf(stderr, "pfpa_fil: %s after %.3f s simulated (%.3f s wall), %llu B in, %llu B out, "
-            "%llu B dropped (host not reading), fell behind real time %llu times\n",
+            "%llu B dropped (host not reading), fell behind real time %llu times, "
+            "waited for the host %llu times, host silent (gate opened) %llu times\n",
             state == cpu_Crashed ? "CPU crashed" : state == cpu_Done ? "CPU done" : "stopped",
             (double)ms_count * 1e-3, wall_s(), (unsigned long long)bytes_in,
             (unsigned long long)bytes_out, (unsigned long long)out_dropped,
-            (unsigned long long)behind_resets);
+            (unsigned long long)behind_resets, (unsigned long long)gate_waits,
+            (unsigned long long)gate_opened);
     if (link) unlink(link);
     return state == cpu_Crashed ? 3 : 0;
 }

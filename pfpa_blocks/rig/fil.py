@@ -20,9 +20,17 @@ package's valve + plant one tick
 (:class:`~pfpa_blocks.rig._sampled_adapter.PlantTicker`, the sampled-data loop's plant),
 and converts x and P to codes with a :class:`pfpa_blocks.control.sensing.SensorSuite` (string
 potentiometer, MPX5700GP, the ATmega's ADC; no added noise unless ``FilRig(sensors=...)``
-gives some). The harness throttles simulated time to real time, so the
-firmware's 250 ms heartbeat timeout and the host's heartbeat thread mean what they mean on
-a bench.
+gives some).
+
+Time: the harness runs simavr unpaced (as fast as simavr and the plant server go), gated
+on the host in simulated milliseconds: once :data:`GATE_MS` simulated ms have passed
+without a byte from the host, simulated time waits for the host's next one, so a live
+host (its heartbeat thread sends every :data:`FIL_HEARTBEAT_S` of wall time) is never
+more than ``GATE_MS`` silent to the firmware, however busy the computer, and the
+firmware's 250 ms heartbeat timeout trips only on a host that has gone: one silent for
+:data:`SILENT_MS` of wall time opens the gate and the firmware's timeout then runs out
+in simulated time, as on a bench. ``speed=s`` paces simulated time at s x real time
+instead (a live demonstration; still gated).
 
 Start-up: a bench rig sits vented at x = 0; to compare with :func:`pfpa_blocks.sim.simulate`
 (which starts at rest on the reference) the plant is held at rest at ``x0`` (default: the
@@ -55,6 +63,15 @@ REPO = Path(__file__).resolve().parents[2]
 FIRMWARE_DIR = REPO / "firmware"
 ELF = FIRMWARE_DIR / "build" / "pfpa_rig.elf"
 HARNESS = FIRMWARE_DIR / "fil" / "build" / "pfpa_fil"
+
+#: Simulated ms the harness runs past the host's last byte before it waits for the next
+#: (below the firmware's 250 ms heartbeat timeout, with room for a host's jitter).
+GATE_MS = 100
+#: Wall-clock ms of host silence after which the harness takes the host for gone.
+SILENT_MS = 2000
+#: The host's heartbeat period on the FIL [s]: with GATE_MS, simulated time can run up
+#: to GATE_MS / FIL_HEARTBEAT_S = 10 x real time before the gate holds it.
+FIL_HEARTBEAT_S = 0.01
 
 _REC = struct.Struct("<IHHBBH")     # harness -> plant: ms, OCR4A, ICR4, PORTA, 0, 0
 _ANS = struct.Struct("<HHB3x")      # plant -> harness: adc0, adc1, command
@@ -219,7 +236,7 @@ def _read_exact(fd: int, n: int) -> bytes:
     return buf
 
 
-def serve(elf: Path, speed: float = 1.0, x0: float = DEFAULT_START, valve_null: float = 0.5,
+def serve(elf: Path, speed: float = 0.0, x0: float = DEFAULT_START, valve_null: float = 0.5,
           valve_span: float = 0.5, substeps: int = 4, link: str | None = None,
           out=sys.stdout, plant_file: str | None = None, noise_volts: float = 0.0,
           noise_seed: int | None = None) -> int:
@@ -231,7 +248,8 @@ def serve(elf: Path, speed: float = 1.0, x0: float = DEFAULT_START, valve_null: 
     true_plant = None if plant_file is None else load_rig_model(plant_file).plant
     plant = FilPlant(plant=true_plant, x0=x0, valve_null=valve_null, valve_span=valve_span,
                      substeps=substeps, sensors=fil_sensors(noise_volts, noise_seed))
-    cmd = [str(HARNESS), "--elf", str(elf), "--speed", repr(float(speed))]
+    cmd = [str(HARNESS), "--elf", str(elf), "--speed", repr(float(speed)),
+           "--gate-ms", str(GATE_MS), "--silent-ms", str(SILENT_MS)]
     if link:
         cmd += ["--link", link]
     proc = subprocess.Popen(cmd, stdin=subprocess.PIPE, stdout=subprocess.PIPE, bufsize=0,
@@ -272,9 +290,9 @@ class FilProcess:
 
     Parameters
     ----------
-    speed : float
-        Simulated time per wall-clock time (default 1.0: real time, so the heartbeat
-        timeout is meaningful), in (0, 10].
+    speed : float or None
+        None (default): unpaced, gated on the host (see the module docstring); a number
+        in (0, 10]: simulated time paced at ``speed`` x real time (still gated).
     x0 : float
         Position [m] at which the plant waits for the first START.
     valve_null, valve_span : float
@@ -292,12 +310,13 @@ class FilProcess:
         the codes the ADC gives of the exact x and P.
     """
 
-    def __init__(self, speed: float = 1.0, x0: float = DEFAULT_START, valve_null: float = 0.5,
-                 valve_span: float = 0.5, elf=None, start: bool = True, plant=None,
-                 sensors=None):
-        if not (isinstance(speed, (int, float)) and 0 < speed <= 10):
-            raise ValueError(f"speed={speed!r} is outside the allowed range (0, 10]")
-        self.speed, self.x0 = float(speed), float(x0)
+    def __init__(self, speed: float | None = None, x0: float = DEFAULT_START,
+                 valve_null: float = 0.5, valve_span: float = 0.5, elf=None,
+                 start: bool = True, plant=None, sensors=None):
+        if speed is not None and not (isinstance(speed, (int, float)) and 0 < speed <= 10):
+            raise ValueError(f"speed={speed!r} is outside the allowed range: None "
+                             "(unpaced) or (0, 10]")
+        self.speed, self.x0 = (0.0 if speed is None else float(speed)), float(x0)
         self.valve_null, self.valve_span = float(valve_null), float(valve_span)
         self.elf = elf
         self.plant = plant
@@ -370,10 +389,12 @@ class FilRig(Rig):
 
     kind = "fil"
 
-    def __init__(self, speed: float = 1.0, x0: float = DEFAULT_START, valve_null: float = 0.5,
-                 valve_span: float = 0.5, elf=None, plant=None, sensors=None, **rig_kwargs):
+    def __init__(self, speed: float | None = None, x0: float = DEFAULT_START,
+                 valve_null: float = 0.5, valve_span: float = 0.5, elf=None, plant=None,
+                 sensors=None, **rig_kwargs):
         # a loaded machine slows the simulation down (never up): that is not a stalled link
         rig_kwargs.setdefault("stall_s", 3.0)
+        rig_kwargs.setdefault("heartbeat_s", FIL_HEARTBEAT_S)   # the gate's pace (GATE_MS)
         self.fil = FilProcess(speed=speed, x0=x0, valve_null=valve_null,
                               valve_span=valve_span, elf=elf, plant=plant, sensors=sensors)
         try:
@@ -401,7 +422,8 @@ def main(argv=None) -> int:
     sub = ap.add_subparsers(dest="cmd", required=True)
     s = sub.add_parser("serve", help="run the harness with the package's plant; prints PTY <path>")
     s.add_argument("--elf", default=str(ELF))
-    s.add_argument("--speed", type=float, default=1.0)
+    s.add_argument("--speed", type=float, default=0.0,
+                   help="simulated time per wall time (default 0: unpaced, gated on the host)")
     s.add_argument("--x0", type=float, default=DEFAULT_START)
     s.add_argument("--valve-null", type=float, default=0.5)
     s.add_argument("--valve-span", type=float, default=0.5)
