@@ -66,7 +66,8 @@ def add_rig_parser(sub):
                    help="end of the reaching phase for the metrics [s] (default 2)")
     r.add_argument("--out", required=True, help="CSV log file (a .json sidecar is written beside it)")
     r.add_argument("--speed", type=float, default=None,
-                   help="sim: time factor (default as fast as possible); fil: default 1.0")
+                   help="simulated time per real time (default: as fast as it goes; sim "
+                        "runs on simulated time, fil is gated on the host)")
     r.add_argument("--excitation", default=None,
                    help="open loop: the program as JSON or a .json file holding one "
                         "(a run log's sidecar too)")

@@ -72,6 +72,11 @@ SILENT_MS = 2000
 #: The host's heartbeat period on the FIL [s]: with GATE_MS, simulated time can run up
 #: to GATE_MS / FIL_HEARTBEAT_S = 10 x real time before the gate holds it.
 FIL_HEARTBEAT_S = 0.01
+#: ... and at most one heartbeat per this many firmware ticks: a simulation slower than
+#: real time (a busy computer) would otherwise get a heartbeat every few simulated ms,
+#: more than the firmware's RX buffer takes between two polls (measured: RX overflows
+#: and a lost START at load 13 on 2 cores).
+FIL_HEARTBEAT_TICKS = 20
 
 _REC = struct.Struct("<IHHBBH")     # harness -> plant: ms, OCR4A, ICR4, PORTA, 0, 0
 _ANS = struct.Struct("<HHB3x")      # plant -> harness: adc0, adc1, command
@@ -395,6 +400,7 @@ class FilRig(Rig):
         # a loaded machine slows the simulation down (never up): that is not a stalled link
         rig_kwargs.setdefault("stall_s", 3.0)
         rig_kwargs.setdefault("heartbeat_s", FIL_HEARTBEAT_S)   # the gate's pace (GATE_MS)
+        self.heartbeat_min_ticks = FIL_HEARTBEAT_TICKS
         self.fil = FilProcess(speed=speed, x0=x0, valve_null=valve_null,
                               valve_span=valve_span, elf=elf, plant=plant, sensors=sensors)
         try:

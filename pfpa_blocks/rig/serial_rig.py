@@ -743,12 +743,24 @@ class Rig:
             with self._cond:
                 self._cond.notify_all()
 
+    #: Firmware ticks (telemetry) that must pass between two heartbeats of the thread, or
+    #: None: a simulated firmware slower than real time (the FIL on a busy computer) is
+    #: then not flooded with heartbeats its RX buffer cannot take.
+    heartbeat_min_ticks: int | None = None
+
     def _heartbeat(self) -> None:
+        last = None
         while not self._stop.wait(self.heartbeat_s):
             if self._link_error is not None:
                 return
             if not self.heartbeat_enabled:
                 continue
+            t = self.last_telemetry
+            tick = None if t is None else int(t["tick"])
+            if (self.heartbeat_min_ticks is not None and last is not None and tick is not None
+                    and (tick - last) & 0xFFFFFFFF < self.heartbeat_min_ticks):
+                continue
+            last = tick
             if not self._send_heartbeat():
                 return
 
