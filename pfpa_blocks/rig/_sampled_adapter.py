@@ -161,7 +161,7 @@ class PlantTicker:
                 self.s = rk4_tick(self._ev.rhs, self.t, self.s, np.array([u, f_load]),
                                   self.Ts, self.substeps)
         self.t += self.Ts
-        if not np.all(np.isfinite(self.s)):
+        if not np.isfinite(self.s).all():
             raise FloatingPointError(f"plant state became non-finite at t={self.t:.4f} s")
 
 

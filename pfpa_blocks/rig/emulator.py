@@ -41,6 +41,9 @@ __all__ = ["TickModel", "EmulatedFirmware", "SampledTickModel", "SimulatedRig"]
 _SAFE_U = -1.0
 _FLAG = {name: 1 << bit for name, bit in P.FLAGS.items()}
 _LATCHED = _FLAG["HB_TIMEOUT"] | _FLAG["OVERPRESSURE"] | _FLAG["POS_RANGE"] | _FLAG["OVERRUN"]
+_TELEMETRY = P.BY_NAME["TELEMETRY"]
+assert [f.name for f in _TELEMETRY.fields] == ["tick", "run_tick", "x", "p", "xd", "u",
+                                               "valve_counts", "flags", "isr_cycles"]
 
 
 class TickModel:
@@ -282,11 +285,12 @@ class EmulatedFirmware:
         if self._rx_unknown_seen:
             f |= _FLAG["RX_UNKNOWN"]
             self._rx_unknown_seen = False
-        out += self._frame("TELEMETRY", {"tick": self.tick,
-                                         "run_tick": self.run_tick if ran else P.RUN_TICK_STOPPED,
-                                         "x": x, "p": p, "xd": xd, "u": u,
-                                         "valve_counts": VALVE_COUNTS_NONE, "flags": f,
-                                         "isr_cycles": 0})
+        # TELEMETRY every tick: packed straight in its field order (what P.encode does
+        # for any message, without the per-field lookups)
+        seq, self.tx_seq = self.tx_seq, (self.tx_seq + 1) & 0xFFFF
+        out += P.encode_frame(_TELEMETRY.type_id, seq, _TELEMETRY.struct.pack(
+            self.tick, self.run_tick if ran else P.RUN_TICK_STOPPED, x, p, xd, u,
+            VALVE_COUNTS_NONE, f, 0))
         if ran:
             self.run_tick += 1
         if self.replies:

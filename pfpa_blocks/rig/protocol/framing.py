@@ -66,6 +66,8 @@ def unpack_payload(type_id: int, payload: bytes) -> dict:
         raise ProtocolError("bad_length", f"{msg.name} payload is {len(payload)} B, "
                             f"expected {msg.size}")
     flat, out = msg.struct.unpack(payload), {}
+    if msg.scalar_names is not None:    # no array field: names and values pair up
+        return dict(zip(msg.scalar_names, flat))
     for f in msg.fields:
         out[f.name] = tuple(flat[:f.count]) if f.count > 1 else flat[0]
         flat = flat[f.count:]

@@ -73,6 +73,12 @@ class Message:
     def size(self) -> int:
         return self.struct.size
 
+    @functools.cached_property
+    def scalar_names(self) -> tuple | None:
+        """The field names in order when every field is one value (else None)."""
+        return tuple(f.name for f in self.fields) if all(f.count == 1 for f in self.fields) \
+            else None
+
     def field_index(self, name: str) -> int:
         for i, f in enumerate(self.fields):
             if f.name == name:
