@@ -11,8 +11,8 @@ Timed in one run on the same machine (a shared machine makes only ratios meaning
 * ``emulator_realtime_factor``: simulated seconds per wall second of a PIDSMC run on
   ``SimulatedRig(speed=None)`` (faster than real time when > 1), with the per-tick cost
   of its parts (``tick_measure_us``, ``tick_control_us``, ``tick_plant_us``);
-* ``fil_realtime_factor``: the same run through the firmware in the loop (throttled to
-  at most 1: simulated time never runs ahead of the wall clock).
+* ``fil_realtime_factor``: the same run through the firmware in the loop (unpaced,
+  gated on the host: at most 10 x real time, see ``pfpa_blocks.rig.fil``).
 """
 from __future__ import annotations
 
