@@ -737,8 +737,9 @@ class Rig:
                     self._replies.append(fr)
                     del self._replies[:-64]
                 notify = True
-        if rec is not None and rec.log is not None:
-            rec.log.flush()
+        if rec is not None and rec.log is not None and (
+                not self.simulated or rec.samples % 256 == 0):
+            rec.log.flush()     # simulated time: every 256 ticks (the run's end flushes too)
         if notify:
             with self._cond:
                 self._cond.notify_all()
