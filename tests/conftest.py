@@ -53,7 +53,22 @@ ACCEPTANCE = ("test_labs", "test_docs", "test_site_browser",
               "test_identify_rig::test_fil_runs_the_firmware_built_from_the_identified_file",
               "test_identify_rig::test_identify_rig_on_the_emulated_rig_meets_the_acceptance",
               "test_identify_rig::test_identify_rig_on_fil_through_the_real_firmware_meets_the_acceptance",
-              "test_identify_rig::test_two_emulated_identifications_of_one_plant_and_seed_are_identical")
+              "test_identify_rig::test_two_emulated_identifications_of_one_plant_and_seed_are_identical",
+              "test_identify_rig::test_pfpa_rig_identify_writes_files_the_host_and_the_generator_accept",
+              "test_rig_experiments::test_fil_is_reached_by_pyserial_on_its_pty_like_a_board",
+              # identification runs on simulated logs (the module fixture fits two seeds)
+              "test_identify::test_accuracy_and_held_out_fit",
+              "test_identify::test_true_values_inside_three_standard_errors",
+              "test_identify::test_identified_model_beats_the_papers_on_a_perturbed_rig",
+              "test_identify::test_residual_is_at_the_sensor_noise_and_dead_time_found",
+              "test_identify::test_sensor_noise_estimate_matches_the_sensor_model",
+              "test_identify::test_model_file_is_accepted_by_the_rig",
+              "test_identify::test_table_and_plot",
+              "test_identify::test_a_vent_branch_that_differs_is_reported",
+              "test_identify::test_cli_identify_writes_a_model_file_the_firmware_generator_accepts",
+              "test_identify::test_the_shared_refit_keeps_its_priors_on_the_measured_values",
+              # the benchmark script's run (its timings are the benchmark's, not a test's)
+              "test_benchmarks_run::test_bench_simulate_runs_and_reports_the_ratios")
 #: Tests of wall-time behaviour (at most 10, tests/test_suite_phases.py): a board on a
 #: real serial port, the host's heartbeat thread and deadlines on a wall-clock link.
 WALL_CLOCK = ("test_rig_experiments::*[board",
