@@ -2,10 +2,10 @@
 interconnection (the reference path).
 
 Both integrate with LSODA at the same tolerances; the compiled one evaluates the same
-package functions under other rounding, so its trajectory and tracking metrics (RMS /
-mean / max of the error after the first 2 s) lie within the reference's own spread under
-rounding-level changes of its initial state, on every registered controller (a
-tolerance the test measures, not one a CPU met). Also: which loops fall back and why, and
+package functions under other rounding, so the reference's trajectory and tracking
+metrics (RMS / mean / max of the error after the first 2 s) lie within the spread the
+loop shows under rounding-level changes of its initial state, on every registered
+controller (a tolerance the test measures, not one a CPU met). Also: which loops fall back and why, and
 parameter overrides.
 """
 import numpy as np
