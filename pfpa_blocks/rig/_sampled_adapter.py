@@ -89,9 +89,10 @@ class PlantTicker:
     """The continuous valve + plant, advanced one control tick at a time with the valve
     command held (zero-order hold), as in :func:`pfpa_blocks.sim.sampled.simulate_sampled`.
 
-    The tick is the sampled-data loop's own: compiled, :data:`pfpa_blocks.sim.kernels.
-    side_tick` (RK4 of :func:`~pfpa_blocks.sim.kernels.side_rhs`, what the compiled
-    sampled kernel steps with) when numba is installed; otherwise the Python path's RK4
+    The tick is the sampled-data loop's own: compiled,
+    :func:`~pfpa_blocks.sim.kernels.side_step` (RK4 of
+    :func:`~pfpa_blocks.sim.kernels.side_rhs`, what the compiled sampled kernel steps
+    with) when numba is installed; otherwise the Python path's RK4
     (:func:`pfpa_blocks.sim.discrete.rk4_tick`) of the plant side through
     :mod:`pfpa_blocks.sim.fast`. The two agree to rounding (tests/test_rig_time.py).
 

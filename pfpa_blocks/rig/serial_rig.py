@@ -848,8 +848,10 @@ class Rig:
         if ack["result"] != P.ACK_RESULTS["OK"]:
             raise RigError(f"firmware refused STOP: {_ACK_NAMES.get(ack['result'], ack['result'])}")
 
-    def read_telemetry(self, timeout: float = 1.0) -> dict:
-        """The next telemetry frame's fields (waits up to ``timeout``)."""
+    def read_telemetry(self, timeout: float | None = None) -> dict:
+        """The next telemetry frame's fields (waits up to ``timeout`` [s], default the
+        rig's ``stall_s``: the FIL's is longer, a busy computer slows its simulation)."""
+        timeout = self.stall_s if timeout is None else timeout
         n0 = self._telemetry_count
 
         def ready():

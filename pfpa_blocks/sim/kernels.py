@@ -246,7 +246,7 @@ side_tick = rk4_integrator(side_rhs)
 
 
 def side_step(t, s, u, f_load, P, kinds, Ts, substeps):
-    """:data:`side_tick` with its constants laid flat, to be called from Python (a float
+    """``side_tick`` with its constants laid flat, to be called from Python (a float
     array enters compiled code in ~0.3 us, the records of ``side`` in tens of us).
 
     ``P`` is :func:`side_numbers` (the valve's plant record, the plant's, tau [s], dead
