@@ -6,6 +6,7 @@ from __future__ import annotations
 from dataclasses import dataclass
 from dataclasses import field
 import dataclasses
+import functools
 import struct
 
 from ...model.sensors import ADC, Potentiometer
@@ -76,13 +77,20 @@ class Message:
     doc: str
     fields: tuple = field(default_factory=tuple)
 
-    @property
+    @functools.cached_property
     def struct(self) -> struct.Struct:
+        # cached: the emulated rig packs and unpacks one TELEMETRY frame per tick
         return struct.Struct("<" + "".join(f.fmt for f in self.fields))
 
     @property
     def size(self) -> int:
         return self.struct.size
+
+    @functools.cached_property
+    def scalar_names(self) -> tuple | None:
+        """The field names in order when every field is one value (else None)."""
+        return tuple(f.name for f in self.fields) if all(f.count == 1 for f in self.fields) \
+            else None
 
     def field_index(self, name: str) -> int:
         for i, f in enumerate(self.fields):
