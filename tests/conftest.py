@@ -34,13 +34,13 @@ WORKER_GROUPS = {
     "firmware-build": ("test_firmware_host", "test_firmware_simavr", "test_identify_rig",
                        "test_rig_cli", "test_rig_experiments", "test_rig_fil",
                        "test_rig_open_loop"),
-    "executed-labs": ("test_docs", "test_labs", "test_site_browser"),
+    "executed-labs": ("test_docs", "test_labs", "test_site_browser", "test_lab_server"),
 }
 _GROUP_OF = {module: group for group, modules in WORKER_GROUPS.items() for module in modules}
 #: The slow acceptance runs of ``make check`` (``module``, ``module::function`` or
 #: ``module::function[param``): the notebooks executed once, the docs build on them and
 #: the site in Chromium; the firmware-in-the-loop runs; the identification runs.
-ACCEPTANCE = ("test_labs", "test_docs", "test_site_browser",
+ACCEPTANCE = ("test_labs", "test_docs", "test_site_browser", "test_lab_server",
               "test_rig_fil::test_fil_logs_one_sample_per_millisecond_without_gaps",
               "test_rig_fil::test_fil_ran_the_real_firmware",
               "test_rig_fil::test_fil_is_the_host_built_tick_in_the_contracts_loop",
