@@ -53,7 +53,6 @@ from __future__ import annotations
 import dataclasses
 import json
 import math
-import warnings
 from dataclasses import dataclass, field
 from pathlib import Path
 
@@ -69,6 +68,9 @@ from ..rig.model_file import RigModel, write_rig_model
 from ..rig.valve_pwm import has_counts
 from ..sim.sampled import TS_DEFAULT
 from .simulated_logs import ROLES
+from .notes import (BranchSplitWarning, IdentifiabilityWarning,  # noqa: F401 (re-exported)
+                    IdentificationWarning, Notes, ResidualWarning, SensorCheckWarning,
+                    ValidationWarning)
 from .uncertainty import quantised_mean_se, sandwich_covariance
 
 #: The PlantParams fields the identification determines (and the rig model file holds).
@@ -89,10 +91,6 @@ BRANCH_MIN_SAMPLES = 100
 
 class IdentificationError(RuntimeError):
     """The fit failed (did not converge, or did not move from its initial guess)."""
-
-
-class IdentifiabilityWarning(UserWarning):
-    """A parameter is poorly determined by the data."""
 
 
 @dataclass(frozen=True)
@@ -137,7 +135,13 @@ def read_experiment(path, role: str | None = None) -> Experiment:
         :data:`pfpa_blocks.ident.simulated_logs.ROLES`, or has PWM counts without the command
         they decode to (``u_valve``).
     """
-    cols, meta = read_log(path, allow_incomplete=False)
+    cols, meta = read_log(path, allow_incomplete=True)
+    if not meta.get("complete", False):
+        raise ValueError(f"{path}: the run is incomplete "
+                         f"({meta.get('reason') or meta.get('status') or 'no reason logged'}); "
+                         "an experiment's command sequence must be whole: run it again "
+                         "(read_log(path, allow_incomplete=True) of pfpa_blocks.rig.log reads "
+                         "the samples it kept, for a look)")
     role = meta.get("identify_role") if role is None else role
     if role not in ROLES:
         raise ValueError(f"{path}: identify_role={role!r} is not one of {list(ROLES)}; "
@@ -362,6 +366,26 @@ def _check_branches(dynamic: list) -> None:
                              f"need at least {BRANCH_MIN_SAMPLES}")
 
 
+#: What each fitted quantity needs from the dynamic experiments (named when it is missing).
+_NEEDS = {"discharge_fill": "a fill (u > 0) that moves the pressure",
+          "discharge_vent": "a vent (u < 0) from a chamber above the atmosphere",
+          "discharge_coefficient": "a command that moves the pressure",
+          "damping": "motion of the actuator",
+          "stiffness_scale": "rests at different pressures",
+          "p_tank": "a fill that approaches the supply"}
+
+
+def _check_determined(jac, names) -> None:
+    """Refuse a fit whose data leave a parameter without information (a zero column of
+    the Jacobian), naming it and what it needs (never a NaN further on)."""
+    norms = np.linalg.norm(np.asarray(jac, float), axis=0)
+    dead = [n for n, c in zip(names, norms) if not (np.isfinite(c) and c > 1e-9 * np.max(norms))]
+    if dead:
+        raise ValueError("the dynamic experiments do not determine " + ", ".join(dead) + ": "
+                         + "; ".join(f"{n} needs {_NEEDS.get(n, 'excitation')}" for n in dead)
+                         + " (the square wave and PRBS of STANDARD_EXPERIMENTS have both)")
+
+
 @dataclass
 class DynamicFit:
     """The dynamic fit's outcome: parameter names, values and covariance, dead time,
@@ -447,6 +471,7 @@ def fit_dynamics(dynamic: list, base: PlantParams, sigma_x: float, sigma_p: floa
             raise IdentificationError("the dynamic fit did not move from its initial guess "
                                       f"(weighted residual rms {rms:.3g}); the data do not "
                                       "constrain the parameters")
+        _check_determined(sol.jac, names)
         return sol, rms
 
     start = {} if start is None else start
@@ -641,8 +666,7 @@ def _flag(name: str, value: float, se: float, worst_corr: float, out: list,
         msg = (f"{name} is not identified by these data (value {value:.4g}, standard error "
                f"{se:.3g}, largest correlation {worst_corr:.3f}"
                f"{', at a bound of the fit' if at_bound else ''})")
-        out.append(msg)
-        warnings.warn(msg, IdentifiabilityWarning, stacklevel=3)
+        out.add(msg, IdentifiabilityWarning, stacklevel=4)
     return bool(ok)
 
 
@@ -678,16 +702,17 @@ def identify_logs(paths, initial: PlantParams | None = None, split: str = "auto"
                          "vented, full-fill and closed-valve rests)")
     if not by_role["dynamic"]:
         raise ValueError("no dynamic experiment (identify_role='dynamic': square wave, PRBS)")
-    notes: list = []
+    notes = Notes()
 
     # a. sensor checks
     sc = sensor_checks(by_role["static"])
     if abs(sc.position_zero) > 2 * sc.lsb_x:
-        notes.append(f"position reads {sc.position_zero * 1e3:.3f} mm when vented "
-                     f"(more than 2 codes): check the potentiometer's zero")
+        notes.add(f"position reads {sc.position_zero * 1e3:.3f} mm when vented "
+                  f"(more than 2 codes): check the potentiometer's zero", SensorCheckWarning)
     if abs(sc.p_atm_read - initial.p_atm) > 3 * sc.lsb_p:
-        notes.append(f"pressure reads {sc.p_atm_read * 1e-3:.2f} kPa when vented, "
-                     f"{initial.p_atm * 1e-3:.2f} kPa expected: check the sensor offset")
+        notes.add(f"pressure reads {sc.p_atm_read * 1e-3:.2f} kPa when vented, "
+                  f"{initial.p_atm * 1e-3:.2f} kPa expected: check the sensor offset",
+                  SensorCheckWarning)
     for e in exps:
         if (e.x[0] > sc.position_zero + 3 * sc.lsb_x + 5 * sc.sigma_x
                 or e.p[0] > sc.p_atm_read + 3 * sc.lsb_p + 5 * sc.sigma_p):
@@ -720,17 +745,18 @@ def identify_logs(paths, initial: PlantParams | None = None, split: str = "auto"
     corr = fit.cov / np.outer(se, se) if np.all(se > 0) and np.all(np.isfinite(se)) \
         else np.eye(len(se))
     if fit.residual_rms > 2.0:
-        notes.append(f"weighted residual rms {fit.residual_rms:.2f} (1 = sensor noise): the "
-                     "model does not explain the data down to the noise")
+        notes.add(f"weighted residual rms {fit.residual_rms:.2f} (1 = sensor noise): the "
+                  "model does not explain the data down to the noise", ResidualWarning)
 
     plant_fill, vent_plant = _branch_plants(
         base, fit.names, fit.values / [_nominal(base, n) for n in fit.names])
     if differ:
         w = 1.0 / np.array([fit.cov[0, 0], fit.cov[1, 1]])
         c_plant = float(np.sum(w * fit.values[:2]) / np.sum(w))
-        notes.append(f"fill ({plant_fill.discharge_coefficient:.4f}) and vent "
-                     f"({vent_plant.discharge_coefficient:.4f}) discharge coefficients differ "
-                     f"(z = {z:.1f}); the rig model file holds one: {c_plant:.4f}")
+        notes.add(f"fill ({plant_fill.discharge_coefficient:.4f}) and vent "
+                  f"({vent_plant.discharge_coefficient:.4f}) discharge coefficients differ "
+                  f"(z = {z:.1f}); the rig model file holds one: {c_plant:.4f}",
+                  BranchSplitWarning)
         plant = plant_fill.replace(discharge_coefficient=c_plant)
     else:
         plant = plant_fill
@@ -758,8 +784,8 @@ def identify_logs(paths, initial: PlantParams | None = None, split: str = "auto"
                               "p_fit_identified": normalised_fit(e.p, pi),
                               "p_fit_paper": normalised_fit(e.p, pp)}
     if not validation:
-        notes.append("no validation experiment (identify_role='validation'): the model is "
-                     "not checked on held-out data")
+        notes.add("no validation experiment (identify_role='validation'): the model is "
+                  "not checked on held-out data", ValidationWarning)
     return IdentificationResult(plant, estimates, correlations, differ, z, plant_fill,
                                 vent_plant, fit.delay, sc, fit.residual_rms,
                                 validation, exps, notes)
