@@ -86,3 +86,37 @@ def test_every_result_warning_is_a_python_warning_of_a_named_class(tmp_path):
 def test_notes_refuse_a_category_that_is_not_an_identification_warning():
     with pytest.raises(ValueError, match="category=.*IdentificationWarning"):
         Notes().add("x", UserWarning)
+
+
+def test_a_supply_that_differs_from_its_measurement_is_flagged(tmp_path):
+    """The regulator drifted between the static experiment and the dynamic ones (3 %):
+    the fitted supply sits far from the measured one, which the table shows beside it
+    and a ConsistencyWarning names."""
+    truth, _ = perturbed_plant(2)
+    drifted = truth.replace(p_tank=0.97 * truth.p_tank)
+    paths = [simulate_experiment_log(tmp_path / "static.csv", STANDARD_EXPERIMENTS["static"],
+                                     truth, integrator="LSODA")]
+    paths += [simulate_experiment_log(tmp_path / f"{n}.csv", STANDARD_EXPERIMENTS[n], drifted,
+                                      integrator="LSODA") for n in ("square", "prbs", "validation")]
+    with pytest.warns(notes.ConsistencyWarning, match=r"p_tank: the fit .* standard errors "
+                                                      r"from the measured"):
+        res = identify_logs(paths, split="never")
+    est = res.estimates["p_tank"]
+    assert not est.consistent and abs(est.measured_z) > 3
+    assert est.measured == pytest.approx(truth.p_tank, rel=1e-3)
+    row = next(ln for ln in res.table().splitlines() if ln.startswith("| p_tank | kPa |"))
+    assert "**inconsistent**" in row and f"{est.measured * 1e-3:.5g}" in row
+    assert all("nan" not in w.lower() for w in res.warnings)
+
+
+def test_a_dead_time_at_the_search_limit_is_flagged(tmp_path):
+    """Sensors 7 ticks late: the search stops at its largest candidate and says so."""
+    from pfpa_blocks.control.sensing import SensorSuite
+    late = SensorSuite(seed=4, estimator=None, delay_ticks=7)
+    paths = [simulate_experiment_log(tmp_path / f"{n}.csv", STANDARD_EXPERIMENTS[n],
+                                     PlantParams(), late, integrator="LSODA")
+             for n in ("static", "square", "validation")]
+    with pytest.warns(notes.DeadTimeLimitWarning, match=r"largest the search tries .*delay="):
+        res = identify_logs(paths, split="never")
+    assert res.delay_ticks == 5 and not res.estimates["dead_time"].identified
+    assert "delay" in inspect.signature(identify_logs).parameters

@@ -19,8 +19,9 @@ c. **Dynamic fit** (:func:`fit_dynamics`): the discharge coefficients of the fil
    vent branches and the damping, by :func:`scipy.optimize.least_squares` on the
    package's own plant (:func:`pfpa_blocks.sim.openloop.simulate_open_loop`) driven by the
    *logged* command, residuals in position and pressure divided by their measured
-   noise. The dead time (whole ticks) is profiled: the cost is evaluated for each
-   candidate delay on the fitted simulation and the fit repeated at the best one. When
+   noise. The dead time (whole ticks, 0..MAX_DELAY_TICKS) is searched with a refit at
+   each candidate visited (from the best of a profile on the first fit, moving to a
+   neighbour while its refitted cost is lower); one at the limit is warned about. When
    the two branches' coefficients do not differ significantly (|z| < 1.96) the fit is
    repeated with one shared coefficient (started from the split fit's values, the
    priors still on the measured supply and stiffness); either way the result says which.
@@ -68,9 +69,9 @@ from ..rig.model_file import RigModel, write_rig_model
 from ..rig.valve_pwm import has_counts
 from ..sim.sampled import TS_DEFAULT
 from .simulated_logs import ROLES
-from .notes import (BranchSplitWarning, IdentifiabilityWarning,  # noqa: F401 (re-exported)
-                    IdentificationWarning, Notes, ResidualWarning, SensorCheckWarning,
-                    ValidationWarning)
+from .notes import (BranchSplitWarning, ConsistencyWarning,  # noqa: F401 (re-exported)
+                    DeadTimeLimitWarning, IdentifiabilityWarning, IdentificationWarning,
+                    Notes, ResidualWarning, SensorCheckWarning, ValidationWarning)
 from .uncertainty import quantised_mean_se, sandwich_covariance
 
 #: The PlantParams fields the identification determines (and the rig model file holds).
@@ -390,7 +391,8 @@ def _check_determined(jac, names) -> None:
 class DynamicFit:
     """The dynamic fit's outcome: parameter names, values and covariance, dead time,
     the least-squares solution and the weighted residual's rms (1 when the model
-    explains the data down to the sensor noise)."""
+    explains the data down to the sensor noise); ``delay_costs``: the refitted cost at
+    each dead time the search visited [ticks -> sum of squared weighted residuals]."""
 
     names: list
     values: np.ndarray
@@ -455,7 +457,7 @@ def fit_dynamics(dynamic: list, base: PlantParams, sigma_x: float, sigma_p: floa
         prior_res = (np.asarray(theta)[prior_idx] - 1.0) * prior_scale
         return {d: np.concatenate(v + [prior_res]) for d, v in out.items()}
 
-    def solve(theta0, d):
+    def solve(theta0, d, warm=False):
         try:
             sol = least_squares(lambda th: residual_parts(th, [d])[d], theta0,
                                 bounds=_bounds(base, names), diff_step=1e-4,
@@ -467,7 +469,8 @@ def fit_dynamics(dynamic: list, base: PlantParams, sigma_x: float, sigma_p: floa
             raise IdentificationError(f"the dynamic fit did not converge ({sol.message}); "
                                       f"weighted residual rms {rms:.3g} after {sol.nfev} "
                                       "evaluations")
-        if np.allclose(sol.x, theta0, rtol=1e-9, atol=0.0):
+        # a warm start (another delay's solution) may already be close; a cold one must move
+        if not warm and np.allclose(sol.x, theta0, rtol=1e-9, atol=0.0):
             raise IdentificationError("the dynamic fit did not move from its initial guess "
                                       f"(weighted residual rms {rms:.3g}); the data do not "
                                       "constrain the parameters")
@@ -478,14 +481,35 @@ def fit_dynamics(dynamic: list, base: PlantParams, sigma_x: float, sigma_p: floa
     theta = np.array([start.get(k, v) for k, v in zip(names, nominal)]) / nominal
     d = 0 if delay is None else int(delay)
     sol, rms = solve(theta, d)
-    costs = {}
+    costs, nfev = {}, int(sol.nfev)
     if delay is None:
+        # the dead time: the profile on the first fit only says where to start; every
+        # candidate the search visits is refitted (warm, from its neighbour's solution),
+        # and the search moves to a neighbour while its refitted cost is lower (the
+        # refitted cost as a function of the delay taken to have one minimum in 0..MAX)
         parts = residual_parts(sol.x, list(range(MAX_DELAY_TICKS + 1)))
-        costs = {k: float(np.sum(v ** 2)) for k, v in parts.items()}
-        best = min(costs, key=costs.get)
-        if best != d:
-            d = best
-            sol, rms = solve(sol.x, d)
+        profile = {k: float(np.sum(v ** 2)) for k, v in parts.items()}
+        fits = {d: (sol, rms)}
+
+        def refit(k, near):
+            if k not in fits:
+                fits[k] = solve(fits[near][0].x, k, warm=True)
+            return 2.0 * float(fits[k][0].cost)
+
+        centre = min(profile, key=profile.get)
+        refit(centre, d)
+        while True:
+            around = [k for k in (centre - 1, centre + 1) if 0 <= k <= MAX_DELAY_TICKS]
+            for k in around:
+                refit(k, centre)
+            best = min([centre] + around, key=lambda k: 2.0 * float(fits[k][0].cost))
+            if best == centre:
+                break
+            centre = best
+        costs = {k: 2.0 * float(f[0].cost) for k, f in sorted(fits.items())}
+        nfev = sum(int(f[0].nfev) for f in fits.values())
+        d = centre
+        sol, rms = fits[d]
     # the time series of the residual vector (see lengths); the prior rows have unit
     # variance
     edges = np.cumsum([0] + lengths)
@@ -493,27 +517,36 @@ def fit_dynamics(dynamic: list, base: PlantParams, sigma_x: float, sigma_p: floa
     cov_theta = sandwich_covariance(sol.jac, sol.fun, streams,
                                     known=slice(int(edges[-1]), None))
     return DynamicFit(names, sol.x * nominal, cov_theta * np.outer(nominal, nominal), d, rms,
-                      int(sol.nfev), costs,
+                      nfev, costs,
                       [k for k, a in zip(names, sol.active_mask) if a != 0])
 
 
 # --- d./e. the result ------------------------------------------------------------------
 
-#: Display units and the paper's value of each identified quantity.
+#: SI units of each identified quantity (the report's rows) ...
 _UNITS = {"stiffness_scale": "N/m", "p_tank": "Pa", "discharge_coefficient": "-",
           "discharge_fill": "-", "discharge_vent": "-", "damping": "N s/m",
-          "dead_time": "s"}
+          "dead_time": "s", "spool_lag": "s", "deadband": "-"}
+#: ... and how the table shows them: (unit, factor from SI).
+_DISPLAY = {"p_tank": ("kPa", 1e-3), "dead_time": ("ms", 1e3), "spool_lag": ("ms", 1e3),
+            "deadband": ("%", 100.0)}
+#: A fitted value this many of its measurement's standard errors away is flagged.
+CONSISTENCY_Z = 3.0
 
 
 @dataclass(frozen=True)
 class Estimate:
-    """One identified parameter: value, standard error, the paper's value."""
+    """One identified parameter: value, standard error, the paper's value; for those
+    measured before the fit (supply, stiffness scale), the measurement and its standard
+    error (``measured``, ``measured_se``)."""
 
     name: str
     value: float
     se: float
     paper: float
     identified: bool = True
+    measured: float | None = None
+    measured_se: float | None = None
 
     @property
     def interval(self) -> tuple:
@@ -523,6 +556,25 @@ class Estimate:
     @property
     def unit(self) -> str:
         return _UNITS.get(self.name, "")
+
+    @property
+    def measured_z(self) -> float | None:
+        """(value - measured) in the measurement's standard errors (None: not measured)."""
+        if self.measured is None or not self.measured_se:
+            return None
+        return (self.value - self.measured) / self.measured_se
+
+    @property
+    def consistent(self) -> bool:
+        """Within :data:`CONSISTENCY_Z` standard errors of its measurement (or not
+        measured)."""
+        z = self.measured_z
+        return z is None or abs(z) <= CONSISTENCY_Z
+
+
+def _shown(name: str, value: float) -> str:
+    """A value in the table's unit, 5 significant digits."""
+    return f"{value * _DISPLAY.get(name, ('', 1.0))[1]:.5g}"
 
 
 def normalised_fit(y, y_hat) -> float:
@@ -571,25 +623,41 @@ class IdentificationResult:
     warnings: list = field(default_factory=list)
 
     def rows(self) -> list:
-        """One dict per estimate: name, unit, value, se, ci_low, ci_high, paper,
-        identified."""
+        """One dict per estimate, in SI: name, unit, value, se, ci_low, ci_high, paper,
+        identified, and for the measured ones measured, measured_se, measured_z,
+        consistent."""
         out = []
         for e in self.estimates.values():
             lo, hi = e.interval
             out.append({"name": e.name, "unit": e.unit, "value": e.value, "se": e.se,
                         "ci_low": lo, "ci_high": hi, "paper": e.paper,
-                        "identified": bool(e.identified)})
+                        "identified": bool(e.identified), "measured": e.measured,
+                        "measured_se": e.measured_se, "measured_z": e.measured_z,
+                        "consistent": e.consistent})
         return out
 
     def table(self) -> str:
-        """Markdown table: value, 95 % interval and the paper's value per parameter."""
-        lines = ["| parameter | unit | value | 95 % interval | paper | identified |",
-                 "|---|---|---|---|---|---|"]
-        for r in self.rows():
-            interval = "whole ticks, profiled" if r["name"] == "dead_time" \
-                else f"[{r['ci_low']:.5g}, {r['ci_high']:.5g}]"
-            lines.append(f"| {r['name']} | {r['unit']} | {r['value']:.5g} | {interval} | "
-                         f"{r['paper']:.5g} | {'yes' if r['identified'] else 'NO'} |")
+        """Markdown table in readable units (kPa, ms, %, N/m): value, 95 % interval, the
+        measured value beside the fitted one where there is one, the paper's value."""
+        lines = ["| parameter | unit | value | 95 % interval | measured | paper | identified |",
+                 "|---|---|---|---|---|---|---|"]
+        for e in self.estimates.values():
+            unit = _DISPLAY.get(e.name, (e.unit,))[0]
+            if e.name == "dead_time":
+                interval = "whole ticks, searched"
+            else:
+                lo, hi = e.interval
+                interval = f"[{_shown(e.name, lo)}, {_shown(e.name, hi)}]"
+            measured = ""
+            if e.measured is not None:
+                se_shown = f"{e.measured_se * _DISPLAY.get(e.name, ('', 1.0))[1]:.3g}"
+                measured = (f"{_shown(e.name, e.measured)} +/- {se_shown}"
+                            f" (fit {e.measured_z:+.1f} SE)")
+                if not e.consistent:
+                    measured += " **inconsistent**"
+            lines.append(f"| {e.name} | {unit} | {_shown(e.name, e.value)} | {interval} | "
+                         f"{measured} | {_shown(e.name, e.paper)} | "
+                         f"{'yes' if e.identified else 'NO'} |")
         for name, v in self.validation.items():
             lines.append(f"\nvalidation `{name}`: position fit {v['fit_identified']:.1f} % "
                          f"(paper's model {v['fit_paper']:.1f} %), pressure fit "
@@ -762,15 +830,31 @@ def identify_logs(paths, initial: PlantParams | None = None, split: str = "auto"
         plant = plant_fill
 
     paper = PlantParams()
+    measured = {"p_tank": (sc.p_supply, sc.p_supply_se), "stiffness_scale": (ks, ks_se)}
     estimates = {}
     for i, name in enumerate(fit.names):
         others = [abs(corr[i, j]) for j in range(len(fit.names)) if j != i]
+        m, m_se = measured.get(name, (None, None))
         estimates[name] = Estimate(name, float(fit.values[i]), float(se[i]),
                                    _nominal(paper, name),
                                    _flag(name, float(fit.values[i]), float(se[i]),
                                          max(others, default=0.0), notes,
-                                         name in fit.at_bound))
-    estimates["dead_time"] = Estimate("dead_time", fit.delay * TS_DEFAULT, 0.0, 0.0)
+                                         name in fit.at_bound), m, m_se)
+        est = estimates[name]
+        if not est.consistent:
+            notes.add(f"{name}: the fit ({_shown(name, est.value)}) is {est.measured_z:+.1f} of "
+                      f"its measurement's standard errors from the measured "
+                      f"{_shown(name, est.measured)} {_DISPLAY.get(name, (est.unit,))[0]} "
+                      f"(beyond {CONSISTENCY_Z:g}): the model explains the dynamic "
+                      "experiments with another value than the rests show", ConsistencyWarning)
+    at_limit = delay is None and fit.delay >= MAX_DELAY_TICKS
+    if at_limit:
+        notes.add(f"dead time {fit.delay} ticks is the largest the search tries "
+                  f"(MAX_DELAY_TICKS = {MAX_DELAY_TICKS}): the rig's may be longer; pass "
+                  "delay= with a known value, or check the sensors' delay",
+                  DeadTimeLimitWarning)
+    estimates["dead_time"] = Estimate("dead_time", fit.delay * TS_DEFAULT, 0.0, 0.0,
+                                      identified=not at_limit)
     correlations = {(a, b): float(corr[i, j]) for i, a in enumerate(fit.names)
                     for j, b in enumerate(fit.names) if j > i}
 
