@@ -61,9 +61,11 @@ import numpy as np
 from scipy.optimize import least_squares
 
 from ..model import physics
+from ..sim import kernels
 from ..sim.excitation import excitation_from_dict
 from ..sim.openloop import OpenLoopError, simulate_open_loop
 from ..model.params import PlantParams
+from ..model.valve import ValveDynamics
 from ..rig.log import read_log
 from ..rig.model_file import RigModel, write_rig_model
 from ..rig.valve_pwm import has_counts
@@ -71,7 +73,9 @@ from ..sim.sampled import TS_DEFAULT
 from .simulated_logs import ROLES
 from .notes import (BranchSplitWarning, ConsistencyWarning,  # noqa: F401 (re-exported)
                     DeadTimeLimitWarning, IdentifiabilityWarning, IdentificationWarning,
-                    Notes, ResidualWarning, SensorCheckWarning, ValidationWarning)
+                    ModelStructureWarning, Notes, ResidualWarning, SensorCheckWarning,
+                    ValidationWarning)
+from .residuals import residual_analysis
 from .uncertainty import quantised_mean_se, sandwich_covariance
 
 #: The PlantParams fields the identification determines (and the rig model file holds).
@@ -88,6 +92,9 @@ REST_WINDOW_S = 0.1
 BRANCH_MIN_COMMAND = 0.1
 #: Samples of each branch needed for a dynamic fit.
 BRANCH_MIN_SAMPLES = 100
+#: How the fit simulates: the sampled loop's compiled RK4 ticks (8 substeps) when numba
+#: is installed, else LSODA over each run of constant command.
+FIT_INTEGRATOR = "compiled" if kernels.available() else "LSODA"
 
 
 class IdentificationError(RuntimeError):
@@ -325,35 +332,56 @@ def _delayed(y: np.ndarray, d: int) -> np.ndarray:
     return y if d == 0 else np.r_[np.full(d, y[0]), y[:-d]]
 
 
-def _nominal(base: PlantParams, name: str) -> float:
+#: The valve's fitted quantities: (name, ValveDynamics field).
+VALVE_FIT = (("spool_lag", "tau"), ("deadband", "deadband"))
+_VALVE_FIELD = dict(VALVE_FIT)
+#: Bounds of the valve's fit [SI]: the spool lag 0.1..50 ms (its lower end is where the
+#: data show no lag), the dead band 0..50 % of the command.
+VALVE_BOUNDS = {"spool_lag": (1e-4, 5e-2), "deadband": (0.0, 0.5)}
+
+
+def _nominal(base: PlantParams, name: str, valve0: ValveDynamics | None = None) -> float:
     """The base value of a fitted quantity (the fit works on multipliers of it)."""
+    if name in _VALVE_FIELD:
+        return getattr(ValveDynamics() if valve0 is None else valve0, _VALVE_FIELD[name])
     return base.discharge_coefficient if name.startswith("discharge") else getattr(base, name)
 
 
-def _branch_plants(base: PlantParams, names, theta):
-    """(fill, vent) parameter sets for fit multipliers ``theta`` on ``names``."""
-    vals = dict(zip(names, np.asarray(theta) * [_nominal(base, n) for n in names]))
+def _branch_plants(base: PlantParams, names, theta, valve0: ValveDynamics | None = None):
+    """(fill, vent, valve) for fit multipliers ``theta`` on ``names``: two parameter sets
+    and the valve's spool (``valve0`` with its fitted fields replaced; None: ideal)."""
+    vals = dict(zip(names, np.asarray(theta) * [_nominal(base, n, valve0) for n in names]))
+    spool = {_VALVE_FIELD[k]: float(vals.pop(k)) for k in list(vals) if k in _VALVE_FIELD}
+    valve = None if valve0 is None else dataclasses.replace(valve0, **spool)
     c_fill = vals.pop("discharge_fill", vals.pop("discharge_coefficient", None))
     c_vent = vals.pop("discharge_vent", c_fill)
     fill = base.replace(discharge_coefficient=float(c_fill),
                         **{k: float(v) for k, v in vals.items()})
-    return fill, fill.replace(discharge_coefficient=float(c_vent))
+    return fill, fill.replace(discharge_coefficient=float(c_vent)), valve
 
 
-def _bounds(base: PlantParams, names) -> tuple:
-    """Multiplier bounds: coefficients in (0, 1], the supply above the atmosphere."""
-    lo = [1.01 * base.p_atm / base.p_tank if n == "p_tank" else 0.1 for n in names]
-    hi = [1.0 / base.discharge_coefficient if n.startswith("discharge") else 10.0
-          for n in names]
+def _bounds(base: PlantParams, names, valve0: ValveDynamics | None = None) -> tuple:
+    """Multiplier bounds: coefficients in (0, 1], the supply above the atmosphere, the
+    valve's within :data:`VALVE_BOUNDS`, the rest 0.1x..10x."""
+    lo, hi = [], []
+    for n in names:
+        if n in VALVE_BOUNDS:
+            a, b = VALVE_BOUNDS[n]
+            nom = _nominal(base, n, valve0)
+            lo.append(a / nom)
+            hi.append(b / nom)
+        else:
+            lo.append(1.01 * base.p_atm / base.p_tank if n == "p_tank" else 0.1)
+            hi.append(1.0 / base.discharge_coefficient if n.startswith("discharge") else 10.0)
     return np.array(lo), np.array(hi)
 
 
 def predict(exp: Experiment, plant: PlantParams, vent_plant: PlantParams | None = None,
-            delay: int = 0):
+            delay: int = 0, valve: ValveDynamics | None = None):
     """Model position [m] and pressure [Pa] for an experiment's logged command, from rest
-    vented, seen ``delay`` ticks late."""
+    vented (the spool, if any, at the safe vent), seen ``delay`` ticks late."""
     run = simulate_open_loop(exp.u, plant, x0=0.0, p0=plant.p_atm, vent_plant=vent_plant,
-                             Ts=exp.Ts, integrator="LSODA")
+                             Ts=exp.Ts, integrator=FIT_INTEGRATOR, valve=valve)
     return _delayed(run.x, delay), _delayed(run.p, delay)
 
 
@@ -376,11 +404,13 @@ _NEEDS = {"discharge_fill": "a fill (u > 0) that moves the pressure",
           "p_tank": "a fill that approaches the supply"}
 
 
-def _check_determined(jac, names) -> None:
+def _check_determined(jac, names, skip=()) -> None:
     """Refuse a fit whose data leave a parameter without information (a zero column of
-    the Jacobian), naming it and what it needs (never a NaN further on)."""
+    the Jacobian), naming it and what it needs (never a NaN further on); the names in
+    ``skip`` (the valve's) are flagged as not identified instead."""
     norms = np.linalg.norm(np.asarray(jac, float), axis=0)
-    dead = [n for n, c in zip(names, norms) if not (np.isfinite(c) and c > 1e-9 * np.max(norms))]
+    dead = [n for n, c in zip(names, norms) if n not in skip
+            and not (np.isfinite(c) and c > 1e-9 * np.max(norms))]
     if dead:
         raise ValueError("the dynamic experiments do not determine " + ", ".join(dead) + ": "
                          + "; ".join(f"{n} needs {_NEEDS.get(n, 'excitation')}" for n in dead)
@@ -392,7 +422,9 @@ class DynamicFit:
     """The dynamic fit's outcome: parameter names, values and covariance, dead time,
     the least-squares solution and the weighted residual's rms (1 when the model
     explains the data down to the sensor noise); ``delay_costs``: the refitted cost at
-    each dead time the search visited [ticks -> sum of squared weighted residuals]."""
+    each dead time the search visited [ticks -> sum of squared weighted residuals];
+    ``series``: ``(name, residuals, command)`` per time series, for
+    :func:`pfpa_blocks.ident.residuals.residual_analysis`."""
 
     names: list
     values: np.ndarray
@@ -402,12 +434,23 @@ class DynamicFit:
     nfev: int
     delay_costs: dict
     at_bound: list = field(default_factory=list)
+    series: list = field(default_factory=list)
+    sandwich: tuple = ()
+
+    def covariance(self, bandwidth: int | None = None) -> np.ndarray:
+        """The Newey-West covariance of the values, with every stream's bandwidth at
+        least ``bandwidth`` [samples] (None: the rule of thumb alone)."""
+        jac, fun, streams, known, nominal = self.sandwich
+        cov = sandwich_covariance(jac, fun, streams, known=known, bandwidth=bandwidth)
+        return cov * np.outer(nominal, nominal)
 
 
 def fit_dynamics(dynamic: list, base: PlantParams, sigma_x: float, sigma_p: float,
                  x_floor: float, split: bool = True, delay: int | None = None,
                  priors: dict | None = None, max_nfev: int = 60,
-                 start: dict | None = None) -> DynamicFit:
+                 start: dict | None = None,
+                 valve0: ValveDynamics | None = None,
+                 fixed_valve: ValveDynamics | None = None) -> DynamicFit:
     """Fit discharge coefficient(s) and damping to the dynamic experiments.
 
     Parameters
@@ -432,12 +475,19 @@ def fit_dynamics(dynamic: list, base: PlantParams, sigma_x: float, sigma_p: floa
     start : dict, optional
         ``name -> value`` where the search starts for fitted quantities (default:
         ``base``'s values). Only the start: the priors stay centred on ``base``.
+    valve0 : ValveDynamics, optional
+        The valve's spool: its lag (``spool_lag``) and dead band (``deadband``) are fitted
+        too, from these values; None: nothing of the valve fitted.
+    fixed_valve : ValveDynamics, optional
+        With ``valve0`` None: a known spool, simulated but not fitted (None: ideal).
     """
+    if valve0 is not None and fixed_valve is not None:
+        raise ValueError("valve0 and fixed_valve: give one (fitted or fixed), not both")
     _check_branches(dynamic)
     priors = {} if priors is None else dict(priors)
     names = (["discharge_fill", "discharge_vent"] if split else ["discharge_coefficient"]) \
-        + ["damping"] + list(priors)
-    nominal = np.array([_nominal(base, k) for k in names])
+        + ["damping"] + list(priors) + ([n for n, _ in VALVE_FIT] if valve0 is not None else [])
+    nominal = np.array([_nominal(base, k, valve0) for k in names])
     prior_idx = [names.index(k) for k in priors]
     prior_scale = np.array([nominal[i] / priors[k] for i, k in zip(prior_idx, priors)])
     masks = [e.x > x_floor for e in dynamic]
@@ -446,11 +496,12 @@ def fit_dynamics(dynamic: list, base: PlantParams, sigma_x: float, sigma_p: floa
     lengths = [n for e, m in zip(dynamic, masks) for n in (int(np.sum(m)), len(e.p))]
 
     def residual_parts(theta, d_list):
-        fill, vent = _branch_plants(base, names, theta)
+        fill, vent, valve = _branch_plants(base, names, theta, valve0)
+        valve = fixed_valve if valve0 is None else valve
         out = {d: [] for d in d_list}
         for e, m in zip(dynamic, masks):
             run = simulate_open_loop(e.u, fill, x0=0.0, p0=fill.p_atm, vent_plant=vent,
-                                     Ts=e.Ts, integrator="LSODA")
+                                     Ts=e.Ts, integrator=FIT_INTEGRATOR, valve=valve)
             for d in d_list:
                 out[d] += [((e.x - _delayed(run.x, d)) / sigma_x)[m],
                            (e.p - _delayed(run.p, d)) / sigma_p]
@@ -460,7 +511,7 @@ def fit_dynamics(dynamic: list, base: PlantParams, sigma_x: float, sigma_p: floa
     def solve(theta0, d, warm=False):
         try:
             sol = least_squares(lambda th: residual_parts(th, [d])[d], theta0,
-                                bounds=_bounds(base, names), diff_step=1e-4,
+                                bounds=_bounds(base, names, valve0), diff_step=1e-4,
                                 x_scale=1.0, max_nfev=max_nfev)
         except (OpenLoopError, ValueError) as exc:
             raise IdentificationError(f"the dynamic fit failed while simulating: {exc}") from exc
@@ -474,7 +525,7 @@ def fit_dynamics(dynamic: list, base: PlantParams, sigma_x: float, sigma_p: floa
             raise IdentificationError("the dynamic fit did not move from its initial guess "
                                       f"(weighted residual rms {rms:.3g}); the data do not "
                                       "constrain the parameters")
-        _check_determined(sol.jac, names)
+        _check_determined(sol.jac, names, skip=_VALVE_FIELD)
         return sol, rms
 
     start = {} if start is None else start
@@ -514,11 +565,20 @@ def fit_dynamics(dynamic: list, base: PlantParams, sigma_x: float, sigma_p: floa
     # variance
     edges = np.cumsum([0] + lengths)
     streams = [slice(a, b) for a, b in zip(edges[:-1], edges[1:])]
-    cov_theta = sandwich_covariance(sol.jac, sol.fun, streams,
-                                    known=slice(int(edges[-1]), None))
+    known = slice(int(edges[-1]), None)
+    cov_theta = sandwich_covariance(sol.jac, sol.fun, streams, known=known)
+    # each stream's residuals beside the command at the same samples (the analysis of
+    # ident.residuals); the command the valve saw when the reading was taken
+    series = []
+    for (e, m), pos, pres in zip(zip(dynamic, masks), streams[0::2], streams[1::2]):
+        u_seen = _delayed(e.u, d)
+        series += [(f"{e.name} x", sol.fun[pos], u_seen[m]), (f"{e.name} p", sol.fun[pres], u_seen)]
     return DynamicFit(names, sol.x * nominal, cov_theta * np.outer(nominal, nominal), d, rms,
                       nfev, costs,
-                      [k for k, a in zip(names, sol.active_mask) if a != 0])
+                      [k for k, a in zip(names, sol.active_mask) if a != 0],
+                      series, (sol.jac, sol.fun, streams, known, nominal))
+
+    
 
 
 # --- d./e. the result ------------------------------------------------------------------
@@ -538,7 +598,9 @@ CONSISTENCY_Z = 3.0
 class Estimate:
     """One identified parameter: value, standard error, the paper's value; for those
     measured before the fit (supply, stiffness scale), the measurement and its standard
-    error (``measured``, ``measured_se``)."""
+    error (``measured``, ``measured_se``); ``structure_rejected``: the residual analysis
+    rejected the model structure (the interval is then of the best wrong model, and
+    ``identified`` is False)."""
 
     name: str
     value: float
@@ -547,6 +609,7 @@ class Estimate:
     identified: bool = True
     measured: float | None = None
     measured_se: float | None = None
+    structure_rejected: bool = False
 
     @property
     def interval(self) -> tuple:
@@ -606,6 +669,12 @@ class IdentificationResult:
         Per held-out experiment: ``fit_identified`` and ``fit_paper`` (position, %),
         and the pressure's fits.
     warnings : list of str
+    valve : ValveDynamics or None
+        The identified spool (lag and dead band; fitted, or the fixed one passed), None
+        for the ideal valve.
+    residual_analysis : ResidualAnalysis
+        The fit's residual analysis (:mod:`pfpa_blocks.ident.residuals`): correlations,
+        the structure test (``.rejected``), ``.plot()``.
     """
 
     plant: PlantParams
@@ -621,6 +690,8 @@ class IdentificationResult:
     validation: dict
     experiments: list
     warnings: list = field(default_factory=list)
+    valve: ValveDynamics | None = None
+    residual_analysis: object = None
 
     def rows(self) -> list:
         """One dict per estimate, in SI: name, unit, value, se, ci_low, ci_high, paper,
@@ -633,7 +704,8 @@ class IdentificationResult:
                         "ci_low": lo, "ci_high": hi, "paper": e.paper,
                         "identified": bool(e.identified), "measured": e.measured,
                         "measured_se": e.measured_se, "measured_z": e.measured_z,
-                        "consistent": e.consistent})
+                        "consistent": e.consistent,
+                        "structure_rejected": bool(e.structure_rejected)})
         return out
 
     def table(self) -> str:
@@ -655,9 +727,10 @@ class IdentificationResult:
                             f" (fit {e.measured_z:+.1f} SE)")
                 if not e.consistent:
                     measured += " **inconsistent**"
+            verdict = "NO: model structure rejected" if e.structure_rejected \
+                else "yes" if e.identified else "NO"
             lines.append(f"| {e.name} | {unit} | {_shown(e.name, e.value)} | {interval} | "
-                         f"{measured} | {_shown(e.name, e.paper)} | "
-                         f"{'yes' if e.identified else 'NO'} |")
+                         f"{measured} | {_shown(e.name, e.paper)} | {verdict} |")
         for name, v in self.validation.items():
             lines.append(f"\nvalidation `{name}`: position fit {v['fit_identified']:.1f} % "
                          f"(paper's model {v['fit_paper']:.1f} %), pressure fit "
@@ -665,6 +738,8 @@ class IdentificationResult:
         lines.append(f"\nfill/vent discharge coefficients "
                      f"{'differ' if self.branches_differ else 'agree'} (z = {self.branch_z:.2f}); "
                      f"weighted residual rms {self.residual_rms:.3f}")
+        if self.residual_analysis is not None:
+            lines.append(f"\n{self.residual_analysis.summary()}")
         return "\n".join(lines)
 
     def model_dict(self) -> dict:
@@ -676,7 +751,7 @@ class IdentificationResult:
     def model(self) -> RigModel:
         """The identified rig model (its ``.plant``: :attr:`plant`; the sensor
         calibration: the defaults)."""
-        return RigModel(plant=self.plant, source="identification")
+        return RigModel(plant=self.plant, valve=self.valve, source="identification")
 
     def write_model(self, path) -> Path:
         """Write the rig model file (JSON, :func:`pfpa_blocks.rig.model_file.write_rig_model`)
@@ -703,7 +778,7 @@ class IdentificationResult:
             raise ValueError("no validation experiment to plot")
         exp = held[0] if name is None else next(e for e in held if e.name == name)
         t = np.arange(len(exp.u)) * exp.Ts
-        xi, pi = predict(exp, self.fill_plant, self.vent_plant, self.delay_ticks)
+        xi, pi = predict(exp, self.fill_plant, self.vent_plant, self.delay_ticks, self.valve)
         xp, pp = predict(exp, PlantParams(), None, self.delay_ticks)
         fig, axes = plt.subplots(3, 1, sharex=True, figsize=(7, 6),
                                  gridspec_kw={"height_ratios": [1, 2, 2]})
@@ -739,7 +814,7 @@ def _flag(name: str, value: float, se: float, worst_corr: float, out: list,
 
 
 def identify_logs(paths, initial: PlantParams | None = None, split: str = "auto",
-                  delay: int | None = None) -> IdentificationResult:
+                  delay: int | None = None, valve="fit") -> IdentificationResult:
     """Identify the plant from open-loop rig logs (the module docstring's procedure).
 
     Parameters
@@ -754,7 +829,11 @@ def identify_logs(paths, initial: PlantParams | None = None, split: str = "auto"
         Fill and vent discharge coefficients: apart when they differ significantly
         (``auto``), always apart, or one shared.
     delay : int, optional
-        Dead time [ticks]; None: profiled.
+        Dead time [ticks]; None: searched (0 to :data:`MAX_DELAY_TICKS`).
+    valve : "fit", "ideal" or ValveDynamics
+        The valve's spool: its lag and dead band fitted (``"fit"``, the default, from
+        :class:`~pfpa_blocks.model.valve.ValveDynamics`'s defaults), the ideal valve
+        (``"ideal"``: none), or a known one held fixed.
 
     Returns
     -------
@@ -762,6 +841,10 @@ def identify_logs(paths, initial: PlantParams | None = None, split: str = "auto"
     """
     if split not in ("auto", "always", "never"):
         raise ValueError(f"split={split!r} is not one of ['auto', 'always', 'never']")
+    if not (isinstance(valve, ValveDynamics) or valve in ("fit", "ideal")):
+        raise ValueError(f"valve={valve!r} is not one of ['fit', 'ideal'] or a ValveDynamics")
+    valve0 = ValveDynamics() if valve == "fit" else None
+    fixed_valve = valve if isinstance(valve, ValveDynamics) else None
     initial = PlantParams() if initial is None else initial
     exps = [read_experiment(p) for p in paths]
     by_role = {r: [e for e in exps if e.role == r] for r in ROLES}
@@ -796,7 +879,8 @@ def identify_logs(paths, initial: PlantParams | None = None, split: str = "auto"
     x_floor = sc.position_zero + 3 * sc.lsb_x
     priors = {"stiffness_scale": ks_se, "p_tank": sc.p_supply_se}
     fit = fit_dynamics(by_role["dynamic"], base, sc.sigma_x, sc.sigma_p, x_floor,
-                       split=split != "never", delay=delay, priors=priors)
+                       split=split != "never", delay=delay, priors=priors, valve0=valve0,
+                       fixed_valve=fixed_valve)
     z = 0.0
     if split != "never":
         var = fit.cov[0, 0] + fit.cov[1, 1] - 2 * fit.cov[0, 1]
@@ -807,17 +891,34 @@ def identify_logs(paths, initial: PlantParams | None = None, split: str = "auto"
             start = dict(zip(fit.names[2:], fit.values[2:]),
                          discharge_coefficient=float(np.mean(fit.values[:2])))
             fit = fit_dynamics(by_role["dynamic"], base, sc.sigma_x, sc.sigma_p, x_floor,
-                               split=False, delay=fit.delay, priors=priors, start=start)
+                               split=False, delay=fit.delay, priors=priors, start=start,
+                               valve0=valve0, fixed_valve=fixed_valve)
     differ = "discharge_fill" in fit.names
-    se = np.sqrt(np.diag(fit.cov))
-    corr = fit.cov / np.outer(se, se) if np.all(se > 0) and np.all(np.isfinite(se)) \
+    # the residual analysis; a rejected structure takes the covariance whose bandwidth is
+    # the residuals' correlation length (the rule of docs/identify.md, fixed before the
+    # coverage study), and every interval is marked
+    analysis = residual_analysis(fit.series)
+    cov = fit.cov
+    if analysis.rejected:
+        bandwidth = analysis.correlation_length()
+        cov = fit.covariance(bandwidth=bandwidth)
+        notes.add(f"{analysis.summary()}: the model lacks a dynamic of the rig, so its "
+                  "values are those of the best wrong model; the intervals are the "
+                  f"Newey-West covariance's with a bandwidth of {bandwidth} ticks (the "
+                  "residuals' correlation length) and are marked 'model structure "
+                  "rejected'. Look at res.residual_analysis.plot(); a correlation at a few "
+                  "lags points at a delay or the valve, a slow one at the chamber (tubing, "
+                  "a leak)", ModelStructureWarning)
+    se = np.sqrt(np.diag(cov))
+    corr = cov / np.outer(se, se) if np.all(se > 0) and np.all(np.isfinite(se)) \
         else np.eye(len(se))
     if fit.residual_rms > 2.0:
         notes.add(f"weighted residual rms {fit.residual_rms:.2f} (1 = sensor noise): the "
                   "model does not explain the data down to the noise", ResidualWarning)
 
-    plant_fill, vent_plant = _branch_plants(
-        base, fit.names, fit.values / [_nominal(base, n) for n in fit.names])
+    plant_fill, vent_plant, valve_fit = _branch_plants(
+        base, fit.names, fit.values / [_nominal(base, n, valve0) for n in fit.names], valve0)
+    valve_fit = fixed_valve if valve0 is None else valve_fit
     if differ:
         w = 1.0 / np.array([fit.cov[0, 0], fit.cov[1, 1]])
         c_plant = float(np.sum(w * fit.values[:2]) / np.sum(w))
@@ -839,7 +940,8 @@ def identify_logs(paths, initial: PlantParams | None = None, split: str = "auto"
                                    _nominal(paper, name),
                                    _flag(name, float(fit.values[i]), float(se[i]),
                                          max(others, default=0.0), notes,
-                                         name in fit.at_bound), m, m_se)
+                                         name in fit.at_bound) and not analysis.rejected,
+                                   m, m_se, analysis.rejected)
         est = estimates[name]
         if not est.consistent:
             notes.add(f"{name}: the fit ({_shown(name, est.value)}) is {est.measured_z:+.1f} of "
@@ -861,7 +963,7 @@ def identify_logs(paths, initial: PlantParams | None = None, split: str = "auto"
     # e. validation
     validation = {}
     for e in by_role["validation"]:
-        xi, pi = predict(e, plant_fill, vent_plant, fit.delay)
+        xi, pi = predict(e, plant_fill, vent_plant, fit.delay, valve_fit)
         xp, pp = predict(e, paper, None, fit.delay)
         validation[e.name] = {"fit_identified": normalised_fit(e.x, xi),
                               "fit_paper": normalised_fit(e.x, xp),
@@ -872,4 +974,4 @@ def identify_logs(paths, initial: PlantParams | None = None, split: str = "auto"
                   "not checked on held-out data", ValidationWarning)
     return IdentificationResult(plant, estimates, correlations, differ, z, plant_fill,
                                 vent_plant, fit.delay, sc, fit.residual_rms,
-                                validation, exps, notes)
+                                validation, exps, notes, valve_fit, analysis)

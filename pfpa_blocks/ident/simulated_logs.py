@@ -24,6 +24,7 @@ import numpy as np
 from ..sim.excitation import PRBS, SquareWave, Staircase, check_excitation, ticks
 from ..sim.openloop import simulate_open_loop
 from ..model.params import PlantParams
+from ..model.valve import ValveDynamics
 from ..rig.log import RunLog
 from ..rig.valve_pwm import VALVE_COUNTS_NONE
 from ..sim.sampled import TS_DEFAULT
@@ -56,13 +57,27 @@ def _static_staircase() -> Staircase:
     return Staircase(levels=tuple(levels), dwell_s=tuple(dwell))
 
 
-#: The standard experiments (chosen to be short: ~12 s in all): a staircase for the
-#: sensor checks and the static map, a square wave and a PRBS for the dynamics, and a
-#: different square wave held out for validation.
+def _null_staircase() -> Staircase:
+    """Small steps around the valve's null, for its dead band: fill steps of 2..16 % from
+    the vented rest (no flow until the command leaves the dead band, then a rise whose
+    rate grows with the opening beyond it), a fill pulse to lift the chamber, then vent
+    steps of 2..16 % (the same on the vent side)."""
+    steps = tuple(0.02 * k for k in range(1, 9))
+    levels = steps + (0.0, 1.0, 0.0) + tuple(-v for v in steps)
+    dwell = (0.1,) * len(steps) + (0.1, 0.05, 0.1) + (0.1,) * len(steps)
+    return Staircase(levels=levels, dwell_s=dwell)
+
+
+#: The standard experiments (chosen to be short: ~15 s in all): a staircase for the
+#: sensor checks and the static map, a square wave and a PRBS for the dynamics, small
+#: steps around the valve's null for its dead band, a fast PRBS (5 ms bits, about the
+#: spool's lag) for the lag, and a different square wave held out for validation.
 STANDARD_EXPERIMENTS = {
     "static": ExperimentSpec("static", _static_staircase(), _static_staircase().duration_s()),
     "square": ExperimentSpec("dynamic", SquareWave(amplitude=0.6, period_s=1.0), 2.0),
     "prbs": ExperimentSpec("dynamic", PRBS(amplitude=0.6, bit_period_s=0.04, seed=1), 2.0),
+    "null": ExperimentSpec("dynamic", _null_staircase(), _null_staircase().duration_s()),
+    "fast": ExperimentSpec("dynamic", PRBS(amplitude=0.6, bit_period_s=0.005, seed=3), 1.0),
     "validation": ExperimentSpec("validation",
                                  SquareWave(amplitude=0.45, period_s=1.2, offset=0.05), 2.4),
 }
@@ -78,7 +93,7 @@ def simulate_experiment_log(path, spec: ExperimentSpec, plant: PlantParams,
                             suite: SensorSuite | None = None, name: str = "",
                             integrator: str = "rk4", x_limit: float | None = None,
                             p_limit: float | None = None, vent_plant: PlantParams | None = None,
-                            Ts: float = TS_DEFAULT) -> Path:
+                            Ts: float = TS_DEFAULT, valve=None) -> Path:
     """Simulate one open-loop experiment and write its rig log (CSV + sidecar).
 
     Parameters
@@ -100,6 +115,9 @@ def simulate_experiment_log(path, spec: ExperimentSpec, plant: PlantParams,
     vent_plant : PlantParams, optional
         A vent branch that differs from the fill branch (its discharge coefficient), as
         :func:`pfpa_blocks.sim.openloop.simulate_open_loop`.
+    valve : ValveDynamics or SecondOrderSpool, optional
+        The rig's valve spool (default None: the ideal valve), at the safe vent before
+        the run.
 
     Returns
     -------
@@ -119,7 +137,7 @@ def simulate_experiment_log(path, spec: ExperimentSpec, plant: PlantParams,
     check_excitation(spec.program, plant, spec.duration_s, x_limit=x_limit, p_limit=p_limit,
                      Ts=Ts)  # refused before anything runs
     run = simulate_open_loop(u, plant, x0=0.0, vent_plant=vent_plant, Ts=Ts,
-                             integrator=integrator)
+                             integrator=integrator, valve=valve)
     d = suite.delay_ticks
     seen = np.r_[np.zeros(d, dtype=int), np.arange(n - d)]      # state sampled d ticks ago
     x_m, p_m = suite.measure(run.x[seen], run.p[seen], suite.rng(), plant.p_atm)
@@ -127,7 +145,9 @@ def simulate_experiment_log(path, spec: ExperimentSpec, plant: PlantParams,
             "excitation": spec.program.to_dict(), "Ts": Ts,
             "simulation": {"plant": dataclasses.asdict(plant), "seed": suite.seed,
                            "vent_discharge_coefficient": (vent_plant or plant).discharge_coefficient,
-                           "noise_volts": suite.noise_volts, "delay_ticks": d}}
+                           "noise_volts": suite.noise_volts, "delay_ticks": d,
+                           "valve": None if valve is None else {"kind": type(valve).__name__,
+                                                                **dataclasses.asdict(valve)}}}
     log = RunLog(path, meta)
     for k in range(n):      # the simulated valve takes u as is: no PWM counts
         log.append(k & 0xFFFF, k, k * Ts, float(x_m[k]), float(p_m[k]), float("nan"),
@@ -138,17 +158,18 @@ def simulate_experiment_log(path, spec: ExperimentSpec, plant: PlantParams,
 
 def simulate_identification_logs(directory, plant: PlantParams, seed: int = 0,
                                  experiments: dict | None = None, integrator: str = "rk4",
-                                 vent_plant: PlantParams | None = None) -> list[Path]:
+                                 vent_plant: PlantParams | None = None,
+                                 valve=None) -> list[Path]:
     """Write one log per experiment (default :data:`STANDARD_EXPERIMENTS`) into
-    ``directory``, each with its own noise seed derived from ``seed`` (``vent_plant``: as
-    :func:`simulate_experiment_log`)."""
+    ``directory``, each with its own noise seed derived from ``seed`` (``vent_plant``,
+    ``valve``: as :func:`simulate_experiment_log`)."""
     experiments = STANDARD_EXPERIMENTS if experiments is None else experiments
     paths = []
     for i, (name, spec) in enumerate(experiments.items()):
         suite = realistic_sensors(seed=int(seed) * 1000 + i)
         paths.append(simulate_experiment_log(Path(directory) / f"{name}.csv", spec, plant,
                                              suite, name=name, integrator=integrator,
-                                             vent_plant=vent_plant))
+                                             vent_plant=vent_plant, valve=valve))
     return paths
 
 
@@ -177,3 +198,15 @@ def perturbed_plant(seed: int, spread: float = 0.25, base: PlantParams | None = 
     m = np.random.default_rng(seed).uniform(1.0 - spread, 1.0 + spread, len(PERTURBED_FIELDS))
     mult = dict(zip(PERTURBED_FIELDS, (float(v) for v in m)))
     return base.replace(**{k: getattr(base, k) * v for k, v in mult.items()}), mult
+
+
+#: The spool lag [s] and dead band [-] ranges :func:`perturbed_valve` draws from.
+PERTURBED_VALVE = {"tau": (2e-3, 8e-3), "deadband": (0.02, 0.08)}
+
+
+def perturbed_valve(seed: int) -> ValveDynamics:
+    """A valve whose spool lag and dead band are drawn uniformly in
+    :data:`PERTURBED_VALVE` from ``seed`` (a stream of its own: :func:`perturbed_plant`'s
+    draw for the same seed is unchanged)."""
+    rng = np.random.default_rng([int(seed), 25])
+    return ValveDynamics(**{k: float(rng.uniform(*r)) for k, r in PERTURBED_VALVE.items()})

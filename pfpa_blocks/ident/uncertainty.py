@@ -133,7 +133,8 @@ def newey_west_bandwidth(n: int) -> int:
 
 
 def sandwich_covariance(J: np.ndarray, r: np.ndarray, streams: list,
-                        known: slice | None = None) -> np.ndarray:
+                        known: slice | None = None,
+                        bandwidth: int | None = None) -> np.ndarray:
     """Newey-West (HAC) covariance of a least-squares solution.
 
     Parameters
@@ -148,6 +149,10 @@ def sandwich_covariance(J: np.ndarray, r: np.ndarray, streams: list,
     known : slice, optional
         Rows whose residuals have unit variance by construction (prior residuals): their
         contribution is ``J^T J``, not estimated from their one realisation.
+    bandwidth : int, optional
+        The least bandwidth of every stream [samples] (None: the rule of thumb
+        :func:`newey_west_bandwidth` alone); for residuals correlated longer than the
+        rule assumes (a model that lacks a dynamic).
 
     Returns
     -------
@@ -164,10 +169,10 @@ def sandwich_covariance(J: np.ndarray, r: np.ndarray, streams: list,
     for sl in streams:
         g = J[sl] * r[sl, None]
         meat += g.T @ g
-        bandwidth = newey_west_bandwidth(len(g))
-        for lag in range(1, min(bandwidth, len(g) - 1) + 1):
+        bw = max(newey_west_bandwidth(len(g)), 0 if bandwidth is None else int(bandwidth))
+        for lag in range(1, min(bw, len(g) - 1) + 1):
             c = g[lag:].T @ g[:-lag]
-            meat += (1.0 - lag / (bandwidth + 1.0)) * (c + c.T)
+            meat += (1.0 - lag / (bw + 1.0)) * (c + c.T)
     if known is not None:
         meat += J[known].T @ J[known]
     return bread @ meat @ bread

@@ -8,6 +8,11 @@ around the null (default 5 % of the command range, chosen), as a python-control 
 :func:`pfpa_blocks.closed_loop` (``replace={"valve": valve_block(...)}``) and in the
 sampled-data loop. The flow is :func:`pfpa_blocks.model.physics.valve_mass_flow` at the
 dead-banded opening.
+
+:class:`SecondOrderSpool` -- a spool with mass: a second-order lag (natural time
+``tau``, damping ratio ``zeta``) and the same dead band. The identification's model has
+the first-order spool only; this one is the dynamic it lacks, for testing that the
+residual analysis notices (``docs/identify.md``).
 """
 from __future__ import annotations
 
@@ -47,6 +52,37 @@ class ValveDynamics:
         _check("deadband", self.deadband, 0.0, 1.0, low_open=False)
 
 
+@dataclass(frozen=True)
+class SecondOrderSpool:
+    """A spool with mass: ``tau^2 y'' + 2 zeta tau y' + y = sat(u)``, and the dead band of
+    :class:`ValveDynamics` on its position.
+
+    Parameters
+    ----------
+    tau : float
+        Natural time ``1 / omega_n`` [s], > 0 (default 3 ms).
+    zeta : float
+        Damping ratio, > 0 (default 0.3: an overshooting spool).
+    deadband : float
+        Half-width of the closed centre [-], in [0, 1) (default 0.05).
+    """
+
+    tau: float = 3e-3
+    zeta: float = 0.3
+    deadband: float = 0.05
+
+    def __post_init__(self):
+        _check("tau", self.tau, 0.0, None)
+        _check("zeta", self.zeta, 0.0, None)
+        _check("deadband", self.deadband, 0.0, 1.0, low_open=False)
+
+
+def spool_acceleration(u, y, y_rate, tau: float, zeta: float):
+    """Spool acceleration [1/s^2] of :class:`SecondOrderSpool`:
+    ``(sat(u) - y - 2 zeta tau y') / tau^2``."""
+    return (min(max(u, -1.0), 1.0) - y - 2.0 * zeta * tau * y_rate) / (tau * tau)
+
+
 def spool_rate(u, y, tau: float):
     """Spool velocity dy/dt = (sat(u) - y) / tau [1/s] (first-order lag, tau [s] > 0)."""
     return (min(max(u, -1.0), 1.0) - y) / tau
@@ -70,6 +106,21 @@ def valve_block(dyn: ValveDynamics | None = None, params: PlantParams | None = N
     """
     dyn = ValveDynamics() if dyn is None else dyn
     params = PlantParams() if params is None else params
+
+    if isinstance(dyn, SecondOrderSpool):
+        def update2(t, state, inputs, prm):
+            d = prm["valve_dynamics"]
+            return np.array([state[1], spool_acceleration(float(inputs[0]), state[0], state[1],
+                                                          d.tau, d.zeta)])
+
+        def output2(t, state, inputs, prm):
+            opening = deadband_opening(state[0], prm["valve_dynamics"].deadband)
+            return np.array([physics.valve_mass_flow(opening, inputs[1], prm["plant"])],
+                            dtype=float)
+
+        return ct.nlsys(update2, output2, name=name,
+                        params={"plant": params, "valve_dynamics": dyn},
+                        inputs=["u", "p"], outputs=["mdot"], states=["spool", "spool_rate"])
 
     if dyn.tau > 0:
         def update(t, state, inputs, prm):

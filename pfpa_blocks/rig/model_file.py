@@ -21,7 +21,11 @@ and, on the host::
 The file is a JSON object whose keys are :class:`~pfpa_blocks.model.params.PlantParams` fields
 (any subset; the others keep the paper's values) and, optionally, the sensor
 calibration fields of SET_PARAMS (``pos_offset``, ``pos_gain``, ``pres_offset``), e.g.
-``{"mass": 0.9, "turns": 1.6, "pos_gain": 9.92e-5}``. :func:`write_rig_model` writes one
+``{"mass": 0.9, "turns": 1.6, "pos_gain": 9.92e-5}``, and, optionally, the valve's spool
+(:class:`~pfpa_blocks.model.valve.ValveDynamics`, as the identification finds it):
+``valve_tau`` [s] and ``valve_deadband`` [-], both or neither (the sampled loop, the
+emulator and the firmware read them from here; a file without them means the ideal
+valve). :func:`write_rig_model` writes one
 (the identification's output, :mod:`pfpa_blocks.ident.identify`); :func:`load_rig_model` reads it
 back to the same :class:`RigModel`.
 """
@@ -33,11 +37,14 @@ from dataclasses import dataclass, field
 from pathlib import Path
 
 from ..model.params import PlantParams
+from ..model.valve import ValveDynamics
 from . import protocol as P
 from .serial_rig import check_set_params
 
 #: SET_PARAMS fields of the sensor calibration that the compiled tables depend on.
 CALIBRATION_FIELDS = ("pos_offset", "pos_gain", "pres_offset")
+#: The valve's keys in the file and the ValveDynamics fields they hold.
+VALVE_FIELDS = {"valve_tau": "tau", "valve_deadband": "deadband"}
 
 
 @dataclass(frozen=True)
@@ -53,11 +60,14 @@ class RigModel:
         [m per ADC code], ``pres_offset`` [Pa]); empty for the defaults.
     source : str
         Where it was read from (for the generated header's comment).
+    valve : ValveDynamics or None
+        The valve's spool lag and dead band (None: the ideal valve).
     """
 
     plant: PlantParams = field(default_factory=PlantParams)
     calibration: dict = field(default_factory=dict)
     source: str = "the defaults"
+    valve: ValveDynamics | None = None
 
     def set_params(self, **more) -> dict:
         """The SET_PARAMS values of this model (plus any other fields given), checked
@@ -85,11 +95,20 @@ def load_rig_model(path) -> RigModel:
         raise ValueError(f"{path}: a rig model file holds one JSON object, got "
                          f"{type(data).__name__}")
     plant_names = {f.name for f in dataclasses.fields(PlantParams)}
-    unknown = sorted(set(data) - plant_names - set(CALIBRATION_FIELDS))
+    unknown = sorted(set(data) - plant_names - set(CALIBRATION_FIELDS) - set(VALVE_FIELDS))
     if unknown:
         raise ValueError(f"{path}: unknown fields {unknown}; allowed are the PlantParams "
-                         f"fields {sorted(plant_names)} and the calibration fields "
-                         f"{list(CALIBRATION_FIELDS)}")
+                         f"fields {sorted(plant_names)}, the calibration fields "
+                         f"{list(CALIBRATION_FIELDS)} and the valve's {list(VALVE_FIELDS)}")
+    given = [k for k in VALVE_FIELDS if k in data]
+    if given and len(given) != len(VALVE_FIELDS):
+        raise ValueError(f"{path}: {given} without {sorted(set(VALVE_FIELDS) - set(given))}; "
+                         f"the valve's fields {list(VALVE_FIELDS)} come together")
+    try:
+        valve = ValveDynamics(**{f: float(data[k]) for k, f in VALVE_FIELDS.items()}) \
+            if given else None
+    except (TypeError, ValueError) as exc:
+        raise ValueError(f"{path}: valve: {exc}") from None
     plant_kw = {k: (tuple(v) if isinstance(v, list) else v)
                 for k, v in data.items() if k in plant_names}
     try:
@@ -97,7 +116,7 @@ def load_rig_model(path) -> RigModel:
     except (TypeError, ValueError) as exc:
         raise ValueError(f"{path}: {exc}") from None
     calibration = {k: float(data[k]) for k in CALIBRATION_FIELDS if k in data}
-    model = RigModel(plant=plant, calibration=calibration, source=str(path))
+    model = RigModel(plant=plant, calibration=calibration, source=str(path), valve=valve)
     try:
         model.set_params()          # the firmware's ranges (and its fixed stiffness polynomial)
     except (KeyError, ValueError) as exc:
@@ -113,7 +132,8 @@ def write_rig_model(path, model: RigModel, fields=None) -> Path:
     path : path-like
         The JSON file to write.
     model : RigModel
-        Plant and sensor calibration.
+        Plant, sensor calibration and valve (its ``valve_tau``/``valve_deadband`` keys
+        written when it has one).
     fields : sequence of str, optional
         The PlantParams fields to write (default: those that differ from the paper's
         :class:`~pfpa_blocks.model.params.PlantParams` defaults); the calibration is always
@@ -142,6 +162,8 @@ def write_rig_model(path, model: RigModel, fields=None) -> Path:
             for n in plant_names if n in fields for v in [getattr(model.plant, n)]}
     data.update({k: float(model.calibration[k]) for k in CALIBRATION_FIELDS
                  if k in model.calibration})
+    if model.valve is not None:
+        data.update({k: float(getattr(model.valve, f)) for k, f in VALVE_FIELDS.items()})
     path = Path(path)
     path.write_text(json.dumps(data, indent=2) + "\n")
     return path

@@ -40,7 +40,7 @@ from ..model.numeric import SCALAR_CORES
 from ..model.params import PlantParams, SMCGains, Trajectory
 from ..control.pid import PIDGains
 from ..model.physics import acceleration, plant_derivatives, valve_mass_flow
-from ..model.valve import deadband_opening, spool_rate
+from ..model.valve import ValveDynamics, deadband_opening, spool_rate
 
 __all__ = ["available", "compiled", "as_record", "sampled_support", "SampledKernel",
            "side_rhs", "valve_flow", "sampled_loop"]
@@ -421,6 +421,8 @@ def sampled_support(ctrl, suite, valve_sys, plant_sys, state_labels, integrator:
         return None, sensing
     labels = [lbl.replace(".", "_") for lbl in state_labels]
     ix, iv, ip = (labels.index(f"plant_{q}") for q in ("x", "v", "p"))
+    if dyn is not None and not isinstance(dyn, ValveDynamics):
+        return None, f"the valve's {type(dyn).__name__} is not compiled (ValveDynamics is)"
     if dyn is None:
         valve_kind, tau, deadband, i_spool = IDEAL_VALVE, 0.0, 0.0, 0
     elif dyn.tau > 0:
