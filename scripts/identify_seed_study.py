@@ -108,7 +108,7 @@ def main(argv=None) -> int:
     ap = argparse.ArgumentParser(description=__doc__.splitlines()[0])
     ap.add_argument("--seeds", type=int, default=20)
     ap.add_argument("--first", type=int, default=0)
-    ap.add_argument("--integrator", default="rk4", choices=["rk4", "LSODA"],
+    ap.add_argument("--integrator", default="rk4", choices=["rk4", "LSODA", "compiled"],
                     help="the simulated rig's integrator (the fit always uses LSODA)")
     ap.add_argument("--rig", default=None, choices=["sim", "fil"],
                     help="run the experiments on a rig (default: offline simulated logs)")
