@@ -20,6 +20,7 @@ import matplotlib
 from .identify import identify_logs
 from .identify_rig import identify_rig
 from ..rig.cli import _connect
+from ..rig.model_file import load_rig_model
 from ..rig.serial_rig import RigError
 from .simulated_logs import (PERTURBED_FIELDS, PERTURBED_P_MAX, perturbed_plant,
                              realistic_sensors, simulate_identification_logs)
@@ -98,6 +99,8 @@ def _cmd_rig_identify(args) -> int:
         p_max = PERTURBED_P_MAX if args.seed is not None else None
         p_max = p_max if args.p_max_kpa is None else args.p_max_kpa * 1e3
         run_kwargs = {} if p_max is None else {"p_max": p_max}
+        if args.plant is not None:
+            run_kwargs["plant"] = load_rig_model(args.plant).plant
         res = identify_rig(rig, out=logs, split=args.split, run_kwargs=run_kwargs)
     table = res.table()
     print(table)
@@ -134,4 +137,7 @@ def add_rig_identify_parser(rs) -> None:
                         "every supply the seed can draw)")
     i.add_argument("--split", default="auto", choices=("auto", "always", "never"),
                    help="fill and vent discharge coefficients apart (default: when they differ)")
+    i.add_argument("--plant", default=None, metavar="FILE",
+                   help="a rig model file whose plant the pre-START check simulates (default: "
+                        "the paper's, then the rig's first static map)")
     i.set_defaults(func=_cmd_rig_identify)

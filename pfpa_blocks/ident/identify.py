@@ -325,6 +325,24 @@ def fit_stiffness_scale(rest: list, plant: PlantParams) -> tuple[float, float]:
     return ks, se
 
 
+def first_static_map(path, initial: PlantParams | None = None) -> PlantParams:
+    """A first plant from one static experiment's log: ``initial`` (default the paper's)
+    with the supply measured at its full-fill rest and the stiffness scale of its static
+    map (steps a and b alone): what the rig's pre-START check simulates the next
+    experiments on, before any fit (:func:`pfpa_blocks.ident.identify_rig.run_experiments`).
+
+    Raises
+    ------
+    ValueError
+        If the log lacks what steps a and b need (named, as :func:`sensor_checks`).
+    """
+    initial = PlantParams() if initial is None else initial
+    sc = sensor_checks([read_experiment(path, role="static")])
+    base = initial.replace(p_tank=sc.p_supply)
+    ks, _ = fit_stiffness_scale(sc.rest, base)
+    return base.replace(stiffness_scale=ks)
+
+
 # --- c. dynamic fit --------------------------------------------------------------------
 
 def _delayed(y: np.ndarray, d: int) -> np.ndarray:
@@ -417,6 +435,19 @@ def _check_determined(jac, names, skip=()) -> None:
                          + " (the square wave and PRBS of STANDARD_EXPERIMENTS have both)")
 
 
+def _free_covariance(jac, fun, streams, known, free, bandwidth=None) -> np.ndarray:
+    """The Newey-West covariance of the parameters the fit left inside their bounds; a
+    parameter at a bound has an infinite variance and no correlation (it is flagged)."""
+    k = len(free)
+    cov = np.zeros((k, k))
+    cov[np.diag_indices(k)] = np.inf
+    if np.any(free):
+        sub = sandwich_covariance(np.asarray(jac)[:, free], fun, streams, known=known,
+                                  bandwidth=bandwidth)
+        cov[np.ix_(free, free)] = sub
+    return cov
+
+
 @dataclass
 class DynamicFit:
     """The dynamic fit's outcome: parameter names, values and covariance, dead time,
@@ -440,8 +471,8 @@ class DynamicFit:
     def covariance(self, bandwidth: int | None = None) -> np.ndarray:
         """The Newey-West covariance of the values, with every stream's bandwidth at
         least ``bandwidth`` [samples] (None: the rule of thumb alone)."""
-        jac, fun, streams, known, nominal = self.sandwich
-        cov = sandwich_covariance(jac, fun, streams, known=known, bandwidth=bandwidth)
+        jac, fun, streams, known, nominal, free = self.sandwich
+        cov = _free_covariance(jac, fun, streams, known, free, bandwidth)
         return cov * np.outer(nominal, nominal)
 
 
@@ -566,7 +597,8 @@ def fit_dynamics(dynamic: list, base: PlantParams, sigma_x: float, sigma_p: floa
     edges = np.cumsum([0] + lengths)
     streams = [slice(a, b) for a, b in zip(edges[:-1], edges[1:])]
     known = slice(int(edges[-1]), None)
-    cov_theta = sandwich_covariance(sol.jac, sol.fun, streams, known=known)
+    free = np.asarray(sol.active_mask) == 0
+    cov_theta = _free_covariance(sol.jac, sol.fun, streams, known, free)
     # each stream's residuals beside the command at the same samples (the analysis of
     # ident.residuals); the command the valve saw when the reading was taken
     series = []
@@ -576,7 +608,7 @@ def fit_dynamics(dynamic: list, base: PlantParams, sigma_x: float, sigma_p: floa
     return DynamicFit(names, sol.x * nominal, cov_theta * np.outer(nominal, nominal), d, rms,
                       nfev, costs,
                       [k for k, a in zip(names, sol.active_mask) if a != 0],
-                      series, (sol.jac, sol.fun, streams, known, nominal))
+                      series, (sol.jac, sol.fun, streams, known, nominal, free))
 
     
 
@@ -910,8 +942,10 @@ def identify_logs(paths, initial: PlantParams | None = None, split: str = "auto"
                   "lags points at a delay or the valve, a slow one at the chamber (tubing, "
                   "a leak)", ModelStructureWarning)
     se = np.sqrt(np.diag(cov))
-    corr = cov / np.outer(se, se) if np.all(se > 0) and np.all(np.isfinite(se)) \
-        else np.eye(len(se))
+    with np.errstate(all="ignore"):
+        corr = cov / np.outer(se, se)
+    corr = np.where(np.isfinite(corr), corr, 0.0)
+    np.fill_diagonal(corr, 1.0)
     if fit.residual_rms > 2.0:
         notes.add(f"weighted residual rms {fit.residual_rms:.2f} (1 = sensor noise): the "
                   "model does not explain the data down to the noise", ResidualWarning)
@@ -920,7 +954,11 @@ def identify_logs(paths, initial: PlantParams | None = None, split: str = "auto"
         base, fit.names, fit.values / [_nominal(base, n, valve0) for n in fit.names], valve0)
     valve_fit = fixed_valve if valve0 is None else valve_fit
     if differ:
-        w = 1.0 / np.array([fit.cov[0, 0], fit.cov[1, 1]])
+        w = 1.0 / np.array([cov[0, 0], cov[1, 1]])
+        if not (np.all(np.isfinite(w)) and np.sum(w) > 0):
+            raise IdentificationError("the fill and vent discharge coefficients have no "
+                                      "finite variance (a coefficient at a bound of the fit); "
+                                      "pass split='never' for one shared coefficient")
         c_plant = float(np.sum(w * fit.values[:2]) / np.sum(w))
         notes.add(f"fill ({plant_fill.discharge_coefficient:.4f}) and vent "
                   f"({vent_plant.discharge_coefficient:.4f}) discharge coefficients differ "

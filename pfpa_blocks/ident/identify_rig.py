@@ -17,7 +17,7 @@ import tempfile
 from contextlib import nullcontext
 from pathlib import Path
 
-from .identify import IdentificationResult, identify_logs
+from .identify import IdentificationResult, first_static_map, identify_logs
 from ..rig.serial_rig import RunIncomplete
 from .simulated_logs import STANDARD_EXPERIMENTS
 
@@ -44,7 +44,9 @@ def run_experiments(rig, out, experiments: dict | None = None, progress=None,
         ``progress(name, spec)`` before each experiment.
     run_kwargs : dict, optional
         More keywords for every ``rig.run`` (e.g. the trips ``x_max`` [m], ``p_max`` [Pa],
-        or ``plant``: the model the pre-START check simulates, default the paper's).
+        or ``plant``: the model the pre-START check simulates; default the paper's for
+        the static experiment, then the rig's first static map from it,
+        :func:`pfpa_blocks.ident.identify.first_static_map`).
 
     Returns
     -------
@@ -55,7 +57,8 @@ def run_experiments(rig, out, experiments: dict | None = None, progress=None,
     ------
     ValueError
         A program that would leave the stroke or exceed the pressure limit is refused
-        before START (by the rig's pre-START check), naming the field.
+        before START (by the rig's pre-START check), naming the field and the plant it
+        was simulated on.
     RunIncomplete
         An experiment was cut short (its log is marked incomplete); after an
         over-pressure trip the message says that the supply is above ``p_max``.
@@ -63,15 +66,20 @@ def run_experiments(rig, out, experiments: dict | None = None, progress=None,
     experiments = STANDARD_EXPERIMENTS if experiments is None else experiments
     out = Path(out)
     out.mkdir(parents=True, exist_ok=True)
+    user_plant = (run_kwargs or {}).get("plant")
+    check_plant = user_plant          # None: the paper's, until a static map is measured
     paths = []
     for name, spec in experiments.items():
         if progress is not None:
             progress(name, spec)
         path = out / f"{name}.csv"
+        kwargs = dict(run_kwargs or {})
+        if check_plant is not None:
+            kwargs["plant"] = check_plant
         try:
             rig.run(OPEN, excitation=spec.program, duration=spec.duration_s, out=path,
                     rest_s=VENT_S, meta={"identify_role": spec.role, "experiment": name},
-                    **(run_kwargs or {}))
+                    **kwargs)
         except RunIncomplete as exc:
             if "OVERPRESSURE" not in str(exc.reason):
                 raise
@@ -79,7 +87,21 @@ def run_experiments(rig, out, experiments: dict | None = None, progress=None,
                                 "pressure trip p_max (SET_PARAMS, up to 800 kPa): raise it in "
                                 "run_kwargs if the actuator is rated for the supply, or lower "
                                 "the regulator", exc.reason, exc.result, exc.log_path) from exc
+        except ValueError as exc:
+            which = ("the plant passed as run_kwargs['plant']" if user_plant is not None
+                     else "this rig's first static map (the supply and stiffness scale of "
+                     "its static experiment)" if check_plant is not None
+                     else "the paper's plant (PlantParams())")
+            raise ValueError(f"experiment {name!r} refused before START, simulated on "
+                             f"{which}: {exc}. Pass the rig's own plant: run_kwargs="
+                             "{'plant': PlantParams(...)} (pfpa rig identify --plant "
+                             "my_rig.json)") from exc
         paths.append(path)
+        if spec.role == "static" and user_plant is None:
+            try:
+                check_plant = first_static_map(path)
+            except ValueError:
+                pass                     # the identification names what is missing
     return paths
 
 
