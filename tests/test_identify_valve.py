@@ -180,3 +180,27 @@ def test_a_refused_experiment_names_the_plant_it_was_checked_on(tmp_path):
                                          r"run_kwargs\['plant'\]"):
         run_experiments(_FakeRig(PlantParams(), refuse="square"), tmp_path / "b", exps,
                         run_kwargs={"plant": mine})
+
+
+def test_the_emulated_rig_steps_a_second_order_spool_as_the_open_loop_does():
+    """The emulator's option for a dynamic the model lacks (``SimulatedRig(valve=
+    SecondOrderSpool(...))``): its plant ticker, after the vent before START, gives the
+    open-loop simulation's states (the same RK4, 4 substeps)."""
+    from pfpa_blocks.rig._sampled_adapter import PlantTicker
+    plant = PlantParams()
+    spool = SecondOrderSpool(4e-3, 0.3, 0.04)
+    u = STANDARD_EXPERIMENTS["square"].program.commands(801, 1e-3)
+    ticker = PlantTicker(plant, spool, substeps=4)
+    ticker.reset(0.0)
+    for _ in range(1000):
+        ticker.advance(-1.0)
+    xs, ps = [ticker.x], [ticker.p]
+    for k in range(800):
+        ticker.advance(float(u[k]))
+        xs.append(ticker.x)
+        ps.append(ticker.p)
+    run = simulate_open_loop(u, plant, x0=0.0, p0=plant.p_atm, integrator="rk4", substeps=4,
+                             valve=spool)
+    assert ticker.labels[:2] == ["valve_spool", "valve_spool_rate"]
+    np.testing.assert_allclose(xs, run.x, rtol=0, atol=1e-12)
+    np.testing.assert_allclose(ps, run.p, rtol=1e-12, atol=1e-6)

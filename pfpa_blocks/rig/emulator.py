@@ -356,7 +356,9 @@ class SimulatedRig(Rig):
     plant, sensors, x0, valve, substeps :
         Passed to :class:`SampledTickModel` (``sensors``, a
         :class:`~pfpa_blocks.control.sensing.SensorSuite`, as its ``sensor_suite``; ``valve``: a
-        :class:`~pfpa_blocks.model.valve.ValveDynamics`, default the ideal valve;
+        :class:`~pfpa_blocks.model.valve.ValveDynamics`, default the ideal valve, or a
+        :class:`~pfpa_blocks.model.valve.SecondOrderSpool`: a spool with mass, the dynamic
+        the identification's model lacks (``docs/identify.md``, E8);
         ``substeps``: RK4 steps per tick, default 4).
     model : TickModel, optional
         Replaces the sampled-data model (tests).
