@@ -56,7 +56,7 @@ def identify_seed(seed: int, truth, rig: str | None, integrator: str = "rk4",
         with tempfile.TemporaryDirectory() as d:
             return identify_logs(simulate_identification_logs(d, truth, seed=noise_seed,
                                                               integrator=integrator,
-                                                              valve=valve))
+                                                              valve=valve), valve="fit")
     kw = {"sensors": realistic_sensors(noise_seed)} if rig == "sim" or fil_noise else {}
     if valve is not None:
         kw["valve"] = valve

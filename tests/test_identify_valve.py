@@ -107,7 +107,7 @@ def valve_rig(tmp_path_factory):
     d = tmp_path_factory.mktemp("valve")
     integrator = "compiled" if kernels.available() else "LSODA"
     paths = simulate_identification_logs(d, truth, seed=11, integrator=integrator, valve=valve)
-    return truth, valve, identify_logs(paths)
+    return truth, valve, identify_logs(paths, valve="fit")
 
 
 def test_the_valve_is_identified(valve_rig):
@@ -132,7 +132,7 @@ def test_a_spool_the_model_lacks_is_rejected_and_marked(tmp_path):
                                      integrator="LSODA", valve=spool)
              for n in ("static", "square", "null", "fast")]
     with pytest.warns(notes.ModelStructureWarning, match="model structure rejected"):
-        res = identify_logs(paths, split="never")
+        res = identify_logs(paths, split="never", valve="fit")
     assert res.residual_analysis.rejected
     assert all(e.structure_rejected and not e.identified
                for n, e in res.estimates.items() if n != "dead_time")

@@ -846,7 +846,7 @@ def _flag(name: str, value: float, se: float, worst_corr: float, out: list,
 
 
 def identify_logs(paths, initial: PlantParams | None = None, split: str = "auto",
-                  delay: int | None = None, valve="fit") -> IdentificationResult:
+                  delay: int | None = None, valve="ideal") -> IdentificationResult:
     """Identify the plant from open-loop rig logs (the module docstring's procedure).
 
     Parameters
@@ -863,9 +863,12 @@ def identify_logs(paths, initial: PlantParams | None = None, split: str = "auto"
     delay : int, optional
         Dead time [ticks]; None: searched (0 to :data:`MAX_DELAY_TICKS`).
     valve : "fit", "ideal" or ValveDynamics
-        The valve's spool: its lag and dead band fitted (``"fit"``, the default, from
+        The valve's spool: its lag and dead band fitted (``"fit"``, from
         :class:`~pfpa_blocks.model.valve.ValveDynamics`'s defaults), the ideal valve
-        (``"ideal"``: none), or a known one held fixed.
+        (``"ideal"``, the default for now: none), or a known one held fixed. ``"fit"``
+        is not the default yet because on a valve with no lag the fitted lag stalls at
+        its lower bound (0.1 ms) and the fit degrades (docs/identify.md, E8's known
+        defect); pass it for a rig whose valve lags.
 
     Returns
     -------
