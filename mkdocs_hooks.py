@@ -193,7 +193,11 @@ def _object_path(name: str, context: list[str]) -> str | None:
             continue
         owner = getattr(obj, "__module__", None)
         qual = getattr(obj, "__qualname__", None)
-        return f"{owner}.{qual}" if owner and qual and owner.startswith(PACKAGE) else full
+        # a closure's qualified name (``rk4_integrator.<locals>.tick``) names no page:
+        # link the name the text used, where its module documents it
+        if not (owner and qual and owner.startswith(PACKAGE)) or "<" in qual:
+            return full
+        return f"{owner}.{qual}"
     return None
 
 

@@ -22,7 +22,7 @@ from pfpa_blocks.rig.serial_rig import RigError
 from pfpa_blocks.rig.tracking import (compare_models, fil_rig_for, simulated_rig_for,
                                       tracking_metrics)
 from pfpa_blocks.rig.fil import FilRig
-from pfpa_blocks.rig.valve_pwm import PWM_TOP, has_counts
+from pfpa_blocks.rig.valve_pwm import PWM_TOP, applied_command, has_counts
 from pfpa_blocks.ident.simulated_logs import (PERTURBED_P_MAX, STANDARD_EXPERIMENTS,
                                               ExperimentSpec, perturbed_plant,
                                               realistic_sensors,
@@ -204,9 +204,14 @@ def test_identify_rig_on_fil_through_the_real_firmware_meets_the_acceptance(tmp_
     with FilRig(plant=truth, x0=0.0, sensors=realistic_sensors(FIL_SEED)) as rig:
         res = identify_rig(rig, out=tmp_path, run_kwargs={"p_max": PERTURBED_P_MAX})
     _assert_accepted(truth, res, intervals=True)
-    # every log holds the counts the firmware wrote, within half a count of its command
+    # every log holds the counts the firmware wrote, within half a count of its command,
+    # but for the vent end: fast PWM's lowest duty is one count, (0 + 1)/(TOP + 1), so a
+    # full-vent command is applied as that count's command (issue 26, valve_pwm.duty_of)
     for name in STANDARD_EXPERIMENTS:
         cols, meta = read_log(tmp_path / f"{name}.csv")
-        half = 0.5 / (meta["params"]["valve_span"] * PWM_TOP)
+        null, span = meta["params"]["valve_null"], meta["params"]["valve_span"]
+        half = 0.5 / (span * (PWM_TOP + 1))
+        floor = applied_command(0, null, span)
         assert has_counts(cols["valve_counts"]), name
-        assert np.max(np.abs(cols["u_valve"] - np.clip(cols["u"], -1, 1))) <= 1.1 * half, name
+        wanted = np.maximum(np.clip(cols["u"], -1, 1), floor)
+        assert np.max(np.abs(cols["u_valve"] - wanted)) <= 1.1 * half, name
