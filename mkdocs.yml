@@ -192,6 +192,8 @@ nav:
           - identify_rig: api/ident/identify_rig.md
           - simulated_logs: api/ident/simulated_logs.md
           - uncertainty: api/ident/uncertainty.md
+          - residuals: api/ident/residuals.md
+          - notes: api/ident/notes.md
           - cli: api/ident/cli.md
       - cli: api/cli.md
   - Contributing: contributing.md
