@@ -201,7 +201,6 @@ class EmulatedFirmware:
                 self.model.rest_vented()
             self._ack(fr, result, field)
         elif name == "START":
-            v = self.values
             if self.running or self._start_pending:
                 self._ack(fr, P.ACK_RESULTS["BUSY"])    # the run goes on
             elif not self.params_ok:
